@@ -24,6 +24,11 @@ use crate::qp::row_search::{argmax_quadratic_tail, is_quadratic_tail};
 /// above it.
 const QUADRATIC_TAIL_TOL: f64 = 1e-9;
 
+/// The most columns of θ or x a searched group may touch (the gather buffers
+/// live on the stack); a group touching more is scanned by the solver. The
+/// MPC's output rows touch m + 1 columns of θ and 3 of x.
+const MAX_GATHER: usize = 64;
+
 /// The compact rows of one output row group: the columns of θ and x its
 /// rows touch, and their coefficients, so that a row's violation costs
 /// (columns of θ) + (columns of x) multiply-adds.
@@ -71,6 +76,9 @@ impl OutputRowSearch {
         };
         let theta_cols = used(n_theta, &omega);
         let x_cols = used(n_x, &psi);
+        if theta_cols.len() > MAX_GATHER || x_cols.len() > MAX_GATHER {
+            return None;
+        }
         let tail_start = m.saturating_sub(1).min(len);
         let quadratic =
             is_quadratic_tail(
@@ -106,27 +114,37 @@ impl OutputRowSearch {
         })
     }
 
-    /// `Ω_rθ − ω_r` of the group's row t.
+    /// `Ω_rθ − ω_r` of the group's row t, for θ and x gathered onto the
+    /// group's columns.
     #[inline]
     fn violation(&self, t: usize, theta: &[f64], x: &[f64]) -> f64 {
         let nt = self.theta_cols.len();
         let nx = self.x_cols.len();
         let mut v = self.offset;
-        for (a, &c) in self.theta_coef[t * nt..(t + 1) * nt]
-            .iter()
-            .zip(&self.theta_cols)
-        {
-            v += a * theta[c];
+        for (a, b) in self.theta_coef[t * nt..(t + 1) * nt].iter().zip(theta) {
+            v += a * b;
         }
-        for (a, &c) in self.x_coef[t * nx..(t + 1) * nx].iter().zip(&self.x_cols) {
-            v += a * x[c];
+        for (a, b) in self.x_coef[t * nx..(t + 1) * nx].iter().zip(x) {
+            v += a * b;
         }
         v
     }
 
     /// The group's most violated row and its violation, for θ and the state x.
     pub fn most_violated(&self, theta: &[f64], x: &[f64]) -> Option<(usize, f64)> {
-        argmax_quadratic_tail(self.len, self.tail_start, |t| self.violation(t, theta, x))
-            .map(|(t, v)| (self.first_row + self.stride * t, v))
+        // Gather once, so that each row is two contiguous dot products.
+        let mut theta_g = [0.0; MAX_GATHER];
+        let mut x_g = [0.0; MAX_GATHER];
+        let (nt, nx) = (self.theta_cols.len(), self.x_cols.len());
+        for (g, &c) in theta_g.iter_mut().zip(&self.theta_cols) {
+            *g = theta[c];
+        }
+        for (g, &c) in x_g.iter_mut().zip(&self.x_cols) {
+            *g = x[c];
+        }
+        argmax_quadratic_tail(self.len, self.tail_start, |t| {
+            self.violation(t, &theta_g[..nt], &x_g[..nx])
+        })
+        .map(|(t, v)| (self.first_row + self.stride * t, v))
     }
 }

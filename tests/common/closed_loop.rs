@@ -26,8 +26,10 @@ use puma_mpc::qp::{QpStatus, SolverKind};
 pub struct QpSample {
     pub x: AugState,
     pub u_prev: [f64; 6],
-    /// Active rows and status of the controller's own solve (active set).
+    /// Active rows (all, and output rows) and status of the controller's own
+    /// solve (active set).
     pub n_active: usize,
+    pub n_active_output: usize,
     pub status: QpStatus,
 }
 
@@ -85,6 +87,7 @@ pub fn run(h: f64, p: usize, m: usize) -> (MpcController, Vec<QpSample>) {
             x: *mpc.state_estimate(),
             u_prev,
             n_active: rec.n_active,
+            n_active_output: rec.n_active_output,
             status: rec.status,
         });
         // Exact ZOH of ë = u + w over one period, w sampled at the period's start.

@@ -17,6 +17,10 @@ use crate::qp::{ConstraintRhs, QpStatus};
 use super::dense::{self, at, column_pair, dot, Givens};
 use super::ActiveSetSettings;
 
+/// Groups with fewer rows are scanned row by row, larger ones column by
+/// column (vectorised across rows).
+const SMALL_GROUP: usize = 16;
+
 /// The rows of one row group inside a part: `start..end` of the part's rows.
 #[derive(Clone, Debug)]
 struct LocalGroup {
@@ -186,7 +190,8 @@ impl Part {
     }
 
     /// Solves this part for the global linear term `q`, writing its variables
-    /// of `theta` (global). `theta` doubles as the point handed to
+    /// of `theta` (global). `local_row` maps a global row to its index in its
+    /// part. `theta` doubles as the point handed to
     /// [`ConstraintRhs::most_violated`], whose groups here touch only this
     /// part's variables.
     pub fn solve(
@@ -195,6 +200,7 @@ impl Part {
         rhs: &dyn ConstraintRhs,
         warm_start: bool,
         theta: &mut [f64],
+        local_row: &[u32],
         settings: &ActiveSetSettings,
     ) -> PartOutcome {
         let n = self.n;
@@ -218,7 +224,8 @@ impl Part {
                 break QpStatus::Numerical;
             }
             ws.scatter(data, theta);
-            let Some(cand) = ws.most_violated(data, rhs, theta, settings.primal_tol) else {
+            let Some(cand) = ws.most_violated(data, rhs, theta, local_row, settings.primal_tol)
+            else {
                 break QpStatus::Optimal;
             };
             let a_p = data.row(n, cand.row);
@@ -410,6 +417,7 @@ impl Workspace {
         data: &PartData,
         rhs: &dyn ConstraintRhs,
         theta: &[f64],
+        local_row: &[u32],
         tol: f64,
     ) -> Option<Candidate> {
         let n = data.vars.len();
@@ -419,15 +427,19 @@ impl Workspace {
             if !self.scan_only[g] {
                 match rhs.most_violated(group.global, theta) {
                     None => self.scan_only[g] = true,
+                    // The group's largest violation is within the tolerance:
+                    // nothing to add from it (its top row may well be active).
+                    Some((_, v)) if v <= tol => continue,
                     Some((row, _)) => {
-                        let rows = &data.row_global[group.start..group.end];
                         // A structured answer is re-evaluated on the stored row so
                         // that every candidate is compared on the same arithmetic.
                         // It is trusted only when it names an inactive row of the
-                        // group; otherwise (an active row came out on top by
+                        // group; otherwise (an active row reported violated, by
                         // rounding) the group is scanned.
-                        if let Ok(pos) = rows.binary_search(&row) {
-                            let local = group.start + pos;
+                        let local = local_row.get(row).map(|&l| l as usize).filter(|&l| {
+                            l >= group.start && l < group.end && data.row_global[l] == row
+                        });
+                        if let Some(local) = local {
                             if !self.is_active[local] {
                                 let omega = rhs.value(row);
                                 let v = dot(data.row(n, local), &self.x) - omega;
@@ -451,6 +463,29 @@ impl Workspace {
                 self.omega_cached[g] = true;
             }
             let range = group.start..group.end;
+            if range.len() < SMALL_GROUP {
+                // A few rows: one dot product each beats a column sweep's
+                // loop overhead.
+                for r in range {
+                    if self.is_active[r] {
+                        continue;
+                    }
+                    let v = dot(data.row(n, r), &self.x) - self.omega[r];
+                    if v > best_violation {
+                        best_violation = v;
+                        best = Some(Candidate {
+                            row: r,
+                            omega: self.omega[r],
+                        });
+                    } else if v.is_nan() {
+                        return Some(Candidate {
+                            row: r,
+                            omega: self.omega[r],
+                        });
+                    }
+                }
+                continue;
+            }
             let n_rows = data.row_global.len();
             let v = &mut self.violation[range.clone()];
             for (vi, w) in v.iter_mut().zip(&self.omega[range.clone()]) {

@@ -99,6 +99,8 @@ pub struct ActiveSetSolver {
     settings: ActiveSetSettings,
     n_var: usize,
     parts: Vec<Part>,
+    /// The index of each global row among its part's rows.
+    local_row: Vec<u32>,
     active_rows: Vec<usize>,
     active_multipliers: Vec<f64>,
     /// (row, multiplier) of all parts, sorted by row into the two lists above.
@@ -131,6 +133,7 @@ impl ActiveSetSolver {
 
         let specs = structure::partition(&data.hessian, &data.constraints, &groups, settings.split);
         let mut parts = Vec::with_capacity(specs.len());
+        let mut local_row = vec![u32::MAX; n_rows];
         for spec in specs {
             let nc = spec.vars.len();
             let mut hessian = vec![0.0; nc * nc];
@@ -146,6 +149,8 @@ impl ActiveSetSolver {
                 let start = row_global.len();
                 for &r in &groups[g].rows {
                     rows.extend(spec.vars.iter().map(|&v| data.constraints[(r, v)]));
+                    local_row[r] = u32::try_from(row_global.len())
+                        .map_err(|_| QpError::Dimension("more than 2³² rows in a part".into()))?;
                     row_global.push(r);
                 }
                 local_groups.push((g, start..row_global.len()));
@@ -158,6 +163,7 @@ impl ActiveSetSolver {
             settings,
             n_var: n,
             parts,
+            local_row,
             active_rows: Vec::with_capacity(n),
             active_multipliers: Vec::with_capacity(n),
             active_pairs: Vec::with_capacity(n),
@@ -290,7 +296,7 @@ impl QpSolver for ActiveSetSolver {
         let mut status = QpStatus::Optimal;
         let mut iterations = 0;
         for part in &mut self.parts {
-            let outcome = part.solve(q, rhs, warm_start, theta, &self.settings);
+            let outcome = part.solve(q, rhs, warm_start, theta, &self.local_row, &self.settings);
             iterations += outcome.iterations;
             if severity(outcome.status) > severity(status) {
                 status = outcome.status;
