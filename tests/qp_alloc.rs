@@ -2,11 +2,15 @@
 //! global allocator that tallies allocations made on the current thread.
 
 mod common;
+#[path = "common/closed_loop.rs"]
+mod closed_loop;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use common::*;
+use nalgebra::Vector6;
+use puma_mpc::control::{MpcController, ReferencePreview};
 use puma_mpc::qp::{ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -80,4 +84,29 @@ fn solves_after_set_up_do_not_allocate() {
         solver.solve(&random.q, &DenseRhs(&random.omega), false, &mut theta);
     }
     assert_eq!(allocations() - before, 0, "solve allocated");
+}
+
+#[test]
+fn the_controller_step_with_the_active_set_solver_does_not_allocate() {
+    // The default controller (active set, exact output-row search) through
+    // the closed-loop scenario, output constraints becoming active.
+    for (h, p, m) in [(0.01, 150, 6), (0.001, 1500, 6)] {
+        let settings = closed_loop::settings(h, p, m, puma_mpc::qp::SolverKind::ActiveSet);
+        let mut mpc = MpcController::new(&settings).unwrap();
+        let (mut e, mut e_dot) = (Vector6::<f64>::zeros(), Vector6::<f64>::zeros());
+        let mut active_output = 0;
+        let mut before = 0;
+        for k in 0..(1.5 / h) as usize {
+            if k == 1 {
+                before = allocations();
+            }
+            let u = mpc.step_with_rate(&e, &e_dot, ReferencePreview::Zero).unwrap();
+            active_output += mpc.last_record().n_active_output;
+            let a = u + closed_loop::disturbance(k as f64 * h);
+            e += e_dot * h + a * (h * h / 2.0);
+            e_dot += a * h;
+        }
+        assert_eq!(allocations() - before, 0, "h {h} p {p}: a step allocated");
+        assert!(active_output > 0, "h {h} p {p}: no output row became active");
+    }
 }
