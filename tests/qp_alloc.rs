@@ -1,9 +1,9 @@
 //! `ActiveSetSolver::solve` allocates nothing after set-up: counted by a
 //! global allocator that tallies allocations made on the current thread.
 
-mod common;
 #[path = "common/closed_loop.rs"]
 mod closed_loop;
+mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -100,13 +100,18 @@ fn the_controller_step_with_the_active_set_solver_does_not_allocate() {
             if k == 1 {
                 before = allocations();
             }
-            let u = mpc.step_with_rate(&e, &e_dot, ReferencePreview::Zero).unwrap();
+            let u = mpc
+                .step_with_rate(&e, &e_dot, ReferencePreview::Zero)
+                .unwrap();
             active_output += mpc.last_record().n_active_output;
             let a = u + closed_loop::disturbance(k as f64 * h);
             e += e_dot * h + a * (h * h / 2.0);
             e_dot += a * h;
         }
         assert_eq!(allocations() - before, 0, "h {h} p {p}: a step allocated");
-        assert!(active_output > 0, "h {h} p {p}: no output row became active");
+        assert!(
+            active_output > 0,
+            "h {h} p {p}: no output row became active"
+        );
     }
 }

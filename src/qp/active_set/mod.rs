@@ -4,12 +4,13 @@
 //!
 //! # What it does once, at construction
 //! - Splits the QP into independent parts from its data alone
-//!   ([`structure`]): variables coupled by P or by a row of Ω, or by a row
+//!   (module `structure`): variables coupled by P or by a row of Ω, or by a row
 //!   group, stay together. With the MPC's diagonal weights the QP falls into
 //!   six per-joint QPs of m (+ slack) variables; a QP that does not split is
 //!   one part and takes the same code path.
-//! - Per part: Cholesky `P = L Lᵀ` and `J₀ = L⁻ᵀ`, and a row-major copy of its
-//!   rows of Ω restricted to its variables.
+//! - Per part: Cholesky `P = L Lᵀ` and `J₀ = L⁻ᵀ` (small dense kernels,
+//!   faster than faer at these sizes: `benches/qp.rs`), and row-major and
+//!   column-major copies of its rows of Ω restricted to its variables.
 //!
 //! # What a solve does
 //! Per part, GI's dual iteration (see `component`): start from the
@@ -30,10 +31,14 @@
 //!   is rebuilt from J₀ by re-adding the active rows, so rounding cannot
 //!   accumulate over a long run.
 //! - **Row search.** For each row group the right-hand side is first asked
-//!   for its most violated row ([`ConstraintRhs::most_violated`]); only groups
-//!   without that search are scanned, over the stored rows and ω values read
-//!   once per solve. The candidate entering is the one with the largest
-//!   violation `Ω_r θ − ω_r` over all groups.
+//!   for its most violated row ([`ConstraintRhs::most_violated`]): a group
+//!   whose maximum is within the tolerance is done; otherwise the named row
+//!   is re-evaluated on the stored row (so all candidates are compared on the
+//!   same arithmetic), and scanned instead only if it names an active row.
+//!   Groups without that search are scanned, over the stored rows and ω read
+//!   once per solve ([`ConstraintRhs::values`]): small groups row by row,
+//!   large ones column by column. The entering row is the one with the
+//!   largest violation `Ω_r θ − ω_r` over all groups.
 //! - **Degeneracy and cycling.** The entering row is the most violated one
 //!   above the tolerance, ties to the lowest row (groups in order, rows in
 //!   order); the leaving row of a partial step is the first in factor order
