@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # A paper-style comparison of outer loops for computed-torque control: MPC
 # (the paper's tuning) against PD, PID and LQR on the same reference, on a
-# matched model and with a 2 kg payload the controller does not know.
+# matched model and with a 2 kg payload the controller does not know, plus
+# the MPC at h = 1 ms, p = 1500 (experiments/fast.toml) on both plants.
 #
 #   experiments/compare_outer_loops.sh            # writes runs/compare-outer-loops/
 #
 # Environment: PUMA_MPC (the binary; default target/release/puma-mpc, built
 # if missing), REF (default data/steps.csv), OUT (default
 # runs/compare-outer-loops). The table is computed from each run's
-# trajectory.csv with awk (no other tools needed) and written to
+# trajectory.csv with awk and sort (no other tools needed) and written to
 # $OUT/table.md as well as printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,6 +28,34 @@ table="$OUT/table.md"
     echo "|---|---|---|---|---|---|---|"
 } > "$table"
 
+# One row of the table from a run directory: RMS and max |e|, max |u|,
+# max |τ| from trajectory.csv, and the QP time median / max (sort -g).
+row() {
+    local label=$1 outer=$2 dir=$3 qp="–"
+    if [ "$outer" != "${outer#mpc}" ]; then
+        qp=$(awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "qp_us") c = i; next } { print $c }' \
+                "$dir/trajectory.csv" | sort -g |
+             awk '{ v[NR] = $1 } END { m = (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2;
+                                      printf "%.1f / %.1f", m, v[NR] }')
+    fi
+    awk -F, -v plant="$label" -v outer="$outer" -v qp="$qp" '
+        NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
+        {
+            n++
+            for (j = 1; j <= 6; j++) {
+                e = $col["e" j]; sq[j] += e * e
+                a = e < 0 ? -e : e; if (a > emax) emax = a
+                u = $col["u" j]; u = u < 0 ? -u : u; if (u > umax) umax = u
+                t = $col["tau" j]; t = t < 0 ? -t : t; if (t > tmax) tmax = t
+            }
+        }
+        END {
+            rms = ""
+            for (j = 1; j <= 6; j++) rms = rms sprintf("%s%.3f", j > 1 ? ", " : "", 1000 * sqrt(sq[j] / n))
+            printf "| %s | %s | %s | %.3f | %.2f | %.1f | %s |\n", plant, outer, rms, 1000 * emax, umax, tmax, qp
+        }' "$dir/trajectory.csv" >> "$table"
+}
+
 for scenario in matched payload; do
     case $scenario in
         matched) config=experiments/paper.toml; label="matched model" ;;
@@ -35,28 +64,19 @@ for scenario in matched payload; do
     for outer in mpc pd pid lqr; do
         dir="$OUT/$scenario-$outer"
         "$BIN" simulate --config "$config" --ref "$REF" --outer "$outer" --out "$dir" --force > /dev/null
-        awk -F, -v plant="$label" -v outer="$outer" '
-            NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
-            {
-                n++
-                for (j = 1; j <= 6; j++) {
-                    e = $col["e" j]; sq[j] += e * e
-                    a = e < 0 ? -e : e; if (a > emax) emax = a
-                    u = $col["u" j]; u = u < 0 ? -u : u; if (u > umax) umax = u
-                    t = $col["tau" j]; t = t < 0 ? -t : t; if (t > tmax) tmax = t
-                }
-                us[n] = $col["qp_us"] + 0
-            }
-            END {
-                rms = ""
-                for (j = 1; j <= 6; j++) rms = rms sprintf("%s%.3f", j > 1 ? ", " : "", 1000 * sqrt(sq[j] / n))
-                # median and max of the QP time (0 for loops without a QP)
-                m = n; for (i = 1; i <= m; i++) s[i] = us[i]
-                for (i = 2; i <= m; i++) { v = s[i]; k = i - 1; while (k > 0 && s[k] > v) { s[k + 1] = s[k]; k-- } s[k + 1] = v }
-                med = (m % 2) ? s[(m + 1) / 2] : (s[m / 2] + s[m / 2 + 1]) / 2
-                qp = (outer == "mpc") ? sprintf("%.1f / %.1f", med, s[m]) : "–"
-                printf "| %s | %s | %s | %.3f | %.2f | %.1f | %s |\n", plant, outer, rms, 1000 * emax, umax, tmax, qp
-            }' "$dir/trajectory.csv" >> "$table"
+        row "$label" "$outer" "$dir"
     done
+done
+# What a faster computer buys (the paper's Conclusions): h = 1 ms, p = 1500.
+for scenario in matched payload; do
+    case $scenario in
+        matched) config=experiments/fast.toml; label="matched model" ;;
+        payload) config=experiments/paper-payload.toml; label="2 kg payload unknown to the controller" ;;
+    esac
+    dir="$OUT/$scenario-mpc-fast"
+    # fast.toml's h and p on the scenario's plant (the flags override the file).
+    "$BIN" simulate --config "$config" --h 0.001 --p 1500 --ref "$REF" \
+        --outer mpc --out "$dir" --force > /dev/null
+    row "$label" "mpc, h = 1 ms, p = 1500" "$dir"
 done
 cat "$table"

@@ -1,8 +1,8 @@
 //! The per-sample path (sensor → ControlLoop::step → plant advance) does not
 //! allocate: a counting global allocator sees zero allocations over many
 //! samples once the loop is set up. Covers every outer loop without a QP,
-//! and the MPC with the active-set solver when it is built (Clarabel
-//! allocates inside its solve by design and is excluded).
+//! and the MPC with the active-set solver (Clarabel allocates inside its
+//! solve by design and is excluded).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -48,8 +48,9 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Allocations during `samples` closed-loop samples after `warmup` ones.
-fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> usize {
+/// Allocations during `samples` closed-loop samples after `warmup` ones, and
+/// the most QP rows active at any of them.
+fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> (usize, usize) {
     let mut c = config.clone();
     c.noise.position_std = [1e-5; 6];
     c.noise.encoder_resolution = [1e-5; 6];
@@ -72,6 +73,7 @@ fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> usize 
     );
     let mut sensor = JointSensor::new(&c.noise);
     let mut count_from = 0;
+    let mut most_active = 0;
     for k in 0..warmup + samples {
         if k == warmup {
             count_from = allocations();
@@ -85,8 +87,9 @@ fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> usize 
             })
             .expect("step");
         plant.advance(&out.tau, &Vector6::zeros(), c.run.h);
+        most_active = most_active.max(out.qp.map_or(0, |q| q.n_active));
     }
-    allocations() - count_from
+    (allocations() - count_from, most_active)
 }
 
 #[test]
@@ -99,7 +102,7 @@ fn classical_outer_loops_and_the_plant_do_not_allocate_per_sample() {
     ] {
         let mut c = Config::default();
         c.controller.outer = outer;
-        assert_eq!(allocations_per_run(&c, 5, 300), 0, "{outer}");
+        assert_eq!(allocations_per_run(&c, 5, 300).0, 0, "{outer}");
     }
 }
 
@@ -109,9 +112,9 @@ fn the_mpc_with_the_active_set_solver_does_not_allocate_per_sample() {
     c.controller.outer = OuterKind::Mpc;
     c.controller.solver = SolverKind::ActiveSet;
     c.mpc.p = 50;
-    if build_control_loop(&c).is_err() {
-        eprintln!("active-set solver not built yet: MPC allocation check skipped");
-        return;
-    }
-    assert_eq!(allocations_per_run(&c, 5, 300), 0);
+    // Tight move bounds, so the active set changes along the run.
+    c.constraints.du_max = [0.05; 6];
+    let (allocs, most_active) = allocations_per_run(&c, 5, 300);
+    assert!(most_active > 0, "constraints became active");
+    assert_eq!(allocs, 0);
 }
