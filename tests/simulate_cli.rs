@@ -574,3 +574,30 @@ fn bad_configurations_and_flags_exit_2() {
     expect_user_error(tmp.path(), &["--duration", "nan"], &["`run.duration`"]);
     expect_user_error(tmp.path(), &["--config", "no/such.toml"], &["no/such.toml"]);
 }
+
+#[test]
+fn the_fast_tuning_runs_at_1_ms_with_the_full_horizon() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("fast");
+    assert_ok(&simulate(&[
+        "--config",
+        "experiments/fast.toml",
+        "--out",
+        path_str(&out),
+        "--duration",
+        "2",
+    ]));
+    let tr = Trajectory::read(&out);
+    assert_eq!(tr.rows.len(), 2001);
+    assert!(tr.status.iter().all(|s| s == "optimal"));
+    let s = summary(&out);
+    assert_eq!(s["config"]["mpc"]["p"], 1500);
+    assert_eq!(s["config"]["run"]["h"], 0.001);
+    // The first step (0.5 s–2 s) with a 1 ms period: well under the 10 ms
+    // period's error (the paper tuning's bound above is 5 mrad).
+    assert!(
+        floats(&s["rms_error"]).iter().all(|&r| r < 5e-4),
+        "{:?}",
+        s["rms_error"]
+    );
+}
