@@ -264,3 +264,57 @@ fn the_default_filter_on_the_shipped_steps_stays_within_the_peak_torques() {
     let b = puma_mpc::sim::closed_loop::record_bounds(&c);
     assert_eq!(b.z_max, [0.05; 6]);
 }
+
+#[test]
+fn every_mismatch_setting_changes_the_run_and_the_loop_stays_stable() {
+    let mut base = Config::default();
+    base.run.duration = Some(6.0);
+    let (e, r) = effective(base.clone());
+    let matched = run_closed_loop(&e, &r).unwrap();
+    let matched_rms = summarise(&matched).rms_error;
+    type Change = fn(&mut Config);
+    let changes: [(&str, Change); 6] = [
+        ("model friction none", |c| {
+            c.model.friction = config::FrictionSetting::None
+        }),
+        ("model friction viscous", |c| {
+            c.model.friction = config::FrictionSetting::Viscous
+        }),
+        ("model inertia ×1.2", |c| c.model.inertia_scale = 1.2),
+        ("model believes a 1 kg payload", |c| {
+            c.model.payload_mass = 1.0
+        }),
+        ("perfect state", |c| {
+            c.controller.estimator = config::EstimatorKind::Perfect
+        }),
+        ("encoder quantisation", |c| {
+            c.noise.encoder_resolution = [1e-4; 6]
+        }),
+    ];
+    for (name, change) in changes {
+        let mut c = base.clone();
+        change(&mut c);
+        let (e, r) = effective(c);
+        let rec = run_closed_loop(&e, &r).unwrap();
+        assert_eq!(rec.diverged_at, None, "{name}");
+        assert_eq!(rec.samples.len(), matched.samples.len());
+        let s = summarise(&rec);
+        assert_ne!(s.rms_error, matched_rms, "{name} changed nothing");
+        // Bounded: near the soft output bound of 0.05 rad at worst (with the
+        // friction left uncompensated the error rides on it).
+        assert!(
+            s.max_abs_error.iter().all(|&m| m < 0.06),
+            "{name}: {:?}",
+            s.max_abs_error
+        );
+        assert_eq!(s.non_optimal_steps, 0, "{name}");
+    }
+    // Friction the controller ignores is the largest of these errors.
+    let mut c = base.clone();
+    c.model.friction = config::FrictionSetting::None;
+    let (e, r) = effective(c);
+    let no_friction = summarise(&run_closed_loop(&e, &r).unwrap()).rms_error;
+    for j in 0..6 {
+        assert!(no_friction[j] > matched_rms[j], "joint {}", j + 1);
+    }
+}
