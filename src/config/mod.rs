@@ -197,7 +197,7 @@ impl EffectiveConfig {
         &self.config
     }
 
-    /// The simulated time [s].
+    /// The simulated time (s).
     pub fn duration(&self) -> f64 {
         // `new` always resolves it.
         self.config.run.duration.unwrap_or(0.0)

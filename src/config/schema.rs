@@ -14,7 +14,7 @@ use crate::qp::SolverKind;
 /// (Clarabel stays available as the reference).
 pub const DEFAULT_SOLVER: SolverKind = SolverKind::ActiveSet;
 
-/// Commonly quoted peak joint torques of the PUMA 560 [N·m] (joint side).
+/// Commonly quoted peak joint torques of the PUMA 560 (N·m) (joint side).
 /// They are not part of the Corke & Armstrong-Hélouvry parameter set; they are
 /// used only for the optional torque saturation and to check that the
 /// default reference filter asks for torques the arm can give.
@@ -58,14 +58,14 @@ pub struct Config {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
-    /// Sample period h [s]. Default 0.01 (the paper's).
+    /// Sample period h (s). Default 0.01 (the paper's).
     pub h: f64,
-    /// Simulated time [s]. Default: absent, meaning the reference's last time
+    /// Simulated time (s). Default: absent, meaning the reference's last time
     /// plus `reference.settle_margin`; the effective configuration written
     /// beside a run always holds the resolved value.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub duration: Option<f64>,
-    /// Largest RK4 step of the plant [s]; each period is cut into
+    /// Largest RK4 step of the plant (s); each period is cut into
     /// ceil(h / plant_step) equal sub-steps with the torque held. Default
     /// 1e-3 s (10 sub-steps at h = 10 ms, 1 at h = 1 ms).
     pub plant_step: f64,
@@ -102,7 +102,7 @@ pub struct ReferenceConfig {
     /// `t,q1..q6,qd1..qd6,qdd1..qdd6`), relative to the working directory.
     /// `--ref` overrides it. Default `data/steps.csv`.
     pub file: String,
-    /// Time constant τ [s] of the critically damped setpoint filter
+    /// Time constant τ (s) of the critically damped setpoint filter
     /// 1/(τs + 1)² on each joint. Default 0.2 s: a step of Δ rad then asks for
     /// at most Δ/τ² = 25·Δ rad/s² and Δ/(e·τ) = 1.84·Δ rad/s, which for the
     /// steps of `data/steps.csv` (≤ 0.6 rad) keeps the computed torque under
@@ -110,7 +110,7 @@ pub struct ReferenceConfig {
     /// checks it on the shipped file).
     pub time_constant: f64,
     /// Time added after the reference's last row when `run.duration` is not
-    /// given [s]. Default 2 s (ten filter time constants).
+    /// given (s). Default 2 s (ten filter time constants).
     pub settle_margin: f64,
     /// Interpolation of trajectory files. Default `cubic`.
     pub interpolation: Interpolation,
@@ -239,9 +239,9 @@ impl Default for ControllerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MpcConfig {
-    /// Prediction horizon p [samples]. Default 150.
+    /// Prediction horizon p (samples). Default 150.
     pub p: usize,
-    /// Control horizon m [moves]. Default 6.
+    /// Control horizon m (moves). Default 6.
     pub m: usize,
     /// Input-move weights R = diag(uwt). Default [60, 60, 60, 65, 60, 60].
     pub uwt: [f64; 6],
@@ -279,17 +279,17 @@ pub enum ConstraintHardness {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ConstraintsConfig {
-    /// Lower bound on u [rad/s²]. Default −50.
+    /// Lower bound on u (rad/s²). Default −50.
     pub u_min: [f64; 6],
-    /// Upper bound on u [rad/s²]. Default 50: twice the largest feed-forward
+    /// Upper bound on u (rad/s²). Default 50: twice the largest feed-forward
     /// acceleration the default reference filter asks for on a 1 rad step
     /// (25 rad/s²), so the correction can match the feed-forward.
     pub u_max: [f64; 6],
     /// Bound on |Δu| per sample [rad/s² per sample]. Default 10.
     pub du_max: [f64; 6],
-    /// Lower bound on the predicted error z = e [rad]. Default −0.05.
+    /// Lower bound on the predicted error z = e (rad). Default −0.05.
     pub z_min: [f64; 6],
-    /// Upper bound on the predicted error z = e [rad]. Default 0.05 rad
+    /// Upper bound on the predicted error z = e (rad). Default 0.05 rad
     /// (≈ 3°): keep the arm near its reference.
     pub z_max: [f64; 6],
     /// `soft` (default) or `hard` output constraints.
@@ -328,7 +328,7 @@ pub struct KalmanConfig {
     /// disturbance w of (6) [rad/s²]: how much the linearised error dynamics
     /// ë = u are trusted. Default 1.
     pub process_std: f64,
-    /// σ_v: standard deviation of the measured joint angles [rad]. Default
+    /// σ_v: standard deviation of the measured joint angles (rad). Default
     /// 1e-4 (about one encoder count of a PUMA joint).
     pub measurement_std: f64,
 }
@@ -346,9 +346,9 @@ impl Default for KalmanConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PdConfig {
-    /// Kp [1/s²]. Default 100 (ωn = 10 rad/s).
+    /// Kp (1/s²). Default 100 (ωn = 10 rad/s).
     pub kp: [f64; 6],
-    /// Kd [1/s]. Default 20 (critically damped).
+    /// Kd (1/s). Default 20 (critically damped).
     pub kd: [f64; 6],
 }
 
@@ -365,11 +365,11 @@ impl Default for PdConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PidConfig {
-    /// Kp [1/s²]. Default 300.
+    /// Kp (1/s²). Default 300.
     pub kp: [f64; 6],
-    /// Ki [1/s³]. Default 1000.
+    /// Ki (1/s³). Default 1000.
     pub ki: [f64; 6],
-    /// Kd [1/s]. Default 30 (with the others: a triple pole at −10 rad/s).
+    /// Kd (1/s). Default 30 (with the others: a triple pole at −10 rad/s).
     pub kd: [f64; 6],
 }
 
@@ -388,9 +388,9 @@ impl Default for PidConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LqrConfig {
-    /// Diagonal of Q_e [1/rad²]. Default 1e4.
+    /// Diagonal of Q_e (1/rad²). Default 1e4.
     pub q_position: [f64; 6],
-    /// Diagonal of Q_v [s²/rad²]. Default 0.
+    /// Diagonal of Q_v (s²/rad²). Default 0.
     pub q_velocity: [f64; 6],
     /// Diagonal of R [s⁴/rad²]. Default 1 (with Q_e = 1e4: about
     /// ωn = 10 rad/s, ζ = 0.71 in continuous time).
@@ -427,15 +427,15 @@ pub struct PlantConfig {
     /// Friction of the plant. Default `full`.
     pub friction: FrictionSetting,
     /// Half-width δ of the velocity band over which Coulomb friction ramps
-    /// linearly through zero (plant and controller model alike) [rad/s].
+    /// linearly through zero (plant and controller model alike) (rad/s).
     /// Default 0.01: RK4 at the default plant step stays stable
     /// (h·λ_max(M⁻¹·|G|Tc/δ) ≈ 1 < 2.78 at 1 ms) and outside the band the
     /// friction is the toolbox's exactly.
     pub coulomb_band: f64,
-    /// Point-mass payload at the flange [kg], unknown to the controller unless
+    /// Point-mass payload at the flange (kg), unknown to the controller unless
     /// `model.payload_mass` says so. Default 0.
     pub payload_mass: f64,
-    /// Payload position in the flange (link 6) frame [m]. Default [0, 0, 0].
+    /// Payload position in the flange (link 6) frame (m). Default [0, 0, 0].
     pub payload_offset: [f64; 3],
 }
 
@@ -459,9 +459,9 @@ pub struct ModelConfig {
     /// Factor on every link mass and inertia of the controller's model.
     /// Default 1 (matched).
     pub inertia_scale: f64,
-    /// Payload the controller believes is at the flange [kg]. Default 0.
+    /// Payload the controller believes is at the flange (kg). Default 0.
     pub payload_mass: f64,
-    /// Its position in the flange frame [m]. Default [0, 0, 0].
+    /// Its position in the flange frame (m). Default [0, 0, 0].
     pub payload_offset: [f64; 3],
 }
 
@@ -482,7 +482,7 @@ impl Default for ModelConfig {
 pub struct NoiseConfig {
     /// Seed of the ChaCha8 generator of the noise. Default 0.
     pub seed: u64,
-    /// Standard deviation of Gaussian noise on each measured angle [rad].
+    /// Standard deviation of Gaussian noise on each measured angle (rad).
     /// Default 0 (none).
     pub position_std: [f64; 6],
     /// Encoder resolution [rad per count]; the measurement is rounded to a
@@ -519,9 +519,9 @@ pub enum DisturbanceKind {
 pub struct DisturbanceConfig {
     /// `none` (default), `constant` or `step`.
     pub kind: DisturbanceKind,
-    /// τ_d [N·m]. Default zeros.
+    /// τ_d (N·m). Default zeros.
     pub torque: [f64; 6],
-    /// Onset of a `step` [s]. Default 0.
+    /// Onset of a `step` (s). Default 0.
     pub start: f64,
 }
 
@@ -542,7 +542,7 @@ impl Default for DisturbanceConfig {
 pub struct SaturationConfig {
     /// Clip or not. Default false (none, as in the paper).
     pub enabled: bool,
-    /// Limits [N·m]. Default [`PUMA560_PEAK_TORQUE`].
+    /// Limits (N·m). Default [`PUMA560_PEAK_TORQUE`].
     pub tau_max: [f64; 6],
 }
 

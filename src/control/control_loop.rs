@@ -9,14 +9,21 @@
 //!    x = [Δe; Δė; e], the rate follows from the increments of the ZOH
 //!    double integrator: e(k) − e(k−1) = h ė(k−1) + h²a/2 and
 //!    ė(k) − ė(k−1) = h a, so ė(k) = Δe/h + Δė/2. For the MPC the filter is
-//!    the controller's own ([`MpcController::state_estimate`]); the other
+//!    the controller's own ([`super::mpc::MpcController::state_estimate`]); the other
 //!    outer loops get an identical filter here. With perfect state, ė comes
 //!    from the measured velocity.
 //! 3. u(k) from the outer loop.
 //! 4. τ = M(q)(q̈_d − u) + N(q, q̇) with q̇ = q̇_d − ė.
 //!
+//! The MPC's controlled output is z = e with target 0 (the paper's
+//! formulation), so its preview is [`ReferencePreview::Zero`]: the future
+//! reference enters through q̈_d of each sample, not through the QP.
+//! ([`crate::reference::SampledReference::preview`] gives q_d over a horizon
+//! for formulations that need it.)
+//!
 //! Nothing here allocates per sample (the QP back end aside: Clarabel
-//! allocates inside its solve; the active-set solver does not).
+//! allocates inside its solve; the active-set solver does not; checked by
+//! `tests/control_loop_alloc.rs` with a counting allocator).
 
 use std::time::{Duration, Instant};
 
@@ -45,7 +52,7 @@ pub enum Estimation {
 /// Everything a [`ControlLoop`] is built from.
 #[derive(Clone, Debug)]
 pub struct ControlLoopSettings {
-    /// Sample period h [s].
+    /// Sample period h (s).
     pub h: f64,
     /// The outer loop. For the MPC, its tuning's h must equal `h`, and its
     /// estimation is set from `estimation`.
@@ -80,9 +87,9 @@ pub enum ControlError {
 /// One sample's inputs.
 #[derive(Clone, Copy, Debug)]
 pub struct ControlInput<'a> {
-    /// Measured joint angles q(k) [rad].
+    /// Measured joint angles q(k) (rad).
     pub q: &'a Vector6<f64>,
-    /// Measured joint velocities [rad/s], for perfect-state estimation.
+    /// Measured joint velocities (rad/s), for perfect-state estimation.
     pub qd: Option<&'a Vector6<f64>>,
     /// The reference at this sample.
     pub reference: &'a RefPoint,
@@ -108,9 +115,9 @@ pub struct QpStepInfo {
 /// One sample's outputs.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ControlOutput {
-    /// The torque command τ(k) [N·m].
+    /// The torque command τ(k) (N·m).
     pub tau: Vector6<f64>,
-    /// The outer loop's u(k) [rad/s²].
+    /// The outer loop's u(k) (rad/s²).
     pub u: Vector6<f64>,
     /// The error state the outer loop saw (e filtered or measured, ė
     /// estimated or measured).

@@ -20,9 +20,9 @@ use super::riccati::solve_dare;
 /// The tracking-error state x_d = [e; ė] an outer loop acts on.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ErrorState {
-    /// e = q_d − q [rad].
+    /// e = q_d − q (rad).
     pub e: Vector6<f64>,
-    /// ė = q̇_d − q̇ [rad/s].
+    /// ė = q̇_d − q̇ (rad/s).
     pub e_dot: Vector6<f64>,
 }
 
@@ -34,7 +34,7 @@ pub struct PdLoop {
 }
 
 impl PdLoop {
-    /// Per-joint gains Kp [1/s²], Kd [1/s].
+    /// Per-joint gains Kp (1/s²), Kd (1/s).
     pub fn new(kp: [f64; 6], kd: [f64; 6]) -> Self {
         PdLoop {
             kp: kp.into(),
@@ -133,18 +133,18 @@ pub enum OuterLoopSettings {
     Mpc(Box<MpcSettings>),
     /// PD gains.
     Pd {
-        /// Kp [1/s²].
+        /// Kp (1/s²).
         kp: [f64; 6],
-        /// Kd [1/s].
+        /// Kd (1/s).
         kd: [f64; 6],
     },
     /// PID gains.
     Pid {
-        /// Kp [1/s²].
+        /// Kp (1/s²).
         kp: [f64; 6],
-        /// Ki [1/s³].
+        /// Ki (1/s³).
         ki: [f64; 6],
-        /// Kd [1/s].
+        /// Kd (1/s).
         kd: [f64; 6],
     },
     /// LQR weights.

@@ -1,8 +1,8 @@
 //! The figures of a closed-loop run, drawn from its [`RunRecord`]:
 //! - `tracking.png` / `tracking.svg`: q1 and q2 with their references over
 //!   time, in the style of the paper's Fig. 3;
-//! - `errors.png`: e1..e6 [mrad];
-//! - `effort.png`: the outer loop's u [rad/s²] above the torque τ [N·m].
+//! - `errors.png`: e1..e6 (mrad);
+//! - `effort.png`: the outer loop's u (rad/s²) above the torque τ (N·m).
 
 use std::path::Path;
 

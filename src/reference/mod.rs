@@ -30,17 +30,17 @@ use crate::io::{read_numeric_table_from, InputError, TableSpec};
 pub use filter::SetpointFilter;
 pub use trajectory::TrajectoryTable;
 
-/// Joint limits: (lower, upper) per joint [rad].
+/// Joint limits: (lower, upper) per joint (rad).
 pub type JointLimits = (Vector6<f64>, Vector6<f64>);
 
 /// The reference at one instant: q_d, q̇_d, q̈_d.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RefPoint {
-    /// Joint angles q_d [rad].
+    /// Joint angles q_d (rad).
     pub q: Vector6<f64>,
-    /// Joint velocities q̇_d [rad/s].
+    /// Joint velocities q̇_d (rad/s).
     pub qd: Vector6<f64>,
-    /// Joint accelerations q̈_d [rad/s²].
+    /// Joint accelerations q̈_d (rad/s²).
     pub qdd: Vector6<f64>,
 }
 
@@ -135,7 +135,7 @@ impl Reference {
         }
     }
 
-    /// The time of the last row [s].
+    /// The time of the last row (s).
     pub fn end_time(&self) -> f64 {
         let times = match &self.source {
             Source::Setpoints(f) => f.times(),

@@ -34,7 +34,7 @@ use crate::qp::QpSettings;
 use crate::reference::{Reference, ReferenceError};
 use crate::robot::{puma560, CoulombModel, Friction, SerialArm};
 
-/// A tracking error beyond this [rad] on any joint ends a run as diverged.
+/// A tracking error beyond this (rad) on any joint ends a run as diverged.
 pub const DIVERGENCE_ERROR: f64 = std::f64::consts::PI;
 
 /// Errors of a closed-loop run (all at set-up: a run that goes wrong

@@ -12,20 +12,20 @@ use crate::qp::QpStatus;
 /// One control sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SampleRecord {
-    /// Sample time t = k h [s].
+    /// Sample time t = k h (s).
     pub t: f64,
-    /// The filtered reference q_d(t) [rad].
+    /// The filtered reference q_d(t) (rad).
     pub q_ref: [f64; 6],
-    /// The plant's true joint angles at t [rad] (not the noisy measurement).
+    /// The plant's true joint angles at t (rad) (not the noisy measurement).
     pub q: [f64; 6],
-    /// The tracking error e = q_ref − q [rad].
+    /// The tracking error e = q_ref − q (rad).
     pub e: [f64; 6],
-    /// The outer loop's output u [rad/s²].
+    /// The outer loop's output u (rad/s²).
     pub u: [f64; 6],
-    /// The torque applied to the plant over [t, t + h) [N·m], after
+    /// The torque applied to the plant over [t, t + h) (N·m), after
     /// saturation when it is enabled.
     pub tau: [f64; 6],
-    /// Solve time of the QP [µs] (0 without a QP).
+    /// Solve time of the QP (µs) (0 without a QP).
     pub qp_us: f64,
     /// Solver iterations.
     pub qp_iters: u32,
@@ -35,7 +35,7 @@ pub struct SampleRecord {
     pub qp_status: Option<QpStatus>,
     /// Largest soft-constraint slack used by the QP (0 when none).
     pub slack: f64,
-    /// Wall time of the whole controller step (estimate, outer, inner) [µs].
+    /// Wall time of the whole controller step (estimate, outer, inner) (µs).
     pub step_us: f64,
     /// Bit j set: joint j's torque was clipped by the saturation.
     pub saturated: u8,
@@ -73,7 +73,7 @@ impl RecordBounds {
 /// A whole run, one [`SampleRecord`] per control sample.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunRecord {
-    /// Sample period [s].
+    /// Sample period (s).
     pub h: f64,
     /// The hard bounds of the controller (for [`Summary::constraint_violation_max`]).
     pub bounds: RecordBounds,
@@ -86,7 +86,7 @@ pub struct RunRecord {
     pub diverged_at: Option<f64>,
 }
 
-/// Wall-time statistics [µs].
+/// Wall-time statistics (µs).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct TimeStats {
     /// Median.
@@ -127,30 +127,30 @@ impl TimeStats {
 /// [z_min, z_max] when the output constraints are hard.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct ViolationMax {
-    /// Input bounds [rad/s²].
+    /// Input bounds (rad/s²).
     pub u: f64,
     /// Input-rate bounds [rad/s² per sample].
     pub du: f64,
-    /// Output bounds [rad] (0 unless hard).
+    /// Output bounds (rad) (0 unless hard).
     pub z: f64,
 }
 
 /// The metrics of a run (what `summary.json` holds besides the configuration).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Summary {
-    /// RMS of e per joint over the samples [rad].
+    /// RMS of e per joint over the samples (rad).
     pub rms_error: [f64; 6],
-    /// max |e| per joint [rad].
+    /// max |e| per joint (rad).
     pub max_abs_error: [f64; 6],
-    /// Integral of |e| per joint, Σ|e_k| h [rad·s].
+    /// Integral of |e| per joint, Σ|e_k| h (rad·s).
     pub iae: [f64; 6],
-    /// max |u| per joint [rad/s²].
+    /// max |u| per joint (rad/s²).
     pub max_abs_u: [f64; 6],
-    /// max |τ| per joint [N·m].
+    /// max |τ| per joint (N·m).
     pub max_abs_tau: [f64; 6],
     /// Largest hard-constraint violation per group.
     pub constraint_violation_max: ViolationMax,
-    /// QP solve times [µs] (all 0 without a QP).
+    /// QP solve times (µs) (all 0 without a QP).
     pub qp_time_us: TimeStats,
     /// Samples whose controller step took longer than h.
     pub deadline_misses: usize,
