@@ -543,3 +543,54 @@ fn bad_arguments_are_one_line_errors_with_exit_2() {
         assert!(lines[0].contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_dry_run_on_the_in_process_robot_reproduces_simulate() {
+    // Lock-step, the same plant and the same ControlLoop: the only
+    // difference is one period held still before enabling, during which a
+    // resting arm under its own gravity compensation does not move (to
+    // rounding). So the two trajectories agree to 1e-9 rad.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "experiments/paper.toml", "");
+    let reference = data("data/steps.csv");
+    let sim_out = dir.path().join("sim");
+    let sim = Command::new(EXE)
+        .args(["simulate", "--ref", &reference, "--config"])
+        .arg(&cfg)
+        .args(["--duration", "3", "--out"])
+        .arg(&sim_out)
+        .output()
+        .unwrap();
+    assert!(sim.status.success());
+    let out = dir.path().join("hw");
+    let hw = Command::new(EXE)
+        .args([
+            "run-hw", "--robot", "sim://", "--ref", &reference, "--config",
+        ])
+        .arg(&cfg)
+        .args(["--duration", "3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        hw.status.success(),
+        "{}",
+        String::from_utf8_lossy(&hw.stderr)
+    );
+    let read = |p: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').take(19).map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    let a = read(&sim_out.join("trajectory.csv"));
+    let b = read(&out.join("trajectory.csv"));
+    assert_eq!(a.len(), b.len());
+    for (ra, rb) in a.iter().zip(&b) {
+        for (x, y) in ra.iter().zip(rb) {
+            assert!((x - y).abs() < 1e-9, "t = {}: {x} vs {y}", ra[0]);
+        }
+    }
+}

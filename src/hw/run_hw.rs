@@ -230,7 +230,7 @@ struct RtSummary {
 }
 
 enum AnyRobot {
-    Udp(UdpRobot),
+    Udp(Box<UdpRobot>),
     Sim(Box<SimRobot<ArmPlant>>),
 }
 
@@ -247,7 +247,7 @@ fn open_robot(url: &str, c: &Config, reference: &Reference) -> Result<AnyRobot, 
         return Ok(AnyRobot::Sim(Box::new(SimRobot::new(plant, session))));
     }
     UdpRobot::open(url)
-        .map(AnyRobot::Udp)
+        .map(|r| AnyRobot::Udp(Box::new(r)))
         .map_err(RunHwError::Address)
 }
 
@@ -305,7 +305,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
     };
     let install = |hw: &mut HwController, sampled: SampledReference| hw.reference = Some(sampled);
     let outcome = match &mut robot {
-        AnyRobot::Udp(r) => run_session(r, &settings, &mut hw, prepare, install)?,
+        AnyRobot::Udp(r) => run_session(r.as_mut(), &settings, &mut hw, prepare, install)?,
         AnyRobot::Sim(r) => run_session(r.as_mut(), &settings, &mut hw, prepare, install)?,
     };
     let record = hw.record;

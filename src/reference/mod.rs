@@ -157,7 +157,8 @@ impl Reference {
             }),
             Source::Trajectory(_) => {
                 let d = self.start() - q0;
-                match (0..6).find(|&j| !(d[j].abs() <= tolerance)) {
+                // NaN counts as too far.
+                match (0..6).find(|&j| d[j].abs() > tolerance || d[j].is_nan()) {
                     None => Ok(self.clone()),
                     Some(j) => Err(format!(
                         "the trajectory starts with q{} = {} rad, {:.4} rad from the robot's {} rad \
