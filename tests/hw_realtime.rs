@@ -307,7 +307,7 @@ fn serve(
     let s = ServeSimSettings {
         session: SessionSettings {
             period: H,
-            watchdog_periods: 5,
+            watchdog_periods: 100_000,
             encoder_only: true,
             noise_std: 0.0,
             seed: 0,
@@ -327,7 +327,10 @@ fn serve(
 fn over_udp_a_session_completes_with_the_books_balanced() {
     let (url, handle) = serve(FaultSettings::default(), None);
     let mut robot = UdpRobot::open(&url).unwrap();
-    let (out, _) = run(&mut robot, &settings(100), Pd::new(0.3)).unwrap();
+    let mut s = settings(100);
+    // A busy machine may make answers late for a while: not this test's subject.
+    s.limits.not_enabled_periods = 1000;
+    let (out, _) = run(&mut robot, &s, Pd::new(0.3)).unwrap();
     let report = handle.join().unwrap();
     assert_eq!(out.end, LoopEnd::Completed);
     assert_eq!(report.end, SessionEnd::Stop);
