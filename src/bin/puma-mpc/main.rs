@@ -4,6 +4,7 @@
 //! Exit codes: 0 success, 1 internal failure (a bug), 2 the user's input or
 //! arguments (clap's own usage errors also exit with 2).
 
+mod bench_qp;
 mod dynamics;
 
 use std::process::ExitCode;
@@ -26,6 +27,9 @@ enum Command {
     /// Torque, inertia, gravity load or pose of the PUMA 560 along a
     /// trajectory CSV (like the Robotics Toolbox's rne/inertia/gravload/fkine).
     Dynamics(dynamics::DynamicsArgs),
+    /// Which horizons and QP solvers meet the sample period, on the QP
+    /// sequence of a real closed-loop run.
+    BenchQp(bench_qp::BenchQpArgs),
 }
 
 /// A failed subcommand, classified for the exit code.
@@ -40,6 +44,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dynamics(args) => dynamics::run(args),
+        Command::BenchQp(args) => bench_qp::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

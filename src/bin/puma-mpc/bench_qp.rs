@@ -1,0 +1,97 @@
+//! `puma-mpc bench-qp`: arguments and glue for
+//! `experiments::bench_qp::run_bench_qp`, with a progress bar on stderr.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use puma_mpc::experiments::bench_qp::{
+    run_bench_qp, BenchFlags, BenchPlan, BenchRequest, ReplaySettings,
+};
+
+use crate::CliError;
+
+#[derive(Args)]
+pub struct BenchQpArgs {
+    /// Sample periods h [s], comma-separated [default: 0.01,0.001].
+    #[arg(long, value_name = "LIST")]
+    h: Option<String>,
+    /// Prediction horizons p [samples], comma-separated
+    /// [default: 10,50,150,500,1500].
+    #[arg(long, value_name = "LIST")]
+    p: Option<String>,
+    /// Control horizons m [moves], comma-separated [default: 6].
+    #[arg(long, value_name = "LIST")]
+    m: Option<String>,
+    /// Set p = SECONDS / h for each h instead of a p list.
+    #[arg(long, value_name = "SECONDS")]
+    lookahead: Option<String>,
+    /// QP solvers, comma-separated [default: every solver of this build].
+    #[arg(long, value_name = "LIST")]
+    solver: Option<String>,
+    /// Reference trajectory of the closed loop.
+    #[arg(long = "ref", value_name = "FILE", default_value = "data/steps.csv")]
+    reference: PathBuf,
+    /// Controller configuration (TOML).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// At most this many replayed samples per case [default: 200].
+    #[arg(long, value_name = "N")]
+    steps: Option<String>,
+    /// Results directory (never overwritten) [default: runs/bench-qp-<UTC time>].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Also write every case's QPs as NumPy files under DIR.
+    #[arg(long, value_name = "DIR")]
+    export: Option<PathBuf>,
+}
+
+pub fn run(args: BenchQpArgs) -> Result<(), CliError> {
+    let flags = BenchFlags {
+        h: args.h,
+        p: args.p,
+        m: args.m,
+        lookahead: args.lookahead,
+        solver: args.solver,
+        steps: args.steps,
+    };
+    let plan = BenchPlan::from_flags(&flags).map_err(|e| CliError::User(e.into()))?;
+    let request = BenchRequest {
+        plan,
+        reference: args.reference,
+        config: args.config,
+        out: args.out,
+        export: args.export,
+        command_line: std::env::args().collect(),
+        replay: ReplaySettings::default(),
+    };
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::with_draw_target(Some(1), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {percent:>3}%  ETA {eta}  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let result = run_bench_qp(&request, &mut |p| {
+        bar.set_length(p.total.max(1));
+        bar.set_position(p.done);
+        bar.set_message(p.message.clone());
+    });
+    bar.finish_and_clear();
+    let outcome = result.map_err(|e| {
+        if e.is_user_error() {
+            CliError::User(e.into())
+        } else {
+            CliError::Internal(e.into())
+        }
+    })?;
+    print!("{}", outcome.table);
+    println!("results: {}", outcome.dir.display());
+    if let Some(dir) = &outcome.export {
+        println!("QPs: {}", dir.display());
+    }
+    Ok(())
+}

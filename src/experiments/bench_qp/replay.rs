@@ -1,0 +1,294 @@
+//! Replaying a recorded QP sequence through one solver, timed.
+//!
+//! [`ReplayController`] is the predictive controller's step without its
+//! state estimator: from the recorded x̂(k|k), u(k−1) and preview it forms
+//! q = −ϑ and ω exactly as [`crate::control::MpcController`] does (the same
+//! [`CondensedPrediction`] and [`MpcConstraints`] code), solves warm-started
+//! as the real loop does (warm after an optimal solve, cold after a failure)
+//! and forms u(k) = u(k−1) + Δû(k|k). That whole step is what is timed.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector6;
+
+use super::sequence::{QpSample, QpSequence};
+use crate::control::discretise::tracking_error_model;
+use crate::control::{AugmentedModel, CondensedPrediction, MpcConstraints, MpcError, MpcSettings};
+use crate::qp::{build_solver, ConstraintRhs, QpSolver, QpStatus, SolverKind};
+
+/// The per-sample QP data of a tuning: q and ω from a recorded sample,
+/// formed exactly as [`crate::control::MpcController`] forms them.
+pub struct QpFormer {
+    prediction: CondensedPrediction,
+    constraints: MpcConstraints,
+    vartheta: Vec<f64>,
+}
+
+impl QpFormer {
+    /// Builds the model, Ψ/Θ/H and Ω/P of `settings`.
+    pub fn new(settings: &MpcSettings) -> Result<Self, MpcError> {
+        let t = &settings.tuning;
+        t.validate()?;
+        let model = AugmentedModel::from_discrete(&tracking_error_model(t.h)?);
+        let prediction = CondensedPrediction::new(&model, t.p, t.m, &t.ywt, &t.uwt)?;
+        let constraints = MpcConstraints::new(&prediction, &settings.constraints)?;
+        Ok(QpFormer {
+            vartheta: vec![0.0; constraints.n_moves()],
+            prediction,
+            constraints,
+        })
+    }
+
+    /// The constraints (Ω, P, row layout).
+    pub fn constraints(&self) -> &MpcConstraints {
+        &self.constraints
+    }
+
+    /// The condensed prediction (Ψ, Θ, H).
+    pub fn prediction(&self) -> &CondensedPrediction {
+        &self.prediction
+    }
+
+    /// Writes the move part of q = −ϑ into `q[..6m]`; the slack part is left
+    /// alone (it is constant). Allocation-free.
+    pub fn linear_term_into(&mut self, s: &QpSample, q: &mut [f64]) {
+        self.prediction
+            .vartheta_into(&s.x, &s.preview.as_preview(), &mut self.vartheta);
+        for (q, v) in q.iter_mut().zip(&self.vartheta) {
+            *q = -v;
+        }
+    }
+
+    /// Writes the whole q (length n_var) and ω (length n_rows) of a sample.
+    pub fn form(&mut self, s: &QpSample, q: &mut [f64], omega: &mut [f64]) {
+        self.constraints.fill_slack_linear_term(q);
+        self.linear_term_into(s, q);
+        self.constraints.rhs(&s.x, &s.u_prev).fill(omega);
+    }
+}
+
+/// The controller step of one solver on recorded states.
+pub struct ReplayController {
+    former: QpFormer,
+    solver: Box<dyn QpSolver>,
+    q: Vec<f64>,
+    theta: Vec<f64>,
+    solved_before: bool,
+}
+
+/// What one replayed step gave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReplayStep {
+    /// u(k).
+    pub u: Vector6<f64>,
+    /// The solver's status (`numerical` for an "optimal" non-finite move).
+    pub status: QpStatus,
+    /// Its iterations.
+    pub iterations: usize,
+    /// Rows active at its solution.
+    pub n_active: usize,
+}
+
+impl ReplayController {
+    /// Builds what [`crate::control::MpcController::new`] builds for the
+    /// QP (model, Ψ/Θ/H, Ω/P, the solver's set-up) with solver `kind`.
+    pub fn new(settings: &MpcSettings, kind: SolverKind) -> Result<Self, MpcError> {
+        let former = QpFormer::new(settings)?;
+        let solver = build_solver(kind, former.constraints.qp_data(), &settings.qp)?;
+        let n_var = former.constraints.n_var();
+        let mut q = vec![0.0; n_var];
+        former.constraints.fill_slack_linear_term(&mut q);
+        Ok(ReplayController {
+            former,
+            solver,
+            q,
+            theta: vec![0.0; n_var],
+            solved_before: false,
+        })
+    }
+
+    /// The next step starts cold, as after construction.
+    pub fn reset(&mut self) {
+        self.solved_before = false;
+    }
+
+    /// The constraints (Ω, P, row layout).
+    pub fn constraints(&self) -> &MpcConstraints {
+        &self.former.constraints
+    }
+
+    /// The solution θ of the last step.
+    pub fn solution(&self) -> &[f64] {
+        &self.theta
+    }
+
+    /// The linear term q of the last step.
+    pub fn linear_term(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// One controller step on a recorded sample: q, ω, the solve
+    /// (warm-started after an optimal one), u(k). Allocation-free (the
+    /// solver aside).
+    pub fn step(&mut self, s: &QpSample) -> ReplayStep {
+        self.former.linear_term_into(s, &mut self.q);
+        let rhs = self.former.constraints.rhs(&s.x, &s.u_prev);
+        let info = self
+            .solver
+            .solve(&self.q, &rhs, self.solved_before, &mut self.theta);
+        let nu = self.former.constraints.n_moves();
+        let optimal =
+            info.status == QpStatus::Optimal && self.theta[..nu].iter().all(|v| v.is_finite());
+        self.solved_before = optimal;
+        let u = Vector6::from_fn(|j, _| s.u_prev[j] + self.theta[j]);
+        ReplayStep {
+            u,
+            status: if optimal || info.status != QpStatus::Optimal {
+                info.status
+            } else {
+                QpStatus::Numerical
+            },
+            iterations: info.iterations,
+            n_active: info.n_active,
+        }
+    }
+}
+
+/// How a solver is run on a sequence.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReplaySettings {
+    /// Steps replayed untimed first (caches, lazy allocations), at most the
+    /// sequence's length; their times decide [`Self::skip_factor`].
+    pub warmup_steps: usize,
+    /// A solver whose mean warm-up step exceeds `skip_factor · h` is not
+    /// run further (the reference solver always is).
+    pub skip_factor: f64,
+}
+
+impl Default for ReplaySettings {
+    fn default() -> Self {
+        ReplaySettings {
+            warmup_steps: 10,
+            skip_factor: 100.0,
+        }
+    }
+}
+
+/// One solver's replay of a sequence.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverRun {
+    /// The solver.
+    pub solver: SolverKind,
+    /// The one-time set-up (model, Ψ/Θ/H, Ω/P, the solver's factorisations).
+    pub setup: Duration,
+    /// The timed steps, in order (the warm-up steps when skipped).
+    pub step_times: Vec<Duration>,
+    /// Iterations per timed step.
+    pub iterations: Vec<usize>,
+    /// Active rows per timed step.
+    pub active: Vec<usize>,
+    /// Status per timed step.
+    pub status: Vec<QpStatus>,
+    /// θ of every timed step (row-major, steps × n_var).
+    pub theta: Vec<f64>,
+    /// Why the solver was not run over the whole sequence, if it was not.
+    pub skipped: Option<String>,
+}
+
+impl SolverRun {
+    /// Number of timed steps.
+    pub fn steps(&self) -> usize {
+        self.step_times.len()
+    }
+}
+
+/// Replays `seq` through `kind`: set-up (timed), warm-up, then every
+/// sample timed from a cold start. `is_reference` exempts it from the skip
+/// rule. `progress` is called after every step with the step count.
+pub fn replay(
+    seq: &QpSequence,
+    kind: SolverKind,
+    is_reference: bool,
+    settings: &ReplaySettings,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SolverRun, MpcError> {
+    let t0 = Instant::now();
+    let mut ctl = ReplayController::new(&seq.settings, kind)?;
+    let setup = t0.elapsed();
+    let n_var = ctl.constraints().n_var();
+    let h = seq.settings.tuning.h;
+    let n = seq.samples.len();
+    let mut run = SolverRun {
+        solver: kind,
+        setup,
+        step_times: Vec::with_capacity(n),
+        iterations: Vec::with_capacity(n),
+        active: Vec::with_capacity(n),
+        status: Vec::with_capacity(n),
+        theta: Vec::with_capacity(n * n_var),
+        skipped: None,
+    };
+    let warmup = settings.warmup_steps.min(n);
+    let record = |run: &mut SolverRun, ctl: &ReplayController, t: Duration, s: ReplayStep| {
+        run.step_times.push(t);
+        run.iterations.push(s.iterations);
+        run.active.push(s.n_active);
+        run.status.push(s.status);
+        run.theta.extend_from_slice(ctl.solution());
+    };
+    for s in &seq.samples[..warmup] {
+        let t = Instant::now();
+        let out = ctl.step(s);
+        let dt = t.elapsed();
+        record(&mut run, &ctl, dt, out);
+        progress(1);
+    }
+    let limit = settings.skip_factor * h;
+    let mean = if warmup > 0 {
+        run.step_times
+            .iter()
+            .map(Duration::as_secs_f64)
+            .sum::<f64>()
+            / warmup as f64
+    } else {
+        0.0
+    };
+    if !is_reference && mean > limit {
+        run.skipped = Some(format!(
+            "{:.3} ms per step on the first {warmup} steps > {}·h = {:.3} ms",
+            mean * 1e3,
+            settings.skip_factor,
+            limit * 1e3
+        ));
+        progress(n);
+        return Ok(run);
+    }
+    run.step_times.clear();
+    run.iterations.clear();
+    run.active.clear();
+    run.status.clear();
+    run.theta.clear();
+    ctl.reset();
+    for s in &seq.samples {
+        let t = Instant::now();
+        let out = ctl.step(s);
+        let dt = t.elapsed();
+        record(&mut run, &ctl, dt, out);
+        progress(1);
+    }
+    Ok(run)
+}
+
+/// The largest |θ_k − θ_ref,k| over the steps both have and every
+/// component; infinite if a solution is not finite.
+pub fn max_deviation(theta: &[f64], reference: &[f64]) -> f64 {
+    let mut worst = 0.0f64;
+    for (a, b) in theta.iter().zip(reference) {
+        let d = (a - b).abs();
+        if !d.is_finite() {
+            return f64::INFINITY;
+        }
+        worst = worst.max(d);
+    }
+    worst
+}

@@ -1,0 +1,461 @@
+//! The results of `bench-qp`: one row per (solver, case), as `bench.csv`,
+//! `bench.json` and a table for the terminal.
+
+use std::io::Write;
+
+use serde::Serialize;
+
+use super::plan::BenchCase;
+use super::replay::{max_deviation, SolverRun};
+use crate::experiments::machine::MachineInfo;
+use crate::qp::QpStatus;
+
+/// The columns of `bench.csv`, exactly.
+pub const CSV_COLUMNS: [&str; 15] = [
+    "solver",
+    "h",
+    "p",
+    "m",
+    "n_var",
+    "n_rows",
+    "steps",
+    "setup_us",
+    "median_us",
+    "p99_us",
+    "max_us",
+    "mean_iters",
+    "max_dev",
+    "feasible",
+    "skipped",
+];
+
+/// A solver whose θ differs from the reference's by more than this on some
+/// step is reported as wrong. The solvers stop at 1e-9 (primal feasibility,
+/// duality gap); 1e-6 in θ leaves room for the conditioning of P
+/// (cond ≈ 2e7 at p = 1500) without letting a wrong active set pass.
+pub const DEVIATION_TOLERANCE: f64 = 1e-6;
+
+/// One row of the results.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BenchRow {
+    /// Solver name.
+    pub solver: String,
+    /// Sample period [s].
+    pub h: f64,
+    /// Prediction horizon.
+    pub p: usize,
+    /// Control horizon.
+    pub m: usize,
+    /// Decision variables (6m moves, then the slacks).
+    pub n_var: usize,
+    /// Rows of Ω.
+    pub n_rows: usize,
+    /// Timed steps.
+    pub steps: usize,
+    /// One-time set-up [µs].
+    pub setup_us: f64,
+    /// Median step [µs].
+    pub median_us: f64,
+    /// 99th percentile step [µs].
+    pub p99_us: f64,
+    /// Worst step [µs].
+    pub max_us: f64,
+    /// Mean solver iterations per step.
+    pub mean_iters: f64,
+    /// Largest |θ − θ_ref| over the steps and components (infinite, written
+    /// `inf` in the CSV and `null` in the JSON, when a solution is not
+    /// finite).
+    pub max_dev: f64,
+    /// `max_us < h`: the worst step meets the deadline.
+    pub feasible: bool,
+    /// Why the solver was not run over the whole sequence, or empty.
+    pub skipped: String,
+    /// `reference`, `ok`, `wrong: …`, `failed: …` or `skipped`.
+    pub verdict: String,
+    /// Steps whose solve did not end optimal.
+    pub non_optimal_steps: usize,
+    /// Mean rows active at the solver's solutions.
+    pub mean_active: f64,
+    /// Most rows active at one solution.
+    pub max_active: usize,
+}
+
+/// A duration in µs, exact for whole nanoseconds (n / 1000 is correctly
+/// rounded; seconds · 1e6 is not).
+pub fn micros(d: &std::time::Duration) -> f64 {
+    d.as_nanos() as f64 / 1e3
+}
+
+/// The q-quantile (0 ≤ q ≤ 1) of ascending `sorted` with linear
+/// interpolation between order statistics (NumPy's default); NaN if empty.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let hi = (lo + 1).min(sorted.len() - 1);
+    sorted[lo] + (pos - lo as f64) * (sorted[hi] - sorted[lo])
+}
+
+impl BenchRow {
+    /// The row of `run` on `case`, compared with the reference solutions
+    /// `reference_theta` (samples × n_var; the reference's own row has
+    /// `is_reference`).
+    pub fn new(
+        case: &BenchCase,
+        n_var: usize,
+        n_rows: usize,
+        run: &SolverRun,
+        reference_theta: &[f64],
+        is_reference: bool,
+    ) -> BenchRow {
+        let mut times: Vec<f64> = run.step_times.iter().map(micros).collect();
+        times.sort_by(f64::total_cmp);
+        let steps = times.len();
+        let max_us = times.last().copied().unwrap_or(f64::NAN);
+        let non_optimal: Vec<(usize, QpStatus)> = run
+            .status
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| **s != QpStatus::Optimal)
+            .map(|(k, s)| (k, *s))
+            .collect();
+        let max_dev = if is_reference {
+            0.0
+        } else {
+            max_deviation(&run.theta, &reference_theta[..run.theta.len()])
+        };
+        let verdict = if run.skipped.is_some() {
+            "skipped".to_string()
+        } else if let Some((k, s)) = non_optimal.first() {
+            format!(
+                "failed: {} of {steps} steps not optimal (first: step {k}, {s})",
+                non_optimal.len()
+            )
+        } else if is_reference {
+            "reference".to_string()
+        } else if !(max_dev <= DEVIATION_TOLERANCE) {
+            format!("wrong: max_dev {max_dev:.1e} > {DEVIATION_TOLERANCE:.0e}")
+        } else {
+            "ok".to_string()
+        };
+        let mean = |v: &[usize]| {
+            if v.is_empty() {
+                0.0
+            } else {
+                v.iter().sum::<usize>() as f64 / v.len() as f64
+            }
+        };
+        BenchRow {
+            solver: run.solver.as_str().to_string(),
+            h: case.h,
+            p: case.p,
+            m: case.m,
+            n_var,
+            n_rows,
+            steps,
+            setup_us: micros(&run.setup),
+            median_us: quantile(&times, 0.5),
+            p99_us: quantile(&times, 0.99),
+            max_us,
+            mean_iters: mean(&run.iterations),
+            max_dev,
+            // Both sides in µs: h [s] · 1e6.
+            feasible: max_us < case.h * 1e6,
+            skipped: run.skipped.clone().unwrap_or_default(),
+            verdict,
+            non_optimal_steps: non_optimal.len(),
+            mean_active: mean(&run.active),
+            max_active: run.active.iter().copied().max().unwrap_or(0),
+        }
+    }
+
+    /// Whether the solver solved every step and matched the reference.
+    pub fn is_correct(&self) -> bool {
+        self.verdict == "ok" || self.verdict == "reference"
+    }
+}
+
+/// A number as written to `bench.csv`: the shortest text that reads back
+/// to the same f64, in exponent form for very small or large magnitudes.
+pub fn csv_number(x: f64) -> String {
+    let a = x.abs();
+    if x == 0.0 || !x.is_finite() || (1e-4..1e15).contains(&a) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// Writes `bench.csv`.
+pub fn write_csv<W: Write>(out: W, rows: &[BenchRow]) -> std::io::Result<()> {
+    let mut w = csv::Writer::from_writer(out);
+    let io = |e: csv::Error| std::io::Error::other(e.to_string());
+    w.write_record(CSV_COLUMNS).map_err(io)?;
+    for r in rows {
+        w.write_record([
+            r.solver.clone(),
+            csv_number(r.h),
+            r.p.to_string(),
+            r.m.to_string(),
+            r.n_var.to_string(),
+            r.n_rows.to_string(),
+            r.steps.to_string(),
+            csv_number(r.setup_us),
+            csv_number(r.median_us),
+            csv_number(r.p99_us),
+            csv_number(r.max_us),
+            csv_number(r.mean_iters),
+            csv_number(r.max_dev),
+            r.feasible.to_string(),
+            r.skipped.clone(),
+        ])
+        .map_err(io)?;
+    }
+    w.flush()
+}
+
+/// Per case, what the recorded sequence was.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CaseInfo {
+    /// Sample period [s].
+    pub h: f64,
+    /// Prediction horizon.
+    pub p: usize,
+    /// Control horizon.
+    pub m: usize,
+    /// The solver that ran the recorded loop.
+    pub loop_solver: String,
+    /// Samples of the whole closed-loop run.
+    pub run_samples: usize,
+    /// First replayed sample (index into the run).
+    pub first_sample: usize,
+    /// Replayed samples.
+    pub steps: usize,
+    /// Largest |θ_loop − θ_ref| over the replayed samples: how far the
+    /// loop's own solutions were from the reference's.
+    pub loop_max_dev: f64,
+    /// Replayed samples whose QP the loop did not solve optimally.
+    pub loop_non_optimal: usize,
+    /// Fraction of replayed samples with an active row at the reference
+    /// solution.
+    pub active_fraction: f64,
+    /// Mean and largest number of active rows at the reference solution.
+    pub mean_active: f64,
+    /// Largest number of active rows at the reference solution.
+    pub max_active: usize,
+}
+
+/// Everything `bench.json` holds.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    /// The command line, as typed.
+    pub command_line: Vec<String>,
+    /// The machine and build.
+    pub machine: MachineInfo,
+    /// Where the controller's settings came from.
+    pub config: String,
+    /// The reference trajectory file.
+    pub reference_file: String,
+    /// The solver every other one is compared with.
+    pub reference_solver: String,
+    /// [`DEVIATION_TOLERANCE`].
+    pub deviation_tolerance: f64,
+    /// Untimed steps before the timed pass.
+    pub warmup_steps: usize,
+    /// The skip rule's factor on h.
+    pub skip_factor: f64,
+    /// The cap on replayed samples per case.
+    pub max_steps: usize,
+    /// Wall time of the whole benchmark [s].
+    pub wall_time_s: f64,
+    /// The recorded sequences.
+    pub cases: Vec<CaseInfo>,
+    /// The results, one per (solver, case).
+    pub rows: Vec<BenchRow>,
+}
+
+fn ms(h: f64) -> String {
+    let v = h * 1e3;
+    if v == v.round() {
+        format!("{v:.0}")
+    } else {
+        format!("{v}")
+    }
+}
+
+fn us(x: f64) -> String {
+    if !x.is_finite() {
+        "-".to_string()
+    } else if x >= 1e5 {
+        format!("{:.0}", x)
+    } else if x >= 100.0 {
+        format!("{x:.0}")
+    } else {
+        format!("{x:.1}")
+    }
+}
+
+/// The results as an aligned text table (one line per row).
+pub fn table(rows: &[BenchRow]) -> String {
+    let header = [
+        "solver",
+        "h [ms]",
+        "p",
+        "m",
+        "n_var",
+        "n_rows",
+        "steps",
+        "setup [ms]",
+        "median [µs]",
+        "p99 [µs]",
+        "max [µs]",
+        "iters",
+        "max_dev",
+        "meets h",
+        "note",
+    ];
+    let mut lines: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
+    for r in rows {
+        let note = if r.skipped.is_empty() {
+            r.verdict.clone()
+        } else {
+            format!("skipped: {}", r.skipped)
+        };
+        lines.push(vec![
+            r.solver.clone(),
+            ms(r.h),
+            r.p.to_string(),
+            r.m.to_string(),
+            r.n_var.to_string(),
+            r.n_rows.to_string(),
+            r.steps.to_string(),
+            format!("{:.2}", r.setup_us / 1e3),
+            us(r.median_us),
+            us(r.p99_us),
+            us(r.max_us),
+            format!("{:.1}", r.mean_iters),
+            if r.max_dev.is_finite() {
+                format!("{:.1e}", r.max_dev)
+            } else {
+                "inf".to_string()
+            },
+            if r.feasible { "yes" } else { "no" }.to_string(),
+            note,
+        ]);
+    }
+    let n_cols = header.len();
+    let widths: Vec<usize> = (0..n_cols)
+        .map(|c| {
+            lines
+                .iter()
+                .map(|l| l[c].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut out = String::new();
+    for l in &lines {
+        let mut line = String::new();
+        for (c, cell) in l.iter().enumerate() {
+            let pad = widths[c] - cell.chars().count();
+            // Names and notes left-aligned, numbers right-aligned.
+            if c == 0 || c == n_cols - 1 || c == n_cols - 2 {
+                line.push_str(cell);
+                if c != n_cols - 1 {
+                    line.push_str(&" ".repeat(pad));
+                }
+            } else {
+                line.push_str(&" ".repeat(pad));
+                line.push_str(cell);
+            }
+            if c != n_cols - 1 {
+                line.push_str("  ");
+            }
+        }
+        out.push_str(line.trim_end());
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::SolverKind;
+    use std::time::Duration;
+
+    fn run(times_us: &[u64], status: Vec<QpStatus>, theta: Vec<f64>) -> SolverRun {
+        SolverRun {
+            solver: SolverKind::ActiveSet,
+            setup: Duration::from_micros(5),
+            step_times: times_us.iter().map(|&t| Duration::from_micros(t)).collect(),
+            iterations: vec![1; times_us.len()],
+            active: vec![0; times_us.len()],
+            status,
+            theta,
+            skipped: None,
+        }
+    }
+
+    #[test]
+    fn quantiles_interpolate_like_numpy() {
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(quantile(&v, 0.5), 2.5);
+        assert_eq!(quantile(&v, 1.0), 4.0);
+        assert_eq!(quantile(&v, 0.0), 1.0);
+        // numpy.percentile([1, 2, 3, 4], 99) = 3.97
+        assert!((quantile(&v, 0.99) - 3.97).abs() < 1e-12);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+
+    #[test]
+    fn feasibility_compares_microseconds_with_the_period_in_seconds() {
+        let case = BenchCase {
+            h: 0.001,
+            p: 10,
+            m: 2,
+        };
+        let ok = run(&[10, 999], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
+        let row = BenchRow::new(&case, 1, 1, &ok, &[0.0; 2], false);
+        assert_eq!(row.max_us, 999.0);
+        assert!(row.feasible);
+        assert_eq!(row.verdict, "ok");
+        let late = run(&[10, 1000], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
+        assert!(!BenchRow::new(&case, 1, 1, &late, &[0.0; 2], false).feasible);
+    }
+
+    #[test]
+    fn deviating_and_failing_solvers_are_never_just_fast() {
+        let case = BenchCase {
+            h: 0.01,
+            p: 10,
+            m: 2,
+        };
+        let wrong = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0, 2e-6]);
+        let row = BenchRow::new(&case, 1, 1, &wrong, &[0.0, 0.0], false);
+        assert!(row.verdict.starts_with("wrong"), "{}", row.verdict);
+        assert!(!row.is_correct());
+        let failed = run(
+            &[1, 1],
+            vec![QpStatus::Optimal, QpStatus::IterationLimit],
+            vec![0.0, f64::NAN],
+        );
+        let row = BenchRow::new(&case, 1, 1, &failed, &[0.0, 0.0], false);
+        assert!(row.verdict.starts_with("failed: 1 of 2"), "{}", row.verdict);
+        assert_eq!(row.max_dev, f64::INFINITY);
+        let mut csv = Vec::new();
+        write_csv(&mut csv, &[row]).unwrap();
+        let text = String::from_utf8(csv).unwrap();
+        assert_eq!(text.lines().next().unwrap(), CSV_COLUMNS.join(","));
+        assert!(text.lines().nth(1).unwrap().contains(",inf,"), "{text}");
+    }
+
+    #[test]
+    fn csv_numbers_read_back_exactly() {
+        for x in [0.01, 0.001, 3.2e-10, 12.345, 1e20, 0.0, 123456.789] {
+            assert_eq!(csv_number(x).parse::<f64>().unwrap(), x);
+        }
+    }
+}
