@@ -15,17 +15,17 @@ use crate::CliError;
 #[derive(Args)]
 pub struct BenchQpArgs {
     /// Sample periods h [s], comma-separated [default: 0.01,0.001].
-    #[arg(long, value_name = "LIST")]
+    #[arg(long, value_name = "LIST", allow_hyphen_values = true)]
     h: Option<String>,
     /// Prediction horizons p [samples], comma-separated
     /// [default: 10,50,150,500,1500].
-    #[arg(long, value_name = "LIST")]
+    #[arg(long, value_name = "LIST", allow_hyphen_values = true)]
     p: Option<String>,
     /// Control horizons m [moves], comma-separated [default: 6].
-    #[arg(long, value_name = "LIST")]
+    #[arg(long, value_name = "LIST", allow_hyphen_values = true)]
     m: Option<String>,
     /// Set p = SECONDS / h for each h instead of a p list.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     lookahead: Option<String>,
     /// QP solvers, comma-separated [default: every solver of this build].
     #[arg(long, value_name = "LIST")]
@@ -37,7 +37,7 @@ pub struct BenchQpArgs {
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// At most this many replayed samples per case [default: 200].
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     steps: Option<String>,
     /// Results directory (never overwritten) [default: runs/bench-qp-<UTC time>].
     #[arg(long, value_name = "DIR")]

@@ -292,3 +292,74 @@ pub fn max_deviation(theta: &[f64], reference: &[f64]) -> f64 {
     }
     worst
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::sequence::record_linear_loop;
+    use super::*;
+    use crate::control::MpcTuning;
+
+    fn settings() -> MpcSettings {
+        MpcSettings {
+            tuning: MpcTuning {
+                p: 20,
+                m: 3,
+                ..MpcTuning::paper()
+            },
+            solver: SolverKind::Clarabel,
+            ..MpcSettings::default()
+        }
+    }
+
+    #[test]
+    fn a_replayed_step_is_the_controllers_step_bit_for_bit() {
+        // The loop's own controller solved these QPs with the same solver
+        // from the same (x̂, u(k−1)); the replay must form the same q and ω
+        // and so get the same θ, to the bit.
+        let seq = record_linear_loop(&settings(), 25).unwrap();
+        assert_eq!(seq.samples.len(), 25);
+        let mut ctl = ReplayController::new(&seq.settings, SolverKind::Clarabel).unwrap();
+        let n = ctl.constraints().n_var();
+        let mut some_active = false;
+        for (k, s) in seq.samples.iter().enumerate() {
+            let out = ctl.step(s);
+            assert_eq!(out.status, QpStatus::Optimal);
+            some_active |= out.n_active > 0;
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(ctl.solution()),
+                bits(&seq.loop_theta[n * k..n * (k + 1)]),
+                "step {k}"
+            );
+            // u(k) is the next sample's u(k−1).
+            if let Some(next) = seq.samples.get(k + 1) {
+                let u: [f64; 6] = out.u.into();
+                assert_eq!(bits(&u), bits(&next.u_prev), "step {k}");
+            }
+        }
+        assert!(some_active, "the sequence should exercise the constraints");
+    }
+
+    #[test]
+    fn a_slow_solver_is_skipped_with_its_reason_and_the_reference_never() {
+        let seq = record_linear_loop(&settings(), 12).unwrap();
+        // A skip factor of 0 makes every solver "too slow".
+        let strict = ReplaySettings {
+            warmup_steps: 3,
+            skip_factor: 0.0,
+        };
+        let mut calls = 0;
+        let run = replay(&seq, SolverKind::Clarabel, false, &strict, &mut |k| {
+            calls += k
+        })
+        .unwrap();
+        let why = run.skipped.as_deref().unwrap();
+        assert!(why.contains("on the first 3 steps > 0·h"), "{why}");
+        assert_eq!(run.steps(), 3);
+        assert_eq!(calls, 3 + 12);
+        let reference = replay(&seq, SolverKind::Clarabel, true, &strict, &mut |_| {}).unwrap();
+        assert!(reference.skipped.is_none());
+        assert_eq!(reference.steps(), 12);
+        assert_eq!(max_deviation(&reference.theta, &seq.loop_theta), 0.0);
+    }
+}
