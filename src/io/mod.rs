@@ -5,6 +5,8 @@
 pub mod atomic;
 pub mod csv_table;
 pub mod npy;
+pub mod run_dir;
+pub mod run_files;
 
 pub use atomic::{write_atomically, OutputError};
 pub use csv_table::{
