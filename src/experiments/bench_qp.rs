@@ -3,21 +3,27 @@
 //!
 //! # Method
 //! For each (h, p, m):
-//! 1. The closed loop runs once on the reference, as configured (the
-//!    configuration's solver runs the loop), and the controller's per-sample
-//!    QP inputs are recorded: x̂(k|k), u(k−1), the reference preview
-//!    ([`sequence`]). A window of at most `steps` consecutive samples is
-//!    kept, starting where the reference first moves.
-//! 2. That sequence is replayed through the reference solver (Clarabel)
-//!    first, then through each solver in order ([`replay`]): one-time set-up
-//!    timed apart, a warm-up of a few untimed steps, then every sample timed
-//!    with a monotonic clock from a cold start, warm-started after each
-//!    optimal solve as in the real loop. The timed step is the controller's
-//!    whole per-sample QP work: form q and ω, solve, form u(k).
+//! 1. The closed loop of the configuration (with that h, p, m and the MPC
+//!    outer loop; its own solver runs the loop) runs once on the reference
+//!    in the simulation engine, and the controller's per-sample QP inputs
+//!    are recorded: x̂(k|k), u(k−1), the reference preview
+//!    ([`sequence::record_closed_loop`]). A window of at most `steps`
+//!    consecutive samples is kept, starting where the reference first
+//!    moves; the run stops at the window's end.
+//! 2. That sequence is replayed through the reference solver
+//!    ([`REFERENCE_SOLVER`] at [`REFERENCE_TOLERANCE`]) first, then through
+//!    each solver in order ([`replay::replay`]): the one-time set-up timed
+//!    apart, a warm-up of a few untimed steps, then every sample timed with
+//!    a monotonic clock from a cold start, warm-started after each optimal
+//!    solve as in the real loop. The timed step is the controller's whole
+//!    per-sample QP work: form q and ω, solve, form u(k). Fast solvers replay
+//!    the sequence several times (at most 5 passes within 1 s) and a step's
+//!    time is its minimum over the passes, which removes interference from
+//!    other processes, not work of the solver.
 //! 3. Every solution is compared with the reference's; a solver off by more
-//!    than [`report::DEVIATION_TOLERANCE`] or not optimal on some step is
-//!    reported as wrong or failed. A non-reference solver whose warm-up steps
-//!    take more than 100·h on average is skipped, with the reason.
+//!    than [`DEVIATION_TOLERANCE`] or not optimal on some step is reported as
+//!    wrong or failed. A non-reference solver whose warm-up steps take more
+//!    than 100·h on average is skipped, with the reason.
 //!
 //! Everything runs on one thread.
 
@@ -31,17 +37,24 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use plan::{BenchCase, BenchFlags, BenchPlan, FlagError, Horizons};
-pub use replay::{QpFormer, ReplayController, ReplaySettings, SolverRun};
+pub use replay::{
+    QpFormer, ReplayController, ReplaySettings, SolverRun, REFERENCE_SOLVER, REFERENCE_TOLERANCE,
+};
 pub use report::{BenchReport, BenchRow, CaseInfo, CSV_COLUMNS, DEVIATION_TOLERANCE};
 pub use sequence::{QpSample, QpSequence, RecordedPreview};
 
-use crate::control::{MpcError, MpcSettings, MpcTuning};
+use crate::config::{self, Config, ConfigError, OuterKind};
+use crate::control::{MpcError, MpcSettings};
 use crate::experiments::machine::MachineInfo;
+use crate::io::run_dir::{utc_timestamp, RunDir, RunDirError};
+use crate::plot::{
+    self,
+    feasibility::{FeasibilityLine, FeasibilityPoint},
+};
 use crate::qp::SolverKind;
-
-/// The solver every other one is compared with: Clarabel, an interior-point
-/// method that does not depend on an active-set guess, solved to 1e-9.
-pub const REFERENCE_SOLVER: SolverKind = SolverKind::Clarabel;
+use crate::reference::ReferenceError;
+use crate::sim::closed_loop::{load_reference, mpc_settings};
+use crate::sim::SimError;
 
 /// What `bench-qp` is asked to do.
 #[derive(Clone, Debug)]
@@ -50,8 +63,9 @@ pub struct BenchRequest {
     pub plan: BenchPlan,
     /// `--ref`: the reference trajectory of the closed loop.
     pub reference: PathBuf,
-    /// `--config`: the controller's configuration.
-    pub config: Option<PathBuf>,
+    /// `--config`: the closed loop's configuration (its h, p, m are set per
+    /// case, its outer loop to `mpc`; its solver runs the recorded loop).
+    pub config: PathBuf,
     /// `--out`: the results directory (default `runs/bench-qp-<UTC time>`).
     pub out: Option<PathBuf>,
     /// `--export`: where to write the QPs.
@@ -68,7 +82,16 @@ pub enum BenchError {
     /// A bad flag value.
     #[error(transparent)]
     Flag(#[from] FlagError),
-    /// The configuration or reference file is unusable.
+    /// The configuration file is unusable.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The reference file is unusable.
+    #[error(transparent)]
+    Reference(#[from] ReferenceError),
+    /// The closed loop could not be set up.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// Inputs that do not fit together.
     #[error("{0}")]
     Input(String),
     /// An output directory exists already.
@@ -86,6 +109,9 @@ pub enum BenchError {
         /// What failed.
         source: MpcError,
     },
+    /// A bug: something that must hold did not.
+    #[error("internal error: {0}")]
+    Internal(String),
     /// Writing results failed.
     #[error("{path}: {reason}")]
     Output {
@@ -99,7 +125,7 @@ pub enum BenchError {
 impl BenchError {
     /// Whether the user can fix it (exit code 2).
     pub fn is_user_error(&self) -> bool {
-        !matches!(self, BenchError::Output { .. })
+        !matches!(self, BenchError::Output { .. } | BenchError::Internal(_))
     }
 }
 
@@ -135,19 +161,6 @@ pub struct Progress {
     pub message: String,
 }
 
-/// The controller settings of a case: the base settings with (h, p, m).
-pub fn case_settings(base: &MpcSettings, case: &BenchCase) -> MpcSettings {
-    MpcSettings {
-        tuning: MpcTuning {
-            h: case.h,
-            p: case.p,
-            m: case.m,
-            ..base.tuning.clone()
-        },
-        ..base.clone()
-    }
-}
-
 fn rows_estimate(case: &BenchCase) -> u64 {
     (24 * case.m + 12 * case.p + 12) as u64
 }
@@ -176,79 +189,16 @@ pub fn default_out_dir(root: &Path) -> PathBuf {
         .unwrap_or(first)
 }
 
-/// Seconds since the Unix epoch as `YYYYMMDD-HHMMSS` (UTC; Howard
-/// Hinnant's days-to-civil algorithm).
-pub fn utc_timestamp(secs: u64) -> String {
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        (rem / 60) % 60,
-        rem % 60
-    )
-}
-
-/// A directory written under a temporary name beside its target and
-/// renamed into place when complete; removed if dropped before.
-struct StagedDir {
-    target: PathBuf,
-    temp: PathBuf,
-    done: bool,
-}
-
-impl StagedDir {
-    fn create(target: &Path) -> Result<StagedDir, BenchError> {
-        if target.exists() {
-            return Err(BenchError::Exists(target.display().to_string()));
-        }
-        let parent = match target.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        std::fs::create_dir_all(&parent).map_err(|e| output_error(&parent, e))?;
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
-        let temp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-        std::fs::create_dir(&temp).map_err(|e| output_error(&temp, e))?;
-        Ok(StagedDir {
-            target: target.to_path_buf(),
-            temp,
-            done: false,
-        })
-    }
-
-    fn path(&self) -> &Path {
-        &self.temp
-    }
-
-    fn commit(mut self) -> Result<PathBuf, BenchError> {
-        if self.target.exists() {
-            return Err(BenchError::Exists(self.target.display().to_string()));
-        }
-        std::fs::rename(&self.temp, &self.target).map_err(|e| output_error(&self.target, e))?;
-        self.done = true;
-        Ok(self.target.clone())
+fn run_dir_error(e: RunDirError) -> BenchError {
+    match e {
+        RunDirError::Exists(p) => BenchError::Exists(p),
+        RunDirError::Io { path, reason } => BenchError::Output { path, reason },
     }
 }
 
-impl Drop for StagedDir {
-    fn drop(&mut self) {
-        if !self.done {
-            let _ = std::fs::remove_dir_all(&self.temp);
-        }
-    }
+/// A results directory: written under a temporary name, published whole.
+fn create_dir(target: &Path) -> Result<RunDir, BenchError> {
+    RunDir::create(target, false).map_err(run_dir_error)
 }
 
 fn inside(a: &Path, b: &Path) -> bool {
@@ -261,27 +211,27 @@ fn inside(a: &Path, b: &Path) -> bool {
     norm(a).starts_with(norm(b))
 }
 
-/// The controller every case starts from: until the configuration schema
-/// lands, the paper's tuning with the reference QPs' bounds (soft output
-/// constraints) and the Kalman filter, looped by the reference solver.
-fn base_settings(request: &BenchRequest) -> Result<(MpcSettings, String), BenchError> {
-    if let Some(path) = &request.config {
-        return Err(BenchError::Input(format!(
-            "{}: --config is not supported by this build yet",
-            path.display()
-        )));
-    }
-    let settings = MpcSettings {
-        solver: REFERENCE_SOLVER,
-        ..MpcSettings::default()
-    };
-    Ok((settings, "built-in paper tuning".to_string()))
+/// The closed loop's configuration for `config_file`, with `reference`
+/// as its reference file.
+pub fn load_config(config_file: &Path, reference: &Path) -> Result<Config, BenchError> {
+    let mut config = config::load(config_file)?;
+    config.reference.file = reference.display().to_string();
+    Ok(config)
 }
 
-/// Records one case's QP sequence: the single place the closed loop is
-/// run.
-fn record_case(settings: &MpcSettings, steps: usize) -> Result<QpSequence, MpcError> {
-    sequence::record_linear_loop(settings, steps)
+/// The configuration of a case: h, p, m set, the outer loop the MPC.
+pub fn case_config(config: &Config, case: &BenchCase) -> Config {
+    let mut c = config.clone();
+    c.run.h = case.h;
+    c.mpc.p = case.p;
+    c.mpc.m = case.m;
+    c.controller.outer = OuterKind::Mpc;
+    c
+}
+
+/// The controller settings of a case, as the closed loop builds them.
+pub fn case_settings(config: &Config, case: &BenchCase) -> MpcSettings {
+    mpc_settings(&case_config(config, case))
 }
 
 /// Runs the benchmark. `progress` is called as work completes.
@@ -290,7 +240,14 @@ pub fn run_bench_qp(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<BenchOutcome, BenchError> {
     let wall = Instant::now();
-    let (base, config_origin) = base_settings(request)?;
+    let config_origin = request.config.display().to_string();
+    let base = load_config(&request.config, &request.reference)?;
+    let reference = load_reference(&base)?;
+    // Every case's configuration is checked before any work.
+    for case in request.plan.cases() {
+        let c = case_config(&base, &case);
+        config::EffectiveConfig::new(c, reference.end_time(), &config_origin)?;
+    }
     let target = match &request.out {
         Some(d) => d.clone(),
         None => default_out_dir(Path::new("runs")),
@@ -307,16 +264,12 @@ pub fn run_bench_qp(
             return Err(BenchError::Exists(export.display().to_string()));
         }
     }
-    let out = StagedDir::create(&target)?;
-    let export = request
-        .export
-        .as_deref()
-        .map(StagedDir::create)
-        .transpose()?;
+    let out = create_dir(&target)?;
+    let export = request.export.as_deref().map(create_dir).transpose()?;
 
     let plan = &request.plan;
     let cases = plan.cases();
-    let loop_cost = |c: &BenchCase| 30 + unit_cost(base.solver, c);
+    let loop_cost = |c: &BenchCase| 30 + unit_cost(base.controller.solver, c);
     let solvers_run = |kinds: &[SolverKind]| -> Vec<SolverKind> {
         let mut v = vec![REFERENCE_SOLVER];
         v.extend(kinds.iter().copied().filter(|k| *k != REFERENCE_SOLVER));
@@ -340,7 +293,8 @@ pub fn run_bench_qp(
     let mut rows = Vec::new();
     let mut infos = Vec::new();
     for (ci, case) in cases.iter().enumerate() {
-        let settings = case_settings(&base, case);
+        let case_cfg = case_config(&base, case);
+        let settings = mpc_settings(&case_cfg);
         let setup_err = |source: MpcError| BenchError::Setup {
             h: case.h,
             p: case.p,
@@ -360,8 +314,22 @@ pub fn run_bench_qp(
             total,
             message: format!("{label}: closed loop"),
         });
-        let seq = record_case(&settings, plan.steps).map_err(setup_err)?;
-        done += 2 * plan.steps as u64 * loop_cost(case);
+        let before = done;
+        let cost = loop_cost(case);
+        let seq = sequence::record_closed_loop(
+            &case_cfg,
+            &config_origin,
+            &reference,
+            plan.steps,
+            &mut |k, _| {
+                progress(&Progress {
+                    done: before + k as u64 * cost,
+                    total,
+                    message: format!("{label}: closed loop"),
+                })
+            },
+        )?;
+        done = before + 2 * plan.steps as u64 * cost;
         let mut runs: Vec<SolverRun> = Vec::with_capacity(order.len());
         for &kind in &order {
             let cost = unit_cost(kind, case);
@@ -398,7 +366,7 @@ pub fn run_bench_qp(
                 n_var,
                 n_rows,
                 run,
-                &reference.theta,
+                reference,
                 kind == REFERENCE_SOLVER,
             ));
         }
@@ -412,7 +380,7 @@ pub fn run_bench_qp(
             run_samples: seq.run_samples,
             first_sample: seq.first_sample,
             steps,
-            loop_max_dev: replay::max_deviation(&seq.loop_theta, &reference.theta),
+            loop_max_dev: replay::deviation_from_reference(&seq.loop_theta, reference, n_var),
             loop_non_optimal: seq.loop_non_optimal,
             active_fraction: if steps > 0 {
                 with_active as f64 / steps as f64
@@ -453,6 +421,8 @@ pub fn run_bench_qp(
         deviation_tolerance: DEVIATION_TOLERANCE,
         warmup_steps: request.replay.warmup_steps,
         skip_factor: request.replay.skip_factor,
+        max_passes: request.replay.max_passes,
+        pass_budget_s: request.replay.pass_budget.as_secs_f64(),
         max_steps: plan.steps,
         wall_time_s: wall.elapsed().as_secs_f64(),
         cases: infos,
@@ -467,8 +437,12 @@ pub fn run_bench_qp(
     std::fs::write(&json_path, text + "\n").map_err(|e| output_error(&json_path, e))?;
 
     let table = report::table(&report.rows);
-    let export = export.map(StagedDir::commit).transpose()?;
-    let dir = out.commit()?;
+    plot::feasibility::write_feasibility_plots(out.path(), &feasibility_lines(&report.rows))
+        .map_err(|e| output_error(&target, e))?;
+    let export = export
+        .map(|d| d.commit().map_err(run_dir_error))
+        .transpose()?;
+    let dir = out.commit().map_err(run_dir_error)?;
     Ok(BenchOutcome {
         dir,
         export,
@@ -477,14 +451,45 @@ pub fn run_bench_qp(
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn timestamps_match_known_dates() {
-        assert_eq!(utc_timestamp(0), "19700101-000000");
-        assert_eq!(utc_timestamp(951_827_696), "20000229-123456");
-        assert_eq!(utc_timestamp(1_735_689_599), "20241231-235959");
+/// The figure's lines: one per (solver, m) and period, over p; rows not
+/// run in full are left out, wrong or failed ones say so in the legend.
+pub fn feasibility_lines(rows: &[BenchRow]) -> Vec<FeasibilityLine> {
+    let several_m = rows.iter().any(|r| r.m != rows[0].m);
+    let mut lines: Vec<FeasibilityLine> = Vec::new();
+    for r in rows.iter().filter(|r| r.skipped.is_empty()) {
+        let mut label = if several_m {
+            format!("{} m={}", r.solver, r.m)
+        } else {
+            r.solver.clone()
+        };
+        let key = (label.clone(), r.h);
+        let bad = !r.is_correct();
+        let point = FeasibilityPoint {
+            p: r.p,
+            median_us: r.median_us,
+            max_us: r.max_us,
+        };
+        match lines
+            .iter_mut()
+            .find(|l| l.label.starts_with(&key.0) && l.h == key.1)
+        {
+            Some(l) => {
+                l.points.push(point);
+                if bad && !l.label.ends_with("(wrong)") {
+                    l.label.push_str(" (wrong)");
+                }
+            }
+            None => {
+                if bad {
+                    label.push_str(" (wrong)");
+                }
+                lines.push(FeasibilityLine {
+                    label,
+                    h: r.h,
+                    points: vec![point],
+                });
+            }
+        }
     }
+    lines
 }

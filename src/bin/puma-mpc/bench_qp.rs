@@ -33,9 +33,9 @@ pub struct BenchQpArgs {
     /// Reference trajectory of the closed loop.
     #[arg(long = "ref", value_name = "FILE", default_value = "data/steps.csv")]
     reference: PathBuf,
-    /// Controller configuration (TOML).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
+    /// Closed-loop configuration (TOML); h, p, m are set per case.
+    #[arg(long, value_name = "FILE", default_value = "experiments/paper.toml")]
+    config: PathBuf,
     /// At most this many replayed samples per case [default: 200].
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
     steps: Option<String>,

@@ -13,8 +13,13 @@ use nalgebra::Vector6;
 
 use super::sequence::{QpSample, QpSequence};
 use crate::control::discretise::tracking_error_model;
-use crate::control::{AugmentedModel, CondensedPrediction, MpcConstraints, MpcError, MpcSettings};
-use crate::qp::{build_solver, ConstraintRhs, QpSolver, QpStatus, SolverKind};
+use crate::control::{
+    AugmentedModel, CondensedPrediction, ConstraintBlock, MpcConstraints, MpcError, MpcSettings,
+};
+use crate::qp::{
+    build_solver, ClarabelSettings, ClarabelSolver, ConstraintRhs, QpData, QpError, QpSolver,
+    QpStatus, SolverKind,
+};
 
 /// The per-sample QP data of a tuning: q and ω from a recorded sample,
 /// formed exactly as [`crate::control::MpcController`] forms them.
@@ -85,7 +90,7 @@ pub struct ReplayStep {
     pub status: QpStatus,
     /// Its iterations.
     pub iterations: usize,
-    /// Rows active at its solution.
+    /// Rows active at its solution, as the solver counts them.
     pub n_active: usize,
 }
 
@@ -93,8 +98,16 @@ impl ReplayController {
     /// Builds what [`crate::control::MpcController::new`] builds for the
     /// QP (model, Ψ/Θ/H, Ω/P, the solver's set-up) with solver `kind`.
     pub fn new(settings: &MpcSettings, kind: SolverKind) -> Result<Self, MpcError> {
+        Self::with_solver(settings, |data| build_solver(kind, data, &settings.qp))
+    }
+
+    /// As [`Self::new`] with the solver made by `build` from the QP data.
+    pub fn with_solver(
+        settings: &MpcSettings,
+        build: impl FnOnce(&QpData) -> Result<Box<dyn QpSolver>, QpError>,
+    ) -> Result<Self, MpcError> {
         let former = QpFormer::new(settings)?;
-        let solver = build_solver(kind, former.constraints.qp_data(), &settings.qp)?;
+        let solver = build(former.constraints.qp_data())?;
         let n_var = former.constraints.n_var();
         let mut q = vec![0.0; n_var];
         former.constraints.fill_slack_linear_term(&mut q);
@@ -120,6 +133,22 @@ impl ReplayController {
     /// The solution θ of the last step.
     pub fn solution(&self) -> &[f64] {
         &self.theta
+    }
+
+    /// The solver (its active rows and multipliers at the last solution).
+    pub fn solver(&self) -> &dyn QpSolver {
+        self.solver.as_ref()
+    }
+
+    /// Rows of u, Δu and z bounds active at the last solution (the slack
+    /// rows −s ≤ 0, active whenever a slack is unused, are not counted).
+    pub fn active_bound_rows(&self) -> usize {
+        let cons = &self.former.constraints;
+        self.solver
+            .active_rows()
+            .iter()
+            .filter(|&&r| cons.block_of(r) != ConstraintBlock::Slack)
+            .count()
     }
 
     /// The linear term q of the last step.
@@ -154,6 +183,28 @@ impl ReplayController {
     }
 }
 
+/// The solver every other one is compared with: Clarabel, an interior-point
+/// method, so its answer does not depend on an active-set guess or on the
+/// warm start.
+pub const REFERENCE_SOLVER: SolverKind = SolverKind::Clarabel;
+
+/// The reference solver's tolerance (duality gap, absolute and relative,
+/// and feasibility), tighter than the controller's 1e-9: the soft-constraint
+/// penalty ρ₁ (7.5e6 at p = 150) makes a relative 1e-9 worth up to ~1e-6 in
+/// θ, while 1e-11 keeps the reference within ~4e-8 of the exact optimum on
+/// the recorded sequences (checked against KKT-exact active-set solutions).
+/// The same tolerance the active-set solver's tests use for Clarabel.
+pub const REFERENCE_TOLERANCE: f64 = 1e-11;
+
+/// Sets up the reference solver for `data`.
+pub fn reference_solver(data: &QpData) -> Result<Box<dyn QpSolver>, QpError> {
+    let settings = ClarabelSettings {
+        tolerance: REFERENCE_TOLERANCE,
+        ..ClarabelSettings::default()
+    };
+    Ok(Box::new(ClarabelSolver::new(data, &settings)?))
+}
+
 /// How a solver is run on a sequence.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ReplaySettings {
@@ -163,13 +214,22 @@ pub struct ReplaySettings {
     /// A solver whose mean warm-up step exceeds `skip_factor · h` is not
     /// run further (the reference solver always is).
     pub skip_factor: f64,
+    /// At most this many timed passes over the sequence, each from a cold
+    /// start; a step's time is its minimum over the passes.
+    pub max_passes: usize,
+    /// No further pass starts once the timed passes of a solver have taken
+    /// this long (so a slow solver gets one pass).
+    pub pass_budget: Duration,
 }
 
 impl Default for ReplaySettings {
+    /// 10 warm-up steps, skip beyond 100·h, up to 5 passes within 1 s.
     fn default() -> Self {
         ReplaySettings {
             warmup_steps: 10,
             skip_factor: 100.0,
+            max_passes: 5,
+            pass_budget: Duration::from_secs(1),
         }
     }
 }
@@ -181,11 +241,17 @@ pub struct SolverRun {
     pub solver: SolverKind,
     /// The one-time set-up (model, Ψ/Θ/H, Ω/P, the solver's factorisations).
     pub setup: Duration,
-    /// The timed steps, in order (the warm-up steps when skipped).
+    /// The timed steps, in order: each the minimum over the passes (the
+    /// warm-up steps when skipped).
     pub step_times: Vec<Duration>,
+    /// Timed passes over the sequence.
+    pub passes: usize,
+    /// The longest single step seen in any pass (what a single pass would
+    /// report as the worst case, interference included).
+    pub max_single: Duration,
     /// Iterations per timed step.
     pub iterations: Vec<usize>,
-    /// Active rows per timed step.
+    /// Active u, Δu and z rows per timed step (slack rows not counted).
     pub active: Vec<usize>,
     /// Status per timed step.
     pub status: Vec<QpStatus>,
@@ -203,8 +269,10 @@ impl SolverRun {
 }
 
 /// Replays `seq` through `kind`: set-up (timed), warm-up, then every
-/// sample timed from a cold start. `is_reference` exempts it from the skip
-/// rule. `progress` is called after every step with the step count.
+/// sample timed from a cold start. With `is_reference` the solver is the
+/// reference ([`reference_solver`], `kind` must be [`REFERENCE_SOLVER`]) and
+/// never skipped. `progress` is called after every step with the step
+/// count.
 pub fn replay(
     seq: &QpSequence,
     kind: SolverKind,
@@ -213,7 +281,12 @@ pub fn replay(
     progress: &mut dyn FnMut(usize),
 ) -> Result<SolverRun, MpcError> {
     let t0 = Instant::now();
-    let mut ctl = ReplayController::new(&seq.settings, kind)?;
+    let mut ctl = if is_reference {
+        debug_assert_eq!(kind, REFERENCE_SOLVER);
+        ReplayController::with_solver(&seq.settings, reference_solver)?
+    } else {
+        ReplayController::new(&seq.settings, kind)?
+    };
     let setup = t0.elapsed();
     let n_var = ctl.constraints().n_var();
     let h = seq.settings.tuning.h;
@@ -226,13 +299,15 @@ pub fn replay(
         active: Vec::with_capacity(n),
         status: Vec::with_capacity(n),
         theta: Vec::with_capacity(n * n_var),
+        passes: 0,
+        max_single: Duration::ZERO,
         skipped: None,
     };
     let warmup = settings.warmup_steps.min(n);
     let record = |run: &mut SolverRun, ctl: &ReplayController, t: Duration, s: ReplayStep| {
         run.step_times.push(t);
         run.iterations.push(s.iterations);
-        run.active.push(s.n_active);
+        run.active.push(ctl.active_bound_rows());
         run.status.push(s.status);
         run.theta.extend_from_slice(ctl.solution());
     };
@@ -253,6 +328,7 @@ pub fn replay(
     } else {
         0.0
     };
+    run.max_single = run.step_times.iter().copied().max().unwrap_or_default();
     if !is_reference && mean > limit {
         run.skipped = Some(format!(
             "{:.3} ms per step on the first {warmup} steps > {}·h = {:.3} ms",
@@ -268,13 +344,29 @@ pub fn replay(
     run.active.clear();
     run.status.clear();
     run.theta.clear();
-    ctl.reset();
-    for s in &seq.samples {
-        let t = Instant::now();
-        let out = ctl.step(s);
-        let dt = t.elapsed();
-        record(&mut run, &ctl, dt, out);
-        progress(1);
+    run.max_single = Duration::ZERO;
+    // The first pass records everything; later ones only their times. The
+    // solver is deterministic, so every pass solves the same QPs the same
+    // way; the minimum over passes removes what other processes on a shared
+    // machine add (preemption, cache eviction), not the solver's own work.
+    let timed = Instant::now();
+    while run.passes < settings.max_passes.max(1)
+        && (run.passes == 0 || timed.elapsed() < settings.pass_budget)
+    {
+        ctl.reset();
+        for (k, s) in seq.samples.iter().enumerate() {
+            let t = Instant::now();
+            let out = ctl.step(s);
+            let dt = t.elapsed();
+            run.max_single = run.max_single.max(dt);
+            if run.passes == 0 {
+                record(&mut run, &ctl, dt, out);
+                progress(1);
+            } else {
+                run.step_times[k] = run.step_times[k].min(dt);
+            }
+        }
+        run.passes += 1;
     }
     Ok(run)
 }
@@ -289,6 +381,23 @@ pub fn max_deviation(theta: &[f64], reference: &[f64]) -> f64 {
             return f64::INFINITY;
         }
         worst = worst.max(d);
+    }
+    worst
+}
+
+/// [`max_deviation`] of `theta` (steps × n_var) from the reference run's
+/// solutions, over the steps the reference solved optimally (a reference
+/// failure is reported on the reference's own row).
+pub fn deviation_from_reference(theta: &[f64], reference: &SolverRun, n_var: usize) -> f64 {
+    let mut worst = 0.0f64;
+    for (k, (a, b)) in theta
+        .chunks(n_var)
+        .zip(reference.theta.chunks(n_var))
+        .enumerate()
+    {
+        if reference.status[k] == QpStatus::Optimal {
+            worst = worst.max(max_deviation(a, b));
+        }
     }
     worst
 }
@@ -347,6 +456,7 @@ mod tests {
         let strict = ReplaySettings {
             warmup_steps: 3,
             skip_factor: 0.0,
+            ..ReplaySettings::default()
         };
         let mut calls = 0;
         let run = replay(&seq, SolverKind::Clarabel, false, &strict, &mut |k| {
@@ -360,6 +470,7 @@ mod tests {
         let reference = replay(&seq, SolverKind::Clarabel, true, &strict, &mut |_| {}).unwrap();
         assert!(reference.skipped.is_none());
         assert_eq!(reference.steps(), 12);
-        assert_eq!(max_deviation(&reference.theta, &seq.loop_theta), 0.0);
+        assert!(reference.status.iter().all(|s| *s == QpStatus::Optimal));
+        assert!(reference.passes >= 1 && reference.max_single >= reference.step_times[0]);
     }
 }

@@ -6,7 +6,7 @@ use std::io::Write;
 use serde::Serialize;
 
 use super::plan::BenchCase;
-use super::replay::{max_deviation, SolverRun};
+use super::replay::{deviation_from_reference, SolverRun};
 use crate::experiments::machine::MachineInfo;
 use crate::qp::QpStatus;
 
@@ -74,10 +74,15 @@ pub struct BenchRow {
     pub verdict: String,
     /// Steps whose solve did not end optimal.
     pub non_optimal_steps: usize,
-    /// Mean rows active at the solver's solutions.
+    /// Mean u, Δu and z rows active at the solver's solutions (slack rows
+    /// not counted).
     pub mean_active: f64,
     /// Most rows active at one solution.
     pub max_active: usize,
+    /// Timed passes over the sequence (a step's time is its minimum).
+    pub passes: usize,
+    /// The longest single step of any pass [µs], interference included.
+    pub max_single_us: f64,
 }
 
 /// A duration in µs, exact for whole nanoseconds (n / 1000 is correctly
@@ -99,15 +104,14 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 impl BenchRow {
-    /// The row of `run` on `case`, compared with the reference solutions
-    /// `reference_theta` (samples × n_var; the reference's own row has
-    /// `is_reference`).
+    /// The row of `run` on `case`, compared with the reference run (the
+    /// reference's own row has `is_reference`).
     pub fn new(
         case: &BenchCase,
         n_var: usize,
         n_rows: usize,
         run: &SolverRun,
-        reference_theta: &[f64],
+        reference: &SolverRun,
         is_reference: bool,
     ) -> BenchRow {
         let mut times: Vec<f64> = run.step_times.iter().map(micros).collect();
@@ -124,7 +128,7 @@ impl BenchRow {
         let max_dev = if is_reference {
             0.0
         } else {
-            max_deviation(&run.theta, &reference_theta[..run.theta.len()])
+            deviation_from_reference(&run.theta, reference, n_var)
         };
         let verdict = if run.skipped.is_some() {
             "skipped".to_string()
@@ -135,7 +139,7 @@ impl BenchRow {
             )
         } else if is_reference {
             "reference".to_string()
-        } else if !(max_dev <= DEVIATION_TOLERANCE) {
+        } else if max_dev.is_nan() || max_dev > DEVIATION_TOLERANCE {
             format!("wrong: max_dev {max_dev:.1e} > {DEVIATION_TOLERANCE:.0e}")
         } else {
             "ok".to_string()
@@ -168,6 +172,8 @@ impl BenchRow {
             non_optimal_steps: non_optimal.len(),
             mean_active: mean(&run.active),
             max_active: run.active.iter().copied().max().unwrap_or(0),
+            passes: run.passes,
+            max_single_us: micros(&run.max_single),
         }
     }
 
@@ -268,6 +274,10 @@ pub struct BenchReport {
     pub skip_factor: f64,
     /// The cap on replayed samples per case.
     pub max_steps: usize,
+    /// Most timed passes per solver and case.
+    pub max_passes: usize,
+    /// No pass starts after this much time per solver and case [s].
+    pub pass_budget_s: f64,
     /// Wall time of the whole benchmark [s].
     pub wall_time_s: f64,
     /// The recorded sequences.
@@ -288,8 +298,6 @@ fn ms(h: f64) -> String {
 fn us(x: f64) -> String {
     if !x.is_finite() {
         "-".to_string()
-    } else if x >= 1e5 {
-        format!("{:.0}", x)
     } else if x >= 100.0 {
         format!("{x:.0}")
     } else {
@@ -395,6 +403,8 @@ mod tests {
             active: vec![0; times_us.len()],
             status,
             theta,
+            passes: 1,
+            max_single: Duration::from_micros(times_us.iter().copied().max().unwrap_or(0)),
             skipped: None,
         }
     }
@@ -418,12 +428,13 @@ mod tests {
             m: 2,
         };
         let ok = run(&[10, 999], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
-        let row = BenchRow::new(&case, 1, 1, &ok, &[0.0; 2], false);
+        let reference = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
+        let row = BenchRow::new(&case, 1, 1, &ok, &reference, false);
         assert_eq!(row.max_us, 999.0);
         assert!(row.feasible);
         assert_eq!(row.verdict, "ok");
         let late = run(&[10, 1000], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
-        assert!(!BenchRow::new(&case, 1, 1, &late, &[0.0; 2], false).feasible);
+        assert!(!BenchRow::new(&case, 1, 1, &late, &reference, false).feasible);
     }
 
     #[test]
@@ -433,8 +444,9 @@ mod tests {
             p: 10,
             m: 2,
         };
+        let reference = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
         let wrong = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0, 2e-6]);
-        let row = BenchRow::new(&case, 1, 1, &wrong, &[0.0, 0.0], false);
+        let row = BenchRow::new(&case, 1, 1, &wrong, &reference, false);
         assert!(row.verdict.starts_with("wrong"), "{}", row.verdict);
         assert!(!row.is_correct());
         let failed = run(
@@ -442,7 +454,7 @@ mod tests {
             vec![QpStatus::Optimal, QpStatus::IterationLimit],
             vec![0.0, f64::NAN],
         );
-        let row = BenchRow::new(&case, 1, 1, &failed, &[0.0, 0.0], false);
+        let row = BenchRow::new(&case, 1, 1, &failed, &reference, false);
         assert!(row.verdict.starts_with("failed: 1 of 2"), "{}", row.verdict);
         assert_eq!(row.max_dev, f64::INFINITY);
         let mut csv = Vec::new();

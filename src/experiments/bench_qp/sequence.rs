@@ -4,8 +4,13 @@
 
 use nalgebra::Vector6;
 
+use super::BenchError;
+use crate::config::{Config, EffectiveConfig, EstimatorKind};
 use crate::control::{AugState, MpcController, MpcSettings, ReferencePreview, N_JOINTS};
 use crate::qp::QpStatus;
+use crate::reference::Reference;
+use crate::sim::closed_loop::{mpc_settings, run_closed_loop_with_progress};
+use crate::sim::plant::JointSensor;
 
 /// The reference preview of one sample, as the controller was given it.
 #[derive(Clone, Debug, PartialEq)]
@@ -119,11 +124,90 @@ pub fn window_start(n: usize, first_move: usize, steps: usize) -> usize {
     first_move.min(n.saturating_sub(steps))
 }
 
-/// Interim closed loop until the simulation engine lands: the nominal
-/// linear tracking-error plant (what computed torque leaves with a perfect
-/// model, ë = u, sampled exactly) from 0.3 rad of error on every joint at
-/// rest, 2 s long.
-pub fn record_linear_loop(
+/// Records the QP sequence of one closed-loop run of `config` on
+/// `reference` with the simulation engine ([`run_closed_loop_with_progress`],
+/// what `simulate` runs), keeping a window of at most `steps` samples from
+/// where the reference first moves.
+///
+/// The engine does not expose its controller, so the controller's inputs
+/// are recovered exactly: a second [`MpcController`] built from the same
+/// settings is fed the same measurements (the recorded true angles through
+/// an identically seeded [`JointSensor`]), and since a controller is
+/// deterministic it retraces the run; its u(k) is checked against the
+/// engine's bit for bit on every sample. The run is cut at the window's
+/// end. `progress(done, total)` counts samples of both passes.
+pub fn record_closed_loop(
+    config: &Config,
+    origin: &str,
+    reference: &Reference,
+    steps: usize,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<QpSequence, BenchError> {
+    if config.controller.estimator == EstimatorKind::Perfect {
+        return Err(BenchError::Input(format!(
+            "{origin}: `controller.estimator` = \"perfect\" is not supported by bench-qp \
+             (the recorded run must use the Kalman filter)"
+        )));
+    }
+    let full = EffectiveConfig::new(config.clone(), reference.end_time(), origin)?;
+    let h = config.run.h;
+    let n = full.n_samples();
+    let sampled = reference.sample(h, n);
+    let points = sampled.points();
+    let first_move = points.iter().position(|r| r.q != points[0].q).unwrap_or(0);
+    let k0 = window_start(n, first_move, steps);
+    // At least two samples, so that the duration is at least h.
+    let n_run = (k0 + steps).min(n).max(2.min(n));
+    let mut capped = full.config().clone();
+    capped.run.duration = Some((n_run as f64 - 0.5) * h);
+    let capped = EffectiveConfig::new(capped, reference.end_time(), origin)?;
+    debug_assert_eq!(capped.n_samples(), n_run);
+    let c = capped.config();
+    let total = 2 * n_run;
+    let record =
+        run_closed_loop_with_progress(&capped, reference, &mut |k, _| progress(k + 1, total))?;
+    if let Some(t) = record.diverged_at {
+        return Err(BenchError::Input(format!(
+            "{origin}: the closed loop at h = {h}, p = {}, m = {} diverged at t = {t} s",
+            c.mpc.p, c.mpc.m
+        )));
+    }
+
+    let settings = mpc_settings(c);
+    let mut mpc = MpcController::new(&settings).map_err(|e| BenchError::Setup {
+        h,
+        p: c.mpc.p,
+        m: c.mpc.m,
+        source: e,
+    })?;
+    let mut sensor = JointSensor::new(&c.noise);
+    let mut rec = Recorder::new(n_run - k0.min(n_run));
+    for (k, sample) in record.samples.iter().enumerate() {
+        let q = Vector6::from(sample.q);
+        let y = Vector6::from(sample.q_ref) - sensor.measure(&q);
+        let u_prev = Recorder::before(&mpc);
+        let u = mpc.step(&y, ReferencePreview::Zero).map_err(|e| {
+            BenchError::Internal(format!("re-running the controller at sample {k}: {e}"))
+        })?;
+        let u: [f64; N_JOINTS] = u.into();
+        if u.map(f64::to_bits) != sample.u.map(f64::to_bits) {
+            return Err(BenchError::Internal(format!(
+                "re-running the controller departed from the closed loop at sample {k}"
+            )));
+        }
+        if k >= k0 {
+            rec.after(&mpc, u_prev, RecordedPreview::Zero);
+        }
+        progress(n_run + k + 1, total);
+    }
+    Ok(rec.finish(&settings, n, k0))
+}
+
+/// A closed loop without files for unit tests: the nominal linear
+/// tracking-error plant (ë = u, sampled exactly) from 0.3 rad of error on
+/// every joint at rest, 2 s long, window from the start.
+#[cfg(test)]
+pub(crate) fn record_linear_loop(
     settings: &MpcSettings,
     steps: usize,
 ) -> Result<QpSequence, crate::control::MpcError> {
@@ -131,16 +215,13 @@ pub fn record_linear_loop(
     let n = (2.0 / h).round() as usize;
     let mut mpc = MpcController::new(settings)?;
     let (mut e, mut e_dot) = (Vector6::repeat(0.3), Vector6::<f64>::zeros());
-    let k0 = window_start(n, 0, steps);
     let mut rec = Recorder::new(steps.min(n));
-    for k in 0..(k0 + steps).min(n) {
+    for _ in 0..steps.min(n) {
         let u_prev = Recorder::before(&mpc);
         let u = mpc.step(&e, ReferencePreview::Zero)?;
-        if k >= k0 {
-            rec.after(&mpc, u_prev, RecordedPreview::Zero);
-        }
+        rec.after(&mpc, u_prev, RecordedPreview::Zero);
         e += e_dot * h + u * (h * h / 2.0);
         e_dot += u * h;
     }
-    Ok(rec.finish(settings, n, k0))
+    Ok(rec.finish(settings, n, 0))
 }

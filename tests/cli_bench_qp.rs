@@ -1,0 +1,385 @@
+//! `puma-mpc bench-qp` through the binary: a small case (h = 10 ms,
+//! p ∈ {10, 50}, m = 2) writes `bench.csv` with exactly the issue's
+//! columns, every solver matches the reference to 1e-6, `feasible` is
+//! `max_us < h`; the export reads back bit for bit and its θ is the
+//! optimum of its (P, q, Ω, ω) by the KKT conditions; bad flags exit 2 with
+//! one line.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use nalgebra::{DMatrix, DVector};
+use puma_mpc::control::AugState;
+use puma_mpc::experiments::bench_qp::{
+    case_settings, load_config, report::quantile, BenchCase, QpFormer, QpSample, RecordedPreview,
+    CSV_COLUMNS,
+};
+use puma_mpc::io::npy::read_f64;
+use puma_mpc::qp::SolverKind;
+
+fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// Runs `bench-qp` in `cwd` with the shipped reference and configuration.
+fn run_in(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+        .current_dir(cwd)
+        .arg("bench-qp")
+        .arg("--ref")
+        .arg(repo("data/steps.csv"))
+        .arg("--config")
+        .arg(repo("experiments/paper.toml"))
+        .args(args)
+        .output()
+        .expect("binary runs")
+}
+
+/// Reads bench.csv as (header, rows of fields).
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let header = r.headers().unwrap().iter().map(String::from).collect();
+    let rows = r
+        .records()
+        .map(|rec| rec.unwrap().iter().map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Lawson–Hanson non-negative least squares: λ ≥ 0 minimising ‖Aλ − b‖.
+fn nnls(a: &DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
+    let n = a.ncols();
+    let mut x = DVector::zeros(n);
+    let mut passive = vec![false; n];
+    for _ in 0..3 * n + 10 {
+        let w = a.transpose() * (b - a * &x);
+        let candidate = (0..n)
+            .filter(|&j| !passive[j] && w[j] > 1e-12 * (1.0 + w.amax()))
+            .max_by(|&i, &j| w[i].total_cmp(&w[j]));
+        let Some(j) = candidate else { break };
+        passive[j] = true;
+        loop {
+            let idx: Vec<usize> = (0..n).filter(|&i| passive[i]).collect();
+            let ap = a.select_columns(&idx);
+            let z = ap.clone().svd(true, true).solve(b, 1e-14).unwrap();
+            if z.iter().all(|&v| v > 0.0) {
+                x.fill(0.0);
+                for (k, &i) in idx.iter().enumerate() {
+                    x[i] = z[k];
+                }
+                break;
+            }
+            // Step back to the boundary and drop the variables that hit it.
+            let mut alpha = 1.0f64;
+            for (k, &i) in idx.iter().enumerate() {
+                if z[k] <= 0.0 {
+                    alpha = alpha.min(x[i] / (x[i] - z[k]));
+                }
+            }
+            for (k, &i) in idx.iter().enumerate() {
+                x[i] += alpha * (z[k] - x[i]);
+                if x[i] <= 1e-15 {
+                    x[i] = 0.0;
+                    passive[i] = false;
+                }
+            }
+        }
+    }
+    x
+}
+
+#[test]
+fn a_small_case_is_measured_checked_and_exported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let qps = tmp.path().join("qps");
+    let steps = 30;
+    let result = run_in(
+        tmp.path(),
+        &[
+            "--h",
+            "0.01",
+            "--p",
+            "10,50",
+            "--m",
+            "2",
+            "--steps",
+            &steps.to_string(),
+            "--out",
+            out.to_str().unwrap(),
+            "--export",
+            qps.to_str().unwrap(),
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "bench-qp failed: {stderr}");
+    let stdout = String::from_utf8_lossy(&result.stdout);
+    assert!(stdout.contains("median [µs]"), "{stdout}");
+
+    // bench.csv: the columns exactly, one row per (case, solver).
+    let (header, rows) = read_csv(&out.join("bench.csv"));
+    assert_eq!(header, CSV_COLUMNS);
+    let solvers = SolverKind::built_in();
+    assert_eq!(rows.len(), 2 * solvers.len());
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    for row in &rows {
+        let num = |name: &str| row[col(name)].parse::<f64>().unwrap();
+        let h = num("h");
+        let (p, m) = (num("p") as usize, num("m") as usize);
+        assert_eq!((h, m), (0.01, 2));
+        assert!(p == 10 || p == 50);
+        // n_var: 6m moves and 12 slacks (soft z bounds on every joint and
+        // side); rows: u and Δu both sides (4·6m), z both sides (2·6p),
+        // one per slack.
+        assert_eq!(num("n_var") as usize, 6 * m + 12);
+        assert_eq!(num("n_rows") as usize, 24 * m + 12 * p + 12);
+        assert_eq!(num("steps") as usize, steps);
+        assert_eq!(row[col("skipped")], "");
+        let max_dev = num("max_dev");
+        assert!(
+            max_dev <= 1e-6,
+            "{} at p = {p}: max_dev {max_dev}",
+            row[col("solver")]
+        );
+        let (median, p99, max) = (num("median_us"), num("p99_us"), num("max_us"));
+        assert!(0.0 < median && median <= p99 && p99 <= max);
+        let feasible: bool = row[col("feasible")].parse().unwrap();
+        assert_eq!(feasible, max < h * 1e6, "feasible must be max_us < h");
+        assert!(num("setup_us") > 0.0 && num("mean_iters") >= 0.0);
+    }
+    let names: Vec<&str> = rows.iter().map(|r| r[col("solver")].as_str()).collect();
+    for s in &solvers {
+        assert_eq!(names.iter().filter(|n| **n == s.as_str()).count(), 2);
+    }
+
+    // bench.json: the rows, the machine, the command line.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    assert_eq!(json["rows"].as_array().unwrap().len(), rows.len());
+    assert!(json["machine"]["cpu"]
+        .as_str()
+        .is_some_and(|s| !s.is_empty()));
+    assert!(json["machine"]["logical_cores"].as_u64().unwrap() >= 1);
+    assert!(json["machine"]["rustc"]
+        .as_str()
+        .unwrap()
+        .starts_with("rustc"));
+    assert!(json["machine"]["git_commit"].as_str().is_some());
+    let cmd: Vec<&str> = json["command_line"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert!(cmd.contains(&"bench-qp") && cmd.contains(&"10,50"));
+    for f in ["feasibility.png", "feasibility.svg"] {
+        let bytes = std::fs::read(out.join(f)).unwrap();
+        assert!(bytes.len() > 1000, "{f} is empty");
+    }
+    assert_eq!(
+        &std::fs::read(out.join("feasibility.png")).unwrap()[..4],
+        b"\x89PNG"
+    );
+
+    // The export.
+    let mut active_anywhere = 0;
+    let base = load_config(&repo("experiments/paper.toml"), &repo("data/steps.csv")).unwrap();
+    for p in [10, 50] {
+        let case = BenchCase { h: 0.01, p, m: 2 };
+        let dir = qps.join(case.dir_name());
+        let index: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap())
+                .unwrap();
+        assert_eq!(index["form"], "min ½θᵀPθ + qᵀθ s.t. Ωθ ≤ ω");
+        assert!(index["variables"]["slack_note"]
+            .as_str()
+            .unwrap()
+            .contains("leading 12 × 12 block of P is 2H"));
+
+        // P and Ω: bit for bit what the controller builds for this case.
+        let mut former = QpFormer::new(&case_settings(&base, &case)).unwrap();
+        let data = former.constraints().qp_data().clone();
+        let (n, nr) = (data.n_var(), data.n_rows());
+        let big_p = read_f64(&dir.join("P.npy")).unwrap();
+        let big_omega = read_f64(&dir.join("Omega.npy")).unwrap();
+        assert_eq!(big_p.shape, vec![n as u64, n as u64]);
+        assert_eq!(big_omega.shape, vec![nr as u64, n as u64]);
+        let row_major = |m: &faer::Mat<f64>| -> Vec<f64> {
+            (0..m.nrows())
+                .flat_map(|r| (0..m.ncols()).map(move |c| m[(r, c)]))
+                .collect()
+        };
+        assert_eq!(bits(&big_p.data), bits(&row_major(&data.hessian)));
+        assert_eq!(bits(&big_omega.data), bits(&row_major(&data.constraints)));
+
+        // q and ω: bit for bit what the controller forms from the recorded
+        // x̂ and u(k−1).
+        let x = read_f64(&dir.join("x.npy")).unwrap();
+        let u_prev = read_f64(&dir.join("u_prev.npy")).unwrap();
+        let q = read_f64(&dir.join("q.npy")).unwrap();
+        let omega = read_f64(&dir.join("omega.npy")).unwrap();
+        let theta = read_f64(&dir.join("theta.npy")).unwrap();
+        assert_eq!(q.shape, vec![steps as u64, n as u64]);
+        assert_eq!(omega.shape, vec![steps as u64, nr as u64]);
+        assert_eq!(theta.shape, vec![steps as u64, n as u64]);
+        let (mut qk, mut wk) = (vec![0.0; n], vec![0.0; nr]);
+        let pm = DMatrix::from_row_slice(n, n, &big_p.data);
+        let om = DMatrix::from_row_slice(nr, n, &big_omega.data);
+        let mut active_steps = 0;
+        for k in 0..steps {
+            let sample = QpSample {
+                x: AugState::from_column_slice(&x.data[18 * k..18 * (k + 1)]),
+                u_prev: std::array::from_fn(|j| u_prev.data[6 * k + j]),
+                preview: RecordedPreview::Zero,
+            };
+            former.form(&sample, &mut qk, &mut wk);
+            assert_eq!(bits(&qk), bits(&q.data[n * k..n * (k + 1)]), "q, step {k}");
+            assert_eq!(
+                bits(&wk),
+                bits(&omega.data[nr * k..nr * (k + 1)]),
+                "ω, step {k}"
+            );
+
+            // θ feasible within 1e-9 and optimal: with the rows active at θ
+            // (slack ≤ 1e-7, far below the next-smallest slack of a
+            // well-separated active set), the non-negative multipliers that
+            // best satisfy Pθ + q + Ω_Aᵀλ = 0 leave a residual of at most
+            // 1e-6 relative to ‖q‖ (Clarabel stops at gap and residuals of
+            // 1e-9 of its scaled data).
+            let th = DVector::from_column_slice(&theta.data[n * k..n * (k + 1)]);
+            let w = DVector::from_column_slice(&wk);
+            let slack = &w - &om * &th;
+            assert!(slack.min() >= -1e-9, "step {k}: Ωθ − ω = {}", -slack.min());
+            let active: Vec<usize> = (0..nr)
+                .filter(|&r| slack[r] <= 1e-7 * (1.0 + w[r].abs()))
+                .collect();
+            // The last 12 rows are −s ≤ 0, active whenever a slack is unused.
+            if active.iter().any(|&r| r < nr - 12) {
+                active_steps += 1;
+            }
+            let g = &pm * &th + DVector::from_column_slice(&qk);
+            let a = om.select_rows(&active).transpose();
+            let lambda = nnls(&a, &(-&g));
+            let residual = (&g + &a * &lambda).amax();
+            let scale = DVector::from_column_slice(&qk).amax().max(1.0);
+            assert!(
+                residual <= 1e-6 * scale,
+                "p = {p}, step {k}: stationarity residual {residual} (‖q‖ = {scale}, {} active)",
+                active.len()
+            );
+        }
+        eprintln!("p = {p}: {active_steps} of {steps} steps with active u, Δu or z rows");
+        active_anywhere += active_steps;
+
+        // Step times: what bench.csv summarises.
+        for s in &solvers {
+            let t = read_f64(&dir.join(format!("step_us_{}.npy", s.as_str()))).unwrap();
+            assert_eq!(t.shape, vec![steps as u64]);
+            let mut sorted = t.data.clone();
+            sorted.sort_by(f64::total_cmp);
+            let row = rows
+                .iter()
+                .find(|r| r[col("solver")] == s.as_str() && r[col("p")] == p.to_string())
+                .unwrap();
+            let get = |name: &str| row[col(name)].parse::<f64>().unwrap();
+            assert_eq!(quantile(&sorted, 0.5).to_bits(), get("median_us").to_bits());
+            assert_eq!(sorted[steps - 1].to_bits(), get("max_us").to_bits());
+        }
+    }
+    // The KKT check saw active bounds, not only interior solutions.
+    assert!(active_anywhere > 0);
+}
+
+/// Runs with a bad argument: exit code 2, one line on stderr starting with
+/// `needle`, nothing written.
+fn assert_user_error(args: &[&str], needle: &str) {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let mut all = args.to_vec();
+    all.extend(["--out", out.to_str().unwrap()]);
+    let result = run_in(tmp.path(), &all);
+    assert_eq!(result.status.code(), Some(2), "{args:?}");
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+    assert!(
+        stderr.starts_with(&format!("error: {needle}")),
+        "{args:?}: {stderr:?} should start with {needle:?}"
+    );
+    assert!(!out.exists(), "{args:?}: output written");
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        0,
+        "{args:?}: leftovers"
+    );
+}
+
+#[test]
+fn bad_flag_values_are_one_line_errors_with_exit_code_2() {
+    assert_user_error(&["--h", "0.01,0"], "--h: `0` must be a positive number");
+    assert_user_error(&["--h", "fast"], "--h: `fast` must be a positive number");
+    assert_user_error(&["--p", "10,x"], "--p: `x` must be a whole number");
+    assert_user_error(
+        &["--p", "4", "--m", "6"],
+        "--p: p = 4 is shorter than m = 6",
+    );
+    assert_user_error(&["--m", "0"], "--m: `0` must be a whole number");
+    assert_user_error(
+        &["--solver", "clarabel,daqp"],
+        "--solver: unknown QP solver `daqp` (valid: active-set, clarabel, osqp)",
+    );
+    assert_user_error(&["--steps", "-3"], "--steps: `-3` must be a whole number");
+    assert_user_error(
+        &["--lookahead", "1.5", "--p", "10"],
+        "--lookahead: sets p from h",
+    );
+    assert_user_error(&["--lookahead", "0"], "--lookahead: `0` must be a positive");
+}
+
+#[test]
+fn bad_files_and_existing_directories_are_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("nope.csv");
+    let result = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+        .current_dir(tmp.path())
+        .args(["bench-qp", "--ref", missing.to_str().unwrap()])
+        .args(["--config", repo("experiments/paper.toml").to_str().unwrap()])
+        .args(["--out", tmp.path().join("out").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(result.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("nope.csv"), "{stderr}");
+    assert!(!tmp.path().join("out").exists());
+
+    let existing = tmp.path().join("old");
+    std::fs::create_dir(&existing).unwrap();
+    std::fs::write(existing.join("keep.txt"), "mine").unwrap();
+    let result = run_in(
+        tmp.path(),
+        &[
+            "--h",
+            "0.01",
+            "--p",
+            "10",
+            "--m",
+            "2",
+            "--steps",
+            "2",
+            "--out",
+            existing.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(result.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(stderr.contains("already exists"), "{stderr}");
+    assert_eq!(
+        std::fs::read_to_string(existing.join("keep.txt")).unwrap(),
+        "mine"
+    );
+    assert_eq!(std::fs::read_dir(&existing).unwrap().count(), 1);
+}
