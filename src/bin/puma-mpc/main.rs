@@ -4,6 +4,7 @@
 //! Exit codes: 0 success, 1 internal failure (a bug), 2 the user's input or
 //! arguments (clap's own usage errors also exit with 2).
 
+mod bench_qp;
 mod dynamics;
 mod run_hw;
 mod serve_sim;
@@ -36,6 +37,9 @@ enum Command {
     /// Grid search over the controller's weights and horizons by closed-loop
     /// simulation: parallel, resumable, shardable across machines.
     Tune(tune::TuneArgs),
+    /// Which horizons and QP solvers meet the sample period, on the QP
+    /// sequence of a real closed-loop run.
+    BenchQp(bench_qp::BenchQpArgs),
     /// A virtual PUMA 560 behind the UDP robot protocol (docs/protocol.md),
     /// paced by the wall clock: the partner for run-hw dry runs and tests.
     ServeSim(serve_sim::ServeSimArgs),
@@ -58,6 +62,7 @@ fn main() -> ExitCode {
         Command::Dynamics(args) => dynamics::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Tune(args) => tune::run(args),
+        Command::BenchQp(args) => bench_qp::run(args),
         Command::ServeSim(args) => serve_sim::run(args),
         Command::RunHw(args) => run_hw::run(args),
     };

@@ -1,0 +1,476 @@
+//! Replaying a recorded QP sequence through one solver, timed.
+//!
+//! [`ReplayController`] is the predictive controller's step without its
+//! state estimator: from the recorded x̂(k|k), u(k−1) and preview it forms
+//! q = −ϑ and ω exactly as [`crate::control::MpcController`] does (the same
+//! [`CondensedPrediction`] and [`MpcConstraints`] code), solves warm-started
+//! as the real loop does (warm after an optimal solve, cold after a failure)
+//! and forms u(k) = u(k−1) + Δû(k|k). That whole step is what is timed.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector6;
+
+use super::sequence::{QpSample, QpSequence};
+use crate::control::discretise::tracking_error_model;
+use crate::control::{
+    AugmentedModel, CondensedPrediction, ConstraintBlock, MpcConstraints, MpcError, MpcSettings,
+};
+use crate::qp::{
+    build_solver, ClarabelSettings, ClarabelSolver, ConstraintRhs, QpData, QpError, QpSolver,
+    QpStatus, SolverKind,
+};
+
+/// The per-sample QP data of a tuning: q and ω from a recorded sample,
+/// formed exactly as [`crate::control::MpcController`] forms them.
+pub struct QpFormer {
+    prediction: CondensedPrediction,
+    constraints: MpcConstraints,
+    vartheta: Vec<f64>,
+}
+
+impl QpFormer {
+    /// Builds the model, Ψ/Θ/H and Ω/P of `settings`.
+    pub fn new(settings: &MpcSettings) -> Result<Self, MpcError> {
+        let t = &settings.tuning;
+        t.validate()?;
+        let model = AugmentedModel::from_discrete(&tracking_error_model(t.h)?);
+        let prediction = CondensedPrediction::new(&model, t.p, t.m, &t.ywt, &t.uwt)?;
+        let constraints = MpcConstraints::new(&prediction, &settings.constraints)?;
+        Ok(QpFormer {
+            vartheta: vec![0.0; constraints.n_moves()],
+            prediction,
+            constraints,
+        })
+    }
+
+    /// The constraints (Ω, P, row layout).
+    pub fn constraints(&self) -> &MpcConstraints {
+        &self.constraints
+    }
+
+    /// The condensed prediction (Ψ, Θ, H).
+    pub fn prediction(&self) -> &CondensedPrediction {
+        &self.prediction
+    }
+
+    /// Writes the move part of q = −ϑ into `q[..6m]`; the slack part is left
+    /// alone (it is constant). Allocation-free.
+    pub fn linear_term_into(&mut self, s: &QpSample, q: &mut [f64]) {
+        self.prediction
+            .vartheta_into(&s.x, &s.preview.as_preview(), &mut self.vartheta);
+        for (q, v) in q.iter_mut().zip(&self.vartheta) {
+            *q = -v;
+        }
+    }
+
+    /// Writes the whole q (length n_var) and ω (length n_rows) of a sample.
+    pub fn form(&mut self, s: &QpSample, q: &mut [f64], omega: &mut [f64]) {
+        self.constraints.fill_slack_linear_term(q);
+        self.linear_term_into(s, q);
+        self.constraints.rhs(&s.x, &s.u_prev).fill(omega);
+    }
+}
+
+/// The controller step of one solver on recorded states.
+pub struct ReplayController {
+    former: QpFormer,
+    solver: Box<dyn QpSolver>,
+    q: Vec<f64>,
+    theta: Vec<f64>,
+    solved_before: bool,
+}
+
+/// What one replayed step gave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReplayStep {
+    /// u(k).
+    pub u: Vector6<f64>,
+    /// The solver's status (`numerical` for an "optimal" non-finite move).
+    pub status: QpStatus,
+    /// Its iterations.
+    pub iterations: usize,
+    /// Rows active at its solution, as the solver counts them.
+    pub n_active: usize,
+}
+
+impl ReplayController {
+    /// Builds what [`crate::control::MpcController::new`] builds for the
+    /// QP (model, Ψ/Θ/H, Ω/P, the solver's set-up) with solver `kind`.
+    pub fn new(settings: &MpcSettings, kind: SolverKind) -> Result<Self, MpcError> {
+        Self::with_solver(settings, |data| build_solver(kind, data, &settings.qp))
+    }
+
+    /// As [`Self::new`] with the solver made by `build` from the QP data.
+    pub fn with_solver(
+        settings: &MpcSettings,
+        build: impl FnOnce(&QpData) -> Result<Box<dyn QpSolver>, QpError>,
+    ) -> Result<Self, MpcError> {
+        let former = QpFormer::new(settings)?;
+        let solver = build(former.constraints.qp_data())?;
+        let n_var = former.constraints.n_var();
+        let mut q = vec![0.0; n_var];
+        former.constraints.fill_slack_linear_term(&mut q);
+        Ok(ReplayController {
+            former,
+            solver,
+            q,
+            theta: vec![0.0; n_var],
+            solved_before: false,
+        })
+    }
+
+    /// The next step starts cold, as after construction.
+    pub fn reset(&mut self) {
+        self.solved_before = false;
+    }
+
+    /// The constraints (Ω, P, row layout).
+    pub fn constraints(&self) -> &MpcConstraints {
+        &self.former.constraints
+    }
+
+    /// The solution θ of the last step.
+    pub fn solution(&self) -> &[f64] {
+        &self.theta
+    }
+
+    /// The solver (its active rows and multipliers at the last solution).
+    pub fn solver(&self) -> &dyn QpSolver {
+        self.solver.as_ref()
+    }
+
+    /// Rows of u, Δu and z bounds active at the last solution (the slack
+    /// rows −s ≤ 0, active whenever a slack is unused, are not counted).
+    pub fn active_bound_rows(&self) -> usize {
+        let cons = &self.former.constraints;
+        self.solver
+            .active_rows()
+            .iter()
+            .filter(|&&r| cons.block_of(r) != ConstraintBlock::Slack)
+            .count()
+    }
+
+    /// The linear term q of the last step.
+    pub fn linear_term(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// One controller step on a recorded sample: q, ω, the solve
+    /// (warm-started after an optimal one), u(k). Allocation-free (the
+    /// solver aside).
+    pub fn step(&mut self, s: &QpSample) -> ReplayStep {
+        self.former.linear_term_into(s, &mut self.q);
+        let rhs = self.former.constraints.rhs(&s.x, &s.u_prev);
+        let info = self
+            .solver
+            .solve(&self.q, &rhs, self.solved_before, &mut self.theta);
+        let nu = self.former.constraints.n_moves();
+        let optimal =
+            info.status == QpStatus::Optimal && self.theta[..nu].iter().all(|v| v.is_finite());
+        self.solved_before = optimal;
+        let u = Vector6::from_fn(|j, _| s.u_prev[j] + self.theta[j]);
+        ReplayStep {
+            u,
+            status: if optimal || info.status != QpStatus::Optimal {
+                info.status
+            } else {
+                QpStatus::Numerical
+            },
+            iterations: info.iterations,
+            n_active: info.n_active,
+        }
+    }
+}
+
+/// The solver every other one is compared with: Clarabel, an interior-point
+/// method, so its answer does not depend on an active-set guess or on the
+/// warm start.
+pub const REFERENCE_SOLVER: SolverKind = SolverKind::Clarabel;
+
+/// The reference solver's tolerance (duality gap, absolute and relative,
+/// and feasibility), tighter than the controller's 1e-9: the soft-constraint
+/// penalty ρ₁ (7.5e6 at p = 150) makes a relative 1e-9 worth up to ~1e-6 in
+/// θ, while 1e-11 keeps the reference within ~4e-8 of the exact optimum on
+/// the recorded sequences (checked against KKT-exact active-set solutions).
+/// The same tolerance the active-set solver's tests use for Clarabel.
+pub const REFERENCE_TOLERANCE: f64 = 1e-11;
+
+/// Sets up the reference solver for `data`.
+pub fn reference_solver(data: &QpData) -> Result<Box<dyn QpSolver>, QpError> {
+    let settings = ClarabelSettings {
+        tolerance: REFERENCE_TOLERANCE,
+        ..ClarabelSettings::default()
+    };
+    Ok(Box::new(ClarabelSolver::new(data, &settings)?))
+}
+
+/// How a solver is run on a sequence.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReplaySettings {
+    /// Steps replayed untimed first (caches, lazy allocations), at most the
+    /// sequence's length; their times decide [`Self::skip_factor`].
+    pub warmup_steps: usize,
+    /// A solver whose mean warm-up step exceeds `skip_factor · h` is not
+    /// run further (the reference solver always is).
+    pub skip_factor: f64,
+    /// At most this many timed passes over the sequence, each from a cold
+    /// start; a step's time is its minimum over the passes.
+    pub max_passes: usize,
+    /// No further pass starts once the timed passes of a solver have taken
+    /// this long (so a slow solver gets one pass).
+    pub pass_budget: Duration,
+}
+
+impl Default for ReplaySettings {
+    /// 10 warm-up steps, skip beyond 100·h, up to 5 passes within 1 s.
+    fn default() -> Self {
+        ReplaySettings {
+            warmup_steps: 10,
+            skip_factor: 100.0,
+            max_passes: 5,
+            pass_budget: Duration::from_secs(1),
+        }
+    }
+}
+
+/// One solver's replay of a sequence.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverRun {
+    /// The solver.
+    pub solver: SolverKind,
+    /// The one-time set-up (model, Ψ/Θ/H, Ω/P, the solver's factorisations).
+    pub setup: Duration,
+    /// The timed steps, in order: each the minimum over the passes (the
+    /// warm-up steps when skipped).
+    pub step_times: Vec<Duration>,
+    /// Timed passes over the sequence.
+    pub passes: usize,
+    /// The longest single step seen in any pass (what a single pass would
+    /// report as the worst case, interference included).
+    pub max_single: Duration,
+    /// Iterations per timed step.
+    pub iterations: Vec<usize>,
+    /// Active u, Δu and z rows per timed step (slack rows not counted).
+    pub active: Vec<usize>,
+    /// Status per timed step.
+    pub status: Vec<QpStatus>,
+    /// θ of every timed step (row-major, steps × n_var).
+    pub theta: Vec<f64>,
+    /// Why the solver was not run over the whole sequence, if it was not.
+    pub skipped: Option<String>,
+}
+
+impl SolverRun {
+    /// Number of timed steps.
+    pub fn steps(&self) -> usize {
+        self.step_times.len()
+    }
+}
+
+/// Replays `seq` through `kind`: set-up (timed), warm-up, then every
+/// sample timed from a cold start. With `is_reference` the solver is the
+/// reference ([`reference_solver`], `kind` must be [`REFERENCE_SOLVER`]) and
+/// never skipped. `progress` is called after every step with the step
+/// count.
+pub fn replay(
+    seq: &QpSequence,
+    kind: SolverKind,
+    is_reference: bool,
+    settings: &ReplaySettings,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SolverRun, MpcError> {
+    let t0 = Instant::now();
+    let mut ctl = if is_reference {
+        debug_assert_eq!(kind, REFERENCE_SOLVER);
+        ReplayController::with_solver(&seq.settings, reference_solver)?
+    } else {
+        ReplayController::new(&seq.settings, kind)?
+    };
+    let setup = t0.elapsed();
+    let n_var = ctl.constraints().n_var();
+    let h = seq.settings.tuning.h;
+    let n = seq.samples.len();
+    let mut run = SolverRun {
+        solver: kind,
+        setup,
+        step_times: Vec::with_capacity(n),
+        iterations: Vec::with_capacity(n),
+        active: Vec::with_capacity(n),
+        status: Vec::with_capacity(n),
+        theta: Vec::with_capacity(n * n_var),
+        passes: 0,
+        max_single: Duration::ZERO,
+        skipped: None,
+    };
+    let warmup = settings.warmup_steps.min(n);
+    let record = |run: &mut SolverRun, ctl: &ReplayController, t: Duration, s: ReplayStep| {
+        run.step_times.push(t);
+        run.iterations.push(s.iterations);
+        run.active.push(ctl.active_bound_rows());
+        run.status.push(s.status);
+        run.theta.extend_from_slice(ctl.solution());
+    };
+    for s in &seq.samples[..warmup] {
+        let t = Instant::now();
+        let out = ctl.step(s);
+        let dt = t.elapsed();
+        record(&mut run, &ctl, dt, out);
+        progress(1);
+    }
+    let limit = settings.skip_factor * h;
+    let mean = if warmup > 0 {
+        run.step_times
+            .iter()
+            .map(Duration::as_secs_f64)
+            .sum::<f64>()
+            / warmup as f64
+    } else {
+        0.0
+    };
+    run.max_single = run.step_times.iter().copied().max().unwrap_or_default();
+    if !is_reference && mean > limit {
+        run.skipped = Some(format!(
+            "{:.3} ms per step on the first {warmup} steps > {}·h = {:.3} ms",
+            mean * 1e3,
+            settings.skip_factor,
+            limit * 1e3
+        ));
+        progress(n);
+        return Ok(run);
+    }
+    run.step_times.clear();
+    run.iterations.clear();
+    run.active.clear();
+    run.status.clear();
+    run.theta.clear();
+    run.max_single = Duration::ZERO;
+    // The first pass records everything; later ones only their times. The
+    // solver is deterministic, so every pass solves the same QPs the same
+    // way; the minimum over passes removes what other processes on a shared
+    // machine add (preemption, cache eviction), not the solver's own work.
+    let timed = Instant::now();
+    while run.passes < settings.max_passes.max(1)
+        && (run.passes == 0 || timed.elapsed() < settings.pass_budget)
+    {
+        ctl.reset();
+        for (k, s) in seq.samples.iter().enumerate() {
+            let t = Instant::now();
+            let out = ctl.step(s);
+            let dt = t.elapsed();
+            run.max_single = run.max_single.max(dt);
+            if run.passes == 0 {
+                record(&mut run, &ctl, dt, out);
+                progress(1);
+            } else {
+                run.step_times[k] = run.step_times[k].min(dt);
+            }
+        }
+        run.passes += 1;
+    }
+    Ok(run)
+}
+
+/// The largest |θ_k − θ_ref,k| over the steps both have and every
+/// component; infinite if a solution is not finite.
+pub fn max_deviation(theta: &[f64], reference: &[f64]) -> f64 {
+    let mut worst = 0.0f64;
+    for (a, b) in theta.iter().zip(reference) {
+        let d = (a - b).abs();
+        if !d.is_finite() {
+            return f64::INFINITY;
+        }
+        worst = worst.max(d);
+    }
+    worst
+}
+
+/// [`max_deviation`] of `theta` (steps × n_var) from the reference run's
+/// solutions, over the steps the reference solved optimally (a reference
+/// failure is reported on the reference's own row).
+pub fn deviation_from_reference(theta: &[f64], reference: &SolverRun, n_var: usize) -> f64 {
+    let mut worst = 0.0f64;
+    for (k, (a, b)) in theta
+        .chunks(n_var)
+        .zip(reference.theta.chunks(n_var))
+        .enumerate()
+    {
+        if reference.status[k] == QpStatus::Optimal {
+            worst = worst.max(max_deviation(a, b));
+        }
+    }
+    worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::sequence::record_linear_loop;
+    use super::*;
+    use crate::control::MpcTuning;
+
+    fn settings() -> MpcSettings {
+        MpcSettings {
+            tuning: MpcTuning {
+                p: 20,
+                m: 3,
+                ..MpcTuning::paper()
+            },
+            solver: SolverKind::Clarabel,
+            ..MpcSettings::default()
+        }
+    }
+
+    #[test]
+    fn a_replayed_step_is_the_controllers_step_bit_for_bit() {
+        // The loop's own controller solved these QPs with the same solver
+        // from the same (x̂, u(k−1)); the replay must form the same q and ω
+        // and so get the same θ, to the bit.
+        let seq = record_linear_loop(&settings(), 25).unwrap();
+        assert_eq!(seq.samples.len(), 25);
+        let mut ctl = ReplayController::new(&seq.settings, SolverKind::Clarabel).unwrap();
+        let n = ctl.constraints().n_var();
+        let mut some_active = false;
+        for (k, s) in seq.samples.iter().enumerate() {
+            let out = ctl.step(s);
+            assert_eq!(out.status, QpStatus::Optimal);
+            some_active |= out.n_active > 0;
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(ctl.solution()),
+                bits(&seq.loop_theta[n * k..n * (k + 1)]),
+                "step {k}"
+            );
+            // u(k) is the next sample's u(k−1).
+            if let Some(next) = seq.samples.get(k + 1) {
+                let u: [f64; 6] = out.u.into();
+                assert_eq!(bits(&u), bits(&next.u_prev), "step {k}");
+            }
+        }
+        assert!(some_active, "the sequence should exercise the constraints");
+    }
+
+    #[test]
+    fn a_slow_solver_is_skipped_with_its_reason_and_the_reference_never() {
+        let seq = record_linear_loop(&settings(), 12).unwrap();
+        // A skip factor of 0 makes every solver "too slow".
+        let strict = ReplaySettings {
+            warmup_steps: 3,
+            skip_factor: 0.0,
+            ..ReplaySettings::default()
+        };
+        let mut calls = 0;
+        let run = replay(&seq, SolverKind::Clarabel, false, &strict, &mut |k| {
+            calls += k
+        })
+        .unwrap();
+        let why = run.skipped.as_deref().unwrap();
+        assert!(why.contains("on the first 3 steps > 0·h"), "{why}");
+        assert_eq!(run.steps(), 3);
+        assert_eq!(calls, 3 + 12);
+        let reference = replay(&seq, SolverKind::Clarabel, true, &strict, &mut |_| {}).unwrap();
+        assert!(reference.skipped.is_none());
+        assert_eq!(reference.steps(), 12);
+        assert!(reference.status.iter().all(|s| *s == QpStatus::Optimal));
+        assert!(reference.passes >= 1 && reference.max_single >= reference.step_times[0]);
+    }
+}

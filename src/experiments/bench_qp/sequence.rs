@@ -1,0 +1,227 @@
+//! The QP sequence of a real closed-loop run: per sample the controller's
+//! state estimate x̂(k|k), u(k−1) and reference preview, which is all the
+//! per-sample QP data (q and ω) depends on.
+
+use nalgebra::Vector6;
+
+use super::BenchError;
+use crate::config::{Config, EffectiveConfig, EstimatorKind};
+use crate::control::{AugState, MpcController, MpcSettings, ReferencePreview, N_JOINTS};
+use crate::qp::QpStatus;
+use crate::reference::Reference;
+use crate::sim::closed_loop::{mpc_settings, run_closed_loop_with_progress};
+use crate::sim::plant::JointSensor;
+
+/// The reference preview of one sample, as the controller was given it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RecordedPreview {
+    /// T = 0 (the paper's: z = e should vanish).
+    Zero,
+    /// A full horizon `T[6(i−1) + j]` (length 6p).
+    Horizon(Vec<f64>),
+}
+
+impl RecordedPreview {
+    /// As the controller takes it.
+    pub fn as_preview(&self) -> ReferencePreview<'_> {
+        match self {
+            RecordedPreview::Zero => ReferencePreview::Zero,
+            RecordedPreview::Horizon(t) => ReferencePreview::Horizon(t),
+        }
+    }
+}
+
+/// One sample's QP inputs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct QpSample {
+    /// x̂(k|k), the state the controller predicted from.
+    pub x: AugState,
+    /// u(k−1).
+    pub u_prev: [f64; N_JOINTS],
+    /// The reference preview.
+    pub preview: RecordedPreview,
+}
+
+/// A recorded sequence of one (h, p, m): the samples to replay and where
+/// they sit in the run.
+#[derive(Clone, Debug)]
+pub struct QpSequence {
+    /// The controller the run used (its solver is the one that ran the loop).
+    pub settings: MpcSettings,
+    /// Samples of the whole run.
+    pub run_samples: usize,
+    /// Index in the run of `samples[0]`.
+    pub first_sample: usize,
+    /// The replayed samples.
+    pub samples: Vec<QpSample>,
+    /// The loop's own solution θ of each replayed sample (row-major,
+    /// samples × n_var).
+    pub loop_theta: Vec<f64>,
+    /// Samples of the window whose QP the loop did not solve optimally.
+    pub loop_non_optimal: usize,
+}
+
+/// Records the QP inputs while a controller runs: call [`Self::before`] and
+/// [`Self::after`] around each step of the window.
+pub(crate) struct Recorder {
+    samples: Vec<QpSample>,
+    theta: Vec<f64>,
+    non_optimal: usize,
+}
+
+impl Recorder {
+    pub(crate) fn new(capacity: usize) -> Self {
+        Recorder {
+            samples: Vec::with_capacity(capacity),
+            theta: Vec::new(),
+            non_optimal: 0,
+        }
+    }
+
+    /// u(k−1) as the controller holds it before the step.
+    pub(crate) fn before(mpc: &MpcController) -> [f64; N_JOINTS] {
+        (*mpc.u_prev()).into()
+    }
+
+    pub(crate) fn after(
+        &mut self,
+        mpc: &MpcController,
+        u_prev: [f64; N_JOINTS],
+        preview: RecordedPreview,
+    ) {
+        self.samples.push(QpSample {
+            x: *mpc.state_estimate(),
+            u_prev,
+            preview,
+        });
+        self.theta.extend_from_slice(mpc.last_solution());
+        if mpc.last_record().status != QpStatus::Optimal {
+            self.non_optimal += 1;
+        }
+    }
+
+    pub(crate) fn finish(
+        self,
+        settings: &MpcSettings,
+        run_samples: usize,
+        first_sample: usize,
+    ) -> QpSequence {
+        QpSequence {
+            settings: settings.clone(),
+            run_samples,
+            first_sample,
+            samples: self.samples,
+            loop_theta: self.theta,
+            loop_non_optimal: self.non_optimal,
+        }
+    }
+}
+
+/// Where a window of `steps` samples starts in a run of `n` samples whose
+/// reference first moves at sample `first_move`: there, so the window holds
+/// the transients rather than the rest before them (or as late as fits).
+pub fn window_start(n: usize, first_move: usize, steps: usize) -> usize {
+    first_move.min(n.saturating_sub(steps))
+}
+
+/// Records the QP sequence of one closed-loop run of `config` on
+/// `reference` with the simulation engine ([`run_closed_loop_with_progress`],
+/// what `simulate` runs), keeping a window of at most `steps` samples from
+/// where the reference first moves.
+///
+/// The engine does not expose its controller, so the controller's inputs
+/// are recovered exactly: a second [`MpcController`] built from the same
+/// settings is fed the same measurements (the recorded true angles through
+/// an identically seeded [`JointSensor`]), and since a controller is
+/// deterministic it retraces the run; its u(k) is checked against the
+/// engine's bit for bit on every sample. The run is cut at the window's
+/// end. `progress(done, total)` counts samples of both passes.
+pub fn record_closed_loop(
+    config: &Config,
+    origin: &str,
+    reference: &Reference,
+    steps: usize,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<QpSequence, BenchError> {
+    if config.controller.estimator == EstimatorKind::Perfect {
+        return Err(BenchError::Input(format!(
+            "{origin}: `controller.estimator` = \"perfect\" is not supported by bench-qp \
+             (the recorded run must use the Kalman filter)"
+        )));
+    }
+    let full = EffectiveConfig::new(config.clone(), reference.end_time(), origin)?;
+    let h = config.run.h;
+    let n = full.n_samples();
+    let sampled = reference.sample(h, n);
+    let points = sampled.points();
+    let first_move = points.iter().position(|r| r.q != points[0].q).unwrap_or(0);
+    let k0 = window_start(n, first_move, steps);
+    // At least two samples, so that the duration is at least h.
+    let n_run = (k0 + steps).min(n).max(2.min(n));
+    let mut capped = full.config().clone();
+    capped.run.duration = Some((n_run as f64 - 0.5) * h);
+    let capped = EffectiveConfig::new(capped, reference.end_time(), origin)?;
+    debug_assert_eq!(capped.n_samples(), n_run);
+    let c = capped.config();
+    let total = 2 * n_run;
+    let record =
+        run_closed_loop_with_progress(&capped, reference, &mut |k, _| progress(k + 1, total))?;
+    if let Some(t) = record.diverged_at {
+        return Err(BenchError::Input(format!(
+            "{origin}: the closed loop at h = {h}, p = {}, m = {} diverged at t = {t} s",
+            c.mpc.p, c.mpc.m
+        )));
+    }
+
+    let settings = mpc_settings(c);
+    let mut mpc = MpcController::new(&settings).map_err(|e| BenchError::Setup {
+        h,
+        p: c.mpc.p,
+        m: c.mpc.m,
+        source: e,
+    })?;
+    let mut sensor = JointSensor::new(&c.noise);
+    let mut rec = Recorder::new(n_run - k0.min(n_run));
+    for (k, sample) in record.samples.iter().enumerate() {
+        let q = Vector6::from(sample.q);
+        let y = Vector6::from(sample.q_ref) - sensor.measure(&q);
+        let u_prev = Recorder::before(&mpc);
+        let u = mpc.step(&y, ReferencePreview::Zero).map_err(|e| {
+            BenchError::Internal(format!("re-running the controller at sample {k}: {e}"))
+        })?;
+        let u: [f64; N_JOINTS] = u.into();
+        if u.map(f64::to_bits) != sample.u.map(f64::to_bits) {
+            return Err(BenchError::Internal(format!(
+                "re-running the controller departed from the closed loop at sample {k}"
+            )));
+        }
+        if k >= k0 {
+            rec.after(&mpc, u_prev, RecordedPreview::Zero);
+        }
+        progress(n_run + k + 1, total);
+    }
+    Ok(rec.finish(&settings, n, k0))
+}
+
+/// A closed loop without files for unit tests: the nominal linear
+/// tracking-error plant (ë = u, sampled exactly) from 0.3 rad of error on
+/// every joint at rest, 2 s long, window from the start.
+#[cfg(test)]
+pub(crate) fn record_linear_loop(
+    settings: &MpcSettings,
+    steps: usize,
+) -> Result<QpSequence, crate::control::MpcError> {
+    let h = settings.tuning.h;
+    let n = (2.0 / h).round() as usize;
+    let mut mpc = MpcController::new(settings)?;
+    let (mut e, mut e_dot) = (Vector6::repeat(0.3), Vector6::<f64>::zeros());
+    let mut rec = Recorder::new(steps.min(n));
+    for _ in 0..steps.min(n) {
+        let u_prev = Recorder::before(&mpc);
+        let u = mpc.step(&e, ReferencePreview::Zero)?;
+        rec.after(&mpc, u_prev, RecordedPreview::Zero);
+        e += e_dot * h + u * (h * h / 2.0);
+        e_dot += u * h;
+    }
+    Ok(rec.finish(settings, n, 0))
+}
