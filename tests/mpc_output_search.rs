@@ -1,5 +1,6 @@
-//! The closed-form most-violated-row search of the MPC's output row groups
-//! (`MpcRhs::most_violated`) against the dense scan it replaces: the same
+//! The closed-form most-violated-row search of the MPC's row groups
+//! (`MpcRhs::most_violated`: output groups by their quadratic tail, u and Δu
+//! groups by a running sum) against the dense scan it replaces: the same
 //! largest violation on random states and moves, and the same QP solution
 //! when the active-set solver uses it instead of scanning all rows.
 //!
@@ -72,7 +73,7 @@ fn scanned_max(
 }
 
 #[test]
-fn the_closed_form_finds_the_scanned_maximum_of_every_output_group() {
+fn the_closed_form_finds_the_scanned_maximum_of_every_output_and_input_group() {
     let mut rng = ChaCha8Rng::seed_from_u64(0x0e5);
     for (h, p, m) in [
         (0.01, 150, 6),
@@ -98,11 +99,8 @@ fn the_closed_form_finds_the_scanned_maximum_of_every_output_group() {
                     .collect();
                 for (g, info) in cons.groups().iter().enumerate() {
                     let found = rhs.most_violated(g, &theta);
-                    let is_output = matches!(
-                        info.block,
-                        ConstraintBlock::ZUpper | ConstraintBlock::ZLower
-                    );
-                    assert_eq!(found.is_some(), is_output, "group {g} ({:?})", info.block);
+                    let searched = info.block != ConstraintBlock::Slack;
+                    assert_eq!(found.is_some(), searched, "group {g} ({:?})", info.block);
                     let Some((row, v)) = found else { continue };
                     let (_, v_scan) = scanned_max(&cons, &rhs, g, &theta);
                     assert!(

@@ -645,14 +645,47 @@ impl ConstraintRhs for MpcRhs<'_> {
     }
 
     /// Output groups: the exact closed-form search (module
-    /// `output_search`); other groups: `None` (the solver scans them, they
-    /// have m rows).
+    /// `output_search`); u and Δu groups: a running sum over the joint's m
+    /// moves (their rows of Ω are exactly ±1 on the moves up to i, or on
+    /// move i alone); slack groups: `None` (the solver scans them).
     fn most_violated(&self, group: usize, theta: &[f64]) -> Option<(usize, f64)> {
-        self.constraints
-            .output_search
-            .get(group)?
-            .as_ref()?
-            .most_violated(theta, &self.x)
+        let c = self.constraints;
+        let g = c.groups.get(group)?;
+        let j = g.joint;
+        let spec = &c.spec;
+        // Violation of row t: sign·(Σ or single move) − ω_t, ω_t constant in t.
+        let (sign, cumulative, omega) = match g.block {
+            ConstraintBlock::UUpper => (1.0, true, spec.u_max[j] - self.u_prev[j]),
+            ConstraintBlock::ULower => (-1.0, true, -spec.u_min[j] + self.u_prev[j]),
+            ConstraintBlock::DuUpper | ConstraintBlock::DuLower => {
+                let sign = if g.block == ConstraintBlock::DuUpper {
+                    1.0
+                } else {
+                    -1.0
+                };
+                (sign, false, spec.du_max[j])
+            }
+            ConstraintBlock::ZUpper | ConstraintBlock::ZLower => {
+                return c.output_search[group]
+                    .as_ref()?
+                    .most_violated(theta, &self.x)
+            }
+            ConstraintBlock::Slack => return None,
+        };
+        // Rows t = 0..len are moves t of joint j (checked at construction).
+        let mut sum = 0.0;
+        let mut best: Option<(usize, f64)> = None;
+        for t in 0..g.len {
+            let move_t = theta[N_JOINTS * t + j];
+            sum = if cumulative { sum + move_t } else { move_t };
+            let v = sign * sum - omega;
+            match best {
+                // A NaN wins and stays: NaN data must not pass as satisfied.
+                Some((_, bv)) if bv.is_nan() || !(v.is_nan() || v > bv) => {}
+                _ => best = Some((g.first_row + g.stride * t, v)),
+            }
+        }
+        best
     }
 
     /// Block by block: the z blocks of joints that all have a bound are

@@ -26,8 +26,11 @@ const QUADRATIC_TAIL_TOL: f64 = 1e-9;
 
 /// The most columns of θ or x a searched group may touch (the gather buffers
 /// live on the stack); a group touching more is scanned by the solver. The
-/// MPC's output rows touch m + 1 columns of θ and 3 of x.
-const MAX_GATHER: usize = 64;
+/// MPC's output rows touch m + 1 columns of θ and 3 of x. The buffers are
+/// zeroed on every call, so they are kept to what a control horizon of up
+/// to 31 moves and a state touched in up to 8 entries need.
+const MAX_GATHER: usize = 32;
+const MAX_GATHER_X: usize = 8;
 
 /// The compact rows of one output row group: the columns of θ and x its
 /// rows touch, and their coefficients, so that a row's violation costs
@@ -76,7 +79,7 @@ impl OutputRowSearch {
         };
         let theta_cols = used(n_theta, &omega);
         let x_cols = used(n_x, &psi);
-        if theta_cols.len() > MAX_GATHER || x_cols.len() > MAX_GATHER {
+        if theta_cols.len() > MAX_GATHER || x_cols.len() > MAX_GATHER_X {
             return None;
         }
         let tail_start = m.saturating_sub(1).min(len);
@@ -134,7 +137,7 @@ impl OutputRowSearch {
     pub fn most_violated(&self, theta: &[f64], x: &[f64]) -> Option<(usize, f64)> {
         // Gather once, so that each row is two contiguous dot products.
         let mut theta_g = [0.0; MAX_GATHER];
-        let mut x_g = [0.0; MAX_GATHER];
+        let mut x_g = [0.0; MAX_GATHER_X];
         let (nt, nx) = (self.theta_cols.len(), self.x_cols.len());
         for (g, &c) in theta_g.iter_mut().zip(&self.theta_cols) {
             *g = theta[c];

@@ -309,9 +309,14 @@ impl QpSolver for ActiveSetSolver {
         }
         self.active_pairs.clear();
         for part in &self.parts {
-            self.active_pairs.extend(part.active());
+            // Insertion into row order: a few dozen rows at most, most of
+            // them already in order (parts own ascending row groups), where
+            // a general sort's set-up costs more than the sort.
+            for pair in part.active() {
+                let at = self.active_pairs.partition_point(|&(r, _)| r < pair.0);
+                self.active_pairs.insert(at, pair);
+            }
         }
-        self.active_pairs.sort_unstable_by_key(|&(r, _)| r);
         self.active_rows.clear();
         self.active_multipliers.clear();
         for &(r, u) in &self.active_pairs {
