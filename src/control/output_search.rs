@@ -31,6 +31,8 @@ const QUADRATIC_TAIL_TOL: f64 = 1e-9;
 /// to 31 moves and a state touched in up to 8 entries need.
 const MAX_GATHER: usize = 32;
 const MAX_GATHER_X: usize = 8;
+/// The gather buffer: both, rounded up to whole chunks of four.
+const MAX_WIDTH: usize = MAX_GATHER + MAX_GATHER_X;
 
 /// The compact rows of one output row group: the columns of θ and x its
 /// rows touch, and their coefficients, so that a row's violation costs
@@ -45,12 +47,13 @@ pub(super) struct OutputRowSearch {
     /// quadratic tail starts: i = m.
     tail_start: usize,
     theta_cols: Vec<usize>,
-    /// Row-major len × theta_cols.len(): Ω of the group's rows.
-    theta_coef: Vec<f64>,
     x_cols: Vec<usize>,
-    /// Row-major len × x_cols.len(): the sign of x in `Ω_rθ − ω_r` (+Ψ for
-    /// an upper bound, −Ψ for a lower one).
-    x_coef: Vec<f64>,
+    /// Row-major len × `width`: per row, Ω on `theta_cols`, then the sign of
+    /// x in `Ω_rθ − ω_r` (+Ψ for an upper bound, −Ψ for a lower one) on
+    /// `x_cols`, then zeros up to a multiple of 4, so that a row's violation
+    /// is one dot product in whole chunks of four.
+    coef: Vec<f64>,
+    width: usize,
     /// The constant of `Ω_rθ − ω_r`: −z_max, or +z_min.
     offset: f64,
 }
@@ -96,58 +99,59 @@ impl OutputRowSearch {
         if !quadratic {
             return None;
         }
-        let theta_coef = (0..len)
-            .flat_map(|t| theta_cols.iter().map(move |&c| (t, c)))
-            .map(|(t, c)| omega(t, c))
-            .collect();
-        let x_coef = (0..len)
-            .flat_map(|t| x_cols.iter().map(move |&c| (t, c)))
-            .map(|(t, c)| x_sign * psi(t, c))
-            .collect();
+        let (nt, nx) = (theta_cols.len(), x_cols.len());
+        let width = (nt + nx).div_ceil(4) * 4;
+        let mut coef = vec![0.0; len * width];
+        for (t, row) in coef.chunks_exact_mut(width).enumerate() {
+            for (k, &c) in theta_cols.iter().enumerate() {
+                row[k] = omega(t, c);
+            }
+            for (k, &c) in x_cols.iter().enumerate() {
+                row[nt + k] = x_sign * psi(t, c);
+            }
+        }
         Some(Self {
             first_row,
             stride,
             len,
             tail_start,
             theta_cols,
-            theta_coef,
             x_cols,
-            x_coef,
+            coef,
+            width,
             offset,
         })
     }
 
-    /// `Ω_rθ − ω_r` of the group's row t, for θ and x gathered onto the
-    /// group's columns.
+    /// `Ω_rθ − ω_r` of the group's row t, for θ and x gathered (in that
+    /// order, zero padded) onto the group's columns.
     #[inline]
-    fn violation(&self, t: usize, theta: &[f64], x: &[f64]) -> f64 {
-        let nt = self.theta_cols.len();
-        let nx = self.x_cols.len();
-        let mut v = self.offset;
-        for (a, b) in self.theta_coef[t * nt..(t + 1) * nt].iter().zip(theta) {
-            v += a * b;
+    fn violation(&self, t: usize, gathered: &[f64]) -> f64 {
+        let row = &self.coef[t * self.width..(t + 1) * self.width];
+        // Four partial sums: one running sum is bound by the add latency.
+        let mut acc = [0.0; 4];
+        for (a, b) in row.chunks_exact(4).zip(gathered.chunks_exact(4)) {
+            acc[0] += a[0] * b[0];
+            acc[1] += a[1] * b[1];
+            acc[2] += a[2] * b[2];
+            acc[3] += a[3] * b[3];
         }
-        for (a, b) in self.x_coef[t * nx..(t + 1) * nx].iter().zip(x) {
-            v += a * b;
-        }
-        v
+        self.offset + ((acc[0] + acc[2]) + (acc[1] + acc[3]))
     }
 
     /// The group's most violated row and its violation, for θ and the state x.
     pub fn most_violated(&self, theta: &[f64], x: &[f64]) -> Option<(usize, f64)> {
-        // Gather once, so that each row is two contiguous dot products.
-        let mut theta_g = [0.0; MAX_GATHER];
-        let mut x_g = [0.0; MAX_GATHER_X];
-        let (nt, nx) = (self.theta_cols.len(), self.x_cols.len());
-        for (g, &c) in theta_g.iter_mut().zip(&self.theta_cols) {
+        // Gather once, so that each row is one contiguous dot product.
+        let mut gathered = [0.0; MAX_WIDTH];
+        let nt = self.theta_cols.len();
+        for (g, &c) in gathered.iter_mut().zip(&self.theta_cols) {
             *g = theta[c];
         }
-        for (g, &c) in x_g.iter_mut().zip(&self.x_cols) {
+        for (g, &c) in gathered[nt..].iter_mut().zip(&self.x_cols) {
             *g = x[c];
         }
-        argmax_quadratic_tail(self.len, self.tail_start, |t| {
-            self.violation(t, &theta_g[..nt], &x_g[..nx])
-        })
-        .map(|(t, v)| (self.first_row + self.stride * t, v))
+        let gathered = &gathered[..self.width];
+        argmax_quadratic_tail(self.len, self.tail_start, |t| self.violation(t, gathered))
+            .map(|(t, v)| (self.first_row + self.stride * t, v))
     }
 }
