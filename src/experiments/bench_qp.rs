@@ -46,7 +46,7 @@ pub use sequence::{QpSample, QpSequence, RecordedPreview};
 use crate::config::{self, Config, ConfigError, OuterKind};
 use crate::control::{MpcError, MpcSettings};
 use crate::experiments::machine::MachineInfo;
-use crate::io::run_dir::{utc_timestamp, RunDir, RunDirError};
+use crate::io::run_dir::{default_dir_named, RunDir, RunDirError};
 use crate::plot::{
     self,
     feasibility::{FeasibilityLine, FeasibilityPoint},
@@ -175,18 +175,7 @@ fn unit_cost(kind: SolverKind, case: &BenchCase) -> u64 {
 /// The default results directory: `runs/bench-qp-<YYYYMMDD-HHMMSS>` (UTC),
 /// with `-2`, `-3`, … appended if that exists.
 pub fn default_out_dir(root: &Path) -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let stamp = format!("bench-qp-{}", utc_timestamp(secs));
-    let first = root.join(&stamp);
-    if !first.exists() {
-        return first;
-    }
-    (2..)
-        .map(|i| root.join(format!("{stamp}-{i}")))
-        .find(|p| !p.exists())
-        .unwrap_or(first)
+    default_dir_named(root, "bench-qp-")
 }
 
 fn run_dir_error(e: RunDirError) -> BenchError {

@@ -8,40 +8,7 @@ use serde::Serialize;
 
 use super::link::LinkCounters;
 use super::realtime::{LoopOutcome, TimingRow};
-
-/// Median, 99th percentile (nearest rank) and maximum, µs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct Percentiles {
-    /// Median.
-    pub median: f64,
-    /// 99th percentile, nearest rank.
-    pub p99: f64,
-    /// Largest.
-    pub max: f64,
-}
-
-impl Percentiles {
-    /// Of `values` (all 0 when empty).
-    pub fn of(values: &[f64]) -> Self {
-        if values.is_empty() {
-            return Percentiles::default();
-        }
-        let mut v = values.to_vec();
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        let median = if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        };
-        let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
-        Percentiles {
-            median,
-            p99: v[rank - 1],
-            max: v[n - 1],
-        }
-    }
-}
+use crate::sim::record::TimeStats;
 
 /// The deadline statistics of a run, as the controller saw them.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -51,7 +18,7 @@ pub struct DeadlineStats {
     /// Periods answered.
     pub periods: u64,
     /// Controller step (State received → Command sent), µs.
-    pub compute_us: Percentiles,
+    pub compute_us: TimeStats,
     /// Smallest estimated slack to the robot's deadline, µs.
     pub min_slack_us: f64,
     /// Answers that left after the (estimated) deadline.
@@ -71,7 +38,7 @@ impl DeadlineStats {
         DeadlineStats {
             period: h,
             periods: outcome.timing.len() as u64,
-            compute_us: Percentiles::of(&compute),
+            compute_us: TimeStats::of(&compute),
             min_slack_us: outcome
                 .timing
                 .iter()

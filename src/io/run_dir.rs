@@ -151,10 +151,17 @@ impl Drop for RunDir {
 /// `runs/<UTC timestamp>` (YYYYMMDD-HHMMSS), with `-2`, `-3`, … appended if
 /// that exists already.
 pub fn default_run_dir(root: &Path) -> PathBuf {
+    default_dir_named(root, "")
+}
+
+/// `root/<prefix><UTC timestamp>` (YYYYMMDD-HHMMSS), with `-2`, `-3`, …
+/// appended if that exists already: the default output directory of a
+/// command (`prefix` e.g. `"bench-qp-"`).
+pub fn default_dir_named(root: &Path, prefix: &str) -> PathBuf {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let stamp = utc_timestamp(secs);
+    let stamp = format!("{prefix}{}", utc_timestamp(secs));
     let first = root.join(&stamp);
     if !first.exists() {
         return first;

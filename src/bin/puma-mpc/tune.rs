@@ -1,14 +1,14 @@
 //! `puma-mpc tune` and `puma-mpc tune merge`: arguments and glue for
 //! `experiments::tune`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
 use clap::{Args, Subcommand};
 use puma_mpc::experiments::grid::Grid;
 use puma_mpc::experiments::tune::{merge, run_tune, MergeReport, Shard, TuneError, TuneOptions};
 use puma_mpc::experiments::tune_points::SimulationPoints;
-use puma_mpc::io::run_dir::utc_timestamp;
+use puma_mpc::io::run_dir::default_dir_named;
 
 use crate::CliError;
 
@@ -65,10 +65,7 @@ struct MergeArgs {
 }
 
 fn default_out() -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    PathBuf::from("runs").join(format!("tune-{}", utc_timestamp(secs)))
+    default_dir_named(Path::new("runs"), "tune-")
 }
 
 fn classify(e: TuneError) -> CliError {
