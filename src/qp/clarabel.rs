@@ -7,6 +7,15 @@
 //! buffer allocated at set-up. An interior-point method has no useful warm
 //! start; `warm_start` is ignored. Clarabel itself allocates inside its solve:
 //! this back end is a reference, not the real-time path.
+//!
+//! Per-sample rows ([`QpSolver::update_rows`]) are written into Clarabel's
+//! copy of Ω through its partial data update, allocation-free, as long as
+//! every non-zero of the new rows is in the sparsity pattern of set-up (an
+//! interior-point method refactors its KKT system every iteration anyway, so
+//! only the pattern matters). A new row with a non-zero outside that pattern
+//! makes the solver rebuild itself with the merged pattern (allocating, once
+//! per such change; the merged pattern is kept). Clarabel's equilibration
+//! stays the one of set-up: valid for any rows, merely less tuned to new ones.
 
 use std::time::Instant;
 
@@ -14,9 +23,10 @@ use ::clarabel::algebra::CscMatrix;
 use ::clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
+use faer::MatRef;
 
 use super::factory::check_qp_data;
-use super::{ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
+use super::{check_row_update, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
 
 /// Settings of [`ClarabelSolver`].
 #[derive(Clone, Debug, PartialEq)]
@@ -47,6 +57,15 @@ impl Default for ClarabelSettings {
 /// Clarabel set up for one [`QpData`].
 pub struct ClarabelSolver {
     solver: DefaultSolver<f64>,
+    /// P's upper triangle and Ω as handed to Clarabel (unscaled), kept for
+    /// row updates and for a rebuild when Ω's pattern must grow.
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    settings: DefaultSettings<f64>,
+    /// Indices into Ω's non-zeros changed by a row update, and their new
+    /// values (capacity: all non-zeros).
+    changed: Vec<usize>,
+    changed_values: Vec<f64>,
     q: Vec<f64>,
     omega: Vec<f64>,
     active: Vec<usize>,
@@ -93,17 +112,64 @@ impl ClarabelSolver {
             .max_iter(settings.max_iterations)
             .build()
             .map_err(|e| QpError::Backend(e.to_string()))?;
-        let cones = [SupportedConeT::NonnegativeConeT(n_rows)];
-        let solver = DefaultSolver::new(&p, &vec![0.0; n], &a, &vec![0.0; n_rows], &cones, s)
-            .map_err(|e| QpError::Backend(e.to_string()))?;
+        let solver = Self::clarabel(&p, &a, &s)?;
+        let nnz = a.nzval.len();
         Ok(Self {
             solver,
+            p,
+            a,
+            settings: s,
+            changed: Vec::with_capacity(nnz),
+            changed_values: Vec::with_capacity(nnz),
             q: vec![0.0; n],
             omega: vec![0.0; n_rows],
             active: Vec::with_capacity(n_rows),
             multipliers: Vec::with_capacity(n_rows),
             active_tolerance: settings.active_tolerance,
         })
+    }
+
+    fn clarabel(
+        p: &CscMatrix<f64>,
+        a: &CscMatrix<f64>,
+        s: &DefaultSettings<f64>,
+    ) -> Result<DefaultSolver<f64>, QpError> {
+        let cones = [SupportedConeT::NonnegativeConeT(a.m)];
+        DefaultSolver::new(p, &vec![0.0; p.n], a, &vec![0.0; a.m], &cones, s.clone())
+            .map_err(|e| QpError::Backend(e.to_string()))
+    }
+
+    /// Ω with rows `first..first + rows.nrows()` replaced by the non-zeros
+    /// of `rows`: a new pattern.
+    fn merged_pattern(&self, first: usize, rows: MatRef<'_, f64>) -> CscMatrix<f64> {
+        let end = first + rows.nrows();
+        let a = &self.a;
+        let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+        for c in 0..a.n {
+            let col = a.colptr[c]..a.colptr[c + 1];
+            for k in col.clone().filter(|&k| a.rowval[k] < first) {
+                rowval.push(a.rowval[k]);
+                nzval.push(a.nzval[k]);
+            }
+            for r in 0..rows.nrows() {
+                if rows[(r, c)] != 0.0 {
+                    rowval.push(first + r);
+                    nzval.push(rows[(r, c)]);
+                }
+            }
+            for k in col.filter(|&k| a.rowval[k] >= end) {
+                rowval.push(a.rowval[k]);
+                nzval.push(a.nzval[k]);
+            }
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(a.m, a.n, colptr, rowval, nzval)
+    }
+
+    /// Entries in Clarabel's sparsity pattern of Ω: the non-zeros of set-up,
+    /// grown when a row update needed more (and the solver was rebuilt).
+    pub fn pattern_nnz(&self) -> usize {
+        self.a.nzval.len()
     }
 }
 
@@ -176,5 +242,48 @@ impl QpSolver for ClarabelSolver {
 
     fn active_multipliers(&self) -> &[f64] {
         &self.multipliers
+    }
+
+    fn update_rows(&mut self, first_row: usize, rows: MatRef<'_, f64>) -> Result<(), QpError> {
+        check_row_update(self.a.m, self.a.n, first_row, rows)?;
+        self.changed.clear();
+        self.changed_values.clear();
+        let a = &mut self.a;
+        let mut fits = true;
+        'cols: for c in 0..a.n {
+            let (lo, hi) = (a.colptr[c], a.colptr[c + 1]);
+            // The stored entries of this column inside the block, ascending.
+            let mut k = lo + a.rowval[lo..hi].partition_point(|&r| r < first_row);
+            for r in 0..rows.nrows() {
+                let v = rows[(r, c)];
+                if k < hi && a.rowval[k] == first_row + r {
+                    self.changed.push(k);
+                    self.changed_values.push(v);
+                    k += 1;
+                } else if v != 0.0 {
+                    fits = false;
+                    break 'cols;
+                }
+            }
+        }
+        if fits {
+            for (&k, &v) in self.changed.iter().zip(&self.changed_values) {
+                self.a.nzval[k] = v;
+            }
+            self.solver
+                .update_A(&std::iter::zip(
+                    self.changed.iter(),
+                    self.changed_values.iter(),
+                ))
+                .map_err(|e| QpError::Backend(e.to_string()))
+        } else {
+            let merged = self.merged_pattern(first_row, rows);
+            self.solver = Self::clarabel(&self.p, &merged, &self.settings)?;
+            let nnz = merged.nzval.len();
+            self.changed = Vec::with_capacity(nnz);
+            self.changed_values = Vec::with_capacity(nnz);
+            self.a = merged;
+            Ok(())
+        }
     }
 }

@@ -20,7 +20,7 @@ use std::fmt;
 use std::str::FromStr;
 use std::time::Duration;
 
-use faer::Mat;
+use faer::{Mat, MatRef};
 
 mod clarabel;
 mod factory;
@@ -198,6 +198,61 @@ pub trait QpSolver: Send {
     /// The multipliers λ ≥ 0 of [`QpSolver::active_rows`], in the same order:
     /// `Pθ + q + Σ λ_r Ω_rᵀ = 0` at the solution.
     fn active_multipliers(&self) -> &[f64];
+
+    /// Overwrites rows `first_row .. first_row + rows.nrows()` of Ω with
+    /// `rows` (n columns), for constraints whose matrix changes every sample
+    /// (the torque rows of the predictive controller). P, the row groups and
+    /// every other row stay as set up. The next [`QpSolver::solve`] sees the
+    /// new rows; a warm start stays valid (a solver that keeps a factor of
+    /// its active rows refreshes the changed ones).
+    ///
+    /// A row group's variables must not grow: an entry that was structurally
+    /// zero at set-up may become non-zero only if the solver can take it
+    /// (Clarabel: it is rebuilt then; see its docs). Solvers that keep Ω
+    /// constant return [`QpError::Backend`] (the default).
+    fn update_rows(&mut self, first_row: usize, rows: MatRef<'_, f64>) -> Result<(), QpError> {
+        let _ = (first_row, rows);
+        Err(QpError::Backend(format!(
+            "QP solver `{}` does not support per-sample rows",
+            self.name()
+        )))
+    }
+}
+
+/// The checks every [`QpSolver::update_rows`] shares: the rows fit Ω
+/// (`n_rows × n_var`) and are finite.
+pub fn check_row_update(
+    n_rows: usize,
+    n_var: usize,
+    first_row: usize,
+    rows: MatRef<'_, f64>,
+) -> Result<(), QpError> {
+    if rows.ncols() != n_var {
+        return Err(QpError::Dimension(format!(
+            "updated rows have {} columns, the QP has {n_var} variables",
+            rows.ncols()
+        )));
+    }
+    if first_row
+        .checked_add(rows.nrows())
+        .is_none_or(|end| end > n_rows)
+    {
+        return Err(QpError::Dimension(format!(
+            "rows {first_row}..{} do not fit in Ω's {n_rows} rows",
+            first_row.saturating_add(rows.nrows())
+        )));
+    }
+    for c in 0..rows.ncols() {
+        for r in 0..rows.nrows() {
+            if !rows[(r, c)].is_finite() {
+                return Err(QpError::Dimension(format!(
+                    "updated row {} holds a non-finite entry in column {c}",
+                    first_row + r
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The solvers this crate has, by the names users type.
