@@ -1,4 +1,4 @@
-//! The controller: ZOH discretisation, the augmented incremental model, the condensed prediction (Ψ, Θ, H), constraints, the Kalman filter, the MPC step, the PD/PID/LQR outer loops and the computed-torque inner loop.
+//! The controller: ZOH discretisation, the augmented incremental model, the condensed prediction (Ψ, Θ, H), constraints, the Kalman filter, the MPC step (optionally with actuator torque limits), the PD/PID/LQR outer loops and the computed-torque inner loop.
 
 pub mod constraints;
 pub mod discretise;
@@ -7,6 +7,7 @@ pub mod model;
 pub mod mpc;
 pub mod prediction;
 pub mod riccati;
+pub mod torque;
 
 pub use constraints::{
     ConstraintBlock, ConstraintSpec, GroupInfo, MpcConstraints, MpcRhs, OutputConstraints,
@@ -15,7 +16,13 @@ pub use constraints::{
 pub use kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 pub use model::{AugState, AugmentedModel, TrackingErrorModel, N_AUG, N_JOINTS};
 pub use mpc::{
-    FallbackPolicy, MpcController, MpcError, MpcSettings, MpcTuning, StateEstimation, StepRecord,
+    error_rate, FallbackPolicy, MpcController, MpcError, MpcSettings, MpcTuning, StateEstimation,
+    StepRecord,
 };
 pub use prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
 pub use riccati::{solve_dare, DareSolution, RiccatiError};
+pub use torque::{
+    ArmTorqueModel, ReferencePoint, TorqueAwareRhs, TorqueBlock, TorqueConstraintKind,
+    TorqueConstraints, TorqueGroupInfo, TorqueInput, TorqueLimits, TorqueLinearisation,
+    TorqueModel, PUMA560_MAX_TORQUE,
+};

@@ -13,13 +13,23 @@
 //! ([`FallbackPolicy`]) is by default the unconstrained optimal first move
 //! (precomputed gain) clipped to the Δu bounds and then to the u bounds
 //! (the Δu bound wins if both cannot hold); alternatively hold u(k−1). The
-//! output bounds are not enforced by a fallback.
+//! output bounds and torque limits are not enforced by a fallback.
+//!
+//! # Torque limits
+//! With [`MpcSettings::torque`] the QP also bounds the torque of the
+//! computed-torque law over the control horizon ([`super::torque`]). Those
+//! rows change every sample: the controller is built with the inner loop's
+//! model ([`MpcController::with_torque_model`]), each step takes the measured
+//! angles and the reference ahead ([`MpcController::step_with_torque`]),
+//! rewrites the rows and hands them to the solver
+//! ([`QpSolver::update_rows`]) before the solve.
 
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector6;
 
 use super::constraints::{ConstraintBlock, ConstraintSpec, MpcConstraints};
+use super::torque::{TorqueBlock, TorqueConstraints, TorqueInput, TorqueLimits, TorqueModel};
 use super::discretise::{tracking_error_model, DiscretiseError};
 use super::kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 use super::model::{AugState, AugmentedModel, N_JOINTS};
@@ -60,6 +70,16 @@ pub enum MpcError {
     /// The measured-state mode needs ė: use [`MpcController::step_with_rate`].
     #[error("state estimation is `measured`: the step needs the error rate too")]
     RateRequired,
+    /// Torque limits need the inner loop's model at construction.
+    #[error("torque limits need the controller's arm model: build with MpcController::with_torque_model")]
+    TorqueModelRequired,
+    /// A controller with torque limits needs the measured angles and the
+    /// reference ahead: use [`MpcController::step_with_torque`].
+    #[error("the controller has torque limits: the step needs the measured angles and the reference ahead")]
+    TorqueInputRequired,
+    /// A torque-aware step was given no reference point.
+    #[error("the reference ahead of a torque-aware step is empty")]
+    EmptyReference,
 }
 
 /// The tuning of Section 3.4: period, horizons, weights.
@@ -178,6 +198,10 @@ pub struct MpcSettings {
     /// The fallback policy.
     #[serde(default)]
     pub fallback: FallbackPolicy,
+    /// Actuator torque limits of the computed-torque law (`None`: the
+    /// paper's controller, no torque rows).
+    #[serde(default)]
+    pub torque: Option<TorqueLimits>,
 }
 
 impl Default for MpcSettings {
@@ -191,6 +215,7 @@ impl Default for MpcSettings {
             solver: SolverKind::default(),
             qp: QpSettings::default(),
             fallback: FallbackPolicy::default(),
+            torque: None,
         }
     }
 }
@@ -212,8 +237,13 @@ pub struct StepRecord {
     pub n_active_input: usize,
     /// Of those, output (z) rows.
     pub n_active_output: usize,
+    /// Of those, torque rows (τ_min ≤ τ(k+i) ≤ τ_max): > 0 when the torque
+    /// limit, not a bound on u, is what binds.
+    pub n_active_torque: usize,
     /// The largest slack of the soft output constraints (0: none used).
     pub slack_max: f64,
+    /// The largest slack of soft torque limits [N·m] (0: none used).
+    pub torque_slack_max: f64,
     /// Solve time as the solver measured it.
     pub solve_time: Duration,
     /// The whole step: estimation, formation of (q, ω), solve, bookkeeping.
@@ -234,7 +264,9 @@ impl Default for StepRecord {
             n_active: 0,
             n_active_input: 0,
             n_active_output: 0,
+            n_active_torque: 0,
             slack_max: 0.0,
+            torque_slack_max: 0.0,
             solve_time: Duration::ZERO,
             step_time: Duration::ZERO,
             du: Vector6::zeros(),
@@ -250,6 +282,12 @@ enum Estimator {
     },
 }
 
+/// The torque rows and the model they are evaluated with.
+struct TorqueAware {
+    constraints: TorqueConstraints,
+    model: Box<dyn TorqueModel>,
+}
+
 /// The predictive outer loop: constant data built once, per-sample work
 /// allocation-free (the QP back end aside: Clarabel allocates internally).
 pub struct MpcController {
@@ -258,6 +296,7 @@ pub struct MpcController {
     prediction: CondensedPrediction,
     unconstrained: UnconstrainedMove,
     constraints: MpcConstraints,
+    torque: Option<TorqueAware>,
     solver: Box<dyn QpSolver>,
     estimator: Estimator,
     initialised: bool,
@@ -274,7 +313,8 @@ pub struct MpcController {
 
 impl MpcController {
     /// Builds the model, prediction, constraints, filter and the solver
-    /// named in `settings`.
+    /// named in `settings` (without torque limits: see
+    /// [`Self::with_torque_model`]).
     pub fn new(settings: &MpcSettings) -> Result<Self, MpcError> {
         let (kind, qp) = (settings.solver, settings.qp.clone());
         Self::with_solver(settings, |data| build_solver(kind, data, &qp))
@@ -286,14 +326,64 @@ impl MpcController {
         settings: &MpcSettings,
         build: impl FnOnce(&QpData) -> Result<Box<dyn QpSolver>, QpError>,
     ) -> Result<Self, MpcError> {
+        if settings.torque.is_some() {
+            return Err(MpcError::TorqueModelRequired);
+        }
+        Self::build(settings, None, build)
+    }
+
+    /// As [`Self::new`], with the model of the computed-torque law that the
+    /// torque limits of `settings` are evaluated with (it must be the inner
+    /// loop's, so the bounded torque is the applied one). Without torque
+    /// limits in `settings` the model is not used.
+    pub fn with_torque_model(
+        settings: &MpcSettings,
+        model: Box<dyn TorqueModel>,
+    ) -> Result<Self, MpcError> {
+        let (kind, qp) = (settings.solver, settings.qp.clone());
+        Self::with_torque_model_and_solver(settings, model, |data| build_solver(kind, data, &qp))
+    }
+
+    /// [`Self::with_torque_model`] with the solver made by `build`.
+    pub fn with_torque_model_and_solver(
+        settings: &MpcSettings,
+        model: Box<dyn TorqueModel>,
+        build: impl FnOnce(&QpData) -> Result<Box<dyn QpSolver>, QpError>,
+    ) -> Result<Self, MpcError> {
+        Self::build(settings, Some(model), build)
+    }
+
+    fn build(
+        settings: &MpcSettings,
+        torque_model: Option<Box<dyn TorqueModel>>,
+        build: impl FnOnce(&QpData) -> Result<Box<dyn QpSolver>, QpError>,
+    ) -> Result<Self, MpcError> {
         let t = &settings.tuning;
         t.validate()?;
         settings.constraints.validate()?;
+        if let Some(limits) = &settings.torque {
+            limits.validate()?;
+        }
         let model = AugmentedModel::from_discrete(&tracking_error_model(t.h)?);
         let prediction = CondensedPrediction::new(&model, t.p, t.m, &t.ywt, &t.uwt)?;
         let unconstrained = UnconstrainedMove::new(&prediction)?;
         let constraints = MpcConstraints::new(&prediction, &settings.constraints)?;
-        let solver = build(constraints.qp_data())?;
+        let torque = match (&settings.torque, torque_model) {
+            (Some(limits), Some(tm)) => Some(TorqueAware {
+                constraints: TorqueConstraints::new(&constraints, limits, tm.as_ref(), &t.ywt, t.h)?,
+                model: tm,
+            }),
+            _ => None,
+        };
+        let mut solver = match &torque {
+            Some(ta) => build(ta.constraints.qp_data())?,
+            None => build(constraints.qp_data())?,
+        };
+        if let Some(ta) = &torque {
+            // Refuses at set-up a solver that cannot take per-sample rows.
+            let tc = &ta.constraints;
+            solver.update_rows(tc.dynamic_rows().start, tc.dynamic_row_block())?;
+        }
         let estimator = match settings.estimation {
             StateEstimation::Kalman(k) => {
                 let gains = SteadyStateKalman::new(&model, &k)?;
@@ -305,16 +395,22 @@ impl MpcController {
             }
             StateEstimation::Measured => Estimator::Measured { prev: None },
         };
-        let n_var = constraints.n_var();
+        let n_var = torque
+            .as_ref()
+            .map_or(constraints.n_var(), |ta| ta.constraints.qp_data().n_var());
         let nu = constraints.n_moves();
         let mut q = vec![0.0; n_var];
         constraints.fill_slack_linear_term(&mut q);
+        if let Some(ta) = &torque {
+            ta.constraints.fill_slack_linear_term(&mut q);
+        }
         Ok(Self {
             settings: settings.clone(),
             model,
             prediction,
             unconstrained,
             constraints,
+            torque,
             solver,
             estimator,
             initialised: false,
@@ -349,7 +445,7 @@ impl MpcController {
         y: &Vector6<f64>,
         preview: ReferencePreview<'_>,
     ) -> Result<Vector6<f64>, MpcError> {
-        self.step_inner(y, None, preview)
+        self.step_inner(y, None, preview, None)
     }
 
     /// One sample from the measured error and its rate; in Kalman mode the
@@ -360,7 +456,23 @@ impl MpcController {
         y_rate: &Vector6<f64>,
         preview: ReferencePreview<'_>,
     ) -> Result<Vector6<f64>, MpcError> {
-        self.step_inner(y, Some(y_rate), preview)
+        self.step_inner(y, Some(y_rate), preview, None)
+    }
+
+    /// One sample of a controller with torque limits: the measured error
+    /// (and its rate in measured-state mode), the target preview, and the
+    /// measured angles with the reference ahead for the torque rows. The
+    /// torque law's velocity is `q̇_d(k) − ė(k)`, with ė as
+    /// [`Self::error_rate`] gives it. Without torque limits `torque` is
+    /// ignored.
+    pub fn step_with_torque(
+        &mut self,
+        y: &Vector6<f64>,
+        y_rate: Option<&Vector6<f64>>,
+        preview: ReferencePreview<'_>,
+        torque: &TorqueInput<'_>,
+    ) -> Result<Vector6<f64>, MpcError> {
+        self.step_inner(y, y_rate, preview, Some(torque))
     }
 
     fn step_inner(
@@ -368,6 +480,7 @@ impl MpcController {
         y: &Vector6<f64>,
         y_rate: Option<&Vector6<f64>>,
         preview: ReferencePreview<'_>,
+        torque_input: Option<&TorqueInput<'_>>,
     ) -> Result<Vector6<f64>, MpcError> {
         let t0 = Instant::now();
         // Reject bad inputs before any state changes.
@@ -380,6 +493,27 @@ impl MpcController {
             }
         }
         self.prediction.check_preview(&preview)?;
+        let torque_input = match (&self.torque, torque_input) {
+            (None, _) => None,
+            (Some(_), None) => return Err(MpcError::TorqueInputRequired),
+            (Some(_), Some(input)) => {
+                if input.reference.is_empty() {
+                    return Err(MpcError::EmptyReference);
+                }
+                let m = self.settings.tuning.m;
+                let finite = input.q.iter().all(|v| v.is_finite())
+                    && input.reference[..input.reference.len().min(m)]
+                        .iter()
+                        .all(|r| r.q.iter().chain(&r.qd).chain(&r.qdd).all(|v| v.is_finite()));
+                if !finite {
+                    return Err(MpcError::NonFinite("torque input (angles or reference)"));
+                }
+                Some(input)
+            }
+        };
+        if self.settings.estimation == StateEstimation::Measured && y_rate.is_none() {
+            return Err(MpcError::RateRequired);
+        }
 
         // 1. The state estimate x̂(k|k).
         let x_hat = match &mut self.estimator {
@@ -399,6 +533,23 @@ impl MpcController {
         self.initialised = true;
         self.x_hat = x_hat;
 
+        // 1b. The torque rows of this sample, handed to the solver.
+        if let (Some(ta), Some(input)) = (&mut self.torque, torque_input) {
+            let e_dot = match y_rate {
+                Some(rate) if self.settings.estimation == StateEstimation::Measured => *rate,
+                _ => error_rate(&x_hat, self.settings.tuning.h),
+            };
+            let nu = self.constraints.n_moves();
+            let plan = self.solved_before.then_some(&self.theta[..nu]);
+            ta.constraints
+                .linearise(ta.model.as_ref(), input, &e_dot, &self.u_prev, plan);
+            let u_prev: [f64; N_JOINTS] = self.u_prev.into();
+            ta.constraints.write_rows(&u_prev);
+            let tc = &ta.constraints;
+            self.solver
+                .update_rows(tc.dynamic_rows().start, tc.dynamic_row_block())?;
+        }
+
         // 2. q = −ϑ (slack part constant), ω lazily through MpcRhs.
         self.prediction
             .vartheta_into(&x_hat, &preview, &mut self.vartheta);
@@ -406,12 +557,19 @@ impl MpcController {
             *q = -v;
         }
         let u_prev: [f64; N_JOINTS] = self.u_prev.into();
-        let rhs = self.constraints.rhs(&x_hat, &u_prev);
+        let base_rhs = self.constraints.rhs(&x_hat, &u_prev);
 
         // 3. Solve.
-        let info = self
-            .solver
-            .solve(&self.q, &rhs, self.solved_before, &mut self.theta);
+        let info = match &self.torque {
+            Some(ta) => {
+                let rhs = ta.constraints.rhs(base_rhs);
+                self.solver
+                    .solve(&self.q, &rhs, self.solved_before, &mut self.theta)
+            }
+            None => self
+                .solver
+                .solve(&self.q, &base_rhs, self.solved_before, &mut self.theta),
+        };
         let nu = self.constraints.n_moves();
         let optimal =
             info.status == QpStatus::Optimal && self.theta[..nu].iter().all(|v| v.is_finite());
@@ -426,9 +584,19 @@ impl MpcController {
         };
         let u = self.u_prev + du;
 
-        let (mut n_in, mut n_out) = (0, 0);
+        let (mut n_in, mut n_out, mut n_tau) = (0, 0, 0);
+        let n_base_rows = self.constraints.n_rows();
+        let n_base_var = self.constraints.n_var();
         if optimal {
             for &r in self.solver.active_rows() {
+                if r >= n_base_rows {
+                    if let Some(ta) = &self.torque {
+                        if ta.constraints.block_of(r) != TorqueBlock::Slack {
+                            n_tau += 1;
+                        }
+                    }
+                    continue;
+                }
                 match self.constraints.block_of(r) {
                     ConstraintBlock::ZUpper | ConstraintBlock::ZLower => n_out += 1,
                     ConstraintBlock::Slack => {}
@@ -436,10 +604,15 @@ impl MpcController {
                 }
             }
         }
-        let slack_max = if optimal {
-            self.constraints.max_slack(&self.theta)
+        let (slack_max, torque_slack_max) = if optimal {
+            (
+                self.constraints.max_slack(&self.theta[..n_base_var]),
+                self.torque
+                    .as_ref()
+                    .map_or(0.0, |ta| ta.constraints.max_slack(&self.theta)),
+            )
         } else {
-            0.0
+            (0.0, 0.0)
         };
 
         // 5. Store; predict the next state.
@@ -455,7 +628,9 @@ impl MpcController {
             n_active: if optimal { info.n_active } else { 0 },
             n_active_input: n_in,
             n_active_output: n_out,
+            n_active_torque: n_tau,
             slack_max,
+            torque_slack_max,
             solve_time: info.solve_time,
             step_time: t0.elapsed(),
             du,
@@ -512,9 +687,18 @@ impl MpcController {
         &self.constraints
     }
 
-    /// The QP data handed to the solver.
+    /// The QP data handed to the solver (with torque limits: the base rows,
+    /// then the torque rows as of the last step).
     pub fn qp_data(&self) -> &QpData {
-        self.constraints.qp_data()
+        match &self.torque {
+            Some(ta) => ta.constraints.qp_data(),
+            None => self.constraints.qp_data(),
+        }
+    }
+
+    /// The torque rows, if the controller has torque limits.
+    pub fn torque_constraints(&self) -> Option<&TorqueConstraints> {
+        self.torque.as_ref().map(|ta| &ta.constraints)
     }
 
     /// The solver's name.
@@ -546,4 +730,11 @@ impl MpcController {
     pub fn last_linear_term(&self) -> &[f64] {
         &self.q
     }
+}
+
+/// The error rate ė(k) from an augmented state x = [Δe; Δė; e] of the ZOH
+/// double integrator: e(k) − e(k−1) = h ė(k−1) + h² a/2 and
+/// ė(k) − ė(k−1) = h a give ė(k) = Δe/h + Δė/2.
+pub fn error_rate(x: &AugState, h: f64) -> Vector6<f64> {
+    x.fixed_rows::<6>(0) / h + x.fixed_rows::<6>(6) * 0.5
 }
