@@ -437,6 +437,9 @@ impl MpcController {
         if let Estimator::Measured { prev } = &mut self.estimator {
             *prev = None;
         }
+        if let Some(ta) = &mut self.torque {
+            ta.constraints.reset();
+        }
     }
 
     /// One sample from the measured error y(k) = e(k) (Kalman estimation).
@@ -556,6 +559,10 @@ impl MpcController {
         for (q, v) in self.q.iter_mut().zip(&self.vartheta) {
             *q = -v;
         }
+        if let Some(ta) = &self.torque {
+            ta.constraints
+                .shift_linear_term(&self.settings.tuning.uwt, &mut self.q);
+        }
         let u_prev: [f64; N_JOINTS] = self.u_prev.into();
         let base_rhs = self.constraints.rhs(&x_hat, &u_prev);
 
@@ -618,6 +625,9 @@ impl MpcController {
         // 5. Store; predict the next state.
         if let Estimator::Kalman(kf) = &mut self.estimator {
             kf.predict(&x_hat, &du);
+        }
+        if let Some(ta) = &mut self.torque {
+            ta.constraints.end_sample();
         }
         self.u_prev = u;
         self.record = StepRecord {

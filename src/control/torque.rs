@@ -115,6 +115,22 @@ pub struct TorqueLimits {
     /// Where M and N are evaluated over the horizon.
     #[serde(default)]
     pub linearisation: TorqueLinearisation,
+    /// Moves i = 0..moves−1 that get torque rows. `None` (the default):
+    /// all but the last, m − 1 (m = 1: that one move); more than m means m.
+    /// The last move stands for the whole tail (Δu = 0 after it), so a bound
+    /// it gets from one instant's torque need would be held over the
+    /// remaining p − m steps in the prediction (module doc).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub moves: Option<usize>,
+    /// Penalise `Δu − Δf` instead of `Δu` over those moves, f being the
+    /// correction the reference's own feed-forward torque needs to be
+    /// feasible (module doc). Default true.
+    #[serde(default = "yes")]
+    pub feasibility_feedforward: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl TorqueLimits {
@@ -130,6 +146,8 @@ impl TorqueLimits {
             torque_max: tau_max,
             kind: TorqueConstraintKind::default(),
             linearisation: TorqueLinearisation::default(),
+            moves: None,
+            feasibility_feedforward: true,
         }
     }
 
@@ -157,6 +175,11 @@ impl TorqueLimits {
             if lo >= hi {
                 return bad("torque_min", format!("{lo} must be below torque_max = {hi}"));
             }
+        }
+        if self.moves == Some(0) {
+            return Err(MpcError::Constraint(
+                "torque limits: moves must be at least 1".into(),
+            ));
         }
         if let TorqueConstraintKind::Soft(Some(pen)) = self.kind {
             for (name, v) in [("linear", pen.linear), ("quadratic", pen.quadratic)] {
@@ -283,6 +306,10 @@ pub struct TorqueConstraints {
     inertia: Vec<Matrix6<f64>>,
     nonlinear: Vec<Vector6<f64>>,
     qdd_desired: Vec<Vector6<f64>>,
+    /// f_i: the correction that makes the feed-forward torque feasible.
+    feasibility: Vec<Vector6<f64>>,
+    /// f_0 of the previous sample.
+    feasibility_prev: Vector6<f64>,
 }
 
 /// A generic pose at which the rows of set-up are evaluated: an entry of M
@@ -303,7 +330,10 @@ impl TorqueConstraints {
         h: f64,
     ) -> Result<Self, MpcError> {
         limits.validate()?;
-        let (p, m) = (base.p(), base.m());
+        let p = base.p();
+        let m = limits
+            .moves
+            .map_or(base.m().saturating_sub(1).max(1), |k| k.min(base.m()));
         let penalty = match limits.kind {
             TorqueConstraintKind::Soft(pen) => {
                 Some(pen.unwrap_or_else(|| SoftPenalty::default_for(ywt, p)))
@@ -407,6 +437,8 @@ impl TorqueConstraints {
             inertia: vec![Matrix6::zeros(); m],
             nonlinear: vec![Vector6::zeros(); m],
             qdd_desired: vec![Vector6::zeros(); m],
+            feasibility: vec![Vector6::zeros(); m],
+            feasibility_prev: Vector6::zeros(),
         };
         // Slack rows −s ≤ 0 (constant), then the dynamic rows at the
         // pattern pose.
@@ -563,9 +595,74 @@ impl TorqueConstraints {
         }
     }
 
-    /// Rewrites the dynamic rows of Ω and their ω from the last
-    /// [`Self::linearise`] and u(k−1). Allocation-free.
+    /// The feasibility corrections f_i (i over the moves with torque rows)
+    /// of the last [`Self::write_rows`]: `f_i = M_i⁻¹ (τ_ff − sat(τ_ff))`
+    /// with `τ_ff = M_i q̈_d(k+i) + N_i` the reference's own feed-forward
+    /// torque, i.e. the smallest-effort correction (in the sense of clipping
+    /// the feed-forward) that makes it feasible; exactly 0 where τ_ff is
+    /// within the limits.
+    pub fn feasibility_corrections(&self) -> &[Vector6<f64>] {
+        &self.feasibility
+    }
+
+    /// With [`TorqueLimits::feasibility_feedforward`], turns the move
+    /// penalty `Σ‖Δu‖²_R` into `Σ‖Δu − Δf‖²_R` over the moves with torque
+    /// rows, adding `−2R Δf_i` to the moves' part of the linear term `q`
+    /// (P is unchanged); Δf_0 is taken against the previous sample's f_0.
+    /// Without it, or where no feed-forward torque exceeds a limit, `q` is
+    /// untouched. Allocation-free.
+    pub fn shift_linear_term(&self, uwt: &[f64; N_JOINTS], q: &mut [f64]) {
+        if !self.limits.feasibility_feedforward {
+            return;
+        }
+        for i in 0..self.m {
+            let prev = if i == 0 {
+                &self.feasibility_prev
+            } else {
+                &self.feasibility[i - 1]
+            };
+            let df = self.feasibility[i] - prev;
+            for j in 0..N_JOINTS {
+                if df[j] != 0.0 {
+                    q[N_JOINTS * i + j] -= 2.0 * uwt[j] * df[j];
+                }
+            }
+        }
+    }
+
+    /// Ends a sample: its f_0 becomes the next sample's reference for Δf_0.
+    pub fn end_sample(&mut self) {
+        self.feasibility_prev = self.feasibility[0];
+    }
+
+    /// Back to the state after construction.
+    pub fn reset(&mut self) {
+        self.feasibility_prev = Vector6::zeros();
+    }
+
+    fn compute_feasibility(&mut self) {
+        let lo = &self.limits.torque_min;
+        let hi = &self.limits.torque_max;
+        for i in 0..self.m {
+            let tau = self.inertia[i] * self.qdd_desired[i] + self.nonlinear[i];
+            let excess = Vector6::from_fn(|j, _| tau[j] - tau[j].clamp(lo[j], hi[j]));
+            self.feasibility[i] = if excess.iter().all(|&x| x == 0.0) {
+                Vector6::zeros()
+            } else {
+                // M is positive definite for a physical arm; a failed
+                // factorisation leaves no correction.
+                self.inertia[i]
+                    .cholesky()
+                    .map_or(Vector6::zeros(), |ch| ch.solve(&excess))
+            };
+        }
+    }
+
+    /// Rewrites the dynamic rows of Ω and their ω, and the feasibility
+    /// corrections, from the last [`Self::linearise`] and u(k−1).
+    /// Allocation-free.
     pub fn write_rows(&mut self, u_prev: &[f64; N_JOINTS]) {
+        self.compute_feasibility();
         let u_prev = Vector6::from(*u_prev);
         let first = self.n_base_rows;
         let omega = &mut self.qp.constraints;
