@@ -5,6 +5,8 @@
 //! arguments (clap's own usage errors also exit with 2).
 
 mod dynamics;
+mod simulate;
+mod tune;
 
 use std::process::ExitCode;
 
@@ -26,6 +28,12 @@ enum Command {
     /// Torque, inertia, gravity load or pose of the PUMA 560 along a
     /// trajectory CSV (like the Robotics Toolbox's rne/inertia/gravload/fkine).
     Dynamics(dynamics::DynamicsArgs),
+    /// Predictive computed-torque control of the simulated PUMA 560 on a
+    /// reference CSV: trajectory.csv, summary.json, config.toml and plots.
+    Simulate(simulate::SimulateArgs),
+    /// Grid search over the controller's weights and horizons by closed-loop
+    /// simulation: parallel, resumable, shardable across machines.
+    Tune(tune::TuneArgs),
 }
 
 /// A failed subcommand, classified for the exit code.
@@ -40,6 +48,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dynamics(args) => dynamics::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::Tune(args) => tune::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
