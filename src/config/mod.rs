@@ -394,6 +394,36 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     each("disturbance.torque", &c.disturbance.torque, &finite)?;
     non_negative("disturbance.start", c.disturbance.start)?;
     each("saturation.tau_max", &c.saturation.tau_max, &positive)?;
+
+    let t = &c.torque;
+    bound_pair(
+        "torque.torque_min",
+        "torque.torque_max",
+        &t.torque_min,
+        &t.torque_max,
+    )?;
+    match (t.slack_linear, t.slack_quadratic) {
+        (Some(l), Some(q)) => {
+            positive("torque.slack_linear", l)?;
+            positive("torque.slack_quadratic", q)?;
+        }
+        (None, None) => {}
+        (Some(_), None) => {
+            return err(
+                "torque.slack_quadratic",
+                "must be given with slack_linear".to_string(),
+            )
+        }
+        (None, Some(_)) => {
+            return err(
+                "torque.slack_linear",
+                "must be given with slack_quadratic".to_string(),
+            )
+        }
+    }
+    if t.moves == Some(0) {
+        return err("torque.moves", "must be ≥ 1".to_string());
+    }
     Ok(())
 }
 

@@ -8,17 +8,21 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::control::torque::{TorqueLinearisation, PUMA560_MAX_TORQUE};
 use crate::qp::SolverKind;
 
 /// The solver used when none is named: the real-time dual active-set solver
 /// (Clarabel stays available as the reference).
 pub const DEFAULT_SOLVER: SolverKind = SolverKind::ActiveSet;
 
-/// Commonly quoted peak joint torques of the PUMA 560 [N·m] (joint side).
-/// They are not part of the Corke & Armstrong-Hélouvry parameter set; they are
-/// used only for the optional torque saturation and to check that the
-/// default reference filter asks for torques the arm can give.
-pub const PUMA560_PEAK_TORQUE: [f64; 6] = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3];
+/// Peak joint torques of the PUMA 560 [N·m] (joint side): Armstrong, Khatib
+/// & Burdick (ICRA 1986), as cited on [`PUMA560_MAX_TORQUE`] (one source for
+/// both the actuator saturation and the controller's torque limits). They
+/// are not part of the Corke & Armstrong-Hélouvry parameter set; they are
+/// used for the optional torque saturation, the default torque limits of the
+/// MPC, and to check that the default reference filter asks for torques the
+/// arm can give.
+pub const PUMA560_PEAK_TORQUE: [f64; 6] = PUMA560_MAX_TORQUE;
 
 /// A whole run: the root of a `config.toml`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -52,6 +56,8 @@ pub struct Config {
     pub disturbance: DisturbanceConfig,
     /// Actuator torque saturation.
     pub saturation: SaturationConfig,
+    /// Actuator torque limits inside the predictive controller.
+    pub torque: TorqueConfig,
 }
 
 /// Sampling, duration and plant integration.
@@ -551,6 +557,63 @@ impl Default for SaturationConfig {
         SaturationConfig {
             enabled: false,
             tau_max: PUMA560_PEAK_TORQUE,
+        }
+    }
+}
+
+/// Actuator torque limits inside the predictive controller: the MPC bounds
+/// the torque of the computed-torque law over its control horizon
+/// (`crate::control::torque`), instead of the amplifier clipping it after the
+/// fact (`[saturation]`). Used by `outer = "mpc"` only.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TorqueConfig {
+    /// Bound the torque in the QP. Default false (the paper's controller).
+    pub enabled: bool,
+    /// Upper torque limit per joint [N·m]. Default [`PUMA560_PEAK_TORQUE`].
+    /// `inf` on a joint: no upper bound there.
+    pub torque_max: [f64; 6],
+    /// Lower torque limit per joint [N·m]. Default −[`PUMA560_PEAK_TORQUE`].
+    pub torque_min: [f64; 6],
+    /// `soft` (default: one slack per joint and direction with an exact
+    /// penalty, so the QP stays feasible; the slack is zero whenever the hard
+    /// problem is feasible) or `hard`.
+    pub hardness: ConstraintHardness,
+    /// ℓ1 weight ρ₁ of the soft penalty. Default: absent, meaning
+    /// 1000·max(ywt)·p (as for the output constraints). Give both or neither.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slack_linear: Option<f64>,
+    /// ℓ2 weight ρ₂. Default: absent, meaning max(ywt)·p.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slack_quadratic: Option<f64>,
+    /// Where M(q) and N(q, q̇) of the rows are evaluated:
+    /// `predicted-trajectory` (default: along the motion the previous plan
+    /// predicts; m evaluations per sample) or `held-state` (at the current
+    /// state for every move; one evaluation).
+    pub linearisation: TorqueLinearisation,
+    /// Moves that get torque rows, i = 0..moves−1. Default: absent, meaning
+    /// m − 1 (the last move stands for the held tail of the prediction).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub moves: Option<usize>,
+    /// Penalise the change of u minus the correction the reference's own
+    /// feed-forward torque needs to be feasible, rather than of u. Default
+    /// true (identical to the paper's penalty whenever the feed-forward is
+    /// feasible).
+    pub feasibility_feedforward: bool,
+}
+
+impl Default for TorqueConfig {
+    fn default() -> Self {
+        TorqueConfig {
+            enabled: false,
+            torque_max: PUMA560_PEAK_TORQUE,
+            torque_min: PUMA560_PEAK_TORQUE.map(|t| -t),
+            hardness: ConstraintHardness::Soft,
+            slack_linear: None,
+            slack_quadratic: None,
+            linearisation: TorqueLinearisation::PredictedTrajectory,
+            moves: None,
+            feasibility_feedforward: true,
         }
     }
 }

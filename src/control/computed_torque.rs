@@ -65,6 +65,18 @@ impl ComputedTorque {
         }
     }
 
+    /// M(q) and N(q, q̇) of the model, exactly as [`Self::torque`] uses them
+    /// (for the MPC's torque limits, which must bound this law's torque).
+    pub fn inertia_and_nonlinear(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+    ) -> (nalgebra::Matrix6<f64>, Vector6<f64>) {
+        let (m, mut n) = self.arm.inertia_and_nonlinear(q, qd, &self.options);
+        self.add_coulomb(qd, &mut n);
+        (m, n)
+    }
+
     /// τ = M(q)(q̈_d − u) + N(q, q̇). Allocation-free.
     pub fn torque(
         &self,
@@ -73,8 +85,7 @@ impl ComputedTorque {
         qdd_desired: &Vector6<f64>,
         u: &Vector6<f64>,
     ) -> Vector6<f64> {
-        let (m, mut n) = self.arm.inertia_and_nonlinear(q, qd, &self.options);
-        self.add_coulomb(qd, &mut n);
+        let (m, n) = self.inertia_and_nonlinear(q, qd);
         m * (qdd_desired - u) + n
     }
 }

@@ -15,6 +15,11 @@
 //! 3. u(k) from the outer loop.
 //! 4. τ = M(q)(q̈_d − u) + N(q, q̇) with q̇ = q̇_d − ė.
 //!
+//! An MPC with torque limits ([`MpcSettings::torque`]) bounds this very
+//! torque over its control horizon: it is built with a copy of the inner
+//! loop's model and gets the measured angles and the reference ahead
+//! ([`ControlLoop::step_with_preview`]).
+//!
 //! Nothing here allocates per sample (the QP back end aside: Clarabel
 //! allocates inside its solve; the active-set solver does not).
 
@@ -29,6 +34,7 @@ use super::model::{AugState, AugmentedModel};
 use super::mpc::{MpcError, MpcSettings, StateEstimation};
 use super::outer_loops::{ErrorState, OuterLoop, OuterLoopSettings};
 use super::prediction::ReferencePreview;
+use super::torque::TorqueInput;
 use crate::qp::QpStatus;
 use crate::reference::RefPoint;
 use crate::robot::{CoulombModel, Friction, SerialArm};
@@ -101,6 +107,11 @@ pub struct QpStepInfo {
     pub n_active: usize,
     /// Largest slack of the soft output constraints.
     pub slack_max: f64,
+    /// Active torque rows: > 0 when the torque limit (not a bound on u)
+    /// binds.
+    pub n_active_torque: usize,
+    /// Largest slack of soft torque limits [N·m].
+    pub torque_slack_max: f64,
     /// Solve time.
     pub solve_time: Duration,
 }
@@ -179,7 +190,8 @@ impl ControlLoop {
             }
             other => other.clone(),
         };
-        let outer = OuterLoop::new(&outer_settings, h)?;
+        let inner = ComputedTorque::new(settings.model, settings.model_friction, settings.coulomb);
+        let outer = OuterLoop::with_torque_model(&outer_settings, h, Box::new(inner.clone()))?;
         let rate = match (&outer, &settings.estimation) {
             (_, Estimation::Perfect) => RateSource::Perfect,
             (OuterLoop::Mpc(_), Estimation::Kalman(_)) => RateSource::MpcFilter,
@@ -197,7 +209,7 @@ impl ControlLoop {
         Ok(ControlLoop {
             h,
             outer,
-            inner: ComputedTorque::new(settings.model, settings.model_friction, settings.coulomb),
+            inner,
             rate,
             u_prev: Vector6::zeros(),
             output: ControlOutput::default(),
@@ -235,8 +247,23 @@ impl ControlLoop {
         self.output = ControlOutput::default();
     }
 
-    /// One sample: estimate, outer loop, computed torque.
+    /// One sample: estimate, outer loop, computed torque. An MPC with torque
+    /// limits sees only the current reference here, held over its moves; give
+    /// it the reference ahead with [`Self::step_with_preview`].
     pub fn step(&mut self, input: &ControlInput<'_>) -> Result<&ControlOutput, ControlError> {
+        self.step_with_preview(input, std::slice::from_ref(input.reference))
+    }
+
+    /// As [`Self::step`], with the reference from this sample on
+    /// (`ahead[i]` at k+i, `ahead[0]` = `input.reference`; as long as the
+    /// MPC's torque rows reach, shorter near the end of a run), which an MPC
+    /// with torque limits bounds the torque along. Other outer loops ignore
+    /// it.
+    pub fn step_with_preview(
+        &mut self,
+        input: &ControlInput<'_>,
+        ahead: &[RefPoint],
+    ) -> Result<&ControlOutput, ControlError> {
         let t0 = Instant::now();
         let r = input.reference;
         if !input.q.iter().all(|v| v.is_finite()) {
@@ -260,12 +287,29 @@ impl ControlLoop {
         let mut qp = None;
         let (u, error) = match &mut self.outer {
             OuterLoop::Mpc(mpc) => {
-                let u = match (&self.rate, measured_rate) {
-                    (RateSource::Perfect, Some(rate)) => {
-                        mpc.step_with_rate(&y, &rate, ReferencePreview::Zero)?
+                let u = if mpc.torque_constraints().is_some() {
+                    let rate = match (&self.rate, &measured_rate) {
+                        (RateSource::Perfect, Some(rate)) => Some(rate),
+                        (RateSource::Perfect, None) => return Err(ControlError::VelocityRequired),
+                        _ => None,
+                    };
+                    let torque = TorqueInput {
+                        q: input.q,
+                        reference: if ahead.is_empty() {
+                            std::slice::from_ref(r)
+                        } else {
+                            ahead
+                        },
+                    };
+                    mpc.step_with_torque(&y, rate, ReferencePreview::Zero, &torque)?
+                } else {
+                    match (&self.rate, measured_rate) {
+                        (RateSource::Perfect, Some(rate)) => {
+                            mpc.step_with_rate(&y, &rate, ReferencePreview::Zero)?
+                        }
+                        (RateSource::Perfect, None) => return Err(ControlError::VelocityRequired),
+                        _ => mpc.step(&y, ReferencePreview::Zero)?,
                     }
-                    (RateSource::Perfect, None) => return Err(ControlError::VelocityRequired),
-                    _ => mpc.step(&y, ReferencePreview::Zero)?,
                 };
                 let rec = mpc.last_record();
                 qp = Some(QpStepInfo {
@@ -274,6 +318,8 @@ impl ControlLoop {
                     iterations: rec.iterations,
                     n_active: rec.n_active,
                     slack_max: rec.slack_max,
+                    n_active_torque: rec.n_active_torque,
+                    torque_slack_max: rec.torque_slack_max,
                     solve_time: rec.solve_time,
                 });
                 let error = match measured_rate {

@@ -32,7 +32,7 @@ pub use outer_loops::{ErrorState, LqrLoop, OuterLoop, OuterLoopSettings, PdLoop,
 pub use prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
 pub use riccati::{solve_dare, DareSolution, RiccatiError};
 pub use torque::{
-    ArmTorqueModel, ReferencePoint, TorqueAwareRhs, TorqueBlock, TorqueConstraintKind,
-    TorqueConstraints, TorqueGroupInfo, TorqueInput, TorqueLimits, TorqueLinearisation,
-    TorqueModel, PUMA560_MAX_TORQUE,
+    ArmTorqueModel, TorqueAwareRhs, TorqueBlock, TorqueConstraintKind, TorqueConstraints,
+    TorqueGroupInfo, TorqueInput, TorqueLimits, TorqueLinearisation, TorqueModel,
+    PUMA560_MAX_TORQUE,
 };

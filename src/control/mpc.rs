@@ -29,12 +29,12 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector6;
 
 use super::constraints::{ConstraintBlock, ConstraintSpec, MpcConstraints};
-use super::torque::{TorqueBlock, TorqueConstraints, TorqueInput, TorqueLimits, TorqueModel};
 use super::discretise::{tracking_error_model, DiscretiseError};
 use super::kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 use super::model::{AugState, AugmentedModel, N_JOINTS};
 use super::prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
 use super::riccati::RiccatiError;
+use super::torque::{TorqueBlock, TorqueConstraints, TorqueInput, TorqueLimits, TorqueModel};
 use crate::qp::{build_solver, QpData, QpError, QpSettings, QpSolver, QpStatus, SolverKind};
 
 /// Errors of the predictive controller: bad tuning or constraints at set-up,
@@ -370,7 +370,13 @@ impl MpcController {
         let constraints = MpcConstraints::new(&prediction, &settings.constraints)?;
         let torque = match (&settings.torque, torque_model) {
             (Some(limits), Some(tm)) => Some(TorqueAware {
-                constraints: TorqueConstraints::new(&constraints, limits, tm.as_ref(), &t.ywt, t.h)?,
+                constraints: TorqueConstraints::new(
+                    &constraints,
+                    limits,
+                    tm.as_ref(),
+                    &t.ywt,
+                    t.h,
+                )?,
                 model: tm,
             }),
             _ => None,

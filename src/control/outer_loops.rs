@@ -16,6 +16,7 @@ use nalgebra::{DMatrix, SMatrix, Vector6};
 use super::discretise::tracking_error_model;
 use super::mpc::{MpcController, MpcError, MpcSettings};
 use super::riccati::solve_dare;
+use super::torque::TorqueModel;
 
 /// The tracking-error state x_d = [e; ė] an outer loop acts on.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -191,6 +192,21 @@ impl OuterLoop {
             } => OuterLoop::Lqr(LqrLoop::new(h, *q_position, *q_velocity, *r)?),
             OuterLoopSettings::None => OuterLoop::None,
         })
+    }
+
+    /// As [`Self::new`], giving an MPC with torque limits the inner loop's
+    /// model of the torque law (other outer loops ignore it).
+    pub fn with_torque_model(
+        settings: &OuterLoopSettings,
+        h: f64,
+        model: Box<dyn TorqueModel>,
+    ) -> Result<Self, MpcError> {
+        match settings {
+            OuterLoopSettings::Mpc(s) if s.torque.is_some() => Ok(OuterLoop::Mpc(Box::new(
+                MpcController::with_torque_model(s, model)?,
+            ))),
+            other => Self::new(other, h),
+        }
     }
 
     /// The name users type.

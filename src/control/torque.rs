@@ -57,10 +57,12 @@
 use faer::{Mat, MatRef};
 use nalgebra::{Matrix6, Vector6};
 
+use super::computed_torque::ComputedTorque;
 use super::constraints::{MpcConstraints, MpcRhs, SoftPenalty};
 use super::model::N_JOINTS;
 use super::mpc::MpcError;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
+use crate::reference::RefPoint;
 use crate::robot::{DynamicsOptions, SerialArm};
 
 /// Maximum joint torques of the PUMA 560 [N·m], joint side: B. Armstrong,
@@ -173,7 +175,10 @@ impl TorqueLimits {
                 return bad("torque_max", "is -inf (use +inf for no upper bound)".into());
             }
             if lo >= hi {
-                return bad("torque_min", format!("{lo} must be below torque_max = {hi}"));
+                return bad(
+                    "torque_min",
+                    format!("{lo} must be below torque_max = {hi}"),
+                );
             }
         }
         if self.moves == Some(0) {
@@ -212,6 +217,16 @@ pub trait TorqueModel: Send {
     ) -> (Matrix6<f64>, Vector6<f64>);
 }
 
+impl TorqueModel for ComputedTorque {
+    fn inertia_and_nonlinear(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+    ) -> (Matrix6<f64>, Vector6<f64>) {
+        ComputedTorque::inertia_and_nonlinear(self, q, qd)
+    }
+}
+
 /// A [`SerialArm`] with the dynamics options the inner loop uses.
 #[derive(Clone, Copy, Debug)]
 pub struct ArmTorqueModel {
@@ -231,17 +246,6 @@ impl TorqueModel for ArmTorqueModel {
     }
 }
 
-/// The joint reference at one sample: q_d, q̇_d, q̈_d.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ReferencePoint {
-    /// q_d [rad].
-    pub q: Vector6<f64>,
-    /// q̇_d [rad/s].
-    pub qd: Vector6<f64>,
-    /// q̈_d [rad/s²].
-    pub qdd: Vector6<f64>,
-}
-
 /// What a torque-aware step needs beyond the measured error.
 #[derive(Clone, Copy, Debug)]
 pub struct TorqueInput<'a> {
@@ -249,7 +253,7 @@ pub struct TorqueInput<'a> {
     pub q: &'a Vector6<f64>,
     /// The reference from k on: `reference[i]` at k+i. Moves beyond its end
     /// use its last point; at least one point.
-    pub reference: &'a [ReferencePoint],
+    pub reference: &'a [RefPoint],
 }
 
 /// The rows of the torque blocks.
@@ -697,10 +701,7 @@ impl TorqueConstraints {
     /// The right-hand side of the whole QP: the base rows from `base`, the
     /// torque rows from the last [`Self::write_rows`].
     pub fn rhs<'a>(&'a self, base: MpcRhs<'a>) -> TorqueAwareRhs<'a> {
-        TorqueAwareRhs {
-            base,
-            torque: self,
-        }
+        TorqueAwareRhs { base, torque: self }
     }
 
     /// The applied torque τ(k+i) = M_i (q̈_d(k+i) − u(k+i)) + N_i of moves
@@ -787,8 +788,9 @@ mod tests {
     /// condensed prediction Z = Ψx + ΘΔU gives for the shifted plan (an
     /// independent path to the same model), ė from its differences.
     fn check_rows(limits: &TorqueLimits, seed: u64) {
-        let (p, m) = (20, 4);
-        let pred = prediction(p, m);
+        let (p, m_control) = (20, 4);
+        let m = limits.moves.map_or(m_control - 1, |k| k.min(m_control));
+        let pred = prediction(p, m_control);
         let base = MpcConstraints::new(
             &pred,
             &ConstraintSpec::reference(OutputConstraints::Soft(None)),
@@ -798,8 +800,8 @@ mod tests {
         let mut tc = TorqueConstraints::new(&base, limits, &model, &[50.0; 6], H).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let q = random6(&mut rng, 1.0);
-        let reference: Vec<ReferencePoint> = (0..m)
-            .map(|_| ReferencePoint {
+        let reference: Vec<RefPoint> = (0..m)
+            .map(|_| RefPoint {
                 q: q + random6(&mut rng, 0.05),
                 qd: random6(&mut rng, 1.0),
                 qdd: random6(&mut rng, 20.0),
@@ -807,7 +809,9 @@ mod tests {
             .collect();
         let e_dot = random6(&mut rng, 0.5);
         let u_prev = random6(&mut rng, 5.0);
-        let plan: Vec<f64> = (0..6 * m).map(|_| rng.gen_range(-3.0..3.0)).collect();
+        let plan: Vec<f64> = (0..6 * m_control)
+            .map(|_| rng.gen_range(-3.0..3.0))
+            .collect();
         let input = TorqueInput {
             q: &q,
             reference: &reference,
@@ -825,8 +829,8 @@ mod tests {
             .copy_from(&(ed_prev * H + u_prev * (0.5 * H * H)));
         x.fixed_rows_mut::<6>(6).copy_from(&(u_prev * H));
         x.fixed_rows_mut::<6>(12).copy_from(&e0);
-        let mut shifted = vec![0.0; 6 * m];
-        shifted[..6 * (m - 1)].copy_from_slice(&plan[6..]);
+        let mut shifted = vec![0.0; 6 * m_control];
+        shifted[..6 * (m_control - 1)].copy_from_slice(&plan[6..]);
         let mut z = vec![0.0; 6 * p];
         pred.predict(&x, &shifted, &mut z);
         let e_at = |i: usize| {
@@ -879,7 +883,9 @@ mod tests {
         expected.extend(lower);
         assert_eq!(expected.len(), rows.len());
         for (r, want) in rows.clone().zip(&expected) {
-            let lhs: f64 = (0..n_var).map(|c| data.constraints[(r, c)] * theta[c]).sum();
+            let lhs: f64 = (0..n_var)
+                .map(|c| data.constraints[(r, c)] * theta[c])
+                .sum();
             let got = lhs - rhs_all[r];
             assert!(
                 (got - want).abs() <= 1e-9 * want.abs().max(1.0),
@@ -892,7 +898,9 @@ mod tests {
         for (k, r) in (rows.end..data.n_rows()).enumerate() {
             assert_eq!(tc.block_of(r), TorqueBlock::Slack);
             let col = tc.n_base_var() + k;
-            let lhs: f64 = (0..n_var).map(|c| data.constraints[(r, c)] * theta[c]).sum();
+            let lhs: f64 = (0..n_var)
+                .map(|c| data.constraints[(r, c)] * theta[c])
+                .sum();
             assert_eq!(lhs, -theta[col]);
             assert_eq!(rhs_all[r], 0.0);
         }
@@ -903,7 +911,11 @@ mod tests {
         assert_eq!(&rhs_all[..b.n_rows()], &base_omega[..]);
         for c in 0..n_var {
             for r in 0..b.n_rows() {
-                let want = if c < b.n_var() { b.constraints[(r, c)] } else { 0.0 };
+                let want = if c < b.n_var() {
+                    b.constraints[(r, c)]
+                } else {
+                    0.0
+                };
                 assert_eq!(data.constraints[(r, c)], want);
             }
             for r in 0..n_var {
@@ -928,6 +940,11 @@ mod tests {
     #[test]
     fn rows_bound_the_law_s_torque_at_every_move() {
         let mut limits = TorqueLimits::puma560();
+        // The default (m − 1 moves), every move, more than m (= m).
+        check_rows(&limits, 21);
+        limits.moves = Some(9);
+        check_rows(&limits, 22);
+        limits.moves = Some(4);
         for (seed, lin) in [
             (1, TorqueLinearisation::PredictedTrajectory),
             (2, TorqueLinearisation::HeldState),
@@ -958,7 +975,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for _ in 0..50 {
             let q = random6(&mut rng, 3.0);
-            let reference = [ReferencePoint {
+            let reference = [RefPoint {
                 q,
                 qd: random6(&mut rng, 2.0),
                 qdd: random6(&mut rng, 50.0),
@@ -967,7 +984,13 @@ mod tests {
                 q: &q,
                 reference: &reference,
             };
-            tc.linearise(&model, &input, &random6(&mut rng, 1.0), &Vector6::zeros(), None);
+            tc.linearise(
+                &model,
+                &input,
+                &random6(&mut rng, 1.0),
+                &Vector6::zeros(),
+                None,
+            );
             tc.write_rows(&[0.0; 6]);
             let rows = tc.dynamic_row_block();
             for c in 0..rows.ncols() {
@@ -979,9 +1002,11 @@ mod tests {
             }
         }
         // Each row touches every joint's moves up to its own: M is full.
-        let m = 3;
+        // Default: torque rows on m − 1 = 2 of the 3 moves.
+        let moves = 2;
+        assert_eq!(pattern.nrows(), 2 * 6 * moves);
         for r in 0..pattern.nrows() {
-            let i = (r % (6 * m)) / 6;
+            let i = (r % (6 * moves)) / 6;
             for c in 0..n_base_var {
                 assert_eq!(pattern[(r, c)] != 0.0, c < 6 * (i + 1), "({r}, {c})");
             }
@@ -1027,11 +1052,15 @@ mod tests {
         .unwrap();
         assert_eq!(l.kind, TorqueConstraintKind::Hard);
         assert_eq!(l.linearisation, TorqueLinearisation::HeldState);
-        let l: TorqueLimits =
-            toml::from_str("torque_min = [-1, -2, -3, -4, -5, -6]\ntorque_max = [1, 2, 3, 4, 5, 6]\n")
-                .unwrap();
+        let l: TorqueLimits = toml::from_str(
+            "torque_min = [-1, -2, -3, -4, -5, -6]\ntorque_max = [1, 2, 3, 4, 5, 6]\n",
+        )
+        .unwrap();
         assert_eq!(l.kind, TorqueConstraintKind::Soft(None));
         assert_eq!(l.linearisation, TorqueLinearisation::PredictedTrajectory);
-        assert!(toml::from_str::<TorqueLimits>("torque_min = [0,0,0,0,0,0]\ntorque_max = [1,1,1,1,1,1]\ntypo = 1\n").is_err());
+        assert!(toml::from_str::<TorqueLimits>(
+            "torque_min = [0,0,0,0,0,0]\ntorque_max = [1,1,1,1,1,1]\ntypo = 1\n"
+        )
+        .is_err());
     }
 }

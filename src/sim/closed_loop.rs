@@ -30,6 +30,7 @@ use crate::control::control_loop::{
 use crate::control::kalman::KalmanSettings;
 use crate::control::mpc::{FallbackPolicy, MpcSettings, MpcTuning, StateEstimation};
 use crate::control::outer_loops::OuterLoopSettings;
+use crate::control::torque::{TorqueConstraintKind, TorqueLimits};
 use crate::qp::QpSettings;
 use crate::reference::{Reference, ReferenceError};
 use crate::robot::{puma560, CoulombModel, Friction, SerialArm};
@@ -111,7 +112,29 @@ pub fn mpc_settings(c: &Config) -> MpcSettings {
             FallbackKind::ClippedUnconstrained => FallbackPolicy::ClippedUnconstrained,
             FallbackKind::HoldPrevious => FallbackPolicy::HoldPrevious,
         },
+        torque: torque_limits(c),
     }
+}
+
+/// The MPC's torque limits of a configuration (`None` unless enabled).
+pub fn torque_limits(c: &Config) -> Option<TorqueLimits> {
+    let t = &c.torque;
+    t.enabled.then(|| TorqueLimits {
+        torque_min: t.torque_min,
+        torque_max: t.torque_max,
+        kind: match t.hardness {
+            ConstraintHardness::Hard => TorqueConstraintKind::Hard,
+            ConstraintHardness::Soft => {
+                TorqueConstraintKind::Soft(match (t.slack_linear, t.slack_quadratic) {
+                    (Some(linear), Some(quadratic)) => Some(SoftPenalty { linear, quadratic }),
+                    _ => None,
+                })
+            }
+        },
+        linearisation: t.linearisation,
+        moves: t.moves,
+        feasibility_feedforward: t.feasibility_feedforward,
+    })
 }
 
 fn kalman_settings(c: &Config) -> KalmanSettings {
@@ -221,6 +244,7 @@ pub fn run_closed_loop_with_progress(
     let disturbance = Disturbance::new(&c.disturbance);
     let tau_max = Vector6::from(c.saturation.tau_max);
     let perfect = c.controller.estimator == EstimatorKind::Perfect;
+    let preview_len = c.mpc.m.max(1);
 
     let mut record = RunRecord {
         h,
@@ -246,7 +270,9 @@ pub fn run_closed_loop_with_progress(
             qd: if perfect { Some(&state.qd) } else { None },
             reference: r,
         };
-        let out = match control.step(&input) {
+        // The reference from k on, for the torque rows over the moves.
+        let ahead = &sampled.points()[k..(k + preview_len).min(n)];
+        let out = match control.step_with_preview(&input, ahead) {
             Ok(out) => *out,
             Err(ControlError::NonFinite(_)) => {
                 record.diverged_at = Some(t);

@@ -76,8 +76,10 @@ struct Workspace {
     factor_valid: bool,
     /// Givens updates of J since it was last rebuilt from J₀.
     updates: usize,
-    /// The active rows while the factor is rebuilt.
+    /// The active rows while the factor is rebuilt, or the rows waiting to be
+    /// added back after a row change (the first `n_pending`).
     rebuild_rows: Vec<usize>,
+    n_pending: usize,
 }
 
 /// One independent part: its data and its workspace.
@@ -152,6 +154,7 @@ impl Part {
                 factor_valid: true,
                 updates: 0,
                 rebuild_rows: vec![0; n],
+                n_pending: 0,
             },
             data: PartData {
                 vars,
@@ -175,6 +178,55 @@ impl Part {
     /// Global variable indices.
     pub fn vars(&self) -> &[usize] {
         &self.data.vars
+    }
+
+    /// Overwrites local row `local` with `value(v)` for each of the part's
+    /// global variables v (the caller has checked that the row has no
+    /// non-zero elsewhere). If the row is in the kept factor, it is dropped
+    /// from it and queued to be added back with its new normal by
+    /// [`Part::refresh_changed_rows`].
+    pub fn overwrite_row(&mut self, local: usize, value: impl Fn(usize) -> f64) {
+        let n = self.n;
+        let n_rows = self.data.row_global.len();
+        for (c, &v) in self.data.vars.iter().enumerate() {
+            let x = value(v);
+            self.data.rows[local * n + c] = x;
+            self.data.cols[c * n_rows + local] = x;
+        }
+        let ws = &mut self.ws;
+        if ws.is_active[local] {
+            let pos = ws.active[..ws.n_active]
+                .iter()
+                .position(|&r| r == local)
+                .expect("an active row is in the factor");
+            ws.drop_row(n, pos);
+            ws.rebuild_rows[ws.n_pending] = local;
+            ws.n_pending += 1;
+        }
+    }
+
+    /// Adds the rows dropped by [`Part::overwrite_row`] back to the factor
+    /// with their new normals (in the order they were changed), so a warm
+    /// start keeps the active set across a change of rows. A row that is now
+    /// linearly dependent on the others is left out (it re-enters through
+    /// the iteration if it is violated).
+    pub fn refresh_changed_rows(&mut self, dependency_tol: f64) {
+        let n = self.n;
+        let ws = &mut self.ws;
+        for i in 0..ws.n_pending {
+            let row = ws.rebuild_rows[i];
+            let a = self.data.row(n, row);
+            for c in 0..n {
+                ws.d[c] = -dot(&ws.j[c * n..(c + 1) * n], a);
+            }
+            let k = ws.n_active;
+            let free: f64 = ws.d[k..].iter().map(|v| v * v).sum();
+            let all: f64 = free + ws.d[..k].iter().map(|v| v * v).sum::<f64>();
+            if free > dependency_tol.powi(2) * all && all > 0.0 {
+                ws.add_row(n, row, 0.0);
+            }
+        }
+        ws.n_pending = 0;
     }
 
     /// The active rows (global indices) and their multipliers, factor order.

@@ -55,7 +55,9 @@ mod structure;
 
 use std::time::Instant;
 
-use crate::qp::{ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
+use faer::MatRef;
+
+use crate::qp::{check_row_update, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
 
 use component::Part;
 
@@ -103,6 +105,10 @@ pub struct ActiveSetSolver {
     active_multipliers: Vec<f64>,
     /// (row, multiplier) of all parts, sorted by row into the two lists above.
     active_pairs: Vec<(usize, f64)>,
+    /// Part and local index of every row of Ω, and the part of every
+    /// variable (for [`QpSolver::update_rows`]).
+    row_place: Vec<(usize, usize)>,
+    var_part: Vec<usize>,
 }
 
 impl ActiveSetSolver {
@@ -131,6 +137,20 @@ impl ActiveSetSolver {
 
         let specs = structure::partition(&data.hessian, &data.constraints, &groups, settings.split);
         let mut parts = Vec::with_capacity(specs.len());
+        let mut row_place = vec![(0, 0); n_rows];
+        let mut var_part = vec![0; n];
+        for (p, spec) in specs.iter().enumerate() {
+            for &v in &spec.vars {
+                var_part[v] = p;
+            }
+            let mut local = 0;
+            for &g in &spec.groups {
+                for &r in &groups[g].rows {
+                    row_place[r] = (p, local);
+                    local += 1;
+                }
+            }
+        }
         for spec in specs {
             let nc = spec.vars.len();
             let mut hessian = vec![0.0; nc * nc];
@@ -161,6 +181,8 @@ impl ActiveSetSolver {
             active_rows: Vec::with_capacity(n),
             active_multipliers: Vec::with_capacity(n),
             active_pairs: Vec::with_capacity(n),
+            row_place,
+            var_part,
         })
     }
 
@@ -321,5 +343,34 @@ impl QpSolver for ActiveSetSolver {
 
     fn active_multipliers(&self) -> &[f64] {
         &self.active_multipliers
+    }
+
+    /// Rewrites the rows in each part's row store. A changed row that is in
+    /// the warm-start active set is dropped from the kept factor and added
+    /// back with its new normal (one Givens downdate and one update per such
+    /// row, no refactoring), so the next warm start begins from the same
+    /// active set. The structure split of set-up stays: a new non-zero that
+    /// would couple a row to another part's variables is an error.
+    /// Allocation-free.
+    fn update_rows(&mut self, first_row: usize, rows: MatRef<'_, f64>) -> Result<(), QpError> {
+        check_row_update(self.row_place.len(), self.n_var, first_row, rows)?;
+        for i in 0..rows.nrows() {
+            let (p, _) = self.row_place[first_row + i];
+            if let Some(c) = (0..self.n_var).find(|&c| rows[(i, c)] != 0.0 && self.var_part[c] != p)
+            {
+                return Err(QpError::Dimension(format!(
+                    "updated row {} has a non-zero in column {c}, outside its independent part",
+                    first_row + i
+                )));
+            }
+        }
+        for i in 0..rows.nrows() {
+            let (p, local) = self.row_place[first_row + i];
+            self.parts[p].overwrite_row(local, |v| rows[(i, v)]);
+        }
+        for part in &mut self.parts {
+            part.refresh_changed_rows(self.settings.dependency_tol);
+        }
+        Ok(())
     }
 }
