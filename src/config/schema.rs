@@ -200,6 +200,9 @@ pub enum EstimatorKind {
     /// The plant's true joint velocities and the measured angles: an upper
     /// bound on what estimation can give, for comparisons.
     Perfect,
+    /// Raw measurements, no filter: the measured error and its backward
+    /// difference as the rate (for the noise study).
+    Raw,
 }
 
 /// Which outer loop, which QP solver, which state estimate.
@@ -211,7 +214,7 @@ pub struct ControllerConfig {
     /// QP solver of the MPC: `active-set`, `clarabel`, `osqp`. Default
     /// [`DEFAULT_SOLVER`].
     pub solver: SolverKind,
-    /// State estimate: `kalman` (default) or `perfect`.
+    /// State estimate: `kalman` (default), `perfect` or `raw`.
     pub estimator: EstimatorKind,
     /// What the MPC applies when a QP does not end optimal:
     /// `clipped-unconstrained` (default: the unconstrained first move clipped

@@ -46,6 +46,9 @@ pub enum Estimation {
     Kalman(KalmanSettings),
     /// The measured joint velocities ([`ControlInput::qd`] must be given).
     Perfect,
+    /// Raw measurements, no filter: e as measured, ė by the backward
+    /// difference (e(k) − e(k−1))/h (0 at the first sample).
+    FiniteDifference,
 }
 
 /// Everything a [`ControlLoop`] is built from.
@@ -142,6 +145,8 @@ enum RateSource {
     },
     /// Measured velocities.
     Perfect,
+    /// Backward differences of the measured error.
+    FiniteDifference { prev: Option<Vector6<f64>> },
 }
 
 /// The controller, one sample at a time.
@@ -167,7 +172,7 @@ pub fn error_from_augmented(x: &AugState, h: f64) -> ErrorState {
 fn mpc_estimation(estimation: &Estimation) -> StateEstimation {
     match estimation {
         Estimation::Kalman(k) => StateEstimation::Kalman(*k),
-        Estimation::Perfect => StateEstimation::Measured,
+        Estimation::Perfect | Estimation::FiniteDifference => StateEstimation::Measured,
     }
 }
 
@@ -194,6 +199,7 @@ impl ControlLoop {
         let outer = OuterLoop::with_torque_model(&outer_settings, h, Box::new(inner.clone()))?;
         let rate = match (&outer, &settings.estimation) {
             (_, Estimation::Perfect) => RateSource::Perfect,
+            (_, Estimation::FiniteDifference) => RateSource::FiniteDifference { prev: None },
             (OuterLoop::Mpc(_), Estimation::Kalman(_)) => RateSource::MpcFilter,
             (_, Estimation::Kalman(k)) => {
                 let model = AugmentedModel::from_discrete(
@@ -240,8 +246,10 @@ impl ControlLoop {
     /// re-initialised from the next measurement).
     pub fn reset(&mut self) {
         self.outer.reset();
-        if let RateSource::Kalman { started, .. } = &mut self.rate {
-            *started = false;
+        match &mut self.rate {
+            RateSource::Kalman { started, .. } => *started = false,
+            RateSource::FiniteDifference { prev } => *prev = None,
+            RateSource::MpcFilter | RateSource::Perfect => {}
         }
         self.u_prev = Vector6::zeros();
         self.output = ControlOutput::default();
@@ -282,15 +290,27 @@ impl ControlLoop {
             }
             None => None,
         };
+        let measured_rate = match &mut self.rate {
+            RateSource::FiniteDifference { prev } => {
+                let rate = prev.map_or(Vector6::zeros(), |p| (y - p) / self.h);
+                *prev = Some(y);
+                Some(rate)
+            }
+            _ => measured_rate,
+        };
+        let rate_is_measured = matches!(
+            self.rate,
+            RateSource::Perfect | RateSource::FiniteDifference { .. }
+        );
 
         // 1–3: estimate and outer loop.
         let mut qp = None;
         let (u, error) = match &mut self.outer {
             OuterLoop::Mpc(mpc) => {
                 let u = if mpc.torque_constraints().is_some() {
-                    let rate = match (&self.rate, &measured_rate) {
-                        (RateSource::Perfect, Some(rate)) => Some(rate),
-                        (RateSource::Perfect, None) => return Err(ControlError::VelocityRequired),
+                    let rate = match (rate_is_measured, &measured_rate) {
+                        (true, Some(rate)) => Some(rate),
+                        (true, None) => return Err(ControlError::VelocityRequired),
                         _ => None,
                     };
                     let torque = TorqueInput {
@@ -303,11 +323,11 @@ impl ControlLoop {
                     };
                     mpc.step_with_torque(&y, rate, ReferencePreview::Zero, &torque)?
                 } else {
-                    match (&self.rate, measured_rate) {
-                        (RateSource::Perfect, Some(rate)) => {
+                    match (rate_is_measured, measured_rate) {
+                        (true, Some(rate)) => {
                             mpc.step_with_rate(&y, &rate, ReferencePreview::Zero)?
                         }
-                        (RateSource::Perfect, None) => return Err(ControlError::VelocityRequired),
+                        (true, None) => return Err(ControlError::VelocityRequired),
                         _ => mpc.step(&y, ReferencePreview::Zero)?,
                     }
                 };
@@ -323,7 +343,7 @@ impl ControlLoop {
                     solve_time: rec.solve_time,
                 });
                 let error = match measured_rate {
-                    Some(rate) if matches!(self.rate, RateSource::Perfect) => {
+                    Some(rate) if rate_is_measured => {
                         ErrorState { e: y, e_dot: rate }
                     }
                     _ => error_from_augmented(mpc.state_estimate(), self.h),
@@ -340,7 +360,7 @@ impl ControlLoop {
                         let x = filter.correct(&y);
                         (error_from_augmented(&x, self.h), Some(x))
                     }
-                    RateSource::Perfect => match measured_rate {
+                    RateSource::Perfect | RateSource::FiniteDifference { .. } => match measured_rate {
                         Some(rate) => (ErrorState { e: y, e_dot: rate }, None),
                         None => return Err(ControlError::VelocityRequired),
                     },

@@ -35,7 +35,9 @@ use super::model::{AugState, AugmentedModel, N_JOINTS};
 use super::prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
 use super::riccati::RiccatiError;
 use super::torque::{TorqueBlock, TorqueConstraints, TorqueInput, TorqueLimits, TorqueModel};
-use crate::qp::{build_solver, QpData, QpError, QpSettings, QpSolver, QpStatus, SolverKind};
+use crate::qp::{
+    build_solver, ConstraintRhs, QpData, QpError, QpSettings, QpSolver, QpStatus, SolverKind,
+};
 
 /// Errors of the predictive controller: bad tuning or constraints at set-up,
 /// bad measurements or previews per sample.
@@ -745,6 +747,24 @@ impl MpcController {
     /// The linear term q of the last solve.
     pub fn last_linear_term(&self) -> &[f64] {
         &self.q
+    }
+
+    /// The active rows of the last solve and their multipliers (the solver's
+    /// [`QpSolver::active_rows`], [`QpSolver::active_multipliers`]).
+    pub fn last_active_set(&self) -> (&[usize], &[f64]) {
+        (self.solver.active_rows(), self.solver.active_multipliers())
+    }
+
+    /// Writes the right-hand side ω of the last solve into `omega` (length
+    /// `qp_data().n_rows()`), for checking a solve against another solver.
+    /// Not for the hot path (it re-forms ω).
+    pub fn last_rhs(&self, omega: &mut [f64]) {
+        let u_before: [f64; N_JOINTS] = (self.u_prev - self.record.du).into();
+        let base = self.constraints.rhs(&self.x_hat, &u_before);
+        match &self.torque {
+            Some(ta) => ta.constraints.rhs(base).fill(omega),
+            None => base.fill(omega),
+        }
     }
 }
 

@@ -1014,6 +1014,92 @@ mod tests {
     }
 
     #[test]
+    fn feasibility_corrections_are_what_the_feed_forward_needs_and_shift_the_move_penalty() {
+        let pred = prediction(10, 4);
+        let base = MpcConstraints::new(&pred, &ConstraintSpec::unconstrained()).unwrap();
+        let model = model();
+        let mut limits = TorqueLimits::puma560();
+        limits.linearisation = TorqueLinearisation::HeldState;
+        let mut tc = TorqueConstraints::new(&base, &limits, &model, &[50.0; 6], H).unwrap();
+        let q = Vector6::new(0.1, 0.4, -0.6, 0.2, 0.5, -0.3);
+        let qd = Vector6::new(0.5, -0.2, 0.3, 0.0, 0.1, 0.2);
+        // Feasible: a gentle reference needs no correction, exactly.
+        let gentle = [RefPoint {
+            q,
+            qd,
+            qdd: Vector6::from_element(0.5),
+        }];
+        let input = TorqueInput {
+            q: &q,
+            reference: &gentle,
+        };
+        tc.linearise(&model, &input, &Vector6::zeros(), &Vector6::zeros(), None);
+        tc.write_rows(&[0.0; 6]);
+        assert!(tc
+            .feasibility_corrections()
+            .iter()
+            .all(|f| f.iter().all(|&v| v == 0.0)));
+        let uwt = [60.0, 60.0, 60.0, 65.0, 60.0, 60.0];
+        let mut q_lin = vec![1.5; tc.qp_data().n_var()];
+        let before = q_lin.clone();
+        tc.shift_linear_term(&uwt, &mut q_lin);
+        assert_eq!(q_lin, before);
+
+        // Infeasible on joints 1 and 4 at the later moves.
+        let steep: Vec<RefPoint> = (0..3)
+            .map(|i| RefPoint {
+                q,
+                qd,
+                qdd: Vector6::new(100.0 * i as f64, 1.0, 0.0, -150.0 * i as f64, 0.0, 2.0),
+            })
+            .collect();
+        let input = TorqueInput {
+            q: &q,
+            reference: &steep,
+        };
+        tc.linearise(&model, &input, &Vector6::zeros(), &Vector6::zeros(), None);
+        tc.write_rows(&[0.0; 6]);
+        let (mq, nq) = model.inertia_and_nonlinear(&q, &qd);
+        let f = tc.feasibility_corrections().to_vec();
+        assert_eq!(f.len(), 3);
+        for (i, fi) in f.iter().enumerate() {
+            let tau = mq * steep[i].qdd + nq;
+            let excess = Vector6::from_fn(|j, _| {
+                tau[j] - tau[j].clamp(limits.torque_min[j], limits.torque_max[j])
+            });
+            // M f = τ_ff − sat(τ_ff) (to the rounding of a 6 × 6 solve).
+            assert!((mq * fi - excess).amax() <= 1e-9 * excess.amax().max(1.0), "move {i}");
+            // And the corrected feed-forward is within the limits.
+            let corrected = mq * (steep[i].qdd - fi) + nq;
+            for j in 0..6 {
+                assert!(corrected[j] <= limits.torque_max[j] + 1e-9);
+                assert!(corrected[j] >= limits.torque_min[j] - 1e-9);
+            }
+        }
+        assert_eq!(f[0], Vector6::zeros());
+        assert!(f[2][0] > 0.0 && f[2][3] < 0.0);
+        // q_i −= 2 R (f_i − f_{i−1}), f_{−1} = 0 at the first sample.
+        let mut q_lin = vec![0.0; tc.qp_data().n_var()];
+        tc.shift_linear_term(&uwt, &mut q_lin);
+        for i in 0..3 {
+            let prev = if i == 0 { Vector6::zeros() } else { f[i - 1] };
+            for j in 0..6 {
+                let want = -2.0 * uwt[j] * (f[i][j] - prev[j]);
+                assert_eq!(q_lin[6 * i + j], want, "move {i} joint {j}");
+            }
+        }
+        assert!(q_lin[18..].iter().all(|&v| v == 0.0));
+        // Next sample: Δf_0 is taken against this sample's f_0; without the
+        // option nothing changes.
+        tc.end_sample();
+        limits.feasibility_feedforward = false;
+        let off = TorqueConstraints::new(&base, &limits, &model, &[50.0; 6], H).unwrap();
+        let mut q_off = vec![0.25; off.qp_data().n_var()];
+        off.shift_linear_term(&uwt, &mut q_off);
+        assert!(q_off.iter().all(|&v| v == 0.25));
+    }
+
+    #[test]
     fn unusable_torque_limits_are_clear_errors() {
         let base = TorqueLimits::puma560();
         assert!(base.validate().is_ok());

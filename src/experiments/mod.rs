@@ -1,7 +1,8 @@
-//! The experiment drivers behind the subcommands: `simulate` runs, tuning grids (sharding, resuming, ranking), `bench-qp` cases, and the machine description benchmarks carry.
+//! The experiment drivers behind the subcommands: `simulate` runs, tuning grids (sharding, resuming, ranking), `bench-qp` cases, the studies of `experiments/README.md`, and the machine description benchmarks carry.
 
 pub mod grid;
 pub mod machine;
 pub mod simulate;
+pub mod study;
 pub mod tune;
 pub mod tune_points;

@@ -5,6 +5,7 @@
 //! name `sans-serif` before the first figure is drawn.
 
 pub mod run_plots;
+pub mod study_plots;
 pub mod tune_plots;
 
 pub use run_plots::write_run_plots;

@@ -171,6 +171,7 @@ pub fn control_loop_settings(c: &Config) -> ControlLoopSettings {
         estimation: match c.controller.estimator {
             EstimatorKind::Kalman => Estimation::Kalman(kalman_settings(c)),
             EstimatorKind::Perfect => Estimation::Perfect,
+            EstimatorKind::Raw => Estimation::FiniteDifference,
         },
         model: model_arm(c),
         model_friction: friction(c.model.friction),
@@ -300,6 +301,7 @@ pub fn run_closed_loop_with_progress(
             slack: qp.map_or(0.0, |i| i.slack_max),
             step_us: out.step_time.as_secs_f64() * 1e6,
             saturated,
+            torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
         });
         plant.advance(&tau, &disturbance.at(t), h);
         progress(k, n);

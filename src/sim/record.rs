@@ -39,6 +39,9 @@ pub struct SampleRecord {
     pub step_us: f64,
     /// Bit j set: joint j's torque was clipped by the saturation.
     pub saturated: u8,
+    /// Active torque-limit rows of the MPC's QP (`[torque]`): > 0 when the
+    /// torque limit, not a bound on u, binds.
+    pub torque_active: u32,
 }
 
 /// The hard bounds a run's record is checked against (per joint; ±inf when

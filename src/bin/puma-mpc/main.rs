@@ -6,6 +6,7 @@
 
 mod dynamics;
 mod simulate;
+mod study;
 mod tune;
 
 use std::process::ExitCode;
@@ -34,6 +35,9 @@ enum Command {
     /// Grid search over the controller's weights and horizons by closed-loop
     /// simulation: parallel, resumable, shardable across machines.
     Tune(tune::TuneArgs),
+    /// The studies of experiments/README.md (torque limits, model mismatch,
+    /// offset-free tracking, sampling and horizon, noise): tables and figures.
+    Study(study::StudyArgs),
 }
 
 /// A failed subcommand, classified for the exit code.
@@ -50,6 +54,7 @@ fn main() -> ExitCode {
         Command::Dynamics(args) => dynamics::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Tune(args) => tune::run(args),
+        Command::Study(args) => study::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,178 @@
+//! Study `mismatch`: the controller's model differs from the arm — a payload
+//! of 0–5 kg at the flange it does not know of, its inertial parameters
+//! scaled by ±20 %, friction it does not model — for the MPC, PD, PID and
+//! LQR outer loops on the same reference.
+
+use super::{
+    joints_mrad, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult, Table,
+    VariantRun,
+};
+use crate::config::{Config, FrictionSetting, OuterKind};
+use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+
+const LOOPS: [OuterKind; 4] = [OuterKind::Mpc, OuterKind::Pd, OuterKind::Pid, OuterKind::Lqr];
+const PAYLOADS: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
+
+/// The model cases: (label, description, edit).
+fn scenarios() -> Vec<(String, String, Box<dyn Fn(&mut Config)>)> {
+    let mut out: Vec<(String, String, Box<dyn Fn(&mut Config)>)> = Vec::new();
+    for m in PAYLOADS {
+        out.push((
+            format!("payload-{m}kg"),
+            if m == 0.0 {
+                "matched model".to_string()
+            } else {
+                format!("{m} kg payload unknown to the controller")
+            },
+            Box::new(move |c: &mut Config| c.plant.payload_mass = m),
+        ));
+    }
+    for s in [0.8, 1.2] {
+        out.push((
+            format!("inertia-x{s}"),
+            format!("controller's masses and inertias × {s}"),
+            Box::new(move |c: &mut Config| c.model.inertia_scale = s),
+        ));
+    }
+    out.push((
+        "friction-unmodelled".to_string(),
+        "friction not modelled by the controller".to_string(),
+        Box::new(|c: &mut Config| c.model.friction = FrictionSetting::None),
+    ));
+    out
+}
+
+/// The window at the end of a run over which a stable loop must have
+/// settled [s], and how little its error may still change there [rad].
+pub const SETTLE_WINDOW: f64 = 0.5;
+/// See [`SETTLE_WINDOW`].
+pub const SETTLE_CHANGE: f64 = 1e-3;
+
+/// Stable: the run was not stopped as diverged, and over the last
+/// [`SETTLE_WINDOW`] s (inside the settle margin after the last step) every
+/// joint's error changes by less than [`SETTLE_CHANGE`] — it has settled,
+/// possibly to an offset (a PD loop under an unknown payload).
+pub fn is_stable(run: &VariantRun) -> bool {
+    let r = &run.record;
+    let Some(last) = r.samples.last() else {
+        return false;
+    };
+    if r.diverged_at.is_some() {
+        return false;
+    }
+    let tail: Vec<_> = r
+        .samples
+        .iter()
+        .filter(|s| s.t >= last.t - SETTLE_WINDOW)
+        .collect();
+    (0..6).all(|j| {
+        let (lo, hi) = tail.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+            (lo.min(s.e[j]), hi.max(s.e[j]))
+        });
+        hi - lo < SETTLE_CHANGE
+    })
+}
+
+/// Runs the study on `base` (the paper's tuning).
+pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
+    let scen = scenarios();
+    let mut variants = Vec::new();
+    for (label, _, edit) in &scen {
+        for outer in LOOPS {
+            let mut c = base.clone();
+            edit(&mut c);
+            c.controller.outer = outer;
+            variants.push((format!("{label}-{outer}"), c));
+        }
+    }
+    let runs = run_variants(variants)?;
+    let mut table = Table::new(
+        "mismatch",
+        "Tracking under model mismatch",
+        &[
+            "model",
+            "outer loop",
+            "RMS e1…e6 [mrad]",
+            "max |e1|…|e6| [mrad]",
+            "RMS e [mrad]",
+            "stable",
+        ],
+    );
+    for (i, (_, what, _)) in scen.iter().enumerate() {
+        for (l, outer) in LOOPS.iter().enumerate() {
+            let run = &runs[i * LOOPS.len() + l];
+            let s = &run.summary;
+            table.push(vec![
+                what.clone(),
+                outer.to_string(),
+                joints_mrad(&s.rms_error),
+                joints_mrad(&s.max_abs_error),
+                sig3(overall_rms(s) * 1e3),
+                match (is_stable(run), run.record.diverged_at) {
+                    (true, _) => "yes".to_string(),
+                    (false, Some(t)) => format!("no (diverged at {t} s)"),
+                    (false, None) => "no (not settled)".to_string(),
+                },
+            ]);
+        }
+    }
+    table.notes.push(format!(
+        "Stable: the run was not stopped as diverged (|e| < π rad, finite state) and over the last {SETTLE_WINDOW} s every joint's error changed by less than {} mrad (settled, possibly to an offset). The payload is a point mass at the flange origin, in the plant only.",
+        SETTLE_CHANGE * 1e3
+    ));
+
+    let n_payload = PAYLOADS.len();
+    let curves = |pick: &dyn Fn(usize) -> (f64, usize)| -> Vec<Curve> {
+        LOOPS
+            .iter()
+            .enumerate()
+            .map(|(l, outer)| Curve {
+                label: outer.to_string(),
+                points: (0..n_payload)
+                    .map(|i| {
+                        let (x, idx) = pick(i);
+                        (x, overall_rms(&runs[idx * LOOPS.len() + l].summary) * 1e3)
+                    })
+                    .collect(),
+                colour: l,
+                style: CurveStyle::Markers,
+            })
+            .collect()
+    };
+    let payload_panel = Panel {
+        title: "unknown payload at the flange".into(),
+        x_label: "payload [kg]".into(),
+        y_label: "RMS e over all joints [mrad]".into(),
+        curves: curves(&|i| (PAYLOADS[i], i)),
+    };
+    let other_panel = Panel {
+        title: "0: matched, 1: inertia ×0.8, 2: inertia ×1.2, 3: friction not modelled".into(),
+        x_label: "model case".into(),
+        y_label: "RMS e over all joints [mrad]".into(),
+        curves: LOOPS
+            .iter()
+            .enumerate()
+            .map(|(l, outer)| Curve {
+                label: outer.to_string(),
+                points: [0, n_payload, n_payload + 1, n_payload + 2]
+                    .iter()
+                    .enumerate()
+                    .map(|(x, &idx)| (x as f64, overall_rms(&runs[idx * LOOPS.len() + l].summary) * 1e3))
+                    .collect(),
+                colour: l,
+                style: CurveStyle::Markers,
+            })
+            .collect(),
+    };
+    Ok(StudyResult {
+        question: "How does predictive computed-torque control degrade when the controller's model is wrong (unknown payload, inertial parameters off by ±20 %, friction not modelled), compared with PD, PID and LQR outer loops on the same inner loop?".to_string(),
+        tables: vec![table],
+        figures: vec![Figure {
+            name: "mismatch".into(),
+            panels: vec![payload_panel, other_panel],
+            panel_height: 330,
+            svg: false,
+        }],
+        runs,
+    })
+}
