@@ -197,7 +197,7 @@ impl EffectiveConfig {
         &self.config
     }
 
-    /// The simulated time [s].
+    /// The simulated time (s).
     pub fn duration(&self) -> f64 {
         // `new` always resolves it.
         self.config.run.duration.unwrap_or(0.0)
@@ -424,6 +424,23 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     if t.moves == Some(0) {
         return err("torque.moves", "must be ≥ 1".to_string());
     }
+    let s = &c.safety;
+    non_negative("safety.joint_limit_margin", s.joint_limit_margin)?;
+    each("safety.velocity_limit", &s.velocity_limit, &positive)?;
+    each("safety.torque_limit", &s.torque_limit, &positive)?;
+    each(
+        "safety.tracking_error_limit",
+        &s.tracking_error_limit,
+        &positive,
+    )?;
+    if s.state_timeout_periods == 0 {
+        return err("safety.state_timeout_periods", "must be ≥ 1".to_string());
+    }
+    if s.not_enabled_periods == 0 {
+        return err("safety.not_enabled_periods", "must be ≥ 1".to_string());
+    }
+    positive("safety.deadline_budget", s.deadline_budget)?;
+    positive("safety.handshake_timeout", s.handshake_timeout)?;
     Ok(())
 }
 

@@ -1,5 +1,6 @@
 //! The experiment drivers behind the subcommands: `simulate` runs, tuning grids (sharding, resuming, ranking), `bench-qp` cases, the studies of `experiments/README.md`, and the machine description benchmarks carry.
 
+pub mod bench_qp;
 pub mod grid;
 pub mod machine;
 pub mod simulate;

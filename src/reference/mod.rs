@@ -30,17 +30,17 @@ use crate::io::{read_numeric_table_from, InputError, TableSpec};
 pub use filter::SetpointFilter;
 pub use trajectory::TrajectoryTable;
 
-/// Joint limits: (lower, upper) per joint [rad].
+/// Joint limits: (lower, upper) per joint (rad).
 pub type JointLimits = (Vector6<f64>, Vector6<f64>);
 
 /// The reference at one instant: q_d, q̇_d, q̈_d.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RefPoint {
-    /// Joint angles q_d [rad].
+    /// Joint angles q_d (rad).
     pub q: Vector6<f64>,
-    /// Joint velocities q̇_d [rad/s].
+    /// Joint velocities q̇_d (rad/s).
     pub qd: Vector6<f64>,
-    /// Joint accelerations q̈_d [rad/s²].
+    /// Joint accelerations q̈_d (rad/s²).
     pub qdd: Vector6<f64>,
 }
 
@@ -135,13 +135,42 @@ impl Reference {
         }
     }
 
-    /// The time of the last row [s].
+    /// The time of the last row (s).
     pub fn end_time(&self) -> f64 {
         let times = match &self.source {
             Source::Setpoints(f) => f.times(),
             Source::Trajectory(t) => t.times(),
         };
         times[times.len() - 1]
+    }
+
+    /// The same reference started from `q0` (`run-hw`: the robot's first
+    /// State is the start pose). Setpoints: the filter starts at rest at
+    /// `q0` and moves, through the filter, to the first row's target and
+    /// on. A trajectory is used as given, so it must start within
+    /// `tolerance` [rad] of `q0` on every joint; otherwise the error says
+    /// by how much it does not.
+    pub fn starting_at(&self, q0: &Vector6<f64>, tolerance: f64) -> Result<Reference, String> {
+        match &self.source {
+            Source::Setpoints(f) => Ok(Reference {
+                source: Source::Setpoints(f.starting_at(q0)),
+            }),
+            Source::Trajectory(_) => {
+                let d = self.start() - q0;
+                match (0..6).find(|&j| d[j].is_nan() || d[j].abs() > tolerance) {
+                    None => Ok(self.clone()),
+                    Some(j) => Err(format!(
+                        "the trajectory starts with q{} = {} rad, {:.4} rad from the robot's {} rad \
+                         (more than {tolerance} rad); a trajectory is used as given: start the robot \
+                         at its first row, or give setpoints, which are moved to the robot's pose",
+                        j + 1,
+                        self.start()[j],
+                        d[j].abs(),
+                        q0[j]
+                    )),
+                }
+            }
+        }
     }
 
     /// The start pose q_d(0).

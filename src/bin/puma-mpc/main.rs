@@ -4,7 +4,10 @@
 //! Exit codes: 0 success, 1 internal failure (a bug), 2 the user's input or
 //! arguments (clap's own usage errors also exit with 2).
 
+mod bench_qp;
 mod dynamics;
+mod run_hw;
+mod serve_sim;
 mod simulate;
 mod study;
 mod tune;
@@ -38,6 +41,15 @@ enum Command {
     /// The studies of experiments/README.md (torque limits, model mismatch,
     /// offset-free tracking, sampling and horizon, noise): tables and figures.
     Study(study::StudyArgs),
+    /// Which horizons and QP solvers meet the sample period, on the QP
+    /// sequence of a real closed-loop run.
+    BenchQp(bench_qp::BenchQpArgs),
+    /// A virtual PUMA 560 behind the UDP robot protocol (docs/protocol.md),
+    /// paced by the wall clock: the partner for run-hw dry runs and tests.
+    ServeSim(serve_sim::ServeSimArgs),
+    /// The controller of simulate driving a robot in real time over UDP
+    /// (docs/protocol.md): the outputs of simulate plus timing.csv.
+    RunHw(run_hw::RunHwArgs),
 }
 
 /// A failed subcommand, classified for the exit code.
@@ -55,6 +67,9 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(args),
         Command::Tune(args) => tune::run(args),
         Command::Study(args) => study::run(args),
+        Command::BenchQp(args) => bench_qp::run(args),
+        Command::ServeSim(args) => serve_sim::run(args),
+        Command::RunHw(args) => run_hw::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

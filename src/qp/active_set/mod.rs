@@ -4,12 +4,13 @@
 //!
 //! # What it does once, at construction
 //! - Splits the QP into independent parts from its data alone
-//!   ([`structure`]): variables coupled by P or by a row of Ω, or by a row
+//!   (module `structure`): variables coupled by P or by a row of Ω, or by a row
 //!   group, stay together. With the MPC's diagonal weights the QP falls into
 //!   six per-joint QPs of m (+ slack) variables; a QP that does not split is
 //!   one part and takes the same code path.
-//! - Per part: Cholesky `P = L Lᵀ` and `J₀ = L⁻ᵀ`, and a row-major copy of its
-//!   rows of Ω restricted to its variables.
+//! - Per part: Cholesky `P = L Lᵀ` and `J₀ = L⁻ᵀ` (small dense kernels,
+//!   faster than faer at these sizes: `benches/qp.rs`), and row-major and
+//!   column-major copies of its rows of Ω restricted to its variables.
 //!
 //! # What a solve does
 //! Per part, GI's dual iteration (see `component`): start from the
@@ -30,10 +31,14 @@
 //!   is rebuilt from J₀ by re-adding the active rows, so rounding cannot
 //!   accumulate over a long run.
 //! - **Row search.** For each row group the right-hand side is first asked
-//!   for its most violated row ([`ConstraintRhs::most_violated`]); only groups
-//!   without that search are scanned, over the stored rows and ω values read
-//!   once per solve. The candidate entering is the one with the largest
-//!   violation `Ω_r θ − ω_r` over all groups.
+//!   for its most violated row ([`ConstraintRhs::most_violated`]): a group
+//!   whose maximum is within the tolerance is done; otherwise the named row
+//!   is re-evaluated on the stored row (so all candidates are compared on the
+//!   same arithmetic), and scanned instead only if it names an active row.
+//!   Groups without that search are scanned, over the stored rows and ω read
+//!   once per solve ([`ConstraintRhs::values`]): small groups row by row,
+//!   large ones column by column. The entering row is the one with the
+//!   largest violation `Ω_r θ − ω_r` over all groups.
 //! - **Degeneracy and cycling.** The entering row is the most violated one
 //!   above the tolerance, ties to the lowest row (groups in order, rows in
 //!   order); the leaving row of a partial step is the first in factor order
@@ -101,6 +106,8 @@ pub struct ActiveSetSolver {
     settings: ActiveSetSettings,
     n_var: usize,
     parts: Vec<Part>,
+    /// The index of each global row among its part's rows.
+    local_row: Vec<u32>,
     active_rows: Vec<usize>,
     active_multipliers: Vec<f64>,
     /// (row, multiplier) of all parts, sorted by row into the two lists above.
@@ -151,6 +158,7 @@ impl ActiveSetSolver {
                 }
             }
         }
+        let mut local_row = vec![u32::MAX; n_rows];
         for spec in specs {
             let nc = spec.vars.len();
             let mut hessian = vec![0.0; nc * nc];
@@ -166,6 +174,8 @@ impl ActiveSetSolver {
                 let start = row_global.len();
                 for &r in &groups[g].rows {
                     rows.extend(spec.vars.iter().map(|&v| data.constraints[(r, v)]));
+                    local_row[r] = u32::try_from(row_global.len())
+                        .map_err(|_| QpError::Dimension("more than 2³² rows in a part".into()))?;
                     row_global.push(r);
                 }
                 local_groups.push((g, start..row_global.len()));
@@ -178,6 +188,7 @@ impl ActiveSetSolver {
             settings,
             n_var: n,
             parts,
+            local_row,
             active_rows: Vec::with_capacity(n),
             active_multipliers: Vec::with_capacity(n),
             active_pairs: Vec::with_capacity(n),
@@ -312,7 +323,7 @@ impl QpSolver for ActiveSetSolver {
         let mut status = QpStatus::Optimal;
         let mut iterations = 0;
         for part in &mut self.parts {
-            let outcome = part.solve(q, rhs, warm_start, theta, &self.settings);
+            let outcome = part.solve(q, rhs, warm_start, theta, &self.local_row, &self.settings);
             iterations += outcome.iterations;
             if severity(outcome.status) > severity(status) {
                 status = outcome.status;

@@ -1,0 +1,495 @@
+//! `bench-qp`: which horizons and QP solvers meet the sample period, on the
+//! QP sequence of a real closed-loop run.
+//!
+//! # Method
+//! For each (h, p, m):
+//! 1. The closed loop of the configuration (with that h, p, m and the MPC
+//!    outer loop; its own solver runs the loop) runs once on the reference
+//!    in the simulation engine, and the controller's per-sample QP inputs
+//!    are recorded: x̂(k|k), u(k−1), the reference preview
+//!    ([`sequence::record_closed_loop`]). A window of at most `steps`
+//!    consecutive samples is kept, starting where the reference first
+//!    moves; the run stops at the window's end.
+//! 2. That sequence is replayed through the reference solver
+//!    ([`REFERENCE_SOLVER`] at [`REFERENCE_TOLERANCE`]) first, then through
+//!    each solver in order ([`replay::replay`]): the one-time set-up timed
+//!    apart, a warm-up of a few untimed steps, then every sample timed with
+//!    a monotonic clock from a cold start, warm-started after each optimal
+//!    solve as in the real loop. The timed step is the controller's whole
+//!    per-sample QP work: form q and ω, solve, form u(k). Fast solvers replay
+//!    the sequence several times (at most 5 passes within 1 s) and a step's
+//!    time is its minimum over the passes, which removes interference from
+//!    other processes, not work of the solver.
+//! 3. Every solution is compared with the reference's; a solver off by more
+//!    than [`DEVIATION_TOLERANCE`] or not optimal on some step is reported as
+//!    wrong or failed. A non-reference solver whose warm-up steps take more
+//!    than 100·h on average is skipped, with the reason.
+//!
+//! Everything runs on one thread.
+
+pub mod export;
+pub mod plan;
+pub mod replay;
+pub mod report;
+pub mod sequence;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub use plan::{BenchCase, BenchFlags, BenchPlan, FlagError, Horizons};
+pub use replay::{
+    QpFormer, ReplayController, ReplaySettings, SolverRun, REFERENCE_SOLVER, REFERENCE_TOLERANCE,
+};
+pub use report::{BenchReport, BenchRow, CaseInfo, CSV_COLUMNS, DEVIATION_TOLERANCE};
+pub use sequence::{QpSample, QpSequence, RecordedPreview};
+
+use crate::config::{self, Config, ConfigError, OuterKind};
+use crate::control::{MpcError, MpcSettings};
+use crate::experiments::machine::MachineInfo;
+use crate::io::run_dir::{utc_timestamp, RunDir, RunDirError};
+use crate::plot::{
+    self,
+    feasibility::{FeasibilityLine, FeasibilityPoint},
+};
+use crate::qp::SolverKind;
+use crate::reference::ReferenceError;
+use crate::sim::closed_loop::{load_reference, mpc_settings};
+use crate::sim::SimError;
+
+/// What `bench-qp` is asked to do.
+#[derive(Clone, Debug)]
+pub struct BenchRequest {
+    /// Cases, solvers, step cap.
+    pub plan: BenchPlan,
+    /// `--ref`: the reference trajectory of the closed loop.
+    pub reference: PathBuf,
+    /// `--config`: the closed loop's configuration (its h, p, m are set per
+    /// case, its outer loop to `mpc`; its solver runs the recorded loop).
+    pub config: PathBuf,
+    /// `--out`: the results directory (default `runs/bench-qp-<UTC time>`).
+    pub out: Option<PathBuf>,
+    /// `--export`: where to write the QPs.
+    pub export: Option<PathBuf>,
+    /// The command line, for `bench.json`.
+    pub command_line: Vec<String>,
+    /// Warm-up and skip rule.
+    pub replay: ReplaySettings,
+}
+
+/// Why `bench-qp` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A bad flag value.
+    #[error(transparent)]
+    Flag(#[from] FlagError),
+    /// The configuration file is unusable.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The reference file is unusable.
+    #[error(transparent)]
+    Reference(#[from] ReferenceError),
+    /// The closed loop could not be set up.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// Inputs that do not fit together.
+    #[error("{0}")]
+    Input(String),
+    /// An output directory exists already.
+    #[error("{0}: already exists (bench-qp never overwrites a directory)")]
+    Exists(String),
+    /// The controller could not be built for a case.
+    #[error("h = {h}, p = {p}, m = {m}: {source}")]
+    Setup {
+        /// Period.
+        h: f64,
+        /// Prediction horizon.
+        p: usize,
+        /// Control horizon.
+        m: usize,
+        /// What failed.
+        source: MpcError,
+    },
+    /// A bug: something that must hold did not.
+    #[error("internal error: {0}")]
+    Internal(String),
+    /// Writing results failed.
+    #[error("{path}: {reason}")]
+    Output {
+        /// The file or directory.
+        path: String,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+impl BenchError {
+    /// Whether the user can fix it (exit code 2).
+    pub fn is_user_error(&self) -> bool {
+        !matches!(self, BenchError::Output { .. } | BenchError::Internal(_))
+    }
+}
+
+fn output_error(path: &Path, e: impl std::fmt::Display) -> BenchError {
+    BenchError::Output {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    }
+}
+
+/// What a finished benchmark produced.
+#[derive(Clone, Debug)]
+pub struct BenchOutcome {
+    /// The results directory.
+    pub dir: PathBuf,
+    /// The export directory, if asked for.
+    pub export: Option<PathBuf>,
+    /// Everything in `bench.json`.
+    pub report: BenchReport,
+    /// The table printed on stdout.
+    pub table: String,
+}
+
+/// Progress of a running benchmark, in work units (about the cost of one
+/// reference-solver row per step).
+#[derive(Clone, Debug)]
+pub struct Progress {
+    /// Units done.
+    pub done: u64,
+    /// Units in all.
+    pub total: u64,
+    /// What is running.
+    pub message: String,
+}
+
+fn rows_estimate(case: &BenchCase) -> u64 {
+    (24 * case.m + 12 * case.p + 12) as u64
+}
+
+fn unit_cost(kind: SolverKind, case: &BenchCase) -> u64 {
+    match kind {
+        SolverKind::Clarabel => rows_estimate(case),
+        _ => 10,
+    }
+}
+
+/// The default results directory: `runs/bench-qp-<YYYYMMDD-HHMMSS>` (UTC),
+/// with `-2`, `-3`, … appended if that exists.
+pub fn default_out_dir(root: &Path) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let stamp = format!("bench-qp-{}", utc_timestamp(secs));
+    let first = root.join(&stamp);
+    if !first.exists() {
+        return first;
+    }
+    (2..)
+        .map(|i| root.join(format!("{stamp}-{i}")))
+        .find(|p| !p.exists())
+        .unwrap_or(first)
+}
+
+fn run_dir_error(e: RunDirError) -> BenchError {
+    match e {
+        RunDirError::Exists(p) => BenchError::Exists(p),
+        RunDirError::Io { path, reason } => BenchError::Output { path, reason },
+    }
+}
+
+/// A results directory: written under a temporary name, published whole.
+fn create_dir(target: &Path) -> Result<RunDir, BenchError> {
+    RunDir::create(target, false).map_err(run_dir_error)
+}
+
+fn inside(a: &Path, b: &Path) -> bool {
+    let norm = |p: &Path| -> PathBuf {
+        std::path::absolute(p)
+            .unwrap_or_else(|_| p.to_path_buf())
+            .components()
+            .collect()
+    };
+    norm(a).starts_with(norm(b))
+}
+
+/// The closed loop's configuration for `config_file`, with `reference`
+/// as its reference file.
+pub fn load_config(config_file: &Path, reference: &Path) -> Result<Config, BenchError> {
+    let mut config = config::load(config_file)?;
+    config.reference.file = reference.display().to_string();
+    Ok(config)
+}
+
+/// The configuration of a case: h, p, m set, the outer loop the MPC.
+pub fn case_config(config: &Config, case: &BenchCase) -> Config {
+    let mut c = config.clone();
+    c.run.h = case.h;
+    c.mpc.p = case.p;
+    c.mpc.m = case.m;
+    c.controller.outer = OuterKind::Mpc;
+    c
+}
+
+/// The controller settings of a case, as the closed loop builds them.
+pub fn case_settings(config: &Config, case: &BenchCase) -> MpcSettings {
+    mpc_settings(&case_config(config, case))
+}
+
+/// Runs the benchmark. `progress` is called as work completes.
+pub fn run_bench_qp(
+    request: &BenchRequest,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<BenchOutcome, BenchError> {
+    let wall = Instant::now();
+    let config_origin = request.config.display().to_string();
+    let base = load_config(&request.config, &request.reference)?;
+    let reference = load_reference(&base)?;
+    // Every case's configuration is checked before any work.
+    for case in request.plan.cases() {
+        let c = case_config(&base, &case);
+        config::EffectiveConfig::new(c, reference.end_time(), &config_origin)?;
+    }
+    let target = match &request.out {
+        Some(d) => d.clone(),
+        None => default_out_dir(Path::new("runs")),
+    };
+    if let Some(export) = &request.export {
+        if inside(export, &target) || inside(&target, export) {
+            return Err(BenchError::Input(format!(
+                "--export {} and --out {} must be separate directories",
+                export.display(),
+                target.display()
+            )));
+        }
+        if export.exists() {
+            return Err(BenchError::Exists(export.display().to_string()));
+        }
+    }
+    let out = create_dir(&target)?;
+    let export = request.export.as_deref().map(create_dir).transpose()?;
+
+    let plan = &request.plan;
+    let cases = plan.cases();
+    let loop_cost = |c: &BenchCase| 30 + unit_cost(base.controller.solver, c);
+    let solvers_run = |kinds: &[SolverKind]| -> Vec<SolverKind> {
+        let mut v = vec![REFERENCE_SOLVER];
+        v.extend(kinds.iter().copied().filter(|k| *k != REFERENCE_SOLVER));
+        v
+    };
+    let order = solvers_run(&plan.solvers);
+    let per_solver_steps = (plan.steps + request.replay.warmup_steps.min(plan.steps)) as u64;
+    let total: u64 = cases
+        .iter()
+        .map(|c| {
+            // The loop runs up to the end of the window: about 2 windows.
+            2 * plan.steps as u64 * loop_cost(c)
+                + order
+                    .iter()
+                    .map(|&k| per_solver_steps * unit_cost(k, c))
+                    .sum::<u64>()
+        })
+        .sum();
+    let mut done = 0u64;
+
+    let mut rows = Vec::new();
+    let mut infos = Vec::new();
+    for (ci, case) in cases.iter().enumerate() {
+        let case_cfg = case_config(&base, case);
+        let settings = mpc_settings(&case_cfg);
+        let setup_err = |source: MpcError| BenchError::Setup {
+            h: case.h,
+            p: case.p,
+            m: case.m,
+            source,
+        };
+        let label = format!(
+            "case {}/{}: h = {} ms, p = {}, m = {}",
+            ci + 1,
+            cases.len(),
+            case.h * 1e3,
+            case.p,
+            case.m
+        );
+        progress(&Progress {
+            done,
+            total,
+            message: format!("{label}: closed loop"),
+        });
+        let before = done;
+        let cost = loop_cost(case);
+        let seq = sequence::record_closed_loop(
+            &case_cfg,
+            &config_origin,
+            &reference,
+            plan.steps,
+            &mut |k, _| {
+                progress(&Progress {
+                    done: before + k as u64 * cost,
+                    total,
+                    message: format!("{label}: closed loop"),
+                })
+            },
+        )?;
+        done = before + 2 * plan.steps as u64 * cost;
+        let mut runs: Vec<SolverRun> = Vec::with_capacity(order.len());
+        for &kind in &order {
+            let cost = unit_cost(kind, case);
+            let msg = format!("{label}: {kind}");
+            let mut step_progress = |k: usize| {
+                done += k as u64 * cost;
+                progress(&Progress {
+                    done,
+                    total,
+                    message: msg.clone(),
+                });
+            };
+            let run = replay::replay(
+                &seq,
+                kind,
+                kind == REFERENCE_SOLVER,
+                &request.replay,
+                &mut step_progress,
+            )
+            .map_err(setup_err)?;
+            runs.push(run);
+        }
+        let former = QpFormer::new(&settings).map_err(setup_err)?;
+        let (n_var, n_rows) = (former.constraints().n_var(), former.constraints().n_rows());
+        drop(former);
+        let reference = &runs[0];
+        for &kind in &plan.solvers {
+            let run = runs
+                .iter()
+                .find(|r| r.solver == kind)
+                .expect("every solver ran");
+            rows.push(BenchRow::new(
+                case,
+                n_var,
+                n_rows,
+                run,
+                reference,
+                kind == REFERENCE_SOLVER,
+            ));
+        }
+        let steps = seq.samples.len();
+        let with_active = reference.active.iter().filter(|&&a| a > 0).count();
+        infos.push(CaseInfo {
+            h: case.h,
+            p: case.p,
+            m: case.m,
+            loop_solver: seq.settings.solver.as_str().to_string(),
+            run_samples: seq.run_samples,
+            first_sample: seq.first_sample,
+            steps,
+            loop_max_dev: replay::deviation_from_reference(&seq.loop_theta, reference, n_var),
+            loop_non_optimal: seq.loop_non_optimal,
+            active_fraction: if steps > 0 {
+                with_active as f64 / steps as f64
+            } else {
+                0.0
+            },
+            mean_active: if steps > 0 {
+                reference.active.iter().sum::<usize>() as f64 / steps as f64
+            } else {
+                0.0
+            },
+            max_active: reference.active.iter().copied().max().unwrap_or(0),
+        });
+        if let Some(ex) = &export {
+            let dir = ex.path().join(case.dir_name());
+            std::fs::create_dir(&dir).map_err(|e| output_error(&dir, e))?;
+            let listed: Vec<&SolverRun> = plan
+                .solvers
+                .iter()
+                .filter_map(|k| runs.iter().find(|r| r.solver == *k))
+                .collect();
+            export::write_case(&dir, case, &seq, reference, &listed)
+                .map_err(|e| output_error(&dir, e))?;
+        }
+    }
+    progress(&Progress {
+        done: total,
+        total,
+        message: "writing results".into(),
+    });
+
+    let report = BenchReport {
+        command_line: request.command_line.clone(),
+        machine: MachineInfo::current(),
+        config: config_origin,
+        reference_file: request.reference.display().to_string(),
+        reference_solver: REFERENCE_SOLVER.as_str().to_string(),
+        deviation_tolerance: DEVIATION_TOLERANCE,
+        warmup_steps: request.replay.warmup_steps,
+        skip_factor: request.replay.skip_factor,
+        max_passes: request.replay.max_passes,
+        pass_budget_s: request.replay.pass_budget.as_secs_f64(),
+        max_steps: plan.steps,
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        cases: infos,
+        rows,
+    };
+    let csv_path = out.path().join("bench.csv");
+    let file = std::fs::File::create(&csv_path).map_err(|e| output_error(&csv_path, e))?;
+    report::write_csv(std::io::BufWriter::new(file), &report.rows)
+        .map_err(|e| output_error(&csv_path, e))?;
+    let json_path = out.path().join("bench.json");
+    let text = serde_json::to_string_pretty(&report).map_err(|e| output_error(&json_path, e))?;
+    std::fs::write(&json_path, text + "\n").map_err(|e| output_error(&json_path, e))?;
+
+    let table = report::table(&report.rows);
+    plot::feasibility::write_feasibility_plots(out.path(), &feasibility_lines(&report.rows))
+        .map_err(|e| output_error(&target, e))?;
+    let export = export
+        .map(|d| d.commit().map_err(run_dir_error))
+        .transpose()?;
+    let dir = out.commit().map_err(run_dir_error)?;
+    Ok(BenchOutcome {
+        dir,
+        export,
+        report,
+        table,
+    })
+}
+
+/// The figure's lines: one per (solver, m) and period, over p; rows not
+/// run in full are left out, wrong or failed ones say so in the legend.
+pub fn feasibility_lines(rows: &[BenchRow]) -> Vec<FeasibilityLine> {
+    let several_m = rows.iter().any(|r| r.m != rows[0].m);
+    let mut lines: Vec<FeasibilityLine> = Vec::new();
+    for r in rows.iter().filter(|r| r.skipped.is_empty()) {
+        let mut label = if several_m {
+            format!("{} m={}", r.solver, r.m)
+        } else {
+            r.solver.clone()
+        };
+        let key = (label.clone(), r.h);
+        let bad = !r.is_correct();
+        let point = FeasibilityPoint {
+            p: r.p,
+            median_us: r.median_us,
+            max_us: r.max_us,
+        };
+        match lines
+            .iter_mut()
+            .find(|l| l.label.starts_with(&key.0) && l.h == key.1)
+        {
+            Some(l) => {
+                l.points.push(point);
+                if bad && !l.label.ends_with("(wrong)") {
+                    l.label.push_str(" (wrong)");
+                }
+            }
+            None => {
+                if bad {
+                    label.push_str(" (wrong)");
+                }
+                lines.push(FeasibilityLine {
+                    label,
+                    h: r.h,
+                    points: vec![point],
+                });
+            }
+        }
+    }
+    lines
+}
