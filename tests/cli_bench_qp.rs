@@ -383,3 +383,80 @@ fn bad_files_and_existing_directories_are_refused_before_any_work() {
     );
     assert_eq!(std::fs::read_dir(&existing).unwrap().count(), 1);
 }
+
+#[test]
+fn a_torque_aware_configuration_is_benchmarked_on_its_coupled_qp() {
+    // experiments/torque_limits.toml: u, Δu and z unbounded, torque rows on
+    // moves 0..m−2 with one slack per joint and side. The window starts
+    // where the aggressive reference first moves, where the torque limits
+    // bind.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let (m, steps) = (3, 25);
+    let result = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+        .current_dir(tmp.path())
+        .arg("bench-qp")
+        .arg("--ref")
+        .arg(repo("data/steps_aggressive.csv"))
+        .arg("--config")
+        .arg(repo("experiments/torque_limits.toml"))
+        .args(["--h", "0.01", "--p", "150", "--m", &m.to_string()])
+        .args([
+            "--solver",
+            "active-set,clarabel",
+            "--steps",
+            &steps.to_string(),
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "bench-qp failed: {stderr}");
+    let (header, rows) = read_csv(&out.join("bench.csv"));
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    assert_eq!(rows.len(), 2);
+    for row in &rows {
+        let num = |name: &str| row[col(name)].parse::<f64>().unwrap();
+        // 6m moves and 12 torque slacks; 2·6 torque rows per bounded move
+        // (m − 1 of them) and one row per slack.
+        assert_eq!(num("n_var") as usize, 6 * m + 12);
+        assert_eq!(num("n_rows") as usize, 12 * (m - 1) + 12);
+        assert_eq!(num("steps") as usize, steps);
+        assert_eq!(row[col("skipped")], "");
+        let (median, max) = (num("median_us"), num("max_us"));
+        assert!(0.0 < median && median <= max);
+    }
+    // The active-set solver's controller retraces the reference's (Clarabel
+    // at 1e-13, see TORQUE_REFERENCE_TOLERANCE): its moves agree to the
+    // report's own 1e-6, and the row says so.
+    let active_set = rows
+        .iter()
+        .find(|r| r[col("solver")] == "active-set")
+        .unwrap();
+    let dev: f64 = active_set[col("max_dev")].parse().unwrap();
+    assert!(dev <= 1e-6, "max_dev {dev}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let case = &json["cases"][0];
+    assert!(
+        case["max_active"].as_u64().unwrap() > 0,
+        "no torque row bound in the window: {case}"
+    );
+
+    // --export is refused for it, before any work.
+    let refused = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+        .current_dir(tmp.path())
+        .arg("bench-qp")
+        .arg("--config")
+        .arg(repo("experiments/torque_limits.toml"))
+        .arg("--ref")
+        .arg(repo("data/steps_aggressive.csv"))
+        .args(["--export", "qps", "--out", "out2"])
+        .output()
+        .unwrap();
+    assert_eq!(refused.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("--export is not available"), "{stderr}");
+    assert!(!tmp.path().join("out2").exists() && !tmp.path().join("qps").exists());
+}

@@ -40,7 +40,9 @@ fn columns(path: &Path, names: &[String]) -> Vec<Vec<f64>> {
     r.records()
         .map(|rec| {
             let rec = rec.unwrap();
-            idx.iter().map(|&i| rec[i].parse::<f64>().unwrap()).collect()
+            idx.iter()
+                .map(|&i| rec[i].parse::<f64>().unwrap())
+                .collect()
         })
         .collect()
 }
@@ -71,7 +73,12 @@ fn torque_aware_mpc_stays_within_the_limits_and_tracks_better_than_clipping() {
     let stdout = run_ok(&["study", "torque-limits", "--out", out, "--runs"]);
     assert!(stdout.contains("torque-limits: 9 runs"), "{stdout}");
     let dir = tmp.path().join("torque-limits");
-    for f in ["table.md", "torque_limits.csv", "torque_limits.png", "torque_limits.svg"] {
+    for f in [
+        "table.md",
+        "torque_limits.csv",
+        "torque_limits.png",
+        "torque_limits.svg",
+    ] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
     let c = base();
@@ -118,7 +125,10 @@ fn torque_aware_mpc_stays_within_the_limits_and_tracks_better_than_clipping() {
         .count();
     assert!(at_limit > 10, "only {at_limit} samples at a limit");
     // Tracking: (c) better than (b).
-    let (rms_b, rms_c) = (rms_error(&traj("b-clipped")), rms_error(&traj("c-torque-aware")));
+    let (rms_b, rms_c) = (
+        rms_error(&traj("b-clipped")),
+        rms_error(&traj("c-torque-aware")),
+    );
     assert!(rms_c < rms_b, "RMS (c) {rms_c} vs (b) {rms_b}");
     // The table carries the same numbers (RMS in mrad, 3 digits).
     let table = std::fs::read_to_string(dir.join("torque_limits.csv")).unwrap();
@@ -128,7 +138,10 @@ fn torque_aware_mpc_stays_within_the_limits_and_tracks_better_than_clipping() {
         .unwrap();
     let cells: Vec<&str> = c_row.split(',').collect();
     let rms_cell: f64 = cells[1].parse().unwrap();
-    assert!((rms_cell - rms_c * 1e3).abs() <= 0.005 * rms_cell, "{rms_cell} vs {rms_c}");
+    assert!(
+        (rms_cell - rms_c * 1e3).abs() <= 0.005 * rms_cell,
+        "{rms_cell} vs {rms_c}"
+    );
 }
 
 #[test]
@@ -185,11 +198,25 @@ fn study_usage_errors_are_one_line_and_exit_2() {
     let cases: [(&[&str], &str); 3] = [
         (&["study", "bogus", "--out", out], "unknown study `bogus`"),
         (
-            &["study", "torque-limits", "--config", "experiments/paper.toml", "--out", out],
+            &[
+                "study",
+                "torque-limits",
+                "--config",
+                "experiments/paper.toml",
+                "--out",
+                out,
+            ],
             "set [torque] enabled = true",
         ),
         (
-            &["study", "all", "--config", "experiments/paper.toml", "--out", out],
+            &[
+                "study",
+                "all",
+                "--config",
+                "experiments/paper.toml",
+                "--out",
+                out,
+            ],
             "cannot be used with `all`",
         ),
     ];

@@ -103,11 +103,11 @@ fn assert_kkt(data: &QpData, q: &[f64], w: &[f64], solver: &dyn QpSolver, theta:
         grad.iter().all(|g| g.abs() < 1e-6),
         "stationarity residual {grad:?}"
     );
-    for r in 0..ROWS {
+    for (r, &w_r) in w.iter().enumerate().take(ROWS) {
         let v = (0..N)
             .map(|c| data.constraints[(r, c)] * theta[c])
             .sum::<f64>()
-            - w[r];
+            - w_r;
         assert!(v < 1e-6, "row {r} violated by {v}");
     }
 }

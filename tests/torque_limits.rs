@@ -9,9 +9,7 @@ use std::path::Path;
 use nalgebra::Vector6;
 use puma_mpc::config::{self, Config, ConstraintHardness, EffectiveConfig};
 use puma_mpc::control::{ControlInput, OuterLoop};
-use puma_mpc::qp::{
-    kkt_residuals, ClarabelSettings, ClarabelSolver, DenseRhs, QpSolver, QpStatus,
-};
+use puma_mpc::qp::{kkt_residuals, ClarabelSettings, ClarabelSolver, DenseRhs, QpSolver, QpStatus};
 use puma_mpc::robot::{CoulombModel, Friction};
 use puma_mpc::sim::closed_loop::{build_control_loop, load_reference, plant_arm, run_closed_loop};
 use puma_mpc::sim::plant::Plant;
@@ -113,7 +111,10 @@ fn warm_started_active_set_solves_every_torque_aware_qp_as_clarabel_does() {
         plant.advance(&tau, &Vector6::zeros(), c.run.h);
     }
     assert!(compared > 100, "{compared}");
-    assert!(with_torque_rows > 20, "{with_torque_rows} binding samples compared");
+    assert!(
+        with_torque_rows > 20,
+        "{with_torque_rows} binding samples compared"
+    );
 }
 
 #[test]
@@ -134,7 +135,9 @@ fn soft_torque_rows_with_the_default_penalty_act_as_hard_rows() {
     let mut worst: f64 = 0.0;
     for (a, b) in rs.samples.iter().zip(&rh.samples) {
         for j in 0..6 {
-            worst = worst.max((a.q[j] - b.q[j]).abs()).max((a.u[j] - b.u[j]).abs() * 1e-3);
+            worst = worst
+                .max((a.q[j] - b.q[j]).abs())
+                .max((a.u[j] - b.u[j]).abs() * 1e-3);
         }
     }
     assert!(worst <= 1e-9, "soft and hard differ by {worst}");

@@ -350,9 +350,7 @@ impl ControlLoop {
                     solve_time: rec.solve_time,
                 });
                 let error = match measured_rate {
-                    Some(rate) if rate_is_measured => {
-                        ErrorState { e: y, e_dot: rate }
-                    }
+                    Some(rate) if rate_is_measured => ErrorState { e: y, e_dot: rate },
                     _ => error_from_augmented(mpc.state_estimate(), self.h),
                 };
                 (u, error)
@@ -367,10 +365,12 @@ impl ControlLoop {
                         let x = filter.correct(&y);
                         (error_from_augmented(&x, self.h), Some(x))
                     }
-                    RateSource::Perfect | RateSource::FiniteDifference { .. } => match measured_rate {
-                        Some(rate) => (ErrorState { e: y, e_dot: rate }, None),
-                        None => return Err(ControlError::VelocityRequired),
-                    },
+                    RateSource::Perfect | RateSource::FiniteDifference { .. } => {
+                        match measured_rate {
+                            Some(rate) => (ErrorState { e: y, e_dot: rate }, None),
+                            None => return Err(ControlError::VelocityRequired),
+                        }
+                    }
                     RateSource::MpcFilter => unreachable!("only the MPC uses its own filter"),
                 };
                 let u = match other {

@@ -1068,7 +1068,10 @@ mod tests {
                 tau[j] - tau[j].clamp(limits.torque_min[j], limits.torque_max[j])
             });
             // M f = τ_ff − sat(τ_ff) (to the rounding of a 6 × 6 solve).
-            assert!((mq * fi - excess).amax() <= 1e-9 * excess.amax().max(1.0), "move {i}");
+            assert!(
+                (mq * fi - excess).amax() <= 1e-9 * excess.amax().max(1.0),
+                "move {i}"
+            );
             // And the corrected feed-forward is within the limits.
             let corrected = mq * (steep[i].qdd - fi) + nq;
             for j in 0..6 {

@@ -25,6 +25,12 @@
 //!    wrong or failed. A non-reference solver whose warm-up steps take more
 //!    than 100·h on average is skipped, with the reason.
 //!
+//! A torque-aware configuration (`[torque] enabled = true`) is recorded as
+//! its measurements instead and replayed through a whole controller per
+//! solver, because its torque rows depend on the previous sample's plan
+//! ([`torque_replay`]): the timed step is then the controller's whole step.
+//! `--export` is not available for it.
+//!
 //! Everything runs on one thread.
 
 pub mod export;
@@ -32,6 +38,7 @@ pub mod plan;
 pub mod replay;
 pub mod report;
 pub mod sequence;
+pub mod torque_replay;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -42,6 +49,7 @@ pub use replay::{
 };
 pub use report::{BenchReport, BenchRow, CaseInfo, CSV_COLUMNS, DEVIATION_TOLERANCE};
 pub use sequence::{QpSample, QpSequence, RecordedPreview};
+pub use torque_replay::{record_torque_loop, replay_torque, TorqueSequence};
 
 use crate::config::{self, Config, ConfigError, OuterKind};
 use crate::control::{MpcError, MpcSettings};
@@ -252,6 +260,12 @@ pub fn run_bench_qp(
         Some(d) => d.clone(),
         None => default_out_dir(Path::new("runs")),
     };
+    let torque_aware = base.torque.enabled;
+    if torque_aware && request.export.is_some() {
+        return Err(BenchError::Input(format!(
+            "{config_origin}: --export is not available with [torque] enabled (its QPs carry the controller's history, see bench-qp's documentation)"
+        )));
+    }
     if let Some(export) = &request.export {
         if inside(export, &target) || inside(&target, export) {
             return Err(BenchError::Input(format!(
@@ -316,19 +330,30 @@ pub fn run_bench_qp(
         });
         let before = done;
         let cost = loop_cost(case);
-        let seq = sequence::record_closed_loop(
-            &case_cfg,
-            &config_origin,
-            &reference,
-            plan.steps,
-            &mut |k, _| {
-                progress(&Progress {
-                    done: before + k as u64 * cost,
-                    total,
-                    message: format!("{label}: closed loop"),
-                })
-            },
-        )?;
+        let mut loop_progress = |k: usize, _: usize| {
+            progress(&Progress {
+                done: before + k as u64 * cost,
+                total,
+                message: format!("{label}: closed loop"),
+            })
+        };
+        let recorded = if torque_aware {
+            Recorded::Torque(Box::new(torque_replay::record_torque_loop(
+                &case_cfg,
+                &config_origin,
+                &reference,
+                plan.steps,
+                &mut loop_progress,
+            )?))
+        } else {
+            Recorded::Plain(Box::new(sequence::record_closed_loop(
+                &case_cfg,
+                &config_origin,
+                &reference,
+                plan.steps,
+                &mut loop_progress,
+            )?))
+        };
         done = before + 2 * plan.steps as u64 * cost;
         let mut runs: Vec<SolverRun> = Vec::with_capacity(order.len());
         for &kind in &order {
@@ -342,19 +367,30 @@ pub fn run_bench_qp(
                     message: msg.clone(),
                 });
             };
-            let run = replay::replay(
-                &seq,
-                kind,
-                kind == REFERENCE_SOLVER,
-                &request.replay,
-                &mut step_progress,
-            )
-            .map_err(setup_err)?;
+            let is_reference = kind == REFERENCE_SOLVER;
+            let run = match &recorded {
+                Recorded::Plain(seq) => {
+                    replay::replay(seq, kind, is_reference, &request.replay, &mut step_progress)
+                        .map_err(setup_err)?
+                }
+                Recorded::Torque(seq) => torque_replay::replay_torque(
+                    seq,
+                    kind,
+                    is_reference,
+                    &request.replay,
+                    &mut step_progress,
+                )?,
+            };
             runs.push(run);
         }
-        let former = QpFormer::new(&settings).map_err(setup_err)?;
-        let (n_var, n_rows) = (former.constraints().n_var(), former.constraints().n_rows());
-        drop(former);
+        let (n_var, n_rows) = match &recorded {
+            Recorded::Plain(_) => {
+                let former = QpFormer::new(&settings).map_err(setup_err)?;
+                let sizes = (former.constraints().n_var(), former.constraints().n_rows());
+                sizes
+            }
+            Recorded::Torque(seq) => (seq.n_var, seq.n_rows),
+        };
         let reference = &runs[0];
         for &kind in &plan.solvers {
             let run = runs
@@ -370,18 +406,33 @@ pub fn run_bench_qp(
                 kind == REFERENCE_SOLVER,
             ));
         }
-        let steps = seq.samples.len();
+        let (run_samples, first_sample, steps, loop_theta, loop_non_optimal) = match &recorded {
+            Recorded::Plain(seq) => (
+                seq.run_samples,
+                seq.first_sample,
+                seq.samples.len(),
+                &seq.loop_theta,
+                seq.loop_non_optimal,
+            ),
+            Recorded::Torque(seq) => (
+                seq.run_samples,
+                seq.first_sample,
+                seq.window(),
+                &seq.loop_theta,
+                seq.loop_non_optimal,
+            ),
+        };
         let with_active = reference.active.iter().filter(|&&a| a > 0).count();
         infos.push(CaseInfo {
             h: case.h,
             p: case.p,
             m: case.m,
-            loop_solver: seq.settings.solver.as_str().to_string(),
-            run_samples: seq.run_samples,
-            first_sample: seq.first_sample,
+            loop_solver: settings.solver.as_str().to_string(),
+            run_samples,
+            first_sample,
             steps,
-            loop_max_dev: replay::deviation_from_reference(&seq.loop_theta, reference, n_var),
-            loop_non_optimal: seq.loop_non_optimal,
+            loop_max_dev: replay::deviation_from_reference(loop_theta, reference, n_var),
+            loop_non_optimal,
             active_fraction: if steps > 0 {
                 with_active as f64 / steps as f64
             } else {
@@ -394,7 +445,7 @@ pub fn run_bench_qp(
             },
             max_active: reference.active.iter().copied().max().unwrap_or(0),
         });
-        if let Some(ex) = &export {
+        if let (Some(ex), Recorded::Plain(seq)) = (&export, &recorded) {
             let dir = ex.path().join(case.dir_name());
             std::fs::create_dir(&dir).map_err(|e| output_error(&dir, e))?;
             let listed: Vec<&SolverRun> = plan
@@ -402,7 +453,7 @@ pub fn run_bench_qp(
                 .iter()
                 .filter_map(|k| runs.iter().find(|r| r.solver == *k))
                 .collect();
-            export::write_case(&dir, case, &seq, reference, &listed)
+            export::write_case(&dir, case, seq, reference, &listed)
                 .map_err(|e| output_error(&dir, e))?;
         }
     }
@@ -449,6 +500,14 @@ pub fn run_bench_qp(
         report,
         table,
     })
+}
+
+/// A case's recorded closed loop.
+enum Recorded {
+    /// Per-sample QP inputs (the paper's controller).
+    Plain(Box<QpSequence>),
+    /// Per-sample measurements (torque-aware).
+    Torque(Box<TorqueSequence>),
 }
 
 /// The figure's lines: one per (solver, m) and period, over p; rows not

@@ -197,6 +197,7 @@ impl PeriodController for HwController {
                 slack: qp.map_or(0.0, |i| i.slack_max),
                 step_us: out.step_time.as_secs_f64() * 1e6,
                 saturated,
+                torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
             });
         }
         Ok(StepOutput {

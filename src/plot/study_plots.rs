@@ -90,8 +90,18 @@ where
     DB::ErrorType: 'static,
 {
     let what = panel.title.as_str();
-    let xs = range(panel.curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)));
-    let ys = range(panel.curves.iter().flat_map(|c| c.points.iter().map(|p| p.1)));
+    let xs = range(
+        panel
+            .curves
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| p.0)),
+    );
+    let ys = range(
+        panel
+            .curves
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| p.1)),
+    );
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FONT, 20))
         .margin(12)
@@ -115,7 +125,11 @@ where
         } else {
             COLOURS[curve.colour % COLOURS.len()]
         };
-        let width = if curve.style == CurveStyle::Limit { 1 } else { 2 };
+        let width = if curve.style == CurveStyle::Limit {
+            1
+        } else {
+            2
+        };
         let style = ShapeStyle::from(&c).stroke_width(width);
         let pts = curve.points.iter().copied();
         let drawn = match curve.style {
@@ -128,9 +142,9 @@ where
         };
         if !curve.label.is_empty() {
             any_label = true;
-            drawn.label(curve.label.as_str()).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], style)
-            });
+            drawn
+                .label(curve.label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
         if curve.style == CurveStyle::Markers {
             chart

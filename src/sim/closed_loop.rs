@@ -119,7 +119,7 @@ pub fn mpc_settings(c: &Config) -> MpcSettings {
 /// The MPC's torque limits of a configuration (`None` unless enabled).
 pub fn torque_limits(c: &Config) -> Option<TorqueLimits> {
     let t = &c.torque;
-    t.enabled.then(|| TorqueLimits {
+    t.enabled.then_some(TorqueLimits {
         torque_min: t.torque_min,
         torque_max: t.torque_max,
         kind: match t.hardness {

@@ -10,12 +10,20 @@ use super::{
 use crate::config::{Config, FrictionSetting, OuterKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
 
-const LOOPS: [OuterKind; 4] = [OuterKind::Mpc, OuterKind::Pd, OuterKind::Pid, OuterKind::Lqr];
+const LOOPS: [OuterKind; 4] = [
+    OuterKind::Mpc,
+    OuterKind::Pd,
+    OuterKind::Pid,
+    OuterKind::Lqr,
+];
 const PAYLOADS: [f64; 6] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0];
 
-/// The model cases: (label, description, edit).
-fn scenarios() -> Vec<(String, String, Box<dyn Fn(&mut Config)>)> {
-    let mut out: Vec<(String, String, Box<dyn Fn(&mut Config)>)> = Vec::new();
+/// A model case: label, description, and the edit of the base configuration.
+type Scenario = (String, String, Box<dyn Fn(&mut Config)>);
+
+/// The model cases.
+fn scenarios() -> Vec<Scenario> {
+    let mut out: Vec<Scenario> = Vec::new();
     for m in PAYLOADS {
         out.push((
             format!("payload-{m}kg"),
@@ -66,9 +74,11 @@ pub fn is_stable(run: &VariantRun) -> bool {
         .filter(|s| s.t >= last.t - SETTLE_WINDOW)
         .collect();
     (0..6).all(|j| {
-        let (lo, hi) = tail.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
-            (lo.min(s.e[j]), hi.max(s.e[j]))
-        });
+        let (lo, hi) = tail
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+                (lo.min(s.e[j]), hi.max(s.e[j]))
+            });
         hi - lo < SETTLE_CHANGE
     })
 }
@@ -157,7 +167,12 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                 points: [0, n_payload, n_payload + 1, n_payload + 2]
                     .iter()
                     .enumerate()
-                    .map(|(x, &idx)| (x as f64, overall_rms(&runs[idx * LOOPS.len() + l].summary) * 1e3))
+                    .map(|(x, &idx)| {
+                        (
+                            x as f64,
+                            overall_rms(&runs[idx * LOOPS.len() + l].summary) * 1e3,
+                        )
+                    })
                     .collect(),
                 colour: l,
                 style: CurveStyle::Markers,

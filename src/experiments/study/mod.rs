@@ -249,10 +249,11 @@ pub fn run_variants(variants: Vec<(String, Config)>) -> Result<Vec<VariantRun>, 
             config::validate(&c, &label)?;
             let reference = load_reference(&c)?;
             let config = EffectiveConfig::new(c, reference.end_time(), &label)?;
-            let record = run_closed_loop(&config, &reference).map_err(|source| StudyError::Sim {
-                variant: label.clone(),
-                source,
-            })?;
+            let record =
+                run_closed_loop(&config, &reference).map_err(|source| StudyError::Sim {
+                    variant: label.clone(),
+                    source,
+                })?;
             let summary = summarise(&record);
             Ok(VariantRun {
                 label,
@@ -380,7 +381,10 @@ mod tests {
         for k in StudyKind::ALL {
             assert_eq!(k.as_str().parse::<StudyKind>(), Ok(k));
         }
-        assert!("torque".parse::<StudyKind>().unwrap_err().contains("valid: torque-limits"));
+        assert!("torque"
+            .parse::<StudyKind>()
+            .unwrap_err()
+            .contains("valid: torque-limits"));
     }
 
     #[test]
@@ -391,6 +395,9 @@ mod tests {
         assert_eq!(sig3(123.456), "123");
         assert_eq!(sig3(-0.0123456), "-0.0123");
         assert_eq!(sig3(123456.0), "1.23e5");
-        assert_eq!(joints_mrad(&[0.001, 0.0, 0.0, 0.0, 0.0, 0.0]), "1.00 / 0 / 0 / 0 / 0 / 0");
+        assert_eq!(
+            joints_mrad(&[0.001, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            "1.00 / 0 / 0 / 0 / 0 / 0"
+        );
     }
 }

@@ -82,7 +82,11 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                 joints_mrad(&s.rms_error),
                 sig3(overall_rms(s) * 1e3),
                 sig3(overall_max(s) * 1e3),
-                chatter.iter().map(|v| sig3(*v)).collect::<Vec<_>>().join(" / "),
+                chatter
+                    .iter()
+                    .map(|v| sig3(*v))
+                    .collect::<Vec<_>>()
+                    .join(" / "),
                 if run.record.diverged_at.is_none() {
                     "yes".to_string()
                 } else {
@@ -95,11 +99,7 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
         "The error is measured against the plant's true angles. Noise: Gaussian per joint and sample (seed of the base configuration); quantisation rounds the (noisy) angle to a multiple of the resolution. RMS Δτ: root mean square of the change of the commanded torque from one sample to the next.".to_string(),
     );
 
-    let pick = |label: &str| {
-        runs.iter()
-            .find(|r| r.label == label)
-            .expect("variant ran")
-    };
+    let pick = |label: &str| runs.iter().find(|r| r.label == label).expect("variant ran");
     let window = |r: &VariantRun, j: usize| -> Vec<(f64, f64)> {
         r.record
             .samples

@@ -11,7 +11,12 @@ use super::{
 use crate::config::{Config, DisturbanceKind, OuterKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
 
-const LOOPS: [OuterKind; 4] = [OuterKind::Mpc, OuterKind::Pd, OuterKind::Pid, OuterKind::Lqr];
+const LOOPS: [OuterKind; 4] = [
+    OuterKind::Mpc,
+    OuterKind::Pd,
+    OuterKind::Pid,
+    OuterKind::Lqr,
+];
 
 /// The final window whose mean |e| is the steady-state error [s].
 pub const STEADY_WINDOW: f64 = 0.5;

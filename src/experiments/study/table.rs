@@ -40,7 +40,11 @@ impl Table {
         let mut out = format!("## {}\n\n", self.caption);
         out.push_str(&format!(
             "| {} |\n",
-            self.columns.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | ")
+            self.columns
+                .iter()
+                .map(|c| cell(c))
+                .collect::<Vec<_>>()
+                .join(" | ")
         ));
         out.push_str(&format!("|{}\n", "---|".repeat(self.columns.len())));
         for row in &self.rows {
@@ -64,9 +68,8 @@ impl Table {
                 s.to_string()
             }
         };
-        let line = |cells: &[String]| {
-            cells.iter().map(|c| quote(c)).collect::<Vec<_>>().join(",") + "\n"
-        };
+        let line =
+            |cells: &[String]| cells.iter().map(|c| quote(c)).collect::<Vec<_>>().join(",") + "\n";
         let mut out = line(&self.columns);
         for row in &self.rows {
             out.push_str(&line(row));

@@ -73,7 +73,11 @@ fn variants(base: &Config) -> Vec<(String, String, Config)> {
         c.torque.moves = Some(c.mpc.m);
     });
     for (label, what, f) in [
-        ("a-paper-uwt", "(a) at the paper's uwt", &a as &dyn Fn(&mut Config)),
+        (
+            "a-paper-uwt",
+            "(a) at the paper's uwt",
+            &a as &dyn Fn(&mut Config),
+        ),
         ("b-paper-uwt", "(b) at the paper's uwt", &b),
         ("c-paper-uwt", "(c) at the paper's uwt", &cc),
     ] {
@@ -116,8 +120,9 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
     if !t.enabled {
         return Err(StudyError::Unsuitable {
             origin: origin.to_string(),
-            reason: "the torque-limits study takes variant (c) as its base: set [torque] enabled = true"
-                .to_string(),
+            reason:
+                "the torque-limits study takes variant (c) as its base: set [torque] enabled = true"
+                    .to_string(),
         });
     }
     if (0..6).any(|j| t.torque_min[j] != -t.torque_max[j] || !t.torque_max[j].is_finite()) {
@@ -170,7 +175,7 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
         ]);
     }
     table.notes.push(format!(
-        "A sample is over the limit when some |τ_j| exceeds τ_max,j = {:?} N·m by more than {TORQUE_TOLERANCE} N·m. Times are wall-clock inside the study's runs (variants in parallel on a shared machine; the criterion bench `cargo bench --bench torque` measures the step properly). The step is the whole controller step; for (c) it includes evaluating M and N along the horizon and rewriting the torque rows.",
+        "A sample is over the limit when some |τ_j| exceeds τ_max,j = {:?} N·m by more than {TORQUE_TOLERANCE} N·m. Times are wall-clock inside the study's runs (variants in parallel on a shared machine; `puma-mpc bench-qp --config experiments/torque_limits.toml --ref data/steps_aggressive.csv` measures the step properly). The step is the whole controller step; for (c) it includes evaluating M and N along the horizon and rewriting the torque rows.",
         hi
     ));
 
@@ -211,7 +216,11 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
         let t_end = ra.record.samples.last().map_or(1.0, |s| s.t);
         for (k, limit) in [hi[j], lo[j]].into_iter().enumerate() {
             curves.push(Curve {
-                label: if k == 0 { "±τ_max".into() } else { String::new() },
+                label: if k == 0 {
+                    "±τ_max".into()
+                } else {
+                    String::new()
+                },
                 points: vec![(0.0, limit), (t_end, limit)],
                 colour: 0,
                 style: CurveStyle::Limit,

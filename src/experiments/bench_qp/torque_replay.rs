@@ -1,0 +1,311 @@
+//! `bench-qp` on a torque-aware configuration (`[torque] enabled = true`).
+//!
+//! The QP of a torque-aware sample depends on more than x̂(k|k) and u(k−1):
+//! its torque rows are M(q) and N(q, q̇) along the previous sample's plan,
+//! so they carry the controller's history. The sequence is therefore
+//! recorded as the *measurements* of a closed-loop run (the measured angles
+//! and the reference ahead, [`record_torque_loop`]) and replayed through a
+//! whole controller ([`ControlLoop`]) built with each solver
+//! ([`replay_torque`]): every pass runs the run from its first sample (the
+//! samples before the window untimed), and the timed step is the
+//! controller's whole per-sample work — Kalman filter, M and N along the
+//! control horizon, the rows rewritten in the solver, q and ω, the coupled
+//! solve, the computed torque. Each solver's controller follows its own
+//! solutions, so a solver that agrees with the reference to its tolerance
+//! retraces the same states to that tolerance.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector6;
+
+use super::replay::{ReplaySettings, SolverRun, REFERENCE_SOLVER};
+use super::sequence::window_start;
+use super::BenchError;
+use crate::config::{Config, EffectiveConfig, EstimatorKind};
+use crate::control::{ControlInput, ControlLoop, OuterLoop, OuterLoopSettings};
+use crate::qp::{QpStatus, SolverKind};
+use crate::reference::{RefPoint, Reference};
+use crate::sim::closed_loop::{control_loop_settings, run_closed_loop_with_progress};
+use crate::sim::plant::JointSensor;
+use crate::sim::SimError;
+
+/// The reference solver's tolerance on torque-aware QPs, tighter than the
+/// [`super::REFERENCE_TOLERANCE`] of the paper's QPs: with the light move
+/// weights of `experiments/torque_limits.toml` (uwt = 0.3) and the large
+/// linear terms of the feasibility feed-forward, a duality gap of 1e-11
+/// leaves Clarabel up to ~1e-4 from the optimum in θ on
+/// `data/steps_aggressive.csv`; at 1e-13 it agrees with the KKT-exact
+/// active-set solutions to ~1e-8 (1e-12: ~1e-6).
+pub const TORQUE_REFERENCE_TOLERANCE: f64 = 1e-13;
+
+/// The measurements of one torque-aware closed-loop run, up to the end of
+/// the timed window.
+#[derive(Clone, Debug)]
+pub struct TorqueSequence {
+    /// The run's configuration (h, p, m of the case; its duration cut at
+    /// the window's end).
+    pub config: Config,
+    /// Samples of the whole (uncut) run.
+    pub run_samples: usize,
+    /// Index of the first timed sample.
+    pub first_sample: usize,
+    /// Measured angles of every sample from 0 to the window's end.
+    pub measured: Vec<Vector6<f64>>,
+    /// The sampled reference of the cut run.
+    pub reference: Vec<RefPoint>,
+    /// How many reference points ahead the controller is given (m).
+    pub preview_len: usize,
+    /// The loop's own solution θ of each window sample (samples × n_var).
+    pub loop_theta: Vec<f64>,
+    /// Window samples whose QP the loop did not solve optimally.
+    pub loop_non_optimal: usize,
+    /// Variables and rows of the torque-aware QP.
+    pub n_var: usize,
+    /// See [`Self::n_var`].
+    pub n_rows: usize,
+}
+
+impl TorqueSequence {
+    /// Number of timed samples.
+    pub fn window(&self) -> usize {
+        self.measured.len() - self.first_sample
+    }
+}
+
+fn control_err(e: crate::control::ControlError) -> BenchError {
+    BenchError::Sim(SimError::from(e))
+}
+
+/// Builds the controller of `config` with solver `kind` (Clarabel at
+/// [`TORQUE_REFERENCE_TOLERANCE`] when `is_reference`).
+fn build_loop(
+    config: &Config,
+    kind: SolverKind,
+    is_reference: bool,
+) -> Result<ControlLoop, BenchError> {
+    let mut settings = control_loop_settings(config);
+    if let OuterLoopSettings::Mpc(mpc) = &mut settings.outer {
+        mpc.solver = kind;
+        if is_reference {
+            mpc.qp.tolerance = TORQUE_REFERENCE_TOLERANCE;
+        }
+    }
+    ControlLoop::new(&settings).map_err(control_err)
+}
+
+fn mpc_of(control: &ControlLoop) -> Result<&crate::control::MpcController, BenchError> {
+    match control.outer() {
+        OuterLoop::Mpc(mpc) => Ok(mpc),
+        _ => Err(BenchError::Internal("the outer loop is not the MPC".into())),
+    }
+}
+
+/// One controller step of sample `k` of `seq`.
+fn step(control: &mut ControlLoop, seq: &TorqueSequence, k: usize) -> Result<[f64; 6], BenchError> {
+    let n = seq.reference.len();
+    let input = ControlInput {
+        q: &seq.measured[k],
+        qd: None,
+        reference: &seq.reference[k],
+    };
+    let ahead = &seq.reference[k..(k + seq.preview_len).min(n)];
+    let out = control
+        .step_with_preview(&input, ahead)
+        .map_err(|e| BenchError::Internal(format!("replaying sample {k}: {e}")))?;
+    Ok(out.u.into())
+}
+
+/// Records the measurements of one closed-loop run of the torque-aware
+/// `config` on `reference` with the simulation engine, cut at the end of a
+/// window of at most `steps` samples from where the reference first moves
+/// (as [`super::sequence::record_closed_loop`]). A second controller fed
+/// the same measurements retraces the run, checked bit for bit on u.
+pub fn record_torque_loop(
+    config: &Config,
+    origin: &str,
+    reference: &Reference,
+    steps: usize,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<TorqueSequence, BenchError> {
+    if config.controller.estimator == EstimatorKind::Perfect {
+        return Err(BenchError::Input(format!(
+            "{origin}: `controller.estimator` = \"perfect\" is not supported by bench-qp \
+             (the recorded run must use the Kalman filter)"
+        )));
+    }
+    let full = EffectiveConfig::new(config.clone(), reference.end_time(), origin)?;
+    let h = config.run.h;
+    let n = full.n_samples();
+    let points = reference.sample(h, n);
+    let points = points.points();
+    let first_move = points.iter().position(|r| r.q != points[0].q).unwrap_or(0);
+    let k0 = window_start(n, first_move, steps);
+    let n_run = (k0 + steps).min(n).max(2.min(n));
+    let mut capped = full.config().clone();
+    capped.run.duration = Some((n_run as f64 - 0.5) * h);
+    let capped = EffectiveConfig::new(capped, reference.end_time(), origin)?;
+    let c = capped.config().clone();
+    let total = 2 * n_run;
+    let record =
+        run_closed_loop_with_progress(&capped, reference, &mut |k, _| progress(k + 1, total))?;
+    if let Some(t) = record.diverged_at {
+        return Err(BenchError::Input(format!(
+            "{origin}: the closed loop at h = {h}, p = {}, m = {} diverged at t = {t} s",
+            c.mpc.p, c.mpc.m
+        )));
+    }
+    let n_run = record.samples.len();
+    let mut sensor = JointSensor::new(&c.noise);
+    let measured: Vec<Vector6<f64>> = record
+        .samples
+        .iter()
+        .map(|s| sensor.measure(&Vector6::from(s.q)))
+        .collect();
+    let mut seq = TorqueSequence {
+        preview_len: c.mpc.m.max(1),
+        config: c,
+        run_samples: n,
+        first_sample: k0.min(n_run),
+        measured,
+        reference: reference.sample(h, n_run).points().to_vec(),
+        loop_theta: Vec::new(),
+        loop_non_optimal: 0,
+        n_var: 0,
+        n_rows: 0,
+    };
+    let mut control = build_loop(&seq.config, seq.config.controller.solver, false)?;
+    {
+        let mpc = mpc_of(&control)?;
+        if mpc.torque_constraints().is_none() {
+            return Err(BenchError::Internal(
+                "no torque rows in a torque-aware configuration".into(),
+            ));
+        }
+        seq.n_var = mpc.qp_data().n_var();
+        seq.n_rows = mpc.qp_data().n_rows();
+    }
+    for (k, sample) in record.samples.iter().enumerate() {
+        let u = step(&mut control, &seq, k)?;
+        if u.map(f64::to_bits) != sample.u.map(f64::to_bits) {
+            return Err(BenchError::Internal(format!(
+                "re-running the controller departed from the closed loop at sample {k}"
+            )));
+        }
+        if k >= seq.first_sample {
+            let mpc = mpc_of(&control)?;
+            seq.loop_theta.extend_from_slice(mpc.last_solution());
+            if mpc.last_record().status != QpStatus::Optimal {
+                seq.loop_non_optimal += 1;
+            }
+        }
+        progress(n_run + k + 1, total);
+    }
+    Ok(seq)
+}
+
+/// Replays `seq` through a controller with solver `kind` (the reference,
+/// [`REFERENCE_SOLVER`] at [`TORQUE_REFERENCE_TOLERANCE`], with `is_reference`;
+/// never skipped): set-up timed, a warm-up pass over the first
+/// `warmup_steps` window samples decides the skip rule, then timed passes
+/// (each from the run's first sample; a step's time is its minimum over the
+/// passes) as [`super::replay::replay`]. `active` counts the u, Δu, z and
+/// torque rows active at each solution (not the slack rows).
+pub fn replay_torque(
+    seq: &TorqueSequence,
+    kind: SolverKind,
+    is_reference: bool,
+    settings: &ReplaySettings,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SolverRun, BenchError> {
+    debug_assert!(!is_reference || kind == REFERENCE_SOLVER);
+    let t0 = Instant::now();
+    let mut control = build_loop(&seq.config, kind, is_reference)?;
+    let setup = t0.elapsed();
+    let k0 = seq.first_sample;
+    let n_run = seq.measured.len();
+    let n = seq.window();
+    let h = seq.config.run.h;
+    let mut run = SolverRun {
+        solver: kind,
+        setup,
+        step_times: Vec::with_capacity(n),
+        iterations: Vec::with_capacity(n),
+        active: Vec::with_capacity(n),
+        status: Vec::with_capacity(n),
+        theta: Vec::with_capacity(n * seq.n_var),
+        passes: 0,
+        max_single: Duration::ZERO,
+        skipped: None,
+    };
+    let warmup = settings.warmup_steps.min(n);
+    let mut warm_times = Vec::with_capacity(warmup);
+    for k in 0..k0 + warmup {
+        let t = Instant::now();
+        step(&mut control, seq, k)?;
+        if k >= k0 {
+            warm_times.push(t.elapsed());
+        }
+    }
+    progress(warmup);
+    let mean = if warmup > 0 {
+        warm_times.iter().map(Duration::as_secs_f64).sum::<f64>() / warmup as f64
+    } else {
+        0.0
+    };
+    let limit = settings.skip_factor * h;
+    if !is_reference && mean > limit {
+        let mpc = mpc_of(&control)?;
+        for t in warm_times {
+            run.step_times.push(t);
+            run.iterations.push(0);
+            run.active.push(0);
+            run.status.push(mpc.last_record().status);
+            run.theta.extend_from_slice(mpc.last_solution());
+        }
+        run.max_single = run.step_times.iter().copied().max().unwrap_or_default();
+        run.skipped = Some(format!(
+            "{:.3} ms per step on the first {warmup} steps > {}·h = {:.3} ms",
+            mean * 1e3,
+            settings.skip_factor,
+            limit * 1e3
+        ));
+        progress(n);
+        return Ok(run);
+    }
+    let timed = Instant::now();
+    while run.passes < settings.max_passes.max(1)
+        && (run.passes == 0 || timed.elapsed() < settings.pass_budget)
+    {
+        control.reset();
+        for k in 0..n_run {
+            let t = Instant::now();
+            step(&mut control, seq, k)?;
+            let dt = t.elapsed();
+            if k < k0 {
+                continue;
+            }
+            run.max_single = run.max_single.max(dt);
+            if run.passes == 0 {
+                let mpc = mpc_of(&control)?;
+                let rec = mpc.last_record();
+                run.step_times.push(dt);
+                run.iterations.push(rec.iterations);
+                run.active
+                    .push(rec.n_active_input + rec.n_active_output + rec.n_active_torque);
+                run.status
+                    .push(if rec.fallback && rec.status == QpStatus::Optimal {
+                        QpStatus::Numerical
+                    } else {
+                        rec.status
+                    });
+                run.theta.extend_from_slice(mpc.last_solution());
+                progress(1);
+            } else {
+                let i = k - k0;
+                run.step_times[i] = run.step_times[i].min(dt);
+            }
+        }
+        run.passes += 1;
+    }
+    Ok(run)
+}
