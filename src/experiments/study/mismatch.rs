@@ -7,8 +7,10 @@ use super::{
     joints_mrad, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult, Table,
     VariantRun,
 };
-use crate::config::{Config, FrictionSetting, OuterKind};
+use crate::config::{Config, EffectiveConfig, FrictionSetting, OuterKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+use crate::sim::closed_loop::load_reference;
+use crate::sim::summarise;
 
 const LOOPS: [OuterKind; 4] = [
     OuterKind::Mpc,
@@ -55,36 +57,55 @@ fn scenarios() -> Vec<Scenario> {
 pub const SETTLE_WINDOW: f64 = 0.5;
 /// See [`SETTLE_WINDOW`].
 pub const SETTLE_CHANGE: f64 = 1e-3;
+/// How long each run goes on past the base configuration's duration, the
+/// reference held at its end [s], before the stability check: the paper's
+/// MPC corrects over one to two seconds, so the default 2 s settle margin
+/// after the last step does not show whether it comes to rest. The table's
+/// errors are over the base duration only (the run is causal, so those
+/// samples are exactly a run of the base duration).
+pub const EXTRA_SETTLE: f64 = 6.0;
 
-/// Stable: the run was not stopped as diverged, and over the last
-/// [`SETTLE_WINDOW`] s (inside the settle margin after the last step) every
-/// joint's error changes by less than [`SETTLE_CHANGE`] — it has settled,
-/// possibly to an offset (a PD loop under an unknown payload).
-pub fn is_stable(run: &VariantRun) -> bool {
+/// The largest change of any joint's error over the last [`SETTLE_WINDOW`]
+/// s of a run [rad]; `None` if the run was stopped as diverged or is empty.
+pub fn tail_change(run: &VariantRun) -> Option<f64> {
     let r = &run.record;
-    let Some(last) = r.samples.last() else {
-        return false;
-    };
+    let last = r.samples.last()?;
     if r.diverged_at.is_some() {
-        return false;
+        return None;
     }
     let tail: Vec<_> = r
         .samples
         .iter()
         .filter(|s| s.t >= last.t - SETTLE_WINDOW)
         .collect();
-    (0..6).all(|j| {
-        let (lo, hi) = tail
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
-                (lo.min(s.e[j]), hi.max(s.e[j]))
-            });
-        hi - lo < SETTLE_CHANGE
-    })
+    Some(
+        (0..6)
+            .map(|j| {
+                let (lo, hi) = tail
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+                        (lo.min(s.e[j]), hi.max(s.e[j]))
+                    });
+                hi - lo
+            })
+            .fold(0.0, f64::max),
+    )
+}
+
+/// Stable: the run was not stopped as diverged, and over its last
+/// [`SETTLE_WINDOW`] s every joint's error changes by less than
+/// [`SETTLE_CHANGE`]: it has come to rest, possibly at an offset (a PD loop
+/// under an unknown payload).
+pub fn is_stable(run: &VariantRun) -> bool {
+    tail_change(run).is_some_and(|c| c < SETTLE_CHANGE)
 }
 
 /// Runs the study on `base` (the paper's tuning).
 pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
+    let reference = load_reference(base)?;
+    let standard = EffectiveConfig::new(base.clone(), reference.end_time(), "mismatch study")?;
+    let n_standard = standard.n_samples();
+    let extended = standard.duration() + EXTRA_SETTLE;
     let scen = scenarios();
     let mut variants = Vec::new();
     for (label, _, edit) in &scen {
@@ -92,10 +113,24 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             let mut c = base.clone();
             edit(&mut c);
             c.controller.outer = outer;
+            c.run.duration = Some(extended);
             variants.push((format!("{label}-{outer}"), c));
         }
     }
-    let runs = run_variants(variants)?;
+    let mut runs = run_variants(variants)?;
+    // Judge stability on the whole run, then keep the base duration.
+    let changes: Vec<Option<f64>> = runs.iter().map(tail_change).collect();
+    for run in &mut runs {
+        run.record.samples.truncate(n_standard);
+        if run
+            .record
+            .diverged_at
+            .is_some_and(|t| t >= standard.duration())
+        {
+            run.record.diverged_at = None;
+        }
+        run.summary = summarise(&run.record);
+    }
     let mut table = Table::new(
         "mismatch",
         "Tracking under model mismatch",
@@ -118,16 +153,17 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                 joints_mrad(&s.rms_error),
                 joints_mrad(&s.max_abs_error),
                 sig3(overall_rms(s) * 1e3),
-                match (is_stable(run), run.record.diverged_at) {
-                    (true, _) => "yes".to_string(),
-                    (false, Some(t)) => format!("no (diverged at {t} s)"),
-                    (false, None) => "no (not settled)".to_string(),
+                match changes[i * LOOPS.len() + l] {
+                    Some(c) if c < SETTLE_CHANGE => "yes".to_string(),
+                    Some(c) => format!("no: still moving by {} mrad", sig3(c * 1e3)),
+                    None => "no: diverged".to_string(),
                 },
             ]);
         }
     }
     table.notes.push(format!(
-        "Stable: the run was not stopped as diverged (|e| < π rad, finite state) and over the last {SETTLE_WINDOW} s every joint's error changed by less than {} mrad (settled, possibly to an offset). The payload is a point mass at the flange origin, in the plant only.",
+        "Errors over the base run ({} s). Stable: each run goes on {EXTRA_SETTLE} s longer with the reference held; it is stable if it was not stopped as diverged (|e| < π rad, finite state) and over its last {SETTLE_WINDOW} s every joint's error changed by less than {} mrad (at rest, possibly at an offset); otherwise the table gives the largest change there. The payload is a point mass at the flange origin, in the plant only.",
+        sig3(standard.duration()),
         SETTLE_CHANGE * 1e3
     ));
 
