@@ -186,9 +186,12 @@ fn wide_torque_limits_reproduce_the_plain_controller() {
         }
     }
     assert!(worst <= 1e-9, "trajectories differ by {worst}");
-    // And the torque-aware run did solve coupled QPs with torque rows.
-    let active = columns(&ow.join("trajectory.csv"), &["qp_active".to_string()]);
-    assert!(active.iter().any(|r| r[0] > 0.0));
+    // And the two runs did solve different QPs: the plain one has no rows
+    // at all (u, Δu, z unbounded), the torque-aware one has torque rows and
+    // their slacks (the rows −s ≤ 0 of unused slacks are active).
+    let active = |dir: &Path| columns(&dir.join("trajectory.csv"), &["qp_active".to_string()]);
+    assert!(active(&op).iter().all(|r| r[0] == 0.0));
+    assert!(active(&ow).iter().all(|r| r[0] > 0.0));
 }
 
 #[test]

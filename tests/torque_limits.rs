@@ -1,8 +1,8 @@
 //! The torque-aware controller on the shipped aggressive reference, at the
 //! library level: its coupled QPs solved by the warm-started active-set
 //! solver (whose rows change every sample) against Clarabel set up afresh
-//! on the same QP (objective and feasibility, see the tolerance note there); soft torque rows with the default penalty against hard
-//! rows;.
+//! on the same QP and by its own KKT conditions (see the tolerance note
+//! there); soft torque rows with the default penalty against hard rows.
 
 use std::path::Path;
 
@@ -94,8 +94,6 @@ fn warm_started_active_set_solves_every_torque_aware_qp_as_clarabel_does() {
                 .zip(&want)
                 .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
             assert!(diff <= 1e-3 * scale, "sample {k}: differs by {diff}");
-            // The active-set point is feasible to its primal tolerance
-            // (1e-9, in each row's units: N·m for the torque rows).
             // KKT: stationarity relative to the size of the linear term,
             // feasibility to the solver's primal tolerance 1e-9 (in each
             // row's units: N·m for the torque rows), λ ≥ 0, complementarity.
