@@ -15,6 +15,11 @@
 //! 3. u(k) from the outer loop.
 //! 4. τ = M(q)(q̈_d − u) + N(q, q̇) with q̇ = q̇_d − ė.
 //!
+//! An MPC with torque limits ([`MpcSettings::torque`]) bounds this very
+//! torque over its control horizon: it is built with a copy of the inner
+//! loop's model and gets the measured angles and the reference ahead
+//! ([`ControlLoop::step_with_preview`]).
+//!
 //! The MPC's controlled output is z = e with target 0 (the paper's
 //! formulation), so its preview is [`ReferencePreview::Zero`]: the future
 //! reference enters through q̈_d of each sample, not through the QP.
@@ -36,6 +41,7 @@ use super::model::{AugState, AugmentedModel};
 use super::mpc::{MpcError, MpcSettings, StateEstimation};
 use super::outer_loops::{ErrorState, OuterLoop, OuterLoopSettings};
 use super::prediction::ReferencePreview;
+use super::torque::TorqueInput;
 use crate::qp::QpStatus;
 use crate::reference::RefPoint;
 use crate::robot::{CoulombModel, Friction, SerialArm};
@@ -47,6 +53,9 @@ pub enum Estimation {
     Kalman(KalmanSettings),
     /// The measured joint velocities ([`ControlInput::qd`] must be given).
     Perfect,
+    /// Raw measurements, no filter: e as measured, ė by the backward
+    /// difference (e(k) − e(k−1))/h (0 at the first sample).
+    FiniteDifference,
 }
 
 /// Everything a [`ControlLoop`] is built from.
@@ -108,6 +117,11 @@ pub struct QpStepInfo {
     pub n_active: usize,
     /// Largest slack of the soft output constraints.
     pub slack_max: f64,
+    /// Active torque rows: > 0 when the torque limit (not a bound on u)
+    /// binds.
+    pub n_active_torque: usize,
+    /// Largest slack of soft torque limits [N·m].
+    pub torque_slack_max: f64,
     /// Solve time.
     pub solve_time: Duration,
 }
@@ -138,6 +152,8 @@ enum RateSource {
     },
     /// Measured velocities.
     Perfect,
+    /// Backward differences of the measured error.
+    FiniteDifference { prev: Option<Vector6<f64>> },
 }
 
 /// The controller, one sample at a time.
@@ -163,7 +179,7 @@ pub fn error_from_augmented(x: &AugState, h: f64) -> ErrorState {
 fn mpc_estimation(estimation: &Estimation) -> StateEstimation {
     match estimation {
         Estimation::Kalman(k) => StateEstimation::Kalman(*k),
-        Estimation::Perfect => StateEstimation::Measured,
+        Estimation::Perfect | Estimation::FiniteDifference => StateEstimation::Measured,
     }
 }
 
@@ -186,9 +202,11 @@ impl ControlLoop {
             }
             other => other.clone(),
         };
-        let outer = OuterLoop::new(&outer_settings, h)?;
+        let inner = ComputedTorque::new(settings.model, settings.model_friction, settings.coulomb);
+        let outer = OuterLoop::with_torque_model(&outer_settings, h, Box::new(inner.clone()))?;
         let rate = match (&outer, &settings.estimation) {
             (_, Estimation::Perfect) => RateSource::Perfect,
+            (_, Estimation::FiniteDifference) => RateSource::FiniteDifference { prev: None },
             (OuterLoop::Mpc(_), Estimation::Kalman(_)) => RateSource::MpcFilter,
             (_, Estimation::Kalman(k)) => {
                 let model = AugmentedModel::from_discrete(
@@ -204,7 +222,7 @@ impl ControlLoop {
         Ok(ControlLoop {
             h,
             outer,
-            inner: ComputedTorque::new(settings.model, settings.model_friction, settings.coulomb),
+            inner,
             rate,
             u_prev: Vector6::zeros(),
             output: ControlOutput::default(),
@@ -235,15 +253,32 @@ impl ControlLoop {
     /// re-initialised from the next measurement).
     pub fn reset(&mut self) {
         self.outer.reset();
-        if let RateSource::Kalman { started, .. } = &mut self.rate {
-            *started = false;
+        match &mut self.rate {
+            RateSource::Kalman { started, .. } => *started = false,
+            RateSource::FiniteDifference { prev } => *prev = None,
+            RateSource::MpcFilter | RateSource::Perfect => {}
         }
         self.u_prev = Vector6::zeros();
         self.output = ControlOutput::default();
     }
 
-    /// One sample: estimate, outer loop, computed torque.
+    /// One sample: estimate, outer loop, computed torque. An MPC with torque
+    /// limits sees only the current reference here, held over its moves; give
+    /// it the reference ahead with [`Self::step_with_preview`].
     pub fn step(&mut self, input: &ControlInput<'_>) -> Result<&ControlOutput, ControlError> {
+        self.step_with_preview(input, std::slice::from_ref(input.reference))
+    }
+
+    /// As [`Self::step`], with the reference from this sample on
+    /// (`ahead[i]` at k+i, `ahead[0]` = `input.reference`; as long as the
+    /// MPC's torque rows reach, shorter near the end of a run), which an MPC
+    /// with torque limits bounds the torque along. Other outer loops ignore
+    /// it.
+    pub fn step_with_preview(
+        &mut self,
+        input: &ControlInput<'_>,
+        ahead: &[RefPoint],
+    ) -> Result<&ControlOutput, ControlError> {
         let t0 = Instant::now();
         let r = input.reference;
         if !input.q.iter().all(|v| v.is_finite()) {
@@ -262,17 +297,46 @@ impl ControlLoop {
             }
             None => None,
         };
+        let measured_rate = match &mut self.rate {
+            RateSource::FiniteDifference { prev } => {
+                let rate = prev.map_or(Vector6::zeros(), |p| (y - p) / self.h);
+                *prev = Some(y);
+                Some(rate)
+            }
+            _ => measured_rate,
+        };
+        let rate_is_measured = matches!(
+            self.rate,
+            RateSource::Perfect | RateSource::FiniteDifference { .. }
+        );
 
         // 1–3: estimate and outer loop.
         let mut qp = None;
         let (u, error) = match &mut self.outer {
             OuterLoop::Mpc(mpc) => {
-                let u = match (&self.rate, measured_rate) {
-                    (RateSource::Perfect, Some(rate)) => {
-                        mpc.step_with_rate(&y, &rate, ReferencePreview::Zero)?
+                let u = if mpc.torque_constraints().is_some() {
+                    let rate = match (rate_is_measured, &measured_rate) {
+                        (true, Some(rate)) => Some(rate),
+                        (true, None) => return Err(ControlError::VelocityRequired),
+                        _ => None,
+                    };
+                    let torque = TorqueInput {
+                        q: input.q,
+                        reference: if ahead.is_empty() {
+                            std::slice::from_ref(r)
+                        } else {
+                            ahead
+                        },
+                    };
+                    mpc.step_with_torque(&y, rate, ReferencePreview::Zero, &torque)?
+                } else {
+                    match (rate_is_measured, measured_rate) {
+                        (true, Some(rate)) => {
+                            mpc.step_with_rate(&y, &rate, ReferencePreview::Zero)?
+                        }
+                        (true, None) => return Err(ControlError::VelocityRequired),
+                        _ => mpc.step(&y, ReferencePreview::Zero)?,
                     }
-                    (RateSource::Perfect, None) => return Err(ControlError::VelocityRequired),
-                    _ => mpc.step(&y, ReferencePreview::Zero)?,
                 };
                 let rec = mpc.last_record();
                 qp = Some(QpStepInfo {
@@ -281,12 +345,12 @@ impl ControlLoop {
                     iterations: rec.iterations,
                     n_active: rec.n_active,
                     slack_max: rec.slack_max,
+                    n_active_torque: rec.n_active_torque,
+                    torque_slack_max: rec.torque_slack_max,
                     solve_time: rec.solve_time,
                 });
                 let error = match measured_rate {
-                    Some(rate) if matches!(self.rate, RateSource::Perfect) => {
-                        ErrorState { e: y, e_dot: rate }
-                    }
+                    Some(rate) if rate_is_measured => ErrorState { e: y, e_dot: rate },
                     _ => error_from_augmented(mpc.state_estimate(), self.h),
                 };
                 (u, error)
@@ -301,10 +365,12 @@ impl ControlLoop {
                         let x = filter.correct(&y);
                         (error_from_augmented(&x, self.h), Some(x))
                     }
-                    RateSource::Perfect => match measured_rate {
-                        Some(rate) => (ErrorState { e: y, e_dot: rate }, None),
-                        None => return Err(ControlError::VelocityRequired),
-                    },
+                    RateSource::Perfect | RateSource::FiniteDifference { .. } => {
+                        match measured_rate {
+                            Some(rate) => (ErrorState { e: y, e_dot: rate }, None),
+                            None => return Err(ControlError::VelocityRequired),
+                        }
+                    }
                     RateSource::MpcFilter => unreachable!("only the MPC uses its own filter"),
                 };
                 let u = match other {

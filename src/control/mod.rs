@@ -1,4 +1,4 @@
-//! The controller: ZOH discretisation, the augmented incremental model, the condensed prediction (Ψ, Θ, H), constraints, the Kalman filter, the MPC step, the PD/PID/LQR outer loops and the computed-torque inner loop.
+//! The controller: ZOH discretisation, the augmented incremental model, the condensed prediction (Ψ, Θ, H), constraints, the Kalman filter, the MPC step (optionally with actuator torque limits), the PD/PID/LQR outer loops and the computed-torque inner loop.
 
 pub mod computed_torque;
 pub mod constraints;
@@ -11,6 +11,7 @@ pub mod outer_loops;
 mod output_search;
 pub mod prediction;
 pub mod riccati;
+pub mod torque;
 
 pub use computed_torque::ComputedTorque;
 pub use constraints::{
@@ -24,8 +25,14 @@ pub use control_loop::{
 pub use kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 pub use model::{AugState, AugmentedModel, TrackingErrorModel, N_AUG, N_JOINTS};
 pub use mpc::{
-    FallbackPolicy, MpcController, MpcError, MpcSettings, MpcTuning, StateEstimation, StepRecord,
+    error_rate, FallbackPolicy, MpcController, MpcError, MpcSettings, MpcTuning, StateEstimation,
+    StepRecord,
 };
 pub use outer_loops::{ErrorState, LqrLoop, OuterLoop, OuterLoopSettings, PdLoop, PidLoop};
 pub use prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
 pub use riccati::{solve_dare, DareSolution, RiccatiError};
+pub use torque::{
+    ArmTorqueModel, TorqueAwareRhs, TorqueBlock, TorqueConstraintKind, TorqueConstraints,
+    TorqueGroupInfo, TorqueInput, TorqueLimits, TorqueLinearisation, TorqueModel,
+    PUMA560_MAX_TORQUE,
+};

@@ -9,6 +9,7 @@ mod dynamics;
 mod run_hw;
 mod serve_sim;
 mod simulate;
+mod study;
 mod tune;
 
 use std::process::ExitCode;
@@ -37,6 +38,9 @@ enum Command {
     /// Grid search over the controller's weights and horizons by closed-loop
     /// simulation: parallel, resumable, shardable across machines.
     Tune(tune::TuneArgs),
+    /// The studies of experiments/README.md (torque limits, model mismatch,
+    /// offset-free tracking, sampling and horizon, noise): tables and figures.
+    Study(study::StudyArgs),
     /// Which horizons and QP solvers meet the sample period, on the QP
     /// sequence of a real closed-loop run.
     BenchQp(bench_qp::BenchQpArgs),
@@ -62,6 +66,7 @@ fn main() -> ExitCode {
         Command::Dynamics(args) => dynamics::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Tune(args) => tune::run(args),
+        Command::Study(args) => study::run(args),
         Command::BenchQp(args) => bench_qp::run(args),
         Command::ServeSim(args) => serve_sim::run(args),
         Command::RunHw(args) => run_hw::run(args),
