@@ -18,6 +18,42 @@ pub(crate) const FONT: &str = "sans-serif";
 
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
+/// The curve colours of every figure, by index (wrapping): the tab10
+/// palette, distinguishable in print and for the common colour-vision
+/// deficiencies.
+pub(crate) const PALETTE: [plotters::style::RGBColor; 8] = {
+    use plotters::style::RGBColor;
+    [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+    ]
+};
+
+/// The (min, max) of the finite values with a 5 % margin, never empty: an
+/// axis range.
+pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return -1.0..1.0;
+    }
+    let pad = if hi > lo {
+        0.05 * (hi - lo)
+    } else {
+        0.5 * lo.abs().max(1e-3)
+    };
+    (lo - pad)..(hi + pad)
+}
+
 /// A figure could not be drawn or written.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 #[error("plot: {0}")]

@@ -9,38 +9,11 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{register_bundled_font, PlotError, FONT};
+use super::{padded_range, register_bundled_font, PlotError, FONT, PALETTE};
 use crate::sim::RunRecord;
-
-const JOINT_COLOURS: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
 
 fn err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> PlotError + '_ {
     move |e| PlotError(format!("{what}: {e:?}"))
-}
-
-/// (min, max) of the values with a 5 % margin, never empty.
-fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !lo.is_finite() {
-        return -1.0..1.0;
-    }
-    let pad = if hi > lo {
-        0.05 * (hi - lo)
-    } else {
-        0.5 * lo.abs().max(1e-3)
-    };
-    (lo - pad)..(hi + pad)
 }
 
 fn time_range(record: &RunRecord) -> std::ops::Range<f64> {
@@ -58,7 +31,7 @@ where
     root.fill(&WHITE).map_err(err("tracking"))?;
     let panels = root.split_evenly((2, 1));
     for (joint, area) in panels.iter().enumerate() {
-        let r = range(
+        let r = padded_range(
             record
                 .samples
                 .iter()
@@ -93,7 +66,7 @@ where
                     ShapeStyle::from(&BLACK).stroke_width(2),
                 )
             });
-        let c = JOINT_COLOURS[joint];
+        let c = PALETTE[joint];
         chart
             .draw_series(LineSeries::new(
                 record.samples.iter().map(|s| (s.t, s.q[joint])),
@@ -131,7 +104,7 @@ fn draw_joint_panel<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let r = range(
+    let r = padded_range(
         record
             .samples
             .iter()
@@ -153,7 +126,7 @@ where
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(err(title))?;
-    for (j, &c) in JOINT_COLOURS.iter().enumerate() {
+    for (j, &c) in PALETTE.iter().take(6).enumerate() {
         chart
             .draw_series(LineSeries::new(
                 record.samples.iter().map(|s| (s.t, value(s, j))),
@@ -296,9 +269,9 @@ mod tests {
         // Axes, grid, text and curves: some ink, but mostly white.
         assert!(ink > 0.01 && ink < 0.5, "{ink}");
         let colour = |c: RGBColor| count(&buf, |p| p == [c.0, c.1, c.2]);
-        assert!(colour(JOINT_COLOURS[0]) > 500);
-        assert!(colour(JOINT_COLOURS[1]) > 500);
-        assert_eq!(colour(JOINT_COLOURS[2]), 0, "only q1 and q2 are shown");
+        assert!(colour(PALETTE[0]) > 500);
+        assert!(colour(PALETTE[1]) > 500);
+        assert_eq!(colour(PALETTE[2]), 0, "only q1 and q2 are shown");
         assert!(
             count(&buf, |p| p == [0, 0, 0]) > 1000,
             "black references, axes and text"

@@ -7,19 +7,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{register_bundled_font, PlotError, FONT};
-
-/// Colours of the curves, by index (wrapping).
-const COLOURS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
+use super::{padded_range, register_bundled_font, PlotError, FONT, PALETTE};
 
 /// How a curve is drawn.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -64,24 +52,6 @@ fn err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> PlotError + '_ {
     move |e| PlotError(format!("{what}: {e:?}"))
 }
 
-/// (min, max) with a 5 % margin, never empty.
-fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !lo.is_finite() {
-        return -1.0..1.0;
-    }
-    let pad = if hi > lo {
-        0.05 * (hi - lo)
-    } else {
-        0.5 * lo.abs().max(1e-3)
-    };
-    (lo - pad)..(hi + pad)
-}
-
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
@@ -90,13 +60,13 @@ where
     DB::ErrorType: 'static,
 {
     let what = panel.title.as_str();
-    let xs = range(
+    let xs = padded_range(
         panel
             .curves
             .iter()
             .flat_map(|c| c.points.iter().map(|p| p.0)),
     );
-    let ys = range(
+    let ys = padded_range(
         panel
             .curves
             .iter()
@@ -123,7 +93,7 @@ where
         let c = if curve.style == CurveStyle::Limit {
             RGBColor(0, 0, 0)
         } else {
-            COLOURS[curve.colour % COLOURS.len()]
+            PALETTE[curve.colour % PALETTE.len()]
         };
         let width = if curve.style == CurveStyle::Limit {
             1
