@@ -11,6 +11,7 @@ use crate::qp::QpStatus;
 use crate::reference::Reference;
 use crate::sim::closed_loop::{mpc_settings, run_closed_loop_with_progress};
 use crate::sim::plant::JointSensor;
+use crate::sim::RunRecord;
 
 /// The reference preview of one sample, as the controller was given it.
 #[derive(Clone, Debug, PartialEq)]
@@ -124,25 +125,32 @@ pub fn window_start(n: usize, first_move: usize, steps: usize) -> usize {
     first_move.min(n.saturating_sub(steps))
 }
 
-/// Records the QP sequence of one closed-loop run of `config` on
-/// `reference` with the simulation engine ([`run_closed_loop_with_progress`],
-/// what `simulate` runs), keeping a window of at most `steps` samples from
-/// where the reference first moves.
-///
-/// The engine does not expose its controller, so the controller's inputs
-/// are recovered exactly: a second [`MpcController`] built from the same
-/// settings is fed the same measurements (the recorded true angles through
-/// an identically seeded [`JointSensor`]), and since a controller is
-/// deterministic it retraces the run; its u(k) is checked against the
-/// engine's bit for bit on every sample. The run is cut at the window's
-/// end. `progress(done, total)` counts samples of both passes.
-pub fn record_closed_loop(
+/// A closed-loop run of the engine over the window bench-qp replays.
+pub(super) struct RecordedWindow {
+    /// The configuration run (its duration cut at the window's end).
+    pub config: Config,
+    /// The engine's record of the run.
+    pub record: RunRecord,
+    /// The period h (s).
+    pub h: f64,
+    /// Samples of the whole run on the reference.
+    pub n: usize,
+    /// First sample of the window.
+    pub k0: usize,
+}
+
+/// Runs `config` on `reference` with the engine up to the end of the window
+/// of at most `steps` samples from where the reference first moves; refuses
+/// the perfect estimator (a recorded run needs the Kalman filter) and a run
+/// that diverged. `progress(done, 2·samples)` counts the run as the first of
+/// two passes.
+pub(super) fn run_window(
     config: &Config,
     origin: &str,
     reference: &Reference,
     steps: usize,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<QpSequence, BenchError> {
+) -> Result<RecordedWindow, BenchError> {
     if config.controller.estimator == EstimatorKind::Perfect {
         return Err(BenchError::Input(format!(
             "{origin}: `controller.estimator` = \"perfect\" is not supported by bench-qp \
@@ -162,16 +170,54 @@ pub fn record_closed_loop(
     capped.run.duration = Some((n_run as f64 - 0.5) * h);
     let capped = EffectiveConfig::new(capped, reference.end_time(), origin)?;
     debug_assert_eq!(capped.n_samples(), n_run);
-    let c = capped.config();
     let total = 2 * n_run;
     let record =
         run_closed_loop_with_progress(&capped, reference, &mut |k, _| progress(k + 1, total))?;
+    let c = capped.config().clone();
     if let Some(t) = record.diverged_at {
         return Err(BenchError::Input(format!(
             "{origin}: the closed loop at h = {h}, p = {}, m = {} diverged at t = {t} s",
             c.mpc.p, c.mpc.m
         )));
     }
+    Ok(RecordedWindow {
+        config: c,
+        record,
+        h,
+        n,
+        k0,
+    })
+}
+
+/// Records the QP sequence of one closed-loop run of `config` on
+/// `reference` with the simulation engine ([`run_closed_loop_with_progress`],
+/// what `simulate` runs), keeping a window of at most `steps` samples from
+/// where the reference first moves.
+///
+/// The engine does not expose its controller, so the controller's inputs
+/// are recovered exactly: a second [`MpcController`] built from the same
+/// settings is fed the same measurements (the recorded true angles through
+/// an identically seeded [`JointSensor`]), and since a controller is
+/// deterministic it retraces the run; its u(k) is checked against the
+/// engine's bit for bit on every sample. The run is cut at the window's
+/// end. `progress(done, total)` counts samples of both passes.
+pub fn record_closed_loop(
+    config: &Config,
+    origin: &str,
+    reference: &Reference,
+    steps: usize,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<QpSequence, BenchError> {
+    let RecordedWindow {
+        config: c,
+        record,
+        h,
+        n,
+        k0,
+    } = run_window(config, origin, reference, steps, progress)?;
+    let c = &c;
+    let n_run = record.samples.len();
+    let total = 2 * n_run;
 
     let settings = mpc_settings(c);
     let mut mpc = MpcController::new(&settings).map_err(|e| BenchError::Setup {

@@ -19,13 +19,13 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector6;
 
 use super::replay::{ReplaySettings, SolverRun, REFERENCE_SOLVER};
-use super::sequence::window_start;
+use super::sequence::{run_window, RecordedWindow};
 use super::BenchError;
-use crate::config::{Config, EffectiveConfig, EstimatorKind};
+use crate::config::Config;
 use crate::control::{ControlInput, ControlLoop, OuterLoop, OuterLoopSettings};
 use crate::qp::{QpStatus, SolverKind};
 use crate::reference::{RefPoint, Reference};
-use crate::sim::closed_loop::{control_loop_settings, run_closed_loop_with_progress};
+use crate::sim::closed_loop::control_loop_settings;
 use crate::sim::plant::JointSensor;
 use crate::sim::SimError;
 
@@ -127,34 +127,15 @@ pub fn record_torque_loop(
     steps: usize,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<TorqueSequence, BenchError> {
-    if config.controller.estimator == EstimatorKind::Perfect {
-        return Err(BenchError::Input(format!(
-            "{origin}: `controller.estimator` = \"perfect\" is not supported by bench-qp \
-             (the recorded run must use the Kalman filter)"
-        )));
-    }
-    let full = EffectiveConfig::new(config.clone(), reference.end_time(), origin)?;
-    let h = config.run.h;
-    let n = full.n_samples();
-    let points = reference.sample(h, n);
-    let points = points.points();
-    let first_move = points.iter().position(|r| r.q != points[0].q).unwrap_or(0);
-    let k0 = window_start(n, first_move, steps);
-    let n_run = (k0 + steps).min(n).max(2.min(n));
-    let mut capped = full.config().clone();
-    capped.run.duration = Some((n_run as f64 - 0.5) * h);
-    let capped = EffectiveConfig::new(capped, reference.end_time(), origin)?;
-    let c = capped.config().clone();
-    let total = 2 * n_run;
-    let record =
-        run_closed_loop_with_progress(&capped, reference, &mut |k, _| progress(k + 1, total))?;
-    if let Some(t) = record.diverged_at {
-        return Err(BenchError::Input(format!(
-            "{origin}: the closed loop at h = {h}, p = {}, m = {} diverged at t = {t} s",
-            c.mpc.p, c.mpc.m
-        )));
-    }
+    let RecordedWindow {
+        config: c,
+        record,
+        h,
+        n,
+        k0,
+    } = run_window(config, origin, reference, steps, progress)?;
     let n_run = record.samples.len();
+    let total = 2 * n_run;
     let mut sensor = JointSensor::new(&c.noise);
     let measured: Vec<Vector6<f64>> = record
         .samples
