@@ -23,7 +23,6 @@
 //!   processes on this shared machine).
 
 use std::hint::black_box;
-use std::path::PathBuf;
 
 use std::time::{Duration, Instant};
 
@@ -31,49 +30,16 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use faer::linalg::solvers::Solve;
 use faer::Mat;
 use puma_mpc::control::{MpcController, ReferencePreview};
-use puma_mpc::qp::{ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, RowGroup};
+use puma_mpc::qp::{ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver};
 
-fn fixture(name: &str) -> serde_json::Value {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/qp")
-        .join(name);
-    serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("json")
-}
+#[path = "../tests/common/mod.rs"]
+mod common;
 
-fn vector(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
-}
-
-fn matrix(v: &serde_json::Value) -> Mat<f64> {
-    let rows: Vec<Vec<f64>> = v.as_array().expect("rows").iter().map(vector).collect();
-    Mat::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
-}
-
-/// Per block (u, −u, Δu, −Δu, z, −z) and joint, as the MPC groups its rows.
-fn per_joint_groups(m: usize, p: usize) -> Vec<RowGroup> {
-    let mut groups = Vec::new();
-    let mut start = 0;
-    for len in [6 * m, 6 * m, 6 * m, 6 * m, 6 * p, 6 * p] {
-        for j in 0..6 {
-            groups.push(RowGroup {
-                rows: (start..start + len)
-                    .filter(|r| (r - start) % 6 == j)
-                    .collect(),
-            });
-        }
-        start += len;
-    }
-    groups
-}
+use common::{fixture_common, fixture_step, per_joint_groups, FIXTURE_STEPS};
 
 fn unconstrained_move(c: &mut Criterion) {
-    let common = fixture("common_h0.01_p150_m6.json");
-    let p36 = matrix(&common["P"]);
-    let q36 = vector(&fixture("step_0001.json")["q"]);
+    let p36 = fixture_common().hessian;
+    let q36 = fixture_step(1).q;
     // Joint 0's block of the paper's P: variables 0, 6, …, 30.
     let p6 = Mat::from_fn(6, 6, |i, j| p36[(6 * i, 6 * j)]);
     let q6: Vec<f64> = (0..6).map(|i| q36[6 * i]).collect();
@@ -108,22 +74,21 @@ fn unconstrained_move(c: &mut Criterion) {
 }
 
 fn reference_qp(c: &mut Criterion) {
-    let common = fixture("common_h0.01_p150_m6.json");
-    let (p, m) = (150, 6);
+    let common = fixture_common();
     let split = QpData {
-        hessian: matrix(&common["P"]),
-        constraints: matrix(&common["Omega"]),
-        row_groups: per_joint_groups(m, p),
+        row_groups: per_joint_groups(common.m, common.p),
+        hessian: common.hessian,
+        constraints: common.constraints,
     };
     let coupled = QpData {
         row_groups: vec![],
         ..split.clone()
     };
-    let steps: Vec<(usize, Vec<f64>, Vec<f64>)> = [1, 15, 28, 60, 100]
+    let steps: Vec<(usize, Vec<f64>, Vec<f64>)> = FIXTURE_STEPS
         .into_iter()
         .map(|k| {
-            let s = fixture(&format!("step_{k:04}.json"));
-            (k, vector(&s["q"]), vector(&s["omega"]))
+            let s = fixture_step(k);
+            (k, s.q, s.omega)
         })
         .collect();
     let mut group = c.benchmark_group("reference_qp");
