@@ -97,6 +97,27 @@ fn the_closed_form_finds_the_scanned_maximum_of_every_output_and_input_group() {
                         }
                     })
                     .collect();
+                // All groups in one call (how the solver asks, the groups of
+                // a joint sharing their searches) and in a per-joint order
+                // (how a split part asks): the same answers, bit for bit,
+                // as one group at a time.
+                let all: Vec<usize> = (0..cons.groups().len()).collect();
+                let groups = cons.groups();
+                let by_joint: Vec<usize> = (0..6)
+                    .flat_map(|j| all.iter().copied().filter(move |&g| groups[g].joint == j))
+                    .collect();
+                for order in [&all, &by_joint] {
+                    let mut out = vec![None; order.len()];
+                    rhs.most_violated_in(order, &theta, &mut out);
+                    for (&g, found) in order.iter().zip(&out) {
+                        let single = rhs.most_violated(g, &theta);
+                        assert_eq!(
+                            found.map(|(r, v)| (r, v.to_bits())),
+                            single.map(|(r, v)| (r, v.to_bits())),
+                            "group {g}"
+                        );
+                    }
+                }
                 for (g, info) in cons.groups().iter().enumerate() {
                     let found = rhs.most_violated(g, &theta);
                     let searched = info.block != ConstraintBlock::Slack;
@@ -210,4 +231,25 @@ fn the_solver_with_the_closed_form_equals_the_solver_scanning_every_row() {
     eprintln!(
         "closed form vs scan: worst |Δθ|∞ = {worst:.1e}, {active_output_rows} active output rows"
     );
+}
+
+#[test]
+fn a_nan_move_is_reported_violated_in_every_searched_group_of_its_joint() {
+    let cons = constraints(0.01, 150, 6, OutputConstraints::Soft(None));
+    let x = random_state(&mut ChaCha8Rng::seed_from_u64(3), 0.01);
+    let rhs = cons.rhs(&x, &[0.0; 6]);
+    let mut theta = vec![0.1; cons.n_var()];
+    theta[6 * 3 + 2] = f64::NAN; // joint 2's fourth move
+    let all: Vec<usize> = (0..cons.groups().len()).collect();
+    let mut out = vec![None; all.len()];
+    rhs.most_violated_in(&all, &theta, &mut out);
+    for (g, info) in cons.groups().iter().enumerate() {
+        if info.block == ConstraintBlock::Slack {
+            assert!(out[g].is_none());
+            continue;
+        }
+        let (_, v) = out[g].expect("searched group");
+        // A NaN must never pass as satisfied; the other joints are untouched.
+        assert_eq!(v.is_nan(), info.joint == 2, "group {g} ({:?}, joint {})", info.block, info.joint);
+    }
 }

@@ -44,7 +44,7 @@ use faer::Mat;
 
 use super::model::{AugState, N_AUG, N_JOINTS};
 use super::mpc::MpcError;
-use super::output_search::OutputRowSearch;
+use super::joint_search::{CallExtremes, JointSearches, PredictedErrorSearch};
 use super::prediction::CondensedPrediction;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 
@@ -269,10 +269,9 @@ pub struct MpcConstraints {
     groups: Vec<GroupInfo>,
     /// Ψ row-major (6p × 18), for [`MpcConstraints::psi_row`].
     psi_rows: Vec<f64>,
-    /// Per row group (parallel to `groups`): the exact most-violated-row
-    /// search of an output group (`None`: not an output group, or its tail
-    /// is not quadratic; the solver scans it).
-    output_search: Vec<Option<OutputRowSearch>>,
+    /// The exact most-violated-row searches of the u, Δu and output groups,
+    /// per joint.
+    searches: JointSearches,
     /// Ψ's nonzeros row by row (CSR: row r has `psi_nz[psi_ptr[r]..psi_ptr[r+1]]`
     /// as (column, value)): Ψ = C Aⁱ is sparse whenever the joints are
     /// decoupled (3 of 18 entries per row for the tracking error), and a row
@@ -437,29 +436,24 @@ impl MpcConstraints {
                 psi_rows[N_AUG * r + c] = psi[(r, c)];
             }
         }
-        let output_search = groups
-            .iter()
-            .map(|g| {
-                let (x_sign, offset) = match g.block {
-                    B::ZUpper => (1.0, -spec.z_max[g.joint]),
-                    B::ZLower => (-1.0, spec.z_min[g.joint]),
-                    _ => return None,
-                };
-                let row = |t: usize| g.first_row + g.stride * t;
-                OutputRowSearch::new(
-                    g.first_row,
-                    g.stride,
-                    g.len,
-                    m,
-                    n_var,
-                    |t, c| omega[(row(t), c)],
-                    N_AUG,
-                    |t, c| psi_rows[N_AUG * rows[row(t)].index + c],
-                    x_sign,
-                    offset,
-                )
-            })
-            .collect();
+        // Both output groups of a joint bound the same rows of Θ and Ψ (the
+        // upper group's rows of Ω are exactly +Θ, the lower's −Θ, each with
+        // its slack's −1): one search of z serves both.
+        let output_search = std::array::from_fn(|j| {
+            if !(spec.z_max[j].is_finite() || spec.z_min[j].is_finite()) {
+                return None;
+            }
+            let zrow = |t: usize| N_JOINTS * t + j;
+            PredictedErrorSearch::new(
+                p,
+                m,
+                nu,
+                |t, c| theta[(zrow(t), c)],
+                N_AUG,
+                |t, c| psi_rows[N_AUG * zrow(t) + c],
+            )
+        });
+        let searches = JointSearches::new(m, output_search);
         let mut psi_ptr = Vec::with_capacity(psi.nrows() + 1);
         let mut psi_nz = Vec::new();
         psi_ptr.push(0);
@@ -482,7 +476,7 @@ impl MpcConstraints {
             blocks,
             groups,
             psi_rows,
-            output_search,
+            searches,
             psi_ptr,
             psi_nz,
             qp: QpData {
@@ -637,6 +631,70 @@ impl MpcRhs<'_> {
             ConstraintBlock::Slack => 0.0,
         }
     }
+
+    /// [`ConstraintRhs::most_violated`] of one group, with the extremes
+    /// already found in this call.
+    fn group_most_violated(
+        &self,
+        group: usize,
+        theta: &[f64],
+        call: &mut CallExtremes,
+    ) -> Option<(usize, f64)> {
+        let c = self.constraints;
+        let g = c.groups.get(group)?;
+        let j = g.joint;
+        let spec = &c.spec;
+        let slack = || g.slack.map_or(0.0, |s| theta[s]);
+        let (t, v) = match g.block {
+            ConstraintBlock::UUpper | ConstraintBlock::ULower => {
+                let upper = g.block == ConstraintBlock::UUpper;
+                let (t, sum) = c.searches.input_extremes(call, j, theta, |(sums, _)| {
+                    if upper {
+                        sums.max
+                    } else {
+                        sums.min
+                    }
+                })?;
+                if upper {
+                    (t, sum - (spec.u_max[j] - self.u_prev[j]))
+                } else {
+                    (t, -sum - (-spec.u_min[j] + self.u_prev[j]))
+                }
+            }
+            ConstraintBlock::DuUpper | ConstraintBlock::DuLower => {
+                let upper = g.block == ConstraintBlock::DuUpper;
+                let (t, mv) = c.searches.input_extremes(call, j, theta, |(_, moves)| {
+                    if upper {
+                        moves.max
+                    } else {
+                        moves.min
+                    }
+                })?;
+                if upper {
+                    (t, mv - spec.du_max[j])
+                } else {
+                    (t, -mv - spec.du_max[j])
+                }
+            }
+            ConstraintBlock::ZUpper | ConstraintBlock::ZLower => {
+                let upper = g.block == ConstraintBlock::ZUpper;
+                let (t, z) = c.searches.output_extremes(call, j, theta, &self.x, |z| {
+                    if upper {
+                        z.max
+                    } else {
+                        z.min
+                    }
+                })?;
+                if upper {
+                    (t, z - slack() - spec.z_max[j])
+                } else {
+                    (t, -z - slack() + spec.z_min[j])
+                }
+            }
+            ConstraintBlock::Slack => return None,
+        };
+        Some((g.first_row + g.stride * t, v))
+    }
 }
 
 impl ConstraintRhs for MpcRhs<'_> {
@@ -644,48 +702,27 @@ impl ConstraintRhs for MpcRhs<'_> {
         self.row_value(&self.constraints.rows[row])
     }
 
-    /// Output groups: the exact closed-form search (module
-    /// `output_search`); u and Δu groups: a running sum over the joint's m
-    /// moves (their rows of Ω are exactly ±1 on the moves up to i, or on
-    /// move i alone); slack groups: `None` (the solver scans them).
+    /// Output groups: the exact closed-form search of the joint's predicted
+    /// error; u and Δu groups: the running sum over the joint's m moves, and
+    /// the moves (their rows of Ω are exactly ±1 on the moves up to i, or on
+    /// move i alone); slack groups: `None` (the solver scans them). The upper
+    /// and lower group of a block and joint share one search (module
+    /// `joint_search`).
     fn most_violated(&self, group: usize, theta: &[f64]) -> Option<(usize, f64)> {
-        let c = self.constraints;
-        let g = c.groups.get(group)?;
-        let j = g.joint;
-        let spec = &c.spec;
-        // Violation of row t: sign·(Σ or single move) − ω_t, ω_t constant in t.
-        let (sign, cumulative, omega) = match g.block {
-            ConstraintBlock::UUpper => (1.0, true, spec.u_max[j] - self.u_prev[j]),
-            ConstraintBlock::ULower => (-1.0, true, -spec.u_min[j] + self.u_prev[j]),
-            ConstraintBlock::DuUpper | ConstraintBlock::DuLower => {
-                let sign = if g.block == ConstraintBlock::DuUpper {
-                    1.0
-                } else {
-                    -1.0
-                };
-                (sign, false, spec.du_max[j])
-            }
-            ConstraintBlock::ZUpper | ConstraintBlock::ZLower => {
-                return c.output_search[group]
-                    .as_ref()?
-                    .most_violated(theta, &self.x)
-            }
-            ConstraintBlock::Slack => return None,
-        };
-        // Rows t = 0..len are moves t of joint j (checked at construction).
-        let mut sum = 0.0;
-        let mut best: Option<(usize, f64)> = None;
-        for t in 0..g.len {
-            let move_t = theta[N_JOINTS * t + j];
-            sum = if cumulative { sum + move_t } else { move_t };
-            let v = sign * sum - omega;
-            match best {
-                // A NaN wins and stays: NaN data must not pass as satisfied.
-                Some((_, bv)) if bv.is_nan() || !(v.is_nan() || v > bv) => {}
-                _ => best = Some((g.first_row + g.stride * t, v)),
-            }
+        self.group_most_violated(group, theta, &mut CallExtremes::new())
+    }
+
+    /// The groups of a joint share one search of each of its sequences.
+    fn most_violated_in(
+        &self,
+        groups: &[usize],
+        theta: &[f64],
+        out: &mut [Option<(usize, f64)>],
+    ) {
+        let mut call = CallExtremes::new();
+        for (o, &g) in out.iter_mut().zip(groups) {
+            *o = self.group_most_violated(g, theta, &mut call);
         }
-        best
     }
 
     /// Block by block: the z blocks of joints that all have a bound are

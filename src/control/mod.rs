@@ -8,7 +8,7 @@ pub mod kalman;
 pub mod model;
 pub mod mpc;
 pub mod outer_loops;
-mod output_search;
+mod joint_search;
 pub mod prediction;
 pub mod riccati;
 pub mod torque;

@@ -751,6 +751,25 @@ impl ConstraintRhs for TorqueAwareRhs<'_> {
             None
         }
     }
+
+    fn most_violated_in(
+        &self,
+        groups: &[usize],
+        theta: &[f64],
+        out: &mut [Option<(usize, f64)>],
+    ) {
+        // The base groups come first in a part; they keep the base's shared
+        // searches, the torque groups are scanned.
+        let split = groups
+            .iter()
+            .position(|&g| g >= self.torque.n_base_groups)
+            .unwrap_or(groups.len());
+        self.base
+            .most_violated_in(&groups[..split], theta, &mut out[..split]);
+        for (o, &g) in out[split..].iter_mut().zip(&groups[split..]) {
+            *o = self.most_violated(g, theta);
+        }
+    }
 }
 
 #[cfg(test)]

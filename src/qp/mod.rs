@@ -110,6 +110,21 @@ pub trait ConstraintRhs {
         let _ = (group, theta);
         None
     }
+
+    /// [`ConstraintRhs::most_violated`] of each of `groups`, written to
+    /// `out` (same length): what the solver calls once per search with all
+    /// groups of a part. Override it when groups share work for one θ (the
+    /// upper and lower bounds of one sequence are found in one pass).
+    fn most_violated_in(
+        &self,
+        groups: &[usize],
+        theta: &[f64],
+        out: &mut [Option<(usize, f64)>],
+    ) {
+        for (o, &g) in out.iter_mut().zip(groups) {
+            *o = self.most_violated(g, theta);
+        }
+    }
 }
 
 /// ω given as a plain vector.

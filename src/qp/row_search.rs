@@ -1,78 +1,104 @@
-//! Exact most-violated-row search for row groups whose violation, as a
-//! function of the row's position t in the group, is a quadratic polynomial
-//! from some position on.
+//! Exact extreme-row search for row groups whose rows, as a function of the
+//! row's position t in the group, are a quadratic polynomial in t from some
+//! position on.
 //!
 //! That is the shape of a predictive controller's output rows once the moves
 //! stop: with Δu = 0 after the m-th move, a double integrator's predicted
-//! error is quadratic in the step index, so the largest violation over the
-//! tail sits at one of its ends or at the integers next to the vertex. A
-//! [`ConstraintRhs::most_violated`](crate::qp::ConstraintRhs::most_violated)
-//! built on [`argmax_quadratic_tail`] evaluates O(head + 7) rows instead of
-//! the group's whole length, and finds the same row a scan would (up to
-//! rounding and ties).
+//! error is quadratic in the step index, so its largest and its smallest value
+//! over the tail sit at one of the tail's ends or at an integer next to the
+//! vertex. A search built on [`TailNodes`] and [`quadratic_extreme_positions`]
+//! finds them from three values (the quadratic's Newton coefficients) instead
+//! of the group's whole length, and evaluates only the rows it names, so it
+//! finds the rows a scan would (up to rounding and ties).
 
-/// The position and value of the largest `violation(t)` over `t ∈ 0..len`,
-/// where `violation` is a quadratic polynomial in t on `tail_start..len`
-/// (positions before `tail_start` are evaluated one by one). `None` when
-/// `len == 0`.
-///
-/// The quadratic is identified from its values at the tail's two ends and
-/// middle (spread out, so rounding in them is not amplified when locating the
-/// vertex); only actual evaluations are ever returned, and the integers on
-/// both sides of the vertex (±1 more, against rounding in the location) are
-/// evaluated, so the answer is exact whenever `violation` is. Ties go to the
-/// lowest position.
-pub fn argmax_quadratic_tail(
-    len: usize,
-    tail_start: usize,
-    mut violation: impl FnMut(usize) -> f64,
-) -> Option<(usize, f64)> {
-    let mut best: Option<(usize, f64)> = None;
-    // A NaN wins (and stays): NaN data must not pass as a satisfied row.
-    let consider = |t: usize, v: f64, best: &mut Option<(usize, f64)>| match *best {
-        Some((_, bv)) if bv.is_nan() => {}
-        Some((bt, bv)) if !(v.is_nan() || v > bv || (v == bv && t < bt)) => {}
-        _ => *best = Some((t, v)),
-    };
-    let tail_start = tail_start.min(len);
-    for t in 0..tail_start {
-        let v = violation(t);
-        consider(t, v, &mut best);
-    }
-    if tail_start == len {
-        return best;
-    }
-    let (a, c) = (tail_start, len - 1);
-    if c - a < 6 {
-        for t in a..=c {
-            let v = violation(t);
-            consider(t, v, &mut best);
+/// Three nodes `a < b < c` spanning a tail `a..=c`, spread out (ends and
+/// middle) so that rounding in the values there is not amplified when the
+/// vertex is located.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TailNodes {
+    /// First position of the tail.
+    pub a: usize,
+    /// The middle node.
+    pub b: usize,
+    /// Last position of the tail.
+    pub c: usize,
+}
+
+impl TailNodes {
+    /// The nodes of the tail `tail_start..len`, or `None` when it has fewer
+    /// than seven positions (evaluating them all is as cheap as a search).
+    pub fn of_tail(tail_start: usize, len: usize) -> Option<Self> {
+        if len < tail_start + 7 {
+            return None;
         }
-        return best;
+        let (a, c) = (tail_start, len - 1);
+        Some(TailNodes {
+            a,
+            b: a + (c - a) / 2,
+            c,
+        })
     }
-    let b = a + (c - a) / 2;
-    let (fa, fb, fc) = (violation(a), violation(b), violation(c));
-    consider(a, fa, &mut best);
-    consider(b, fb, &mut best);
-    consider(c, fc, &mut best);
-    // Newton form through (a, fa), (b, fb), (c, fc): f(t) = fa + d1 (t − a)
-    // + d2 (t − a)(t − b); a maximum inside needs d2 < 0, at
-    // f'(t) = d1 + d2 (2t − a − b) = 0.
-    let (af, bf, cf) = (a as f64, b as f64, c as f64);
-    let d1 = (fb - fa) / (bf - af);
-    let d2 = ((fc - fb) / (cf - bf) - d1) / (cf - af);
-    if d2 < 0.0 {
-        let vertex = 0.5 * (af + bf) - d1 / (2.0 * d2);
-        if vertex.is_finite() && vertex > af - 2.0 && vertex < cf + 2.0 {
-            let lo = (vertex.floor() as i64 - 1).max(a as i64) as usize;
-            let hi = (vertex.ceil() as i64 + 1).min(c as i64) as usize;
-            for t in lo..=hi {
-                let v = violation(t);
-                consider(t, v, &mut best);
+
+    /// The Newton coefficients `(f(a), d1, d2)` of the quadratic through the
+    /// values at the three nodes: `f(t) = f(a) + d1 (t − a) + d2 (t − a)(t − b)`.
+    /// Linear in the values, so the same formula turns three coefficient rows
+    /// into the rows whose dot products are the coefficients.
+    pub fn newton(&self, fa: f64, fb: f64, fc: f64) -> (f64, f64, f64) {
+        let (a, b, c) = (self.a as f64, self.b as f64, self.c as f64);
+        let d1 = (fb - fa) / (b - a);
+        let d2 = ((fc - fb) / (c - b) - d1) / (c - a);
+        (fa, d1, d2)
+    }
+
+    /// The positions of the largest and of the smallest value over
+    /// `t ∈ a..=c` of `f(t) = fa + d1 (t − a) + d2 (t − a)(t − b)`: an end,
+    /// or one of the two integers around the vertex when the quadratic bends
+    /// that way. Ties go to the lowest position; NaN coefficients give `a`.
+    pub fn extreme_positions(&self, fa: f64, d1: f64, d2: f64) -> (usize, usize) {
+        quadratic_extreme_positions(*self, fa, d1, d2)
+    }
+}
+
+/// See [`TailNodes::extreme_positions`].
+pub fn quadratic_extreme_positions(
+    nodes: TailNodes,
+    fa: f64,
+    d1: f64,
+    d2: f64,
+) -> (usize, usize) {
+    let TailNodes { a, b, c } = nodes;
+    let (af, bf) = (a as f64, b as f64);
+    let f = |t: usize| {
+        let s = t as f64 - af;
+        fa + s * (d1 + d2 * (t as f64 - bf))
+    };
+    let (fa_, fc) = (f(a), f(c));
+    // The ends; candidates replace only when strictly better, and are taken
+    // in increasing position, so ties keep the lowest.
+    let (mut max, mut max_v) = (a, fa_);
+    let (mut min, mut min_v) = (a, fa_);
+    if fc > max_v {
+        (max, max_v) = (c, fc);
+    }
+    if fc < min_v {
+        (min, min_v) = (c, fc);
+    }
+    // f'(t) = d1 + d2 (2t − a − b) = 0: the two integers around the vertex
+    // compete on the side the quadratic bends to.
+    let vertex = 0.5 * (af + bf) - d1 / (2.0 * d2);
+    if vertex > af && vertex < c as f64 {
+        let lo = vertex as usize;
+        for t in [lo, (lo + 1).min(c)] {
+            let v = f(t);
+            if d2 < 0.0 && (v > max_v || (v == max_v && t < max)) {
+                (max, max_v) = (t, v);
+            }
+            if d2 > 0.0 && (v < min_v || (v == min_v && t < min)) {
+                (min, min_v) = (t, v);
             }
         }
     }
-    best
+    (max, min)
 }
 
 /// Whether the rows `coefficient(t, k)`, `k ∈ 0..width`, are quadratic in t
@@ -109,61 +135,65 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn brute_force(len: usize, f: &dyn Fn(usize) -> f64) -> Option<(usize, f64)> {
-        (0..len).fold(None, |best, t| {
-            let v = f(t);
-            match best {
-                Some((_, bv)) if v <= bv => best,
-                _ => Some((t, v)),
+    /// The positions of the largest and smallest `f(t)` over `a..=c` by a
+    /// scan, ties to the lowest.
+    fn scanned(nodes: TailNodes, f: &dyn Fn(usize) -> f64) -> (usize, usize) {
+        let (mut max, mut min) = (nodes.a, nodes.a);
+        for t in nodes.a..=nodes.c {
+            if f(t) > f(max) {
+                max = t;
             }
-        })
+            if f(t) < f(min) {
+                min = t;
+            }
+        }
+        (max, min)
     }
 
     #[test]
-    fn finds_the_scanned_maximum_of_random_quadratic_tails() {
+    fn finds_the_scanned_extremes_of_random_quadratic_tails() {
         let mut rng = ChaCha8Rng::seed_from_u64(42);
         for case in 0..5000 {
-            let len = rng.gen_range(0..2000);
-            let tail_start = rng.gen_range(0..=len.min(15));
-            let head: Vec<f64> = (0..tail_start).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let tail_start = rng.gen_range(0..15);
+            let len = rng.gen_range(tail_start..2000);
+            let Some(nodes) = TailNodes::of_tail(tail_start, len) else {
+                assert!(len < tail_start + 7);
+                continue;
+            };
             // Vertex anywhere from well before to well after the tail.
             let vertex = rng.gen_range(-100.0..(len as f64 + 100.0));
             let curvature = rng.gen_range(-1e-4..1e-4);
             let offset = rng.gen_range(-1.0..1.0);
-            let f = |t: usize| {
-                if t < tail_start {
-                    head[t]
-                } else {
-                    let s = t as f64 - vertex;
-                    offset + curvature * s * s
-                }
+            let g = |t: usize| {
+                let s = t as f64 - vertex;
+                offset + curvature * s * s
             };
-            let mut evaluations = 0;
-            let found = argmax_quadratic_tail(len, tail_start, |t| {
-                evaluations += 1;
-                f(t)
-            });
-            let expect = brute_force(len, &f);
-            match (found, expect) {
-                (None, None) => {}
-                (Some((t, v)), Some((te, ve))) => {
-                    assert_eq!(v, ve, "case {case}: value at {t} vs {te}");
-                }
-                other => panic!("case {case}: {other:?}"),
-            }
-            assert!(evaluations <= tail_start + 10, "case {case}: {evaluations}");
+            let (fa, d1, d2) = nodes.newton(g(nodes.a), g(nodes.b), g(nodes.c));
+            let (max, min) = nodes.extreme_positions(fa, d1, d2);
+            let (smax, smin) = scanned(nodes, &g);
+            // The Newton form reproduces g to rounding (values ≤ ~1e2 here),
+            // so the rows found attain the scanned extremes to 1e-12.
+            assert!((g(max) - g(smax)).abs() <= 1e-12, "case {case}: max at {max} vs {smax}");
+            assert!((g(min) - g(smin)).abs() <= 1e-12, "case {case}: min at {min} vs {smin}");
         }
     }
 
     #[test]
-    fn a_prefix_maximum_and_a_linear_tail_are_found() {
-        let f = |t: usize| if t == 2 { 5.0 } else { t as f64 * 1e-3 };
-        assert_eq!(argmax_quadratic_tail(1000, 4, f), Some((2, 5.0)));
-        let g = |t: usize| -(t as f64);
-        assert_eq!(argmax_quadratic_tail(1000, 0, g), Some((0, 0.0)));
-        assert_eq!(argmax_quadratic_tail(0, 0, g), None);
-        let h = |t: usize| if t == 1 { f64::NAN } else { 1.0 };
-        assert!(argmax_quadratic_tail(1000, 3, h).is_some_and(|(t, v)| t == 1 && v.is_nan()));
+    fn ends_vertices_ties_and_nan() {
+        let nodes = TailNodes::of_tail(4, 1000).unwrap();
+        assert_eq!(nodes, TailNodes { a: 4, b: 501, c: 999 });
+        assert_eq!(TailNodes::of_tail(4, 10), None);
+        // Increasing line: max at the end, min at the start.
+        let (fa, d1, d2) = nodes.newton(4.0, 501.0, 999.0);
+        assert_eq!((d1, d2), (1.0, 0.0));
+        assert_eq!(nodes.extreme_positions(fa, d1, d2), (999, 4));
+        // Concave with its vertex at 100.25: max at 100, min at the far end.
+        let g = |t: usize| -((t as f64 - 100.25).powi(2));
+        let (fa, d1, d2) = nodes.newton(g(4), g(501), g(999));
+        assert_eq!(nodes.extreme_positions(fa, d1, d2), (100, 999));
+        // Constant: both at the first position.
+        assert_eq!(nodes.extreme_positions(3.0, 0.0, 0.0), (4, 4));
+        assert_eq!(nodes.extreme_positions(f64::NAN, 0.0, 0.0), (4, 4));
     }
 
     #[test]

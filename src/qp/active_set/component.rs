@@ -24,8 +24,6 @@ const SMALL_GROUP: usize = 16;
 /// The rows of one row group inside a part: `start..end` of the part's rows.
 #[derive(Clone, Debug)]
 struct LocalGroup {
-    /// Index into the QP's row groups (what [`ConstraintRhs::most_violated`] takes).
-    global: usize,
     start: usize,
     end: usize,
 }
@@ -46,6 +44,9 @@ struct PartData {
     /// The global row index of each local row.
     row_global: Vec<usize>,
     groups: Vec<LocalGroup>,
+    /// The index of each group among the QP's row groups (what
+    /// [`ConstraintRhs::most_violated_in`] takes), in `groups` order.
+    group_global: Vec<usize>,
 }
 
 /// Everything a solve of one part changes; sized at construction.
@@ -74,8 +75,9 @@ struct Workspace {
     /// `Ω_r x − ω_r` of a group being scanned.
     violation: Vec<f64>,
     omega_cached: Vec<bool>,
-    /// Groups whose right-hand side has no structured search (this solve).
-    scan_only: Vec<bool>,
+    /// The right-hand side's answer for each group in the current search
+    /// (`None`: no structured search, scan the group).
+    found: Vec<Option<(usize, f64)>>,
     /// False after a numerical failure: the next solve starts cold.
     factor_valid: bool,
     /// Givens updates of J since it was last rebuilt from J₀.
@@ -127,10 +129,10 @@ impl Part {
         }
         let n_rows = row_global.len();
         let n_groups = groups.len();
+        let group_global = groups.iter().map(|(g, _)| *g).collect();
         let groups = groups
             .into_iter()
-            .map(|(global, range)| LocalGroup {
-                global,
+            .map(|(_, range)| LocalGroup {
                 start: range.start,
                 end: range.end,
             })
@@ -154,7 +156,7 @@ impl Part {
                 omega: vec![0.0; n_rows],
                 violation: vec![0.0; n_rows],
                 omega_cached: vec![false; n_groups],
-                scan_only: vec![false; n_groups],
+                found: vec![None; n_groups],
                 factor_valid: true,
                 updates: 0,
                 rebuild_rows: vec![0; n],
@@ -170,6 +172,7 @@ impl Part {
                 rows,
                 row_global,
                 groups,
+                group_global,
             },
         })
     }
@@ -262,7 +265,6 @@ impl Part {
         }
         dense::unconstrained_minimiser(&data.j0, n, &ws.q, &mut ws.tmp, &mut ws.x_unconstrained);
         ws.omega_cached.fill(false);
-        ws.scan_only.fill(false);
         if !warm_start || !ws.factor_valid {
             ws.reset(data);
         } else if ws.updates >= settings.refresh_interval {
@@ -475,34 +477,33 @@ impl Workspace {
         let n = data.vars.len();
         let mut best: Option<Candidate> = None;
         let mut best_violation = tol;
+        rhs.most_violated_in(&data.group_global, theta, &mut self.found);
         for (g, group) in data.groups.iter().enumerate() {
-            if !self.scan_only[g] {
-                match rhs.most_violated(group.global, theta) {
-                    None => self.scan_only[g] = true,
-                    // The group's largest violation is within the tolerance:
-                    // nothing to add from it (its top row may well be active).
-                    Some((_, v)) if v <= tol => continue,
-                    Some((row, _)) => {
-                        // A structured answer is re-evaluated on the stored row so
-                        // that every candidate is compared on the same arithmetic.
-                        // It is trusted only when it names an inactive row of the
-                        // group; otherwise (an active row reported violated, by
-                        // rounding) the group is scanned.
-                        let local = local_row.get(row).map(|&l| l as usize).filter(|&l| {
-                            l >= group.start && l < group.end && data.row_global[l] == row
-                        });
-                        if let Some(local) = local {
-                            if !self.is_active[local] {
-                                let omega = rhs.value(row);
-                                let v = dot(data.row(n, local), &self.x) - omega;
-                                if v > best_violation {
-                                    best_violation = v;
-                                    best = Some(Candidate { row: local, omega });
-                                } else if v.is_nan() {
-                                    return Some(Candidate { row: local, omega });
-                                }
-                                continue;
+            match self.found[g] {
+                None => {}
+                // The group's largest violation is within the tolerance:
+                // nothing to add from it (its top row may well be active).
+                Some((_, v)) if v <= tol => continue,
+                Some((row, _)) => {
+                    // A structured answer is re-evaluated on the stored row so
+                    // that every candidate is compared on the same arithmetic.
+                    // It is trusted only when it names an inactive row of the
+                    // group; otherwise (an active row reported violated, by
+                    // rounding) the group is scanned.
+                    let local = local_row.get(row).map(|&l| l as usize).filter(|&l| {
+                        l >= group.start && l < group.end && data.row_global[l] == row
+                    });
+                    if let Some(local) = local {
+                        if !self.is_active[local] {
+                            let omega = rhs.value(row);
+                            let v = dot(data.row(n, local), &self.x) - omega;
+                            if v > best_violation {
+                                best_violation = v;
+                                best = Some(Candidate { row: local, omega });
+                            } else if v.is_nan() {
+                                return Some(Candidate { row: local, omega });
                             }
+                            continue;
                         }
                     }
                 }
