@@ -250,6 +250,12 @@ fn a_nan_move_is_reported_violated_in_every_searched_group_of_its_joint() {
         }
         let (_, v) = out[g].expect("searched group");
         // A NaN must never pass as satisfied; the other joints are untouched.
-        assert_eq!(v.is_nan(), info.joint == 2, "group {g} ({:?}, joint {})", info.block, info.joint);
+        assert_eq!(
+            v.is_nan(),
+            info.joint == 2,
+            "group {g} ({:?}, joint {})",
+            info.block,
+            info.joint
+        );
     }
 }

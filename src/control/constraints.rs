@@ -42,9 +42,9 @@ use std::ops::Range;
 
 use faer::Mat;
 
+use super::joint_search::{CallExtremes, JointSearches, PredictedErrorSearch};
 use super::model::{AugState, N_AUG, N_JOINTS};
 use super::mpc::MpcError;
-use super::joint_search::{CallExtremes, JointSearches, PredictedErrorSearch};
 use super::prediction::CondensedPrediction;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 
@@ -713,12 +713,7 @@ impl ConstraintRhs for MpcRhs<'_> {
     }
 
     /// The groups of a joint share one search of each of its sequences.
-    fn most_violated_in(
-        &self,
-        groups: &[usize],
-        theta: &[f64],
-        out: &mut [Option<(usize, f64)>],
-    ) {
+    fn most_violated_in(&self, groups: &[usize], theta: &[f64], out: &mut [Option<(usize, f64)>]) {
         let mut call = CallExtremes::new();
         for (o, &g) in out.iter_mut().zip(groups) {
             *o = self.group_most_violated(g, theta, &mut call);

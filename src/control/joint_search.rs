@@ -91,7 +91,8 @@ fn input_extremes(m: usize, joint: usize, theta: &[f64]) -> Option<(Extremes, Ex
     }
     let moves = &theta[..N_JOINTS * (m - 1) + joint + 1];
     let first = moves[joint];
-    let (mut sum, mut sums, mut each) = (first, Extremes::first(0, first), Extremes::first(0, first));
+    let (mut sum, mut sums, mut each) =
+        (first, Extremes::first(0, first), Extremes::first(0, first));
     for t in 1..m {
         let mv = moves[N_JOINTS * t + joint];
         sum += mv;
@@ -100,7 +101,9 @@ fn input_extremes(m: usize, joint: usize, theta: &[f64]) -> Option<(Extremes, Ex
     }
     // A NaN move makes every later sum NaN: the sum's end tells for both.
     if sum.is_nan() {
-        let t = (0..m).position(|t| moves[N_JOINTS * t + joint].is_nan()).unwrap_or(0);
+        let t = (0..m)
+            .position(|t| moves[N_JOINTS * t + joint].is_nan())
+            .unwrap_or(0);
         return Some((Extremes::poisoned(t), Extremes::poisoned(t)));
     }
     Some((sums, each))

@@ -752,12 +752,7 @@ impl ConstraintRhs for TorqueAwareRhs<'_> {
         }
     }
 
-    fn most_violated_in(
-        &self,
-        groups: &[usize],
-        theta: &[f64],
-        out: &mut [Option<(usize, f64)>],
-    ) {
+    fn most_violated_in(&self, groups: &[usize], theta: &[f64], out: &mut [Option<(usize, f64)>]) {
         // The base groups come first in a part; they keep the base's shared
         // searches, the torque groups are scanned.
         let split = groups

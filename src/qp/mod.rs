@@ -115,12 +115,7 @@ pub trait ConstraintRhs {
     /// `out` (same length): what the solver calls once per search with all
     /// groups of a part. Override it when groups share work for one θ (the
     /// upper and lower bounds of one sequence are found in one pass).
-    fn most_violated_in(
-        &self,
-        groups: &[usize],
-        theta: &[f64],
-        out: &mut [Option<(usize, f64)>],
-    ) {
+    fn most_violated_in(&self, groups: &[usize], theta: &[f64], out: &mut [Option<(usize, f64)>]) {
         for (o, &g) in out.iter_mut().zip(groups) {
             *o = self.most_violated(g, theta);
         }

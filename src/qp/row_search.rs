@@ -60,12 +60,7 @@ impl TailNodes {
 }
 
 /// See [`TailNodes::extreme_positions`].
-pub fn quadratic_extreme_positions(
-    nodes: TailNodes,
-    fa: f64,
-    d1: f64,
-    d2: f64,
-) -> (usize, usize) {
+pub fn quadratic_extreme_positions(nodes: TailNodes, fa: f64, d1: f64, d2: f64) -> (usize, usize) {
     let TailNodes { a, b, c } = nodes;
     let (af, bf) = (a as f64, b as f64);
     let f = |t: usize| {
@@ -173,15 +168,28 @@ mod tests {
             let (smax, smin) = scanned(nodes, &g);
             // The Newton form reproduces g to rounding (values ≤ ~1e2 here),
             // so the rows found attain the scanned extremes to 1e-12.
-            assert!((g(max) - g(smax)).abs() <= 1e-12, "case {case}: max at {max} vs {smax}");
-            assert!((g(min) - g(smin)).abs() <= 1e-12, "case {case}: min at {min} vs {smin}");
+            assert!(
+                (g(max) - g(smax)).abs() <= 1e-12,
+                "case {case}: max at {max} vs {smax}"
+            );
+            assert!(
+                (g(min) - g(smin)).abs() <= 1e-12,
+                "case {case}: min at {min} vs {smin}"
+            );
         }
     }
 
     #[test]
     fn ends_vertices_ties_and_nan() {
         let nodes = TailNodes::of_tail(4, 1000).unwrap();
-        assert_eq!(nodes, TailNodes { a: 4, b: 501, c: 999 });
+        assert_eq!(
+            nodes,
+            TailNodes {
+                a: 4,
+                b: 501,
+                c: 999
+            }
+        );
         assert_eq!(TailNodes::of_tail(4, 10), None);
         // Increasing line: max at the end, min at the start.
         let (fa, d1, d2) = nodes.newton(4.0, 501.0, 999.0);

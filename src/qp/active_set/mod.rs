@@ -30,9 +30,11 @@
 //!   Every [`ActiveSetSettings::refresh_interval`] Givens updates the factor
 //!   is rebuilt from J₀ by re-adding the active rows, so rounding cannot
 //!   accumulate over a long run.
-//! - **Row search.** For each row group the right-hand side is first asked
-//!   for its most violated row ([`ConstraintRhs::most_violated`]): a group
-//!   whose maximum is within the tolerance is done; otherwise the named row
+//! - **Row search.** The right-hand side is first asked, once per search and
+//!   for all of a part's row groups together
+//!   ([`ConstraintRhs::most_violated_in`], so groups can share work), for
+//!   each group's most violated row: a group whose maximum is within the
+//!   tolerance is done; otherwise the named row
 //!   is re-evaluated on the stored row (so all candidates are compared on the
 //!   same arithmetic), and scanned instead only if it names an active row.
 //!   Groups without that search are scanned, over the stored rows and ω read
