@@ -645,51 +645,38 @@ impl MpcRhs<'_> {
         let j = g.joint;
         let spec = &c.spec;
         let slack = || g.slack.map_or(0.0, |s| theta[s]);
+        // Upper rows bound a sequence's largest value, lower rows (negated)
+        // its smallest.
+        let (upper, sign) = match g.block {
+            ConstraintBlock::UUpper | ConstraintBlock::DuUpper | ConstraintBlock::ZUpper => {
+                (true, 1.0)
+            }
+            _ => (false, -1.0),
+        };
         let (t, v) = match g.block {
             ConstraintBlock::UUpper | ConstraintBlock::ULower => {
-                let upper = g.block == ConstraintBlock::UUpper;
-                let (t, sum) = c.searches.input_extremes(call, j, theta, |(sums, _)| {
-                    if upper {
-                        sums.max
-                    } else {
-                        sums.min
-                    }
-                })?;
-                if upper {
-                    (t, sum - (spec.u_max[j] - self.u_prev[j]))
+                let (t, sum) = c
+                    .searches
+                    .input_extremes(call, j, theta, |(sums, _)| sums.end(upper))?;
+                let omega = if upper {
+                    spec.u_max[j] - self.u_prev[j]
                 } else {
-                    (t, -sum - (-spec.u_min[j] + self.u_prev[j]))
-                }
+                    -spec.u_min[j] + self.u_prev[j]
+                };
+                (t, sign * sum - omega)
             }
             ConstraintBlock::DuUpper | ConstraintBlock::DuLower => {
-                let upper = g.block == ConstraintBlock::DuUpper;
-                let (t, mv) = c.searches.input_extremes(call, j, theta, |(_, moves)| {
-                    if upper {
-                        moves.max
-                    } else {
-                        moves.min
-                    }
-                })?;
-                if upper {
-                    (t, mv - spec.du_max[j])
-                } else {
-                    (t, -mv - spec.du_max[j])
-                }
+                let (t, mv) = c
+                    .searches
+                    .input_extremes(call, j, theta, |(_, moves)| moves.end(upper))?;
+                (t, sign * mv - spec.du_max[j])
             }
             ConstraintBlock::ZUpper | ConstraintBlock::ZLower => {
-                let upper = g.block == ConstraintBlock::ZUpper;
-                let (t, z) = c.searches.output_extremes(call, j, theta, &self.x, |z| {
-                    if upper {
-                        z.max
-                    } else {
-                        z.min
-                    }
-                })?;
-                if upper {
-                    (t, z - slack() - spec.z_max[j])
-                } else {
-                    (t, -z - slack() + spec.z_min[j])
-                }
+                let (t, z) = c
+                    .searches
+                    .output_extremes(call, j, theta, &self.x, |z| z.end(upper))?;
+                let bound = if upper { spec.z_max[j] } else { -spec.z_min[j] };
+                (t, sign * z - slack() - bound)
             }
             ConstraintBlock::Slack => return None,
         };

@@ -75,6 +75,16 @@ impl Extremes {
         }
     }
 
+    /// The largest (`upper`) or the smallest.
+    #[inline]
+    pub fn end(&self, upper: bool) -> (usize, f64) {
+        if upper {
+            self.max
+        } else {
+            self.min
+        }
+    }
+
     /// Both ends at position `t` with value NaN: NaN data must not pass as
     /// a satisfied row.
     fn poisoned(t: usize) -> Self {
