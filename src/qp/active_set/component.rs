@@ -247,7 +247,7 @@ impl Part {
     /// Solves this part for the global linear term `q`, writing its variables
     /// of `theta` (global). `local_row` maps a global row to its index in its
     /// part. `theta` doubles as the point handed to
-    /// [`ConstraintRhs::most_violated`], whose groups here touch only this
+    /// [`ConstraintRhs::most_violated_in`], whose groups here touch only this
     /// part's variables.
     pub fn solve(
         &mut self,
