@@ -123,7 +123,6 @@ fn input_extremes(m: usize, joint: usize, theta: &[f64]) -> Option<(Extremes, Ex
 /// horizon (see the module documentation).
 #[derive(Clone, Debug)]
 pub(super) struct PredictedErrorSearch {
-    len: usize,
     /// Rows `0..direct` are evaluated one by one: the head before the
     /// quadratic tail, or every row when the tail is too short to search.
     direct: usize,
@@ -200,7 +199,6 @@ impl PredictedErrorSearch {
             }
         }
         Some(Self {
-            len,
             direct: if nodes.is_some() { tail_start } else { len },
             nodes,
             theta_cols,
@@ -225,22 +223,19 @@ impl PredictedErrorSearch {
         }
         let g = &gathered[..self.width];
         let row = |t: usize| dot4(&self.coef[t * self.width..(t + 1) * self.width], g);
-        let direct = self.direct.min(self.len);
-        if direct == 0 && self.nodes.is_none() {
-            return None;
-        }
-        // Every value below is a row's z, so a NaN anywhere in θ or x shows
+        let mut ext: Option<Extremes> = None;
+        // Every value taken is a row's z, so a NaN anywhere in θ or x shows
         // in their sum.
         let mut all = 0.0;
-        let mut ext = Extremes::first(0, f64::NAN);
-        for t in 0..direct {
-            let z = row(t);
+        let mut take = |t: usize, z: f64| {
             all += z;
-            if t == 0 {
-                ext = Extremes::first(0, z);
-            } else {
-                ext.consider(t, z);
+            match ext.as_mut() {
+                Some(e) => e.consider(t, z),
+                None => ext = Some(Extremes::first(t, z)),
             }
+        };
+        for t in 0..self.direct {
+            take(t, row(t));
         }
         if let Some(nodes) = self.nodes {
             let w = self.width;
@@ -251,21 +246,13 @@ impl PredictedErrorSearch {
             );
             let (t_max, t_min) = nodes.extreme_positions(fa, d1, d2);
             // Only evaluated rows are reported, in increasing position.
-            let (first, second) = (t_max.min(t_min), t_max.max(t_min));
-            for t in [first, second] {
-                let z = row(t);
-                all += z;
-                if direct == 0 && t == first {
-                    ext = Extremes::first(t, z);
-                } else {
-                    ext.consider(t, z);
-                }
-            }
+            take(t_max.min(t_min), row(t_max.min(t_min)));
+            take(t_max.max(t_min), row(t_max.max(t_min)));
         }
         if all.is_nan() {
-            return Some(Extremes::poisoned(0));
+            return ext.map(|_| Extremes::poisoned(0));
         }
-        Some(ext)
+        ext
     }
 }
 

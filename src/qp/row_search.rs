@@ -6,7 +6,7 @@
 //! stop: with Δu = 0 after the m-th move, a double integrator's predicted
 //! error is quadratic in the step index, so its largest and its smallest value
 //! over the tail sit at one of the tail's ends or at an integer next to the
-//! vertex. A search built on [`TailNodes`] and [`quadratic_extreme_positions`]
+//! vertex. A search built on [`TailNodes`] and [`TailNodes::extreme_positions`]
 //! finds them from three values (the quadratic's Newton coefficients) instead
 //! of the group's whole length, and evaluates only the rows it names, so it
 //! finds the rows a scan would (up to rounding and ties).
@@ -55,45 +55,40 @@ impl TailNodes {
     /// or one of the two integers around the vertex when the quadratic bends
     /// that way. Ties go to the lowest position; NaN coefficients give `a`.
     pub fn extreme_positions(&self, fa: f64, d1: f64, d2: f64) -> (usize, usize) {
-        quadratic_extreme_positions(*self, fa, d1, d2)
-    }
-}
-
-/// See [`TailNodes::extreme_positions`].
-pub fn quadratic_extreme_positions(nodes: TailNodes, fa: f64, d1: f64, d2: f64) -> (usize, usize) {
-    let TailNodes { a, b, c } = nodes;
-    let (af, bf) = (a as f64, b as f64);
-    let f = |t: usize| {
-        let s = t as f64 - af;
-        fa + s * (d1 + d2 * (t as f64 - bf))
-    };
-    let (fa_, fc) = (f(a), f(c));
-    // The ends; candidates replace only when strictly better, and are taken
-    // in increasing position, so ties keep the lowest.
-    let (mut max, mut max_v) = (a, fa_);
-    let (mut min, mut min_v) = (a, fa_);
-    if fc > max_v {
-        (max, max_v) = (c, fc);
-    }
-    if fc < min_v {
-        (min, min_v) = (c, fc);
-    }
-    // f'(t) = d1 + d2 (2t − a − b) = 0: the two integers around the vertex
-    // compete on the side the quadratic bends to.
-    let vertex = 0.5 * (af + bf) - d1 / (2.0 * d2);
-    if vertex > af && vertex < c as f64 {
-        let lo = vertex as usize;
-        for t in [lo, (lo + 1).min(c)] {
-            let v = f(t);
-            if d2 < 0.0 && (v > max_v || (v == max_v && t < max)) {
-                (max, max_v) = (t, v);
-            }
-            if d2 > 0.0 && (v < min_v || (v == min_v && t < min)) {
-                (min, min_v) = (t, v);
+        let TailNodes { a, b, c } = *self;
+        let (af, bf) = (a as f64, b as f64);
+        let f = |t: usize| {
+            let s = t as f64 - af;
+            fa + s * (d1 + d2 * (t as f64 - bf))
+        };
+        // The ends (f(a) = fa); candidates replace only when strictly better,
+        // and are taken in increasing position, so ties keep the lowest.
+        let fc = f(c);
+        let (mut max, mut max_v) = (a, fa);
+        let (mut min, mut min_v) = (a, fa);
+        if fc > max_v {
+            (max, max_v) = (c, fc);
+        }
+        if fc < min_v {
+            (min, min_v) = (c, fc);
+        }
+        // f'(t) = d1 + d2 (2t − a − b) = 0: the two integers around the
+        // vertex compete on the side the quadratic bends to.
+        let vertex = 0.5 * (af + bf) - d1 / (2.0 * d2);
+        if vertex > af && vertex < c as f64 {
+            let lo = vertex as usize;
+            for t in [lo, (lo + 1).min(c)] {
+                let v = f(t);
+                if d2 < 0.0 && (v > max_v || (v == max_v && t < max)) {
+                    (max, max_v) = (t, v);
+                }
+                if d2 > 0.0 && (v < min_v || (v == min_v && t < min)) {
+                    (min, min_v) = (t, v);
+                }
             }
         }
+        (max, min)
     }
-    (max, min)
 }
 
 /// Whether the rows `coefficient(t, k)`, `k ∈ 0..width`, are quadratic in t
@@ -166,7 +161,7 @@ mod tests {
             let (fa, d1, d2) = nodes.newton(g(nodes.a), g(nodes.b), g(nodes.c));
             let (max, min) = nodes.extreme_positions(fa, d1, d2);
             let (smax, smin) = scanned(nodes, &g);
-            // The Newton form reproduces g to rounding (values ≤ ~1e2 here),
+            // The Newton form reproduces g to rounding (values up to ~5e2 here),
             // so the rows found attain the scanned extremes to 1e-12.
             assert!(
                 (g(max) - g(smax)).abs() <= 1e-12,
