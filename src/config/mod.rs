@@ -80,7 +80,7 @@ pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
     })
 }
 
-fn line_column(text: &str, offset: usize) -> (usize, usize) {
+pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
@@ -377,9 +377,52 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     each("lqr.q_velocity", &c.lqr.q_velocity, &non_negative)?;
     each("lqr.r", &c.lqr.r, &positive)?;
 
-    positive("plant.coulomb_band", c.plant.coulomb_band)?;
-    non_negative("plant.payload_mass", c.plant.payload_mass)?;
-    each("plant.payload_offset", &c.plant.payload_offset, &finite)?;
+    let pl = &c.plant;
+    positive("plant.coulomb_band", pl.coulomb_band)?;
+    each(
+        "plant.coulomb_scale",
+        &pl.coulomb_scale.values(),
+        &non_negative,
+    )?;
+    each(
+        "plant.viscous_scale",
+        &pl.viscous_scale.values(),
+        &non_negative,
+    )?;
+    if !(pl.stiction_ratio.is_finite() && pl.stiction_ratio >= 1.0) {
+        return err(
+            "plant.stiction_ratio",
+            format!("must be a finite number ≥ 1, got {}", pl.stiction_ratio),
+        );
+    }
+    positive("plant.stribeck_velocity", pl.stribeck_velocity)?;
+    positive("plant.lugre_presliding", pl.lugre_presliding)?;
+    positive("plant.lugre_damping", pl.lugre_damping)?;
+    non_negative("plant.input_delay", pl.input_delay)?;
+    if pl.input_delay > 100.0 * c.run.h {
+        return err(
+            "plant.input_delay",
+            format!(
+                "({} s) is more than 100 sample periods (h = {} s)",
+                pl.input_delay, c.run.h
+            ),
+        );
+    }
+    each(
+        "plant.torque_noise_std",
+        &pl.torque_noise_std.values(),
+        &non_negative,
+    )?;
+    positive("plant.inertia_scale", pl.inertia_scale)?;
+    non_negative("plant.payload_mass", pl.payload_mass)?;
+    each("plant.payload_offset", &pl.payload_offset, &finite)?;
+    positive("model.coulomb_band", c.model.coulomb_band)?;
+    if !(0.0..=1.0).contains(&c.model.coulomb_gain) {
+        return err(
+            "model.coulomb_gain",
+            format!("must be in [0, 1], got {}", c.model.coulomb_gain),
+        );
+    }
     positive("model.inertia_scale", c.model.inertia_scale)?;
     non_negative("model.payload_mass", c.model.payload_mass)?;
     each("model.payload_offset", &c.model.payload_offset, &finite)?;

@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::control::computed_torque::FrictionVelocity;
 use crate::control::torque::{TorqueLinearisation, PUMA560_MAX_TORQUE};
 use crate::qp::SolverKind;
 
@@ -431,18 +432,119 @@ pub enum FrictionSetting {
     None,
 }
 
-/// The simulated arm: the PUMA 560 of Corke & Armstrong-Hélouvry.
+/// A scalar for every joint, or one value per joint (joint 1 first): TOML
+/// `x = 1.3` or `x = [1, 1, 1.3, 1, 1, 1]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PerJoint {
+    /// The same value on every joint.
+    All(f64),
+    /// One value per joint.
+    Each([f64; 6]),
+}
+
+impl PerJoint {
+    /// The per-joint values.
+    pub fn values(&self) -> [f64; 6] {
+        match *self {
+            PerJoint::All(v) => [v; 6],
+            PerJoint::Each(v) => v,
+        }
+    }
+}
+
+/// How the plant's Coulomb friction behaves through q̇ = 0
+/// (`crate::sim::friction` documents each law).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CoulombLaw {
+    /// Saturated linear ramp over ±`coulomb_band` (the default; the
+    /// controller's own model).
+    #[default]
+    Ramp,
+    /// |G|Tc± · tanh(q̇/`coulomb_band`).
+    Tanh,
+    /// Exact Coulomb with stiction (Karnopp): a joint at rest stays at rest
+    /// while the torque on it is within `stiction_ratio`·Tc, kinetic level Tc
+    /// once it slides; velocity reversals are located inside the RK4 steps.
+    StickSlip,
+    /// Stribeck curve (Tc + (Fs − Tc)·exp(−(q̇/vs)²)) with Fs =
+    /// `stiction_ratio`·Tc and vs = `stribeck_velocity`, through zero on the
+    /// ramp of `coulomb_band`.
+    Stribeck,
+    /// LuGre: one bristle state per joint, integrated with the plant; its
+    /// steady state is the Stribeck curve.
+    Lugre,
+}
+
+impl CoulombLaw {
+    /// Every law.
+    pub const ALL: [CoulombLaw; 5] = [
+        CoulombLaw::Ramp,
+        CoulombLaw::Tanh,
+        CoulombLaw::StickSlip,
+        CoulombLaw::Stribeck,
+        CoulombLaw::Lugre,
+    ];
+
+    /// The name in configuration files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CoulombLaw::Ramp => "ramp",
+            CoulombLaw::Tanh => "tanh",
+            CoulombLaw::StickSlip => "stick-slip",
+            CoulombLaw::Stribeck => "stribeck",
+            CoulombLaw::Lugre => "lugre",
+        }
+    }
+}
+
+/// The simulated arm: the PUMA 560 of Corke & Armstrong-Hélouvry, and how it
+/// may differ from the controller's model. Every mismatch field's default
+/// changes nothing.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
     /// Friction of the plant. Default `full`.
     pub friction: FrictionSetting,
-    /// Half-width δ of the velocity band over which Coulomb friction ramps
-    /// linearly through zero (plant and controller model alike) (rad/s).
-    /// Default 0.01: RK4 at the default plant step stays stable
-    /// (h·λ_max(M⁻¹·|G|Tc/δ) ≈ 1 < 2.78 at 1 ms) and outside the band the
-    /// friction is the toolbox's exactly.
+    /// How Coulomb friction passes through q̇ = 0: `ramp` (default),
+    /// `tanh`, `stick-slip`, `stribeck` or `lugre`.
+    pub coulomb: CoulombLaw,
+    /// Half-width δ of the velocity band of the `ramp`, `tanh` and
+    /// `stribeck` laws (rad/s). Default 0.01: RK4 at the default plant step
+    /// stays stable (h·λ_max(M⁻¹·|G|Tc/δ) ≈ 1 < 2.78 at 1 ms) and outside the
+    /// band the ramp is the toolbox's friction exactly.
     pub coulomb_band: f64,
+    /// Factor on the plant's Coulomb levels Tc± (scalar or per joint).
+    /// Default 1.
+    pub coulomb_scale: PerJoint,
+    /// Factor on the plant's viscous coefficients B (scalar or per joint).
+    /// Default 1.
+    pub viscous_scale: PerJoint,
+    /// Static (breakaway) level over the Coulomb level, Fs/Tc, of the
+    /// `stick-slip`, `stribeck` and `lugre` laws. Default 1.5 (the ratio of
+    /// Canudas de Wit et al. 1995's example).
+    pub stiction_ratio: f64,
+    /// Stribeck velocity vs of the `stribeck` and `lugre` laws (rad/s).
+    /// Default 0.01 (the upper end of 1e-3–1e-2 rad/s reported for geared
+    /// joints, Armstrong-Hélouvry et al. 1994).
+    pub stribeck_velocity: f64,
+    /// LuGre: bristle deflection at the Coulomb level, z_c = Tc/σ0 (rad),
+    /// which sets σ0 = Tc/z_c per joint. Default 1e-4 rad.
+    pub lugre_presliding: f64,
+    /// LuGre: damping ratio ζ of the presliding mode, which sets
+    /// σ1 = 2ζ√(σ0·M_jj(q0)). Default 0.5 (Canudas de Wit et al.'s σ1 = √σ0
+    /// for a unit mass). σ2 is the plant's viscous coefficient.
+    pub lugre_damping: f64,
+    /// The command takes effect this long after its sample (s); the previous
+    /// torque acts until then. Default 0 (the paper's loop).
+    pub input_delay: f64,
+    /// Standard deviation of a Gaussian actuator torque noise, drawn per
+    /// sample and held (N·m; scalar or per joint). Default 0.
+    pub torque_noise_std: PerJoint,
+    /// Factor on every link mass and inertia of the plant (the controller's
+    /// is `model.inertia_scale`). Default 1.
+    pub inertia_scale: f64,
     /// Point-mass payload at the flange (kg), unknown to the controller unless
     /// `model.payload_mass` says so. Default 0.
     pub payload_mass: f64,
@@ -454,19 +556,38 @@ impl Default for PlantConfig {
     fn default() -> Self {
         PlantConfig {
             friction: FrictionSetting::Full,
+            coulomb: CoulombLaw::Ramp,
             coulomb_band: 0.01,
+            coulomb_scale: PerJoint::All(1.0),
+            viscous_scale: PerJoint::All(1.0),
+            stiction_ratio: 1.5,
+            stribeck_velocity: 0.01,
+            lugre_presliding: 1e-4,
+            lugre_damping: 0.5,
+            input_delay: 0.0,
+            torque_noise_std: PerJoint::All(0.0),
+            inertia_scale: 1.0,
             payload_mass: 0.0,
             payload_offset: [0.0; 3],
         }
     }
 }
 
-/// The controller's model of the arm: the PUMA 560 with optional mismatch.
+/// The controller's model of the arm: the PUMA 560 with optional mismatch,
+/// and how it compensates friction.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelConfig {
     /// Friction the controller compensates. Default `full` (matched).
     pub friction: FrictionSetting,
+    /// Half-width δ of the ramp through q̇ = 0 of the compensated Coulomb
+    /// friction (rad/s). Default 0.01 (the plant's default).
+    pub coulomb_band: f64,
+    /// Velocity the friction compensation is evaluated at: `estimated`
+    /// (default) or `desired`.
+    pub friction_velocity: FrictionVelocity,
+    /// Fraction of the Coulomb level compensated, in [0, 1]. Default 1.
+    pub coulomb_gain: f64,
     /// Factor on every link mass and inertia of the controller's model.
     /// Default 1 (matched).
     pub inertia_scale: f64,
@@ -480,6 +601,9 @@ impl Default for ModelConfig {
     fn default() -> Self {
         ModelConfig {
             friction: FrictionSetting::Full,
+            coulomb_band: 0.01,
+            friction_velocity: FrictionVelocity::Estimated,
+            coulomb_gain: 1.0,
             inertia_scale: 1.0,
             payload_mass: 0.0,
             payload_offset: [0.0; 3],

@@ -5,42 +5,91 @@
 //! from the required acceleration (the paper, Section 3.3), so with a perfect
 //! model the tracking error obeys ë = u (NOTES.md, "Signs").
 //!
-//! Coulomb friction in N is taken with the same continuous ramp through
-//! q̇ = 0 as the plant ([`CoulombModel`]) rather than the sign function: with
-//! an estimated velocity that hovers around zero, a sign function would make
-//! the commanded torque chatter by the full breakaway torque.
+//! Coulomb friction in N is taken with a continuous ramp through q̇ = 0
+//! ([`CoulombModel`]) rather than the sign function: with an estimated
+//! velocity that hovers around zero, a sign function would make the
+//! commanded torque chatter by the full breakaway torque.
+//!
+//! # Friction compensation ([`FrictionCompensation`])
+//! The law as written evaluates the friction at the estimated rate
+//! q̇ = q̇_d − ė̂. Near rest that is positive feedback: the compensation
+//! pushes the arm the way the estimate says it moves, and a plant whose
+//! friction curve differs from the model's inside the ramp (tanh, stiction,
+//! LuGre) limit-cycles. [`FrictionVelocity::Desired`] evaluates viscous and
+//! Coulomb friction at q̇_d instead (feed-forward only: the outer loop alone
+//! corrects the rest), and `coulomb_gain` < 1 compensates only part of the
+//! Coulomb level. Coriolis and centripetal terms always use the estimate.
 
 use nalgebra::Vector6;
+use serde::{Deserialize, Serialize};
 
 use crate::robot::{CoulombModel, DynamicsOptions, Friction, SerialArm};
+
+/// Which velocity the friction compensation is evaluated at.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrictionVelocity {
+    /// The estimated velocity q̇_d − ė̂ (the computed-torque law as written).
+    #[default]
+    Estimated,
+    /// The desired velocity q̇_d: friction as feed-forward only, with no
+    /// feedback through the velocity estimate.
+    Desired,
+}
+
+/// How the inner loop compensates the model's friction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrictionCompensation {
+    /// The velocity viscous and Coulomb friction are evaluated at.
+    pub velocity: FrictionVelocity,
+    /// Fraction of the Coulomb level compensated, in [0, 1].
+    pub coulomb_gain: f64,
+}
+
+impl Default for FrictionCompensation {
+    /// The law as written: estimated velocity, the whole Coulomb level.
+    fn default() -> Self {
+        FrictionCompensation {
+            velocity: FrictionVelocity::Estimated,
+            coulomb_gain: 1.0,
+        }
+    }
+}
 
 /// The inner loop: the controller's arm model and which of its terms it
 /// compensates.
 #[derive(Clone, Debug)]
 pub struct ComputedTorque {
     arm: SerialArm,
-    /// Options for M and the smooth part of N (Coulomb handled apart).
+    /// Options for M and the rigid-body part of N (friction apart).
     options: DynamicsOptions,
+    /// Viscous friction, if the model has it.
+    viscous: bool,
     /// Coulomb compensation, if the model has it.
     coulomb: Option<CoulombModel>,
+    compensation: FrictionCompensation,
 }
 
 impl ComputedTorque {
     /// The law for the model `arm` compensating `friction` (Coulomb by
-    /// `coulomb` when `friction` is `Full`), with armature and gravity.
-    pub fn new(arm: SerialArm, friction: Friction, coulomb: CoulombModel) -> Self {
-        let (smooth, coulomb) = match friction {
-            Friction::Full => (Friction::Viscous, Some(coulomb)),
-            other => (other, None),
-        };
+    /// `coulomb` when `friction` is `Full`) as `compensation` says, with
+    /// armature and gravity.
+    pub fn new(
+        arm: SerialArm,
+        friction: Friction,
+        coulomb: CoulombModel,
+        compensation: FrictionCompensation,
+    ) -> Self {
         ComputedTorque {
             arm,
             options: DynamicsOptions {
-                friction: smooth,
+                friction: Friction::None,
                 armature: true,
                 gravity: true,
             },
-            coulomb,
+            viscous: friction != Friction::None,
+            coulomb: (friction == Friction::Full).then_some(coulomb),
+            compensation,
         }
     }
 
@@ -49,18 +98,36 @@ impl ComputedTorque {
         &self.arm
     }
 
-    /// N(q, q̇) of the model: Coriolis/centripetal, gravity and the
-    /// compensated friction.
-    pub fn nonlinear(&self, q: &Vector6<f64>, qd: &Vector6<f64>) -> Vector6<f64> {
+    /// How it compensates friction.
+    pub fn compensation(&self) -> &FrictionCompensation {
+        &self.compensation
+    }
+
+    /// N(q, q̇) of the model: Coriolis/centripetal and gravity at q̇, and the
+    /// compensated friction at q̇ or at `qd_desired` (per the compensation).
+    pub fn nonlinear(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+        qd_desired: &Vector6<f64>,
+    ) -> Vector6<f64> {
         let mut n = self.arm.nonlinear_torque(q, qd, &self.options);
-        self.add_coulomb(qd, &mut n);
+        self.add_friction(qd, qd_desired, &mut n);
         n
     }
 
-    fn add_coulomb(&self, qd: &Vector6<f64>, n: &mut Vector6<f64>) {
+    fn add_friction(&self, qd: &Vector6<f64>, qd_desired: &Vector6<f64>, n: &mut Vector6<f64>) {
+        let v = match self.compensation.velocity {
+            FrictionVelocity::Estimated => qd,
+            FrictionVelocity::Desired => qd_desired,
+        };
+        if self.viscous {
+            *n += self.arm.friction_torque(v, Friction::Viscous);
+        }
         if let Some(c) = &self.coulomb {
+            let gain = self.compensation.coulomb_gain;
             for j in 0..6 {
-                n[j] += c.torque(self.arm.links[j].joint_coulomb(), qd[j]);
+                n[j] += gain * c.torque(self.arm.links[j].joint_coulomb(), v[j]);
             }
         }
     }
@@ -71,21 +138,24 @@ impl ComputedTorque {
         &self,
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
+        qd_desired: &Vector6<f64>,
     ) -> (nalgebra::Matrix6<f64>, Vector6<f64>) {
         let (m, mut n) = self.arm.inertia_and_nonlinear(q, qd, &self.options);
-        self.add_coulomb(qd, &mut n);
+        self.add_friction(qd, qd_desired, &mut n);
         (m, n)
     }
 
-    /// τ = M(q)(q̈_d − u) + N(q, q̇). Allocation-free.
+    /// τ = M(q)(q̈_d − u) + N(q, q̇), friction per the compensation.
+    /// Allocation-free.
     pub fn torque(
         &self,
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
+        qd_desired: &Vector6<f64>,
         qdd_desired: &Vector6<f64>,
         u: &Vector6<f64>,
     ) -> Vector6<f64> {
-        let (m, n) = self.inertia_and_nonlinear(q, qd);
+        let (m, n) = self.inertia_and_nonlinear(q, qd, qd_desired);
         m * (qdd_desired - u) + n
     }
 }
@@ -117,11 +187,16 @@ mod tests {
         // The plant's own acceleration under τ is M⁻¹(τ − N) with the same
         // Coulomb ramp; it must equal q̈_d − u (relative rounding 1e-9).
         let arm = puma560();
-        let ctc = ComputedTorque::new(arm, Friction::Full, CoulombModel::DEFAULT);
+        let ctc = ComputedTorque::new(
+            arm,
+            Friction::Full,
+            CoulombModel::DEFAULT,
+            FrictionCompensation::default(),
+        );
         let rk4 = Rk4Integrator::new(1e-3);
         for seed in 0..50 {
             let (q, qd, qdd_d, u) = state(seed);
-            let tau = ctc.torque(&q, &qd, &qdd_d, &u);
+            let tau = ctc.torque(&q, &qd, &qd, &qdd_d, &u);
             let qdd = rk4.acceleration(&arm, &DynamicsOptions::full(), &q, &qd, &tau);
             let want = qdd_d - u;
             assert!(
@@ -134,10 +209,15 @@ mod tests {
     #[test]
     fn at_rest_with_no_demand_it_holds_gravity() {
         let arm = puma560();
-        let ctc = ComputedTorque::new(arm, Friction::Full, CoulombModel::DEFAULT);
+        let ctc = ComputedTorque::new(
+            arm,
+            Friction::Full,
+            CoulombModel::DEFAULT,
+            FrictionCompensation::default(),
+        );
         let q = Vector6::from(QN);
         let z = Vector6::zeros();
-        let tau = ctc.torque(&q, &z, &z, &z);
+        let tau = ctc.torque(&q, &z, &z, &z, &z);
         assert!((tau - arm.gravity_load(&q)).amax() < 1e-12);
     }
 
@@ -145,9 +225,15 @@ mod tests {
     fn the_correction_is_subtracted_through_the_inertia() {
         // τ(u) − τ(0) = −M(q) u exactly (the law is affine in u).
         let arm = puma560();
-        let ctc = ComputedTorque::new(arm, Friction::Viscous, CoulombModel::DEFAULT);
+        let ctc = ComputedTorque::new(
+            arm,
+            Friction::Viscous,
+            CoulombModel::DEFAULT,
+            FrictionCompensation::default(),
+        );
         let (q, qd, qdd_d, u) = state(7);
-        let d = ctc.torque(&q, &qd, &qdd_d, &u) - ctc.torque(&q, &qd, &qdd_d, &Vector6::zeros());
+        let d = ctc.torque(&q, &qd, &qd, &qdd_d, &u)
+            - ctc.torque(&q, &qd, &qd, &qdd_d, &Vector6::zeros());
         let want = -(arm.inertia(&q, true) * u);
         assert!((d - want).amax() < 1e-12);
     }
@@ -156,11 +242,81 @@ mod tests {
     fn friction_settings_change_only_the_friction_term() {
         let arm = puma560();
         let (q, qd, _, _) = state(3);
-        let none =
-            ComputedTorque::new(arm, Friction::None, CoulombModel::DEFAULT).nonlinear(&q, &qd);
-        let visc =
-            ComputedTorque::new(arm, Friction::Viscous, CoulombModel::DEFAULT).nonlinear(&q, &qd);
+        let none = ComputedTorque::new(
+            arm,
+            Friction::None,
+            CoulombModel::DEFAULT,
+            FrictionCompensation::default(),
+        )
+        .nonlinear(&q, &qd, &qd);
+        let visc = ComputedTorque::new(
+            arm,
+            Friction::Viscous,
+            CoulombModel::DEFAULT,
+            FrictionCompensation::default(),
+        )
+        .nonlinear(&q, &qd, &qd);
         let expected = Vector6::from_fn(|j, _| arm.links[j].joint_viscous() * qd[j]);
         assert!((visc - none - expected).amax() < 1e-12);
+    }
+
+    #[test]
+    fn desired_velocity_compensation_takes_friction_at_qd_desired_only() {
+        // Coriolis and gravity at the estimate, viscous and Coulomb at q̇_d:
+        // N_desired(q, q̇, q̇_d) = N_none(q, q̇) + B q̇_d + Tc(q̇_d), to
+        // rounding (1e-12 relative to the torques, about 1e2 N·m).
+        let arm = puma560();
+        let none = ComputedTorque::new(
+            arm,
+            Friction::None,
+            CoulombModel::DEFAULT,
+            FrictionCompensation::default(),
+        );
+        let desired = ComputedTorque::new(
+            arm,
+            Friction::Full,
+            CoulombModel::DEFAULT,
+            FrictionCompensation {
+                velocity: FrictionVelocity::Desired,
+                coulomb_gain: 1.0,
+            },
+        );
+        for seed in 0..20 {
+            let (q, qd, qd_d, _) = state(seed);
+            let qd_d = qd_d * 0.01; // inside and outside the ramp
+            let want = none.nonlinear(&q, &qd, &qd_d)
+                + arm.friction_torque(&qd_d, Friction::Viscous)
+                + Vector6::from_fn(|j, _| {
+                    CoulombModel::DEFAULT.torque(arm.links[j].joint_coulomb(), qd_d[j])
+                });
+            let got = desired.nonlinear(&q, &qd, &qd_d);
+            assert!((got - want).amax() < 1e-12 * 1e2, "seed {seed}");
+            // and not at the estimate: the two differ where q̇ ≠ q̇_d.
+            let at_estimate = desired.nonlinear(&q, &qd, &qd);
+            assert!((got - at_estimate).amax() > 1e-3, "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn the_coulomb_gain_scales_only_the_coulomb_part() {
+        let arm = puma560();
+        let with_gain = |gain: f64| {
+            ComputedTorque::new(
+                arm,
+                Friction::Full,
+                CoulombModel::DEFAULT,
+                FrictionCompensation {
+                    velocity: FrictionVelocity::Estimated,
+                    coulomb_gain: gain,
+                },
+            )
+        };
+        let (q, qd, _, _) = state(3);
+        let full = with_gain(1.0).nonlinear(&q, &qd, &qd);
+        let half = with_gain(0.5).nonlinear(&q, &qd, &qd);
+        let zero = with_gain(0.0).nonlinear(&q, &qd, &qd);
+        let coulomb = full - zero;
+        assert!(coulomb.amax() > 1.0, "the state has Coulomb friction");
+        assert!((half - zero - coulomb * 0.5).amax() < 1e-12 * 1e2);
     }
 }

@@ -13,7 +13,8 @@
 //!    outer loops get an identical filter here. With perfect state, ė comes
 //!    from the measured velocity.
 //! 3. u(k) from the outer loop.
-//! 4. τ = M(q)(q̈_d − u) + N(q, q̇) with q̇ = q̇_d − ė.
+//! 4. τ = M(q)(q̈_d − u) + N(q, q̇) with q̇ = q̇_d − ė (friction at q̇ or at
+//!    q̇_d, per [`FrictionCompensation`]).
 //!
 //! An MPC with torque limits ([`MpcSettings::torque`]) bounds this very
 //! torque over its control horizon: it is built with a copy of the inner
@@ -34,7 +35,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector6;
 
-use super::computed_torque::ComputedTorque;
+use super::computed_torque::{ComputedTorque, FrictionCompensation};
 use super::discretise::tracking_error_model;
 use super::kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 use super::model::{AugState, AugmentedModel};
@@ -74,6 +75,9 @@ pub struct ControlLoopSettings {
     pub model_friction: Friction,
     /// Its Coulomb treatment through q̇ = 0.
     pub coulomb: CoulombModel,
+    /// Which velocity the friction is compensated at, and how much of the
+    /// Coulomb level.
+    pub friction_compensation: FrictionCompensation,
 }
 
 /// Errors of a control loop: at set-up, or a bad measurement.
@@ -202,7 +206,12 @@ impl ControlLoop {
             }
             other => other.clone(),
         };
-        let inner = ComputedTorque::new(settings.model, settings.model_friction, settings.coulomb);
+        let inner = ComputedTorque::new(
+            settings.model,
+            settings.model_friction,
+            settings.coulomb,
+            settings.friction_compensation,
+        );
         let outer = OuterLoop::with_torque_model(&outer_settings, h, Box::new(inner.clone()))?;
         let rate = match (&outer, &settings.estimation) {
             (_, Estimation::Perfect) => RateSource::Perfect,
@@ -389,7 +398,7 @@ impl ControlLoop {
 
         // 4: computed torque at the measured angles and the estimated rate.
         let qd = r.qd - error.e_dot;
-        let tau = self.inner.torque(input.q, &qd, &r.qdd, &u);
+        let tau = self.inner.torque(input.q, &qd, &r.qd, &r.qdd, &u);
         self.u_prev = u;
         self.output = ControlOutput {
             tau,

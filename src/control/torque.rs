@@ -209,11 +209,13 @@ impl Default for TorqueLimits {
 /// computed-torque inner loop evaluates them (same arm, friction, armature),
 /// so the bounded torque is the applied one.
 pub trait TorqueModel: Send {
-    /// M(q) and N(q, q̇).
+    /// M(q) and N(q, q̇) at the desired rate `qd_desired` (which the
+    /// inner loop's friction compensation may be evaluated at).
     fn inertia_and_nonlinear(
         &self,
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
+        qd_desired: &Vector6<f64>,
     ) -> (Matrix6<f64>, Vector6<f64>);
 }
 
@@ -222,8 +224,9 @@ impl TorqueModel for ComputedTorque {
         &self,
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
+        qd_desired: &Vector6<f64>,
     ) -> (Matrix6<f64>, Vector6<f64>) {
-        ComputedTorque::inertia_and_nonlinear(self, q, qd)
+        ComputedTorque::inertia_and_nonlinear(self, q, qd, qd_desired)
     }
 }
 
@@ -241,6 +244,7 @@ impl TorqueModel for ArmTorqueModel {
         &self,
         q: &Vector6<f64>,
         qd: &Vector6<f64>,
+        _qd_desired: &Vector6<f64>,
     ) -> (Matrix6<f64>, Vector6<f64>) {
         self.arm.inertia_and_nonlinear(q, qd, &self.options)
     }
@@ -453,7 +457,11 @@ impl TorqueConstraints {
                 r += 1;
             }
         }
-        let (mp, np) = model.inertia_and_nonlinear(&Vector6::from(PATTERN_POSE), &Vector6::zeros());
+        let (mp, np) = model.inertia_and_nonlinear(
+            &Vector6::from(PATTERN_POSE),
+            &Vector6::zeros(),
+            &Vector6::zeros(),
+        );
         this.inertia.fill(mp);
         this.nonlinear.fill(np);
         this.write_rows(&[0.0; N_JOINTS]);
@@ -562,7 +570,7 @@ impl TorqueConstraints {
         let reference = |i: usize| &input.reference[i.min(input.reference.len() - 1)];
         let r0 = reference(0);
         let qd0 = r0.qd - e_dot;
-        let (m0, n0) = model.inertia_and_nonlinear(input.q, &qd0);
+        let (m0, n0) = model.inertia_and_nonlinear(input.q, &qd0, &r0.qd);
         self.inertia[0] = m0;
         self.nonlinear[0] = n0;
         for i in 0..self.m {
@@ -591,7 +599,7 @@ impl TorqueConstraints {
                     e += ed * h + u * (0.5 * h * h);
                     ed += u * h;
                     let r = reference(i);
-                    let (mi, ni) = model.inertia_and_nonlinear(&(r.q - e), &(r.qd - ed));
+                    let (mi, ni) = model.inertia_and_nonlinear(&(r.q - e), &(r.qd - ed), &r.qd);
                     self.inertia[i] = mi;
                     self.nonlinear[i] = ni;
                 }
@@ -879,7 +887,7 @@ mod tests {
         for i in 0..m {
             u += Vector6::from_fn(|j, _| theta[6 * i + j]);
             let (qi, qdi) = points[i];
-            let (mi, ni) = model.inertia_and_nonlinear(&qi, &qdi);
+            let (mi, ni) = model.inertia_and_nonlinear(&qi, &qdi, &reference[i].qd);
             let tau = mi * (reference[i].qdd - u) + ni;
             for j in 0..6 {
                 if limits.torque_max[j].is_finite() {
@@ -1073,7 +1081,7 @@ mod tests {
         };
         tc.linearise(&model, &input, &Vector6::zeros(), &Vector6::zeros(), None);
         tc.write_rows(&[0.0; 6]);
-        let (mq, nq) = model.inertia_and_nonlinear(&q, &qd);
+        let (mq, nq) = model.inertia_and_nonlinear(&q, &qd, &qd);
         let f = tc.feasibility_corrections().to_vec();
         assert_eq!(f.len(), 3);
         for (i, fi) in f.iter().enumerate() {

@@ -1,8 +1,9 @@
-//! The experiment drivers behind the subcommands: `simulate` runs, tuning grids (sharding, resuming, ranking), `bench-qp` cases, the studies of `experiments/README.md`, and the machine description benchmarks carry.
+//! The experiment drivers behind the subcommands: `simulate` runs, tuning grids (sharding, resuming, ranking), `bench-qp` cases, scenario sets, the studies of `experiments/README.md`, and the machine description benchmarks carry.
 
 pub mod bench_qp;
 pub mod grid;
 pub mod machine;
+pub mod scenarios;
 pub mod simulate;
 pub mod study;
 pub mod tune;

@@ -17,6 +17,10 @@ use crate::reference::ReferenceError;
 use crate::sim::closed_loop::{load_reference, run_closed_loop_with_progress, SimError};
 use crate::sim::{summarise, RunRecord, Summary};
 
+use super::scenarios::{
+    run_scenarios, write_scenarios_csv, ScenarioError, ScenarioRun, ScenarioSet,
+};
+
 /// What `simulate` is asked to do.
 #[derive(Clone, Debug, Default)]
 pub struct SimulateRequest {
@@ -69,13 +73,23 @@ pub enum SimulateError {
     /// Drawing a figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// A bad scenario file or scenario.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The thread pool for `--jobs` could not be built.
+    #[error("--jobs: {0}")]
+    Jobs(String),
 }
 
 impl SimulateError {
     /// Whether the user can fix it (bad input, existing output): exit code 2.
     pub fn is_user_error(&self) -> bool {
         match self {
-            SimulateError::Config(_) | SimulateError::Reference(_) | SimulateError::Sim(_) => true,
+            SimulateError::Config(_)
+            | SimulateError::Reference(_)
+            | SimulateError::Sim(_)
+            | SimulateError::Scenario(_)
+            | SimulateError::Jobs(_) => true,
             SimulateError::RunDir(e) => matches!(e, RunDirError::Exists(_)),
             SimulateError::Output { .. } | SimulateError::Plot(_) => false,
         }
@@ -129,6 +143,105 @@ pub fn simulate(
         record,
         summary,
     })
+}
+
+/// What a finished `simulate --scenarios` produced.
+#[derive(Clone, Debug)]
+pub struct ScenariosOutcome {
+    /// The output directory (one run directory per scenario inside, plus
+    /// `scenarios.csv` and `scenarios.png`).
+    pub dir: PathBuf,
+    /// The scenarios' runs, in file order.
+    pub runs: Vec<ScenarioRun>,
+    /// The nominal scenario's index.
+    pub nominal: usize,
+}
+
+/// Runs `simulate --scenarios FILE`: the request's configuration on every
+/// scenario of `scenarios`, `jobs` at a time (`None`: one per core). The
+/// output directory is written atomically, as for a single run; its
+/// contents do not depend on `jobs` (timings aside).
+pub fn simulate_scenarios(
+    request: &SimulateRequest,
+    scenarios: &Path,
+    jobs: Option<usize>,
+) -> Result<ScenariosOutcome, SimulateError> {
+    let (config, reference) = effective_config(request.config_file.as_deref(), &request.overrides)?;
+    let set = ScenarioSet::load(scenarios)?;
+    let configs = set.effective_configs(&config, &reference)?;
+    let target = match &request.out {
+        Some(dir) => dir.clone(),
+        None => default_run_dir(Path::new("runs")),
+    };
+    let dir = RunDir::create(&target, request.force)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.unwrap_or(0))
+        .build()
+        .map_err(|e| SimulateError::Jobs(e.to_string()))?;
+    let runs = pool.install(|| run_scenarios(&set, &configs, &reference))?;
+    let output = |path: &Path, e: &dyn std::fmt::Display| SimulateError::Output {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    for run in &runs {
+        let sub = dir.path().join(&run.name);
+        std::fs::create_dir(&sub).map_err(|e| output(&sub, &e))?;
+        write_run_files(&sub, &run.record, &run.summary, &run.config)
+            .map_err(|e| output(&sub, &e))?;
+        write_run_plots(&sub, &run.record)?;
+    }
+    let csv_path = dir.path().join("scenarios.csv");
+    let file = std::fs::File::create(&csv_path).map_err(|e| output(&csv_path, &e))?;
+    write_scenarios_csv(std::io::BufWriter::new(file), &runs).map_err(|e| output(&csv_path, &e))?;
+    let nominal = set.nominal();
+    let curves: Vec<(&str, &RunRecord)> =
+        runs.iter().map(|r| (r.name.as_str(), &r.record)).collect();
+    crate::plot::scenario_plots::write_scenarios_plot(
+        &dir.path().join("scenarios.png"),
+        &curves,
+        nominal,
+    )?;
+    let dir = dir.commit()?;
+    Ok(ScenariosOutcome { dir, runs, nominal })
+}
+
+/// The table `simulate --scenarios` prints: per scenario the worst joint's
+/// RMS error, the settled error and whether the loop diverged.
+pub fn scenarios_table(outcome: &ScenariosOutcome) -> String {
+    let width = outcome
+        .runs
+        .iter()
+        .map(|r| r.name.len())
+        .max()
+        .unwrap_or(8)
+        .max(8);
+    let mut out = format!(
+        "{:<width$}   worst rms e [mrad]   max |e| [mrad]   settled max |e| [mrad]\n",
+        "scenario"
+    );
+    for (i, r) in outcome.runs.iter().enumerate() {
+        let s = &r.summary;
+        let worst = |v: &[f64; 6]| v.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3;
+        out.push_str(&format!(
+            "{:<width$}   {:>18.3}   {:>14.3}   {:>22.3}{}{}\n",
+            r.name,
+            worst(&s.rms_error),
+            worst(&s.max_abs_error),
+            r.settled_max_abs_error * 1e3,
+            if i == outcome.nominal {
+                "  (nominal)"
+            } else {
+                ""
+            },
+            if r.record.diverged_at.is_some() {
+                "  DIVERGED"
+            } else {
+                ""
+            },
+        ));
+    }
+    out.push_str(&format!("results in {}\n", outcome.dir.display()));
+    out
 }
 
 /// The short table `simulate` prints: per-joint RMS and max |e|, and the QP

@@ -6,6 +6,7 @@
 
 pub mod feasibility;
 pub mod run_plots;
+pub mod scenario_plots;
 pub mod study_plots;
 pub mod tune_plots;
 

@@ -285,6 +285,18 @@ impl SerialArm {
         arm
     }
 
+    /// The same arm with each joint's Coulomb levels Tc± multiplied by
+    /// `coulomb[j]` and its viscous coefficient B by `viscous[j]`.
+    pub fn with_scaled_friction(&self, coulomb: [f64; 6], viscous: [f64; 6]) -> SerialArm {
+        let mut arm = *self;
+        for (j, link) in arm.links.iter_mut().enumerate() {
+            link.coulomb_pos *= coulomb[j];
+            link.coulomb_neg *= coulomb[j];
+            link.viscous *= viscous[j];
+        }
+        arm
+    }
+
     /// Checks that every parameter is finite and physically possible:
     /// masses and motor inertias ≥ 0, friction coefficients of the right
     /// sign, link inertias symmetric with non-negative principal moments,

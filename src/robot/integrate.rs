@@ -39,8 +39,10 @@ pub struct JointState {
     pub qd: Vector6<f64>,
 }
 
-/// How the plant treats the Coulomb discontinuity at q̇ = 0 (used only when
-/// the options ask for [`Friction::Full`]). See the module docs.
+/// A static Coulomb law: friction as a function of the joint rate alone,
+/// continuous through q̇ = 0 except for [`CoulombModel::Exact`] (used only
+/// when the options ask for [`Friction::Full`]). See the module docs; the
+/// plant's laws with state (stick-slip, LuGre) are in `crate::sim::friction`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum CoulombModel {
     /// The sign function of the reference model: Tc⁺, Tc⁻, 0 at exactly 0.
@@ -50,6 +52,23 @@ pub enum CoulombModel {
     Ramp {
         /// Half-width δ of the band [rad/s].
         velocity_band: f64,
+    },
+    /// `Tc± · tanh(q̇/δ)`: the same slope at 0 as the ramp of the same δ,
+    /// reaching the Coulomb level only asymptotically (76 % at |q̇| = δ).
+    Tanh {
+        /// Velocity scale δ [rad/s].
+        velocity_band: f64,
+    },
+    /// The Stribeck curve `g(q̇) = Tc + (Fs − Tc)·exp(−(q̇/vs)²)`,
+    /// Fs = `stiction_ratio`·Tc, taken through zero on the ramp
+    /// `clamp(q̇/δ, −1, 1)·g(q̇)`.
+    Stribeck {
+        /// Half-width δ of the ramp through 0 [rad/s].
+        velocity_band: f64,
+        /// Fs/Tc (≥ 1).
+        stiction_ratio: f64,
+        /// vs [rad/s].
+        stribeck_velocity: f64,
     },
 }
 
@@ -62,15 +81,21 @@ impl CoulombModel {
     /// Coulomb torque for joint-side levels `(Tc⁺, Tc⁻)` at rate `qd`.
     #[inline]
     pub fn torque(&self, levels: (f64, f64), qd: f64) -> f64 {
+        // Tc⁻ is stored negative, so `level · x` has the sign of x on both
+        // sides once the level is taken by magnitude.
+        let level = if qd >= 0.0 { levels.0 } else { -levels.1 };
         match *self {
             CoulombModel::Exact => coulomb_exact(levels, qd),
-            CoulombModel::Ramp { velocity_band } => {
-                let x = (qd / velocity_band).clamp(-1.0, 1.0);
-                if x >= 0.0 {
-                    levels.0 * x
-                } else {
-                    -levels.1 * x
-                }
+            CoulombModel::Ramp { velocity_band } => level * (qd / velocity_band).clamp(-1.0, 1.0),
+            CoulombModel::Tanh { velocity_band } => level * (qd / velocity_band).tanh(),
+            CoulombModel::Stribeck {
+                velocity_band,
+                stiction_ratio,
+                stribeck_velocity,
+            } => {
+                let v = qd / stribeck_velocity;
+                let g = level * (1.0 + (stiction_ratio - 1.0) * (-v * v).exp());
+                g * (qd / velocity_band).clamp(-1.0, 1.0)
             }
         }
     }

@@ -17,12 +17,14 @@
 
 use nalgebra::{Vector3, Vector6};
 
+use super::friction::{LuGre, PlantFriction};
 use super::plant::{saturate, Disturbance, JointSensor, Plant};
 use super::record::{RecordBounds, RunRecord, SampleRecord};
 use crate::config::{
-    Config, ConstraintHardness, EffectiveConfig, EstimatorKind, FallbackKind, FrictionSetting,
-    OuterKind,
+    Config, ConstraintHardness, CoulombLaw, EffectiveConfig, EstimatorKind, FallbackKind,
+    FrictionSetting, OuterKind,
 };
+use crate::control::computed_torque::FrictionCompensation;
 use crate::control::constraints::{ConstraintSpec, OutputConstraints, SoftPenalty};
 use crate::control::control_loop::{
     ControlError, ControlInput, ControlLoop, ControlLoopSettings, Estimation,
@@ -58,15 +60,65 @@ fn friction(f: FrictionSetting) -> Friction {
     }
 }
 
-fn coulomb(c: &Config) -> CoulombModel {
+/// The controller's Coulomb treatment (its ramp through q̇ = 0).
+fn model_coulomb(c: &Config) -> CoulombModel {
     CoulombModel::Ramp {
-        velocity_band: c.plant.coulomb_band,
+        velocity_band: c.model.coulomb_band,
     }
 }
 
-/// The simulated arm: the PUMA 560 with the plant's payload.
+/// The simulated arm: the PUMA 560 with the plant's inertia scale, friction
+/// scales and payload.
 pub fn plant_arm(c: &Config) -> SerialArm {
-    puma560().with_payload(c.plant.payload_mass, Vector3::from(c.plant.payload_offset))
+    let p = &c.plant;
+    puma560()
+        .with_scaled_inertia(p.inertia_scale)
+        .with_scaled_friction(p.coulomb_scale.values(), p.viscous_scale.values())
+        .with_payload(p.payload_mass, Vector3::from(p.payload_offset))
+}
+
+/// The plant's Coulomb law of a configuration, scaled to `arm` at rest at
+/// `q0` (LuGre's σ0 and σ1 depend on both).
+pub fn plant_friction(c: &Config, arm: &SerialArm, q0: &Vector6<f64>) -> PlantFriction {
+    let p = &c.plant;
+    let band = p.coulomb_band;
+    match p.coulomb {
+        CoulombLaw::Ramp => CoulombModel::Ramp {
+            velocity_band: band,
+        }
+        .into(),
+        CoulombLaw::Tanh => CoulombModel::Tanh {
+            velocity_band: band,
+        }
+        .into(),
+        CoulombLaw::Stribeck => CoulombModel::Stribeck {
+            velocity_band: band,
+            stiction_ratio: p.stiction_ratio,
+            stribeck_velocity: p.stribeck_velocity,
+        }
+        .into(),
+        CoulombLaw::StickSlip => PlantFriction::StickSlip {
+            stiction_ratio: p.stiction_ratio,
+        },
+        CoulombLaw::Lugre => PlantFriction::LuGre(LuGre::scaled(
+            arm,
+            q0,
+            p.lugre_presliding,
+            p.lugre_damping,
+            p.stiction_ratio,
+            p.stribeck_velocity,
+        )),
+    }
+}
+
+/// The plant of a configuration at rest at `q0`: arm, friction law, RK4
+/// step, command delay and actuator noise.
+pub fn build_plant(c: &Config, q0: Vector6<f64>) -> Plant {
+    let arm = plant_arm(c);
+    let law = plant_friction(c, &arm, &q0);
+    Plant::new(arm, friction(c.plant.friction), law, c.run.plant_step, q0)
+        .with_input_delay(c.plant.input_delay, c.run.h)
+        .with_torque_noise(c.plant.torque_noise_std.values(), c.noise.seed)
 }
 
 /// The controller's model: the PUMA 560 with scaled inertia and the payload
@@ -175,7 +227,11 @@ pub fn control_loop_settings(c: &Config) -> ControlLoopSettings {
         },
         model: model_arm(c),
         model_friction: friction(c.model.friction),
-        coulomb: coulomb(c),
+        coulomb: model_coulomb(c),
+        friction_compensation: FrictionCompensation {
+            velocity: c.model.friction_velocity,
+            coulomb_gain: c.model.coulomb_gain,
+        },
     }
 }
 
@@ -234,13 +290,7 @@ pub fn run_closed_loop_with_progress(
     sampled.check_limits(&puma560().joint_limits(), &c.reference.file)?;
 
     let mut control = build_control_loop(c)?;
-    let mut plant = Plant::new(
-        plant_arm(c),
-        friction(c.plant.friction),
-        coulomb(c),
-        c.run.plant_step,
-        reference.start(),
-    );
+    let mut plant = build_plant(c, reference.start());
     let mut sensor = JointSensor::new(&c.noise);
     let disturbance = Disturbance::new(&c.disturbance);
     let tau_max = Vector6::from(c.saturation.tau_max);

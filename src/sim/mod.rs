@@ -7,6 +7,7 @@
 //! [`crate::control::ControlLoop`] of a configuration (what `run-hw` drives).
 
 pub mod closed_loop;
+pub mod friction;
 pub mod plant;
 pub mod record;
 

@@ -7,7 +7,9 @@ use anyhow::anyhow;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use puma_mpc::config::{parse_joint_vector, OuterKind, Overrides};
-use puma_mpc::experiments::simulate::{simulate, summary_table, SimulateRequest};
+use puma_mpc::experiments::simulate::{
+    scenarios_table, simulate, simulate_scenarios, summary_table, SimulateRequest,
+};
 use puma_mpc::qp::SolverKind;
 
 use crate::CliError;
@@ -53,6 +55,14 @@ pub struct SimulateArgs {
     /// Outer loop: mpc, pd, pid, lqr, none.
     #[arg(long)]
     outer: Option<OuterKind>,
+    /// Scenario file (e.g. experiments/scenarios/lab.toml): run the
+    /// configuration on every scenario, one run directory each under --out,
+    /// plus scenarios.csv and scenarios.png.
+    #[arg(long, value_name = "FILE")]
+    scenarios: Option<PathBuf>,
+    /// Scenarios run at once with --scenarios [default: one per core].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024))]
+    jobs: Option<u64>,
 }
 
 pub fn run(args: SimulateArgs) -> Result<(), CliError> {
@@ -72,6 +82,19 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
         out: args.out,
         force: args.force,
     };
+    if let Some(file) = &args.scenarios {
+        return match simulate_scenarios(&request, file, args.jobs.map(|j| j as usize)) {
+            Ok(outcome) => {
+                print!("{}", scenarios_table(&outcome));
+                Ok(())
+            }
+            Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
+            Err(e) => Err(CliError::Internal(anyhow!(e))),
+        };
+    }
+    if args.jobs.is_some() {
+        return Err(CliError::User(anyhow!("--jobs needs --scenarios")));
+    }
     // A progress bar for runs that take more than a second, only on a
     // terminal.
     let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::hidden());

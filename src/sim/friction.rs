@@ -1,0 +1,233 @@
+//! The plant's friction laws: how the simulated arm's Coulomb friction
+//! behaves through q̇ = 0, chosen apart from the controller's model
+//! (`[plant] coulomb` against `[model]`).
+//!
+//! Joint-side levels are the arm's `|G|·Tc±` (after `plant.coulomb_scale`);
+//! the viscous term `G²B·q̇` is the arm's own and is added by the dynamics
+//! in every law (it is LuGre's σ2).
+//!
+//! - **Static laws** ([`CoulombModel`]: ramp, tanh, Stribeck) are functions
+//!   of q̇ alone, continuous through 0, so RK4 sees a Lipschitz right-hand
+//!   side.
+//! - **Stick-slip** (Karnopp 1985, with exact events): a joint at rest stays
+//!   at rest, held by whatever friction torque that takes, while that torque
+//!   is within its static level Fs = `stiction_ratio`·Tc; above it the joint
+//!   breaks away and slides against the kinetic level Tc. The plant
+//!   integrates with the friction of every sliding joint frozen at its
+//!   direction, locates a velocity reversal inside the RK4 sub-step, steps
+//!   to it, sets that joint's rate to exactly 0 and tests it for sticking
+//!   ([`crate::sim::plant::Plant`]). A stuck joint has q̈ = q̇ = 0 exactly:
+//!   no chattering, no creep, no energy gained at rest.
+//! - **LuGre** (Canudas de Wit, Olsson, Åström & Lischinsky, IEEE TAC 40(3),
+//!   1995): one bristle state z per joint, `ż = q̇ − σ0|q̇| z / g(q̇)`, friction
+//!   `σ0 z + σ1 ż` (+ σ2 q̇, the arm's viscous term), with g the Stribeck
+//!   level. In steady sliding ż = 0 and the friction is the Stribeck curve
+//!   `g(q̇) sign(q̇)` ([`LuGre::steady_friction`]).
+//!
+//! # Scaling LuGre to the joints
+//! The paper's example (a 1 kg mass: σ0 = 1e5 N/m, σ1 = √1e5 N·s/m, Fc = 1 N,
+//! Fs = 1.5 N, vs = 1e-3 m/s) has a presliding deflection Fc/σ0 = 1e-5 m and
+//! a presliding mode with damping ratio σ1/(2√(σ0·m)) = 0.5. Per joint here:
+//! σ0 = Tc / z_c with z_c = `plant.lugre_presliding` (1e-4 rad by default,
+//! coarser than the paper's so that the presliding mode, 170–270 rad/s on
+//! the PUMA, and the bristle relaxation stay within RK4's reach at 1 ms
+//! sub-steps), σ1 = 2ζ√(σ0·M_jj(q0)) with ζ = `plant.lugre_damping` (0.5,
+//! the paper's ratio), Fs = `stiction_ratio`·Tc, vs = `stribeck_velocity`.
+
+use nalgebra::Vector6;
+
+use crate::robot::{CoulombModel, SerialArm};
+
+/// The plant's Coulomb law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlantFriction {
+    /// A law of q̇ alone (ramp, tanh, Stribeck, exact sign).
+    Static(CoulombModel),
+    /// Exact Coulomb with stiction and exact stick/slip events.
+    StickSlip {
+        /// Static level over the kinetic one, Fs/Tc (≥ 1).
+        stiction_ratio: f64,
+    },
+    /// LuGre with a bristle state per joint.
+    LuGre(LuGre),
+}
+
+impl From<CoulombModel> for PlantFriction {
+    fn from(c: CoulombModel) -> Self {
+        PlantFriction::Static(c)
+    }
+}
+
+/// LuGre's parameters per joint (joint side), see the module docs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LuGre {
+    /// Bristle stiffness σ0 [N·m/rad].
+    pub sigma0: [f64; 6],
+    /// Bristle damping σ1 [N·m·s/rad].
+    pub sigma1: [f64; 6],
+    /// Coulomb levels `(Tc⁺, Tc⁻)` (Tc⁻ negative) [N·m].
+    pub levels: [(f64, f64); 6],
+    /// Fs/Tc.
+    pub stiction_ratio: f64,
+    /// Stribeck velocity vs [rad/s].
+    pub stribeck_velocity: f64,
+}
+
+impl LuGre {
+    /// Scaled to `arm`'s Coulomb levels as the module docs say: presliding
+    /// deflection `presliding` [rad] at the Coulomb level, presliding damping
+    /// ratio `damping` at the joint inertia `M_jj(q0)`.
+    pub fn scaled(
+        arm: &SerialArm,
+        q0: &Vector6<f64>,
+        presliding: f64,
+        damping: f64,
+        stiction_ratio: f64,
+        stribeck_velocity: f64,
+    ) -> LuGre {
+        let m = arm.inertia(q0, true);
+        let levels: [(f64, f64); 6] = std::array::from_fn(|j| arm.links[j].joint_coulomb());
+        let sigma0 = std::array::from_fn(|j| 0.5 * (levels[j].0 - levels[j].1) / presliding);
+        let sigma1 = std::array::from_fn(|j| 2.0 * damping * (sigma0[j] * m[(j, j)]).sqrt());
+        LuGre {
+            sigma0,
+            sigma1,
+            levels,
+            stiction_ratio,
+            stribeck_velocity,
+        }
+    }
+
+    /// The Stribeck level g(v) > 0 of joint j in the direction of v.
+    #[inline]
+    pub fn level(&self, j: usize, v: f64) -> f64 {
+        let tc = if v >= 0.0 {
+            self.levels[j].0
+        } else {
+            -self.levels[j].1
+        };
+        let x = v / self.stribeck_velocity;
+        tc * (1.0 + (self.stiction_ratio - 1.0) * (-x * x).exp())
+    }
+
+    /// The bristle rate ż of joint j at rate v and deflection z.
+    #[inline]
+    pub fn bristle_rate(&self, j: usize, v: f64, z: f64) -> f64 {
+        let g = self.level(j, v);
+        if g > 0.0 {
+            v - self.sigma0[j] * v.abs() * z / g
+        } else {
+            0.0
+        }
+    }
+
+    /// The friction torque σ0 z + σ1 ż of joint j (the viscous σ2 q̇ is the
+    /// arm's).
+    #[inline]
+    pub fn friction(&self, j: usize, v: f64, z: f64) -> f64 {
+        self.sigma0[j] * z + self.sigma1[j] * self.bristle_rate(j, v, z)
+    }
+
+    /// The steady-state deflection z at a constant rate v ≠ 0, where ż = 0.
+    pub fn steady_deflection(&self, j: usize, v: f64) -> f64 {
+        if v == 0.0 || self.sigma0[j] == 0.0 {
+            return 0.0;
+        }
+        self.level(j, v) * v.signum() / self.sigma0[j]
+    }
+
+    /// The steady-state friction at a constant rate v: the Stribeck curve
+    /// g(v)·sign(v).
+    pub fn steady_friction(&self, j: usize, v: f64) -> f64 {
+        self.friction(j, v, self.steady_deflection(j, v))
+    }
+
+    /// The largest relaxation rate of the bristle equation at rates `qd`
+    /// [1/s]: σ0|v|/g(v) per joint, whose RK4 stability bounds the step.
+    pub fn stiffness(&self, qd: &Vector6<f64>) -> f64 {
+        (0..6)
+            .map(|j| {
+                let g = self.level(j, qd[j]);
+                if g > 0.0 {
+                    self.sigma0[j] * qd[j].abs() / g
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The static (breakaway) levels `(Fs⁺, Fs⁻ magnitude)` of a joint with
+/// Coulomb levels `levels` under stick-slip.
+#[inline]
+pub fn static_levels(levels: (f64, f64), stiction_ratio: f64) -> (f64, f64) {
+    (stiction_ratio * levels.0, -stiction_ratio * levels.1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::{puma560, QZ};
+
+    fn lugre() -> LuGre {
+        let arm = puma560();
+        LuGre::scaled(&arm, &Vector6::from(QZ), 1e-4, 0.5, 1.5, 0.01)
+    }
+
+    #[test]
+    fn lugre_steady_state_is_the_stribeck_curve() {
+        // At ż = 0 the force is σ0·z_ss = g(v)·sign(v) in exact arithmetic;
+        // 1e-6 relative to the level allows the rounding of z_ss = g/σ0.
+        let l = lugre();
+        let arm = puma560();
+        for j in 0..6 {
+            for &v in &[-1.0, -0.05, -0.01, -1e-3, 1e-4, 2e-3, 0.01, 0.3, 2.0] {
+                let stribeck = CoulombModel::Stribeck {
+                    velocity_band: 1e-300,
+                    stiction_ratio: 1.5,
+                    stribeck_velocity: 0.01,
+                }
+                .torque(arm.links[j].joint_coulomb(), v);
+                let f = l.steady_friction(j, v);
+                let scale = l.level(j, v);
+                assert!(
+                    (f - stribeck).abs() <= 1e-6 * scale,
+                    "joint {j} v {v}: {f} vs {stribeck}"
+                );
+                assert!((l.bristle_rate(j, v, l.steady_deflection(j, v))).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn the_stribeck_level_falls_from_fs_to_tc() {
+        let l = lugre();
+        let (tcp, tcn) = l.levels[0];
+        assert!((l.level(0, 0.0) - 1.5 * tcp).abs() < 1e-12);
+        assert!((l.level(0, -1e-9) + 1.5 * tcn).abs() < 1e-9);
+        assert!((l.level(0, 1.0) - tcp).abs() < 1e-12 * tcp);
+        // Monotone decay in |v|.
+        let mut last = f64::INFINITY;
+        for i in 0..50 {
+            let g = l.level(0, i as f64 * 1e-3);
+            assert!(g <= last);
+            last = g;
+        }
+    }
+
+    #[test]
+    fn lugre_is_scaled_to_each_joint() {
+        // σ0·z_c is the mean Coulomb level; the presliding mode's damping
+        // ratio σ1 / (2√(σ0 M_jj)) is the one asked for.
+        let arm = puma560();
+        let l = lugre();
+        let m = arm.inertia(&Vector6::from(QZ), true);
+        for j in 0..6 {
+            let (p, n) = arm.links[j].joint_coulomb();
+            assert!((l.sigma0[j] * 1e-4 - 0.5 * (p - n)).abs() < 1e-9);
+            let zeta = l.sigma1[j] / (2.0 * (l.sigma0[j] * m[(j, j)]).sqrt());
+            assert!((zeta - 0.5).abs() < 1e-12);
+        }
+    }
+}
