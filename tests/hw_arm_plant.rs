@@ -15,7 +15,7 @@ const H: f64 = 0.01;
 
 fn robot(q0: Vector6<f64>) -> SimRobot<ArmPlant> {
     SimRobot::new(
-        puma_plant(q0, 0.0).unwrap(),
+        puma_plant(q0, 0.0, None).unwrap(),
         SessionSettings {
             period: H,
             watchdog_periods: 5,
@@ -127,8 +127,8 @@ fn start_poses_parse_and_are_checked_against_the_limits() {
     ] {
         assert!(parse_pose(bad).is_err(), "{bad}");
     }
-    let e = puma_plant(Vector6::new(0.0, -1.0, 0.0, 0.0, 0.0, 0.0), 0.0).unwrap_err();
+    let e = puma_plant(Vector6::new(0.0, -1.0, 0.0, 0.0, 0.0, 0.0), 0.0, None).unwrap_err();
     assert!(e.to_string().contains("joint 2"), "{e}");
-    assert!(puma_plant(Vector6::zeros(), -1.0).is_err());
-    assert!(puma_plant(Vector6::zeros(), 2.0).is_ok());
+    assert!(puma_plant(Vector6::zeros(), -1.0, None).is_err());
+    assert!(puma_plant(Vector6::zeros(), 2.0, None).is_ok());
 }

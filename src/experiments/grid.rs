@@ -22,6 +22,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::{Table, Value};
 
+use super::scenarios::ScenarioSet;
+
 /// Errors of reading or expanding a grid file.
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {
@@ -77,6 +79,7 @@ enum BaseSpec {
 struct ObjectiveSpec {
     metric: Option<String>,
     weights: Option<Table>,
+    aggregate: Option<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -87,6 +90,10 @@ struct GridFile {
     objective: ObjectiveSpec,
     #[serde(default)]
     axis: Vec<AxisSpec>,
+    /// A scenario file, relative to the grid file.
+    scenarios: Option<PathBuf>,
+    /// Inline scenarios (what a run directory's grid.toml holds).
+    scenario: Option<Vec<Table>>,
 }
 
 /// A metric the objective can weigh, each summed over the six joints.
@@ -125,17 +132,65 @@ impl Metric {
     }
 }
 
-/// The objective to minimise: a weighted sum of metrics.
+/// How a point's objectives on several scenarios become one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Aggregate {
+    /// The largest (the default: a tuning is as good as its worst plant).
+    #[default]
+    Worst,
+    /// The mean.
+    Mean,
+}
+
+impl Aggregate {
+    /// The name in grid files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Aggregate::Worst => "worst",
+            Aggregate::Mean => "mean",
+        }
+    }
+
+    /// From its name.
+    pub fn parse(name: &str) -> Result<Aggregate, String> {
+        match name {
+            "worst" => Ok(Aggregate::Worst),
+            "mean" => Ok(Aggregate::Mean),
+            other => Err(format!("unknown aggregate `{other}` (valid: worst, mean)")),
+        }
+    }
+
+    /// The aggregate of `values` (NaN counts as the worst).
+    pub fn of(self, values: impl Iterator<Item = f64>) -> f64 {
+        let (mut n, mut sum, mut worst) = (0usize, 0.0, f64::NEG_INFINITY);
+        for v in values {
+            let v = if v.is_nan() { f64::INFINITY } else { v };
+            n += 1;
+            sum += v;
+            worst = worst.max(v);
+        }
+        match self {
+            Aggregate::Worst => worst,
+            Aggregate::Mean => sum / n.max(1) as f64,
+        }
+    }
+}
+
+/// The objective to minimise: a weighted sum of metrics, aggregated over
+/// the scenarios when the grid has some.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Objective {
     /// (metric, weight) pairs; the objective is Σ weight · metric.
     pub terms: Vec<(Metric, f64)>,
+    /// How the scenarios' objectives combine.
+    pub aggregate: Aggregate,
 }
 
 impl Default for Objective {
     fn default() -> Self {
         Objective {
             terms: vec![(Metric::RmsError, 1.0)],
+            aggregate: Aggregate::Worst,
         }
     }
 }
@@ -158,6 +213,8 @@ pub struct Grid {
     pub axes: Vec<Axis>,
     /// What to minimise.
     pub objective: Objective,
+    /// The plants every point runs on (none: the base configuration's own).
+    pub scenarios: Option<ScenarioSet>,
 }
 
 /// One point of the grid: its index and its configuration tree.
@@ -206,7 +263,37 @@ impl Grid {
                 })?
             }
         };
-        let objective = parse_objective(&spec.objective).map_err(parse_err)?;
+        let mut objective = parse_objective(&spec.objective).map_err(parse_err)?;
+        if let Some(a) = &spec.objective.aggregate {
+            objective.aggregate = Aggregate::parse(a).map_err(&parse_err)?;
+        }
+        let scenarios = match (spec.scenarios, spec.scenario) {
+            (Some(_), Some(_)) => {
+                return Err(parse_err(
+                    "give `scenarios = FILE` or inline [[scenario]] tables, not both".into(),
+                ))
+            }
+            (Some(p), None) => {
+                let p = if p.is_absolute() { p } else { dir.join(p) };
+                Some(ScenarioSet::load(&p).map_err(|e| GridError::Parse {
+                    file: p.clone(),
+                    message: e.to_string(),
+                })?)
+            }
+            (None, Some(inline)) => {
+                let mut t = Table::new();
+                t.insert(
+                    "scenario".into(),
+                    Value::Array(inline.into_iter().map(Value::Table).collect()),
+                );
+                let text = toml::to_string(&t).map_err(|e| parse_err(e.to_string()))?;
+                Some(
+                    ScenarioSet::parse(&text, &file.display().to_string())
+                        .map_err(|e| parse_err(e.to_string()))?,
+                )
+            }
+            (None, None) => None,
+        };
         let mut axes = Vec::with_capacity(spec.axis.len());
         for a in spec.axis {
             let axis_err = |reason: String| GridError::Axis {
@@ -227,6 +314,7 @@ impl Grid {
             base,
             axes,
             objective,
+            scenarios,
         })
     }
 
@@ -289,6 +377,7 @@ fn parse_objective(spec: &ObjectiveSpec) -> Result<Objective, String> {
         (None, None) => Ok(Objective::default()),
         (Some(name), None) => Ok(Objective {
             terms: vec![(Metric::parse(name).ok_or_else(|| unknown(name))?, 1.0)],
+            aggregate: Aggregate::Worst,
         }),
         (None, Some(weights)) => {
             let mut terms = Vec::new();
@@ -304,7 +393,10 @@ fn parse_objective(spec: &ObjectiveSpec) -> Result<Objective, String> {
             if terms.is_empty() {
                 return Err("objective: `weights` is empty".into());
             }
-            Ok(Objective { terms })
+            Ok(Objective {
+                terms,
+                aggregate: Aggregate::Worst,
+            })
         }
     }
 }

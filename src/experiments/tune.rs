@@ -22,19 +22,66 @@ use toml::{Table, Value};
 use crate::plot::tune_plots::{write_tune_plot, TuneAxis, TunePoint};
 use crate::sim::Summary;
 
-use super::grid::{config_key, stable_key, value_label, Grid, GridError, Metric, Objective};
+use super::grid::{
+    config_key, stable_key, value_label, Aggregate, Grid, GridError, Metric, Objective,
+};
 
 /// What one closed-loop run of a point measured: `simulate`'s summary, and
-/// whether the loop diverged.
+/// whether the loop diverged; on a grid with scenarios, one such per
+/// scenario and their aggregate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointMetrics {
-    /// The run's metrics, as `simulate` writes them to `summary.json`.
+    /// The run's metrics, as `simulate` writes them to `summary.json` (with
+    /// scenarios: per joint the worst, or the mean, over the scenarios).
     pub summary: Summary,
-    /// The loop diverged (non-finite or exploding state) before the end.
+    /// The loop diverged (non-finite or exploding state) before the end (on
+    /// any scenario).
     pub diverged: bool,
+    /// Per scenario, in the scenario file's order (empty without scenarios).
+    pub scenarios: Vec<PointMetrics>,
 }
 
 impl PointMetrics {
+    /// One run's metrics.
+    pub fn single(summary: Summary, diverged: bool) -> Self {
+        PointMetrics {
+            summary,
+            diverged,
+            scenarios: Vec::new(),
+        }
+    }
+
+    /// The metrics of one point over several scenarios: per joint and
+    /// metric the worst or the mean (`aggregate`), divergence and
+    /// violations if any scenario has them, deadline misses and
+    /// non-optimal steps summed, QP times the worst.
+    pub fn over_scenarios(runs: Vec<PointMetrics>, aggregate: Aggregate) -> Self {
+        let mut summary = runs.first().map(|r| r.summary.clone()).unwrap_or_default();
+        let joint = |pick: &dyn Fn(&Summary) -> &[f64; 6]| -> [f64; 6] {
+            std::array::from_fn(|j| aggregate.of(runs.iter().map(|r| pick(&r.summary)[j])))
+        };
+        summary.rms_error = joint(&|s| &s.rms_error);
+        summary.max_abs_error = joint(&|s| &s.max_abs_error);
+        summary.iae = joint(&|s| &s.iae);
+        summary.max_abs_u = joint(&|s| &s.max_abs_u);
+        summary.max_abs_tau = joint(&|s| &s.max_abs_tau);
+        let worst =
+            |f: &dyn Fn(&Summary) -> f64| runs.iter().map(|r| f(&r.summary)).fold(0.0, f64::max);
+        summary.constraint_violation_max.u = worst(&|s| s.constraint_violation_max.u);
+        summary.constraint_violation_max.du = worst(&|s| s.constraint_violation_max.du);
+        summary.constraint_violation_max.z = worst(&|s| s.constraint_violation_max.z);
+        summary.qp_time_us.median = worst(&|s| s.qp_time_us.median);
+        summary.qp_time_us.p99 = worst(&|s| s.qp_time_us.p99);
+        summary.qp_time_us.max = worst(&|s| s.qp_time_us.max);
+        summary.deadline_misses = runs.iter().map(|r| r.summary.deadline_misses).sum();
+        summary.non_optimal_steps = runs.iter().map(|r| r.summary.non_optimal_steps).sum();
+        PointMetrics {
+            summary,
+            diverged: runs.iter().any(|r| r.diverged),
+            scenarios: runs,
+        }
+    }
+
     /// `ok`, or why the point is ranked last.
     pub fn status(&self) -> &'static str {
         let v = &self.summary.constraint_violation_max;
@@ -49,8 +96,14 @@ impl PointMetrics {
         }
     }
 
-    /// The objective: Σ weight · (metric summed over joints).
+    /// The objective: Σ weight · (metric summed over joints); with
+    /// scenarios, each scenario's objective aggregated as the objective says.
     pub fn objective(&self, objective: &Objective) -> f64 {
+        if !self.scenarios.is_empty() {
+            return objective
+                .aggregate
+                .of(self.scenarios.iter().map(|s| s.objective(objective)));
+        }
         objective
             .terms
             .iter()
@@ -207,7 +260,19 @@ pub fn results_header(grid: &Grid) -> Vec<String> {
         h.extend((1..=6).map(|j| format!("{g}{j}")));
     }
     h.extend(TAIL_COLUMNS.iter().map(|s| s.to_string()));
+    if let Some(set) = &grid.scenarios {
+        h.extend(
+            set.scenarios
+                .iter()
+                .map(|s| format!("objective_{}", s.name)),
+        );
+    }
     h
+}
+
+/// The position of column `name` in a `results.csv` header.
+pub fn column(header: &[String], name: &str) -> Option<usize> {
+    header.iter().position(|h| h == name)
 }
 
 fn fmt_f(x: f64) -> String {
@@ -221,6 +286,7 @@ fn result_row(
     values: &[Value],
     m: &Result<PointMetrics, String>,
     objective: &Objective,
+    n_scenarios: usize,
 ) -> Vec<String> {
     let mut row = vec![index.to_string(), key.to_string()];
     row.extend(values.iter().map(value_label));
@@ -244,11 +310,15 @@ fn result_row(
             row.push(s.non_optimal_steps.to_string());
             row.push(m.status().to_string());
             row.push(fmt_f(m.objective(objective)));
+            for s in &m.scenarios {
+                row.push(fmt_f(s.objective(objective)));
+            }
         }
         Err(_) => {
             row.extend(std::iter::repeat_n(String::new(), 30 + 5));
             row.push("failed".to_string());
             row.push(fmt_f(f64::INFINITY));
+            row.extend(std::iter::repeat_n(fmt_f(f64::INFINITY), n_scenarios));
         }
     }
     row
@@ -364,7 +434,24 @@ fn grid_toml(grid: &Grid) -> String {
         weights.insert(m.name().into(), Value::Float(*w));
     }
     obj.insert("weights".into(), Value::Table(weights));
+    obj.insert(
+        "aggregate".into(),
+        Value::String(grid.objective.aggregate.name().into()),
+    );
     t.insert("objective".into(), Value::Table(obj));
+    if let Some(set) = &grid.scenarios {
+        let entries = set
+            .scenarios
+            .iter()
+            .map(|s| {
+                let mut e = s.overlay.clone();
+                e.insert("name".into(), Value::String(s.name.clone()));
+                e.insert("description".into(), Value::String(s.description.clone()));
+                Value::Table(e)
+            })
+            .collect();
+        t.insert("scenario".into(), Value::Array(entries));
+    }
     let axes = grid
         .axes
         .iter()
@@ -452,6 +539,7 @@ pub fn run_tune<E: PointEvaluator>(
         todo.truncate(k);
     }
 
+    let n_scenarios = grid.scenarios.as_ref().map_or(0, |s| s.scenarios.len());
     let sink = Mutex::new(RowSink::open(&results_path, &header)?);
     let bar = progress_bar(todo.len() as u64, opts.progress);
     let pool = rayon::ThreadPoolBuilder::new()
@@ -462,7 +550,7 @@ pub fn run_tune<E: PointEvaluator>(
     pool.install(|| {
         todo.par_iter().for_each(|(index, key, values, config)| {
             let metrics = eval.evaluate(config);
-            let row = result_row(*index, key, values, &metrics, &grid.objective);
+            let row = result_row(*index, key, values, &metrics, &grid.objective, n_scenarios);
             if let Ok(mut s) = sink.lock() {
                 if let Err(e) = s.push(&row) {
                     if let Ok(mut w) = write_error.lock() {
@@ -593,12 +681,13 @@ pub fn merge<E: PointEvaluator>(
     let rows: Vec<Vec<String>> = by_index.into_values().map(|(_, r)| r).collect();
     rewrite_sorted(&out.join("results.csv"), &header, rows.clone())?;
 
-    let n = header.len();
+    let objective_col = column(&header, "objective").unwrap_or(header.len() - 1);
+    let status_col = column(&header, "status").unwrap_or(header.len() - 2);
     let mut ranked: Vec<RankedPoint> = rows
         .into_iter()
         .map(|row| RankedPoint {
-            objective: row[n - 1].parse().unwrap_or(f64::INFINITY),
-            status: row[n - 2].clone(),
+            objective: row[objective_col].parse().unwrap_or(f64::INFINITY),
+            status: row[status_col].clone(),
             row,
         })
         .collect();
@@ -731,6 +820,7 @@ mod tests {
                     ..Summary::default()
                 },
                 diverged: false,
+                scenarios: Vec::new(),
             })
         }
     }

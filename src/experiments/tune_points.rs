@@ -12,9 +12,13 @@ use crate::reference::Reference;
 use crate::sim::closed_loop::{load_reference, run_closed_loop};
 use crate::sim::summarise;
 
+use super::grid::Aggregate;
+use super::scenarios::ScenarioSet;
 use super::tune::{PointError, PointEvaluator, PointMetrics};
 
-/// Runs grid points as `simulate` runs them.
+/// Runs grid points as `simulate` runs them: on the base configuration's
+/// plant, or on every scenario of the grid (one after the other within a
+/// point, so the parallelism is over points).
 #[derive(Debug, Clone, Default)]
 pub struct SimulationPoints {
     /// `--ref`: the reference file for every point (else the base
@@ -22,10 +26,16 @@ pub struct SimulationPoints {
     pub reference_file: Option<PathBuf>,
     /// Where the grid came from, for error messages.
     pub origin: String,
+    /// The grid's scenarios and how their objectives combine.
+    pub scenarios: Option<(ScenarioSet, Aggregate)>,
 }
 
+/// A prepared point: its configuration (one per scenario when the grid has
+/// scenarios) and the reference.
+pub type PreparedPoint = (Vec<EffectiveConfig>, Reference);
+
 impl PointEvaluator for SimulationPoints {
-    type Config = (EffectiveConfig, Reference);
+    type Config = PreparedPoint;
 
     fn prepare(&self, tree: &Table) -> Result<(Self::Config, String), PointError> {
         let origin = if self.origin.is_empty() {
@@ -49,14 +59,29 @@ impl PointEvaluator for SimulationPoints {
         let effective = EffectiveConfig::new(config, reference.end_time(), origin)
             .map_err(|e| PointError::Invalid(e.to_string()))?;
         let text = effective.to_toml();
-        Ok(((effective, reference), text))
+        let configs = match &self.scenarios {
+            None => vec![effective],
+            Some((set, _)) => set
+                .effective_configs(&effective, &reference)
+                .map_err(|e| PointError::Invalid(e.to_string()))?,
+        };
+        Ok(((configs, reference), text))
     }
 
-    fn evaluate(&self, (config, reference): &Self::Config) -> Result<PointMetrics, String> {
-        let record = run_closed_loop(config, reference).map_err(|e| e.to_string())?;
-        Ok(PointMetrics {
-            summary: summarise(&record),
-            diverged: record.diverged_at.is_some(),
-        })
+    fn evaluate(&self, (configs, reference): &Self::Config) -> Result<PointMetrics, String> {
+        let runs = configs
+            .iter()
+            .map(|c| {
+                let record = run_closed_loop(c, reference).map_err(|e| e.to_string())?;
+                Ok(PointMetrics::single(
+                    summarise(&record),
+                    record.diverged_at.is_some(),
+                ))
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        match &self.scenarios {
+            None => Ok(runs.into_iter().next().ok_or("no run")?),
+            Some((_, aggregate)) => Ok(PointMetrics::over_scenarios(runs, *aggregate)),
+        }
     }
 }

@@ -1,8 +1,8 @@
 //! The PUMA 560 (or any [`SerialArm`]) as the virtual robot's plant: the
-//! plant of `simulate` — RK4 sub-steps inside each period with the torque
-//! held, the full friction model (viscous plus Coulomb, with the
-//! integrator's continuous Coulomb ramp at q̇ = 0), armature, gravity, an
-//! optional payload at the flange.
+//! plant of `simulate` ([`crate::sim::plant::Plant`]) — RK4 sub-steps inside
+//! each period with the torque held, viscous friction and the plant's
+//! Coulomb law (the ramp by default, or any `[plant] coulomb`), armature,
+//! gravity, an optional payload at the flange, delay and torque noise.
 //!
 //! The robot's own holding law (ENABLE clear, or after a trip) is a
 //! computed-torque PD about the hold pose with the plant's own model,
@@ -14,83 +14,79 @@
 use nalgebra::Vector6;
 
 use super::plant::VirtualPlant;
-use crate::robot::{DynamicsOptions, Friction, JointState, Rk4Integrator, SerialArm};
+use crate::robot::{CoulombModel, DynamicsOptions, Friction, SerialArm};
+use crate::sim::plant::Plant;
 
 /// Natural frequency of the holding law, rad/s.
 const HOLD_OMEGA: f64 = 20.0;
 
-/// A serial arm integrated by RK4.
+/// A serial arm integrated as `simulate`'s plant.
 #[derive(Clone, Debug)]
 pub struct ArmPlant {
-    arm: SerialArm,
-    integrator: Rk4Integrator,
-    state: JointState,
+    plant: Plant,
     limits: [(f64, f64); 6],
 }
 
 impl ArmPlant {
-    /// `arm` at rest at `q0`, integrated with sub-steps of at most `substep` s.
+    /// `arm` at rest at `q0` with the full friction model and the default
+    /// Coulomb ramp, integrated with sub-steps of at most `substep` s.
     pub fn new(arm: SerialArm, q0: Vector6<f64>, substep: f64) -> Self {
-        let (lo, hi) = arm.joint_limits();
-        ArmPlant {
+        Self::from_plant(Plant::new(
             arm,
-            integrator: Rk4Integrator::new(substep),
-            state: JointState {
-                q: q0,
-                qd: Vector6::zeros(),
-            },
+            Friction::Full,
+            CoulombModel::DEFAULT,
+            substep,
+            q0,
+        ))
+    }
+
+    /// Any plant of `simulate` (its friction law, delay and noise included;
+    /// see `sim::closed_loop::build_plant`).
+    pub fn from_plant(plant: Plant) -> Self {
+        let (lo, hi) = plant.arm().joint_limits();
+        ArmPlant {
+            plant,
             limits: std::array::from_fn(|j| (lo[j], hi[j])),
         }
     }
 
     /// The arm.
     pub fn arm(&self) -> &SerialArm {
-        &self.arm
+        self.plant.arm()
     }
 }
 
 impl VirtualPlant for ArmPlant {
     fn q(&self) -> Vector6<f64> {
-        self.state.q
+        self.plant.state().q
     }
 
     fn qd(&self) -> Vector6<f64> {
-        self.state.qd
+        self.plant.state().qd
     }
 
     fn step(&mut self, tau: &Vector6<f64>, h: f64) {
-        self.integrator.advance(
-            &self.arm,
-            &DynamicsOptions::full(),
-            &mut self.state,
-            tau,
-            &Vector6::zeros(),
-            h,
-        );
+        self.plant.advance(tau, &Vector6::zeros(), h);
     }
 
     fn hold_torque(&self, q_hold: &Vector6<f64>) -> Vector6<f64> {
-        let (q, qd) = (self.state.q, self.state.qd);
-        // The plant's own model, with the same Coulomb ramp as its integrator,
-        // so that the compensation is exact.
+        let state = self.plant.state();
+        let (q, qd) = (state.q, state.qd);
+        // The plant's own model, with its own static Coulomb law, so that
+        // the compensation is exact (stick-slip and LuGre hold the arm at
+        // rest by themselves).
         let viscous = DynamicsOptions {
             friction: Friction::Viscous,
             ..DynamicsOptions::full()
         };
-        let (m, mut n) = self.arm.inertia_and_nonlinear(&q, &qd, &viscous);
-        for j in 0..6 {
-            n[j] += self
-                .integrator
-                .coulomb
-                .torque(self.arm.links[j].joint_coulomb(), qd[j]);
-        }
+        let (m, n) = self.arm().inertia_and_nonlinear(&q, &qd, &viscous);
+        let n = n + self.plant.static_coulomb(&qd);
         let w = HOLD_OMEGA;
         m * ((q_hold - q) * (w * w) - qd * (2.0 * w)) + n
     }
 
     fn halt_at(&mut self, q: &Vector6<f64>) {
-        self.state.q = *q;
-        self.state.qd = Vector6::zeros();
+        self.plant.halt_at(q);
     }
 
     fn joint_limits(&self) -> [(f64, f64); 6] {

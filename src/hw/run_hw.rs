@@ -44,7 +44,7 @@ use crate::io::run_files::{summary_json, write_trajectory_csv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, SampledReference};
 use crate::robot::puma560;
-use crate::sim::closed_loop::{build_control_loop, plant_arm, record_bounds};
+use crate::sim::closed_loop::{build_control_loop, build_plant, plant_arm, record_bounds};
 use crate::sim::plant::saturate;
 use crate::sim::{summarise, RunRecord, SampleRecord, Summary};
 
@@ -237,7 +237,7 @@ enum AnyRobot {
 
 fn open_robot(url: &str, c: &Config, reference: &Reference) -> Result<AnyRobot, RunHwError> {
     if url == "sim://" || url == "sim" {
-        let plant = ArmPlant::new(plant_arm(c), reference.start(), c.run.plant_step);
+        let plant = ArmPlant::from_plant(build_plant(c, reference.start()));
         let session = SessionSettings {
             period: c.run.h,
             watchdog_periods: 5,

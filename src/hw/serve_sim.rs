@@ -573,14 +573,48 @@ pub fn parse_pose(text: &str) -> Result<Vector6<f64>, ServeSimError> {
 }
 
 /// The virtual PUMA 560: the arm of `robot::puma560` (with `payload_kg` at
-/// the flange) at rest at `q0`, which must be inside the joint limits.
-pub fn puma_plant(q0: Vector6<f64>, payload_kg: f64) -> Result<ArmPlant, ServeSimError> {
+/// the flange) at rest at `q0`, which must be inside the joint limits; with
+/// `plant`, the plant of that configuration's `[plant]` table (friction law,
+/// scales, payload, delay, torque noise) and `run.plant_step`, as
+/// `simulate` builds it.
+pub fn puma_plant(
+    q0: Vector6<f64>,
+    payload_kg: f64,
+    plant: Option<&crate::config::Config>,
+) -> Result<ArmPlant, ServeSimError> {
     if !(payload_kg.is_finite() && payload_kg >= 0.0) {
         return Err(ServeSimError::Setting(format!(
             "--payload-kg {payload_kg}: must be finite and ≥ 0"
         )));
     }
     let arm = crate::robot::puma560().with_payload(payload_kg, nalgebra::Vector3::zeros());
+    let check = |arm: &crate::robot::SerialArm| -> Result<(), ServeSimError> {
+        let (lo, hi) = arm.joint_limits();
+        for j in 0..6 {
+            if q0[j] < lo[j] || q0[j] > hi[j] {
+                return Err(ServeSimError::Setting(format!(
+                    "--q0: joint {} at {} rad is outside its limits [{}, {}] rad",
+                    j + 1,
+                    q0[j],
+                    lo[j],
+                    hi[j]
+                )));
+            }
+        }
+        Ok(())
+    };
+    if let Some(c) = plant {
+        if payload_kg > 0.0 {
+            return Err(ServeSimError::Setting(
+                "--payload-kg: give the payload in the --plant file's [plant] table instead"
+                    .to_string(),
+            ));
+        }
+        check(&arm)?;
+        return Ok(ArmPlant::from_plant(crate::sim::closed_loop::build_plant(
+            c, q0,
+        )));
+    }
     let (lo, hi) = arm.joint_limits();
     for j in 0..6 {
         if q0[j] < lo[j] || q0[j] > hi[j] {

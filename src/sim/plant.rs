@@ -605,7 +605,7 @@ impl JointSensor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::{puma560, QZ};
+    use crate::robot::{puma560, CoulombModel, QZ};
 
     #[test]
     fn holding_gravity_keeps_the_arm_still() {
@@ -698,5 +698,242 @@ mod tests {
         assert_ne!(d.measure(&q), ya[0]);
         let mut clean = JointSensor::new(&NoiseConfig::default());
         assert_eq!(clean.measure(&q), q);
+    }
+
+    fn laws() -> Vec<(&'static str, PlantFriction)> {
+        let arm = puma560();
+        let q0 = Vector6::from(QZ);
+        vec![
+            ("ramp", CoulombModel::DEFAULT.into()),
+            (
+                "tanh",
+                CoulombModel::Tanh {
+                    velocity_band: 0.01,
+                }
+                .into(),
+            ),
+            (
+                "stribeck",
+                CoulombModel::Stribeck {
+                    velocity_band: 0.01,
+                    stiction_ratio: 1.5,
+                    stribeck_velocity: 0.01,
+                }
+                .into(),
+            ),
+            (
+                "stick-slip",
+                PlantFriction::StickSlip {
+                    stiction_ratio: 1.5,
+                },
+            ),
+            (
+                "lugre",
+                PlantFriction::LuGre(LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01)),
+            ),
+        ]
+    }
+
+    #[test]
+    fn static_laws_reach_their_levels_and_are_continuous_through_zero() {
+        let levels = (2.0, -3.0);
+        let laws = [
+            CoulombModel::DEFAULT,
+            CoulombModel::Tanh {
+                velocity_band: 0.01,
+            },
+            CoulombModel::Stribeck {
+                velocity_band: 0.01,
+                stiction_ratio: 1.5,
+                stribeck_velocity: 0.01,
+            },
+        ];
+        for law in laws {
+            // Far from 0: the Coulomb level of each side (tanh(100) = 1 to
+            // 1e-15; the Stribeck hump has decayed by e^-10000).
+            assert!((law.torque(levels, 1.0) - 2.0).abs() < 1e-12, "{law:?}");
+            assert!((law.torque(levels, -1.0) + 3.0).abs() < 1e-12, "{law:?}");
+            // Through 0: no jump. |τ(±ε)| ≤ 1.5·level·ε/δ.
+            for eps in [1e-9, 1e-12] {
+                assert!(law.torque(levels, eps).abs() <= 1.5 * 3.0 * eps / 0.01 + 1e-15);
+                assert!(law.torque(levels, -eps).abs() <= 1.5 * 3.0 * eps / 0.01 + 1e-15);
+            }
+            assert_eq!(law.torque(levels, 0.0), 0.0);
+            // Lipschitz: no step between neighbouring rates larger than the
+            // steepest slope (1.5·3/δ) allows.
+            let mut last = law.torque(levels, -0.05);
+            for i in 1..=10_000 {
+                let v = -0.05 + i as f64 * 1e-5;
+                let t = law.torque(levels, v);
+                assert!(
+                    (t - last).abs() <= 1.5 * 3.0 / 0.01 * 1e-5 * 1.01,
+                    "{law:?} at {v}"
+                );
+                last = t;
+            }
+        }
+        // The Stribeck law starts at the static level just outside the ramp.
+        let s = CoulombModel::Stribeck {
+            velocity_band: 1e-6,
+            stiction_ratio: 1.5,
+            stribeck_velocity: 0.01,
+        };
+        assert!((s.torque(levels, 1e-6) - 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn stick_slip_holds_below_the_static_level_and_breaks_away_above_it() {
+        // Gravity held plus 0.9 (then 1.1) of joint 2's static level
+        // 1.5·|G|Tc⁺ on joint 2, nothing else: held for 1 s exactly, then
+        // released in the direction of the push.
+        let arm = puma560();
+        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        let law = PlantFriction::StickSlip {
+            stiction_ratio: 1.5,
+        };
+        let fs = 1.5 * arm.links[1].joint_coulomb().0;
+        let push = |k: f64| {
+            let mut tau = arm.gravity_load(&q0);
+            tau[1] += k * fs;
+            tau
+        };
+        let mut held = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+        for _ in 0..100 {
+            held.advance(&push(0.9), &Vector6::zeros(), 0.01);
+        }
+        assert!((held.state().q - q0).amax() < 1e-12);
+        assert_eq!(held.state().qd, Vector6::zeros());
+        let mut freed = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+        freed.advance(&push(1.1), &Vector6::zeros(), 0.1);
+        assert!(freed.state().q[1] - q0[1] > 1e-5, "joint 2 moved forward");
+        assert!(freed.state().qd[1] > 0.0);
+    }
+
+    #[test]
+    fn stick_slip_stops_a_sliding_joint_exactly_and_keeps_it_stopped() {
+        // Joint 4 spun up at 0.5 rad/s with gravity held: kinetic friction
+        // brakes it; at the located reversal it sticks (|G|Tc < Fs) and stays
+        // stopped, its rate exactly 0, with no chatter afterwards.
+        let arm = puma560();
+        let q0 = Vector6::from(QZ);
+        let law = PlantFriction::StickSlip {
+            stiction_ratio: 1.5,
+        };
+        let mut plant = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+        plant.state.qd[3] = 0.5;
+        let g = arm.gravity_load(&q0);
+        let mut stopped_at = None;
+        for k in 0..200 {
+            plant.advance(&g, &Vector6::zeros(), 0.01);
+            if stopped_at.is_none() && plant.state().qd.amax() == 0.0 {
+                stopped_at = Some((k, plant.state().q));
+            }
+        }
+        let (_, q_stop) = stopped_at.expect("the joint stopped");
+        assert_eq!(plant.state().qd, Vector6::zeros());
+        assert_eq!(plant.state().q, q_stop, "no creep after sticking");
+    }
+
+    #[test]
+    fn every_law_keeps_a_resting_arm_at_rest_without_gaining_energy() {
+        // Gravity held exactly, the arm at rest: kinetic energy must stay at
+        // rounding level for 2 s under each law (a law that chatters or
+        // creeps at rest would show up here).
+        let arm = puma560();
+        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        for (name, law) in laws() {
+            for h in [0.01, 0.001] {
+                let law = match law {
+                    PlantFriction::LuGre(_) => {
+                        PlantFriction::LuGre(LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01))
+                    }
+                    other => other,
+                };
+                let mut plant = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+                let g = arm.gravity_load(&q0);
+                for _ in 0..(2.0 / h) as usize {
+                    plant.advance(&g, &Vector6::zeros(), h);
+                }
+                let qd = plant.state().qd;
+                let energy = 0.5 * qd.dot(&(arm.inertia(&plant.state().q, true) * qd));
+                assert!(energy < 1e-20, "{name} at h = {h}: {energy}");
+                assert!((plant.state().q - q0).amax() < 1e-9, "{name}");
+            }
+        }
+    }
+
+    #[test]
+    fn lugre_slides_at_the_stribeck_level() {
+        // Joint 1 pushed at 3·|G|Tc⁺ beyond gravity for 0.5 s: once it
+        // slides the bristles sit at their steady deflection, so the friction
+        // is the Stribeck curve at the joint's rate (1 % allows the
+        // relaxation still going on as the rate grows).
+        let arm = puma560();
+        let q0 = Vector6::from(QZ);
+        let l = LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01);
+        let mut plant = Plant::new(arm, Friction::Full, PlantFriction::LuGre(l), 1e-3, q0);
+        let mut tau = arm.gravity_load(&q0);
+        tau[0] += 3.0 * arm.links[0].joint_coulomb().0;
+        for _ in 0..50 {
+            plant.advance(&tau, &Vector6::zeros(), 0.01);
+        }
+        let v = plant.state().qd[0];
+        assert!(v > 0.1, "sliding: {v}");
+        let f = l.friction(0, v, plant.bristle()[0]);
+        let want = l.steady_friction(0, v);
+        assert!((f - want).abs() < 0.01 * want, "{f} vs {want}");
+    }
+
+    #[test]
+    fn a_delayed_command_acts_from_its_time_on() {
+        // With a 3 ms delay at h = 10 ms the plant sees the previous torque
+        // for 3 ms, then the new one: the same as an undelayed plant driven
+        // by the two torques over 3 ms and 7 ms (rounding: 1e-12 rad).
+        let arm = puma560();
+        let q0 = Vector6::from(QZ);
+        let g = arm.gravity_load(&q0);
+        let kick = g + Vector6::new(20.0, 0.0, 5.0, 0.0, 0.0, 1.0);
+        let mut delayed = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
+            .with_input_delay(0.003, 0.01);
+        let mut split = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
+        let z = Vector6::zeros();
+        delayed.advance(&kick, &z, 0.01);
+        delayed.advance(&g, &z, 0.01);
+        split.advance(&g, &z, 0.003);
+        split.advance(&kick, &z, 0.007);
+        split.advance(&kick, &z, 0.003);
+        split.advance(&g, &z, 0.007);
+        assert!((delayed.state().q - split.state().q).amax() < 1e-12);
+        assert!(delayed.state().q[0] > q0[0] + 1e-5, "the kick acted");
+        // A zero delay is no delay: bit for bit.
+        let mut a = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
+            .with_input_delay(0.0, 0.01);
+        let mut b = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
+        a.advance(&kick, &z, 0.01);
+        b.advance(&kick, &z, 0.01);
+        assert_eq!(a.state(), b.state());
+    }
+
+    #[test]
+    fn torque_noise_is_seeded_and_of_its_size() {
+        let arm = puma560();
+        let q0 = Vector6::from(QZ);
+        let make = |seed| {
+            Plant::new(arm, Friction::Viscous, CoulombModel::DEFAULT, 1e-3, q0)
+                .with_torque_noise([0.5; 6], seed)
+        };
+        let g = arm.gravity_load(&q0);
+        let (mut a, mut b, mut c) = (make(1), make(1), make(2));
+        for _ in 0..10 {
+            a.advance(&g, &Vector6::zeros(), 0.01);
+            b.advance(&g, &Vector6::zeros(), 0.01);
+            c.advance(&g, &Vector6::zeros(), 0.01);
+        }
+        assert_eq!(a.state(), b.state());
+        assert_ne!(a.state(), c.state());
+        assert!(a.state().qd.amax() > 0.0, "the noise moved the arm");
+        let quiet = Plant::new(arm, Friction::Viscous, CoulombModel::DEFAULT, 1e-3, q0)
+            .with_torque_noise([0.0; 6], 1);
+        assert!(quiet.torque_noise.is_none());
     }
 }

@@ -27,6 +27,12 @@ pub struct ServeSimArgs {
     /// Point mass at the flange [kg].
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     payload_kg: f64,
+    /// A configuration TOML whose [plant] table (Coulomb law, friction and
+    /// inertia scales, payload, delay, torque noise) and run.plant_step
+    /// describe the virtual arm, as `simulate` builds it (e.g. a file with
+    /// `[plant] coulomb = "tanh"`).
+    #[arg(long, value_name = "FILE")]
+    plant: Option<PathBuf>,
     /// Standard deviation of the Gaussian noise on each reported angle [rad].
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     noise_std: f64,
@@ -66,7 +72,16 @@ pub fn run(args: ServeSimArgs) -> Result<(), CliError> {
         )));
     }
     let q0 = parse_pose(&args.q0).map_err(user)?;
-    let plant = puma_plant(q0, args.payload_kg).map_err(user)?;
+    let plant_config = match &args.plant {
+        Some(path) => {
+            let c = puma_mpc::config::load(path).map_err(|e| CliError::User(anyhow!(e)))?;
+            puma_mpc::config::validate(&c, &path.display().to_string())
+                .map_err(|e| CliError::User(anyhow!(e)))?;
+            Some(c)
+        }
+        None => None,
+    };
+    let plant = puma_plant(q0, args.payload_kg, plant_config.as_ref()).map_err(user)?;
     let settings = ServeSimSettings {
         session: SessionSettings {
             period: args.period,

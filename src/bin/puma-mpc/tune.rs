@@ -5,8 +5,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
 use clap::{Args, Subcommand};
-use puma_mpc::experiments::grid::Grid;
-use puma_mpc::experiments::tune::{merge, run_tune, MergeReport, Shard, TuneError, TuneOptions};
+use puma_mpc::experiments::grid::{Aggregate, Grid};
+use puma_mpc::experiments::scenarios::ScenarioSet;
+use puma_mpc::experiments::tune::{
+    column, merge, run_tune, MergeReport, Shard, TuneError, TuneOptions,
+};
 use puma_mpc::experiments::tune_points::SimulationPoints;
 use puma_mpc::io::run_dir::default_dir_named;
 
@@ -39,6 +42,14 @@ pub struct TuneArgs {
     /// How many of the best points to list and keep in best.csv.
     #[arg(long, value_name = "K", default_value_t = 10)]
     top: usize,
+    /// Scenario file: run every point on every scenario and rank by the
+    /// aggregate of their objectives (results.csv gains objective_<name>
+    /// columns).
+    #[arg(long, value_name = "FILE")]
+    scenarios: Option<PathBuf>,
+    /// How the scenarios' objectives combine: worst (default) or mean.
+    #[arg(long, value_name = "HOW", value_parser = Aggregate::parse)]
+    aggregate: Option<Aggregate>,
     /// Stop after this many points (the rest can be resumed).
     #[arg(long, value_name = "N", hide = true)]
     max_points: Option<usize>,
@@ -85,7 +96,17 @@ pub fn run(args: TuneArgs) -> Result<(), CliError> {
     let grid_path = args
         .grid
         .ok_or_else(|| CliError::User(anyhow!("--grid is required")))?;
-    let grid = Grid::from_file(&grid_path).map_err(|e| classify(e.into()))?;
+    let mut grid = Grid::from_file(&grid_path).map_err(|e| classify(e.into()))?;
+    if let Some(file) = &args.scenarios {
+        let set = ScenarioSet::load(file).map_err(|e| CliError::User(anyhow!(e)))?;
+        grid.scenarios = Some(set);
+    }
+    if let Some(a) = args.aggregate {
+        if grid.scenarios.is_none() {
+            return Err(CliError::User(anyhow!("--aggregate needs --scenarios")));
+        }
+        grid.objective.aggregate = a;
+    }
     let out = args.out.unwrap_or_else(default_out);
     let jobs = match args.jobs {
         Some(n) => n as usize,
@@ -95,6 +116,10 @@ pub fn run(args: TuneArgs) -> Result<(), CliError> {
     let eval = SimulationPoints {
         reference_file: args.reference,
         origin: grid_path.display().to_string(),
+        scenarios: grid
+            .scenarios
+            .clone()
+            .map(|s| (s, grid.objective.aggregate)),
     };
     let opts = TuneOptions {
         out: out.clone(),
@@ -125,8 +150,9 @@ pub fn run(args: TuneArgs) -> Result<(), CliError> {
 }
 
 fn print_ranking(report: &MergeReport, top: usize, out: &std::path::Path) {
-    let n = report.header.len();
-    let axes = &report.header[2..n - 37];
+    let h = &report.header;
+    let first_metric = column(h, "rms_error1").unwrap_or(2);
+    let axes = &h[2..first_metric];
     println!(
         "{} points: {} finished, {} invalid; best {} of them:",
         report.grid_points,
@@ -145,7 +171,7 @@ fn print_ranking(report: &MergeReport, top: usize, out: &std::path::Path) {
     println!("{line}");
     for (r, p) in report.ranked.iter().take(top).enumerate() {
         let mut line = format!("{:>4} {:>6}", r + 1, p.row[0]);
-        for v in &p.row[2..n - 37] {
+        for v in &p.row[2..first_metric] {
             let first = v.split(';').next().unwrap_or(v);
             let shown = if v.contains(';') {
                 format!("{first};…")
@@ -154,7 +180,7 @@ fn print_ranking(report: &MergeReport, top: usize, out: &std::path::Path) {
             };
             line.push_str(&format!(" {shown:>16}"));
         }
-        let rms: f64 = p.row[n - 37..n - 31]
+        let rms: f64 = p.row[first_metric..first_metric + 6]
             .iter()
             .filter_map(|s| s.parse::<f64>().ok())
             .sum::<f64>()
