@@ -8,6 +8,7 @@
 //! | `offset-free` | a constant disturbance torque: does the error go to 0? | `experiments/offset_free.toml` |
 //! | `sampling` | h ∈ {10, 5, 2, 1} ms at a fixed 1.5 s look-ahead | `experiments/paper.toml` |
 //! | `noise` | measurement noise and encoder quantisation, Kalman filter vs raw measurements | `experiments/paper.toml` |
+//! | `robustness` | PD, PID, LQR, the paper's MPC and the robust MPC on the lab scenario set | `experiments/robust.toml` |
 //!
 //! A study writes `<out>/<study>/`: `table.md` (every table, with the
 //! question and notes), one CSV per table, its figures (PNG; the headline
@@ -20,6 +21,7 @@
 pub mod mismatch;
 pub mod noise;
 pub mod offset_free;
+pub mod robustness;
 pub mod sampling;
 mod table;
 pub mod torque_limits;
@@ -54,16 +56,19 @@ pub enum StudyKind {
     Sampling,
     /// Measurement noise and quantisation, Kalman vs raw.
     Noise,
+    /// Every outer loop on the lab scenario set.
+    Robustness,
 }
 
 impl StudyKind {
     /// Every study, in the order `all` runs them.
-    pub const ALL: [StudyKind; 5] = [
+    pub const ALL: [StudyKind; 6] = [
         StudyKind::TorqueLimits,
         StudyKind::Mismatch,
         StudyKind::OffsetFree,
         StudyKind::Sampling,
         StudyKind::Noise,
+        StudyKind::Robustness,
     ];
 
     /// The name users type (and the study's directory name).
@@ -74,6 +79,7 @@ impl StudyKind {
             StudyKind::OffsetFree => "offset-free",
             StudyKind::Sampling => "sampling",
             StudyKind::Noise => "noise",
+            StudyKind::Robustness => "robustness",
         }
     }
 
@@ -82,6 +88,7 @@ impl StudyKind {
         match self {
             StudyKind::TorqueLimits => "experiments/torque_limits.toml",
             StudyKind::OffsetFree => "experiments/offset_free.toml",
+            StudyKind::Robustness => "experiments/robust.toml",
             StudyKind::Mismatch | StudyKind::Sampling | StudyKind::Noise => {
                 "experiments/paper.toml"
             }
@@ -104,7 +111,7 @@ impl FromStr for StudyKind {
             .find(|k| k.as_str() == s)
             .ok_or_else(|| {
                 format!(
-                    "unknown study `{s}` (valid: torque-limits, mismatch, offset-free, sampling, noise)"
+                    "unknown study `{s}` (valid: torque-limits, mismatch, offset-free, sampling, noise, robustness)"
                 )
             })
     }
@@ -276,6 +283,7 @@ pub fn run_study(request: &StudyRequest) -> Result<StudyOutcome, StudyError> {
         StudyKind::OffsetFree => offset_free::study(&base)?,
         StudyKind::Sampling => sampling::study(&base)?,
         StudyKind::Noise => noise::study(&base)?,
+        StudyKind::Robustness => robustness::study(&base, Path::new(robustness::LAB_SCENARIOS))?,
     };
     write_result(dir.path(), request, &origin, &result)?;
     let dir = dir.commit()?;
