@@ -42,9 +42,9 @@ use std::ops::Range;
 
 use faer::Mat;
 
+use super::error::MpcError;
 use super::joint_search::{CallExtremes, JointSearches, PredictedErrorSearch};
 use super::model::{AugState, N_AUG, N_JOINTS};
-use super::mpc::MpcError;
 use super::prediction::CondensedPrediction;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 

@@ -36,9 +36,10 @@ use nalgebra::Vector6;
 
 use super::computed_torque::ComputedTorque;
 use super::discretise::tracking_error_model;
+use super::error::MpcError;
 use super::kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 use super::model::{AugState, AugmentedModel};
-use super::mpc::{MpcError, MpcSettings, StateEstimation};
+use super::mpc::{MpcSettings, StateEstimation};
 use super::outer_loops::{ErrorState, OuterLoop, OuterLoopSettings};
 use super::prediction::ReferencePreview;
 use super::torque::TorqueInput;

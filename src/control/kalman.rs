@@ -18,8 +18,8 @@
 
 use nalgebra::{DMatrix, SMatrix, Vector6};
 
+use super::error::MpcError;
 use super::model::{AugState, AugmentedModel, N_AUG, N_JOINTS};
-use super::mpc::MpcError;
 use super::riccati::{solve_dare, spectral_radius};
 
 /// Noise levels of the filter's model.

@@ -4,6 +4,7 @@ pub mod computed_torque;
 pub mod constraints;
 pub mod control_loop;
 pub mod discretise;
+mod error;
 mod joint_search;
 pub mod kalman;
 pub mod model;
@@ -22,11 +23,11 @@ pub use control_loop::{
     ControlError, ControlInput, ControlLoop, ControlLoopSettings, ControlOutput, Estimation,
     QpStepInfo,
 };
+pub use error::MpcError;
 pub use kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 pub use model::{AugState, AugmentedModel, TrackingErrorModel, N_AUG, N_JOINTS};
 pub use mpc::{
-    error_rate, FallbackPolicy, MpcController, MpcError, MpcSettings, MpcTuning, StateEstimation,
-    StepRecord,
+    error_rate, FallbackPolicy, MpcController, MpcSettings, MpcTuning, StateEstimation, StepRecord,
 };
 pub use outer_loops::{ErrorState, LqrLoop, OuterLoop, OuterLoopSettings, PdLoop, PidLoop};
 pub use prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};

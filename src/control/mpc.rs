@@ -29,60 +29,15 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector6;
 
 use super::constraints::{ConstraintBlock, ConstraintSpec, MpcConstraints};
-use super::discretise::{tracking_error_model, DiscretiseError};
+use super::discretise::tracking_error_model;
+pub use super::error::MpcError;
 use super::kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 use super::model::{AugState, AugmentedModel, N_JOINTS};
 use super::prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
-use super::riccati::RiccatiError;
 use super::torque::{TorqueBlock, TorqueConstraints, TorqueInput, TorqueLimits, TorqueModel};
 use crate::qp::{
     build_solver, ConstraintRhs, QpData, QpError, QpSettings, QpSolver, QpStatus, SolverKind,
 };
-
-/// Errors of the predictive controller: bad tuning or constraints at set-up,
-/// bad measurements or previews per sample.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum MpcError {
-    /// A tuning value is out of range.
-    #[error("MPC tuning: {0}")]
-    Tuning(String),
-    /// A bound is unusable.
-    #[error("MPC constraints: {0}")]
-    Constraint(String),
-    /// The QP solver could not be set up.
-    #[error(transparent)]
-    Qp(#[from] QpError),
-    /// The model could not be discretised.
-    #[error(transparent)]
-    Discretise(#[from] DiscretiseError),
-    /// The Kalman filter's Riccati equation failed.
-    #[error(transparent)]
-    Riccati(#[from] RiccatiError),
-    /// A reference preview of the wrong length.
-    #[error("reference preview has {got} values, the horizon needs 6p = {expected}")]
-    PreviewLength {
-        /// 6p.
-        expected: usize,
-        /// What was given.
-        got: usize,
-    },
-    /// NaN or infinity in a per-sample input (named).
-    #[error("non-finite value in the {0}")]
-    NonFinite(&'static str),
-    /// The measured-state mode needs ė: use [`MpcController::step_with_rate`].
-    #[error("state estimation is `measured`: the step needs the error rate too")]
-    RateRequired,
-    /// Torque limits need the inner loop's model at construction.
-    #[error("torque limits need the controller's arm model: build with MpcController::with_torque_model")]
-    TorqueModelRequired,
-    /// A controller with torque limits needs the measured angles and the
-    /// reference ahead: use [`MpcController::step_with_torque`].
-    #[error("the controller has torque limits: the step needs the measured angles and the reference ahead")]
-    TorqueInputRequired,
-    /// A torque-aware step was given no reference point.
-    #[error("the reference ahead of a torque-aware step is empty")]
-    EmptyReference,
-}
 
 /// The tuning of Section 3.4: period, horizons, weights.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -14,7 +14,8 @@
 use nalgebra::{DMatrix, SMatrix, Vector6};
 
 use super::discretise::tracking_error_model;
-use super::mpc::{MpcController, MpcError, MpcSettings};
+use super::error::MpcError;
+use super::mpc::{MpcController, MpcSettings};
 use super::riccati::solve_dare;
 use super::torque::TorqueModel;
 

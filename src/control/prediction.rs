@@ -19,8 +19,8 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 use nalgebra::{SMatrix, Vector6};
 
+use super::error::MpcError;
 use super::model::{AugState, AugmentedModel, N_AUG, N_JOINTS};
-use super::mpc::MpcError;
 
 /// The future target T of the controlled output z over the horizon.
 #[derive(Clone, Copy, Debug, Default)]

@@ -59,8 +59,8 @@ use nalgebra::{Matrix6, Vector6};
 
 use super::computed_torque::ComputedTorque;
 use super::constraints::{MpcConstraints, MpcRhs, SoftPenalty};
+use super::error::MpcError;
 use super::model::N_JOINTS;
-use super::mpc::MpcError;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 use crate::reference::RefPoint;
 use crate::robot::{DynamicsOptions, SerialArm};

@@ -25,8 +25,9 @@ use ::clarabel::solver::{
 };
 use faer::MatRef;
 
-use super::factory::check_qp_data;
-use super::{check_row_update, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
+use super::{
+    check_qp_data, check_row_update, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus,
+};
 
 /// Settings of [`ClarabelSolver`].
 #[derive(Clone, Debug, PartialEq)]

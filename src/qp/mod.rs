@@ -33,7 +33,7 @@ mod unconstrained;
 
 pub use self::clarabel::{ClarabelSettings, ClarabelSolver};
 pub use active_set::{ActiveSetSettings, ActiveSetSolver};
-pub use factory::{build_solver, check_qp_data, QpSettings};
+pub use factory::{build_solver, QpSettings};
 pub use kkt::{kkt_residuals, KktResiduals};
 pub use unconstrained::{max_violation, UnconstrainedSolver};
 
@@ -251,6 +251,47 @@ pub trait QpSolver: Send {
             self.name()
         )))
     }
+}
+
+/// An error unless P is square n × n and finite, Ω is n_rows × n and finite,
+/// and the row groups (if any) partition `0..n_rows`.
+pub fn check_qp_data(data: &QpData) -> Result<(), QpError> {
+    let n = data.hessian.nrows();
+    if data.hessian.ncols() != n {
+        return Err(QpError::Dimension(format!(
+            "P is {}×{}",
+            n,
+            data.hessian.ncols()
+        )));
+    }
+    if data.constraints.ncols() != n {
+        return Err(QpError::Dimension(format!(
+            "Ω has {} columns, P is {n}×{n}",
+            data.constraints.ncols()
+        )));
+    }
+    let finite =
+        |m: &Mat<f64>| (0..m.ncols()).all(|c| m.col_as_slice(c).iter().all(|v| v.is_finite()));
+    if !finite(&data.hessian) || !finite(&data.constraints) {
+        return Err(QpError::Dimension("P or Ω holds a non-finite entry".into()));
+    }
+    if !data.row_groups.is_empty() {
+        let mut seen = vec![false; data.n_rows()];
+        for (g, group) in data.row_groups.iter().enumerate() {
+            for &r in &group.rows {
+                if r >= seen.len() || seen[r] {
+                    return Err(QpError::Dimension(format!(
+                        "row group {g} holds row {r} twice or out of range"
+                    )));
+                }
+                seen[r] = true;
+            }
+        }
+        if let Some(r) = seen.iter().position(|s| !s) {
+            return Err(QpError::Dimension(format!("row {r} is in no row group")));
+        }
+    }
+    Ok(())
 }
 
 /// The checks every [`QpSolver::update_rows`] shares: the rows fit Ω

@@ -6,8 +6,7 @@ use std::time::Instant;
 
 use faer::Side;
 
-use super::factory::check_qp_data;
-use super::{ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
+use super::{check_qp_data, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
 
 /// Minimises `½θᵀPθ + qᵀθ` ignoring Ω (it reports `Optimal` for the
 /// unconstrained problem; use [`max_violation`] to see whether that point is

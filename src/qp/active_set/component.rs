@@ -15,7 +15,7 @@
 use crate::qp::{ConstraintRhs, QpStatus};
 
 use super::dense::{self, at, column_pair, dot, Givens};
-use super::ActiveSetSettings;
+use super::settings::ActiveSetSettings;
 
 /// Groups with fewer rows are scanned row by row, larger ones column by
 /// column (vectorised across rows).
