@@ -2,20 +2,24 @@
 //! p ∈ {10, 50}, m = 2) writes `bench.csv` with exactly the issue's
 //! columns, every solver matches the reference to 1e-6, `feasible` is
 //! `max_us < h`; the export reads back bit for bit and its θ is the
-//! optimum of its (P, q, Ω, ω) by the KKT conditions; bad flags exit 2 with
+//! optimum of its (P, q, Ω, ω) by the KKT conditions; a torque-aware
+//! export reads back and re-solves to its recorded θ; bad flags exit 2 with
 //! one line.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use faer::Mat;
 use nalgebra::{DMatrix, DVector};
 use puma_mpc::control::AugState;
 use puma_mpc::experiments::bench_qp::{
     case_settings, load_config, report::quantile, BenchCase, QpFormer, QpSample, RecordedPreview,
-    CSV_COLUMNS,
+    SampleQp, CSV_COLUMNS, OBJECTIVE_TOLERANCE, ROW_TOLERANCE,
 };
 use puma_mpc::io::npy::read_f64;
-use puma_mpc::qp::SolverKind;
+use puma_mpc::qp::{
+    ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus, SolverKind,
+};
 
 fn repo(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
@@ -444,19 +448,143 @@ fn a_torque_aware_configuration_is_benchmarked_on_its_coupled_qp() {
         "no torque row bound in the window: {case}"
     );
 
-    // --export is refused for it, before any work.
-    let refused = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+    // The judge columns: within 1e-6 nothing is judged.
+    assert_eq!(active_set[col("verdict")], "ok");
+    assert_eq!(active_set[col("wrong_by")], "");
+    assert_eq!(active_set[col("judged_steps")], "0");
+}
+
+#[test]
+fn a_torque_aware_export_reads_back_and_solves_to_the_recorded_solution() {
+    // experiments/torque_limits.toml on the aggressive reference, where the
+    // torque rows bind (checked below): --export writes the reference
+    // controller's QPs with their per-sample torque rows.
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, qps) = (tmp.path().join("out"), tmp.path().join("qps"));
+    let (m, steps) = (3, 25);
+    let result = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
         .current_dir(tmp.path())
         .arg("bench-qp")
-        .arg("--config")
-        .arg(repo("experiments/torque_limits.toml"))
         .arg("--ref")
         .arg(repo("data/steps_aggressive.csv"))
-        .args(["--export", "qps", "--out", "out2"])
+        .arg("--config")
+        .arg(repo("experiments/torque_limits.toml"))
+        .args(["--h", "0.01", "--p", "150", "--m", &m.to_string()])
+        .args(["--solver", "active-set", "--steps", &steps.to_string()])
+        .arg("--out")
+        .arg(&out)
+        .arg("--export")
+        .arg(&qps)
         .output()
         .unwrap();
-    assert_eq!(refused.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&refused.stderr);
-    assert!(stderr.contains("--export is not available"), "{stderr}");
-    assert!(!tmp.path().join("out2").exists() && !tmp.path().join("qps").exists());
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "bench-qp failed: {stderr}");
+    let dir = qps.join(BenchCase { h: 0.01, p: 150, m }.dir_name());
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["torque_aware"], true);
+    let (n, nr) = (
+        index["n_var"].as_u64().unwrap() as usize,
+        index["n_rows"].as_u64().unwrap() as usize,
+    );
+    let first = index["torque_rows"]["first_row"].as_u64().unwrap() as usize;
+    let n_dyn = index["torque_rows"]["rows"].as_u64().unwrap() as usize;
+    // 2·6 torque rows on each of the m − 1 bounded moves, then one −s ≤ 0
+    // row per torque slack (u, Δu and z are unbounded in this file).
+    assert_eq!((n, nr), (6 * m + 12, 12 * (m - 1) + 12));
+    assert_eq!((first, n_dyn), (0, 12 * (m - 1)));
+    let blocks: Vec<&str> = index["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["block"].as_str().unwrap())
+        .collect();
+    assert!(
+        blocks.ends_with(&["tau_up", "tau_lo", "tau_slack"]),
+        "{blocks:?}"
+    );
+
+    let big_p = read_f64(&dir.join("P.npy")).unwrap();
+    let big_omega = read_f64(&dir.join("Omega.npy")).unwrap();
+    let rows = read_f64(&dir.join("Omega_torque.npy")).unwrap();
+    let q = read_f64(&dir.join("q.npy")).unwrap();
+    let omega = read_f64(&dir.join("omega.npy")).unwrap();
+    let theta = read_f64(&dir.join("theta.npy")).unwrap();
+    assert_eq!(big_p.shape, vec![n as u64, n as u64]);
+    assert_eq!(big_omega.shape, vec![nr as u64, n as u64]);
+    assert_eq!(rows.shape, vec![steps as u64, n_dyn as u64, n as u64]);
+    assert_eq!(q.shape, vec![steps as u64, n as u64]);
+    assert_eq!(omega.shape, vec![steps as u64, nr as u64]);
+    assert_eq!(theta.shape, vec![steps as u64, n as u64]);
+    // Omega.npy holds the first sample's torque rows.
+    assert_eq!(
+        bits(&big_omega.data[first * n..(first + n_dyn) * n]),
+        bits(&rows.data[..n_dyn * n])
+    );
+
+    // Solve every exported QP afresh with the active-set solver (cold) and
+    // compare with the recorded reference θ (Clarabel at 1e-13, within
+    // ~1e-8 of the KKT-exact solutions: TORQUE_REFERENCE_TOLERANCE). The
+    // bound is the benchmark's own 1e-6; the solution also holds every row
+    // to 1e-8 and its objective is no worse than the recorded one's by more
+    // than 1e-9 relative (the judge's tolerances).
+    let mk = |data: &[f64], r: usize, c: usize| Mat::from_fn(r, c, |i, j| data[i * c + j]);
+    let mut omega_k = mk(&big_omega.data, nr, n);
+    let hessian = mk(&big_p.data, n, n);
+    let (mut worst, mut moved_rows, mut active_torque) = (0.0f64, 0, 0);
+    for k in 0..steps {
+        let block = &rows.data[k * n_dyn * n..(k + 1) * n_dyn * n];
+        for r in 0..n_dyn {
+            for c in 0..n {
+                omega_k[(first + r, c)] = block[r * n + c];
+            }
+        }
+        if k > 0 && block != &rows.data[..n_dyn * n] {
+            moved_rows += 1;
+        }
+        let data = QpData {
+            hessian: hessian.clone(),
+            constraints: omega_k.clone(),
+            row_groups: vec![],
+        };
+        let mut solver = ActiveSetSolver::new(&data, ActiveSetSettings::default()).unwrap();
+        let (qk, wk) = (
+            &q.data[k * n..(k + 1) * n],
+            &omega.data[k * nr..(k + 1) * nr],
+        );
+        let mut th = vec![0.0; n];
+        let info = solver.solve(qk, &DenseRhs(wk), false, &mut th);
+        assert_eq!(info.status, QpStatus::Optimal, "step {k}");
+        active_torque += solver
+            .active_rows()
+            .iter()
+            .filter(|&&r| r < first + n_dyn)
+            .count();
+        let recorded = &theta.data[k * n..(k + 1) * n];
+        let dev = th
+            .iter()
+            .zip(recorded)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        worst = worst.max(dev);
+        let qp = SampleQp {
+            hessian: hessian.as_ref(),
+            constraints: omega_k.as_ref(),
+            q: qk,
+            omega: wk,
+        };
+        assert!(qp.max_violation(&th) <= ROW_TOLERANCE, "step {k}");
+        let (quad, lin) = qp.objective_terms(recorded);
+        let scale = (quad.abs() + lin.abs()).max(1.0);
+        assert!(
+            (qp.objective(&th) - qp.objective(recorded)) / scale <= OBJECTIVE_TOLERANCE,
+            "step {k}"
+        );
+    }
+    eprintln!(
+        "torque export: max |θ − θ_recorded| = {worst:.1e}, {active_torque} active torque rows"
+    );
+    assert!(worst <= 1e-6, "max |θ − θ_recorded| = {worst}");
+    // The rows do change per sample, and they bind somewhere in the window.
+    assert!(moved_rows > 0 && active_torque > 0);
 }

@@ -20,20 +20,26 @@
 //!    the sequence several times (at most 5 passes within 1 s) and a step's
 //!    time is its minimum over the passes, which removes interference from
 //!    other processes, not work of the solver.
-//! 3. Every solution is compared with the reference's; a solver off by more
-//!    than [`DEVIATION_TOLERANCE`] or not optimal on some step is reported as
-//!    wrong or failed. A non-reference solver whose warm-up steps take more
-//!    than 100·h on average is skipped, with the reason.
+//! 3. Every solution is compared with the reference's. A solver not optimal
+//!    on some step has failed. A step more than [`DEVIATION_TOLERANCE`] off
+//!    is judged on its QP ([`judge`]): the solver is wrong there if its
+//!    objective is worse than the reference's by more than
+//!    [`OBJECTIVE_TOLERANCE`] (relative) or it violates a row by more than
+//!    [`ROW_TOLERANCE`], and the report says which. A non-reference solver
+//!    whose warm-up steps take more than 100·h on average is skipped, with
+//!    the reason.
 //!
 //! A torque-aware configuration (`[torque] enabled = true`) is recorded as
 //! its measurements instead and replayed through a whole controller per
 //! solver, because its torque rows depend on the previous sample's plan
 //! ([`torque_replay`]): the timed step is then the controller's whole step.
-//! `--export` is not available for it.
+//! Each replay records the QPs its controller posed; `--export` writes the
+//! reference's, with the per-sample torque rows ([`export`]).
 //!
 //! Everything runs on one thread.
 
 pub mod export;
+pub mod judge;
 pub mod plan;
 pub mod replay;
 pub mod report;
@@ -43,6 +49,9 @@ pub mod torque_replay;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+pub use judge::{
+    Judgement, NoQps, PlainQps, RecordedQps, SampleQp, StepQps, OBJECTIVE_TOLERANCE, ROW_TOLERANCE,
+};
 pub use plan::{BenchCase, BenchFlags, BenchPlan, FlagError, Horizons};
 pub use replay::{
     QpFormer, ReplayController, ReplaySettings, SolverRun, REFERENCE_SOLVER, REFERENCE_TOLERANCE,
@@ -250,11 +259,6 @@ pub fn run_bench_qp(
         None => default_out_dir(Path::new("runs")),
     };
     let torque_aware = base.torque.enabled;
-    if torque_aware && request.export.is_some() {
-        return Err(BenchError::Input(format!(
-            "{config_origin}: --export is not available with [torque] enabled (its QPs carry the controller's history, see bench-qp's documentation)"
-        )));
-    }
     if let Some(export) = &request.export {
         if inside(export, &target) || inside(&target, export) {
             return Err(BenchError::Input(format!(
@@ -380,19 +384,34 @@ pub fn run_bench_qp(
             }
             Recorded::Torque(seq) => (seq.n_var, seq.n_rows),
         };
+        // The QPs a run is judged on: the recorded ones, or (torque-aware)
+        // each run's own.
+        let mut own_qps: Vec<Option<Box<RecordedQps>>> =
+            runs.iter_mut().map(|r| r.recorded.take()).collect();
         let reference = &runs[0];
         for &kind in &plan.solvers {
-            let run = runs
+            let i = runs
                 .iter()
-                .find(|r| r.solver == kind)
-                .expect("every solver ran");
+                .position(|r| r.solver == kind)
+                .ok_or_else(|| BenchError::Internal(format!("solver {kind} did not run")))?;
+            let mut plain;
+            let mut none = NoQps;
+            let qps: &mut dyn StepQps = match (&recorded, own_qps[i].as_deref_mut()) {
+                (Recorded::Plain(seq), _) => {
+                    plain = PlainQps::new(QpFormer::new(&settings).map_err(setup_err)?, seq);
+                    &mut plain
+                }
+                (Recorded::Torque(_), Some(own)) => own,
+                (Recorded::Torque(_), None) => &mut none,
+            };
             rows.push(BenchRow::new(
                 case,
                 n_var,
                 n_rows,
-                run,
+                &runs[i],
                 reference,
                 kind == REFERENCE_SOLVER,
+                qps,
             ));
         }
         let (run_samples, first_sample, steps, loop_theta, loop_non_optimal) = match &recorded {
@@ -434,7 +453,7 @@ pub fn run_bench_qp(
             },
             max_active: reference.active.iter().copied().max().unwrap_or(0),
         });
-        if let (Some(ex), Recorded::Plain(seq)) = (&export, &recorded) {
+        if let Some(ex) = &export {
             let dir = ex.path().join(case.dir_name());
             std::fs::create_dir(&dir).map_err(|e| output_error(&dir, e))?;
             let listed: Vec<&SolverRun> = plan
@@ -442,8 +461,16 @@ pub fn run_bench_qp(
                 .iter()
                 .filter_map(|k| runs.iter().find(|r| r.solver == *k))
                 .collect();
-            export::write_case(&dir, case, seq, reference, &listed)
-                .map_err(|e| output_error(&dir, e))?;
+            match &recorded {
+                Recorded::Plain(seq) => export::write_case(&dir, case, seq, reference, &listed),
+                Recorded::Torque(seq) => {
+                    let own = own_qps[0].as_deref().ok_or_else(|| {
+                        BenchError::Internal("the reference's QPs were not recorded".into())
+                    })?;
+                    export::write_torque_case(&dir, case, seq, own, reference, &listed)
+                }
+            }
+            .map_err(|e| output_error(&dir, e))?;
         }
     }
     progress(&Progress {
@@ -459,6 +486,8 @@ pub fn run_bench_qp(
         reference_file: request.reference.display().to_string(),
         reference_solver: REFERENCE_SOLVER.as_str().to_string(),
         deviation_tolerance: DEVIATION_TOLERANCE,
+        objective_tolerance: OBJECTIVE_TOLERANCE,
+        row_tolerance: ROW_TOLERANCE,
         warmup_steps: request.replay.warmup_steps,
         skip_factor: request.replay.skip_factor,
         max_passes: request.replay.max_passes,

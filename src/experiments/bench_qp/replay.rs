@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector6;
 
+use super::judge::RecordedQps;
 use super::sequence::{QpSample, QpSequence};
 use crate::control::discretise::tracking_error_model;
 use crate::control::{
@@ -259,6 +260,10 @@ pub struct SolverRun {
     pub theta: Vec<f64>,
     /// Why the solver was not run over the whole sequence, if it was not.
     pub skipped: Option<String>,
+    /// The QPs of the timed steps as this solver's controller posed them,
+    /// where they are its own (torque-aware replays); `None` where every
+    /// solver solves the recorded sequence's QPs.
+    pub recorded: Option<Box<RecordedQps>>,
 }
 
 impl SolverRun {
@@ -302,6 +307,7 @@ pub fn replay(
         passes: 0,
         max_single: Duration::ZERO,
         skipped: None,
+        recorded: None,
     };
     let warmup = settings.warmup_steps.min(n);
     let record = |run: &mut SolverRun, ctl: &ReplayController, t: Duration, s: ReplayStep| {

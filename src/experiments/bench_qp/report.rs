@@ -5,13 +5,20 @@ use std::io::Write;
 
 use serde::Serialize;
 
+use super::judge::{judge, Judgement, StepQps, OBJECTIVE_TOLERANCE, ROW_TOLERANCE};
 use super::plan::BenchCase;
 use super::replay::{deviation_from_reference, SolverRun};
 use crate::experiments::machine::MachineInfo;
 use crate::qp::QpStatus;
 
-/// The columns of `bench.csv`, exactly.
-pub const CSV_COLUMNS: [&str; 15] = [
+/// The columns of `bench.csv`, exactly. The last five say how a row was
+/// judged: `verdict` (`reference`, `ok`, `wrong`, `failed` or `skipped`),
+/// `wrong_by` (which check of [`super::judge`] failed: `objective`,
+/// `feasibility`, `objective+feasibility`, or empty), `judged_steps` (steps
+/// more than [`DEVIATION_TOLERANCE`] from the reference, judged on their
+/// QP), `objective_excess` and `row_violation` (the worst of those steps,
+/// empty when none was judged).
+pub const CSV_COLUMNS: [&str; 20] = [
     "solver",
     "h",
     "p",
@@ -27,12 +34,20 @@ pub const CSV_COLUMNS: [&str; 15] = [
     "max_dev",
     "feasible",
     "skipped",
+    "verdict",
+    "wrong_by",
+    "judged_steps",
+    "objective_excess",
+    "row_violation",
 ];
 
-/// A solver whose θ differs from the reference's by more than this on some
-/// step is reported as wrong. The solvers stop at 1e-9 (primal feasibility,
-/// duality gap); 1e-6 in θ leaves room for the conditioning of P
-/// (cond ≈ 2e7 at p = 1500) without letting a wrong active set pass.
+/// A solver whose θ is within this of the reference's on every step is
+/// correct without further checks; a step further off is judged on its QP
+/// by objective and feasibility ([`super::judge`]), and the solver is wrong
+/// only if a judged step fails one of them. The solvers stop at 1e-9
+/// (primal feasibility, duality gap); 1e-6 in θ leaves room for the
+/// conditioning of P (cond ≈ 2e7 at p = 1500), beyond which the distance
+/// alone cannot tell a wrong point from an inexact reference.
 pub const DEVIATION_TOLERANCE: f64 = 1e-6;
 
 /// One row of the results.
@@ -70,8 +85,20 @@ pub struct BenchRow {
     pub feasible: bool,
     /// Why the solver was not run over the whole sequence, or empty.
     pub skipped: String,
-    /// `reference`, `ok`, `wrong: …`, `failed: …` or `skipped`.
+    /// `reference`, `ok`, `ok: …` (off the reference, but judged as good a
+    /// solution), `wrong: …`, `failed: …` or `skipped`.
     pub verdict: String,
+    /// Which check failed on a judged step: `objective`, `feasibility`,
+    /// `objective+feasibility`, or empty ([`Judgement::wrong_by`]).
+    pub wrong_by: String,
+    /// Steps more than [`DEVIATION_TOLERANCE`] from the reference, judged
+    /// on their QP.
+    pub judged_steps: usize,
+    /// The largest relative objective excess over the reference on a
+    /// judged step (negative: better; `None`: no step judged).
+    pub objective_excess: Option<f64>,
+    /// The largest row violation on a judged step (`None`: no step judged).
+    pub row_violation: Option<f64>,
     /// Steps whose solve did not end optimal.
     pub non_optimal_steps: usize,
     /// Mean u, Δu and z rows active at the solver's solutions (slack rows
@@ -105,7 +132,8 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 impl BenchRow {
     /// The row of `run` on `case`, compared with the reference run (the
-    /// reference's own row has `is_reference`).
+    /// reference's own row has `is_reference`); steps off the reference by
+    /// more than [`DEVIATION_TOLERANCE`] are judged on their QPs from `qps`.
     pub fn new(
         case: &BenchCase,
         n_var: usize,
@@ -113,6 +141,7 @@ impl BenchRow {
         run: &SolverRun,
         reference: &SolverRun,
         is_reference: bool,
+        qps: &mut dyn StepQps,
     ) -> BenchRow {
         let mut times: Vec<f64> = run.step_times.iter().map(micros).collect();
         times.sort_by(f64::total_cmp);
@@ -130,6 +159,7 @@ impl BenchRow {
         } else {
             deviation_from_reference(&run.theta, reference, n_var)
         };
+        let mut judgement = Judgement::default();
         let verdict = if run.skipped.is_some() {
             "skipped".to_string()
         } else if let Some((k, s)) = non_optimal.first() {
@@ -140,7 +170,8 @@ impl BenchRow {
         } else if is_reference {
             "reference".to_string()
         } else if max_dev.is_nan() || max_dev > DEVIATION_TOLERANCE {
-            format!("wrong: max_dev {max_dev:.1e} > {DEVIATION_TOLERANCE:.0e}")
+            judgement = judge(run, reference, qps);
+            judged_verdict(max_dev, &judgement)
         } else {
             "ok".to_string()
         };
@@ -169,6 +200,10 @@ impl BenchRow {
             feasible: max_us < case.h * 1e6,
             skipped: run.skipped.clone().unwrap_or_default(),
             verdict,
+            wrong_by: judgement.wrong_by().to_string(),
+            judged_steps: judgement.judged_steps,
+            objective_excess: judgement.objective_excess,
+            row_violation: judgement.row_violation,
             non_optimal_steps: non_optimal.len(),
             mean_active: mean(&run.active),
             max_active: run.active.iter().copied().max().unwrap_or(0),
@@ -177,10 +212,52 @@ impl BenchRow {
         }
     }
 
-    /// Whether the solver solved every step and matched the reference.
+    /// Whether the solver solved every step and matched the reference
+    /// (within [`DEVIATION_TOLERANCE`], or as judged by objective and rows).
     pub fn is_correct(&self) -> bool {
-        self.verdict == "ok" || self.verdict == "reference"
+        matches!(self.verdict_class(), "ok" | "reference")
     }
+
+    /// The verdict's first word: `reference`, `ok`, `wrong`, `failed` or
+    /// `skipped` (the CSV's `verdict` column).
+    pub fn verdict_class(&self) -> &str {
+        self.verdict.split(':').next().unwrap_or("")
+    }
+}
+
+/// The verdict of a run off the reference by `max_dev`, from its
+/// judgement.
+fn judged_verdict(max_dev: f64, j: &Judgement) -> String {
+    let off = format!(
+        "max_dev {max_dev:.1e} > {DEVIATION_TOLERANCE:.0e} on {} step(s)",
+        j.judged_steps
+    );
+    let excess = j.objective_excess.unwrap_or(f64::NAN);
+    let violation = j.row_violation.unwrap_or(f64::NAN);
+    if j.wrong_by().is_empty() {
+        return format!(
+            "ok: {off}, judged as good: objective {excess:+.1e} relative to the reference's \
+             (≤ {OBJECTIVE_TOLERANCE:.0e}), rows held within {violation:.1e} (≤ {ROW_TOLERANCE:.0e})"
+        );
+    }
+    let mut what = Vec::new();
+    if j.objective_failures > 0 {
+        what.push(format!(
+            "objective worse than the reference's by {excess:.1e} relative (> {OBJECTIVE_TOLERANCE:.0e}) on {} step(s)",
+            j.objective_failures
+        ));
+    }
+    if j.row_failures > 0 {
+        what.push(format!(
+            "a row violated by {violation:.1e} (> {ROW_TOLERANCE:.0e}) on {} step(s)",
+            j.row_failures
+        ));
+    }
+    format!(
+        "wrong: {off}, first failing step {}: {}",
+        j.first_failure.unwrap_or(0),
+        what.join("; ")
+    )
 }
 
 /// A number as written to `bench.csv`: the shortest text that reads back
@@ -216,6 +293,11 @@ pub fn write_csv<W: Write>(out: W, rows: &[BenchRow]) -> std::io::Result<()> {
             csv_number(r.max_dev),
             r.feasible.to_string(),
             r.skipped.clone(),
+            r.verdict_class().to_string(),
+            r.wrong_by.clone(),
+            r.judged_steps.to_string(),
+            r.objective_excess.map(csv_number).unwrap_or_default(),
+            r.row_violation.map(csv_number).unwrap_or_default(),
         ])
         .map_err(io)?;
     }
@@ -268,6 +350,10 @@ pub struct BenchReport {
     pub reference_solver: String,
     /// [`DEVIATION_TOLERANCE`].
     pub deviation_tolerance: f64,
+    /// [`OBJECTIVE_TOLERANCE`]: the judge's relative objective tolerance.
+    pub objective_tolerance: f64,
+    /// [`ROW_TOLERANCE`]: the judge's row tolerance.
+    pub row_tolerance: f64,
     /// Untimed steps before the timed pass.
     pub warmup_steps: usize,
     /// The skip rule's factor on h.
@@ -390,8 +476,10 @@ pub fn table(rows: &[BenchRow]) -> String {
 
 #[cfg(test)]
 mod tests {
+    use super::super::judge::RecordedQps;
     use super::*;
     use crate::qp::SolverKind;
+    use faer::Mat;
     use std::time::Duration;
 
     fn run(times_us: &[u64], status: Vec<QpStatus>, theta: Vec<f64>) -> SolverRun {
@@ -406,7 +494,110 @@ mod tests {
             passes: 1,
             max_single: Duration::from_micros(times_us.iter().copied().max().unwrap_or(0)),
             skipped: None,
+            recorded: None,
         }
+    }
+
+    /// `steps` copies of min ½(θ₀² + θ₁²) − θ₀ s.t. θ₀ ≤ 0.5 (optimum
+    /// (0.5, 0), objective −0.375).
+    fn qps(steps: usize) -> RecordedQps {
+        let mut qps = RecordedQps::new(
+            Mat::from_fn(2, 2, |r, c| if r == c { 1.0 } else { 0.0 }),
+            Mat::from_fn(1, 2, |_, c| if c == 0 { 1.0 } else { 0.0 }),
+            0..0,
+        );
+        for _ in 0..steps {
+            qps.push(
+                Mat::<f64>::zeros(0, 2).as_ref(),
+                &[-1.0, 0.0],
+                &[0.5],
+                &[],
+                &[],
+            );
+        }
+        qps
+    }
+
+    /// The row of a solver whose θ is `theta` at both of two steps, against
+    /// a reference at `reference` on [`qps`], and the last five fields of
+    /// its CSV line (how it was judged).
+    fn judged_row(theta: [f64; 2], reference: [f64; 2]) -> (BenchRow, Vec<String>) {
+        let case = BenchCase {
+            h: 0.01,
+            p: 1500,
+            m: 2,
+        };
+        let twice = |v: [f64; 2]| [v, v].concat();
+        let ok = vec![QpStatus::Optimal; 2];
+        let run_ = run(&[1, 1], ok.clone(), twice(theta));
+        let reference = run(&[1, 1], ok, twice(reference));
+        let row = BenchRow::new(&case, 2, 1, &run_, &reference, false, &mut qps(2));
+        let mut csv = Vec::new();
+        write_csv(&mut csv, std::slice::from_ref(&row)).unwrap();
+        let mut reader = csv::Reader::from_reader(csv.as_slice());
+        assert_eq!(reader.headers().unwrap(), CSV_COLUMNS.as_slice());
+        let record = reader.records().next().unwrap().unwrap();
+        let judged = record.iter().skip(15).map(String::from).collect();
+        (row, judged)
+    }
+
+    #[test]
+    fn a_solver_off_the_reference_but_better_and_feasible_is_not_wrong() {
+        // The reference 1e-4 short of the optimum (as an interior-point
+        // method may be along a flat direction), the solver at it.
+        let (row, csv) = judged_row([0.5, 0.0], [0.4999, 0.0]);
+        assert!(row.max_dev > DEVIATION_TOLERANCE);
+        assert!(
+            row.verdict.starts_with("ok: max_dev 1.0e-4"),
+            "{}",
+            row.verdict
+        );
+        assert!(row.is_correct());
+        assert_eq!((row.verdict_class(), row.wrong_by.as_str()), ("ok", ""));
+        assert_eq!(row.judged_steps, 2);
+        assert!(row.objective_excess.unwrap() < 0.0);
+        assert_eq!(row.row_violation, Some(0.0));
+        assert_eq!(csv[..3], ["ok", "", "2"]);
+        // ½(0.5001² − 0.5²) = 5.0005e-5 better, on a scale of 1.
+        let excess: f64 = csv[3].parse().unwrap();
+        assert!((excess + 5.0005e-5).abs() < 1e-12, "{excess}");
+        assert_eq!(csv[4], "0");
+    }
+
+    #[test]
+    fn a_solver_off_the_reference_that_breaks_a_row_is_wrong_by_feasibility() {
+        // Lower objective than the reference's, but θ₀ ≤ 0.5 broken by 2e-6.
+        let (row, csv) = judged_row([0.5 + 2e-6, 0.0], [0.5, 0.0]);
+        assert!(row.verdict.starts_with("wrong: "), "{}", row.verdict);
+        assert!(
+            row.verdict.contains("a row violated by 2.0e-6"),
+            "{}",
+            row.verdict
+        );
+        assert!(!row.verdict.contains("objective worse"), "{}", row.verdict);
+        assert!(!row.is_correct());
+        assert_eq!(row.wrong_by, "feasibility");
+        assert_eq!(csv[..3], ["wrong", "feasibility", "2"]);
+        let violation: f64 = csv[4].parse().unwrap();
+        assert!((violation - 2e-6).abs() < 1e-15, "{violation}");
+    }
+
+    #[test]
+    fn a_solver_off_the_reference_with_a_worse_objective_is_wrong_by_objective() {
+        // Feasible, but θ₁ = 1e-3 costs ½·1e-6 more than the optimum.
+        let (row, csv) = judged_row([0.5, 1e-3], [0.5, 0.0]);
+        assert!(
+            row.verdict
+                .contains("objective worse than the reference's by 5.0e-7"),
+            "{}",
+            row.verdict
+        );
+        assert!(!row.is_correct());
+        assert_eq!(row.wrong_by, "objective");
+        assert_eq!(csv[..3], ["wrong", "objective", "2"]);
+        // Both at once: θ₀ gains 1e-6, θ₁ = 2e-3 costs 2e-6.
+        let (row, _) = judged_row([0.5 + 2e-6, 2e-3], [0.5, 0.0]);
+        assert_eq!(row.wrong_by, "objective+feasibility");
     }
 
     #[test]
@@ -427,14 +618,14 @@ mod tests {
             p: 10,
             m: 2,
         };
-        let ok = run(&[10, 999], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
-        let reference = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
-        let row = BenchRow::new(&case, 1, 1, &ok, &reference, false);
+        let ok = run(&[10, 999], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
+        let reference = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
+        let row = BenchRow::new(&case, 2, 1, &ok, &reference, false, &mut qps(2));
         assert_eq!(row.max_us, 999.0);
         assert!(row.feasible);
         assert_eq!(row.verdict, "ok");
-        let late = run(&[10, 1000], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
-        assert!(!BenchRow::new(&case, 1, 1, &late, &reference, false).feasible);
+        let late = run(&[10, 1000], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
+        assert!(!BenchRow::new(&case, 2, 1, &late, &reference, false, &mut qps(2)).feasible);
     }
 
     #[test]
@@ -444,17 +635,25 @@ mod tests {
             p: 10,
             m: 2,
         };
-        let reference = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0; 2]);
-        let wrong = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0, 2e-6]);
-        let row = BenchRow::new(&case, 1, 1, &wrong, &reference, false);
+        let reference = run(
+            &[1, 1],
+            vec![QpStatus::Optimal; 2],
+            vec![0.5, 0.0, 0.5, 0.0],
+        );
+        let wrong = run(
+            &[1, 1],
+            vec![QpStatus::Optimal; 2],
+            vec![0.5, 0.0, 0.5 + 2e-6, 0.0],
+        );
+        let row = BenchRow::new(&case, 2, 1, &wrong, &reference, false, &mut qps(2));
         assert!(row.verdict.starts_with("wrong"), "{}", row.verdict);
         assert!(!row.is_correct());
         let failed = run(
             &[1, 1],
             vec![QpStatus::Optimal, QpStatus::IterationLimit],
-            vec![0.0, f64::NAN],
+            vec![0.5, 0.0, f64::NAN, 0.0],
         );
-        let row = BenchRow::new(&case, 1, 1, &failed, &reference, false);
+        let row = BenchRow::new(&case, 2, 1, &failed, &reference, false, &mut qps(2));
         assert!(row.verdict.starts_with("failed: 1 of 2"), "{}", row.verdict);
         assert_eq!(row.max_dev, f64::INFINITY);
         let mut csv = Vec::new();

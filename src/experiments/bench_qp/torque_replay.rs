@@ -18,12 +18,13 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector6;
 
+use super::judge::RecordedQps;
 use super::replay::{ReplaySettings, SolverRun, REFERENCE_SOLVER};
 use super::sequence::{run_window, RecordedWindow};
 use super::BenchError;
 use crate::config::Config;
-use crate::control::{ControlInput, ControlLoop, OuterLoop, OuterLoopSettings};
-use crate::qp::{QpStatus, SolverKind};
+use crate::control::{ControlInput, ControlLoop, MpcController, OuterLoop, OuterLoopSettings};
+use crate::qp::{ConstraintRhs, QpStatus, SolverKind};
 use crate::reference::{RefPoint, Reference};
 use crate::sim::closed_loop::control_loop_settings;
 use crate::sim::plant::JointSensor;
@@ -91,6 +92,13 @@ fn build_loop(
         }
     }
     ControlLoop::new(&settings).map_err(control_err)
+}
+
+/// The controller of the reference's replay of `seq` (Clarabel at
+/// [`TORQUE_REFERENCE_TOLERANCE`]), as built before its first step: its
+/// constraints give the layout of the QPs it records.
+pub fn reference_loop(seq: &TorqueSequence) -> Result<ControlLoop, BenchError> {
+    build_loop(&seq.config, REFERENCE_SOLVER, true)
 }
 
 fn mpc_of(control: &ControlLoop) -> Result<&crate::control::MpcController, BenchError> {
@@ -190,7 +198,10 @@ pub fn record_torque_loop(
 /// `warmup_steps` window samples decides the skip rule, then timed passes
 /// (each from the run's first sample; a step's time is its minimum over the
 /// passes) as [`super::replay::replay`]. `active` counts the u, Δu, z and
-/// torque rows active at each solution (not the slack rows).
+/// torque rows active at each solution (not the slack rows). The first
+/// timed pass records the QPs this controller posed
+/// ([`SolverRun::recorded`]): they are this solver's own, since its
+/// controller follows its own solutions.
 pub fn replay_torque(
     seq: &TorqueSequence,
     kind: SolverKind,
@@ -217,6 +228,7 @@ pub fn replay_torque(
         passes: 0,
         max_single: Duration::ZERO,
         skipped: None,
+        recorded: None,
     };
     let warmup = settings.warmup_steps.min(n);
     let mut warm_times = Vec::with_capacity(warmup);
@@ -253,12 +265,23 @@ pub fn replay_torque(
         progress(n);
         return Ok(run);
     }
+    let mut recorded = {
+        let mpc = mpc_of(&control)?;
+        let data = mpc.qp_data();
+        let rows = mpc
+            .torque_constraints()
+            .map_or(0..0, |tc| tc.dynamic_rows());
+        RecordedQps::new(data.hessian.clone(), data.constraints.clone(), rows)
+    };
+    let mut omega = vec![0.0; recorded.n_rows()];
     let timed = Instant::now();
     while run.passes < settings.max_passes.max(1)
         && (run.passes == 0 || timed.elapsed() < settings.pass_budget)
     {
         control.reset();
         for k in 0..n_run {
+            // u(k−1) as the step will use it, for the record (untimed).
+            let u_before: [f64; 6] = (*mpc_of(&control)?.u_prev()).into();
             let t = Instant::now();
             step(&mut control, seq, k)?;
             let dt = t.elapsed();
@@ -268,6 +291,7 @@ pub fn replay_torque(
             run.max_single = run.max_single.max(dt);
             if run.passes == 0 {
                 let mpc = mpc_of(&control)?;
+                record_qp(mpc, &u_before, &mut omega, &mut recorded)?;
                 let rec = mpc.last_record();
                 run.step_times.push(dt);
                 run.iterations.push(rec.iterations);
@@ -288,5 +312,34 @@ pub fn replay_torque(
         }
         run.passes += 1;
     }
+    if recorded.steps() > 0 {
+        recorded.load_rows(0);
+    }
+    run.recorded = Some(Box::new(recorded));
     Ok(run)
+}
+
+/// Appends the QP `mpc` has just solved (from u(k−1) = `u_before`) to
+/// `recorded`: its torque rows, q, ω (formed again from x̂ and u(k−1), as
+/// the solver was handed it), x̂ and u(k−1). `omega` is a workspace of
+/// length n_rows.
+fn record_qp(
+    mpc: &MpcController,
+    u_before: &[f64; 6],
+    omega: &mut [f64],
+    recorded: &mut RecordedQps,
+) -> Result<(), BenchError> {
+    let tc = mpc
+        .torque_constraints()
+        .ok_or_else(|| BenchError::Internal("no torque rows in a torque-aware replay".into()))?;
+    let x = mpc.state_estimate();
+    tc.rhs(mpc.constraints().rhs(x, u_before)).fill(omega);
+    recorded.push(
+        tc.dynamic_row_block(),
+        mpc.last_linear_term(),
+        omega,
+        x.as_slice(),
+        u_before,
+    );
+    Ok(())
 }
