@@ -26,10 +26,16 @@ fn run(args: &[&str]) -> Output {
     out
 }
 
-const TIMING: [&str; 3] = ["qp_median_us", "qp_max_us", "deadline_misses"];
+const TIMING: [&str; 5] = [
+    "qp_median_us",
+    "qp_max_us",
+    "deadline_misses",
+    "worst_step_estimate_us",
+    "deadline_feasible",
+];
 
-/// results.csv as rows of (column → value), timing columns and the status
-/// (which a deadline miss changes) dropped.
+/// results.csv as rows of (column → value), timing columns dropped (the
+/// status is the simulation's alone, so it must agree too).
 fn deterministic_rows(path: &Path) -> Vec<Vec<(String, String)>> {
     let mut r = csv::Reader::from_path(path).unwrap();
     let header: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
@@ -39,7 +45,7 @@ fn deterministic_rows(path: &Path) -> Vec<Vec<(String, String)>> {
             header
                 .iter()
                 .zip(rec.iter())
-                .filter(|(h, _)| !TIMING.contains(&h.as_str()) && *h != "status")
+                .filter(|(h, _)| !TIMING.contains(&h.as_str()))
                 .map(|(h, v)| (h.clone(), v.to_string()))
                 .collect()
         })
@@ -121,9 +127,12 @@ fn jobs_shards_and_resume_give_the_same_results() {
         deterministic_rows(&Path::new(&merged).join("results.csv")),
         reference
     );
-    // best.toml is not compared: the ranking puts points with a deadline
-    // miss last, and deadline misses are wall-clock measurements.
-    assert!(Path::new(&merged).join("best.toml").is_file());
+    // The ranking is by the simulation alone, so the merged shards pick the
+    // same winner as the single run, on any machine.
+    assert_eq!(
+        std::fs::read_to_string(Path::new(&merged).join("best.toml")).unwrap(),
+        std::fs::read_to_string(Path::new(&one).join("best.toml")).unwrap()
+    );
 
     let part = out("part");
     let stopped = run(&["tune", "--grid", grid, "--out", &part, "--max-points", "3"]).stdout;

@@ -213,3 +213,59 @@ fn simulate_scenarios_writes_a_run_per_scenario_and_the_table() {
     assert!(err.contains("scenario `x`"), "{err}");
     assert!(!out2.exists());
 }
+
+#[test]
+fn run_hw_on_the_virtual_robot_meets_the_bounds_with_every_coulomb_law() {
+    // `run-hw --robot sim://` drives simulate's own plant (its [plant] law
+    // included) in lock-step: with experiments/robust.toml, every law keeps
+    // every joint's RMS error within the 3 mrad of the simulate check, and
+    // the run equals simulate's to 1e-9 rad RMS.
+    let dir = tempfile::tempdir().unwrap();
+    for law in CoulombLaw::ALL {
+        let mut c = config::load(Path::new("experiments/robust.toml")).unwrap();
+        c.plant.coulomb = law;
+        c.run.duration = Some(6.0);
+        let cfg = dir.path().join(format!("{}.toml", law.as_str()));
+        std::fs::write(&cfg, toml::to_string(&c).unwrap()).unwrap();
+        let out = dir.path().join(law.as_str());
+        let run = std::process::Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+            .args([
+                "run-hw",
+                "--robot",
+                "sim://",
+                "--ref",
+                "data/steps.csv",
+                "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{law:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        let rms: Vec<f64> = summary["rms_error"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(rms.iter().all(|&r| r <= 3e-3), "{law:?}: {rms:?}");
+        let reference = load_reference(&c).unwrap();
+        let e = EffectiveConfig::new(c, reference.end_time(), "t").unwrap();
+        let sim = puma_mpc::sim::summarise(&run_closed_loop(&e, &reference).unwrap());
+        for j in 0..6 {
+            assert!(
+                (sim.rms_error[j] - rms[j]).abs() < 1e-9,
+                "{law:?} joint {}",
+                j + 1
+            );
+        }
+    }
+}

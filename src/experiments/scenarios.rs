@@ -329,13 +329,7 @@ pub fn run_scenarios(
 /// The columns of `scenarios.csv`.
 pub fn scenarios_csv_header() -> Vec<String> {
     let mut h = vec!["scenario".to_string(), "diverged".to_string()];
-    for g in [
-        "rms_error",
-        "max_abs_error",
-        "iae",
-        "max_abs_u",
-        "max_abs_tau",
-    ] {
+    for (g, _) in Summary::default().per_joint() {
         h.extend((1..=6).map(|j| format!("{g}{j}")));
     }
     for c in [
@@ -369,13 +363,7 @@ pub fn write_scenarios_csv<W: std::io::Write>(out: W, runs: &[ScenarioRun]) -> c
     for r in runs {
         let s = &r.summary;
         let mut row = vec![r.name.clone(), r.record.diverged_at.is_some().to_string()];
-        for g in [
-            &s.rms_error,
-            &s.max_abs_error,
-            &s.iae,
-            &s.max_abs_u,
-            &s.max_abs_tau,
-        ] {
+        for (_, g) in s.per_joint() {
             row.extend(g.iter().map(|x| format!("{x:?}")));
         }
         let v = &s.constraint_violation_max;

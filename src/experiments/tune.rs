@@ -39,15 +39,55 @@ pub struct PointMetrics {
     pub diverged: bool,
     /// Per scenario, in the scenario file's order (empty without scenarios).
     pub scenarios: Vec<PointMetrics>,
+    /// Whether the controller would meet its deadline on an unloaded
+    /// machine, estimated from the run (see [`DeadlineEstimate`]).
+    pub deadline: DeadlineEstimate,
+}
+
+/// The controller step's worst case on this machine when nothing else
+/// runs, from one run: the fastest step per QP iteration the run saw (a
+/// minimum, which a busy machine can only make larger by slowing every
+/// sample) times the most iterations a sample needed (deterministic).
+/// Ranking uses it only with `--rank-deadline`; the wall-clock
+/// `deadline_misses` column stays a record of what happened.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DeadlineEstimate {
+    /// Estimated worst controller step [µs].
+    pub worst_step_us: f64,
+    /// `worst_step_us` within the sample period.
+    pub feasible: bool,
+}
+
+impl DeadlineEstimate {
+    /// From a run's record.
+    pub fn of(record: &crate::sim::RunRecord) -> Self {
+        let (mut per_iter, mut most) = (f64::INFINITY, 0u32);
+        for s in &record.samples {
+            per_iter = per_iter.min(s.step_us / f64::from(s.qp_iters + 1));
+            most = most.max(s.qp_iters);
+        }
+        if !per_iter.is_finite() {
+            return DeadlineEstimate {
+                worst_step_us: 0.0,
+                feasible: true,
+            };
+        }
+        let worst_step_us = per_iter * f64::from(most + 1);
+        DeadlineEstimate {
+            worst_step_us,
+            feasible: worst_step_us <= record.h * 1e6,
+        }
+    }
 }
 
 impl PointMetrics {
     /// One run's metrics.
-    pub fn single(summary: Summary, diverged: bool) -> Self {
+    pub fn single(summary: Summary, diverged: bool, deadline: DeadlineEstimate) -> Self {
         PointMetrics {
             summary,
             diverged,
             scenarios: Vec::new(),
+            deadline,
         }
     }
 
@@ -75,22 +115,29 @@ impl PointMetrics {
         summary.qp_time_us.max = worst(&|s| s.qp_time_us.max);
         summary.deadline_misses = runs.iter().map(|r| r.summary.deadline_misses).sum();
         summary.non_optimal_steps = runs.iter().map(|r| r.summary.non_optimal_steps).sum();
+        let deadline = DeadlineEstimate {
+            worst_step_us: runs
+                .iter()
+                .map(|r| r.deadline.worst_step_us)
+                .fold(0.0, f64::max),
+            feasible: runs.iter().all(|r| r.deadline.feasible),
+        };
         PointMetrics {
             summary,
             diverged: runs.iter().any(|r| r.diverged),
             scenarios: runs,
+            deadline,
         }
     }
 
-    /// `ok`, or why the point is ranked last.
+    /// `ok`, or why the point is ranked last: deterministic (from the
+    /// simulation alone, never from wall-clock time).
     pub fn status(&self) -> &'static str {
         let v = &self.summary.constraint_violation_max;
         if self.diverged {
             "diverged"
         } else if v.u.max(v.du).max(v.z) > 0.0 {
             "violation"
-        } else if self.summary.deadline_misses > 0 {
-            "deadline_miss"
         } else {
             "ok"
         }
@@ -235,19 +282,14 @@ pub struct TuneReport {
     pub complete: bool,
 }
 
-const METRIC_GROUPS: [&str; 5] = [
-    "rms_error",
-    "max_abs_error",
-    "iae",
-    "max_abs_u",
-    "max_abs_tau",
-];
-const TAIL_COLUMNS: [&str; 7] = [
+const TAIL_COLUMNS: [&str; 9] = [
     "qp_median_us",
     "qp_max_us",
     "deadline_misses",
     "constraint_violation_max",
     "non_optimal_steps",
+    "worst_step_estimate_us",
+    "deadline_feasible",
     "status",
     "objective",
 ];
@@ -256,7 +298,7 @@ const TAIL_COLUMNS: [&str; 7] = [
 pub fn results_header(grid: &Grid) -> Vec<String> {
     let mut h = vec!["index".to_string(), "key".to_string()];
     h.extend(grid.axes.iter().map(|a| a.field.clone()));
-    for g in METRIC_GROUPS {
+    for (g, _) in Summary::default().per_joint() {
         h.extend((1..=6).map(|j| format!("{g}{j}")));
     }
     h.extend(TAIL_COLUMNS.iter().map(|s| s.to_string()));
@@ -293,13 +335,7 @@ fn result_row(
     match m {
         Ok(m) => {
             let s = &m.summary;
-            for g in [
-                &s.rms_error,
-                &s.max_abs_error,
-                &s.iae,
-                &s.max_abs_u,
-                &s.max_abs_tau,
-            ] {
+            for (_, g) in s.per_joint() {
                 row.extend(g.iter().map(|&x| fmt_f(x)));
             }
             let v = &s.constraint_violation_max;
@@ -308,6 +344,8 @@ fn result_row(
             row.push(s.deadline_misses.to_string());
             row.push(fmt_f(v.u.max(v.du).max(v.z)));
             row.push(s.non_optimal_steps.to_string());
+            row.push(fmt_f(m.deadline.worst_step_us));
+            row.push(m.deadline.feasible.to_string());
             row.push(m.status().to_string());
             row.push(fmt_f(m.objective(objective)));
             for s in &m.scenarios {
@@ -315,7 +353,7 @@ fn result_row(
             }
         }
         Err(_) => {
-            row.extend(std::iter::repeat_n(String::new(), 30 + 5));
+            row.extend(std::iter::repeat_n(String::new(), 30 + 7));
             row.push("failed".to_string());
             row.push(fmt_f(f64::INFINITY));
             row.extend(std::iter::repeat_n(fmt_f(f64::INFINITY), n_scenarios));
@@ -600,6 +638,8 @@ pub struct RankedPoint {
     pub objective: f64,
     /// Its status (`ok` ranks before everything else).
     pub status: String,
+    /// Its estimated deadline feasibility (ranks with `--rank-deadline`).
+    pub deadline_feasible: bool,
 }
 
 /// What `tune merge` produced.
@@ -620,7 +660,9 @@ pub struct MergeReport {
 }
 
 /// Joins shard directories: checks every point of the grid is present exactly
-/// once, ranks them, and writes `results.csv` (all, by index), `best.csv` (the
+/// once, ranks them (by status, then objective; with `rank_deadline`,
+/// points estimated to miss the deadline after the others of their status),
+/// and writes `results.csv` (all, by index), `best.csv` (the
 /// top `top`, with a rank column) and `best.toml` (the winner's effective
 /// configuration) into `out`.
 pub fn merge<E: PointEvaluator>(
@@ -628,6 +670,7 @@ pub fn merge<E: PointEvaluator>(
     out: &Path,
     top: usize,
     eval: &E,
+    rank_deadline: bool,
 ) -> Result<MergeReport, TuneError> {
     let first = dirs
         .first()
@@ -683,17 +726,23 @@ pub fn merge<E: PointEvaluator>(
 
     let objective_col = column(&header, "objective").unwrap_or(header.len() - 1);
     let status_col = column(&header, "status").unwrap_or(header.len() - 2);
+    let feasible_col = column(&header, "deadline_feasible");
     let mut ranked: Vec<RankedPoint> = rows
         .into_iter()
         .map(|row| RankedPoint {
             objective: row[objective_col].parse().unwrap_or(f64::INFINITY),
             status: row[status_col].clone(),
+            deadline_feasible: feasible_col.is_none_or(|c| row[c] != "false"),
             row,
         })
         .collect();
     ranked.sort_by(|a, b| {
         (a.status != "ok")
             .cmp(&(b.status != "ok"))
+            .then(
+                (rank_deadline && !a.deadline_feasible)
+                    .cmp(&(rank_deadline && !b.deadline_feasible)),
+            )
             .then(a.objective.total_cmp(&b.objective))
             .then(
                 a.row[0]
@@ -821,6 +870,10 @@ mod tests {
                 },
                 diverged: false,
                 scenarios: Vec::new(),
+                deadline: DeadlineEstimate {
+                    worst_step_us: 1.0,
+                    feasible: x < 3.0,
+                },
             })
         }
     }
@@ -879,7 +932,7 @@ mod tests {
         )
         .unwrap();
         let merged = dir.path().join("merged");
-        let err = merge(std::slice::from_ref(&s0), &merged, 3, &Quadratic).unwrap_err();
+        let err = merge(std::slice::from_ref(&s0), &merged, 3, &Quadratic, false).unwrap_err();
         assert!(err.to_string().contains("points missing"), "{err}");
         run_tune(
             &grid(),
@@ -887,7 +940,7 @@ mod tests {
             &opts(&s1, 1, Shard { index: 1, count: 2 }),
         )
         .unwrap();
-        let report = merge(&[s0.clone(), s1], &merged, 3, &Quadratic).unwrap();
+        let report = merge(&[s0.clone(), s1], &merged, 3, &Quadratic, false).unwrap();
         assert_eq!(
             fs::read(merged.join("results.csv")).unwrap(),
             fs::read(single.join("results.csv")).unwrap()
@@ -906,7 +959,7 @@ mod tests {
                 .count(),
             4
         );
-        let dup = merge(&[s0.clone(), s0], &merged, 3, &Quadratic).unwrap_err();
+        let dup = merge(&[s0.clone(), s0], &merged, 3, &Quadratic, false).unwrap_err();
         assert!(dup.to_string().contains("in both"), "{dup}");
     }
 

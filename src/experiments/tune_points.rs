@@ -14,7 +14,7 @@ use crate::sim::summarise;
 
 use super::grid::Aggregate;
 use super::scenarios::ScenarioSet;
-use super::tune::{PointError, PointEvaluator, PointMetrics};
+use super::tune::{DeadlineEstimate, PointError, PointEvaluator, PointMetrics};
 
 /// Runs grid points as `simulate` runs them: on the base configuration's
 /// plant, or on every scenario of the grid (one after the other within a
@@ -76,6 +76,7 @@ impl PointEvaluator for SimulationPoints {
                 Ok(PointMetrics::single(
                     summarise(&record),
                     record.diverged_at.is_some(),
+                    DeadlineEstimate::of(&record),
                 ))
             })
             .collect::<Result<Vec<_>, String>>()?;

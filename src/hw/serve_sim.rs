@@ -615,17 +615,6 @@ pub fn puma_plant(
             c, q0,
         )));
     }
-    let (lo, hi) = arm.joint_limits();
-    for j in 0..6 {
-        if q0[j] < lo[j] || q0[j] > hi[j] {
-            return Err(ServeSimError::Setting(format!(
-                "--q0: joint {} at {} rad is outside its limits [{}, {}] rad",
-                j + 1,
-                q0[j],
-                lo[j],
-                hi[j]
-            )));
-        }
-    }
+    check(&arm)?;
     Ok(ArmPlant::new(arm, q0, PUMA_SUBSTEP))
 }

@@ -161,6 +161,21 @@ pub struct Summary {
     pub non_optimal_steps: usize,
 }
 
+impl Summary {
+    /// The per-joint metrics with their column-name stems, in the order of
+    /// the per-joint columns of `results.csv` and `scenarios.csv`
+    /// (`rms_error1..6`, `max_abs_error1..6`, …).
+    pub fn per_joint(&self) -> [(&'static str, &[f64; 6]); 5] {
+        [
+            ("rms_error", &self.rms_error),
+            ("max_abs_error", &self.max_abs_error),
+            ("iae", &self.iae),
+            ("max_abs_u", &self.max_abs_u),
+            ("max_abs_tau", &self.max_abs_tau),
+        ]
+    }
+}
+
 /// The metrics of a run.
 pub fn summarise(record: &RunRecord) -> Summary {
     let mut s = Summary::default();

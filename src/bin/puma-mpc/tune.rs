@@ -50,6 +50,12 @@ pub struct TuneArgs {
     /// How the scenarios' objectives combine: worst (default) or mean.
     #[arg(long, value_name = "HOW", value_parser = Aggregate::parse)]
     aggregate: Option<Aggregate>,
+    /// Rank points estimated to miss the sample deadline after the others
+    /// (the estimate: results.csv's worst_step_estimate_us and
+    /// deadline_feasible). Without it the ranking is by the simulation
+    /// alone, the same on any machine.
+    #[arg(long)]
+    rank_deadline: bool,
     /// Stop after this many points (the rest can be resumed).
     #[arg(long, value_name = "N", hide = true)]
     max_points: Option<usize>,
@@ -73,6 +79,9 @@ struct MergeArgs {
     /// How many of the best points to list and keep in best.csv.
     #[arg(long, value_name = "K", default_value_t = 10)]
     top: usize,
+    /// Rank points estimated to miss the deadline after the others.
+    #[arg(long)]
+    rank_deadline: bool,
 }
 
 fn default_out() -> PathBuf {
@@ -89,7 +98,14 @@ fn classify(e: TuneError) -> CliError {
 pub fn run(args: TuneArgs) -> Result<(), CliError> {
     if let Some(TuneCommand::Merge(m)) = args.command {
         let out = m.out.unwrap_or_else(default_out);
-        let report = merge(&m.dirs, &out, m.top, &SimulationPoints::default()).map_err(classify)?;
+        let report = merge(
+            &m.dirs,
+            &out,
+            m.top,
+            &SimulationPoints::default(),
+            m.rank_deadline,
+        )
+        .map_err(classify)?;
         print_ranking(&report, m.top, &out);
         return Ok(());
     }
@@ -141,7 +157,14 @@ pub fn run(args: TuneArgs) -> Result<(), CliError> {
     if !report.complete {
         println!("incomplete: run again with --resume to finish");
     } else if shard == Shard::ALL {
-        let ranking = merge(std::slice::from_ref(&out), &out, args.top, &eval).map_err(classify)?;
+        let ranking = merge(
+            std::slice::from_ref(&out),
+            &out,
+            args.top,
+            &eval,
+            args.rank_deadline,
+        )
+        .map_err(classify)?;
         print_ranking(&ranking, args.top, &out);
     } else {
         println!("shard complete: join the shards with `puma-mpc tune merge DIR...`");
