@@ -162,7 +162,10 @@ fn check_logs(out: &Path) -> Value {
     assert_eq!(csv_rows(&out.join("trajectory.csv")), periods);
     assert_eq!(csv_rows(&out.join("timing.csv")), periods);
     let header = std::fs::read_to_string(out.join("timing.csv")).unwrap();
-    assert!(header.starts_with("seq,t_robot,recv_s,compute_us,send_s,slack_us\n"));
+    // The original columns, then the added ones.
+    assert!(header.starts_with(
+        "seq,t_robot,recv_s,compute_us,send_s,slack_us,late,robot_status,control_us,send_us\n"
+    ));
     s
 }
 

@@ -8,6 +8,7 @@ use std::time::Duration;
 use serde::Serialize;
 
 use super::protocol::{Command, State};
+use super::sys;
 
 /// The counters a controller keeps of its link.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
@@ -104,4 +105,11 @@ pub trait Robot {
     fn stop(&mut self, timeout: Duration) -> Result<Option<State>, LinkError>;
     /// The link's counters so far.
     fn counters(&self) -> &LinkCounters;
+    /// The controller's clock, ns, which the loop stamps each State's
+    /// arrival and each Command's departure with: CLOCK_MONOTONIC
+    /// ([`sys::now_ns`]). A virtual robot may keep a virtual clock instead,
+    /// so that a session's timing is reproducible.
+    fn now_ns(&self) -> u64 {
+        sys::now_ns()
+    }
 }

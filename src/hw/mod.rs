@@ -11,6 +11,7 @@
 //! | `arm_plant.rs` | the PUMA 560 (any `SerialArm`) as the virtual robot's plant |
 //! | `plant.rs` | what the virtual robot needs of a plant |
 //! | `realtime.rs` | the `run-hw` loop over the `Robot` trait |
+//! | `deadline.rs` | which answers were late: the clock-offset estimate and the robot's STATUS bits |
 //! | `run_hw.rs` | the `run-hw` driver: config, reference, ControlLoop, outputs |
 //! | `safety.rs` | the controller's limits and trip reasons |
 //! | `serve_sim.rs` | `serve-sim`: the session on the wall clock and a socket, fault injection |
@@ -19,6 +20,7 @@
 //! | `sys.rs` | clock, waits, signals, `--rt` (libc) |
 
 pub mod arm_plant;
+pub mod deadline;
 pub mod link;
 pub mod plant;
 pub mod protocol;

@@ -8,12 +8,14 @@
 //!
 //! Inside the loop nothing allocates and the only I/O is the robot link:
 //! per-period timing goes into a [`TimingRow`] buffer preallocated for the
-//! whole run, and is written out after STOP.
+//! whole run, and is written out after STOP. Which answers were late is
+//! judged after STOP too, by [`super::deadline`].
 
 use std::time::Duration;
 
 use serde::Serialize;
 
+use super::deadline::{self, LateCounts};
 use super::link::{LinkCounters, LinkError, Robot, Wait};
 use super::protocol::{Command, State, FLAG_ENABLE};
 use super::safety::{SafetyLimits, SafetyMonitor, TripReason};
@@ -82,8 +84,16 @@ pub struct TimingRow {
     /// Controller step (State received → Command sent), µs.
     pub compute_us: f64,
     /// Estimated time left to the robot's deadline when the Command left, µs
-    /// (see [`LoopOutcome::finish_timing`]).
+    /// (see [`super::deadline`]).
     pub slack_us: f64,
+    /// The STATUS bits of the State.
+    pub status: u32,
+    /// Whether the answer was judged late (see [`super::deadline`]).
+    pub late: bool,
+    /// Of `compute_us`, the controller's step ([`PeriodController::step`]), µs.
+    pub control_us: f64,
+    /// Of `compute_us`, sending the Command ([`Robot::send`]), µs.
+    pub send_us: f64,
 }
 
 /// How the loop ended.
@@ -162,6 +172,12 @@ pub struct LoopOutcome {
     pub timing: Vec<TimingRow>,
     /// The robot's last State after STOP, if it came.
     pub last_state: Option<State>,
+    /// The last State the loop received before it ended (the one that ended
+    /// it, unless that one was answered).
+    pub last_received: State,
+    /// How many answers were late, and on what evidence (filled in by
+    /// [`Self::finish_timing`]).
+    pub late: LateCounts,
     /// The link's counters at the end.
     pub link: LinkCounters,
     /// Controller steps over the deadline budget.
@@ -224,7 +240,7 @@ where
         rt
     });
     let first = robot.connect(settings.handshake_timeout)?;
-    let t_origin = sys::now_ns();
+    let t_origin = robot.now_ns();
     let mut monitor = SafetyMonitor::new(settings.limits.clone());
     let fail = |robot: &mut R, e: LoopError| -> LoopError {
         let _ = robot.stop(stop_wait(h));
@@ -310,7 +326,7 @@ where
     let seq0 = state.seq;
     let mut enable_sent = false;
     let end = 'run: loop {
-        let recv_ns = sys::now_ns();
+        let recv_ns = robot.now_ns();
         if let Some(signal) = sys::pending_signal() {
             break LoopEnd::Signal { signal };
         }
@@ -330,6 +346,7 @@ where
                 break LoopEnd::Tripped { reason };
             }
         }
+        let step_ns = robot.now_ns();
         let out = match controller.step(k, &meas) {
             Ok(out) => out,
             Err(what) => {
@@ -348,11 +365,13 @@ where
         if let Err(reason) = checks {
             break LoopEnd::Tripped { reason };
         }
+        let stepped_ns = robot.now_ns();
         let cmd = Command {
             flags: FLAG_ENABLE,
             seq: state.seq,
             tau: out.tau,
         };
+        let sending_ns = robot.now_ns();
         if let Err(e) = robot.send(&cmd) {
             // A send failure is a lost link: stop as for a silent robot.
             let _ = e;
@@ -364,7 +383,7 @@ where
             };
         }
         enable_sent = true;
-        let send_ns = sys::now_ns();
+        let send_ns = robot.now_ns();
         let compute_us = (send_ns - recv_ns) as f64 / 1e3;
         if timing.len() < timing.capacity() {
             timing.push(TimingRow {
@@ -374,6 +393,10 @@ where
                 send_s: (send_ns - t_origin) as f64 / 1e9,
                 compute_us,
                 slack_us: 0.0,
+                status: state.status,
+                late: false,
+                control_us: (stepped_ns - step_ns) as f64 / 1e3,
+                send_us: (send_ns - sending_ns) as f64 / 1e3,
             });
         }
         if let Err(reason) = monitor.check_budget(compute_us, h) {
@@ -412,6 +435,8 @@ where
         robot_period,
         timing,
         last_state,
+        last_received: state,
+        late: LateCounts::default(),
         link: robot.counters().clone(),
         budget_overruns: monitor.overruns(),
         hold_periods,
@@ -422,29 +447,21 @@ where
 }
 
 impl LoopOutcome {
-    /// Fills in each row's slack to the robot's deadline. The controller
-    /// does not see the robot's ticks, only when States arrive; the State
-    /// that arrived soonest after its tick bounds the clock offset best, so
-    /// the tick of State k is estimated as `t_robot(k) + min(recv − t_robot)`
-    /// over the run, and its deadline 0.9·h later. The estimate errs on the
-    /// safe side by the smallest one-way latency (µs on loopback); a latency
-    /// that never drops (a constant delay) cannot be seen from this side,
-    /// only from the robot's STATUS_ENABLED bit.
+    /// Judges every answer (see [`super::deadline`]): fills in each row's
+    /// `slack_us` and `late`, and [`Self::late`]. The robot's verdict on the
+    /// last answer comes from [`Self::last_received`] when that is a later
+    /// State.
     pub fn finish_timing(&mut self, h: f64) {
-        let offset = self
+        let next = self
             .timing
-            .iter()
-            .map(|r| r.recv_s - r.t_robot)
-            .fold(f64::INFINITY, f64::min);
-        for r in &mut self.timing {
-            let deadline = r.t_robot + offset + 0.9 * h;
-            r.slack_us = (deadline - r.send_s) * 1e6;
-        }
+            .last()
+            .filter(|r| self.last_received.seq > r.seq)
+            .map(|_| (self.last_received.seq, self.last_received.status));
+        self.late = deadline::judge(&mut self.timing, next, h);
     }
 
-    /// Answers that, by the estimate of [`Self::finish_timing`], left after
-    /// the robot's deadline.
+    /// Answers judged late by [`Self::finish_timing`].
     pub fn late_answers(&self) -> u64 {
-        self.timing.iter().filter(|r| r.slack_us < 0.0).count() as u64
+        self.late.late
     }
 }

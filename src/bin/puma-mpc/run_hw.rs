@@ -80,12 +80,17 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
     }
     let _ = writeln!(
         out,
-        "{} periods; compute median {:.1} µs, p99 {:.1} µs, max {:.1} µs; late answers {}, lost States {}, ignored datagrams {}",
+        "{} periods; compute median {:.1} µs (controller {:.1}, send {:.1}), p99 {:.1} µs, max {:.1} µs; late answers {} ({} certain; robot clock offset moved {:.0} µs); robot's STATUS: {}; lost States {}, ignored datagrams {}",
         d.periods,
         d.compute_us.median,
+        d.control_us.median,
+        d.send_us.median,
         d.compute_us.p99,
         d.compute_us.max,
         d.late_answers,
+        d.late_answers_certain,
+        d.clock_offset_span_us,
+        d.robot_verdict.describe(),
         d.states_missing,
         d.ignored.ignored()
     );
