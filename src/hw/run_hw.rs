@@ -46,6 +46,7 @@ use crate::reference::{Reference, SampledReference};
 use crate::robot::puma560;
 use crate::sim::closed_loop::{build_control_loop, plant_arm, record_bounds};
 use crate::sim::plant::saturate;
+use crate::sim::record::TimeStats;
 use crate::sim::{summarise, RunRecord, SampleRecord, Summary};
 
 /// How far a trajectory reference may start from the robot's pose [rad].
@@ -311,7 +312,9 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
     };
     let record = hw.record;
     let summary = summarise(&record);
-    let deadline = DeadlineStats::of(&outcome, h);
+    let mut deadline = DeadlineStats::of(&outcome, h);
+    let steps: Vec<f64> = record.samples.iter().map(|r| r.step_us).collect();
+    deadline.controller_step_us = TimeStats::of(&steps);
     write_outputs(
         dir.path(),
         request,

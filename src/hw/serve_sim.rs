@@ -6,6 +6,14 @@
 //! tests, an optional per-period log written by a separate thread, and the
 //! end-of-session counters as one JSON line.
 //!
+//! While a period is open the robot does not wait on the socket: it sleeps
+//! until the deadline (or a queued datagram is due) and then judges each
+//! command by the kernel's arrival stamp. The plant is integrated at the
+//! deadline too. A robot that woke on the command would, on a core shared
+//! with the controller (a dry run on one machine), preempt the controller
+//! inside its send and charge the robot's own work (up to 100 µs of plant
+//! integration at h = 10 ms) to the controller's compute time.
+//!
 //! Fault injection is seeded with the fixed [`FAULT_SEED`], so a given set of
 //! flags gives the same faults in the same periods every run:
 //! - `drop_state` P: each State (but the last STOPPED one) is not sent, with
@@ -247,6 +255,7 @@ pub fn serve_sim<P: VirtualPlant>(
     validate(settings)?;
     sys::tighten_timer_slack();
     socket.set_nonblocking(true)?;
+    sys::enable_arrival_stamps(&socket)?;
     let local = socket.local_addr()?;
     let spoofer = UdpSocket::bind(SocketAddr::new(local.ip(), 0))?;
     let h = settings.session.period;
@@ -396,23 +405,20 @@ pub fn serve_sim<P: VirtualPlant>(
                     &mut report.faults,
                 )?;
             }
-            // The deadline is judged on the time we woke, before reading: a
-            // command read after the deadline is late even if the robot's
-            // thread, not the network, was the slow one (a real robot's
-            // deadline is as hard).
-            if !session.period_closed() && now >= deadline {
-                session.close_period();
-                push_log(&session, &mut log_dropped);
-            }
+            // Each command is judged on its arrival (the kernel's stamp; the
+            // time it is read if there is none), whenever it is read.
             loop {
-                match socket.recv_from(&mut buf) {
-                    Ok((n, from)) => {
-                        if from != controller {
+                match sys::recv_stamped(&socket, &mut buf) {
+                    Ok(r) => {
+                        if r.from != controller {
                             session.on_foreign_datagram();
                             continue;
                         }
-                        match session.on_controller_datagram(&buf[..n]) {
-                            CommandOutcome::OnTime => push_log(&session, &mut log_dropped),
+                        if r.arrived_ns.unwrap_or_else(sys::now_ns) > deadline {
+                            session.close_period();
+                        }
+                        match session.on_controller_datagram(&buf[..r.len]) {
+                            CommandOutcome::OnTime => {}
                             CommandOutcome::Stop => {
                                 end = Some(SessionEnd::Stop);
                                 break;
@@ -429,6 +435,14 @@ pub fn serve_sim<P: VirtualPlant>(
                     Err(e) => return Err(e.into()),
                 }
             }
+            // The plant is integrated (and the period logged) at the
+            // deadline, not on the command's arrival.
+            if now >= deadline {
+                session.close_period();
+                if session.integrate() {
+                    push_log(&session, &mut log_dropped);
+                }
+            }
             if end.is_some() {
                 break;
             }
@@ -437,11 +451,11 @@ pub fn serve_sim<P: VirtualPlant>(
                 end = Some(SessionEnd::Signal);
                 break;
             }
-            if now >= next_tick && session.period_closed() {
+            if now >= next_tick && session.period_closed() && !session.integration_pending() {
                 break;
             }
             let mut wake = next_tick;
-            if !session.period_closed() {
+            if !session.period_closed() || session.integration_pending() {
                 wake = wake.min(deadline);
             }
             if let Some(&(due, _)) = queue.front() {
@@ -449,15 +463,28 @@ pub fn serve_sim<P: VirtualPlant>(
             }
             let now = sys::now_ns();
             if wake > now {
-                match sys::wait_readable(&socket, Duration::from_nanos(wake - now)) {
-                    Ok(_) => {}
-                    Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                    Err(e) => return Err(e.into()),
+                let left = Duration::from_nanos(wake - now);
+                if session.period_closed() {
+                    match sys::wait_readable(&socket, left) {
+                        Ok(_) => {}
+                        Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                        Err(e) => return Err(e.into()),
+                    }
+                } else {
+                    // Not listening while the period is open: the command
+                    // is judged by its arrival stamp at the deadline, and a
+                    // robot woken by it would run on the controller's time
+                    // when the two share a core (the wake-up preempts the
+                    // sender inside its send).
+                    std::thread::sleep(left);
                 }
             }
         }
     }
     report.faults.unsent_at_end = queue.len() as u64;
+    if session.integrate() {
+        push_log(&session, &mut log_dropped);
+    }
     let last = session.stop_state();
     socket.send_to(&last.encode(), controller)?;
     session.count_state_sent();

@@ -6,10 +6,14 @@
 //!
 //! A period k runs: [`RobotSession::begin_period`] issues State k; each
 //! datagram from the controller goes to [`RobotSession::on_controller_datagram`];
-//! the period is closed either by the on-time command (its torque is then
-//! known, so the plant is integrated over `[t_k, t_k + h)` at once) or by
-//! [`RobotSession::close_period`] at the deadline (a miss: the last applied
-//! torque is held).
+//! the period is closed (its torque over `[t_k, t_k + h)` decided) either by
+//! the on-time command or by [`RobotSession::close_period`] at the deadline
+//! (a miss: the last applied torque is held). The plant is integrated over
+//! the period by [`RobotSession::integrate`], which `serve-sim` calls at the
+//! deadline and `begin_period` calls before the next State in any case: not
+//! when the command arrives, because a robot woken by the command on the
+//! controller's own core would otherwise integrate its plant inside the
+//! controller's send (the wake-up preempts the sender).
 
 use nalgebra::Vector6;
 use rand::SeedableRng;
@@ -80,6 +84,7 @@ pub struct RobotSession<P> {
     settings: SessionSettings,
     seq: u64,
     closed: bool,
+    integrated: bool,
     answer: Option<Command>,
     mode_enabled: bool,
     applied: Vector6<f64>,
@@ -106,6 +111,7 @@ impl<P: VirtualPlant> RobotSession<P> {
             settings,
             seq: 0,
             closed: true,
+            integrated: true,
             answer: None,
             mode_enabled: false,
             applied: Vector6::zeros(),
@@ -152,6 +158,12 @@ impl<P: VirtualPlant> RobotSession<P> {
     /// Whether the open period has been closed (its torque decided).
     pub fn period_closed(&self) -> bool {
         self.closed
+    }
+
+    /// Whether the last closed period has yet to be integrated
+    /// ([`Self::integrate`]).
+    pub fn integration_pending(&self) -> bool {
+        !self.integrated
     }
 
     /// The torque applied over the last closed period, and whether it was
@@ -208,11 +220,13 @@ impl<P: VirtualPlant> RobotSession<P> {
     }
 
     /// Opens the next period and returns its State (seq 1 first). An open
-    /// period that was never closed is closed first, as a miss.
+    /// period that was never closed is closed first, as a miss, and the
+    /// last period is integrated.
     pub fn begin_period(&mut self) -> State {
         if !self.closed {
             self.close_period();
         }
+        self.integrate();
         self.seq += 1;
         self.closed = false;
         self.answer = None;
@@ -258,13 +272,15 @@ impl<P: VirtualPlant> RobotSession<P> {
     }
 
     /// Closes the open period: decides the torque over `[t_k, t_k + h)`
-    /// (a miss if no on-time command came) and integrates the plant over it.
-    /// Does nothing if the period is already closed.
+    /// (a miss if no on-time command came); [`Self::integrate`] then
+    /// integrates the plant over it. Does nothing if the period is already
+    /// closed.
     pub fn close_period(&mut self) {
         if self.closed || self.stopped {
             return;
         }
         self.closed = true;
+        self.integrated = false;
         self.counters.periods += 1;
         self.last_on_time = self.answer.is_some();
         match self.answer.take() {
@@ -298,8 +314,20 @@ impl<P: VirtualPlant> RobotSession<P> {
             self.plant.hold_torque(&self.q_hold)
         };
         self.last_tau = tau;
-        self.plant.step(&tau, self.settings.period);
+    }
+
+    /// Integrates the plant over the last closed period under its decided
+    /// torque, and checks the joint limits. Returns whether there was a
+    /// period to integrate (once per period; then nothing until the next
+    /// one closes).
+    pub fn integrate(&mut self) -> bool {
+        if self.integrated || self.stopped {
+            return false;
+        }
+        self.integrated = true;
+        self.plant.step(&self.last_tau, self.settings.period);
         self.check_limits();
+        true
     }
 
     fn check_limits(&mut self) {
@@ -329,6 +357,7 @@ impl<P: VirtualPlant> RobotSession<P> {
     /// seq, q as it is, qd zero (NaN if encoder-only). Idempotent in effect:
     /// a second call returns another last State with the same q.
     pub fn stop_state(&mut self) -> State {
+        self.integrate();
         self.closed = true;
         self.stopped = true;
         self.applying_controller = false;

@@ -1,5 +1,6 @@
 //! The operating-system side of real time, through `libc` (Linux): a
 //! monotonic nanosecond clock, waiting for a socket until a deadline,
+//! datagrams with the kernel's arrival stamp,
 //! SIGINT/SIGTERM as a flag, and the `--rt` set-up (lock memory, pin to a
 //! core, SCHED_FIFO). Everything here is a thin, documented wrapper; nothing
 //! allocates after set-up.
@@ -12,6 +13,7 @@
 //! within the period rather than at its next timeout.
 
 use std::io;
+use std::net::SocketAddr;
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::Duration;
@@ -46,6 +48,104 @@ pub fn wait_readable(fd: &impl AsRawFd, timeout: Duration) -> io::Result<bool> {
         return Err(io::Error::last_os_error());
     }
     Ok(r > 0)
+}
+
+/// Asks the kernel to stamp each datagram `socket` receives with its
+/// arrival time (SO_TIMESTAMPNS), for [`recv_stamped`].
+pub fn enable_arrival_stamps(socket: &impl AsRawFd) -> io::Result<()> {
+    let on: libc::c_int = 1;
+    // SAFETY: a valid fd and a pointer to a c_int of the given size.
+    let r = unsafe {
+        libc::setsockopt(
+            socket.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_TIMESTAMPNS,
+            (&on as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// One datagram from [`recv_stamped`].
+#[derive(Clone, Copy, Debug)]
+pub struct Received {
+    /// Its length (at most the buffer's).
+    pub len: usize,
+    /// Its sender.
+    pub from: SocketAddr,
+    /// When the kernel received it, ns on CLOCK_MONOTONIC ([`now_ns`]), if
+    /// the socket has [`enable_arrival_stamps`].
+    pub arrived_ns: Option<u64>,
+}
+
+/// Receives one datagram into `buf` (recvmsg; the socket's blocking mode
+/// applies), with its sender and the kernel's arrival stamp converted to
+/// CLOCK_MONOTONIC (the stamp is CLOCK_REALTIME; the two clocks' offset is
+/// read at the call, so a clock step between arrival and call shifts it).
+pub fn recv_stamped(socket: &impl AsRawFd, buf: &mut [u8]) -> io::Result<Received> {
+    // SAFETY: zeroed sockaddr_storage / msghdr are valid; every pointer
+    // handed to recvmsg points into a live local or `buf` with its length;
+    // the control messages are walked with the CMSG_* macros within
+    // `msg_controllen`, and a timespec is read unaligned from CMSG_DATA.
+    unsafe {
+        let mut addr: libc::sockaddr_storage = std::mem::zeroed();
+        let mut iov = libc::iovec {
+            iov_base: buf.as_mut_ptr().cast(),
+            iov_len: buf.len(),
+        };
+        let mut control = [0u64; 16];
+        let mut msg: libc::msghdr = std::mem::zeroed();
+        msg.msg_name = (&mut addr as *mut libc::sockaddr_storage).cast();
+        msg.msg_namelen = std::mem::size_of::<libc::sockaddr_storage>() as libc::socklen_t;
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control.as_mut_ptr().cast();
+        msg.msg_controllen = std::mem::size_of_val(&control) as _;
+        let n = libc::recvmsg(socket.as_raw_fd(), &mut msg, 0);
+        if n < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        let from = match addr.ss_family as libc::c_int {
+            libc::AF_INET => {
+                let a = &*(&addr as *const libc::sockaddr_storage).cast::<libc::sockaddr_in>();
+                SocketAddr::from((
+                    u32::from_be(a.sin_addr.s_addr).to_be_bytes(),
+                    u16::from_be(a.sin_port),
+                ))
+            }
+            libc::AF_INET6 => {
+                let a = &*(&addr as *const libc::sockaddr_storage).cast::<libc::sockaddr_in6>();
+                SocketAddr::from((a.sin6_addr.s6_addr, u16::from_be(a.sin6_port)))
+            }
+            _ => return Err(io::Error::other("datagram from an unknown address family")),
+        };
+        let mut arrived_ns = None;
+        let mut c = libc::CMSG_FIRSTHDR(&msg);
+        while !c.is_null() {
+            if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                let ts = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast::<libc::timespec>());
+                let stamp = ts.tv_sec as i128 * 1_000_000_000 + ts.tv_nsec as i128;
+                let mut rt = libc::timespec {
+                    tv_sec: 0,
+                    tv_nsec: 0,
+                };
+                libc::clock_gettime(libc::CLOCK_REALTIME, &mut rt);
+                let mono = now_ns() as i128;
+                let rt = rt.tv_sec as i128 * 1_000_000_000 + rt.tv_nsec as i128;
+                arrived_ns = u64::try_from(stamp - rt + mono).ok();
+            }
+            c = libc::CMSG_NXTHDR(&msg, c);
+        }
+        Ok(Received {
+            len: n as usize,
+            from,
+            arrived_ns,
+        })
+    }
 }
 
 /// Sets this thread's timer slack to 1 µs (Linux default 50 µs), so that

@@ -109,6 +109,11 @@ pub struct DeadlineStats {
     pub control_us: TimeStats,
     /// Of `compute_us`, sending the Command (the send call), µs.
     pub send_us: TimeStats,
+    /// The controller's own step time as it measured it (`run-hw`: the
+    /// `ControlLoop` step, the QP included), µs; 0 when the loop's
+    /// controller reports none. `control_us` less this is the recording
+    /// around it.
+    pub controller_step_us: TimeStats,
     /// Smallest estimated slack to the robot's deadline, µs.
     pub min_slack_us: f64,
     /// Answers judged late (see `hw::deadline`: the robot's STATUS bits
@@ -147,6 +152,7 @@ impl DeadlineStats {
             compute_us: stats(|r| r.compute_us),
             control_us: stats(|r| r.control_us),
             send_us: stats(|r| r.send_us),
+            controller_step_us: TimeStats::default(),
             min_slack_us: outcome
                 .timing
                 .iter()
