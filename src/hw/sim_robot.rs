@@ -1,8 +1,8 @@
 //! An in-process virtual robot stepped in lock-step with the controller: the
 //! same session rules as `serve-sim` (it runs the same [`RobotSession`]), no
-//! network and no clock. Each `send` closes the period (the plant is
-//! integrated at once), each `next_state` opens the next one. For tests and
-//! dry runs of the loop without a socket.
+//! network and no clock. Each `send` closes the period (decides its
+//! torque), each `next_state` integrates the plant over it and opens the
+//! next one. For tests and dry runs of the loop without a socket.
 
 use std::time::Duration;
 
