@@ -14,13 +14,16 @@ use std::path::Path;
 
 pub use schema::*;
 
+use crate::io::printable;
 use crate::qp::SolverKind;
 
-/// Errors in a configuration file or value. Each prints as one line.
+/// Errors in a configuration file or value. Each prints as one line
+/// (control characters quoted from the input are escaped, see
+/// [`printable`]).
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("{file}: {reason}")]
+    #[error("{}: {}", printable(.file), printable(.reason))]
     Io {
         /// The file as given.
         file: String,
@@ -29,7 +32,7 @@ pub enum ConfigError {
     },
     /// The file is not valid TOML or does not fit the schema (this includes
     /// unknown keys).
-    #[error("{file}:{line}:{column}: {reason}")]
+    #[error("{}:{line}:{column}: {}", printable(.file), printable(.reason))]
     Parse {
         /// The file as given.
         file: String,
@@ -41,7 +44,7 @@ pub enum ConfigError {
         reason: String,
     },
     /// A value is out of its range.
-    #[error("{origin}: `{field}` {reason}")]
+    #[error("{}: `{}` {}", printable(.origin), printable(.field), printable(.reason))]
     Invalid {
         /// The file the configuration came from, or `command line`.
         origin: String,
@@ -187,6 +190,7 @@ impl EffectiveConfig {
                     format!("resolves to {d} s (reference end + settle margin), shorter than one sample"),
                 ));
             }
+            check_samples(origin, "run.duration", d, config.run.h)?;
             config.run.duration = Some(d);
         }
         Ok(EffectiveConfig { config })
@@ -209,13 +213,36 @@ impl EffectiveConfig {
         let h = self.config.run.h;
         // The small tolerance keeps 10 s / 0.01 s at 1001 samples despite
         // rounding in the division.
-        (self.duration() / h + 1e-9).floor() as usize + 1
+        // `new` bounds the quotient by MAX_SAMPLES, so this is exact.
+        ((self.duration() / h + 1e-9).floor() as usize).saturating_add(1)
     }
 
     /// The configuration as TOML, every field written out.
     pub fn to_toml(&self) -> String {
         // Serialising plain structs of numbers, strings and enums cannot fail.
         toml::to_string(&self.config).unwrap_or_default()
+    }
+}
+
+/// The most control samples a run may have (`run.duration / run.h`):
+/// 1e9, 11.6 days at 1 kHz. Beyond it the sample count no longer fits the
+/// arithmetic of a run (it wrapped to 0 at 1e300 s), and no machine holds
+/// the per-sample record of such a run anyway.
+pub const MAX_SAMPLES: f64 = 1e9;
+
+/// An error unless `duration / h` is at most [`MAX_SAMPLES`].
+fn check_samples(origin: &str, field: &str, duration: f64, h: f64) -> Result<(), ConfigError> {
+    let n = duration / h;
+    if n <= MAX_SAMPLES {
+        Ok(())
+    } else {
+        Err(invalid(
+            origin,
+            field,
+            format!(
+                "({duration} s) is {n:.3e} samples of h = {h} s, more than the {MAX_SAMPLES:e} a run may have"
+            ),
+        ))
     }
 }
 
@@ -279,6 +306,7 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
                 ),
             );
         }
+        check_samples(origin, "run.duration", d, c.run.h)?;
     }
     if c.reference.file.is_empty() {
         return err("reference.file", "is empty".to_string());
@@ -622,8 +650,29 @@ mod tests {
         let e = EffectiveConfig::new(c.clone(), 0.0, "t").unwrap();
         assert_eq!(e.n_samples(), 1001);
         c.run.h = 0.001;
-        let e = EffectiveConfig::new(c, 0.0, "t").unwrap();
+        let e = EffectiveConfig::new(c.clone(), 0.0, "t").unwrap();
         assert_eq!(e.n_samples(), 10001);
+        // 1e9 samples are allowed; 1e300 s at 10 ms (a count that wrapped
+        // to 0) are refused, given or resolved from the reference.
+        c.run.duration = Some(1e6);
+        assert_eq!(
+            EffectiveConfig::new(c.clone(), 0.0, "t")
+                .unwrap()
+                .n_samples(),
+            1_000_000_001
+        );
+        c.run.h = 0.01;
+        c.run.duration = Some(1e300);
+        let e = EffectiveConfig::new(c.clone(), 0.0, "t")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("t: `run.duration` (1e300 s) is 1.000e302 samples"),
+            "{e}"
+        );
+        c.run.duration = None;
+        let e = EffectiveConfig::new(c, 1e300, "t").unwrap_err().to_string();
+        assert!(e.contains("more than the 1e9 a run may have"), "{e}");
     }
 
     #[test]

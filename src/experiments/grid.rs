@@ -22,11 +22,15 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::{Table, Value};
 
-/// Errors of reading or expanding a grid file.
+use crate::io::printable;
+
+/// Errors of reading or expanding a grid file. Each prints as one line
+/// (control characters quoted from the file are escaped, see
+/// [`printable`]).
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {
     /// The file could not be read.
-    #[error("{file}: {source}")]
+    #[error("{}: {source}", printable(&.file.display().to_string()))]
     Io {
         /// The grid file (or the base configuration it names).
         file: PathBuf,
@@ -34,7 +38,7 @@ pub enum GridError {
         source: std::io::Error,
     },
     /// The file is not valid TOML of the grid schema.
-    #[error("{file}: {message}")]
+    #[error("{}: {}", .file.display(), printable(.message))]
     Parse {
         /// The grid file.
         file: PathBuf,
@@ -42,7 +46,7 @@ pub enum GridError {
         message: String,
     },
     /// An axis is malformed.
-    #[error("{file}: axis `{field}`: {reason}")]
+    #[error("{}: axis `{}`: {}", .file.display(), printable(.field), printable(.reason))]
     Axis {
         /// The grid file.
         file: PathBuf,

@@ -28,7 +28,9 @@ use std::path::Path;
 /// A problem with a user's input file: which file, where, and why.
 ///
 /// Displays as one line: `file:line: column `name`: reason`, leaving out
-/// the parts that are unknown (`file: reason`, `file:line: reason`).
+/// the parts that are unknown (`file: reason`, `file:line: reason`); control
+/// characters in any part (a column name or value quoted from the file)
+/// are written as escapes ([`super::printable`]).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct InputError {
     /// The file as the user named it.
@@ -75,14 +77,15 @@ impl InputError {
 
 impl fmt::Display for InputError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
+        use super::printable;
+        write!(f, "{}", printable(&self.file))?;
         if let Some(line) = self.line {
             write!(f, ":{line}")?;
         }
         if let Some(column) = &self.column {
-            write!(f, ": column `{column}`")?;
+            write!(f, ": column `{}`", printable(column))?;
         }
-        write!(f, ": {}", self.reason)
+        write!(f, ": {}", printable(&self.reason))
     }
 }
 
@@ -364,7 +367,7 @@ pub fn parse_finite(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
         Ok(_) => Err("not a finite number".to_string()),
-        Err(_) => Err(format!("not a number: `{text}`")),
+        Err(_) => Err(format!("not a number: `{}`", super::printable(text))),
     }
 }
 

@@ -8,8 +8,40 @@ pub mod npy;
 pub mod run_dir;
 pub mod run_files;
 
+use std::borrow::Cow;
+
 pub use atomic::{write_atomically, OutputError};
 pub use csv_table::{
     format_f64, parse_finite, read_numeric_table, read_numeric_table_from, CsvTableWriter,
     InputError, NumericTable, TableSpec,
 };
+
+/// `text` with its control characters (line breaks, tabs, NUL, …) written
+/// as escapes (`\n`, `\t`, `\u{0}`), everything else as is: what an error
+/// message quoting a user's input uses, so that it stays on one line.
+pub fn printable(text: &str) -> Cow<'_, str> {
+    if !text.chars().any(char::is_control) {
+        return Cow::Borrowed(text);
+    }
+    let mut out = String::with_capacity(text.len() + 8);
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_debug());
+        } else {
+            out.push(c);
+        }
+    }
+    Cow::Owned(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::printable;
+
+    #[test]
+    fn control_characters_are_escaped_and_the_rest_kept() {
+        assert_eq!(printable("q1"), "q1");
+        assert_eq!(printable("a\nb\r\t\0é\"'"), "a\\nb\\r\\t\\0é\"'");
+        assert!(!printable("x\u{85}y\u{2028}").contains('\n'));
+    }
+}

@@ -95,7 +95,9 @@ impl Reference {
         Self::from_csv_bytes(text.as_bytes(), file, limits, config)
     }
 
-    fn from_csv_bytes(
+    /// As [`Reference::from_csv`], from the file's bytes (not necessarily
+    /// UTF-8: invalid text is an error); `file` names it in errors.
+    pub fn from_csv_bytes(
         bytes: &[u8],
         file: &str,
         limits: &JointLimits,
