@@ -227,6 +227,17 @@ impl Grid {
                 values,
             });
         }
+        // len() must not overflow.
+        if axes
+            .iter()
+            .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+            .is_none()
+        {
+            return Err(parse_err(format!(
+                "the grid has more than {} points",
+                usize::MAX
+            )));
+        }
         Ok(Grid {
             base,
             axes,
@@ -345,12 +356,22 @@ fn expand_axis(a: &AxisSpec) -> Result<Vec<Value>, String> {
     Ok(values)
 }
 
+/// The most values a `linspace` or `logspace` axis may ask for: each is
+/// held in memory (and is one closed-loop run per point), and a mistyped n
+/// (1e11) would otherwise exhaust memory before anything ran.
+pub const MAX_RANGE_VALUES: usize = 1_000_000;
+
 fn check_range(lo: f64, hi: f64, n: usize) -> Result<(), String> {
     if !lo.is_finite() || !hi.is_finite() {
         return Err("range endpoints must be finite".into());
     }
     if n == 0 {
         return Err("range needs n ≥ 1".into());
+    }
+    if n > MAX_RANGE_VALUES {
+        return Err(format!(
+            "range asks for {n} values, at most {MAX_RANGE_VALUES}"
+        ));
     }
     Ok(())
 }
@@ -493,5 +514,28 @@ mod tests {
         assert_ne!(a, b);
         assert_eq!(a, config_key(&g.point(0).unwrap().config));
         assert_eq!(a.len(), 16);
+    }
+
+    #[test]
+    fn a_range_or_grid_too_large_for_memory_is_refused_in_one_line() {
+        let huge = "[[axis]]\nfield = \"mpc.p\"\nlinspace = [1, 2, 100000000000]\n";
+        let e = Grid::from_str(huge, Path::new("g.toml"), Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "g.toml: axis `mpc.p`: range asks for 100000000000 values, at most 1000000"
+        );
+        // Four axes of 1e6 values: 1e24 points do not fit a usize.
+        let axis = |f: &str| format!("[[axis]]\nfield = \"{f}\"\nlinspace = [1, 2, 1000000]\n");
+        let text: String = ["a.a", "a.b", "a.c", "a.d"]
+            .iter()
+            .map(|f| axis(f))
+            .collect();
+        let e = Grid::from_str(&text, Path::new("g.toml"), Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("g.toml: the grid has more than"), "{e}");
+        assert!(!e.contains('\n'));
     }
 }
