@@ -234,16 +234,21 @@ pub const MAX_SAMPLES: f64 = 1e9;
 fn check_samples(origin: &str, field: &str, duration: f64, h: f64) -> Result<(), ConfigError> {
     let n = duration / h;
     if n <= MAX_SAMPLES {
-        Ok(())
-    } else {
-        Err(invalid(
-            origin,
-            field,
-            format!(
-                "({duration} s) is {n:.3e} samples of h = {h} s, more than the {MAX_SAMPLES:e} a run may have"
-            ),
-        ))
+        return Ok(());
     }
+    // Shortest form, in exponent form when large (1e300, not 301 digits).
+    let d = if duration.abs() >= 1e15 {
+        format!("{duration:e}")
+    } else {
+        format!("{duration}")
+    };
+    Err(invalid(
+        origin,
+        field,
+        format!(
+            "({d} s) is {n:.3e} samples of h = {h} s, more than the {MAX_SAMPLES:e} a run may have"
+        ),
+    ))
 }
 
 fn invalid(origin: &str, field: &str, reason: String) -> ConfigError {
