@@ -18,6 +18,7 @@ use proptest::prelude::*;
 use proptest::test_runner::Config as ProptestConfig;
 use puma_mpc::config::{self, EffectiveConfig, ReferenceConfig};
 use puma_mpc::experiments::grid::Grid;
+use puma_mpc::experiments::scenarios::ScenarioSet;
 use puma_mpc::experiments::tune::{PointError, PointEvaluator};
 use puma_mpc::experiments::tune_points::SimulationPoints;
 use puma_mpc::hw::protocol::{Command, State, COMMAND_LEN, STATE_LEN};
@@ -312,6 +313,7 @@ proptest! {
                 let eval = SimulationPoints {
                     reference_file: Some(repo("data/steps.csv")),
                     origin: "g.toml".into(),
+                    scenarios: None,
                 };
                 let n = grid.len();
                 for index in [0, n.saturating_sub(1)].into_iter().filter(|&i| i < n) {
@@ -328,6 +330,18 @@ proptest! {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_scenario_file_never_panics_and_rejects_in_one_line(
+        bytes in inputs(shipped("experiments/scenarios/lab.toml"))
+    ) {
+        let text = String::from_utf8_lossy(&bytes);
+        // Parsing applies and validates every scenario on the defaults
+        // already, as a run does before it starts.
+        if let Err(e) = ScenarioSet::parse(&text, "s.toml") {
+            assert_one_line(&e.to_string(), "s.toml")?;
         }
     }
 

@@ -260,12 +260,8 @@ fn run_hw_on_the_virtual_robot_meets_the_bounds_with_every_coulomb_law() {
         let reference = load_reference(&c).unwrap();
         let e = EffectiveConfig::new(c, reference.end_time(), "t").unwrap();
         let sim = puma_mpc::sim::summarise(&run_closed_loop(&e, &reference).unwrap());
-        for j in 0..6 {
-            assert!(
-                (sim.rms_error[j] - rms[j]).abs() < 1e-9,
-                "{law:?} joint {}",
-                j + 1
-            );
+        for (j, (a, b)) in sim.rms_error.iter().zip(&rms).enumerate() {
+            assert!((a - b).abs() < 1e-9, "{law:?} joint {}", j + 1);
         }
     }
 }
