@@ -12,11 +12,12 @@
 //!
 //! Every value is checked (finite, times strictly increasing from 0,
 //! positions inside the joint limits, at least two rows), and errors name the
-//! file, line and column in one line. The run samples the reference once,
-//! before the loop starts, into a [`SampledReference`] that also holds a
-//! prediction horizon beyond the end, so the controller's per-sample reads
-//! (current point and horizon preview) are slices: no allocation and no
-//! evaluation in the loop.
+//! file, line and column in one line. A run reads the reference at its
+//! sample times through a [`ReferenceWindow`], refilled a few thousand
+//! samples at a time, so the controller's per-sample reads (current point
+//! and horizon preview) are slices, nothing is allocated in the loop, and
+//! memory does not grow with the duration; [`SampledReference`] holds a
+//! whole run's samples at once (for `run-hw` and `bench-qp`).
 
 pub mod filter;
 pub mod trajectory;
@@ -186,6 +187,35 @@ impl Reference {
         }
     }
 
+    /// Checks that q_d at t = k h, k = 0..n, stays inside `limits`, as
+    /// [`SampledReference::check_limits`] of [`Reference::sample`] but
+    /// without holding the samples.
+    pub fn check_sampled_limits(
+        &self,
+        h: f64,
+        n: usize,
+        limits: &JointLimits,
+        file: &str,
+    ) -> Result<(), ReferenceError> {
+        (0..n).try_for_each(|k| check_point(k, &self.eval(k as f64 * h), h, limits, file))
+    }
+
+    /// The samples t = k h, k = 0..n, read through a window of `chunk` +
+    /// `lookahead` samples refilled as a run goes (what the closed loop
+    /// reads: memory independent of n).
+    pub fn window(&self, h: f64, n: usize, chunk: usize, lookahead: usize) -> ReferenceWindow<'_> {
+        let lookahead = lookahead.max(1);
+        ReferenceWindow {
+            reference: self,
+            h,
+            n,
+            lookahead,
+            size: chunk.max(1) + lookahead,
+            start: 0,
+            points: Vec::with_capacity((chunk.max(1) + lookahead).min(n)),
+        }
+    }
+
     /// The reference at t = k h for k = 0..n (sample times computed as k·h,
     /// never accumulated).
     pub fn sample(&self, h: f64, n: usize) -> SampledReference {
@@ -194,6 +224,64 @@ impl Reference {
             points: (0..n).map(|k| self.eval(k as f64 * h)).collect(),
         }
     }
+}
+
+/// The reference at the sample times t = k h, k = 0..n, computed a window
+/// at a time ([`Reference::window`]): the same values as
+/// [`Reference::sample`], in memory that does not grow with n.
+#[derive(Debug)]
+pub struct ReferenceWindow<'a> {
+    reference: &'a Reference,
+    h: f64,
+    n: usize,
+    lookahead: usize,
+    size: usize,
+    start: usize,
+    points: Vec<RefPoint>,
+}
+
+impl ReferenceWindow<'_> {
+    /// Samples k .. min(k + lookahead, n) (k < n): the point at k first.
+    /// Calls should come with k non-decreasing (a step back refills the
+    /// window); the window is refilled in place, without allocating.
+    pub fn ahead(&mut self, k: usize) -> &[RefPoint] {
+        let k = k.min(self.n.saturating_sub(1));
+        let want = (k + self.lookahead).min(self.n);
+        if k < self.start || want > self.start + self.points.len() || self.points.is_empty() {
+            self.start = k;
+            self.points.clear();
+            let end = (k + self.size).min(self.n);
+            let (r, h) = (self.reference, self.h);
+            self.points.extend((k..end).map(|i| r.eval(i as f64 * h)));
+        }
+        &self.points[k - self.start..want - self.start]
+    }
+}
+
+fn check_point(
+    k: usize,
+    p: &RefPoint,
+    h: f64,
+    limits: &JointLimits,
+    file: &str,
+) -> Result<(), ReferenceError> {
+    for j in 0..6 {
+        if p.q[j] < limits.0[j] || p.q[j] > limits.1[j] {
+            return Err(InputError::in_file(
+                file,
+                format!(
+                    "the filtered reference of joint {} leaves its limits [{}, {}] at t = {} s (q = {}); \
+                     move the targets away from the limits or lengthen reference.time_constant",
+                    j + 1,
+                    limits.0[j],
+                    limits.1[j],
+                    k as f64 * h,
+                    p.q[j]
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The reference at the sample times, computed once before a run.
@@ -240,25 +328,10 @@ impl SampledReference {
     /// Checks that the sampled q_d stays inside `limits`; the filter can
     /// overshoot a target at a limit when a new row arrives while moving.
     pub fn check_limits(&self, limits: &JointLimits, file: &str) -> Result<(), ReferenceError> {
-        for (k, p) in self.points.iter().enumerate() {
-            for j in 0..6 {
-                if p.q[j] < limits.0[j] || p.q[j] > limits.1[j] {
-                    return Err(InputError::in_file(
-                        file,
-                        format!(
-                            "the filtered reference of joint {} leaves its limits [{}, {}] at t = {} s (q = {}); \
-                             move the targets away from the limits or lengthen reference.time_constant",
-                            j + 1,
-                            limits.0[j],
-                            limits.1[j],
-                            k as f64 * self.h,
-                            p.q[j]
-                        ),
-                    ));
-                }
-            }
-        }
-        Ok(())
+        self.points
+            .iter()
+            .enumerate()
+            .try_for_each(|(k, p)| check_point(k, p, self.h, limits, file))
     }
 }
 

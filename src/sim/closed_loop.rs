@@ -1,13 +1,19 @@
 //! The closed-loop run: an effective configuration and a reference in, one
-//! [`RunRecord`] out. This is the engine behind `simulate`, and what `tune`
-//! runs per grid point (no files, no plots), so both report the same metrics
-//! bit for bit.
+//! [`SampleRecord`] per sample out. This is the engine behind `simulate`,
+//! and what `tune` runs per grid point (no files, no plots), so both report
+//! the same metrics bit for bit.
+//!
+//! [`run_closed_loop_into`] is the engine: it gives each sample to a
+//! [`SampleSink`] as it is made, so a run's memory does not depend on its
+//! duration unless the sink keeps the samples ([`run_closed_loop`] keeps
+//! them in a [`RunRecord`]; [`run_closed_loop_summary`] only the metrics).
 //!
 //! Per sample k (t = k h):
 //! 1. the sensors read the plant's angles (noise, quantisation);
 //! 2. the [`ControlLoop`] computes τ(k) from them and the reference at k;
 //! 3. τ is clipped if saturation is enabled;
-//! 4. the sample is recorded (true angles, e = q_d − q with the true q);
+//! 4. the sample is given to the sink (true angles, e = q_d − q with the
+//!    true q);
 //! 5. the plant advances by h under τ(k) and τ_d(t) (RK4 sub-steps).
 //!
 //! A run stops early, with [`RunRecord::diverged_at`] set, when the plant's
@@ -19,7 +25,9 @@ use nalgebra::{Vector3, Vector6};
 
 use super::friction::{LuGre, PlantFriction};
 use super::plant::{saturate, Disturbance, JointSensor, Plant};
-use super::record::{RecordBounds, RunRecord, SampleRecord};
+use super::record::{
+    RecordBounds, RunRecord, SampleRecord, SampleSink, Summary, SummaryAccumulator,
+};
 use crate::config::{
     Config, ConstraintHardness, CoulombLaw, EffectiveConfig, EstimatorKind, FallbackKind,
     FrictionSetting, OuterKind,
@@ -50,6 +58,10 @@ pub enum SimError {
     /// The controller could not be built.
     #[error(transparent)]
     Control(#[from] ControlError),
+    /// The sink could not take a sample (e.g. `trajectory.csv` could not
+    /// be written): the run was stopped there.
+    #[error("{0}")]
+    Output(String),
 }
 
 fn friction(f: FrictionSetting) -> Friction {
@@ -269,7 +281,9 @@ pub fn load_reference(c: &Config) -> Result<Reference, ReferenceError> {
     )
 }
 
-/// Runs the closed loop of `config` on `reference`.
+/// Runs the closed loop of `config` on `reference`, keeping every sample
+/// (memory grows with the duration: about 300 bytes per sample; `simulate`
+/// streams instead, with [`run_closed_loop_into`]).
 pub fn run_closed_loop(
     config: &EffectiveConfig,
     reference: &Reference,
@@ -284,10 +298,63 @@ pub fn run_closed_loop_with_progress(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RunRecord, SimError> {
     let c = config.config();
+    let mut record = RunRecord {
+        h: c.run.h,
+        bounds: record_bounds(c),
+        u_initial: [0.0; 6],
+        samples: Vec::with_capacity(config.n_samples()),
+        diverged_at: None,
+    };
+    record.diverged_at =
+        run_closed_loop_into(config, reference, &mut record, progress)?.diverged_at;
+    Ok(record)
+}
+
+/// The metrics of the closed loop of `config` on `reference` without
+/// keeping its samples (what `tune` needs of a point): equal, bit for bit,
+/// to [`summarise`](super::record::summarise) of [`run_closed_loop`]'s
+/// record, the QP times aside (wall clock). Also gives the divergence time.
+pub fn run_closed_loop_summary(
+    config: &EffectiveConfig,
+    reference: &Reference,
+) -> Result<(Summary, Option<f64>), SimError> {
+    let c = config.config();
+    let mut acc = SummaryAccumulator::new(c.run.h, record_bounds(c), [0.0; 6]);
+    let end = run_closed_loop_into(config, reference, &mut acc, &mut |_, _| {})?;
+    Ok((acc.summary(), end.diverged_at))
+}
+
+/// How a run fed to a [`SampleSink`] ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunEnd {
+    /// Samples given to the sink.
+    pub samples: usize,
+    /// The time at which the run was stopped because the loop had lost the
+    /// arm, if it was (as [`RunRecord::diverged_at`]).
+    pub diverged_at: Option<f64>,
+}
+
+/// Samples of the reference evaluated at a time, beyond the look-ahead the
+/// controller reads (a window of the run's reference, refilled as the run
+/// goes, so memory does not grow with the duration).
+const REFERENCE_CHUNK: usize = 4096;
+
+/// The engine: runs the closed loop of `config` on `reference`, giving each
+/// sample to `sink` as it is made and calling `progress(k, n)` after each
+/// sample k of n. Memory does not grow with the duration: the reference is
+/// sampled in windows of [`REFERENCE_CHUNK`] samples (checked against the
+/// joint limits over the whole run first), and nothing is allocated per
+/// sample here. A sink's error ends the run with [`SimError::Output`].
+pub fn run_closed_loop_into(
+    config: &EffectiveConfig,
+    reference: &Reference,
+    sink: &mut dyn SampleSink,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<RunEnd, SimError> {
+    let c = config.config();
     let h = c.run.h;
     let n = config.n_samples();
-    let sampled = reference.sample(h, n);
-    sampled.check_limits(&puma560().joint_limits(), &c.reference.file)?;
+    reference.check_sampled_limits(h, n, &puma560().joint_limits(), &c.reference.file)?;
 
     let mut control = build_control_loop(c)?;
     let mut plant = build_plant(c, reference.start());
@@ -296,23 +363,23 @@ pub fn run_closed_loop_with_progress(
     let tau_max = Vector6::from(c.saturation.tau_max);
     let perfect = c.controller.estimator == EstimatorKind::Perfect;
     let preview_len = c.mpc.m.max(1);
+    let mut sampled = reference.window(h, n, REFERENCE_CHUNK, preview_len);
 
-    let mut record = RunRecord {
-        h,
-        bounds: record_bounds(c),
-        u_initial: [0.0; 6],
-        samples: Vec::with_capacity(n),
+    let mut end = RunEnd {
+        samples: 0,
         diverged_at: None,
     };
     for k in 0..n {
         let t = k as f64 * h;
         let state = *plant.state();
-        let r = sampled.at(k);
+        // The reference from k on, for the torque rows over the moves.
+        let ahead = sampled.ahead(k);
+        let r = &ahead[0];
         let e = r.q - state.q;
         if !(state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite()))
             || e.amax() > DIVERGENCE_ERROR
         {
-            record.diverged_at = Some(t);
+            end.diverged_at = Some(t);
             break;
         }
         let q_meas = sensor.measure(&state.q);
@@ -321,12 +388,10 @@ pub fn run_closed_loop_with_progress(
             qd: if perfect { Some(&state.qd) } else { None },
             reference: r,
         };
-        // The reference from k on, for the torque rows over the moves.
-        let ahead = &sampled.points()[k..(k + preview_len).min(n)];
         let out = match control.step_with_preview(&input, ahead) {
             Ok(out) => *out,
             Err(ControlError::NonFinite(_)) => {
-                record.diverged_at = Some(t);
+                end.diverged_at = Some(t);
                 break;
             }
             Err(other) => return Err(other.into()),
@@ -337,7 +402,7 @@ pub fn run_closed_loop_with_progress(
             (out.tau, 0)
         };
         let qp = out.qp;
-        record.samples.push(SampleRecord {
+        sink.push(&SampleRecord {
             t,
             q_ref: r.q.into(),
             q: state.q.into(),
@@ -352,9 +417,65 @@ pub fn run_closed_loop_with_progress(
             step_us: out.step_time.as_secs_f64() * 1e6,
             saturated,
             torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
-        });
+        })
+        .map_err(|e| SimError::Output(e.to_string()))?;
+        end.samples += 1;
         plant.advance(&tau, &disturbance.at(t), h);
         progress(k, n);
     }
-    Ok(record)
+    Ok(end)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::record::summarise;
+
+    fn paper_run(duration: f64) -> (EffectiveConfig, Reference) {
+        let mut c = Config::default();
+        c.reference.file = "data/steps.csv".into();
+        c.run.duration = Some(duration);
+        let reference = load_reference(&c).unwrap();
+        let e = EffectiveConfig::new(c, reference.end_time(), "test").unwrap();
+        (e, reference)
+    }
+
+    /// The wall-clock fields zeroed, for bit-for-bit comparison.
+    fn deterministic(mut s: Summary) -> Summary {
+        s.qp_time_us = Default::default();
+        s.deadline_misses = 0;
+        s
+    }
+
+    #[test]
+    fn the_summary_run_equals_summarise_of_the_recorded_run() {
+        let (c, r) = paper_run(3.0);
+        let record = run_closed_loop(&c, &r).unwrap();
+        assert_eq!(record.samples.len(), 301);
+        let (summary, diverged) = run_closed_loop_summary(&c, &r).unwrap();
+        assert_eq!(diverged, None);
+        let want = deterministic(summarise(&record));
+        let got = deterministic(summary);
+        // Bit for bit, not within a tolerance.
+        assert_eq!(
+            format!("{:?}", got.rms_error.map(f64::to_bits)),
+            format!("{:?}", want.rms_error.map(f64::to_bits))
+        );
+        assert_eq!(got, want);
+        assert!(summary.qp_time_us.max > 0.0);
+    }
+
+    #[test]
+    fn the_reference_window_reads_what_sample_holds() {
+        let (c, r) = paper_run(3.0);
+        let n = c.n_samples();
+        let whole = r.sample(0.01, n);
+        // A small chunk forces many refills, including near the end.
+        let mut w = r.window(0.01, n, 7, 6);
+        for k in 0..n {
+            let ahead = w.ahead(k);
+            let want = &whole.points()[k..(k + 6).min(n)];
+            assert_eq!(ahead, want, "sample {k}");
+        }
+    }
 }

@@ -4,6 +4,8 @@
 //! `step_us`) is a deterministic function of the effective configuration and
 //! the reference; [`summarise`] derives [`Summary`] from the record alone, so
 //! `simulate`, `tune` and `run-hw` report the same metrics the same way.
+//! [`SummaryAccumulator`] computes the same metrics sample by sample, for
+//! runs that do not keep their record ([`SampleSink`]).
 
 use serde::Serialize;
 
@@ -161,51 +163,309 @@ pub struct Summary {
     pub non_optimal_steps: usize,
 }
 
-/// The metrics of a run.
-pub fn summarise(record: &RunRecord) -> Summary {
-    let mut s = Summary::default();
-    let n = record.samples.len();
-    if n == 0 {
-        return s;
+/// Where the engine puts each sample of a run as it is made
+/// ([`crate::sim::closed_loop::run_closed_loop_into`]): a [`RunRecord`]
+/// keeps them all in memory, a [`SummaryAccumulator`] only the metrics,
+/// [`DecimatedRecord`] a bounded copy for figures, and `simulate` streams
+/// them to `trajectory.csv` ([`crate::io::run_files::TrajectoryCsv`]).
+pub trait SampleSink {
+    /// Takes sample k (called for k = 0, 1, … in order). An error ends the
+    /// run.
+    fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()>;
+}
+
+impl SampleSink for RunRecord {
+    fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
+        self.samples.push(*sample);
+        Ok(())
     }
-    let b = &record.bounds;
-    let mut sum_sq = [0.0f64; 6];
-    let mut u_prev = record.u_initial;
-    let mut viol = ViolationMax::default();
-    let mut qp_times = Vec::with_capacity(n);
-    let mut has_qp = false;
-    for r in &record.samples {
+}
+
+/// QP solve times kept exactly while there are at most this many; beyond,
+/// they go into [`QpTimes`]' histogram (8 MB of exact times).
+pub const EXACT_QP_TIMES: usize = 1 << 20;
+
+/// Bins per factor of ten of the QP-time histogram: bin edges 10^(i/1000)
+/// µs apart, so a percentile read from the histogram is within 0.12 % of
+/// the exact one.
+const HIST_BINS_PER_DECADE: f64 = 1000.0;
+/// The histogram covers 10⁻³ µs to 10⁹ µs (values outside fall in its end
+/// bins); 12 000 bins, 96 kB.
+const HIST_LOG_MIN: f64 = -3.0;
+const HIST_DECADES: f64 = 12.0;
+
+/// The QP solve times of a run, for [`TimeStats`] in bounded memory: the
+/// exact values up to [`EXACT_QP_TIMES`] of them (then the statistics are
+/// exactly [`TimeStats::of`]); past that, a log-spaced histogram (the
+/// median and p99 are then the geometric centre of the bin holding the
+/// nearest-rank value, within 0.12 % of the exact value; the max stays
+/// exact). These are wall-clock times, which differ between runs anyway.
+#[derive(Clone, Debug, Default)]
+pub struct QpTimes {
+    exact: Vec<f64>,
+    histogram: Vec<u64>,
+    count: usize,
+    max: f64,
+}
+
+impl QpTimes {
+    fn bin(v: f64) -> usize {
+        let n = (HIST_BINS_PER_DECADE * HIST_DECADES) as usize;
+        let x = (v.max(f64::MIN_POSITIVE).log10() - HIST_LOG_MIN) * HIST_BINS_PER_DECADE;
+        // NaN and values below the range go to bin 0.
+        if x >= 0.0 {
+            (x as usize).min(n - 1)
+        } else {
+            0
+        }
+    }
+
+    fn centre(bin: usize) -> f64 {
+        10f64.powf(HIST_LOG_MIN + (bin as f64 + 0.5) / HIST_BINS_PER_DECADE)
+    }
+
+    /// Adds one time (µs).
+    pub fn push(&mut self, v: f64) {
+        self.count += 1;
+        self.max = if self.count == 1 { v } else { self.max.max(v) };
+        if self.histogram.is_empty() {
+            if self.exact.len() < EXACT_QP_TIMES {
+                self.exact.push(v);
+                return;
+            }
+            self.histogram = vec![0; (HIST_BINS_PER_DECADE * HIST_DECADES) as usize];
+            for x in std::mem::take(&mut self.exact) {
+                self.histogram[Self::bin(x)] += 1;
+            }
+        }
+        self.histogram[Self::bin(v)] += 1;
+    }
+
+    /// Whether the times went into the histogram (more than
+    /// [`EXACT_QP_TIMES`]).
+    pub fn is_binned(&self) -> bool {
+        !self.histogram.is_empty()
+    }
+
+    /// Median, p99 (nearest rank) and max, as [`TimeStats::of`].
+    pub fn stats(&self) -> TimeStats {
+        if !self.is_binned() {
+            return TimeStats::of(&self.exact);
+        }
+        let n = self.count;
+        // The value of 1-based rank r, read from the histogram.
+        let at_rank = |r: usize| -> f64 {
+            let mut seen = 0u64;
+            for (i, &c) in self.histogram.iter().enumerate() {
+                seen += c;
+                if seen >= r as u64 {
+                    return Self::centre(i);
+                }
+            }
+            self.max
+        };
+        let median = if n % 2 == 1 {
+            at_rank(n / 2 + 1)
+        } else {
+            0.5 * (at_rank(n / 2) + at_rank(n / 2 + 1))
+        };
+        let rank = ((0.99 * n as f64).ceil() as usize).clamp(1, n);
+        TimeStats {
+            median: median.min(self.max),
+            p99: at_rank(rank).min(self.max),
+            max: self.max,
+        }
+    }
+}
+
+/// The metrics of a run computed sample by sample, in bounded memory:
+/// [`summarise`] is this over a [`RunRecord`]'s samples, so a streamed run
+/// and a recorded one give the same [`Summary`] bit for bit (the QP times'
+/// median and p99 aside past [`EXACT_QP_TIMES`] samples, see [`QpTimes`]).
+#[derive(Clone, Debug)]
+pub struct SummaryAccumulator {
+    h: f64,
+    bounds: RecordBounds,
+    u_prev: [f64; 6],
+    n: usize,
+    sum_sq: [f64; 6],
+    s: Summary,
+    viol: ViolationMax,
+    qp_times: QpTimes,
+    has_qp: bool,
+    saturated: usize,
+}
+
+impl SummaryAccumulator {
+    /// An empty accumulator for a run with period `h`, checked against
+    /// `bounds`, whose input before the first sample was `u_initial`.
+    pub fn new(h: f64, bounds: RecordBounds, u_initial: [f64; 6]) -> Self {
+        SummaryAccumulator {
+            h,
+            bounds,
+            u_prev: u_initial,
+            n: 0,
+            sum_sq: [0.0; 6],
+            s: Summary::default(),
+            viol: ViolationMax::default(),
+            qp_times: QpTimes::default(),
+            has_qp: false,
+            saturated: 0,
+        }
+    }
+
+    /// Adds one sample.
+    pub fn add(&mut self, r: &SampleRecord) {
+        let b = &self.bounds;
+        let s = &mut self.s;
+        let viol = &mut self.viol;
         for j in 0..6 {
             let e = r.e[j];
-            sum_sq[j] += e * e;
+            self.sum_sq[j] += e * e;
             s.max_abs_error[j] = s.max_abs_error[j].max(e.abs());
-            s.iae[j] += e.abs() * record.h;
+            s.iae[j] += e.abs() * self.h;
             s.max_abs_u[j] = s.max_abs_u[j].max(r.u[j].abs());
             s.max_abs_tau[j] = s.max_abs_tau[j].max(r.tau[j].abs());
             viol.u = viol.u.max(b.u_min[j] - r.u[j]).max(r.u[j] - b.u_max[j]);
-            viol.du = viol.du.max((r.u[j] - u_prev[j]).abs() - b.du_max[j]);
+            viol.du = viol.du.max((r.u[j] - self.u_prev[j]).abs() - b.du_max[j]);
             viol.z = viol.z.max(b.z_min[j] - e).max(e - b.z_max[j]);
         }
-        u_prev = r.u;
+        self.u_prev = r.u;
         if let Some(status) = r.qp_status {
-            has_qp = true;
-            qp_times.push(r.qp_us);
+            self.has_qp = true;
+            self.qp_times.push(r.qp_us);
             if status != QpStatus::Optimal {
                 s.non_optimal_steps += 1;
             }
         }
-        if r.step_us > record.h * 1e6 {
+        if r.step_us > self.h * 1e6 {
             s.deadline_misses += 1;
         }
+        if r.saturated != 0 {
+            self.saturated += 1;
+        }
+        self.n += 1;
     }
-    for (rms, sq) in s.rms_error.iter_mut().zip(&sum_sq) {
-        *rms = (sq / n as f64).sqrt();
+
+    /// Samples added so far.
+    pub fn samples(&self) -> usize {
+        self.n
     }
-    s.constraint_violation_max = viol;
-    if has_qp {
-        s.qp_time_us = TimeStats::of(&qp_times);
+
+    /// Samples on which the saturation clipped a torque.
+    pub fn saturated_samples(&self) -> usize {
+        self.saturated
     }
-    s
+
+    /// The metrics of the samples added so far (all 0 when none).
+    pub fn summary(&self) -> Summary {
+        if self.n == 0 {
+            return Summary::default();
+        }
+        let mut s = self.s;
+        for (rms, sq) in s.rms_error.iter_mut().zip(&self.sum_sq) {
+            *rms = (sq / self.n as f64).sqrt();
+        }
+        s.constraint_violation_max = self.viol;
+        if self.has_qp {
+            s.qp_time_us = self.qp_times.stats();
+        }
+        s
+    }
+}
+
+impl SampleSink for SummaryAccumulator {
+    fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
+        self.add(sample);
+        Ok(())
+    }
+}
+
+/// A bounded, decimated copy of a run for its figures: every sample while
+/// there are at most `capacity`; then every 2nd, 4th, … (the stride doubles
+/// each time the copy fills), always with the run's last sample. A run of
+/// at most `capacity` samples is copied whole, so its figures are those of
+/// the full record.
+#[derive(Clone, Debug)]
+pub struct DecimatedRecord {
+    record: RunRecord,
+    capacity: usize,
+    stride: usize,
+    seen: usize,
+    last: Option<SampleRecord>,
+}
+
+/// The samples [`DecimatedRecord`] keeps for `simulate`'s figures (9 MB);
+/// a 12 s run at h = 1 ms is drawn from every sample.
+pub const PLOT_SAMPLES: usize = 1 << 15;
+
+impl DecimatedRecord {
+    /// An empty copy of at most `capacity` (≥ 2) samples (plus the last)
+    /// of a run with period `h` and `bounds`.
+    pub fn new(h: f64, bounds: RecordBounds, capacity: usize) -> Self {
+        let capacity = capacity.max(2);
+        DecimatedRecord {
+            record: RunRecord {
+                h,
+                bounds,
+                u_initial: [0.0; 6],
+                samples: Vec::with_capacity(capacity + 1),
+                diverged_at: None,
+            },
+            capacity,
+            stride: 1,
+            seen: 0,
+            last: None,
+        }
+    }
+
+    /// Adds one sample.
+    pub fn add(&mut self, sample: &SampleRecord) {
+        if self.seen % self.stride == 0 {
+            if self.record.samples.len() == self.capacity {
+                // Keep the samples at multiples of the doubled stride.
+                let mut i = 0;
+                self.record.samples.retain(|_| {
+                    i += 1;
+                    (i - 1) % 2 == 0
+                });
+                self.stride *= 2;
+            }
+            if self.seen % self.stride == 0 {
+                self.record.samples.push(*sample);
+            }
+        }
+        self.seen += 1;
+        self.last = Some(*sample);
+    }
+
+    /// The kept samples as a record (the last sample appended when it was
+    /// decimated away), with `diverged_at` set.
+    pub fn finish(mut self, diverged_at: Option<f64>) -> RunRecord {
+        if let Some(last) = self.last {
+            if (self.seen - 1) % self.stride != 0 {
+                self.record.samples.push(last);
+            }
+        }
+        self.record.diverged_at = diverged_at;
+        self.record
+    }
+}
+
+impl SampleSink for DecimatedRecord {
+    fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
+        self.add(sample);
+        Ok(())
+    }
+}
+
+/// The metrics of a run.
+pub fn summarise(record: &RunRecord) -> Summary {
+    let mut acc = SummaryAccumulator::new(record.h, record.bounds, record.u_initial);
+    for r in &record.samples {
+        acc.add(r);
+    }
+    acc.summary()
 }
 
 #[cfg(test)]
@@ -281,5 +541,70 @@ mod tests {
         assert_eq!(t.p99, 198.0);
         assert_eq!(t.max, 200.0);
         assert_eq!(TimeStats::of(&[]), TimeStats::default());
+    }
+
+    #[test]
+    fn qp_times_are_exact_while_small_and_within_the_bin_width_beyond() {
+        // Exact: the same statistics as TimeStats::of.
+        let small: Vec<f64> = (0..1001)
+            .map(|k| 3.0 + (k * 37 % 1001) as f64 * 0.01)
+            .collect();
+        let mut t = QpTimes::default();
+        small.iter().for_each(|&v| t.push(v));
+        assert!(!t.is_binned());
+        assert_eq!(t.stats(), TimeStats::of(&small));
+        // Past EXACT_QP_TIMES: a deterministic spread of 1.5 M times from
+        // 1 µs to ~1 ms; median and p99 within 0.12 % (half a bin is
+        // 0.115 %), max exact.
+        let n = EXACT_QP_TIMES + EXACT_QP_TIMES / 2;
+        let v: Vec<f64> = (0..n)
+            .map(|k| 10f64.powf(3.0 * ((k as u64 * 7919) % n as u64) as f64 / n as f64))
+            .collect();
+        let mut t = QpTimes::default();
+        v.iter().for_each(|&x| t.push(x));
+        assert!(t.is_binned());
+        let (got, want) = (t.stats(), TimeStats::of(&v));
+        assert_eq!(got.max, want.max);
+        for (g, w) in [(got.median, want.median), (got.p99, want.p99)] {
+            assert!(((g - w) / w).abs() < 1.2e-3, "{g} vs {w}");
+        }
+    }
+
+    #[test]
+    fn the_accumulator_is_summarise_and_counts_saturation() {
+        let mut r = record(&[0.3, -0.4, 0.0, 0.0], &[0.2, 0.9, 1.25, 0.0]);
+        r.samples[2].saturated = 0b100;
+        let mut a = SummaryAccumulator::new(r.h, r.bounds, r.u_initial);
+        for s in &r.samples {
+            a.push(s).unwrap();
+        }
+        assert_eq!(a.summary(), summarise(&r));
+        assert_eq!(a.samples(), 4);
+        assert_eq!(a.saturated_samples(), 1);
+        let empty = SummaryAccumulator::new(0.01, RecordBounds::none(), [0.0; 6]);
+        assert_eq!(empty.summary(), Summary::default());
+    }
+
+    #[test]
+    fn the_decimated_copy_is_whole_when_small_and_bounded_beyond() {
+        let sample = |k: usize| SampleRecord {
+            t: k as f64 * 0.001,
+            ..Default::default()
+        };
+        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(), 8);
+        (0..8).for_each(|k| d.add(&sample(k)));
+        let whole = d.finish(None);
+        assert_eq!(whole.samples, (0..8).map(sample).collect::<Vec<_>>());
+        // 1001 samples into 8: stride 128 (0, 128, …, 896), then the last.
+        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(), 8);
+        (0..1001).for_each(|k| d.add(&sample(k)));
+        let r = d.finish(Some(1.0));
+        let ks: Vec<usize> = r
+            .samples
+            .iter()
+            .map(|s| (s.t / 0.001).round() as usize)
+            .collect();
+        assert_eq!(ks, [0, 128, 256, 384, 512, 640, 768, 896, 1000]);
+        assert_eq!(r.diverged_at, Some(1.0));
     }
 }
