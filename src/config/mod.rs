@@ -164,6 +164,10 @@ pub fn parse_joint_vector(s: &str) -> Result<[f64; 6], String> {
     }
 }
 
+/// Most samples a run may have (2⁵³: sample times k·h stay exact integers
+/// times h, and the count fits every integer type used for it).
+pub const MAX_SAMPLES: f64 = 9_007_199_254_740_992.0;
+
 /// A checked configuration with the duration resolved: what a run uses and
 /// what it writes beside its results.
 #[derive(Clone, Debug, PartialEq)]
@@ -209,7 +213,7 @@ impl EffectiveConfig {
         let h = self.config.run.h;
         // The small tolerance keeps 10 s / 0.01 s at 1001 samples despite
         // rounding in the division.
-        (self.duration() / h + 1e-9).floor() as usize + 1
+        ((self.duration() / h + 1e-9).floor() as usize).saturating_add(1)
     }
 
     /// The configuration as TOML, every field written out.
@@ -275,6 +279,16 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
                 "run.duration",
                 format!(
                     "({d} s) is shorter than one sample period h = {} s",
+                    c.run.h
+                ),
+            );
+        }
+        if d / c.run.h > MAX_SAMPLES {
+            return err(
+                "run.duration",
+                format!(
+                    "({d} s) is {:e} samples at h = {} s, more than the {MAX_SAMPLES:e} a run can count",
+                    d / c.run.h,
                     c.run.h
                 ),
             );

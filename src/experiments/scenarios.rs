@@ -273,7 +273,9 @@ pub struct ScenarioRun {
     pub name: String,
     /// Its effective configuration.
     pub config: EffectiveConfig,
-    /// The per-sample record.
+    /// The per-sample record: every sample from [`run_scenarios`]; from
+    /// `simulate --scenarios`, which streams each scenario's
+    /// `trajectory.csv`, a bounded copy thinned for `scenarios.png`.
     pub record: RunRecord,
     /// Its metrics.
     pub summary: Summary,

@@ -2,6 +2,11 @@
 //! run directory out (`trajectory.csv`, `summary.json`, `config.toml`,
 //! `tracking.png`, `tracking.svg`, `errors.png`, `effort.png`).
 //!
+//! `trajectory.csv` is streamed to disk as the run goes, the metrics are
+//! accumulated sample by sample and the figures drawn from a bounded,
+//! decimated copy, so a run's memory does not depend on its duration; a
+//! run whose output would not fit on the disk is refused first.
+//!
 //! Everything the user gives is checked before the run directory is
 //! created; the directory is written atomically (see
 //! [`crate::io::run_dir`]), so an error at any point leaves no output
@@ -11,14 +16,21 @@ use std::path::{Path, PathBuf};
 
 use crate::config::{self, Config, ConfigError, EffectiveConfig, Overrides};
 use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
-use crate::io::run_files::write_run_files;
+use crate::io::run_files::{check_free_space, write_summary_files, TrajectoryCsv};
 use crate::plot::{write_run_plots, PlotError};
-use crate::reference::ReferenceError;
-use crate::sim::closed_loop::{load_reference, run_closed_loop_with_progress, SimError};
-use crate::sim::{summarise, RunRecord, Summary};
+use crate::reference::{Reference, ReferenceError};
+use crate::sim::closed_loop::{load_reference, record_bounds, run_closed_loop_into, SimError};
+use crate::sim::record::{
+    DecimatedRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
+};
+use crate::sim::{RunRecord, Summary};
 
+use rayon::prelude::*;
+
+#[cfg(doc)]
+use super::scenarios::max_abs_error_from;
 use super::scenarios::{
-    run_scenarios, write_scenarios_csv, ScenarioError, ScenarioRun, ScenarioSet,
+    write_scenarios_csv, ScenarioError, ScenarioRun, ScenarioSet, SETTLE_AFTER,
 };
 
 /// What `simulate` is asked to do.
@@ -41,10 +53,144 @@ pub struct SimulateOutcome {
     pub dir: PathBuf,
     /// The effective configuration (as written to `config.toml`).
     pub config: EffectiveConfig,
-    /// The per-sample record.
-    pub record: RunRecord,
+    /// The bounded copy of the run the figures were drawn from: every
+    /// sample up to [`PLOT_SAMPLES`], decimated beyond
+    /// ([`DecimatedRecord`]); `trajectory.csv` has every sample.
+    pub figures: RunRecord,
+    /// Samples in `trajectory.csv`.
+    pub samples: usize,
+    /// Samples on which the saturation clipped a torque.
+    pub saturated_samples: usize,
     /// Its metrics (as written to `summary.json`).
     pub summary: Summary,
+}
+
+/// The sinks of a streamed run: `trajectory.csv` row by row, the metrics,
+/// and the decimated copy for the figures.
+struct Streamed {
+    csv: TrajectoryCsv<std::fs::File>,
+    summary: SummaryAccumulator,
+    figures: DecimatedRecord,
+    /// From when (s) the settled error is taken, and its running maximum
+    /// (as [`max_abs_error_from`], NaN while no sample is that late).
+    settle_from: f64,
+    settled: f64,
+}
+
+impl SampleSink for Streamed {
+    fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
+        self.csv.push(sample)?;
+        self.summary.add(sample);
+        self.figures.add(sample);
+        if sample.t >= self.settle_from - 1e-9 {
+            for e in sample.e {
+                self.settled = if self.settled.is_nan() {
+                    e.abs()
+                } else {
+                    self.settled.max(e.abs())
+                };
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A streamed run's results: every file of its run directory is written.
+struct StreamedRun {
+    figures: RunRecord,
+    samples: usize,
+    saturated_samples: usize,
+    summary: Summary,
+    settled_max_abs_error: f64,
+}
+
+/// Runs `config` on `reference` into the run directory `dir` (existing):
+/// `trajectory.csv` streamed, then `summary.json`, `config.toml` and the
+/// figures; `target` names the directory in errors.
+fn stream_run(
+    config: &EffectiveConfig,
+    reference: &Reference,
+    dir: &Path,
+    target: &Path,
+    settle_from: f64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<StreamedRun, SimulateError> {
+    let output = |e: &dyn std::fmt::Display| SimulateError::Output {
+        path: target.display().to_string(),
+        reason: e.to_string(),
+    };
+    let c = config.config();
+    let file = std::fs::File::create(dir.join("trajectory.csv")).map_err(|e| output(&e))?;
+    let mut sinks = Streamed {
+        csv: TrajectoryCsv::new(file).map_err(|e| output(&e))?,
+        summary: SummaryAccumulator::new(c.run.h, record_bounds(c), [0.0; 6]),
+        figures: DecimatedRecord::new(c.run.h, record_bounds(c), PLOT_SAMPLES),
+        settle_from,
+        settled: f64::NAN,
+    };
+    let end = match run_closed_loop_into(config, reference, &mut sinks, progress) {
+        Err(SimError::Output(e)) => return Err(output(&e)),
+        other => other?,
+    };
+    let Streamed {
+        csv,
+        summary,
+        figures,
+        settled,
+        ..
+    } = sinks;
+    csv.finish().map_err(|e| output(&e))?;
+    let saturated_samples = summary.saturated_samples();
+    let summary = summary.summary();
+    write_summary_files(dir, &summary, config).map_err(|e| output(&e))?;
+    let figures = figures.finish(end.diverged_at);
+    write_run_plots(dir, &figures)?;
+    Ok(StreamedRun {
+        figures,
+        samples: end.samples,
+        saturated_samples,
+        summary,
+        settled_max_abs_error: settled,
+    })
+}
+
+/// Every `step`-th sample of `record` and its last, at most about `cap`.
+fn thin(mut record: RunRecord, cap: usize) -> RunRecord {
+    let n = record.samples.len();
+    if n > cap {
+        let step = n.div_ceil(cap.max(1));
+        let last = record.samples[n - 1];
+        record.samples = record.samples.into_iter().step_by(step).collect();
+        if (n - 1) % step != 0 {
+            record.samples.push(last);
+        }
+    }
+    record
+}
+
+/// Samples per scenario kept for `scenarios.png` once its own figures are
+/// drawn.
+const SCENARIO_CURVE_SAMPLES: usize = 4096;
+
+/// Refuses a run whose `trajectory.csv` files (`runs` of them) would not
+/// fit in the free space beside `target`.
+fn check_space(target: &Path, config: &EffectiveConfig, runs: usize) -> Result<(), SimulateError> {
+    let parent = match target.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let c = config.config();
+    let rows = config.n_samples().saturating_mul(runs);
+    let what = if runs == 1 {
+        format!("a run of {} s at h = {} s", config.duration(), c.run.h)
+    } else {
+        format!(
+            "{runs} runs of {} s at h = {} s",
+            config.duration(),
+            c.run.h
+        )
+    };
+    check_free_space(parent, rows, &what).map_err(SimulateError::Space)
 }
 
 /// Why `simulate` failed.
@@ -79,6 +225,9 @@ pub enum SimulateError {
     /// The thread pool for `--jobs` could not be built.
     #[error("--jobs: {0}")]
     Jobs(String),
+    /// The output would not fit on the disk (checked before the run).
+    #[error("{0}")]
+    Space(String),
 }
 
 impl SimulateError {
@@ -89,7 +238,8 @@ impl SimulateError {
             | SimulateError::Reference(_)
             | SimulateError::Sim(_)
             | SimulateError::Scenario(_)
-            | SimulateError::Jobs(_) => true,
+            | SimulateError::Jobs(_)
+            | SimulateError::Space(_) => true,
             SimulateError::RunDir(e) => matches!(e, RunDirError::Exists(_)),
             SimulateError::Output { .. } | SimulateError::Plot(_) => false,
         }
@@ -119,6 +269,12 @@ pub fn effective_config(
 }
 
 /// Runs `simulate`; `progress(k, n)` is called after each sample.
+///
+/// `trajectory.csv` is written as the run goes and the metrics are
+/// accumulated sample by sample, so memory does not grow with the duration
+/// (the figures are drawn from a [`DecimatedRecord`]); a run whose
+/// `trajectory.csv` would not fit in the free space is refused before it
+/// starts ([`check_free_space`]).
 pub fn simulate(
     request: &SimulateRequest,
     progress: &mut dyn FnMut(usize, usize),
@@ -128,20 +284,24 @@ pub fn simulate(
         Some(dir) => dir.clone(),
         None => default_run_dir(Path::new("runs")),
     };
+    check_space(&target, &config, 1)?;
     let dir = RunDir::create(&target, request.force)?;
-    let record = run_closed_loop_with_progress(&config, &reference, progress)?;
-    let summary = summarise(&record);
-    write_run_files(dir.path(), &record, &summary, &config).map_err(|e| SimulateError::Output {
-        path: dir.target().display().to_string(),
-        reason: e.to_string(),
-    })?;
-    write_run_plots(dir.path(), &record)?;
+    let run = stream_run(
+        &config,
+        &reference,
+        dir.path(),
+        dir.target(),
+        f64::INFINITY,
+        progress,
+    )?;
     let dir = dir.commit()?;
     Ok(SimulateOutcome {
         dir,
         config,
-        record,
-        summary,
+        figures: run.figures,
+        samples: run.samples,
+        saturated_samples: run.saturated_samples,
+        summary: run.summary,
     })
 }
 
@@ -173,23 +333,37 @@ pub fn simulate_scenarios(
         Some(dir) => dir.clone(),
         None => default_run_dir(Path::new("runs")),
     };
+    check_space(&target, &config, configs.len())?;
     let dir = RunDir::create(&target, request.force)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.unwrap_or(0))
         .build()
         .map_err(|e| SimulateError::Jobs(e.to_string()))?;
-    let runs = pool.install(|| run_scenarios(&set, &configs, &reference))?;
     let output = |path: &Path, e: &dyn std::fmt::Display| SimulateError::Output {
         path: path.display().to_string(),
         reason: e.to_string(),
     };
-    for run in &runs {
-        let sub = dir.path().join(&run.name);
-        std::fs::create_dir(&sub).map_err(|e| output(&sub, &e))?;
-        write_run_files(&sub, &run.record, &run.summary, &run.config)
-            .map_err(|e| output(&sub, &e))?;
-        write_run_plots(&sub, &run.record)?;
-    }
+    // Each scenario streams into its own run directory as it runs; only
+    // its metrics and a thinned copy for scenarios.png are kept.
+    let settle_from = reference.end_time() + SETTLE_AFTER;
+    let runs = pool.install(|| {
+        set.scenarios
+            .par_iter()
+            .zip(configs.par_iter())
+            .map(|(s, c)| {
+                let sub = dir.path().join(&s.name);
+                std::fs::create_dir(&sub).map_err(|e| output(&sub, &e))?;
+                let run = stream_run(c, &reference, &sub, &sub, settle_from, &mut |_, _| {})?;
+                Ok(ScenarioRun {
+                    name: s.name.clone(),
+                    config: c.clone(),
+                    record: thin(run.figures, SCENARIO_CURVE_SAMPLES),
+                    summary: run.summary,
+                    settled_max_abs_error: run.settled_max_abs_error,
+                })
+            })
+            .collect::<Result<Vec<_>, SimulateError>>()
+    })?;
     let csv_path = dir.path().join("scenarios.csv");
     let file = std::fs::File::create(&csv_path).map_err(|e| output(&csv_path, &e))?;
     write_scenarios_csv(std::io::BufWriter::new(file), &runs).map_err(|e| output(&csv_path, &e))?;
@@ -261,9 +435,7 @@ pub fn summary_table(outcome: &SimulateOutcome) -> String {
     let c = outcome.config.config();
     out.push_str(&format!(
         "outer loop {}, h = {} s, {} samples",
-        c.controller.outer,
-        c.run.h,
-        outcome.record.samples.len()
+        c.controller.outer, c.run.h, outcome.samples
     ));
     if c.controller.outer == crate::config::OuterKind::Mpc {
         out.push_str(&format!(
@@ -272,16 +444,11 @@ pub fn summary_table(outcome: &SimulateOutcome) -> String {
         ));
     }
     out.push_str(&format!("; {} deadline misses\n", s.deadline_misses));
-    let saturated = outcome
-        .record
-        .samples
-        .iter()
-        .filter(|r| r.saturated != 0)
-        .count();
+    let saturated = outcome.saturated_samples;
     if saturated > 0 {
         out.push_str(&format!("torque saturated on {saturated} samples\n"));
     }
-    if let Some(t) = outcome.record.diverged_at {
+    if let Some(t) = outcome.figures.diverged_at {
         out.push_str(&format!(
             "warning: the loop diverged at t = {t} s; the run was stopped there\n"
         ));

@@ -2,13 +2,15 @@
 //! `config.toml`.
 //!
 //! Numbers are written in Rust's shortest round-trip form, so reading them
-//! back gives the recorded `f64` bit for bit.
+//! back gives the recorded `f64` bit for bit. [`TrajectoryCsv`] writes
+//! `trajectory.csv` row by row as a run goes (`simulate`), and
+//! [`check_free_space`] refuses a run whose file would not fit on the disk.
 
 use std::io::Write;
 use std::path::Path;
 
 use crate::config::EffectiveConfig;
-use crate::sim::record::{RunRecord, Summary};
+use crate::sim::record::{RunRecord, SampleRecord, SampleSink, Summary};
 
 /// The column names of `trajectory.csv`, in order.
 pub fn trajectory_columns() -> Vec<String> {
@@ -20,28 +22,146 @@ pub fn trajectory_columns() -> Vec<String> {
     c
 }
 
+/// Writes one `trajectory.csv` row (columns [`trajectory_columns`]).
+fn write_row<W: Write>(w: &mut W, s: &SampleRecord) -> std::io::Result<()> {
+    write!(w, "{}", s.t)?;
+    for block in [&s.q_ref, &s.q, &s.e, &s.u, &s.tau] {
+        for v in block {
+            write!(w, ",{v}")?;
+        }
+    }
+    writeln!(
+        w,
+        ",{},{},{},{}",
+        s.qp_us,
+        s.qp_iters,
+        s.qp_active,
+        s.qp_status.map_or("none", |st| st.as_str())
+    )
+}
+
 /// Writes the per-sample record as CSV (columns [`trajectory_columns`];
 /// `qp_status` is `none` for outer loops without a QP).
 pub fn write_trajectory_csv<W: Write>(out: W, record: &RunRecord) -> std::io::Result<()> {
-    let mut w = std::io::BufWriter::new(out);
-    writeln!(w, "{}", trajectory_columns().join(","))?;
+    let mut w = TrajectoryCsv::new(out)?;
     for s in &record.samples {
-        write!(w, "{}", s.t)?;
-        for block in [&s.q_ref, &s.q, &s.e, &s.u, &s.tau] {
-            for v in block {
-                write!(w, ",{v}")?;
+        w.push(s)?;
+    }
+    w.finish().map(|_| ())
+}
+
+/// `trajectory.csv` written as a run goes: the header at once, then one
+/// row per [`SampleSink::push`] through a buffer, in the same format as
+/// [`write_trajectory_csv`] (byte for byte).
+#[derive(Debug)]
+pub struct TrajectoryCsv<W: Write> {
+    out: std::io::BufWriter<W>,
+    rows: usize,
+}
+
+impl<W: Write> TrajectoryCsv<W> {
+    /// Starts the file: writes the header.
+    pub fn new(out: W) -> std::io::Result<Self> {
+        let mut out = std::io::BufWriter::with_capacity(1 << 16, out);
+        writeln!(out, "{}", trajectory_columns().join(","))?;
+        Ok(TrajectoryCsv { out, rows: 0 })
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Flushes the buffer; gives the writer back.
+    pub fn finish(self) -> std::io::Result<W> {
+        self.out.into_inner().map_err(|e| e.into_error())
+    }
+}
+
+impl<W: Write> SampleSink for TrajectoryCsv<W> {
+    fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
+        write_row(&mut self.out, sample)?;
+        self.rows += 1;
+        Ok(())
+    }
+}
+
+/// Bytes per `trajectory.csv` row assumed when checking the free space
+/// before a run (see [`check_free_space`]). Rows are 35 numbers in Rust's
+/// shortest round-trip decimal form, which writes small numbers in full
+/// (1e-20 is 22 characters): 624 bytes a row on average for
+/// `experiments/paper.toml` on `data/steps.csv`, 1.5 kB for a PD run
+/// settled to errors of 1e-20 rad and below.
+pub const TRAJECTORY_ROW_BYTES: u64 = 1000;
+
+/// Free space (bytes available to this user) on the file system holding
+/// `path` (or its nearest existing ancestor), from `statvfs`; `None` when
+/// it cannot be read.
+pub fn free_space(path: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let mut p = path;
+    while !p.exists() {
+        match p.parent() {
+            Some(q) if !q.as_os_str().is_empty() => p = q,
+            _ => {
+                p = Path::new(".");
+                break;
             }
         }
-        writeln!(
-            w,
-            ",{},{},{},{}",
-            s.qp_us,
-            s.qp_iters,
-            s.qp_active,
-            s.qp_status.map_or("none", |st| st.as_str())
-        )?;
     }
-    w.flush()
+    let c = std::ffi::CString::new(p.as_os_str().as_bytes()).ok()?;
+    let mut st = std::mem::MaybeUninit::<libc::statvfs>::zeroed();
+    // SAFETY: `c` is a NUL-terminated path and `st` a writable statvfs.
+    let rc = unsafe { libc::statvfs(c.as_ptr(), st.as_mut_ptr()) };
+    if rc != 0 {
+        return None;
+    }
+    // SAFETY: statvfs returned 0, so it filled `st`.
+    let st = unsafe { st.assume_init() };
+    // The field types differ between platforms (u32 or u64).
+    #[allow(clippy::unnecessary_cast)]
+    let (blocks, size) = (st.f_bavail as u64, st.f_frsize as u64);
+    Some(blocks.saturating_mul(size))
+}
+
+/// A size in bytes for a person: B, kB, MB, GB, TB, PB, EB (powers of
+/// 1000), one decimal.
+pub fn human_bytes(bytes: f64) -> String {
+    let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
+    let mut v = bytes;
+    let mut i = 0;
+    while v >= 1000.0 && i + 1 < units.len() {
+        v /= 1000.0;
+        i += 1;
+    }
+    if i == 0 {
+        format!("{v:.0} B")
+    } else {
+        format!("{v:.1} {}", units[i])
+    }
+}
+
+/// The estimated size of `trajectory.csv` for `rows` samples (bytes,
+/// [`TRAJECTORY_ROW_BYTES`] a row).
+pub fn estimated_trajectory_bytes(rows: usize) -> f64 {
+    rows as f64 * TRAJECTORY_ROW_BYTES as f64
+}
+
+/// Refuses, in one line, a run of `rows` samples (`what` names it, e.g.
+/// `--duration 1e9 s at h = 0.01 s`) whose `trajectory.csv` would not fit
+/// in the free space at `dir`; passes when the free space cannot be read.
+pub fn check_free_space(dir: &Path, rows: usize, what: &str) -> Result<(), String> {
+    let need = estimated_trajectory_bytes(rows);
+    match free_space(dir) {
+        Some(free) if need > free as f64 => Err(format!(
+            "{what}: trajectory.csv would need about {} ({rows} rows at about {TRAJECTORY_ROW_BYTES} bytes each), \
+             more than the {} free at {}; shorten the duration or write elsewhere with --out",
+            human_bytes(need),
+            human_bytes(free as f64),
+            dir.display()
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// `summary.json`: the metrics and, under `config`, the effective
@@ -66,6 +186,16 @@ pub fn write_run_files(
     config: &EffectiveConfig,
 ) -> std::io::Result<()> {
     write_trajectory_csv(std::fs::File::create(dir.join("trajectory.csv"))?, record)?;
+    write_summary_files(dir, summary, config)
+}
+
+/// Writes `summary.json` and `config.toml` into `dir` (a streamed run's
+/// `trajectory.csv` is already there).
+pub fn write_summary_files(
+    dir: &Path,
+    summary: &Summary,
+    config: &EffectiveConfig,
+) -> std::io::Result<()> {
     let json = serde_json::to_string_pretty(&summary_json(summary, config))
         .map_err(std::io::Error::other)?;
     std::fs::write(dir.join("summary.json"), json + "\n")?;

@@ -1,0 +1,228 @@
+//! Runs whose length is a user's number: `simulate` streams `trajectory.csv`
+//! and keeps its memory bounded (a 1-hour run at h = 1 ms measured by its
+//! peak RSS), refuses a run whose output would not fit on the disk before
+//! it starts, and the streamed run writes what the in-memory engine
+//! records, bit for bit (wall-clock columns aside).
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use puma_mpc::config::{Config, EffectiveConfig, Overrides};
+use puma_mpc::experiments::simulate::{simulate, SimulateRequest};
+use puma_mpc::io::run_files::write_trajectory_csv;
+use puma_mpc::sim::{load_reference, run_closed_loop, summarise};
+
+const BIN: &str = env!("CARGO_BIN_EXE_puma-mpc");
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The peak resident set of the waited-for children of this process [kB]
+/// (`getrusage(RUSAGE_CHILDREN)`, `ru_maxrss`: the largest of them).
+fn children_max_rss_kb() -> i64 {
+    let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: `u` is a writable rusage.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, u.as_mut_ptr()) };
+    assert_eq!(rc, 0);
+    // SAFETY: getrusage returned 0, so it filled `u`.
+    unsafe { u.assume_init() }.ru_maxrss
+}
+
+fn data_rows(path: &Path) -> usize {
+    let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(path).unwrap());
+    let mut lines = 0usize;
+    loop {
+        let buf = r.fill_buf().unwrap();
+        if buf.is_empty() {
+            break;
+        }
+        lines += buf.iter().filter(|&&b| b == b'\n').count();
+        let n = buf.len();
+        r.consume(n);
+    }
+    lines - 1
+}
+
+/// One hour of simulated time at h = 1 ms (3 600 001 samples: 1 GB of
+/// record in memory before streaming, and 4.8 GB of CSV on disk) with the
+/// PD outer loop and one RK4 step per sample, the cheapest loop there is
+/// (about 25 µs of CPU a sample here, half of it formatting the row). Its
+/// peak RSS must stay under 200 MB. Only one child is run in this test binary
+/// with a large footprint, so RUSAGE_CHILDREN's maximum is this run's.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "a 1-hour simulation: release only")]
+fn a_one_hour_run_at_1_ms_stays_within_200_mb() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("hour.toml");
+    std::fs::write(
+        &config,
+        "[run]\nh = 0.001\nduration = 3600.0\nplant_step = 0.001\n\
+         [controller]\nouter = \"pd\"\n",
+    )
+    .unwrap();
+    let out = tmp.path().join("run");
+    let started = std::time::Instant::now();
+    let o = Command::new(BIN)
+        .args(["simulate", "--ref", "data/steps.csv", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let elapsed = started.elapsed().as_secs_f64();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rss_kb = children_max_rss_kb();
+    eprintln!("1-hour run at 1 ms: {elapsed:.1} s wall, peak RSS {rss_kb} kB");
+    assert!(rss_kb < 200 * 1024, "peak RSS {rss_kb} kB ≥ 200 MB");
+    assert_eq!(data_rows(&out.join("trajectory.csv")), 3_600_001);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["config"]["run"]["duration"], 3600.0);
+    for f in [
+        "tracking.png",
+        "tracking.svg",
+        "errors.png",
+        "effort.png",
+        "config.toml",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+}
+
+#[test]
+fn a_run_that_would_not_fit_on_the_disk_is_refused_before_it_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("never");
+    let started = std::time::Instant::now();
+    let o = Command::new(BIN)
+        .args([
+            "simulate",
+            "--ref",
+            "data/steps.csv",
+            "--duration",
+            "1e9",
+            "--out",
+        ])
+        .arg(&out)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    for needle in [
+        "1000000000 s",
+        "trajectory.csv would need about",
+        "TB",
+        "free at",
+    ] {
+        assert!(err.contains(needle), "`{needle}` not in: {err}");
+    }
+    assert!(
+        !err.contains("panicked") && !err.contains("backtrace"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    // Refused at once, not after simulating.
+    assert!(started.elapsed().as_secs_f64() < 10.0);
+}
+
+#[test]
+fn a_duration_beyond_countable_samples_is_a_one_line_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("never");
+    let o = Command::new(BIN)
+        .args([
+            "simulate",
+            "--ref",
+            "data/steps.csv",
+            "--duration",
+            "1e300",
+            "--out",
+        ])
+        .arg(&out)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("run.duration") && err.contains("samples"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+/// `simulate`'s streamed run against the in-memory engine on the same
+/// effective configuration: `trajectory.csv` byte for byte once the
+/// wall-clock `qp_us` column is blanked, and `summary.json`'s deterministic
+/// metrics equal to `summarise` of the record bit for bit.
+#[test]
+fn the_streamed_run_writes_what_the_engine_records() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let config = repo().join("experiments/paper.toml");
+    let request = SimulateRequest {
+        config_file: Some(config.clone()),
+        overrides: Overrides {
+            reference_file: Some(repo().join("data/steps.csv").display().to_string()),
+            ..Default::default()
+        },
+        out: Some(out.clone()),
+        force: false,
+    };
+    let outcome = simulate(&request, &mut |_, _| {}).unwrap();
+    let c: Config =
+        toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+    let reference = load_reference(&c).unwrap();
+    let effective = EffectiveConfig::new(c, reference.end_time(), "t").unwrap();
+    assert_eq!(&effective, &outcome.config);
+    let record = run_closed_loop(&effective, &reference).unwrap();
+    assert_eq!(outcome.samples, record.samples.len());
+    assert_eq!(outcome.figures.samples.len(), record.samples.len());
+
+    let blank_qp_us = |text: &str| -> String {
+        text.lines()
+            .map(|l| {
+                let mut f: Vec<&str> = l.split(',').collect();
+                f[31] = "";
+                f.join(",")
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let mut want = Vec::new();
+    write_trajectory_csv(&mut want, &record).unwrap();
+    let got = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert_eq!(
+        blank_qp_us(&got),
+        blank_qp_us(&String::from_utf8(want).unwrap())
+    );
+
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let want = serde_json::to_value(summarise(&record)).unwrap();
+    for key in [
+        "rms_error",
+        "max_abs_error",
+        "iae",
+        "max_abs_u",
+        "max_abs_tau",
+        "constraint_violation_max",
+        "non_optimal_steps",
+    ] {
+        assert_eq!(json[key], want[key], "{key}");
+    }
+    // The same numbers the outcome reports, read back exactly.
+    let rms: Vec<f64> = json["rms_error"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(rms, outcome.summary.rms_error.to_vec());
+}
