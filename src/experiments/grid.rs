@@ -310,6 +310,16 @@ impl Grid {
                 values,
             });
         }
+        if axes
+            .iter()
+            .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
+            .is_none()
+        {
+            return Err(parse_err(format!(
+                "the axes make more than {} points, which cannot be indexed",
+                usize::MAX
+            )));
+        }
         Ok(Grid {
             base,
             axes,
@@ -433,12 +443,24 @@ fn expand_axis(a: &AxisSpec) -> Result<Vec<Value>, String> {
     Ok(values)
 }
 
+/// Most values a `linspace` or `logspace` axis may generate: an axis is
+/// held in memory and written out in full to the run's `grid.toml` (a
+/// grid's size comes from several axes, whose points are made one at a
+/// time).
+pub const MAX_AXIS_VALUES: usize = 100_000;
+
 fn check_range(lo: f64, hi: f64, n: usize) -> Result<(), String> {
     if !lo.is_finite() || !hi.is_finite() {
         return Err("range endpoints must be finite".into());
     }
     if n == 0 {
         return Err("range needs n ≥ 1".into());
+    }
+    if n > MAX_AXIS_VALUES {
+        return Err(format!(
+            "range of {n} values; an axis takes at most {MAX_AXIS_VALUES} (it is held in memory \
+             and written to grid.toml): use fewer values or several axes"
+        ));
     }
     Ok(())
 }

@@ -6,7 +6,9 @@
 //! the file (a torn last line is cut off first). When the run completes, the
 //! file is rewritten in index order, so the same grid gives the same file
 //! whatever the number of jobs. Points whose configuration is invalid are
-//! listed in `skipped.csv` and never run. Every shard directory holds a copy
+//! listed in `skipped.csv` and never run. Points are prepared one at a
+//! time, in index order, as the workers ask for them, so memory does not
+//! grow with the size of the grid. Every shard directory holds a copy
 //! of the grid (`grid.toml`), so `tune merge` can check that every point of
 //! the grid is present exactly once.
 
@@ -506,66 +508,119 @@ pub fn run_tune<E: PointEvaluator>(
         .filter_map(|r| r[0].parse().ok())
         .collect();
 
-    // Prepare every point of the shard: invalid ones are recorded, done ones dropped.
+    // The points are prepared lazily, in index order, as the workers ask
+    // for them (rayon's `par_bridge` pulls one at a time under a lock), so
+    // at most a few prepared points exist at once, whatever the size of the
+    // grid: invalid ones are recorded, done ones dropped, the rest run.
+    let shard_points = (0..grid.len()).filter(|&i| opts.shard.owns(i));
     let mut report = TuneReport::default();
-    let mut todo = Vec::new();
-    let mut new_skipped = Vec::new();
-    for index in (0..grid.len()).filter(|&i| opts.shard.owns(i)) {
-        report.shard_points += 1;
-        let point = grid.point(index).map_err(TuneError::Usage)?;
-        match eval.prepare(&point.config) {
-            Err(PointError::Fatal(message)) => return Err(TuneError::Usage(message)),
-            Err(PointError::Invalid(reason)) => {
-                report.invalid += 1;
-                if !already_skipped.contains(&index) {
-                    new_skipped.push(vec![index.to_string(), config_key(&point.config), reason]);
-                }
-            }
-            Ok((config, effective)) => {
-                let key = stable_key(&effective);
-                if done.contains(&key) {
-                    report.resumed += 1;
-                } else {
-                    todo.push((index, key, point.values, config));
-                }
-            }
-        }
-    }
-    let mut skipped_sink = RowSink::open(&skipped_path, &skipped_header())?;
-    for row in &new_skipped {
-        skipped_sink.push(row).map_err(io_err(&skipped_path))?;
-    }
-    if let Some(k) = opts.max_points {
-        todo.truncate(k);
-    }
-
+    let n = grid.len();
+    report.shard_points = if opts.shard.index < n {
+        (n - 1 - opts.shard.index) / opts.shard.count + 1
+    } else {
+        0
+    };
+    let (results_existed, skipped_existed) = (results_path.exists(), skipped_path.exists());
+    let skipped_sink = Mutex::new(RowSink::open(&skipped_path, &skipped_header())?);
     let n_scenarios = grid.scenarios.as_ref().map_or(0, |s| s.scenarios.len());
     let sink = Mutex::new(RowSink::open(&results_path, &header)?);
-    let bar = progress_bar(todo.len() as u64, opts.progress);
+    let bar = progress_bar(report.shard_points as u64, opts.progress);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.max(1))
         .build()
         .map_err(|e| TuneError::Usage(format!("--jobs: {e}")))?;
-    let write_error: Mutex<Option<std::io::Error>> = Mutex::new(None);
+    let write_error: Mutex<Option<(PathBuf, std::io::Error)>> = Mutex::new(None);
+    let keep_error = |path: &Path, e: std::io::Error| {
+        if let Ok(mut w) = write_error.lock() {
+            w.get_or_insert((path.to_path_buf(), e));
+        }
+    };
+    let mut fatal: Option<String> = None;
+    let (mut ran, mut resumed, mut invalid) = (0usize, 0usize, 0usize);
+    let todo = shard_points
+        .map_while(|index| {
+            if fatal.is_some() {
+                return None;
+            }
+            let point = match grid.point(index) {
+                Ok(p) => p,
+                Err(message) => {
+                    fatal = Some(message);
+                    return None;
+                }
+            };
+            let item = match eval.prepare(&point.config) {
+                Err(PointError::Fatal(message)) => {
+                    fatal = Some(message);
+                    return None;
+                }
+                Err(PointError::Invalid(reason)) => {
+                    invalid += 1;
+                    if !already_skipped.contains(&index) {
+                        let row = [index.to_string(), config_key(&point.config), reason];
+                        if let Ok(mut s) = skipped_sink.lock() {
+                            if let Err(e) = s.push(&row) {
+                                keep_error(&skipped_path, e);
+                            }
+                        }
+                    }
+                    None
+                }
+                Ok((config, effective)) => {
+                    let key = stable_key(&effective);
+                    if done.contains(&key) {
+                        resumed += 1;
+                        None
+                    } else if opts.max_points.is_some_and(|k| ran >= k) {
+                        None
+                    } else {
+                        ran += 1;
+                        Some((index, key, point.values, config))
+                    }
+                }
+            };
+            if item.is_none() {
+                bar.inc(1);
+            }
+            Some(item)
+        })
+        .flatten();
     pool.install(|| {
-        todo.par_iter().for_each(|(index, key, values, config)| {
-            let metrics = eval.evaluate(config);
-            let row = result_row(*index, key, values, &metrics, &grid.objective, n_scenarios);
+        todo.par_bridge().for_each(|(index, key, values, config)| {
+            let metrics = eval.evaluate(&config);
+            let row = result_row(index, &key, &values, &metrics, &grid.objective, n_scenarios);
             if let Ok(mut s) = sink.lock() {
                 if let Err(e) = s.push(&row) {
-                    if let Ok(mut w) = write_error.lock() {
-                        w.get_or_insert(e);
-                    }
+                    keep_error(&results_path, e);
                 }
             }
             bar.inc(1);
         });
     });
     bar.finish_and_clear();
-    if let Some(e) = write_error.into_inner().ok().flatten() {
-        return Err(io_err(&results_path)(e));
+    if let Some(message) = fatal {
+        // Nothing ran before a grid error found at the first point: leave
+        // no new results or skipped file behind, as when every point was
+        // prepared before any ran (points run before a later one are kept
+        // for --resume).
+        if ran == 0 {
+            drop(sink);
+            drop(skipped_sink);
+            if !results_existed {
+                let _ = fs::remove_file(&results_path);
+            }
+            if !skipped_existed {
+                let _ = fs::remove_file(&skipped_path);
+            }
+        }
+        return Err(TuneError::Usage(message));
     }
-    report.ran = todo.len();
+    if let Some((path, e)) = write_error.into_inner().ok().flatten() {
+        return Err(io_err(&path)(e));
+    }
+    report.ran = ran;
+    report.resumed = resumed;
+    report.invalid = invalid;
 
     let rows = read_rows(&results_path, header.len())?;
     report.complete = rows.len() + report.invalid == report.shard_points;
@@ -849,6 +904,60 @@ mod tests {
             max_points: None,
             progress: false,
         }
+    }
+
+    /// Counts the prepared points alive at once (a prepared point is a
+    /// guard that counts itself until it is dropped).
+    #[derive(Default)]
+    struct Counting {
+        live: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+        peak: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    }
+
+    struct Live(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+    impl Drop for Live {
+        fn drop(&mut self) {
+            self.0.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+
+    impl PointEvaluator for Counting {
+        type Config = (Live, (f64, f64));
+
+        fn prepare(&self, tree: &Table) -> Result<(Self::Config, String), PointError> {
+            use std::sync::atomic::Ordering::SeqCst;
+            let (xy, text) = Quadratic.prepare(tree)?;
+            let now = self.live.fetch_add(1, SeqCst) + 1;
+            self.peak.fetch_max(now, SeqCst);
+            Ok(((Live(self.live.clone()), xy), text))
+        }
+
+        fn evaluate(&self, (_, xy): &Self::Config) -> Result<PointMetrics, String> {
+            Quadratic.evaluate(xy)
+        }
+    }
+
+    #[test]
+    fn points_are_prepared_lazily_not_all_at_once() {
+        // 40 × 50 = 2000 points (1200 valid), two workers: only the points
+        // in flight exist at once.
+        let grid = Grid::from_str(
+            "[objective]\nmetric = \"rms_error\"\n\
+             [[axis]]\nfield = \"x\"\nlinspace = [-3.0, 5.0, 40]\n\
+             [[axis]]\nfield = \"y\"\nlinspace = [0.0, 2.0, 50]\n",
+            Path::new("g.toml"),
+            Path::new("."),
+        )
+        .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let eval = Counting::default();
+        let r = run_tune(&grid, &eval, &opts(dir.path(), 2, Shard::ALL)).unwrap();
+        assert!(r.complete);
+        assert_eq!(r.ran + r.invalid, 2000);
+        let peak = eval.peak.load(std::sync::atomic::Ordering::SeqCst);
+        assert!(peak <= 4, "{peak} prepared points alive at once");
+        assert_eq!(eval.live.load(std::sync::atomic::Ordering::SeqCst), 0);
     }
 
     #[test]

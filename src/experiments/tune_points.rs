@@ -1,7 +1,8 @@
 //! The closed-loop simulation as `tune`'s point evaluator: a grid point's
 //! configuration tree is read with `simulate`'s schema (unknown fields are
 //! an error for the whole grid), checked (an out-of-range point is skipped),
-//! and run with `simulate`'s engine, without plots.
+//! and run with `simulate`'s engine, without plots and keeping only the
+//! metrics of a run (not its samples).
 
 use std::path::PathBuf;
 
@@ -9,8 +10,7 @@ use toml::Table;
 
 use crate::config::{self, ConfigError, EffectiveConfig};
 use crate::reference::Reference;
-use crate::sim::closed_loop::{load_reference, run_closed_loop};
-use crate::sim::summarise;
+use crate::sim::closed_loop::{load_reference, run_closed_loop_summary};
 
 use super::grid::Aggregate;
 use super::scenarios::ScenarioSet;
@@ -72,11 +72,10 @@ impl PointEvaluator for SimulationPoints {
         let runs = configs
             .iter()
             .map(|c| {
-                let record = run_closed_loop(c, reference).map_err(|e| e.to_string())?;
-                Ok(PointMetrics::single(
-                    summarise(&record),
-                    record.diverged_at.is_some(),
-                ))
+                // Only the metrics: no per-sample record is kept.
+                let (summary, diverged_at) =
+                    run_closed_loop_summary(c, reference).map_err(|e| e.to_string())?;
+                Ok(PointMetrics::single(summary, diverged_at.is_some()))
             })
             .collect::<Result<Vec<_>, String>>()?;
         match &self.scenarios {
