@@ -91,6 +91,12 @@ pub struct BenchPlan {
     pub steps: usize,
 }
 
+/// Most samples `--steps` may ask for: a case's replay holds each
+/// sample's QP data (the estimate, the solutions of every solver, the
+/// per-pass times; with torque rows, the rows themselves: 27 kB a sample
+/// at m = 6), so memory grows with it.
+pub const MAX_STEPS: usize = 10_000;
+
 impl Default for BenchPlan {
     /// The paper's question: h ∈ {10 ms, 1 ms} × p ∈ {10, 50, 150, 500,
     /// 1500} × m = 6 × every solver of this build.
@@ -220,7 +226,18 @@ impl BenchPlan {
             plan.solvers = parse_solvers(text)?;
         }
         if let Some(text) = &flags.steps {
-            plan.steps = whole("steps", text.trim(), "samples")?;
+            let item = text.trim();
+            plan.steps = whole("steps", item, "samples")?;
+            if plan.steps > MAX_STEPS {
+                return Err(flag_error(
+                    "steps",
+                    format!(
+                        "`{item}` is more than {MAX_STEPS} samples: bench-qp holds every replayed \
+                         sample's QP data of a case in memory (and --export writes it), so it cannot \
+                         take more; {MAX_STEPS} samples already give p99 to 100 samples' resolution"
+                    ),
+                ));
+            }
         }
         plan.check_horizons()?;
         Ok(plan)
@@ -407,6 +424,13 @@ mod tests {
                     ..Default::default()
                 },
                 "--steps: `0`",
+            ),
+            (
+                BenchFlags {
+                    steps: Some("1000000000000".into()),
+                    ..Default::default()
+                },
+                "--steps: `1000000000000` is more than 10000 samples",
             ),
             (
                 BenchFlags {

@@ -160,9 +160,14 @@ pub(super) fn run_window(
     let full = EffectiveConfig::new(config.clone(), reference.end_time(), origin)?;
     let h = config.run.h;
     let n = full.n_samples();
-    let sampled = reference.sample(h, n);
-    let points = sampled.points();
-    let first_move = points.iter().position(|r| r.q != points[0].q).unwrap_or(0);
+    // Scanned, not sampled into memory (the run may be long), and only up
+    // to the reference's last row: a reference that has not moved by then
+    // never does (the filter and the interpolation hold the last row).
+    let q0 = reference.eval(0.0).q;
+    let last_row = (reference.end_time() / h).ceil() as usize + 2;
+    let first_move = (0..n.min(last_row))
+        .find(|&k| reference.eval(k as f64 * h).q != q0)
+        .unwrap_or(0);
     let k0 = window_start(n, first_move, steps);
     // At least two samples, so that the duration is at least h.
     let n_run = (k0 + steps).min(n).max(2.min(n));
