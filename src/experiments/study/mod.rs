@@ -171,6 +171,9 @@ pub enum StudyError {
     /// Drawing a figure failed.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// The runs would hold too many samples ([`STUDY_MAX_SAMPLES`]).
+    #[error("{0}")]
+    TooLong(String),
 }
 
 impl StudyError {
@@ -180,7 +183,8 @@ impl StudyError {
             StudyError::Config(_)
             | StudyError::Reference(_)
             | StudyError::Sim { .. }
-            | StudyError::Unsuitable { .. } => true,
+            | StudyError::Unsuitable { .. }
+            | StudyError::TooLong(_) => true,
             StudyError::RunDir(e) => matches!(e, RunDirError::Exists(_)),
             StudyError::Output { .. } | StudyError::Plot(_) => false,
         }
@@ -248,14 +252,42 @@ pub fn base_config(request: &StudyRequest) -> Result<(Config, String), StudyErro
     Ok((c, origin))
 }
 
+/// Most samples a study's runs may have in all: a study keeps every run's
+/// record in memory for its tables and figures (about 300 bytes a sample,
+/// so at most 150 MB); the shipped studies need under 100 000.
+pub const STUDY_MAX_SAMPLES: usize = 500_000;
+
 /// Runs the closed loop of every `(label, config)` in parallel, in order.
+/// Every configuration and reference is checked first, and a study whose
+/// runs would hold more than [`STUDY_MAX_SAMPLES`] samples in all is
+/// refused before any runs.
 pub fn run_variants(variants: Vec<(String, Config)>) -> Result<Vec<VariantRun>, StudyError> {
-    variants
-        .into_par_iter()
+    let prepared = variants
+        .into_iter()
         .map(|(label, c)| {
             config::validate(&c, &label)?;
             let reference = load_reference(&c)?;
             let config = EffectiveConfig::new(c, reference.end_time(), &label)?;
+            Ok((label, config, reference))
+        })
+        .collect::<Result<Vec<_>, StudyError>>()?;
+    let total = prepared
+        .iter()
+        .fold(0usize, |n, (_, c, _)| n.saturating_add(c.n_samples()));
+    if total > STUDY_MAX_SAMPLES {
+        let (label, c, _) = &prepared[0];
+        return Err(StudyError::TooLong(format!(
+            "the study's {} runs (the first, `{label}`, {} s at h = {} s) have {total} samples in all; \
+             a study keeps every run's record in memory and takes at most {STUDY_MAX_SAMPLES}: \
+             shorten run.duration in the base configuration",
+            prepared.len(),
+            c.duration(),
+            c.config().run.h
+        )));
+    }
+    prepared
+        .into_par_iter()
+        .map(|(label, config, reference)| {
             let record =
                 run_closed_loop(&config, &reference).map_err(|source| StudyError::Sim {
                     variant: label.clone(),
