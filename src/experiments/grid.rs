@@ -566,6 +566,29 @@ mod tests {
     }
 
     #[test]
+    fn a_huge_axis_or_grid_is_an_error_not_an_allocation() {
+        let e = grid("[[axis]]\nfield = \"a.b\"\nlinspace = [0.0, 1.0, 1000000000]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("range of 1000000000 values") && e.contains("at most 100000"),
+            "{e}"
+        );
+        // 10⁹ points from three small axes are fine: points are made one
+        // at a time.
+        let three = (0..3)
+            .map(|i| format!("[[axis]]\nfield = \"a.x{i}\"\nlinspace = [0.0, 1.0, 1000]\n"))
+            .collect::<String>();
+        assert_eq!(grid(&three).unwrap().len(), 1_000_000_000);
+        // More than usize::MAX points cannot be indexed.
+        let many = (0..7)
+            .map(|i| format!("[[axis]]\nfield = \"a.x{i}\"\nlinspace = [0.0, 1.0, 100000]\n"))
+            .collect::<String>();
+        let e = grid(&many).unwrap_err().to_string();
+        assert!(e.contains("cannot be indexed"), "{e}");
+    }
+
+    #[test]
     fn logspace_takes_values_not_exponents_and_hits_the_endpoints() {
         let g = grid("[[axis]]\nfield = \"a.b\"\nlogspace = [6.0, 600.0, 3]\n").unwrap();
         let v: Vec<f64> = g.axes[0]
