@@ -58,7 +58,7 @@ impl PointMetrics {
     /// violations if any scenario has them, deadline misses and
     /// non-optimal steps summed, QP times the worst.
     pub fn over_scenarios(runs: Vec<PointMetrics>, aggregate: Aggregate) -> Self {
-        let mut summary = runs.first().map(|r| r.summary.clone()).unwrap_or_default();
+        let mut summary = runs.first().map(|r| r.summary).unwrap_or_default();
         let joint = |pick: &dyn Fn(&Summary) -> &[f64; 6]| -> [f64; 6] {
             std::array::from_fn(|j| aggregate.of(runs.iter().map(|r| pick(&r.summary)[j])))
         };

@@ -323,8 +323,9 @@ pub fn judge(run: &SolverRun, reference: &SolverRun, qps: &mut dyn StepQps) -> J
             }
             None => (f64::NAN, f64::NAN),
         };
-        let bad_objective = !(excess <= OBJECTIVE_TOLERANCE);
-        let bad_rows = !(violation <= ROW_TOLERANCE);
+        // NaN (no QP to judge on) counts as bad.
+        let bad_objective = excess.is_nan() || excess > OBJECTIVE_TOLERANCE;
+        let bad_rows = violation.is_nan() || violation > ROW_TOLERANCE;
         j.objective_failures += usize::from(bad_objective);
         j.row_failures += usize::from(bad_rows);
         if (bad_objective || bad_rows) && j.first_failure.is_none() {
@@ -332,7 +333,7 @@ pub fn judge(run: &SolverRun, reference: &SolverRun, qps: &mut dyn StepQps) -> J
         }
         let worse = |old: Option<f64>, new: f64| {
             Some(match old {
-                Some(o) if !(new > o) && !new.is_nan() => o,
+                Some(o) if !new.is_nan() && (new <= o || o.is_nan()) => o,
                 _ => new,
             })
         };

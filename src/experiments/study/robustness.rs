@@ -131,7 +131,8 @@ pub fn study(base: &Config, scenarios: &Path) -> Result<StudyResult, StudyError>
             .filter(|(r, _)| {
                 r.record.diverged_at.is_some()
                     || worst(&r.summary.rms_error) > BOUNDS.0
-                    || !(settled(r) <= BOUNDS.1)
+                    || settled(r).is_nan()
+                    || settled(r) > BOUNDS.1
             })
             .map(|(_, s)| s.name.clone())
             .collect();
