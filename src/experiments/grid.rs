@@ -313,14 +313,13 @@ impl Grid {
                 values,
             });
         }
-        // len() must not overflow.
         if axes
             .iter()
             .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
             .is_none()
         {
             return Err(parse_err(format!(
-                "the grid has more than {} points",
+                "the axes make more than {} points, which cannot be indexed",
                 usize::MAX
             )));
         }
@@ -447,10 +446,11 @@ fn expand_axis(a: &AxisSpec) -> Result<Vec<Value>, String> {
     Ok(values)
 }
 
-/// The most values a `linspace` or `logspace` axis may ask for: each is
-/// held in memory (and is one closed-loop run per point), and a mistyped n
-/// (1e11) would otherwise exhaust memory before anything ran.
-pub const MAX_RANGE_VALUES: usize = 1_000_000;
+/// Most values a `linspace` or `logspace` axis may generate: an axis is
+/// held in memory and written out in full to the run's `grid.toml` (a
+/// grid's size comes from several axes, whose points are made one at a
+/// time).
+pub const MAX_AXIS_VALUES: usize = 100_000;
 
 fn check_range(lo: f64, hi: f64, n: usize) -> Result<(), String> {
     if !lo.is_finite() || !hi.is_finite() {
@@ -459,9 +459,10 @@ fn check_range(lo: f64, hi: f64, n: usize) -> Result<(), String> {
     if n == 0 {
         return Err("range needs n ≥ 1".into());
     }
-    if n > MAX_RANGE_VALUES {
+    if n > MAX_AXIS_VALUES {
         return Err(format!(
-            "range asks for {n} values, at most {MAX_RANGE_VALUES}"
+            "range of {n} values; an axis takes at most {MAX_AXIS_VALUES} (it is held in memory \
+             and written to grid.toml): use fewer values or several axes"
         ));
     }
     Ok(())
@@ -565,6 +566,29 @@ mod tests {
         let mpc = p.config["mpc"].as_table().unwrap();
         assert_eq!(mpc["uwt"], Value::Array(vec![Value::Float(20.0); 6]));
         assert_eq!(mpc["p"], Value::Integer(150));
+    }
+
+    #[test]
+    fn a_huge_axis_or_grid_is_an_error_not_an_allocation() {
+        let e = grid("[[axis]]\nfield = \"a.b\"\nlinspace = [0.0, 1.0, 1000000000]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("range of 1000000000 values") && e.contains("at most 100000"),
+            "{e}"
+        );
+        // 10⁹ points from three small axes are fine: points are made one
+        // at a time.
+        let three = (0..3)
+            .map(|i| format!("[[axis]]\nfield = \"a.x{i}\"\nlinspace = [0.0, 1.0, 1000]\n"))
+            .collect::<String>();
+        assert_eq!(grid(&three).unwrap().len(), 1_000_000_000);
+        // More than usize::MAX points cannot be indexed.
+        let many = (0..7)
+            .map(|i| format!("[[axis]]\nfield = \"a.x{i}\"\nlinspace = [0.0, 1.0, 100000]\n"))
+            .collect::<String>();
+        let e = grid(&many).unwrap_err().to_string();
+        assert!(e.contains("cannot be indexed"), "{e}");
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! The closed-loop simulation as `tune`'s point evaluator: a grid point's
 //! configuration tree is read with `simulate`'s schema (unknown fields are
 //! an error for the whole grid), checked (an out-of-range point is skipped),
-//! and run with `simulate`'s engine, without plots.
+//! and run with `simulate`'s engine, without plots and keeping only the
+//! metrics of a run (not its samples).
 
 use std::path::PathBuf;
 
@@ -9,12 +10,13 @@ use toml::Table;
 
 use crate::config::{self, ConfigError, EffectiveConfig};
 use crate::reference::Reference;
-use crate::sim::closed_loop::{load_reference, run_closed_loop};
-use crate::sim::summarise;
+use crate::sim::closed_loop::{load_reference, record_bounds, run_closed_loop_into};
+use crate::sim::record::{SampleSink, SummaryAccumulator};
+use crate::sim::SampleRecord;
 
 use super::grid::Aggregate;
 use super::scenarios::ScenarioSet;
-use super::tune::{DeadlineEstimate, PointError, PointEvaluator, PointMetrics};
+use super::tune::{DeadlineTracker, PointError, PointEvaluator, PointMetrics};
 
 /// Runs grid points as `simulate` runs them: on the base configuration's
 /// plant, or on every scenario of the grid (one after the other within a
@@ -72,11 +74,18 @@ impl PointEvaluator for SimulationPoints {
         let runs = configs
             .iter()
             .map(|c| {
-                let record = run_closed_loop(c, reference).map_err(|e| e.to_string())?;
+                // Only the metrics: no per-sample record is kept.
+                let cfg = c.config();
+                let mut sink = PointSink {
+                    summary: SummaryAccumulator::new(cfg.run.h, record_bounds(cfg), [0.0; 6]),
+                    deadline: DeadlineTracker::new(cfg.run.h),
+                };
+                let end = run_closed_loop_into(c, reference, &mut sink, &mut |_, _| {})
+                    .map_err(|e| e.to_string())?;
                 Ok(PointMetrics::single(
-                    summarise(&record),
-                    record.diverged_at.is_some(),
-                    DeadlineEstimate::of(&record),
+                    sink.summary.summary(),
+                    end.diverged_at.is_some(),
+                    sink.deadline.estimate(),
                 ))
             })
             .collect::<Result<Vec<_>, String>>()?;
@@ -84,5 +93,18 @@ impl PointEvaluator for SimulationPoints {
             None => Ok(runs.into_iter().next().ok_or("no run")?),
             Some((_, aggregate)) => Ok(PointMetrics::over_scenarios(runs, *aggregate)),
         }
+    }
+}
+
+/// What a point keeps of a run: its metrics and its deadline estimate.
+struct PointSink {
+    summary: SummaryAccumulator,
+    deadline: DeadlineTracker,
+}
+
+impl SampleSink for PointSink {
+    fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
+        self.deadline.observe(sample);
+        self.summary.push(sample)
     }
 }

@@ -323,6 +323,7 @@ pub fn judge(run: &SolverRun, reference: &SolverRun, qps: &mut dyn StepQps) -> J
             }
             None => (f64::NAN, f64::NAN),
         };
+        // NaN (no QP to judge on) counts as bad.
         let bad_objective = excess.is_nan() || excess > OBJECTIVE_TOLERANCE;
         let bad_rows = violation.is_nan() || violation > ROW_TOLERANCE;
         j.objective_failures += usize::from(bad_objective);
