@@ -103,7 +103,7 @@ fn a_run_that_would_not_fit_on_the_disk_is_refused_before_it_starts() {
             "--ref",
             "data/steps.csv",
             "--duration",
-            "1e9",
+            "9e6",
             "--out",
         ])
         .arg(&out)
@@ -113,12 +113,7 @@ fn a_run_that_would_not_fit_on_the_disk_is_refused_before_it_starts() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    for needle in [
-        "1000000000 s",
-        "trajectory.csv would need about",
-        "TB",
-        "free at",
-    ] {
+    for needle in ["9000000 s", "trajectory.csv would need about", "free at"] {
         assert!(err.contains(needle), "`{needle}` not in: {err}");
     }
     assert!(

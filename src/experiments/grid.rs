@@ -639,10 +639,11 @@ mod tests {
             .to_string();
         assert_eq!(
             e,
-            "g.toml: axis `mpc.p`: range asks for 100000000000 values, at most 1000000"
+            "g.toml: axis `mpc.p`: range of 100000000000 values; an axis takes at most 100000 \
+             (it is held in memory and written to grid.toml): use fewer values or several axes"
         );
-        // Four axes of 1e6 values: 1e24 points do not fit a usize.
-        let axis = |f: &str| format!("[[axis]]\nfield = \"{f}\"\nlinspace = [1, 2, 1000000]\n");
+        // Four axes of 1e5 values: 1e20 points do not fit a usize.
+        let axis = |f: &str| format!("[[axis]]\nfield = \"{f}\"\nlinspace = [1, 2, 100000]\n");
         let text: String = ["a.a", "a.b", "a.c", "a.d"]
             .iter()
             .map(|f| axis(f))
@@ -650,7 +651,7 @@ mod tests {
         let e = Grid::from_str(&text, Path::new("g.toml"), Path::new("."))
             .unwrap_err()
             .to_string();
-        assert!(e.starts_with("g.toml: the grid has more than"), "{e}");
+        assert!(e.starts_with("g.toml: the axes make more than"), "{e}");
         assert!(!e.contains('\n'));
     }
 }

@@ -420,12 +420,12 @@ mod tests {
     fn a_study_too_long_to_hold_is_refused_before_it_runs() {
         let mut c = Config::default();
         c.reference.file = "data/steps.csv".into();
-        c.run.duration = Some(1e9);
+        c.run.duration = Some(1e6);
         let started = std::time::Instant::now();
         let e = run_variants(vec![("a".into(), c.clone()), ("b".into(), c)]).unwrap_err();
         assert!(matches!(e, StudyError::TooLong(_)) && e.is_user_error());
         let msg = e.to_string();
-        assert!(msg.contains("200000000002 samples in all"), "{msg}");
+        assert!(msg.contains("200000002 samples in all"), "{msg}");
         assert!(!msg.contains('\n'));
         assert!(started.elapsed().as_secs_f64() < 5.0);
     }
