@@ -81,21 +81,22 @@ fn every_law_stays_bounded_in_closed_loop_at_both_periods() {
     }
 }
 
-/// Scenarios the check leaves out by name, with the reason in
-/// experiments/README.md (study robustness): stiction under the integral
-/// action of the 10 ms loop ends stuck 2.1 mrad off on joint 3.
-const EXCUSED_AT_10_MS: [&str; 1] = ["stick-slip"];
-
-#[test]
-fn the_robust_tuning_holds_every_scenario_of_the_lab_set() {
-    for r in on_lab("experiments/robust.toml") {
+/// Every scenario of the lab set with `config_file`: no divergence, every
+/// joint's RMS error ≤ `rms`, and |e| ≤ `settled` from 2 s after the last
+/// setpoint, except on the scenarios named in `excused` (settled bound only).
+fn holds_the_lab_set(config_file: &str, rms: f64, settled: f64, excused: &[&str]) {
+    for r in on_lab(config_file) {
         assert!(r.record.diverged_at.is_none(), "{}", r.name);
-        let rms = worst(&r.summary.rms_error);
-        assert!(rms <= 3e-3, "{}: RMS {rms}", r.name);
-        if !EXCUSED_AT_10_MS.contains(&r.name.as_str()) {
+        let worst_rms = worst(&r.summary.rms_error);
+        assert!(
+            worst_rms <= rms,
+            "{config_file} {}: RMS {worst_rms}",
+            r.name
+        );
+        if !excused.contains(&r.name.as_str()) {
             assert!(
-                r.settled_max_abs_error <= 2e-3,
-                "{}: settled {}",
+                r.settled_max_abs_error <= settled,
+                "{config_file} {}: settled {}",
                 r.name,
                 r.settled_max_abs_error
             );
@@ -104,18 +105,16 @@ fn the_robust_tuning_holds_every_scenario_of_the_lab_set() {
 }
 
 #[test]
+fn the_robust_tuning_holds_every_scenario_of_the_lab_set() {
+    // Stick-slip is left out by name (reason in experiments/README.md, study
+    // robustness): stiction under the integral action of the 10 ms loop
+    // ends stuck 2.1 mrad off on joint 3.
+    holds_the_lab_set("experiments/robust.toml", 3e-3, 2e-3, &["stick-slip"]);
+}
+
+#[test]
 fn the_fast_robust_tuning_holds_every_scenario_of_the_lab_set() {
-    for r in on_lab("experiments/robust-fast.toml") {
-        assert!(r.record.diverged_at.is_none(), "{}", r.name);
-        let rms = worst(&r.summary.rms_error);
-        assert!(rms <= 0.5e-3, "{}: RMS {rms}", r.name);
-        assert!(
-            r.settled_max_abs_error <= 0.3e-3,
-            "{}: settled {}",
-            r.name,
-            r.settled_max_abs_error
-        );
-    }
+    holds_the_lab_set("experiments/robust-fast.toml", 0.5e-3, 0.3e-3, &[]);
 }
 
 #[test]

@@ -73,19 +73,30 @@ fn base_layout(cons: &MpcConstraints) -> (Vec<serde_json::Value>, Vec<serde_json
             json!({"block": name, "first_row": r.start, "rows": r.len(), "meaning": meaning})
         })
         .collect();
+    let slacks = slack_columns(|j, upper| cons.slack_column(j, upper), ("z_max", "z_min"));
+    (blocks, slacks)
+}
+
+/// The slack columns of one kind of soft bound as index.json lists them:
+/// upper bounds first, joint by joint; `names` are the (upper, lower)
+/// bounds' names.
+fn slack_columns(
+    column: impl Fn(usize, bool) -> Option<usize>,
+    names: (&str, &str),
+) -> Vec<serde_json::Value> {
     let mut slacks = Vec::new();
     for upper in [true, false] {
         for j in 0..N_JOINTS {
-            if let Some(col) = cons.slack_column(j, upper) {
+            if let Some(col) = column(j, upper) {
                 slacks.push(json!({
                     "column": col,
                     "joint": j + 1,
-                    "bound": if upper { "z_max" } else { "z_min" },
+                    "bound": if upper { names.0 } else { names.1 },
                 }));
             }
         }
     }
-    (blocks, slacks)
+    slacks
 }
 
 /// `step_us_<solver>.npy` of every run, and their descriptions.
@@ -283,18 +294,7 @@ fn torque_layout(
             json!({"block": name, "first_row": first, "rows": rows.len(), "meaning": meaning}),
         );
     }
-    let mut slacks = Vec::new();
-    for upper in [true, false] {
-        for j in 0..N_JOINTS {
-            if let Some(col) = tc.slack_column(j, upper) {
-                slacks.push(json!({
-                    "column": col,
-                    "joint": j + 1,
-                    "bound": if upper { "tau_max" } else { "tau_min" },
-                }));
-            }
-        }
-    }
+    let slacks = slack_columns(|j, upper| tc.slack_column(j, upper), ("tau_max", "tau_min"));
     (blocks, slacks)
 }
 
