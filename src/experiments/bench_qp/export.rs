@@ -63,6 +63,26 @@ fn u64s(n: usize) -> u64 {
     n as u64
 }
 
+/// `P.npy` (the Hessian) and `Omega.npy` (the constraint matrix, the
+/// torque-aware rows as at set-up) of an export.
+fn write_constant_matrices(
+    dir: &Path,
+    hessian: &faer::Mat<f64>,
+    constraints: &faer::Mat<f64>,
+) -> std::io::Result<()> {
+    let (n_var, n_rows) = (hessian.ncols(), constraints.nrows());
+    write_f64(
+        &dir.join("P.npy"),
+        &[u64s(n_var), u64s(n_var)],
+        &row_major(hessian),
+    )?;
+    write_f64(
+        &dir.join("Omega.npy"),
+        &[u64s(n_rows), u64s(n_var)],
+        &row_major(constraints),
+    )
+}
+
 /// The base controller's row blocks and slack columns, for index.json.
 fn base_layout(cons: &MpcConstraints) -> (Vec<serde_json::Value>, Vec<serde_json::Value>) {
     let blocks: Vec<_> = ConstraintBlock::ALL
@@ -170,16 +190,7 @@ pub fn write_case(
     let data = cons.qp_data();
     let (n_var, n_rows) = (data.n_var(), data.n_rows());
     let steps = seq.samples.len();
-    write_f64(
-        &dir.join("P.npy"),
-        &[u64s(n_var), u64s(n_var)],
-        &row_major(&data.hessian),
-    )?;
-    write_f64(
-        &dir.join("Omega.npy"),
-        &[u64s(n_rows), u64s(n_var)],
-        &row_major(&data.constraints),
-    )?;
+    write_constant_matrices(dir, &data.hessian, &data.constraints)?;
 
     // Layout for index.json, before `former` is borrowed mutably.
     let (blocks, slacks) = base_layout(cons);
@@ -322,16 +333,7 @@ pub fn write_torque_case(
     let (n_var, n_rows) = (recorded.n_var(), recorded.n_rows());
     let steps = recorded.steps();
     let dyn_rows = recorded.dynamic_rows.clone();
-    write_f64(
-        &dir.join("P.npy"),
-        &[u64s(n_var), u64s(n_var)],
-        &row_major(&recorded.hessian),
-    )?;
-    write_f64(
-        &dir.join("Omega.npy"),
-        &[u64s(n_rows), u64s(n_var)],
-        &row_major(&recorded.constraints),
-    )?;
+    write_constant_matrices(dir, &recorded.hessian, &recorded.constraints)?;
     write_f64(
         &dir.join("Omega_torque.npy"),
         &[u64s(steps), u64s(dyn_rows.len()), u64s(n_var)],
