@@ -60,17 +60,6 @@ pub struct DeadlineEstimate {
     pub feasible: bool,
 }
 
-impl DeadlineEstimate {
-    /// From a run's record.
-    pub fn of(record: &crate::sim::RunRecord) -> Self {
-        let mut t = DeadlineTracker::new(record.h);
-        for s in &record.samples {
-            t.observe(s);
-        }
-        t.estimate()
-    }
-}
-
 /// [`DeadlineEstimate`] as the samples come (no record kept).
 #[derive(Debug, Clone, Copy)]
 pub struct DeadlineTracker {
@@ -1148,6 +1137,28 @@ mod tests {
         let err =
             run_tune(&g, &Quadratic, &opts(&dir.path().join("t"), 1, Shard::ALL)).unwrap_err();
         assert!(err.to_string().contains("unknown field `typo`"), "{err}");
+    }
+
+    #[test]
+    fn the_deadline_estimate_is_the_fastest_step_per_iteration_times_the_most_iterations() {
+        // Steps of 10 µs / 1 iteration, 30 µs / 9, 100 µs / 2 (a preempted
+        // sample): per iteration (+1) 5, 3 and 33 µs; the fastest, 3 µs,
+        // times the most iterations + 1, 10: 30 µs, whatever the slow sample.
+        let sample = |step_us: f64, qp_iters: u32| crate::sim::SampleRecord {
+            step_us,
+            qp_iters,
+            ..Default::default()
+        };
+        for (h, feasible) in [(0.01, true), (1e-5, false)] {
+            let mut t = DeadlineTracker::new(h);
+            for (us, it) in [(10.0, 1), (30.0, 9), (100.0, 2)] {
+                t.observe(&sample(us, it));
+            }
+            let e = t.estimate();
+            assert!((e.worst_step_us - 30.0).abs() < 1e-12, "{e:?}");
+            assert_eq!(e.feasible, feasible);
+        }
+        assert!(DeadlineTracker::new(0.01).estimate().feasible, "no samples");
     }
 
     #[test]
