@@ -21,11 +21,15 @@
 
 pub mod arm;
 pub mod batch;
+pub mod chain;
 pub mod dynamics;
 pub mod integrate;
 pub mod trajectory;
+pub mod urdf;
 
 pub use arm::{puma560, ArmError, Link, SerialArm, QN, QR, QS, QZ};
+pub use chain::{ChainError, ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
 pub use dynamics::{DynamicsOptions, Friction};
 pub use integrate::{CoulombModel, JointState, Rk4Integrator};
 pub use trajectory::QuinticMove;
+pub use urdf::{load_urdf, urdf_from_str, LoadedUrdf, UrdfError, UrdfOptions};

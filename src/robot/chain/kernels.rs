@@ -1,0 +1,489 @@
+//! The rigid-body algorithms on a [`KinematicChain`] of any length up to
+//! [`MAX_JOINTS`]: forward kinematics, recursive Newton–Euler, the
+//! composite-rigid-body M(q), g(q), N(q, q̇) and the forward dynamics.
+//!
+//! The recursions are those of [`crate::robot::dynamics`], in joint frames,
+//! generalised from DH placements to any placement and to prismatic joints.
+//! Joint vectors are slices of length n; M(q) is written row-major into a
+//! slice of n² (it is symmetric, so the order does not matter). Scratch lives
+//! in fixed-size stack arrays: nothing allocates.
+
+use nalgebra::{Matrix3, Matrix4, Vector3};
+
+use super::{JointKind, KinematicChain, MAX_JOINTS};
+use crate::robot::dynamics::{coulomb_exact, DynamicsOptions, Friction};
+
+/// Parent-to-child geometry at one q: `rot[i]` maps joint frame i to its
+/// parent's, `trans[i]` is the origin of frame i in the parent.
+struct Frames {
+    rot: [Matrix3<f64>; MAX_JOINTS],
+    trans: [Vector3<f64>; MAX_JOINTS],
+}
+
+impl Frames {
+    #[inline]
+    fn new(chain: &KinematicChain, q: &[f64]) -> Self {
+        let mut rot = [Matrix3::zeros(); MAX_JOINTS];
+        let mut trans = [Vector3::zeros(); MAX_JOINTS];
+        for (i, j) in chain.joints.iter().enumerate() {
+            match j.kind {
+                JointKind::Revolute => {
+                    // rotation · Rz(q), column by column.
+                    let (s, c) = q[i].sin_cos();
+                    let p = &j.rotation;
+                    let (c0, c1) = (p.column(0), p.column(1));
+                    let mut r = *p;
+                    r.set_column(0, &(c0 * c + c1 * s));
+                    r.set_column(1, &(c1 * c - c0 * s));
+                    rot[i] = r;
+                    trans[i] = j.translation;
+                }
+                JointKind::Prismatic => {
+                    rot[i] = j.rotation;
+                    trans[i] = j.translation + j.rotation.column(2) * q[i];
+                }
+            }
+        }
+        Frames { rot, trans }
+    }
+}
+
+/// `m (|c|² 1 − c cᵀ)`: the inertia of a point mass m at c about the origin.
+#[inline]
+fn parallel_axis(m: f64, c: &Vector3<f64>) -> Matrix3<f64> {
+    (Matrix3::from_diagonal_element(c.dot(c)) - c * c.transpose()) * m
+}
+
+#[inline]
+fn check_len(name: &str, v: &[f64], n: usize) {
+    assert_eq!(v.len(), n, "{name} has {} entries for {n} joints", v.len());
+}
+
+impl KinematicChain {
+    /// Gravity in the root frame, or zero when switched off.
+    #[inline]
+    fn gravity_on(&self, on: bool) -> Vector3<f64> {
+        if on {
+            self.gravity
+        } else {
+            Vector3::zeros()
+        }
+    }
+
+    /// Rigid-body RNE (no armature, no friction) into `tau`; `qdd = None`
+    /// is q̈ = 0.
+    fn rne_rigid(
+        &self,
+        fr: &Frames,
+        gravity: &Vector3<f64>,
+        qd: &[f64],
+        qdd: Option<&[f64]>,
+        tau: &mut [f64],
+    ) {
+        let n = self.joints.len();
+        let mut force = [Vector3::zeros(); MAX_JOINTS];
+        let mut moment = [Vector3::zeros(); MAX_JOINTS];
+        // The base is fixed; gravity enters as an upward acceleration of it.
+        let mut w = Vector3::zeros();
+        let mut wd = Vector3::zeros();
+        let mut acc = -gravity;
+        for (i, j) in self.joints.iter().enumerate() {
+            let (r, t) = (&fr.rot[i], &fr.trans[i]);
+            let (rate, accel) = (qd[i], qdd.map_or(0.0, |a| a[i]));
+            acc = r.tr_mul(&(acc + wd.cross(t) + w.cross(&w.cross(t))));
+            let w_in = r.tr_mul(&w);
+            // w × (rate e_z), the term both joint kinds share.
+            let w_x_ez = Vector3::new(w_in.y * rate, -w_in.x * rate, 0.0);
+            wd = r.tr_mul(&wd);
+            match j.kind {
+                JointKind::Revolute => {
+                    wd += w_x_ez + Vector3::new(0.0, 0.0, accel);
+                    w = Vector3::new(w_in.x, w_in.y, w_in.z + rate);
+                }
+                JointKind::Prismatic => {
+                    w = w_in;
+                    acc += w_x_ez * 2.0 + Vector3::new(0.0, 0.0, accel);
+                }
+            }
+            let acc_c = acc + wd.cross(&j.com) + w.cross(&w.cross(&j.com));
+            force[i] = acc_c * j.mass;
+            moment[i] = j.inertia * wd + w.cross(&(j.inertia * w));
+        }
+        let mut f = Vector3::zeros();
+        let mut m = Vector3::zeros();
+        for i in (0..n).rev() {
+            let j = &self.joints[i];
+            let (fc, mc) = if i + 1 < n {
+                let rf = fr.rot[i + 1] * f;
+                (rf, fr.rot[i + 1] * m + fr.trans[i + 1].cross(&rf))
+            } else {
+                (Vector3::zeros(), Vector3::zeros())
+            };
+            m = moment[i] + j.com.cross(&force[i]) + mc;
+            f = force[i] + fc;
+            tau[i] = match j.kind {
+                JointKind::Revolute => m.z,
+                JointKind::Prismatic => f.z,
+            };
+        }
+    }
+
+    /// Composite-rigid-body M(q), rigid body only, into `m` (n², row-major).
+    fn crba(&self, fr: &Frames, out: &mut [f64]) {
+        let n = self.joints.len();
+        // Composite body i..n about the origin of frame i, in its axes:
+        // mass, first moment h = m c, rotational inertia about the origin.
+        let mut mass = [0.0; MAX_JOINTS];
+        let mut h = [Vector3::zeros(); MAX_JOINTS];
+        let mut rot_o = [Matrix3::zeros(); MAX_JOINTS];
+        for (i, j) in self.joints.iter().enumerate() {
+            mass[i] = j.mass;
+            h[i] = j.com * j.mass;
+            rot_o[i] = j.inertia + parallel_axis(j.mass, &j.com);
+        }
+        for i in (1..n).rev() {
+            let (r, t) = (&fr.rot[i], &fr.trans[i]);
+            let hr = r * h[i];
+            let m = mass[i];
+            // Ī′ = R Ī Rᵀ − [h]×[t]× − [t]×[h]× − m [t]×², with
+            // [a]×[b]× = b aᵀ − (a·b) 1.
+            let ht = hr * t.transpose();
+            let shift = Matrix3::from_diagonal_element(2.0 * hr.dot(t)) - ht - ht.transpose()
+                + parallel_axis(m, t);
+            let moved = r * rot_o[i] * r.transpose() + shift;
+            mass[i - 1] += m;
+            h[i - 1] += hr + t * m;
+            rot_o[i - 1] += moved;
+        }
+        let along = |kind: JointKind, mom: &Vector3<f64>, f: &Vector3<f64>| match kind {
+            JointKind::Revolute => mom.z,
+            JointKind::Prismatic => f.z,
+        };
+        for i in 0..n {
+            // Spatial momentum of composite body i moving at unit joint rate.
+            let (mut mom, mut f) = match self.joints[i].kind {
+                JointKind::Revolute => (
+                    Vector3::from(rot_o[i].column(2)),
+                    Vector3::new(-h[i].y, h[i].x, 0.0),
+                ),
+                JointKind::Prismatic => (
+                    Vector3::new(h[i].y, -h[i].x, 0.0),
+                    Vector3::new(0.0, 0.0, mass[i]),
+                ),
+            };
+            out[i * n + i] = along(self.joints[i].kind, &mom, &f);
+            let mut k = i;
+            while k > 0 {
+                let rf = fr.rot[k] * f;
+                mom = fr.rot[k] * mom + fr.trans[k].cross(&rf);
+                f = rf;
+                k -= 1;
+                let v = along(self.joints[k].kind, &mom, &f);
+                out[i * n + k] = v;
+                out[k * n + i] = v;
+            }
+        }
+    }
+
+    /// Adds the friction torque of the chosen terms at q̇ to `tau`.
+    fn add_friction(&self, qd: &[f64], friction: Friction, tau: &mut [f64]) {
+        if friction == Friction::None {
+            return;
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            tau[i] += j.viscous * qd[i];
+            if friction == Friction::Full {
+                tau[i] += coulomb_exact((j.coulomb_pos, j.coulomb_neg), qd[i]);
+            }
+        }
+    }
+
+    /// Tip pose in the root frame at q (homogeneous 4×4).
+    pub fn fkine(&self, q: &[f64]) -> Matrix4<f64> {
+        check_len("q", q, self.dof());
+        let fr = Frames::new(self, q);
+        let mut rot = Matrix3::identity();
+        let mut pos = Vector3::zeros();
+        for i in 0..self.dof() {
+            pos += rot * fr.trans[i];
+            rot *= fr.rot[i];
+        }
+        let mut joint = Matrix4::identity();
+        joint.fixed_view_mut::<3, 3>(0, 0).copy_from(&rot);
+        joint.fixed_view_mut::<3, 1>(0, 3).copy_from(&pos);
+        joint * self.tool
+    }
+
+    /// Origins of the joint frames and of the tip in the root frame at q:
+    /// `out[i]` for joint i, `out[n]` for the tip (n + 1 points).
+    pub fn joint_origins(&self, q: &[f64], out: &mut [Vector3<f64>]) {
+        let n = self.dof();
+        check_len("q", q, n);
+        assert_eq!(out.len(), n + 1, "joint_origins needs n + 1 points");
+        let fr = Frames::new(self, q);
+        let mut rot = Matrix3::identity();
+        let mut pos = Vector3::zeros();
+        for i in 0..n {
+            pos += rot * fr.trans[i];
+            rot *= fr.rot[i];
+            out[i] = pos;
+        }
+        out[n] = pos + rot * Vector3::from(self.tool.fixed_view::<3, 1>(0, 3));
+    }
+
+    /// Inverse dynamics by recursive Newton–Euler into `tau`:
+    /// `τ = M(q) q̈ + C(q, q̇) q̇ + g(q) [+ armature q̈] [+ friction(q̇)]`,
+    /// each bracket per `opts`.
+    pub fn rne_into(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        opts: &DynamicsOptions,
+        tau: &mut [f64],
+    ) {
+        let n = self.dof();
+        for (name, v) in [("q", q), ("qd", qd), ("qdd", qdd), ("tau", &*tau)] {
+            check_len(name, v, n);
+        }
+        let fr = Frames::new(self, q);
+        self.rne_rigid(&fr, &self.gravity_on(opts.gravity), qd, Some(qdd), tau);
+        if opts.armature {
+            for (i, j) in self.joints.iter().enumerate() {
+                tau[i] += j.armature * qdd[i];
+            }
+        }
+        self.add_friction(qd, opts.friction, tau);
+    }
+
+    /// M(q) into `m` (n² entries, row-major), plus the armature on the
+    /// diagonal when `armature` is set.
+    pub fn inertia_into(&self, q: &[f64], armature: bool, m: &mut [f64]) {
+        let n = self.dof();
+        check_len("q", q, n);
+        assert_eq!(m.len(), n * n, "M needs n² entries");
+        self.crba(&Frames::new(self, q), m);
+        if armature {
+            for (i, j) in self.joints.iter().enumerate() {
+                m[i * n + i] += j.armature;
+            }
+        }
+    }
+
+    /// Gravity load g(q) into `g`: the torques that hold the arm still.
+    pub fn gravity_into(&self, q: &[f64], g: &mut [f64]) {
+        let n = self.dof();
+        check_len("q", q, n);
+        check_len("g", g, n);
+        let zeros = [0.0; MAX_JOINTS];
+        self.rne_rigid(
+            &Frames::new(self, q),
+            &self.gravity,
+            &zeros[..n],
+            None,
+            g,
+        );
+    }
+
+    /// `N(q, q̇) = C(q, q̇) q̇ + g(q) + friction(q̇)` into `out` (gravity and
+    /// friction per `opts`).
+    pub fn nonlinear_into(&self, q: &[f64], qd: &[f64], opts: &DynamicsOptions, out: &mut [f64]) {
+        let n = self.dof();
+        for (name, v) in [("q", q), ("qd", qd), ("out", &*out)] {
+            check_len(name, v, n);
+        }
+        let fr = Frames::new(self, q);
+        self.rne_rigid(&fr, &self.gravity_on(opts.gravity), qd, None, out);
+        self.add_friction(qd, opts.friction, out);
+    }
+
+    /// M(q) (armature per `opts`) and N(q, q̇) together, sharing the
+    /// kinematics.
+    pub fn inertia_and_nonlinear_into(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        opts: &DynamicsOptions,
+        m: &mut [f64],
+        nl: &mut [f64],
+    ) {
+        let n = self.dof();
+        for (name, v) in [("q", q), ("qd", qd), ("N", &*nl)] {
+            check_len(name, v, n);
+        }
+        assert_eq!(m.len(), n * n, "M needs n² entries");
+        let fr = Frames::new(self, q);
+        self.crba(&fr, m);
+        if opts.armature {
+            for (i, j) in self.joints.iter().enumerate() {
+                m[i * n + i] += j.armature;
+            }
+        }
+        self.rne_rigid(&fr, &self.gravity_on(opts.gravity), qd, None, nl);
+        self.add_friction(qd, opts.friction, nl);
+    }
+
+    /// Forward dynamics `q̈ = M(q)⁻¹ (τ − N(q, q̇))` into `qdd`, by a
+    /// Cholesky factorisation of M on the stack. NaN (not a panic) when M is
+    /// not positive definite.
+    pub fn forward_dynamics_into(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        tau: &[f64],
+        opts: &DynamicsOptions,
+        qdd: &mut [f64],
+    ) {
+        let n = self.dof();
+        check_len("tau", tau, n);
+        check_len("qdd", qdd, n);
+        let mut m = [0.0; MAX_JOINTS * MAX_JOINTS];
+        let m = &mut m[..n * n];
+        self.inertia_and_nonlinear_into(q, qd, opts, m, qdd);
+        for (b, t) in qdd.iter_mut().zip(tau) {
+            *b = t - *b;
+        }
+        solve_spd_in_place(m, n, qdd);
+    }
+}
+
+/// Solves `M x = b` in place for symmetric positive definite n×n M
+/// (row-major, overwritten by its Cholesky factor); `b` becomes x, or NaN
+/// when M is not positive definite.
+pub(crate) fn solve_spd_in_place(m: &mut [f64], n: usize, b: &mut [f64]) {
+    for j in 0..n {
+        let mut d = m[j * n + j];
+        for k in 0..j {
+            d -= m[j * n + k] * m[j * n + k];
+        }
+        if d.is_nan() || d <= 0.0 {
+            b.iter_mut().for_each(|v| *v = f64::NAN);
+            return;
+        }
+        let d = d.sqrt();
+        m[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = m[i * n + j];
+            for k in 0..j {
+                s -= m[i * n + k] * m[j * n + k];
+            }
+            m[i * n + j] = s / d;
+        }
+    }
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= m[i * n + k] * b[k];
+        }
+        b[i] = s / m[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= m[k * n + i] * b[k];
+        }
+        b[i] = s / m[i * n + i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector6;
+
+    use super::*;
+    use crate::robot::{puma560, QN};
+
+    fn state(seed: u64) -> ([f64; 6], [f64; 6], [f64; 6]) {
+        // A small deterministic generator: the test needs spread, not quality.
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((x >> 11) as f64 / (1u64 << 53) as f64) * 4.0 - 2.0
+        };
+        let mut v = || [next(), next(), next(), next(), next(), next()];
+        (v(), v(), v())
+    }
+
+    /// The chain kernels on the PUMA's DH table agree with the DH kernels:
+    /// two implementations of the same recursions, so only rounding may
+    /// differ (1e-12 relative).
+    #[test]
+    fn chain_from_dh_matches_dh_kernels() {
+        let arm = puma560();
+        let chain = KinematicChain::from_serial_arm(&arm, "puma560");
+        chain.validate().unwrap();
+        let opts = DynamicsOptions::full();
+        for seed in 0..20 {
+            let (q, qd, qdd) = state(seed);
+            let (vq, vqd, vqdd) = (Vector6::from(q), Vector6::from(qd), Vector6::from(qdd));
+            let mut tau = [0.0; 6];
+            chain.rne_into(&q, &qd, &qdd, &opts, &mut tau);
+            let want = arm.rne(&vq, &vqd, &vqdd, &opts);
+            for i in 0..6 {
+                assert!((tau[i] - want[i]).abs() <= 1e-12 * want[i].abs().max(1.0));
+            }
+            let mut m = [0.0; 36];
+            chain.inertia_into(&q, true, &mut m);
+            let want = arm.inertia(&vq, true);
+            for i in 0..6 {
+                for k in 0..6 {
+                    let w = want[(i, k)];
+                    assert!((m[i * 6 + k] - w).abs() <= 1e-12 * w.abs().max(1.0));
+                }
+            }
+            let mut qdd_out = [0.0; 6];
+            chain.forward_dynamics_into(&q, &qd, &tau, &opts, &mut qdd_out);
+            for i in 0..6 {
+                assert!((qdd_out[i] - qdd[i]).abs() <= 1e-9 * qdd[i].abs().max(1.0));
+            }
+            let t = chain.fkine(&q);
+            let want = arm.fkine(&vq);
+            assert!((t - want).amax() <= 1e-12);
+        }
+        let mut g = [0.0; 6];
+        chain.gravity_into(&QN, &mut g);
+        let want = arm.gravity_load(&Vector6::from(QN));
+        for i in 0..6 {
+            assert!((g[i] - want[i]).abs() <= 1e-12 * want[i].abs().max(1.0));
+        }
+    }
+
+    /// A prismatic joint carrying a mass m straight up needs m(g + q̈) and
+    /// has M = m, whatever its position.
+    #[test]
+    fn vertical_prismatic_joint_lifts_its_mass() {
+        let m = 2.5;
+        let chain = KinematicChain {
+            name: "lift".into(),
+            joints: vec![super::super::ChainJoint {
+                name: "slide".into(),
+                kind: JointKind::Prismatic,
+                rotation: Matrix3::identity(),
+                translation: Vector3::new(0.1, 0.0, 0.2),
+                mass: m,
+                com: Vector3::new(0.0, 0.3, 0.0),
+                inertia: Matrix3::from_diagonal_element(0.01),
+                limits: [-1.0, 1.0],
+                effort: 100.0,
+                velocity: 1.0,
+                armature: 0.0,
+                viscous: 0.0,
+                coulomb_pos: 0.0,
+                coulomb_neg: 0.0,
+            }],
+            tool: Matrix4::identity(),
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            root_link: "base".into(),
+            tip_link: "carriage".into(),
+        };
+        chain.validate().unwrap();
+        let mut tau = [0.0];
+        chain.rne_into(&[0.4], &[0.7], &[1.5], &DynamicsOptions::rigid_body(), &mut tau);
+        assert!((tau[0] - m * (9.81 + 1.5)).abs() < 1e-12);
+        let mut mm = [0.0];
+        chain.inertia_into(&[0.4], false, &mut mm);
+        assert!((mm[0] - m).abs() < 1e-15);
+        let t = chain.fkine(&[0.4]);
+        assert!((t[(2, 3)] - 0.6).abs() < 1e-15);
+    }
+}

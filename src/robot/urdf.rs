@@ -1,0 +1,609 @@
+//! Loading a URDF into a [`KinematicChain`]: the chain of movable joints
+//! from the root link to a tip link, with fixed joints merged and every
+//! movable joint off the chain locked, its subtree merged rigidly into the
+//! chain link it hangs from (what Pinocchio's `buildReducedModel` does).
+//!
+//! Parsing is `urdf-rs`'s; this module owns the reduction and every check a
+//! user's file needs, each failing with one line that names the file and the
+//! joint or link.
+//!
+//! Conventions: the base is fixed at the root link, gravity is −9.81 m/s²
+//! along the root's z axis, `<limit>` gives position, effort and velocity
+//! limits, `<dynamics damping friction>` gives viscous and symmetric Coulomb
+//! friction, and there is no armature (URDF has none: it comes from the
+//! `[robot]` table).
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::path::Path;
+
+use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
+
+use super::chain::{ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
+
+/// What to build from a URDF beyond its own content.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct UrdfOptions {
+    /// The link that ends the chain; `None` picks the end of the longest
+    /// chain of movable joints.
+    pub tip: Option<String>,
+    /// Values for movable joints off the chain (others are locked at 0).
+    pub locked: BTreeMap<String, f64>,
+}
+
+/// A URDF that cannot become a chain: one line naming the file and the
+/// element.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UrdfError {
+    /// The file (or source name) read.
+    pub source: String,
+    /// What is wrong, naming the joint or link.
+    pub reason: String,
+}
+
+impl fmt::Display for UrdfError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.source, self.reason)
+    }
+}
+
+impl std::error::Error for UrdfError {}
+
+/// A chain built from a URDF, and what was done to get it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoadedUrdf {
+    /// The reduced chain.
+    pub chain: KinematicChain,
+    /// Movable joints off the chain and the values they were locked at.
+    pub locked: Vec<(String, f64)>,
+}
+
+/// Reads and reduces the URDF at `path`.
+pub fn load_urdf(path: &Path, opts: &UrdfOptions) -> Result<LoadedUrdf, UrdfError> {
+    let source = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| UrdfError {
+        source: source.clone(),
+        reason: format!("cannot read: {e}"),
+    })?;
+    urdf_from_str(&text, &source, opts)
+}
+
+/// Reduces URDF text; `source` names it in errors.
+pub fn urdf_from_str(text: &str, source: &str, opts: &UrdfOptions) -> Result<LoadedUrdf, UrdfError> {
+    let fail = |reason: String| UrdfError {
+        source: source.to_string(),
+        reason,
+    };
+    if text.contains("<xacro:") {
+        return Err(fail(
+            "this is a xacro file, not a URDF: expand it first (`xacro FILE > robot.urdf`)".into(),
+        ));
+    }
+    let robot = urdf_rs::read_from_string(text).map_err(|e| {
+        let msg = e.to_string();
+        let line = msg.lines().next().unwrap_or("").trim().to_string();
+        fail(format!("not a valid URDF: {line}"))
+    })?;
+    Reducer::new(&robot, opts).and_then(|r| r.reduce()).map_err(fail)
+}
+
+/// A rigid transform as rotation and translation.
+#[derive(Clone, Copy, Debug)]
+struct Rigid {
+    rot: Matrix3<f64>,
+    pos: Vector3<f64>,
+}
+
+impl Rigid {
+    const IDENTITY: Rigid = Rigid {
+        rot: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        pos: Vector3::new(0.0, 0.0, 0.0),
+    };
+
+    fn from_pose(pose: &urdf_rs::Pose) -> Rigid {
+        let [r, p, y] = pose.rpy.0;
+        // URDF's rpy is fixed-axis roll, pitch, yaw: Rz(y) Ry(p) Rx(r).
+        let rot = if r == 0.0 && p == 0.0 && y == 0.0 {
+            Matrix3::identity()
+        } else {
+            *Rotation3::from_euler_angles(r, p, y).matrix()
+        };
+        Rigid {
+            rot,
+            pos: Vector3::from(pose.xyz.0),
+        }
+    }
+
+    fn then(&self, other: &Rigid) -> Rigid {
+        Rigid {
+            rot: self.rot * other.rot,
+            pos: self.pos + self.rot * other.pos,
+        }
+    }
+
+    fn rotation(rot: Matrix3<f64>) -> Rigid {
+        Rigid {
+            rot,
+            pos: Vector3::zeros(),
+        }
+    }
+
+    fn matrix(&self) -> Matrix4<f64> {
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.rot);
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.pos);
+        m
+    }
+}
+
+/// A rotation whose z column is the unit vector `a` (exact for the
+/// coordinate axes, which almost every URDF uses).
+fn align_z(a: &Vector3<f64>) -> Matrix3<f64> {
+    let helper = if a.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let x = (helper - a * helper.dot(a)).normalize();
+    let y = a.cross(&x);
+    Matrix3::from_columns(&[x, y, *a])
+}
+
+/// Mass, centre of mass and inertia about it, accumulated in one frame.
+#[derive(Clone, Copy, Debug)]
+struct Body {
+    mass: f64,
+    /// Σ m c.
+    first_moment: Vector3<f64>,
+    /// Σ (I_c + parallel axis about the frame origin).
+    inertia_origin: Matrix3<f64>,
+    /// Whether any merged link had an `<inertial>` with mass or inertia.
+    has_inertia: bool,
+}
+
+impl Body {
+    const EMPTY: Body = Body {
+        mass: 0.0,
+        first_moment: Vector3::new(0.0, 0.0, 0.0),
+        inertia_origin: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        has_inertia: false,
+    };
+
+    fn point_inertia(m: f64, c: &Vector3<f64>) -> Matrix3<f64> {
+        (Matrix3::from_diagonal_element(c.dot(c)) - c * c.transpose()) * m
+    }
+
+    /// Adds a link's inertial, the link frame placed at `at` in this frame.
+    fn add(&mut self, inertial: &urdf_rs::Inertial, at: &Rigid) {
+        let i = &inertial.inertia;
+        let tensor = Matrix3::new(
+            i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+        );
+        let frame = at.then(&Rigid::from_pose(&inertial.origin));
+        let m = inertial.mass.value;
+        let c = frame.pos;
+        let rotated = frame.rot * tensor * frame.rot.transpose();
+        self.mass += m;
+        self.first_moment += c * m;
+        self.inertia_origin += rotated + Self::point_inertia(m, &c);
+        self.has_inertia |= m != 0.0 || tensor.iter().any(|v| *v != 0.0);
+    }
+
+    /// (mass, centre of mass, inertia about it) in this frame.
+    fn about_com(&self) -> (f64, Vector3<f64>, Matrix3<f64>) {
+        if self.mass > 0.0 {
+            let c = self.first_moment / self.mass;
+            let ic = self.inertia_origin - Self::point_inertia(self.mass, &c);
+            (self.mass, c, (ic + ic.transpose()) * 0.5)
+        } else {
+            (0.0, Vector3::zeros(), self.inertia_origin)
+        }
+    }
+}
+
+fn is_movable(t: &urdf_rs::JointType) -> bool {
+    matches!(
+        t,
+        urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Prismatic
+    )
+}
+
+fn type_name(t: &urdf_rs::JointType) -> &'static str {
+    use urdf_rs::JointType::*;
+    match t {
+        Revolute => "revolute",
+        Continuous => "continuous",
+        Prismatic => "prismatic",
+        Fixed => "fixed",
+        Floating => "floating",
+        Planar => "planar",
+        Spherical => "spherical",
+    }
+}
+
+/// The URDF as a tree, and the options, while it is reduced.
+struct Reducer<'a> {
+    robot: &'a urdf_rs::Robot,
+    opts: &'a UrdfOptions,
+    link_index: HashMap<&'a str, usize>,
+    /// Parent joint of each link (None for the root).
+    parent: Vec<Option<usize>>,
+    /// Child joints of each link.
+    children: Vec<Vec<usize>>,
+    root: usize,
+}
+
+impl<'a> Reducer<'a> {
+    fn new(robot: &'a urdf_rs::Robot, opts: &'a UrdfOptions) -> Result<Self, String> {
+        if robot.links.is_empty() {
+            return Err("the robot has no <link>".into());
+        }
+        let mut link_index = HashMap::new();
+        for (i, l) in robot.links.iter().enumerate() {
+            if link_index.insert(l.name.as_str(), i).is_some() {
+                return Err(format!("link '{}' is defined twice", l.name));
+            }
+        }
+        let mut joint_names = HashMap::new();
+        let mut parent = vec![None; robot.links.len()];
+        let mut children = vec![Vec::new(); robot.links.len()];
+        for (k, j) in robot.joints.iter().enumerate() {
+            if joint_names.insert(j.name.as_str(), k).is_some() {
+                return Err(format!("joint '{}' is defined twice", j.name));
+            }
+            let find = |name: &str, role: &str| {
+                link_index.get(name).copied().ok_or_else(|| {
+                    format!("joint '{}': its {role} link '{name}' is not defined", j.name)
+                })
+            };
+            let p = find(&j.parent.link, "parent")?;
+            let c = find(&j.child.link, "child")?;
+            if let Some(other) = parent[c] {
+                let other: &urdf_rs::Joint = &robot.joints[other];
+                return Err(format!(
+                    "link '{}' is the child of joints '{}' and '{}': a URDF must be a tree",
+                    j.child.link, other.name, j.name
+                ));
+            }
+            parent[c] = Some(k);
+            children[p].push(k);
+        }
+        let roots: Vec<usize> = (0..robot.links.len())
+            .filter(|&i| parent[i].is_none())
+            .collect();
+        let root = match roots.as_slice() {
+            [r] => *r,
+            [] => return Err("no root link (the joints form a cycle)".into()),
+            many => {
+                let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
+                return Err(format!(
+                    "several root links ({}): the links must form one tree",
+                    names.join(", ")
+                ));
+            }
+        };
+        for (name, _) in &opts.locked {
+            if !joint_names.contains_key(name.as_str()) {
+                return Err(format!(
+                    "robot.locked names joint '{name}', which this URDF does not have"
+                ));
+            }
+        }
+        Ok(Reducer {
+            robot,
+            opts,
+            link_index,
+            parent,
+            children,
+            root,
+        })
+    }
+
+    fn link_name(&self, i: usize) -> &str {
+        &self.robot.links[i].name
+    }
+
+    /// The tip link: the one asked for, or the end of the longest chain of
+    /// movable joints.
+    fn tip(&self) -> Result<usize, String> {
+        if let Some(name) = &self.opts.tip {
+            return self.link_index.get(name.as_str()).copied().ok_or_else(|| {
+                format!("tip link '{name}' is not defined (--tip / robot.tip)")
+            });
+        }
+        // Movable joints from the root to every link, depth first.
+        let mut depth = vec![0usize; self.robot.links.len()];
+        let mut stack = vec![self.root];
+        let mut best = 0;
+        let mut ends: Vec<usize> = Vec::new();
+        while let Some(l) = stack.pop() {
+            for &k in &self.children[l] {
+                let j = &self.robot.joints[k];
+                let c = self.link_index[j.child.link.as_str()];
+                let movable = is_movable(&j.joint_type);
+                depth[c] = depth[l] + usize::from(movable);
+                if movable {
+                    if depth[c] > best {
+                        best = depth[c];
+                        ends.clear();
+                    }
+                    if depth[c] == best {
+                        ends.push(c);
+                    }
+                }
+                stack.push(c);
+            }
+        }
+        match ends.as_slice() {
+            [] => Err("the robot has no movable joint".into()),
+            [one] => Ok(*one),
+            many => {
+                let mut names: Vec<&str> = many.iter().map(|&i| self.link_name(i)).collect();
+                names.sort_unstable();
+                Err(format!(
+                    "{} chains of {best} movable joints tie, ending at {}: choose one with --tip (robot.tip)",
+                    names.len(),
+                    names.join(", ")
+                ))
+            }
+        }
+    }
+
+    /// The value a joint off the chain is locked at, and its rigid motion.
+    fn locked_motion(&self, k: usize) -> Result<Rigid, String> {
+        let j = &self.robot.joints[k];
+        let origin = Rigid::from_pose(&j.origin);
+        match j.joint_type {
+            urdf_rs::JointType::Fixed => Ok(origin),
+            urdf_rs::JointType::Revolute
+            | urdf_rs::JointType::Continuous
+            | urdf_rs::JointType::Prismatic => {
+                let value = self.opts.locked.get(&j.name).copied().unwrap_or(0.0);
+                if value == 0.0 {
+                    return Ok(origin);
+                }
+                let axis = self.axis(k)?;
+                let motion = if j.joint_type == urdf_rs::JointType::Prismatic {
+                    Rigid {
+                        rot: Matrix3::identity(),
+                        pos: axis * value,
+                    }
+                } else {
+                    Rigid::rotation(*Rotation3::from_axis_angle(
+                        &nalgebra::Unit::new_unchecked(axis),
+                        value,
+                    )
+                    .matrix())
+                };
+                Ok(origin.then(&motion))
+            }
+            ref other => Err(format!(
+                "joint '{}' is {}: only revolute, continuous, prismatic and fixed joints are \
+                 supported (a floating base is not; a planar or spherical joint can be written \
+                 as revolute/prismatic joints with massless links)",
+                j.name,
+                type_name(other)
+            )),
+        }
+    }
+
+    /// The unit joint axis.
+    fn axis(&self, k: usize) -> Result<Vector3<f64>, String> {
+        let j = &self.robot.joints[k];
+        let a = Vector3::from(j.axis.xyz.0);
+        let norm = a.norm();
+        if !(norm.is_finite() && norm > 1e-12) {
+            return Err(format!("joint '{}': axis {:?} has no direction", j.name, j.axis.xyz.0));
+        }
+        Ok(a / norm)
+    }
+
+    /// Merges into `body` the link `start` (placed at `at` in the body's
+    /// frame) and everything rigidly attached to it, stopping at `next`,
+    /// the next chain joint. Returns `next`'s origin in the body's frame,
+    /// and the tip's pose when it is met.
+    fn merge_rigid(
+        &self,
+        start: usize,
+        next: Option<usize>,
+        tip: usize,
+        body: &mut Body,
+        locked: &mut Vec<(String, f64)>,
+    ) -> Result<(Option<Rigid>, Option<Rigid>), String> {
+        let mut next_origin = None;
+        let mut tip_pose = None;
+        let mut stack = vec![(start, Rigid::IDENTITY)];
+        while let Some((l, at)) = stack.pop() {
+            let link = &self.robot.links[l];
+            check_inertial(link)?;
+            body.add(&link.inertial, &at);
+            if l == tip {
+                tip_pose = Some(at);
+            }
+            for &k in &self.children[l] {
+                if Some(k) == next {
+                    next_origin = Some(at.then(&Rigid::from_pose(&self.robot.joints[k].origin)));
+                    continue;
+                }
+                let j = &self.robot.joints[k];
+                let motion = self.locked_motion(k)?;
+                if is_movable(&j.joint_type) {
+                    locked.push((j.name.clone(), self.opts.locked.get(&j.name).copied().unwrap_or(0.0)));
+                }
+                stack.push((self.link_index[j.child.link.as_str()], at.then(&motion)));
+            }
+        }
+        Ok((next_origin, tip_pose))
+    }
+
+    fn reduce(&self) -> Result<LoadedUrdf, String> {
+        let tip = self.tip()?;
+        // The path root → tip, as joints.
+        let mut path = Vec::new();
+        let mut l = tip;
+        while let Some(k) = self.parent[l] {
+            path.push(k);
+            l = self.link_index[self.robot.joints[k].parent.link.as_str()];
+        }
+        path.reverse();
+        let mut movable = Vec::new();
+        for &k in &path {
+            let j = &self.robot.joints[k];
+            if is_movable(&j.joint_type) {
+                if let Some(m) = &j.mimic {
+                    return Err(format!(
+                        "joint '{}' mimics '{}': mimic joints on the chain are not supported \
+                         (choose a tip that leaves it off the chain, where it is locked)",
+                        j.name, m.joint
+                    ));
+                }
+                if self.opts.locked.contains_key(&j.name) {
+                    return Err(format!(
+                        "robot.locked names joint '{}', which is on the chain to '{}': only \
+                         joints off the chain can be locked",
+                        j.name,
+                        self.link_name(tip)
+                    ));
+                }
+                movable.push(k);
+            } else if j.joint_type != urdf_rs::JointType::Fixed {
+                self.locked_motion(k)?;
+            }
+        }
+        if movable.is_empty() {
+            return Err(format!(
+                "no movable joint between the root '{}' and the tip '{}'",
+                self.link_name(self.root),
+                self.link_name(tip)
+            ));
+        }
+        if movable.len() > MAX_JOINTS {
+            return Err(format!(
+                "the chain '{}' → '{}' has {} movable joints; at most {MAX_JOINTS} are supported",
+                self.link_name(self.root),
+                self.link_name(tip),
+                movable.len()
+            ));
+        }
+        let mut locked = Vec::new();
+        // The fixed base: only the placement of the first joint matters.
+        let mut base = Body::EMPTY;
+        let (first, _) = self.merge_rigid(self.root, Some(movable[0]), tip, &mut base, &mut locked)?;
+        let mut placement = first.expect("the first chain joint hangs off the base body");
+        let mut prev_align = Matrix3::identity();
+        let mut joints = Vec::with_capacity(movable.len());
+        let mut tool = None;
+        let mut bodies = Vec::with_capacity(movable.len());
+        for (b, &k) in movable.iter().enumerate() {
+            let j = &self.robot.joints[k];
+            let axis = self.axis(k)?;
+            let align = align_z(&axis);
+            // Joint frame: the joint's origin turned so that z is the axis.
+            let frame = Rigid::rotation(prev_align.transpose())
+                .then(&placement)
+                .then(&Rigid::rotation(align));
+            let child = self.link_index[j.child.link.as_str()];
+            let mut body = Body::EMPTY;
+            let (next, tip_pose) =
+                self.merge_rigid(child, movable.get(b + 1).copied(), tip, &mut body, &mut locked)?;
+            if let Some(t) = tip_pose {
+                tool = Some(Rigid::rotation(align.transpose()).then(&t));
+            }
+            let (mass, com_link, inertia_link) = body.about_com();
+            if mass < 0.0 {
+                return Err(format!("link '{}' has a negative mass", j.child.link));
+            }
+            let (kind, limits) = match j.joint_type {
+                urdf_rs::JointType::Continuous => {
+                    (JointKind::Revolute, [f64::NEG_INFINITY, f64::INFINITY])
+                }
+                urdf_rs::JointType::Prismatic => (JointKind::Prismatic, limits_of(j)?),
+                _ => (JointKind::Revolute, limits_of(j)?),
+            };
+            let positive_or_inf = |v: f64| if v > 0.0 && v.is_finite() { v } else { f64::INFINITY };
+            let (damping, friction) = j
+                .dynamics
+                .as_ref()
+                .map_or((0.0, 0.0), |d| (d.damping, d.friction));
+            if !(damping >= 0.0 && friction >= 0.0) {
+                return Err(format!(
+                    "joint '{}': <dynamics damping friction> must be >= 0",
+                    j.name
+                ));
+            }
+            joints.push(ChainJoint {
+                name: j.name.clone(),
+                kind,
+                rotation: frame.rot,
+                translation: frame.pos,
+                mass,
+                com: align.transpose() * com_link,
+                inertia: align.transpose() * inertia_link * align,
+                limits,
+                effort: positive_or_inf(j.limit.effort),
+                velocity: positive_or_inf(j.limit.velocity),
+                armature: 0.0,
+                viscous: damping,
+                coulomb_pos: friction,
+                coulomb_neg: -friction,
+            });
+            bodies.push((j.child.link.clone(), body.has_inertia));
+            prev_align = align;
+            if let Some(n) = next {
+                placement = n;
+            }
+        }
+        // A joint with nothing after it moves nothing: M(q) is singular.
+        for (b, (link, _)) in bodies.iter().enumerate().rev() {
+            if bodies[b..].iter().any(|(_, has)| *has) {
+                break;
+            }
+            return Err(format!(
+                "link '{link}' (moved by joint '{}') has no <inertial>, nor does any link after \
+                 it: the joint would move nothing",
+                joints[b].name
+            ));
+        }
+        let chain = KinematicChain {
+            name: self.robot.name.clone(),
+            joints,
+            tool: tool.expect("the tip lies on the last body").matrix(),
+            gravity: Vector3::new(0.0, 0.0, -9.81),
+            root_link: self.link_name(self.root).to_string(),
+            tip_link: self.link_name(tip).to_string(),
+        };
+        chain.validate().map_err(|e| e.reason)?;
+        Ok(LoadedUrdf { chain, locked })
+    }
+}
+
+fn check_inertial(link: &urdf_rs::Link) -> Result<(), String> {
+    let i = &link.inertial;
+    let values = [
+        i.mass.value,
+        i.inertia.ixx,
+        i.inertia.ixy,
+        i.inertia.ixz,
+        i.inertia.iyy,
+        i.inertia.iyz,
+        i.inertia.izz,
+    ];
+    if values.iter().chain(i.origin.xyz.0.iter()).chain(i.origin.rpy.0.iter()).any(|v| !v.is_finite()) {
+        return Err(format!("link '{}': its <inertial> has a value that is not finite", link.name));
+    }
+    if i.mass.value < 0.0 {
+        return Err(format!("link '{}': negative mass {}", link.name, i.mass.value));
+    }
+    Ok(())
+}
+
+fn limits_of(j: &urdf_rs::Joint) -> Result<[f64; 2], String> {
+    let (lo, hi) = (j.limit.lower, j.limit.upper);
+    if lo.is_nan() || hi.is_nan() || lo > hi {
+        return Err(format!(
+            "joint '{}': <limit lower=\"{lo}\" upper=\"{hi}\"> is not an interval",
+            j.name
+        ));
+    }
+    Ok([lo, hi])
+}
