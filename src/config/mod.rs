@@ -8,10 +8,12 @@
 //! reproduces the run bit for bit when read again: floats are written in
 //! Rust's shortest round-trip form and every field is written out.
 
+pub mod robot;
 pub mod schema;
 
 use std::path::Path;
 
+pub use robot::{record_urdf_hash, robot, sha256_hex};
 pub use schema::*;
 
 use crate::io::printable;
@@ -112,6 +114,10 @@ pub struct Overrides {
     pub solver: Option<SolverKind>,
     /// `--outer`: `controller.outer`.
     pub outer: Option<OuterKind>,
+    /// `--robot puma560|FILE.urdf`: `robot.urdf` (`puma560` clears it).
+    pub robot: Option<String>,
+    /// `--tip LINK`: `robot.tip`.
+    pub tip: Option<String>,
 }
 
 impl Overrides {
@@ -143,6 +149,18 @@ impl Overrides {
         }
         if let Some(o) = self.outer {
             config.controller.outer = o;
+        }
+        if let Some(r) = &self.robot {
+            if r != &config.robot.urdf.clone().unwrap_or_else(|| "puma560".into()) {
+                // Another arm: what was said about the old one does not apply.
+                config.robot = RobotConfig::default();
+                if r != "puma560" {
+                    config.robot.urdf = Some(r.clone());
+                }
+            }
+        }
+        if let Some(t) = &self.tip {
+            config.robot.tip = Some(t.clone());
         }
     }
 }
@@ -181,6 +199,8 @@ impl EffectiveConfig {
     /// the source of the configuration in errors.
     pub fn new(mut config: Config, reference_end: f64, origin: &str) -> Result<Self, ConfigError> {
         validate(&config, origin)?;
+        record_urdf_hash(&mut config, origin)?;
+        apply_robot_limits(&mut config, origin)?;
         if config.run.duration.is_none() {
             let d = reference_end + config.reference.settle_margin;
             if !(d.is_finite() && d >= config.run.h) {
@@ -224,6 +244,36 @@ impl EffectiveConfig {
     }
 }
 
+/// For a URDF arm, the limits still at the PUMA 560's defaults become the
+/// URDF's: `<limit effort>` for the torque saturation, the MPC's torque
+/// limits and run-hw's torque limit, `<limit velocity>` for run-hw's
+/// velocity limit (where the URDF gives them). A value the configuration set
+/// to anything else is kept.
+fn apply_robot_limits(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
+    let arm = robot(c, origin)?;
+    if arm.chain().is_none() {
+        return Ok(());
+    }
+    let effort: [f64; 6] = std::array::from_fn(|j| arm.effort(j));
+    let velocity: [f64; 6] = std::array::from_fn(|j| arm.velocity_limit(j));
+    let replace = |field: &mut [f64; 6], default: [f64; 6], from: [f64; 6]| {
+        if *field == default {
+            for j in 0..6 {
+                if from[j].is_finite() {
+                    field[j] = from[j];
+                }
+            }
+        }
+    };
+    let neg = |v: [f64; 6]| v.map(|x| -x);
+    replace(&mut c.saturation.tau_max, PUMA560_PEAK_TORQUE, effort);
+    replace(&mut c.torque.torque_max, PUMA560_PEAK_TORQUE, effort);
+    replace(&mut c.torque.torque_min, neg(PUMA560_PEAK_TORQUE), neg(effort));
+    replace(&mut c.safety.torque_limit, PUMA560_PEAK_TORQUE, effort);
+    replace(&mut c.safety.velocity_limit, SafetyConfig::default().velocity_limit, velocity);
+    Ok(())
+}
+
 /// The most control samples a run may have (`run.duration / run.h`):
 /// 1e9, 11.6 days at 1 kHz. Beyond it the sample count no longer fits the
 /// arithmetic of a run (it wrapped to 0 at 1e300 s), and no machine holds
@@ -251,7 +301,7 @@ fn check_samples(origin: &str, field: &str, duration: f64, h: f64) -> Result<(),
     ))
 }
 
-fn invalid(origin: &str, field: &str, reason: String) -> ConfigError {
+pub(crate) fn invalid(origin: &str, field: &str, reason: String) -> ConfigError {
     ConfigError::Invalid {
         origin: origin.to_string(),
         field: field.to_string(),
@@ -517,6 +567,9 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     }
     positive("safety.deadline_budget", s.deadline_budget)?;
     positive("safety.handshake_timeout", s.handshake_timeout)?;
+    let arm = robot(c, origin)?;
+    arm.require_six("the closed loop")
+        .map_err(|r| invalid(origin, "robot.urdf", r))?;
     Ok(())
 }
 

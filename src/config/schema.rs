@@ -61,6 +61,71 @@ pub struct Config {
     pub torque: TorqueConfig,
     /// `run-hw`'s own safety limits (not used by `simulate`).
     pub safety: SafetyConfig,
+    /// The arm: the built-in PUMA 560 or a URDF.
+    pub robot: RobotConfig,
+}
+
+/// The arm a run drives (`--robot puma560|FILE.urdf`, `--tip LINK`).
+///
+/// Without `urdf` it is the built-in PUMA 560 (its own motor table; the
+/// per-joint keys below then do not apply). With `urdf`, the chain runs from
+/// the root link to `tip` (default: the end of the longest chain of movable
+/// joints); movable joints off the chain are locked at `locked` (default 0).
+/// URDF has no armature, gear or asymmetric Coulomb friction: `armature`,
+/// `viscous`, `coulomb_pos`, `coulomb_neg` (joint side, per joint: a scalar
+/// for all or a list of n) default to 0, `<dynamics damping>`, and
+/// ±`<dynamics friction>`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// The URDF file (relative to the working directory); absent for the
+    /// built-in PUMA 560.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub urdf: Option<String>,
+    /// SHA-256 of the URDF, hex. A run writes it; when given, the file must
+    /// still have it (so a run's config.toml reproduces the same arm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub urdf_sha256: Option<String>,
+    /// The link that ends the chain.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tip: Option<String>,
+    /// Values of the movable joints off the chain [rad or m].
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub locked: std::collections::BTreeMap<String, f64>,
+    /// Joint-side armature (reflected motor inertia) [kg·m² or kg].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub armature: Option<JointValues>,
+    /// Joint-side viscous friction [N·m·s/rad or N·s/m].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub viscous: Option<JointValues>,
+    /// Coulomb level for q̇ > 0 (≥ 0) [N·m or N].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coulomb_pos: Option<JointValues>,
+    /// Coulomb level for q̇ < 0 (≤ 0) [N·m or N].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coulomb_neg: Option<JointValues>,
+}
+
+/// One value for every joint, or a list of one per joint, for an arm of any
+/// joint count: TOML `x = 0.1` or `x = [0.1, 0.2, 0.1]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum JointValues {
+    /// The same value on every joint.
+    All(f64),
+    /// One value per joint.
+    Each(Vec<f64>),
+}
+
+impl JointValues {
+    /// The values for `n` joints, or the count that did not match.
+    pub fn for_joints(&self, n: usize) -> Result<Vec<f64>, usize> {
+        match self {
+            JointValues::All(v) => Ok(vec![*v; n]),
+            JointValues::Each(v) if v.len() == n => Ok(v.clone()),
+            JointValues::Each(v) => Err(v.len()),
+        }
+    }
 }
 
 /// Sampling, duration and plant integration.

@@ -23,7 +23,7 @@
 use nalgebra::Vector6;
 use serde::{Deserialize, Serialize};
 
-use crate::robot::{CoulombModel, DynamicsOptions, Friction, SerialArm};
+use crate::robot::{CoulombModel, DynamicsOptions, Friction, Robot};
 
 /// Which velocity the friction compensation is evaluated at.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -60,7 +60,7 @@ impl Default for FrictionCompensation {
 /// compensates.
 #[derive(Clone, Debug)]
 pub struct ComputedTorque {
-    arm: SerialArm,
+    arm: Robot,
     /// Options for M and the rigid-body part of N (friction apart).
     options: DynamicsOptions,
     /// Viscous friction, if the model has it.
@@ -75,7 +75,7 @@ impl ComputedTorque {
     /// `coulomb` when `friction` is `Full`) as `compensation` says, with
     /// armature and gravity.
     pub fn new(
-        arm: SerialArm,
+        arm: Robot,
         friction: Friction,
         coulomb: CoulombModel,
         compensation: FrictionCompensation,
@@ -94,7 +94,7 @@ impl ComputedTorque {
     }
 
     /// The controller's model.
-    pub fn arm(&self) -> &SerialArm {
+    pub fn arm(&self) -> &Robot {
         &self.arm
     }
 
@@ -127,7 +127,7 @@ impl ComputedTorque {
         if let Some(c) = &self.coulomb {
             let gain = self.compensation.coulomb_gain;
             for j in 0..6 {
-                n[j] += gain * c.torque(self.arm.links[j].joint_coulomb(), v[j]);
+                n[j] += gain * c.torque(self.arm.joint_coulomb(j), v[j]);
             }
         }
     }
@@ -256,7 +256,7 @@ mod tests {
             FrictionCompensation::default(),
         )
         .nonlinear(&q, &qd, &qd);
-        let expected = Vector6::from_fn(|j, _| arm.links[j].joint_viscous() * qd[j]);
+        let expected = Vector6::from_fn(|j, _| arm.joint_viscous(j) * qd[j]);
         assert!((visc - none - expected).amax() < 1e-12);
     }
 
@@ -287,7 +287,7 @@ mod tests {
             let want = none.nonlinear(&q, &qd, &qd_d)
                 + arm.friction_torque(&qd_d, Friction::Viscous)
                 + Vector6::from_fn(|j, _| {
-                    CoulombModel::DEFAULT.torque(arm.links[j].joint_coulomb(), qd_d[j])
+                    CoulombModel::DEFAULT.torque(arm.joint_coulomb(j), qd_d[j])
                 });
             let got = desired.nonlinear(&q, &qd, &qd_d);
             assert!((got - want).amax() < 1e-12 * 1e2, "seed {seed}");

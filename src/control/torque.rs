@@ -63,7 +63,7 @@ use super::error::MpcError;
 use super::model::N_JOINTS;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 use crate::reference::RefPoint;
-use crate::robot::{DynamicsOptions, SerialArm};
+use crate::robot::{DynamicsOptions, Robot};
 
 /// Maximum joint torques of the PUMA 560 [N·m], joint side: B. Armstrong,
 /// O. Khatib, J. Burdick, "The explicit dynamic model and inertial parameters
@@ -230,11 +230,11 @@ impl TorqueModel for ComputedTorque {
     }
 }
 
-/// A [`SerialArm`] with the dynamics options the inner loop uses.
-#[derive(Clone, Copy, Debug)]
+/// A [`Robot`] with the dynamics options the inner loop uses.
+#[derive(Clone, Debug)]
 pub struct ArmTorqueModel {
     /// The controller's arm.
-    pub arm: SerialArm,
+    pub arm: Robot,
     /// Which terms M and N have.
     pub options: DynamicsOptions,
 }

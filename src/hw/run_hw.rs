@@ -43,7 +43,6 @@ use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
 use crate::io::run_files::{summary_json, write_trajectory_csv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, SampledReference};
-use crate::robot::puma560;
 use crate::sim::closed_loop::{build_control_loop, build_plant, plant_arm, record_bounds};
 use crate::sim::plant::saturate;
 use crate::sim::record::TimeStats;
@@ -301,7 +300,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
             .map_err(|e| format!("{file}: {e}"))?;
         let sampled = moved.sample(h, n);
         sampled
-            .check_limits(&puma560().joint_limits(), &file)
+            .check_limits(&crate::sim::closed_loop::configured_arm(c).joint_limits(), &file)
             .map_err(|e| e.to_string())?;
         Ok(sampled)
     };

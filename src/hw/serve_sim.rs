@@ -614,22 +614,22 @@ pub fn puma_plant(
             "--payload-kg {payload_kg}: must be finite and ≥ 0"
         )));
     }
-    let arm = crate::robot::puma560().with_payload(payload_kg, nalgebra::Vector3::zeros());
-    let check = |arm: &crate::robot::SerialArm| -> Result<(), ServeSimError> {
-        let (lo, hi) = arm.joint_limits();
-        for j in 0..6 {
-            if q0[j] < lo[j] || q0[j] > hi[j] {
-                return Err(ServeSimError::Setting(format!(
-                    "--q0: joint {} at {} rad is outside its limits [{}, {}] rad",
-                    j + 1,
-                    q0[j],
-                    lo[j],
-                    hi[j]
-                )));
-            }
-        }
-        Ok(())
+    let arm = match plant {
+        Some(c) => crate::sim::closed_loop::plant_arm(c),
+        None => crate::robot::Robot::puma560().with_payload(payload_kg, nalgebra::Vector3::zeros()),
     };
+    let (lo, hi) = arm.joint_limits();
+    for j in 0..6 {
+        if q0[j] < lo[j] || q0[j] > hi[j] {
+            return Err(ServeSimError::Setting(format!(
+                "--q0: joint {} at {} rad is outside its limits [{}, {}] rad",
+                j + 1,
+                q0[j],
+                lo[j],
+                hi[j]
+            )));
+        }
+    }
     if let Some(c) = plant {
         if payload_kg > 0.0 {
             return Err(ServeSimError::Setting(
@@ -637,11 +637,9 @@ pub fn puma_plant(
                     .to_string(),
             ));
         }
-        check(&arm)?;
         return Ok(ArmPlant::from_plant(crate::sim::closed_loop::build_plant(
             c, q0,
         )));
     }
-    check(&arm)?;
     Ok(ArmPlant::new(arm, q0, PUMA_SUBSTEP))
 }

@@ -2,8 +2,10 @@
 //! `puma-mpc dynamics`, in the spirit of the Robotics Toolbox's `rne`,
 //! `inertia`, `gravload` and `fkine` applied to a trajectory).
 //!
-//! Input columns are found by name: `q1..q6` always, `qd1..qd6` and
-//! `qdd1..qdd6` for torque. Joint columns (`q*`, `qd*`, `qdd*`) and columns
+//! Input columns are found by name: `q1..qn` always, `qd1..qdn` and
+//! `qdd1..qddn` for torque, n the arm's joint count. Matrix columns are
+//! `M11..Mnn` (row, column), written `M1_10` with an underscore when n ≥ 10
+//! so that every name reads one way. Joint columns (`q*`, `qd*`, `qdd*`) and columns
 //! named like an output column are never copied to the output; every other
 //! column (e.g. `t`) is passed through unchanged, first, followed by the
 //! quantity's columns.
@@ -12,10 +14,8 @@ use std::fmt;
 use std::io::Write;
 use std::path::Path;
 
-use nalgebra::Vector6;
-
-use super::arm::SerialArm;
 use super::dynamics::DynamicsOptions;
+use super::model::Robot;
 use crate::io::{
     read_numeric_table, write_atomically, CsvTableWriter, InputError, NumericTable, OutputError,
     TableSpec,
@@ -24,23 +24,23 @@ use crate::io::{
 /// What to compute at each row.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quantity {
-    /// Inverse dynamics τ(q, q̇, q̈): columns `tau1..tau6`.
+    /// Inverse dynamics τ(q, q̇, q̈): columns `tau1..taun`.
     Torque,
-    /// M(q), row-major: `M11..M66`.
+    /// M(q), row-major: `M11..Mnn`.
     Inertia,
-    /// Gravity load g(q): `g1..g6`.
+    /// Gravity load g(q): `g1..gn`.
     Gravity,
     /// End-effector pose, row-major 4×4: `T11..T44`.
     Pose,
 }
 
 impl Quantity {
-    /// Names of the output columns.
-    pub fn output_columns(self) -> Vec<String> {
+    /// Names of the output columns for an arm of `n` joints.
+    pub fn output_columns(self, n: usize) -> Vec<String> {
         match self {
-            Quantity::Torque => (1..=6).map(|j| format!("tau{j}")).collect(),
-            Quantity::Inertia => matrix_names("M", 6),
-            Quantity::Gravity => (1..=6).map(|j| format!("g{j}")).collect(),
+            Quantity::Torque => joint_names("tau", n),
+            Quantity::Inertia => matrix_names("M", n),
+            Quantity::Gravity => joint_names("g", n),
             Quantity::Pose => matrix_names("T", 4),
         }
     }
@@ -48,24 +48,28 @@ impl Quantity {
     /// The input columns this quantity reads, and the columns it drops: the
     /// joint columns it does not need, and any column named like one of its
     /// outputs (the output replaces it rather than appearing twice).
-    pub fn input_spec(self) -> TableSpec {
-        let q = joint_names("q");
-        let rates = joint_names("qd").into_iter().chain(joint_names("qdd"));
+    pub fn input_spec(self, n: usize) -> TableSpec {
+        let q = joint_names("q", n);
+        let rates = joint_names("qd", n).into_iter().chain(joint_names("qdd", n));
         let spec = match self {
             Quantity::Torque => TableSpec::new().required(q).required(rates),
             _ => TableSpec::new().required(q).ignored(rates),
         };
-        spec.ignored(self.output_columns())
+        spec.ignored(self.output_columns(n))
     }
 }
 
-fn joint_names(prefix: &str) -> Vec<String> {
-    (1..=6).map(|j| format!("{prefix}{j}")).collect()
+/// `prefix1..prefixn`.
+pub fn joint_names(prefix: &str, n: usize) -> Vec<String> {
+    (1..=n).map(|j| format!("{prefix}{j}")).collect()
 }
 
-fn matrix_names(prefix: &str, n: usize) -> Vec<String> {
+/// `prefix11..prefixnn`, row-major; `prefix1_1..` when n ≥ 10 (else M111
+/// could be M1,11 or M11,1).
+pub fn matrix_names(prefix: &str, n: usize) -> Vec<String> {
+    let sep = if n >= 10 { "_" } else { "" };
     (1..=n)
-        .flat_map(|i| (1..=n).map(move |j| format!("{prefix}{i}{j}")))
+        .flat_map(|i| (1..=n).map(move |j| format!("{prefix}{i}{sep}{j}")))
         .collect()
 }
 
@@ -85,31 +89,31 @@ pub struct QuantityTable {
 /// [`Quantity::input_spec`]). `opts` applies to torque (all fields) and
 /// inertia (armature only).
 pub fn evaluate(
-    arm: &SerialArm,
+    arm: &Robot,
     table: &NumericTable,
     quantity: Quantity,
     opts: &DynamicsOptions,
 ) -> QuantityTable {
-    let columns = quantity.output_columns();
+    let n = arm.dof();
+    let columns = quantity.output_columns(n);
     let width = columns.len();
     let mut header = table.passthrough_names().to_vec();
     header.extend(columns);
-    let mut values = Vec::with_capacity(width * table.n_rows());
-    let joints = |row: &[f64], block: usize| Vector6::from_fn(|j, _| row[6 * block + j]);
-    for r in 0..table.n_rows() {
+    let mut values = vec![0.0; width * table.n_rows()];
+    for (r, out) in values.chunks_exact_mut(width).enumerate() {
         let row = table.row(r);
-        let q = joints(row, 0);
+        let block = |k: usize| &row[n * k..n * (k + 1)];
+        let q = block(0);
         match quantity {
-            Quantity::Torque => {
-                let tau = arm.rne(&q, &joints(row, 1), &joints(row, 2), opts);
-                values.extend(tau.iter());
+            Quantity::Torque => arm.rne_into(q, block(1), block(2), opts, out),
+            Quantity::Inertia => arm.inertia_into(q, opts.armature, out),
+            Quantity::Gravity => arm.gravity_into(q, out),
+            Quantity::Pose => {
+                let t = arm.fkine_slice(q);
+                for (k, v) in out.iter_mut().enumerate() {
+                    *v = t[(k / 4, k % 4)];
+                }
             }
-            Quantity::Inertia => {
-                let m = arm.inertia(&q, opts.armature);
-                values.extend(m.transpose().iter());
-            }
-            Quantity::Gravity => values.extend(arm.gravity_load(&q).iter()),
-            Quantity::Pose => values.extend(arm.fkine(&q).transpose().iter()),
         }
     }
     QuantityTable {
@@ -157,7 +161,7 @@ pub fn write_quantity_table<W: Write>(
 /// to `output` (atomically) or, when `None`, to `stdout`. Returns the number
 /// of rows. The input is read and checked whole before anything is written.
 pub fn run_dynamics<W: Write>(
-    arm: &SerialArm,
+    arm: &Robot,
     input: &Path,
     output: Option<&Path>,
     stdout: W,
@@ -165,7 +169,7 @@ pub fn run_dynamics<W: Write>(
     opts: &DynamicsOptions,
 ) -> Result<usize, DynamicsToolError> {
     let table =
-        read_numeric_table(input, &quantity.input_spec()).map_err(DynamicsToolError::Input)?;
+        read_numeric_table(input, &quantity.input_spec(arm.dof())).map_err(DynamicsToolError::Input)?;
     let result = evaluate(arm, &table, quantity, opts);
     match output {
         Some(path) => {

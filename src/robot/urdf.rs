@@ -607,3 +607,108 @@ fn limits_of(j: &urdf_rs::Joint) -> Result<[f64; 2], String> {
     }
     Ok([lo, hi])
 }
+
+/// The chain written as a URDF: a root link, one revolute or prismatic
+/// joint per chain joint (origin = its placement, axis z), one link per
+/// body (inertial at its centre of mass, tensor in joint-frame axes), and a
+/// fixed joint to a `tool` link when the tool frame is not the identity.
+/// Reading it back gives the same chain up to the rounding of rpy angles
+/// (1e-16). Motor and friction parameters other than `<dynamics>` are not
+/// URDF's: they belong in a `[robot]` table.
+pub fn chain_to_urdf(chain: &KinematicChain, comment: &str) -> String {
+    use std::fmt::Write as _;
+    let rpy = |r: &Matrix3<f64>| {
+        let roll = r[(2, 1)].atan2(r[(2, 2)]);
+        let pitch = (-r[(2, 0)]).atan2((r[(2, 1)].powi(2) + r[(2, 2)].powi(2)).sqrt());
+        let yaw = r[(1, 0)].atan2(r[(0, 0)]);
+        [roll, pitch, yaw]
+    };
+    // Shortest round-trip text; exponent form for tiny or huge values, and
+    // no negative zero.
+    let num = |v: f64| {
+        let v = v + 0.0;
+        if v != 0.0 && (v.abs() < 1e-4 || v.abs() >= 1e15) {
+            format!("{v:e}")
+        } else {
+            format!("{v}")
+        }
+    };
+    let v3 = |v: [f64; 3]| format!("{} {} {}", num(v[0]), num(v[1]), num(v[2]));
+    let limit = |v: f64| if v.is_finite() { v } else { 0.0 };
+    let mut s = String::new();
+    let _ = writeln!(s, "<?xml version=\"1.0\"?>");
+    for line in comment.lines() {
+        // "--" may not appear inside an XML comment.
+        let _ = writeln!(s, "<!-- {} -->", line.replace("--", "- -"));
+    }
+    let _ = writeln!(s, "<robot name=\"{}\">", chain.name);
+    let _ = writeln!(s, "  <link name=\"{}\"/>", chain.root_link);
+    let mut parent = chain.root_link.clone();
+    for (i, j) in chain.joints.iter().enumerate() {
+        let link = format!("link{}", i + 1);
+        let t = &j.inertia;
+        let _ = writeln!(s, "  <link name=\"{link}\">");
+        let _ = writeln!(s, "    <inertial>");
+        let _ = writeln!(s, "      <origin xyz=\"{}\" rpy=\"0 0 0\"/>", v3(j.com.into()));
+        let _ = writeln!(s, "      <mass value=\"{}\"/>", num(j.mass));
+        let _ = writeln!(
+            s,
+            "      <inertia ixx=\"{}\" ixy=\"{}\" ixz=\"{}\" iyy=\"{}\" iyz=\"{}\" izz=\"{}\"/>",
+            num(t[(0, 0)]),
+            num(t[(0, 1)]),
+            num(t[(0, 2)]),
+            num(t[(1, 1)]),
+            num(t[(1, 2)]),
+            num(t[(2, 2)])
+        );
+        let _ = writeln!(s, "    </inertial>");
+        let _ = writeln!(s, "  </link>");
+        let (kind, lo, hi) = match j.kind {
+            JointKind::Revolute if !j.limits[0].is_finite() && !j.limits[1].is_finite() => {
+                ("continuous", 0.0, 0.0)
+            }
+            JointKind::Revolute => ("revolute", j.limits[0], j.limits[1]),
+            JointKind::Prismatic => ("prismatic", j.limits[0], j.limits[1]),
+        };
+        let _ = writeln!(s, "  <joint name=\"{}\" type=\"{kind}\">", j.name);
+        let _ = writeln!(s, "    <parent link=\"{parent}\"/>");
+        let _ = writeln!(s, "    <child link=\"{link}\"/>");
+        let _ = writeln!(
+            s,
+            "    <origin xyz=\"{}\" rpy=\"{}\"/>",
+            v3(j.translation.into()),
+            v3(rpy(&j.rotation))
+        );
+        let _ = writeln!(s, "    <axis xyz=\"0 0 1\"/>");
+        let _ = writeln!(
+            s,
+            "    <limit lower=\"{}\" upper=\"{}\" effort=\"{}\" velocity=\"{}\"/>",
+            num(lo),
+            num(hi),
+            num(limit(j.effort)),
+            num(limit(j.velocity))
+        );
+        if j.viscous != 0.0 || j.coulomb_pos != 0.0 {
+            let _ = writeln!(
+                s,
+                "    <dynamics damping=\"{}\" friction=\"{}\"/>",
+                num(j.viscous),
+                num(j.coulomb_pos)
+            );
+        }
+        let _ = writeln!(s, "  </joint>");
+        parent = link;
+    }
+    if chain.tool != Matrix4::identity() {
+        let r: Matrix3<f64> = chain.tool.fixed_view::<3, 3>(0, 0).into();
+        let p: Vector3<f64> = chain.tool.fixed_view::<3, 1>(0, 3).into();
+        let _ = writeln!(s, "  <link name=\"tool\"/>");
+        let _ = writeln!(s, "  <joint name=\"tool_joint\" type=\"fixed\">");
+        let _ = writeln!(s, "    <parent link=\"{parent}\"/>");
+        let _ = writeln!(s, "    <child link=\"tool\"/>");
+        let _ = writeln!(s, "    <origin xyz=\"{}\" rpy=\"{}\"/>", v3(p.into()), v3(rpy(&r)));
+        let _ = writeln!(s, "  </joint>");
+    }
+    let _ = writeln!(s, "</robot>");
+    s
+}

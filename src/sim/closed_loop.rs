@@ -43,7 +43,7 @@ use crate::control::outer_loops::OuterLoopSettings;
 use crate::control::torque::{TorqueConstraintKind, TorqueLimits};
 use crate::qp::QpSettings;
 use crate::reference::{Reference, ReferenceError};
-use crate::robot::{puma560, CoulombModel, Friction, SerialArm};
+use crate::robot::{CoulombModel, Friction, Robot};
 
 /// A tracking error beyond this (rad) on any joint ends a run as diverged.
 pub const DIVERGENCE_ERROR: f64 = std::f64::consts::PI;
@@ -79,11 +79,21 @@ fn model_coulomb(c: &Config) -> CoulombModel {
     }
 }
 
-/// The simulated arm: the PUMA 560 with the plant's inertia scale, friction
+/// The arm of a configuration's `[robot]` table (the PUMA 560 by default).
+///
+/// `config::validate` loads it first (and caches a URDF's chain), so for a
+/// validated configuration this cannot fail; an unvalidated one with an
+/// unreadable URDF is a caller's bug.
+pub fn configured_arm(c: &Config) -> Robot {
+    crate::config::robot(c, "configuration")
+        .unwrap_or_else(|e| panic!("the configuration was not validated: {e}"))
+}
+
+/// The simulated arm: the configured arm (the PUMA 560 by default) with the plant's inertia scale, friction
 /// scales and payload.
-pub fn plant_arm(c: &Config) -> SerialArm {
+pub fn plant_arm(c: &Config) -> Robot {
     let p = &c.plant;
-    puma560()
+    configured_arm(c)
         .with_scaled_inertia(p.inertia_scale)
         .with_scaled_friction(p.coulomb_scale.values(), p.viscous_scale.values())
         .with_payload(p.payload_mass, Vector3::from(p.payload_offset))
@@ -91,7 +101,7 @@ pub fn plant_arm(c: &Config) -> SerialArm {
 
 /// The plant's Coulomb law of a configuration, scaled to `arm` at rest at
 /// `q0` (LuGre's σ0 and σ1 depend on both).
-pub fn plant_friction(c: &Config, arm: &SerialArm, q0: &Vector6<f64>) -> PlantFriction {
+pub fn plant_friction(c: &Config, arm: &Robot, q0: &Vector6<f64>) -> PlantFriction {
     let p = &c.plant;
     let band = p.coulomb_band;
     match p.coulomb {
@@ -135,8 +145,8 @@ pub fn build_plant(c: &Config, q0: Vector6<f64>) -> Plant {
 
 /// The controller's model: the PUMA 560 with scaled inertia and the payload
 /// the controller believes in.
-pub fn model_arm(c: &Config) -> SerialArm {
-    puma560()
+pub fn model_arm(c: &Config) -> Robot {
+    configured_arm(c)
         .with_scaled_inertia(c.model.inertia_scale)
         .with_payload(c.model.payload_mass, Vector3::from(c.model.payload_offset))
 }
@@ -276,7 +286,7 @@ pub fn record_bounds(c: &Config) -> RecordBounds {
 pub fn load_reference(c: &Config) -> Result<Reference, ReferenceError> {
     Reference::from_csv(
         std::path::Path::new(&c.reference.file),
-        &puma560().joint_limits(),
+        &configured_arm(c).joint_limits(),
         &c.reference,
     )
 }
@@ -354,7 +364,7 @@ pub fn run_closed_loop_into(
     let c = config.config();
     let h = c.run.h;
     let n = config.n_samples();
-    reference.check_sampled_limits(h, n, &puma560().joint_limits(), &c.reference.file)?;
+    reference.check_sampled_limits(h, n, &configured_arm(c).joint_limits(), &c.reference.file)?;
 
     let mut control = build_control_loop(c)?;
     let mut plant = build_plant(c, reference.start());

@@ -36,7 +36,7 @@
 
 use nalgebra::Vector6;
 
-use crate::robot::{CoulombModel, SerialArm};
+use crate::robot::{CoulombModel, Robot};
 
 /// The plant's Coulomb law.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,7 +78,7 @@ impl LuGre {
     /// deflection `presliding` [rad] at the Coulomb level, presliding damping
     /// ratio `damping` at the joint inertia `M_jj(q0)`.
     pub fn scaled(
-        arm: &SerialArm,
+        arm: &Robot,
         q0: &Vector6<f64>,
         presliding: f64,
         damping: f64,
@@ -86,7 +86,7 @@ impl LuGre {
         stribeck_velocity: f64,
     ) -> LuGre {
         let m = arm.inertia(q0, true);
-        let levels: [(f64, f64); 6] = std::array::from_fn(|j| arm.links[j].joint_coulomb());
+        let levels: [(f64, f64); 6] = std::array::from_fn(|j| arm.joint_coulomb(j));
         let sigma0 = std::array::from_fn(|j| 0.5 * (levels[j].0 - levels[j].1) / presliding);
         let sigma1 = std::array::from_fn(|j| 2.0 * damping * (sigma0[j] * m[(j, j)]).sqrt());
         LuGre {
@@ -188,7 +188,7 @@ mod tests {
                     stiction_ratio: 1.5,
                     stribeck_velocity: 0.01,
                 }
-                .torque(arm.links[j].joint_coulomb(), v);
+                .torque(arm.joint_coulomb(j), v);
                 let f = l.steady_friction(j, v);
                 let scale = l.level(j, v);
                 assert!(
@@ -224,7 +224,7 @@ mod tests {
         let l = lugre();
         let m = arm.inertia(&Vector6::from(QZ), true);
         for j in 0..6 {
-            let (p, n) = arm.links[j].joint_coulomb();
+            let (p, n) = arm.joint_coulomb(j);
             assert!((l.sigma0[j] * 1e-4 - 0.5 * (p - n)).abs() < 1e-9);
             let zeta = l.sigma1[j] / (2.0 * (l.sigma0[j] * m[(j, j)]).sqrt());
             assert!((zeta - 0.5).abs() < 1e-12);

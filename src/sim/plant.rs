@@ -15,7 +15,7 @@ use rand_distr::StandardNormal;
 use super::friction::{static_levels, LuGre, PlantFriction};
 use crate::config::{DisturbanceConfig, DisturbanceKind, NoiseConfig};
 use crate::robot::dynamics::solve_spd;
-use crate::robot::{DynamicsOptions, Friction, JointState, SerialArm};
+use crate::robot::{DynamicsOptions, Friction, JointState, Robot};
 
 /// Most velocity-reversal events located inside one RK4 sub-step of a
 /// stick-slip plant; past it the sub-step is accepted as integrated (a bound
@@ -28,7 +28,7 @@ const MAX_LUGRE_SPLIT: usize = 256;
 /// The "true" arm of a simulation.
 #[derive(Clone, Debug)]
 pub struct Plant {
-    arm: SerialArm,
+    arm: Robot,
     /// M and the smooth part of N: viscous (or no) friction, armature,
     /// gravity; Coulomb is the law's.
     smooth: DynamicsOptions,
@@ -73,7 +73,7 @@ impl Plant {
     /// is `Full`), armature and gravity, at rest at `q0`, integrated with
     /// RK4 steps of at most `plant_step` seconds.
     pub fn new(
-        arm: SerialArm,
+        arm: Robot,
         friction: Friction,
         coulomb: impl Into<PlantFriction>,
         plant_step: f64,
@@ -153,7 +153,7 @@ impl Plant {
     }
 
     /// The arm being simulated.
-    pub fn arm(&self) -> &SerialArm {
+    pub fn arm(&self) -> &Robot {
         &self.arm
     }
 
@@ -176,7 +176,7 @@ impl Plant {
     pub fn static_coulomb(&self, qd: &Vector6<f64>) -> Vector6<f64> {
         match &self.coulomb {
             Some(PlantFriction::Static(c)) => {
-                Vector6::from_fn(|j, _| c.torque(self.arm.links[j].joint_coulomb(), qd[j]))
+                Vector6::from_fn(|j, _| c.torque(self.arm.joint_coulomb(j), qd[j]))
             }
             _ => Vector6::zeros(),
         }
@@ -271,7 +271,7 @@ impl Plant {
         let (m, mut n) = self.smooth_terms(q, qd);
         if let Some(PlantFriction::Static(c)) = &self.coulomb {
             for j in 0..6 {
-                n[j] += c.torque(self.arm.links[j].joint_coulomb(), qd[j]);
+                n[j] += c.torque(self.arm.joint_coulomb(j), qd[j]);
             }
         }
         solve_spd(m, net - n)
@@ -342,7 +342,7 @@ impl Plant {
         let (mut m, n) = self.smooth_terms(q, qd);
         let mut rhs = net - n;
         for j in 0..6 {
-            let (p, neg) = self.arm.links[j].joint_coulomb();
+            let (p, neg) = self.arm.joint_coulomb(j);
             match dir[j] {
                 1 => rhs[j] -= p,
                 -1 => rhs[j] -= neg,
@@ -411,7 +411,7 @@ impl Plant {
                 if dir[j] != 0 || held[j] {
                     continue;
                 }
-                let (sp, sn) = static_levels(self.arm.links[j].joint_coulomb(), stiction_ratio);
+                let (sp, sn) = static_levels(self.arm.joint_coulomb(j), stiction_ratio);
                 let f = holding[j];
                 let limit = if f > 0.0 { sp } else { sn };
                 let ratio = f.abs() / limit.max(f64::MIN_POSITIVE);
@@ -791,7 +791,7 @@ mod tests {
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
         };
-        let fs = 1.5 * arm.links[1].joint_coulomb().0;
+        let fs = 1.5 * arm.joint_coulomb(1).0;
         let push = |k: f64| {
             let mut tau = arm.gravity_load(&q0);
             tau[1] += k * fs;
@@ -873,7 +873,7 @@ mod tests {
         let l = LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01);
         let mut plant = Plant::new(arm, Friction::Full, PlantFriction::LuGre(l), 1e-3, q0);
         let mut tau = arm.gravity_load(&q0);
-        tau[0] += 3.0 * arm.links[0].joint_coulomb().0;
+        tau[0] += 3.0 * arm.joint_coulomb(0).0;
         for _ in 0..50 {
             plant.advance(&tau, &Vector6::zeros(), 0.01);
         }

@@ -5,14 +5,16 @@ use std::path::PathBuf;
 use anyhow::anyhow;
 use clap::{Args, ValueEnum};
 use puma_mpc::robot::batch::{run_dynamics, Quantity};
-use puma_mpc::robot::{puma560, DynamicsOptions, Friction};
+use puma_mpc::config::{RobotConfig, Overrides, Config};
+use puma_mpc::robot::{DynamicsOptions, Friction};
 
 use crate::CliError;
 
 #[derive(Args)]
 pub struct DynamicsArgs {
-    /// Trajectory CSV with a header: q1..q6, plus qd1..qd6 and qdd1..qdd6 for
-    /// torque; other columns (e.g. t) are copied to the output first.
+    /// Trajectory CSV with a header: q1..qn, plus qd1..qdn and qdd1..qddn
+    /// for torque (n: the arm's joints); other columns (e.g. t) are copied
+    /// to the output first.
     #[arg(long)]
     input: PathBuf,
     /// Output CSV (written atomically); stdout when absent.
@@ -30,15 +32,21 @@ pub struct DynamicsArgs {
     /// Gravity in the torque [default: on].
     #[arg(long, value_enum)]
     gravity: Option<OnOff>,
+    /// Configuration TOML whose [robot] table gives the arm (URDF, tip,
+    /// locked joints, armature and friction) [default: the PUMA 560].
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    robot: crate::RobotArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
 enum QuantityArg {
-    /// τ(q, q̇, q̈): tau1..tau6
+    /// τ(q, q̇, q̈): tau1..taun
     Torque,
-    /// M(q) row-major: M11..M66
+    /// M(q) row-major: M11..Mnn
     Inertia,
-    /// g(q): g1..g6
+    /// g(q): g1..gn
     Gravity,
     /// end-effector pose row-major: T11..T44
     Pose,
@@ -92,9 +100,25 @@ pub fn run(args: DynamicsArgs) -> Result<(), CliError> {
         armature: args.armature.unwrap_or(OnOff::On) == OnOff::On,
         gravity: args.gravity.unwrap_or(OnOff::On) == OnOff::On,
     };
+    let user = |e: puma_mpc::config::ConfigError| CliError::User(anyhow!(e));
+    let (mut config, origin) = match &args.config {
+        Some(path) => (
+            puma_mpc::config::load(path).map_err(user)?,
+            path.display().to_string(),
+        ),
+        None => (Config::default(), "command line".to_string()),
+    };
+    Overrides {
+        robot: args.robot.robot,
+        tip: args.robot.tip,
+        ..Overrides::default()
+    }
+    .apply(&mut config);
+    let robot: RobotConfig = config.robot;
+    let (arm, _) = puma_mpc::config::robot::load(&robot, &origin).map_err(user)?;
     let stdout = std::io::stdout().lock();
     run_dynamics(
-        &puma560(),
+        &arm,
         &args.input,
         args.output.as_deref(),
         std::io::BufWriter::new(stdout),

@@ -52,6 +52,20 @@ enum Command {
     RunHw(run_hw::RunHwArgs),
 }
 
+/// The arm, on every subcommand: `--robot puma560|FILE.urdf`, `--tip LINK`
+/// (the config's `[robot]` table; see `docs` in README "Any arm").
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct RobotArgs {
+    /// The arm: `puma560` (built in) or a URDF file [default: the config's
+    /// robot.urdf, else puma560].
+    #[arg(long, value_name = "puma560|FILE.urdf")]
+    pub robot: Option<String>,
+    /// With a URDF: the link that ends the chain [default: the end of the
+    /// longest chain of movable joints].
+    #[arg(long, value_name = "LINK")]
+    pub tip: Option<String>,
+}
+
 /// A failed subcommand, classified for the exit code.
 pub enum CliError {
     /// Something the user can fix (bad file, bad flag combination): exit 2.

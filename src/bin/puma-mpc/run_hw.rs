@@ -35,6 +35,14 @@ pub struct RunHwArgs {
     /// and carries on where not).
     #[arg(long)]
     rt: bool,
+    /// The arm the controller models: `puma560` or a URDF file (what the
+    /// other subcommands call --robot; here --robot is the link's URL)
+    /// [default: the config's robot.urdf, else puma560].
+    #[arg(long, value_name = "puma560|FILE.urdf")]
+    arm: Option<String>,
+    /// With a URDF: the link that ends the chain.
+    #[arg(long, value_name = "LINK")]
+    tip: Option<String>,
 }
 
 pub fn run(args: RunHwArgs) -> Result<(), CliError> {
@@ -44,6 +52,8 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
         overrides: Overrides {
             reference_file: args.reference.map(|p| p.display().to_string()),
             duration: args.duration,
+            robot: args.arm,
+            tip: args.tip,
             ..Overrides::default()
         },
         out: args.out,

@@ -61,6 +61,8 @@ pub struct ServeSimArgs {
     /// size, wrong magic, NaN angle, spoofed sender, in turn).
     #[arg(long, default_value_t = 0)]
     garbage_every: u64,
+    #[command(flatten)]
+    robot: crate::RobotArgs,
 }
 
 pub fn run(args: ServeSimArgs) -> Result<(), CliError> {
@@ -72,14 +74,25 @@ pub fn run(args: ServeSimArgs) -> Result<(), CliError> {
         )));
     }
     let q0 = parse_pose(&args.q0).map_err(user)?;
-    let plant_config = match &args.plant {
-        Some(path) => {
-            let c = puma_mpc::config::load(path).map_err(|e| CliError::User(anyhow!(e)))?;
-            puma_mpc::config::validate(&c, &path.display().to_string())
-                .map_err(|e| CliError::User(anyhow!(e)))?;
+    let plant_config = match (&args.plant, args.robot.robot.is_some() || args.robot.tip.is_some()) {
+        (None, false) => None,
+        (path, _) => {
+            let (mut c, origin) = match path {
+                Some(path) => (
+                    puma_mpc::config::load(path).map_err(|e| CliError::User(anyhow!(e)))?,
+                    path.display().to_string(),
+                ),
+                None => (puma_mpc::config::Config::default(), "command line".to_string()),
+            };
+            puma_mpc::config::Overrides {
+                robot: args.robot.robot.clone(),
+                tip: args.robot.tip.clone(),
+                ..Default::default()
+            }
+            .apply(&mut c);
+            puma_mpc::config::validate(&c, &origin).map_err(|e| CliError::User(anyhow!(e)))?;
             Some(c)
         }
-        None => None,
     };
     let plant = puma_plant(q0, args.payload_kg, plant_config.as_ref()).map_err(user)?;
     let settings = ServeSimSettings {

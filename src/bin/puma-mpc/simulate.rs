@@ -63,6 +63,8 @@ pub struct SimulateArgs {
     /// Scenarios run at once with --scenarios [default: one per core].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024))]
     jobs: Option<u64>,
+    #[command(flatten)]
+    robot: crate::RobotArgs,
 }
 
 pub fn run(args: SimulateArgs) -> Result<(), CliError> {
@@ -78,6 +80,8 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
             ywt: args.ywt,
             solver: args.solver,
             outer: args.outer,
+            robot: args.robot.robot,
+            tip: args.robot.tip,
         },
         out: args.out,
         force: args.force,

@@ -1,0 +1,167 @@
+//! The `[robot]` table made into a [`Robot`]: the built-in PUMA 560, or a
+//! URDF loaded, reduced to its chain and given the table's motor and
+//! friction parameters. A URDF is read once per process and per table (a
+//! `tune` grid builds hundreds of runs from one), and its SHA-256 is what a
+//! run records so that its `config.toml` reproduces the same arm.
+
+use std::sync::{Arc, Mutex};
+
+use sha2::{Digest, Sha256};
+
+use super::{invalid, Config, ConfigError, JointValues, RobotConfig};
+use crate::robot::{urdf_from_str, Robot, UrdfOptions};
+
+/// Loaded arms, keyed by their table (without the hash): few per process.
+static LOADED: Mutex<Vec<(RobotConfig, Robot, String)>> = Mutex::new(Vec::new());
+const CACHE_LEN: usize = 16;
+
+/// The SHA-256 of `bytes`, as lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The arm of a configuration. Errors are one line naming `origin` and the
+/// field, or the URDF file and its element.
+pub fn robot(c: &Config, origin: &str) -> Result<Robot, ConfigError> {
+    load(&c.robot, origin).map(|(r, _)| r)
+}
+
+/// The arm and the URDF's SHA-256 (empty for the built-in arm).
+pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Robot, String), ConfigError> {
+    let Some(path) = &rc.urdf else {
+        let stray = [
+            ("robot.tip", rc.tip.is_some()),
+            ("robot.locked", !rc.locked.is_empty()),
+            ("robot.armature", rc.armature.is_some()),
+            ("robot.viscous", rc.viscous.is_some()),
+            ("robot.coulomb_pos", rc.coulomb_pos.is_some()),
+            ("robot.coulomb_neg", rc.coulomb_neg.is_some()),
+            ("robot.urdf_sha256", rc.urdf_sha256.is_some()),
+        ];
+        if let Some((field, _)) = stray.iter().find(|(_, set)| *set) {
+            return Err(invalid(
+                origin,
+                field,
+                "applies to a URDF arm (robot.urdf / --robot FILE.urdf); the built-in PUMA 560 \
+                 has its own motor table"
+                    .into(),
+            ));
+        }
+        return Ok((Robot::puma560(), String::new()));
+    };
+    let key = RobotConfig {
+        urdf_sha256: None,
+        ..rc.clone()
+    };
+    let cached = LOADED
+        .lock()
+        .ok()
+        .and_then(|l| l.iter().find(|(k, _, _)| *k == key).cloned());
+    let (robot, hash) = match cached {
+        Some((_, r, h)) => (r, h),
+        None => {
+            let (r, h) = load_file(path, rc, origin)?;
+            if let Ok(mut l) = LOADED.lock() {
+                if l.len() >= CACHE_LEN {
+                    l.remove(0);
+                }
+                l.push((key, r.clone(), h.clone()));
+            }
+            (r, h)
+        }
+    };
+    if let Some(want) = &rc.urdf_sha256 {
+        if !want.eq_ignore_ascii_case(&hash) {
+            return Err(invalid(
+                origin,
+                "robot.urdf_sha256",
+                format!(
+                    "is {want}, but {path} now has {hash}: the URDF changed since this \
+                     configuration was written (remove the key to accept the new file)"
+                ),
+            ));
+        }
+    }
+    Ok((robot, hash))
+}
+
+fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Robot, String), ConfigError> {
+    let bytes = std::fs::read(path).map_err(|e| ConfigError::Io {
+        file: path.to_string(),
+        reason: format!("cannot read the URDF (robot.urdf in {origin}): {e}"),
+    })?;
+    let hash = sha256_hex(&bytes);
+    let text = String::from_utf8(bytes).map_err(|_| ConfigError::Io {
+        file: path.to_string(),
+        reason: "the URDF is not UTF-8 text".into(),
+    })?;
+    for (name, v) in &rc.locked {
+        if !v.is_finite() {
+            return Err(invalid(
+                origin,
+                &format!("robot.locked.{name}"),
+                format!("must be finite, got {v}"),
+            ));
+        }
+    }
+    let opts = UrdfOptions {
+        tip: rc.tip.clone(),
+        locked: rc.locked.clone(),
+    };
+    let loaded = urdf_from_str(&text, path, &opts).map_err(|e| ConfigError::Io {
+        file: e.source,
+        reason: e.reason,
+    })?;
+    let mut chain = loaded.chain;
+    let n = chain.dof();
+    let values = |field: &str, v: &Option<JointValues>| -> Result<Option<Vec<f64>>, ConfigError> {
+        let Some(v) = v else { return Ok(None) };
+        let vs = v.for_joints(n).map_err(|got| {
+            invalid(
+                origin,
+                field,
+                format!("has {got} values for the {n} joints of {path} (give 1 or {n})"),
+            )
+        })?;
+        if let Some((j, x)) = vs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(invalid(
+                origin,
+                &format!("{field}[{}]", j + 1),
+                format!("must be finite, got {x}"),
+            ));
+        }
+        Ok(Some(vs))
+    };
+    let set = |target: &mut dyn FnMut(usize, f64), vs: Option<Vec<f64>>| {
+        if let Some(vs) = vs {
+            for (j, v) in vs.into_iter().enumerate() {
+                target(j, v);
+            }
+        }
+    };
+    let joints = &mut chain.joints;
+    set(&mut |j, v| joints[j].armature = v, values("robot.armature", &rc.armature)?);
+    set(&mut |j, v| joints[j].viscous = v, values("robot.viscous", &rc.viscous)?);
+    set(
+        &mut |j, v| joints[j].coulomb_pos = v,
+        values("robot.coulomb_pos", &rc.coulomb_pos)?,
+    );
+    set(
+        &mut |j, v| joints[j].coulomb_neg = v,
+        values("robot.coulomb_neg", &rc.coulomb_neg)?,
+    );
+    chain.validate().map_err(|e| invalid(origin, "robot", e.reason))?;
+    Ok((Robot::Chain(Arc::new(chain)), hash))
+}
+
+/// Writes the URDF's SHA-256 into the configuration (what a run records).
+pub fn record_urdf_hash(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
+    if c.robot.urdf.is_some() {
+        let (_, hash) = load(&c.robot, origin)?;
+        c.robot.urdf_sha256 = Some(hash);
+    }
+    Ok(())
+}

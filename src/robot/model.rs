@@ -1,0 +1,428 @@
+//! [`Robot`]: the arm a run uses, either the built-in DH table (the PUMA 560,
+//! with its own fixed-size kernels, unchanged) or a [`KinematicChain`]
+//! (from a URDF). Everything above `robot/` holds a `Robot`, never a
+//! `SerialArm` or a chain directly, so an arm is a value chosen at run time.
+//!
+//! Two views: slices of length n (`*_into`, any n) for the tools that work
+//! on any arm, and `Vector6` (`rne`, `inertia`, …) for the controller and
+//! plant, which drive six joints so far; the `Vector6` methods need
+//! `dof() == 6`, which [`Robot::require_six`] checks where a run is set up.
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
+
+use super::arm::SerialArm;
+use super::chain::KinematicChain;
+use super::dynamics::{DynamicsOptions, Friction};
+
+/// The arm: the built-in DH table or a chain from a URDF.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Robot {
+    /// A six-joint standard-DH table (the built-in PUMA 560).
+    Dh(SerialArm),
+    /// A chain of 1 to [`super::MAX_JOINTS`] joints, shared (it is not `Copy`).
+    Chain(Arc<KinematicChain>),
+}
+
+impl Robot {
+    /// The built-in PUMA 560.
+    pub fn puma560() -> Robot {
+        Robot::Dh(SerialArm::puma560())
+    }
+
+    /// Number of joints n.
+    pub fn dof(&self) -> usize {
+        match self {
+            Robot::Dh(arm) => arm.links.len(),
+            Robot::Chain(c) => c.dof(),
+        }
+    }
+
+    /// Short name: `puma560`, or the URDF's robot name.
+    pub fn name(&self) -> &str {
+        match self {
+            Robot::Dh(_) => "puma560",
+            Robot::Chain(c) => &c.name,
+        }
+    }
+
+    /// Joint names, base to tip (`joint1..` for the DH table).
+    pub fn joint_names(&self) -> Vec<String> {
+        match self {
+            Robot::Dh(arm) => (1..=arm.links.len()).map(|j| format!("joint{j}")).collect(),
+            Robot::Chain(c) => c.joints.iter().map(|j| j.name.clone()).collect(),
+        }
+    }
+
+    /// Position limits `[lower, upper]` of joint j.
+    pub fn limit(&self, j: usize) -> [f64; 2] {
+        match self {
+            Robot::Dh(arm) => arm.links[j].qlim,
+            Robot::Chain(c) => c.joints[j].limits,
+        }
+    }
+
+    /// Effort limit of joint j (infinite when the model has none: the DH
+    /// table carries no torque limits, the configuration does).
+    pub fn effort(&self, j: usize) -> f64 {
+        match self {
+            Robot::Dh(_) => f64::INFINITY,
+            Robot::Chain(c) => c.joints[j].effort,
+        }
+    }
+
+    /// Velocity limit of joint j (infinite when unknown).
+    pub fn velocity_limit(&self, j: usize) -> f64 {
+        match self {
+            Robot::Dh(_) => f64::INFINITY,
+            Robot::Chain(c) => c.joints[j].velocity,
+        }
+    }
+
+    /// Joint-side Coulomb levels `(Tc⁺, Tc⁻)` of joint j (Tc⁻ ≤ 0).
+    pub fn joint_coulomb(&self, j: usize) -> (f64, f64) {
+        match self {
+            Robot::Dh(arm) => arm.links[j].joint_coulomb(),
+            Robot::Chain(c) => (c.joints[j].coulomb_pos, c.joints[j].coulomb_neg),
+        }
+    }
+
+    /// Joint-side viscous coefficient of joint j.
+    pub fn joint_viscous(&self, j: usize) -> f64 {
+        match self {
+            Robot::Dh(arm) => arm.links[j].joint_viscous(),
+            Robot::Chain(c) => c.joints[j].viscous,
+        }
+    }
+
+    /// The chain, when the arm is one.
+    pub fn chain(&self) -> Option<&KinematicChain> {
+        match self {
+            Robot::Dh(_) => None,
+            Robot::Chain(c) => Some(c),
+        }
+    }
+
+    /// `Err` naming the arm unless it has six joints (what the controller,
+    /// the plant and wire protocol v1 drive so far).
+    pub fn require_six(&self, what: &str) -> Result<(), String> {
+        if self.dof() == 6 {
+            Ok(())
+        } else {
+            Err(format!(
+                "robot '{}' has {} joints: {what} drives six-joint arms so far \
+                 (`dynamics` takes any arm)",
+                self.name(),
+                self.dof()
+            ))
+        }
+    }
+
+    // ---- any n: slices --------------------------------------------------
+
+    /// Inverse dynamics into `tau` (length n).
+    pub fn rne_into(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        opts: &DynamicsOptions,
+        tau: &mut [f64],
+    ) {
+        match self {
+            Robot::Dh(arm) => {
+                let t = arm.rne(&v6(q), &v6(qd), &v6(qdd), opts);
+                tau.copy_from_slice(t.as_slice());
+            }
+            Robot::Chain(c) => c.rne_into(q, qd, qdd, opts, tau),
+        }
+    }
+
+    /// M(q) into `m` (n², row-major).
+    pub fn inertia_into(&self, q: &[f64], armature: bool, m: &mut [f64]) {
+        match self {
+            Robot::Dh(arm) => {
+                let mm = arm.inertia(&v6(q), armature);
+                for (k, v) in m.iter_mut().enumerate() {
+                    *v = mm[(k / 6, k % 6)];
+                }
+            }
+            Robot::Chain(c) => c.inertia_into(q, armature, m),
+        }
+    }
+
+    /// g(q) into `g`.
+    pub fn gravity_into(&self, q: &[f64], g: &mut [f64]) {
+        match self {
+            Robot::Dh(arm) => g.copy_from_slice(arm.gravity_load(&v6(q)).as_slice()),
+            Robot::Chain(c) => c.gravity_into(q, g),
+        }
+    }
+
+    /// Forward dynamics into `qdd`.
+    pub fn forward_dynamics_into(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        tau: &[f64],
+        opts: &DynamicsOptions,
+        qdd: &mut [f64],
+    ) {
+        match self {
+            Robot::Dh(arm) => {
+                let a = arm.forward_dynamics(&v6(q), &v6(qd), &v6(tau), opts);
+                qdd.copy_from_slice(a.as_slice());
+            }
+            Robot::Chain(c) => c.forward_dynamics_into(q, qd, tau, opts, qdd),
+        }
+    }
+
+    /// Tip pose at q (homogeneous 4×4).
+    pub fn fkine_slice(&self, q: &[f64]) -> Matrix4<f64> {
+        match self {
+            Robot::Dh(arm) => arm.fkine(&v6(q)),
+            Robot::Chain(c) => c.fkine(q),
+        }
+    }
+
+    // ---- six joints: Vector6 -------------------------------------------
+
+    /// Inverse dynamics (six joints).
+    pub fn rne(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+        qdd: &Vector6<f64>,
+        opts: &DynamicsOptions,
+    ) -> Vector6<f64> {
+        match self {
+            Robot::Dh(arm) => arm.rne(q, qd, qdd, opts),
+            Robot::Chain(c) => {
+                let mut t = Vector6::zeros();
+                c.rne_into(q.as_slice(), qd.as_slice(), qdd.as_slice(), opts, t.as_mut_slice());
+                t
+            }
+        }
+    }
+
+    /// M(q) (six joints).
+    pub fn inertia(&self, q: &Vector6<f64>, armature: bool) -> Matrix6<f64> {
+        match self {
+            Robot::Dh(arm) => arm.inertia(q, armature),
+            Robot::Chain(c) => {
+                // Symmetric: the row-major slice is also column-major.
+                let mut m = Matrix6::zeros();
+                c.inertia_into(q.as_slice(), armature, m.as_mut_slice());
+                m
+            }
+        }
+    }
+
+    /// g(q) (six joints).
+    pub fn gravity_load(&self, q: &Vector6<f64>) -> Vector6<f64> {
+        match self {
+            Robot::Dh(arm) => arm.gravity_load(q),
+            Robot::Chain(c) => {
+                let mut g = Vector6::zeros();
+                c.gravity_into(q.as_slice(), g.as_mut_slice());
+                g
+            }
+        }
+    }
+
+    /// N(q, q̇) (six joints).
+    pub fn nonlinear_torque(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+        opts: &DynamicsOptions,
+    ) -> Vector6<f64> {
+        match self {
+            Robot::Dh(arm) => arm.nonlinear_torque(q, qd, opts),
+            Robot::Chain(c) => {
+                let mut n = Vector6::zeros();
+                c.nonlinear_into(q.as_slice(), qd.as_slice(), opts, n.as_mut_slice());
+                n
+            }
+        }
+    }
+
+    /// M(q) and N(q, q̇) together (six joints).
+    pub fn inertia_and_nonlinear(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+        opts: &DynamicsOptions,
+    ) -> (Matrix6<f64>, Vector6<f64>) {
+        match self {
+            Robot::Dh(arm) => arm.inertia_and_nonlinear(q, qd, opts),
+            Robot::Chain(c) => {
+                let mut m = Matrix6::zeros();
+                let mut n = Vector6::zeros();
+                c.inertia_and_nonlinear_into(
+                    q.as_slice(),
+                    qd.as_slice(),
+                    opts,
+                    m.as_mut_slice(),
+                    n.as_mut_slice(),
+                );
+                (m, n)
+            }
+        }
+    }
+
+    /// Forward dynamics (six joints).
+    pub fn forward_dynamics(
+        &self,
+        q: &Vector6<f64>,
+        qd: &Vector6<f64>,
+        tau: &Vector6<f64>,
+        opts: &DynamicsOptions,
+    ) -> Vector6<f64> {
+        match self {
+            Robot::Dh(arm) => arm.forward_dynamics(q, qd, tau, opts),
+            Robot::Chain(c) => {
+                let mut a = Vector6::zeros();
+                c.forward_dynamics_into(
+                    q.as_slice(),
+                    qd.as_slice(),
+                    tau.as_slice(),
+                    opts,
+                    a.as_mut_slice(),
+                );
+                a
+            }
+        }
+    }
+
+    /// Joint-side friction torque of the chosen terms (six joints).
+    pub fn friction_torque(&self, qd: &Vector6<f64>, friction: Friction) -> Vector6<f64> {
+        match self {
+            Robot::Dh(arm) => arm.friction_torque(qd, friction),
+            Robot::Chain(_) => {
+                let mut t = Vector6::zeros();
+                for j in 0..6 {
+                    let v = qd[j];
+                    t[j] = match friction {
+                        Friction::None => 0.0,
+                        Friction::Viscous => self.joint_viscous(j) * v,
+                        Friction::Full => {
+                            self.joint_viscous(j) * v
+                                + super::dynamics::coulomb_exact(self.joint_coulomb(j), v)
+                        }
+                    };
+                }
+                t
+            }
+        }
+    }
+
+    /// Tip pose (six joints).
+    pub fn fkine(&self, q: &Vector6<f64>) -> Matrix4<f64> {
+        self.fkine_slice(q.as_slice())
+    }
+
+    /// Position limits as `(lower, upper)` vectors (six joints).
+    pub fn joint_limits(&self) -> (Vector6<f64>, Vector6<f64>) {
+        (
+            Vector6::from_fn(|j, _| self.limit(j)[0]),
+            Vector6::from_fn(|j, _| self.limit(j)[1]),
+        )
+    }
+
+    /// Joint-side armature per joint (six joints).
+    pub fn armature(&self) -> Vector6<f64> {
+        match self {
+            Robot::Dh(arm) => arm.armature(),
+            Robot::Chain(c) => Vector6::from_fn(|j, _| c.joints[j].armature),
+        }
+    }
+
+    // ---- variants ---------------------------------------------------------
+
+    /// The same arm carrying a point mass at `offset` in the tip frame,
+    /// merged into the last body.
+    pub fn with_payload(&self, mass_kg: f64, offset: Vector3<f64>) -> Robot {
+        match self {
+            Robot::Dh(arm) => Robot::Dh(arm.with_payload(mass_kg, offset)),
+            Robot::Chain(c) => {
+                if mass_kg == 0.0 {
+                    return self.clone();
+                }
+                let mut chain = (**c).clone();
+                let tool_rot: Matrix3<f64> = chain.tool.fixed_view::<3, 3>(0, 0).into();
+                let tool_pos: Vector3<f64> = chain.tool.fixed_view::<3, 1>(0, 3).into();
+                let at = tool_pos + tool_rot * offset;
+                let last = chain.joints.last_mut().expect("a chain has a joint");
+                let total = last.mass + mass_kg;
+                if total <= 0.0 || !total.is_finite() {
+                    return self.clone();
+                }
+                let com = (last.com * last.mass + at * mass_kg) / total;
+                let shift = |m: f64, d: Vector3<f64>| {
+                    (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * m
+                };
+                last.inertia += shift(last.mass, last.com - com) + shift(mass_kg, at - com);
+                last.mass = total;
+                last.com = com;
+                Robot::Chain(Arc::new(chain))
+            }
+        }
+    }
+
+    /// Every body's mass and inertia multiplied by `factor`.
+    pub fn with_scaled_inertia(&self, factor: f64) -> Robot {
+        match self {
+            Robot::Dh(arm) => Robot::Dh(arm.with_scaled_inertia(factor)),
+            Robot::Chain(c) => {
+                if factor == 1.0 {
+                    return self.clone();
+                }
+                let mut chain = (**c).clone();
+                for j in &mut chain.joints {
+                    j.mass *= factor;
+                    j.inertia *= factor;
+                }
+                Robot::Chain(Arc::new(chain))
+            }
+        }
+    }
+
+    /// Coulomb levels scaled by `coulomb[j]`, viscous by `viscous[j]`.
+    pub fn with_scaled_friction(&self, coulomb: [f64; 6], viscous: [f64; 6]) -> Robot {
+        match self {
+            Robot::Dh(arm) => Robot::Dh(arm.with_scaled_friction(coulomb, viscous)),
+            Robot::Chain(c) => {
+                if coulomb == [1.0; 6] && viscous == [1.0; 6] {
+                    return self.clone();
+                }
+                let mut chain = (**c).clone();
+                for (j, joint) in chain.joints.iter_mut().enumerate().take(6) {
+                    joint.coulomb_pos *= coulomb[j];
+                    joint.coulomb_neg *= coulomb[j];
+                    joint.viscous *= viscous[j];
+                }
+                Robot::Chain(Arc::new(chain))
+            }
+        }
+    }
+}
+
+impl From<SerialArm> for Robot {
+    fn from(arm: SerialArm) -> Robot {
+        Robot::Dh(arm)
+    }
+}
+
+impl From<KinematicChain> for Robot {
+    fn from(chain: KinematicChain) -> Robot {
+        Robot::Chain(Arc::new(chain))
+    }
+}
+
+fn v6(s: &[f64]) -> Vector6<f64> {
+    assert_eq!(s.len(), 6, "a six-joint arm takes six values, got {}", s.len());
+    Vector6::from_column_slice(s)
+}
+
