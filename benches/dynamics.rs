@@ -1,5 +1,8 @@
 //! Rigid-body dynamics of the PUMA 560: RNE, M(q), g(q), N(q, q̇), forward
-//! dynamics, and one 10 ms control period of RK4 with 0.1 ms sub-steps.
+//! dynamics, and one 10 ms control period of RK4 with 0.1 ms sub-steps; then
+//! the chain kernels (URDF arms) on the UR5, the Panda (to panda_hand,
+//! fingers locked) and the PUMA's own table as a chain, and the PUMA
+//! through the `Robot` a run holds (`chain/…`, `robot/…`).
 //!
 //! `cargo bench --bench dynamics -- --warm-up-time 1 --measurement-time 3`
 //! Targets (this 2-core machine, release): RNE ≤ 1 µs, M(q) ≤ 1.5 µs,
@@ -9,7 +12,10 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector6;
-use puma_mpc::robot::{puma560, DynamicsOptions, JointState, Rk4Integrator, QN};
+use puma_mpc::robot::{
+    load_urdf, puma560, DynamicsOptions, JointState, KinematicChain, Rk4Integrator, Robot,
+    UrdfOptions, QN,
+};
 
 fn dynamics(c: &mut Criterion) {
     let arm = puma560();
@@ -58,5 +64,78 @@ fn dynamics(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, dynamics);
+/// The chain kernels at one state of `n` joints (spread-out values).
+fn bench_chain(c: &mut Criterion, label: &str, chain: &KinematicChain) {
+    let n = chain.dof();
+    let q: Vec<f64> = (0..n).map(|j| 0.3 - 0.17 * j as f64).collect();
+    let qd: Vec<f64> = (0..n).map(|j| 0.5 - 0.21 * j as f64).collect();
+    let qdd: Vec<f64> = (0..n).map(|j| 1.0 - 0.6 * j as f64).collect();
+    let opts = DynamicsOptions::rigid_body();
+    let mut tau = vec![0.0; n];
+    chain.rne_into(&q, &qd, &qdd, &opts, &mut tau);
+    let mut out = vec![0.0; n];
+    let mut m = vec![0.0; n * n];
+    c.bench_function(&format!("chain/{label}/rne"), |b| {
+        b.iter(|| {
+            chain.rne_into(
+                black_box(&q),
+                black_box(&qd),
+                black_box(&qdd),
+                &opts,
+                &mut out,
+            )
+        })
+    });
+    c.bench_function(&format!("chain/{label}/inertia"), |b| {
+        b.iter(|| chain.inertia_into(black_box(&q), false, &mut m))
+    });
+    c.bench_function(&format!("chain/{label}/forward_dynamics"), |b| {
+        b.iter(|| {
+            chain.forward_dynamics_into(
+                black_box(&q),
+                black_box(&qd),
+                black_box(&tau),
+                &opts,
+                &mut out,
+            )
+        })
+    });
+}
+
+fn chains(c: &mut Criterion) {
+    let load = |file: &str, tip: Option<&str>| {
+        let opts = UrdfOptions {
+            tip: tip.map(str::to_string),
+            ..UrdfOptions::default()
+        };
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+        load_urdf(&path, &opts).expect("shipped URDF").chain
+    };
+    bench_chain(
+        c,
+        "panda",
+        &load("data/robots/panda.urdf", Some("panda_hand")),
+    );
+    bench_chain(c, "ur5", &load("data/robots/ur5.urdf", None));
+    bench_chain(
+        c,
+        "puma560",
+        &KinematicChain::from_serial_arm(&puma560(), "puma560"),
+    );
+    // What a run calls: the built-in kernels behind the Robot enum.
+    let robot = Robot::puma560();
+    let opts = DynamicsOptions::full();
+    let q = Vector6::new(0.3, 0.9, -2.2, 0.4, 0.7, -1.1);
+    let qd = Vector6::new(0.5, -0.3, 0.8, -1.2, 0.9, 1.5);
+    let qdd = Vector6::new(1.0, -2.0, 3.0, -4.0, 5.0, -6.0);
+    let tau = robot.rne(&q, &qd, &qdd, &opts);
+    c.bench_function("robot/puma560/rne", |b| {
+        b.iter(|| robot.rne(black_box(&q), black_box(&qd), black_box(&qdd), &opts))
+    });
+    c.bench_function("robot/puma560/forward_dynamics", |b| {
+        b.iter(|| robot.forward_dynamics(black_box(&q), black_box(&qd), black_box(&tau), &opts))
+    });
+}
+
+criterion_group!(benches, dynamics, chains);
 criterion_main!(benches);

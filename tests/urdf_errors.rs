@@ -30,7 +30,13 @@ fn chain_urdf(n: usize, more: &str) -> String {
     s += &link("l0", false);
     for i in 1..=n {
         s += &link(&format!("l{i}"), true);
-        s += &joint(&format!("j{i}"), "revolute", &format!("l{}", i - 1), &format!("l{i}"), "");
+        s += &joint(
+            &format!("j{i}"),
+            "revolute",
+            &format!("l{}", i - 1),
+            &format!("l{i}"),
+            "",
+        );
     }
     s + more + "</robot>"
 }
@@ -60,7 +66,13 @@ fn a_plain_chain_loads() {
 #[test]
 fn mimic_joint_on_the_chain_is_named() {
     let more = link("l4", true)
-        + &joint("j4", "revolute", "l3", "l4", r#"<mimic joint="j3" multiplier="1"/>"#);
+        + &joint(
+            "j4",
+            "revolute",
+            "l3",
+            "l4",
+            r#"<mimic joint="j3" multiplier="1"/>"#,
+        );
     let msg = error(&chain_urdf(3, &more), &UrdfOptions::default());
     assert!(msg.contains("'j4'") && msg.contains("mimic"), "{msg}");
 }
@@ -119,7 +131,10 @@ fn a_massless_link_between_two_joints_is_fine() {
 
 #[test]
 fn malformed_xml_is_one_line() {
-    let msg = error("<robot name=\"x\"><link name=\"a\"></robot", &UrdfOptions::default());
+    let msg = error(
+        "<robot name=\"x\"><link name=\"a\"></robot",
+        &UrdfOptions::default(),
+    );
     assert!(msg.contains("not a valid URDF"), "{msg}");
     let msg = error("not xml at all", &UrdfOptions::default());
     assert!(msg.contains("not a valid URDF"), "{msg}");
@@ -135,7 +150,10 @@ fn unknown_joint_type_is_rejected() {
 #[test]
 fn more_than_twelve_joints_is_rejected() {
     let msg = error(&chain_urdf(MAX_JOINTS + 1, ""), &UrdfOptions::default());
-    assert!(msg.contains("13 movable joints") && msg.contains("12"), "{msg}");
+    assert!(
+        msg.contains("13 movable joints") && msg.contains("12"),
+        "{msg}"
+    );
     assert!(urdf_from_str(&chain_urdf(MAX_JOINTS, ""), "a", &UrdfOptions::default()).is_ok());
 }
 
@@ -146,7 +164,10 @@ fn tied_chains_are_named() {
         + &link("b", true)
         + &joint("jb", "revolute", "l2", "b", "");
     let msg = error(&chain_urdf(2, &more), &UrdfOptions::default());
-    assert!(msg.contains("tie") && msg.contains("a, b") && msg.contains("--tip"), "{msg}");
+    assert!(
+        msg.contains("tie") && msg.contains("a, b") && msg.contains("--tip"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -165,7 +186,10 @@ fn locked_names_must_be_joints_off_the_chain() {
     let mut opts = UrdfOptions::default();
     opts.locked.insert("j2".into(), 0.1);
     let msg = error(&chain_urdf(3, ""), &opts);
-    assert!(msg.contains("'j2'") && msg.contains("on the chain"), "{msg}");
+    assert!(
+        msg.contains("'j2'") && msg.contains("on the chain"),
+        "{msg}"
+    );
 }
 
 #[test]

@@ -99,7 +99,12 @@ fn urdf_puma_matches_the_built_in_inertia_forward_dynamics_and_pose() {
         for opts in [DynamicsOptions::full(), DynamicsOptions::rigid_body()] {
             let a = arm.forward_dynamics(&q, &qd, &tau, &opts);
             let want = dh.forward_dynamics(&q, &qd, &tau, &opts);
-            close(&format!("qdd row {r}"), a.as_slice(), want.as_slice(), 1e-10);
+            close(
+                &format!("qdd row {r}"),
+                a.as_slice(),
+                want.as_slice(),
+                1e-10,
+            );
         }
         let t = arm.fkine(&q);
         assert!((t - dh.fkine(&q)).amax() <= 1e-12, "pose row {r}");

@@ -59,7 +59,10 @@ fn fixture(arm: &str, tip: Option<&str>, locked: &[&str]) -> Fixture {
     let spec = TableSpec::new().required(columns.iter().flatten().cloned());
     let table =
         read_numeric_table(&root(&format!("tests/fixtures/urdf/{arm}.csv")), &spec).unwrap();
-    assert!(table.n_rows() >= 40, "{arm}: the issue asks for 40 states or more");
+    assert!(
+        table.n_rows() >= 40,
+        "{arm}: the issue asks for 40 states or more"
+    );
     Fixture {
         chain: loaded.chain,
         table,
@@ -93,17 +96,38 @@ fn check(arm: &str, f: &Fixture) {
     // <limit> and <dynamics> as Pinocchio read them, exactly (both parse
     // the same decimal text).
     let list = |key: &str| -> Vec<f64> {
-        f.meta[key].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+        f.meta[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
     };
     let of = |get: fn(&puma_mpc::robot::ChainJoint) -> f64| -> Vec<f64> {
         chain.joints.iter().map(get).collect()
     };
-    assert_eq!(of(|j| j.limits[0]), list("lower_position_limit"), "{arm}: lower");
-    assert_eq!(of(|j| j.limits[1]), list("upper_position_limit"), "{arm}: upper");
+    assert_eq!(
+        of(|j| j.limits[0]),
+        list("lower_position_limit"),
+        "{arm}: lower"
+    );
+    assert_eq!(
+        of(|j| j.limits[1]),
+        list("upper_position_limit"),
+        "{arm}: upper"
+    );
     assert_eq!(of(|j| j.effort), list("effort_limit"), "{arm}: effort");
-    assert_eq!(of(|j| j.velocity), list("velocity_limit"), "{arm}: velocity");
+    assert_eq!(
+        of(|j| j.velocity),
+        list("velocity_limit"),
+        "{arm}: velocity"
+    );
     assert_eq!(of(|j| j.viscous), list("urdf_damping"), "{arm}: damping");
-    assert_eq!(of(|j| j.coulomb_pos), list("urdf_friction"), "{arm}: friction");
+    assert_eq!(
+        of(|j| j.coulomb_pos),
+        list("urdf_friction"),
+        "{arm}: friction"
+    );
     let opts = DynamicsOptions::rigid_body();
     for r in 0..f.table.n_rows() {
         let row = f.table.row(r);
@@ -119,7 +143,13 @@ fn check(arm: &str, f: &Fixture) {
         let after_m = 4 * n + n * n;
         let mut g = vec![0.0; n];
         chain.gravity_into(q, &mut g);
-        assert_close(&format!("{arm} row {r} g"), &g, &row[after_m..after_m + n], 1e-9, true);
+        assert_close(
+            &format!("{arm} row {r} g"),
+            &g,
+            &row[after_m..after_m + n],
+            1e-9,
+            true,
+        );
         let t = chain.fkine(q);
         let t_row: Vec<f64> = (0..16).map(|k| t[(k / 4, k % 4)]).collect();
         let t_ref = &row[after_m + n..after_m + n + 16];
@@ -141,7 +171,10 @@ fn check(arm: &str, f: &Fixture) {
 fn ur5_matches_pinocchio() {
     let f = fixture("ur5", None, &[]);
     assert_eq!(f.chain.dof(), 6);
-    assert_eq!(f.chain.tip_link, "wrist_3_link", "default tip: end of the longest chain");
+    assert_eq!(
+        f.chain.tip_link, "wrist_3_link",
+        "default tip: end of the longest chain"
+    );
     check("ur5", &f);
 }
 

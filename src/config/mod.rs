@@ -151,7 +151,12 @@ impl Overrides {
             config.controller.outer = o;
         }
         if let Some(r) = &self.robot {
-            if r != &config.robot.urdf.clone().unwrap_or_else(|| "puma560".into()) {
+            if r != &config
+                .robot
+                .urdf
+                .clone()
+                .unwrap_or_else(|| "puma560".into())
+            {
                 // Another arm: what was said about the old one does not apply.
                 config.robot = RobotConfig::default();
                 if r != "puma560" {
@@ -268,9 +273,17 @@ fn apply_robot_limits(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
     let neg = |v: [f64; 6]| v.map(|x| -x);
     replace(&mut c.saturation.tau_max, PUMA560_PEAK_TORQUE, effort);
     replace(&mut c.torque.torque_max, PUMA560_PEAK_TORQUE, effort);
-    replace(&mut c.torque.torque_min, neg(PUMA560_PEAK_TORQUE), neg(effort));
+    replace(
+        &mut c.torque.torque_min,
+        neg(PUMA560_PEAK_TORQUE),
+        neg(effort),
+    );
     replace(&mut c.safety.torque_limit, PUMA560_PEAK_TORQUE, effort);
-    replace(&mut c.safety.velocity_limit, SafetyConfig::default().velocity_limit, velocity);
+    replace(
+        &mut c.safety.velocity_limit,
+        SafetyConfig::default().velocity_limit,
+        velocity,
+    );
     Ok(())
 }
 

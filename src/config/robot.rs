@@ -143,8 +143,14 @@ fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Robot, Strin
         }
     };
     let joints = &mut chain.joints;
-    set(&mut |j, v| joints[j].armature = v, values("robot.armature", &rc.armature)?);
-    set(&mut |j, v| joints[j].viscous = v, values("robot.viscous", &rc.viscous)?);
+    set(
+        &mut |j, v| joints[j].armature = v,
+        values("robot.armature", &rc.armature)?,
+    );
+    set(
+        &mut |j, v| joints[j].viscous = v,
+        values("robot.viscous", &rc.viscous)?,
+    );
     set(
         &mut |j, v| joints[j].coulomb_pos = v,
         values("robot.coulomb_pos", &rc.coulomb_pos)?,
@@ -153,7 +159,9 @@ fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Robot, Strin
         &mut |j, v| joints[j].coulomb_neg = v,
         values("robot.coulomb_neg", &rc.coulomb_neg)?,
     );
-    chain.validate().map_err(|e| invalid(origin, "robot", e.reason))?;
+    chain
+        .validate()
+        .map_err(|e| invalid(origin, "robot", e.reason))?;
     Ok((Robot::Chain(Arc::new(chain)), hash))
 }
 

@@ -163,7 +163,7 @@ impl ComputedTorque {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::{puma560, Rk4Integrator, QN};
+    use crate::robot::{Rk4Integrator, QN};
 
     fn state(seed: u64) -> (Vector6<f64>, Vector6<f64>, Vector6<f64>, Vector6<f64>) {
         // A small deterministic generator (splitmix64) for test states.
@@ -186,9 +186,9 @@ mod tests {
     fn with_a_matched_model_the_arm_accelerates_at_qdd_d_minus_u() {
         // The plant's own acceleration under τ is M⁻¹(τ − N) with the same
         // Coulomb ramp; it must equal q̈_d − u (relative rounding 1e-9).
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let ctc = ComputedTorque::new(
-            arm,
+            arm.clone(),
             Friction::Full,
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
@@ -197,7 +197,13 @@ mod tests {
         for seed in 0..50 {
             let (q, qd, qdd_d, u) = state(seed);
             let tau = ctc.torque(&q, &qd, &qd, &qdd_d, &u);
-            let qdd = rk4.acceleration(&arm, &DynamicsOptions::full(), &q, &qd, &tau);
+            let qdd = rk4.acceleration(
+                &crate::robot::puma560(),
+                &DynamicsOptions::full(),
+                &q,
+                &qd,
+                &tau,
+            );
             let want = qdd_d - u;
             assert!(
                 (qdd - want).amax() < 1e-9 * (1.0 + want.amax()),
@@ -208,9 +214,9 @@ mod tests {
 
     #[test]
     fn at_rest_with_no_demand_it_holds_gravity() {
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let ctc = ComputedTorque::new(
-            arm,
+            arm.clone(),
             Friction::Full,
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
@@ -224,9 +230,9 @@ mod tests {
     #[test]
     fn the_correction_is_subtracted_through_the_inertia() {
         // τ(u) − τ(0) = −M(q) u exactly (the law is affine in u).
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let ctc = ComputedTorque::new(
-            arm,
+            arm.clone(),
             Friction::Viscous,
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
@@ -240,17 +246,17 @@ mod tests {
 
     #[test]
     fn friction_settings_change_only_the_friction_term() {
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let (q, qd, _, _) = state(3);
         let none = ComputedTorque::new(
-            arm,
+            arm.clone(),
             Friction::None,
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
         )
         .nonlinear(&q, &qd, &qd);
         let visc = ComputedTorque::new(
-            arm,
+            arm.clone(),
             Friction::Viscous,
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
@@ -265,15 +271,15 @@ mod tests {
         // Coriolis and gravity at the estimate, viscous and Coulomb at q̇_d:
         // N_desired(q, q̇, q̇_d) = N_none(q, q̇) + B q̇_d + Tc(q̇_d), to
         // rounding (1e-12 relative to the torques, about 1e2 N·m).
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let none = ComputedTorque::new(
-            arm,
+            arm.clone(),
             Friction::None,
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
         );
         let desired = ComputedTorque::new(
-            arm,
+            arm.clone(),
             Friction::Full,
             CoulombModel::DEFAULT,
             FrictionCompensation {
@@ -299,10 +305,10 @@ mod tests {
 
     #[test]
     fn the_coulomb_gain_scales_only_the_coulomb_part() {
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let with_gain = |gain: f64| {
             ComputedTorque::new(
-                arm,
+                arm.clone(),
                 Friction::Full,
                 CoulombModel::DEFAULT,
                 FrictionCompensation {

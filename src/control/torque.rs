@@ -782,7 +782,6 @@ mod tests {
     use crate::control::discretise::tracking_error_model;
     use crate::control::model::{AugState, AugmentedModel};
     use crate::control::prediction::CondensedPrediction;
-    use crate::robot::puma560;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -795,7 +794,7 @@ mod tests {
 
     fn model() -> ArmTorqueModel {
         ArmTorqueModel {
-            arm: puma560(),
+            arm: crate::robot::Robot::puma560(),
             options: DynamicsOptions::full(),
         }
     }

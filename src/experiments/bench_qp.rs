@@ -60,7 +60,7 @@ pub use report::{BenchReport, BenchRow, CaseInfo, CSV_COLUMNS, DEVIATION_TOLERAN
 pub use sequence::{QpSample, QpSequence, RecordedPreview};
 pub use torque_replay::{record_torque_loop, replay_torque, TorqueSequence};
 
-use crate::config::{self, Config, ConfigError, OuterKind};
+use crate::config::{self, Config, ConfigError, OuterKind, Overrides};
 use crate::control::{MpcError, MpcSettings};
 use crate::experiments::machine::MachineInfo;
 use crate::io::run_dir::{default_dir_named, RunDir, RunDirError};
@@ -91,6 +91,8 @@ pub struct BenchRequest {
     pub command_line: Vec<String>,
     /// Warm-up and skip rule.
     pub replay: ReplaySettings,
+    /// `--robot`, `--tip`: the arm (over the configuration's `[robot]`).
+    pub robot: Overrides,
 }
 
 /// Why `bench-qp` failed.
@@ -247,7 +249,8 @@ pub fn run_bench_qp(
 ) -> Result<BenchOutcome, BenchError> {
     let wall = Instant::now();
     let config_origin = request.config.display().to_string();
-    let base = load_config(&request.config, &request.reference)?;
+    let mut base = load_config(&request.config, &request.reference)?;
+    request.robot.apply(&mut base);
     let reference = load_reference(&base)?;
     // Every case's configuration is checked before any work.
     for case in request.plan.cases() {

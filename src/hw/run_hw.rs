@@ -300,7 +300,10 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
             .map_err(|e| format!("{file}: {e}"))?;
         let sampled = moved.sample(h, n);
         sampled
-            .check_limits(&crate::sim::closed_loop::configured_arm(c).joint_limits(), &file)
+            .check_limits(
+                &crate::sim::closed_loop::configured_arm(c).joint_limits(),
+                &file,
+            )
             .map_err(|e| e.to_string())?;
         Ok(sampled)
     };

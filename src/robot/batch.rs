@@ -50,7 +50,9 @@ impl Quantity {
     /// outputs (the output replaces it rather than appearing twice).
     pub fn input_spec(self, n: usize) -> TableSpec {
         let q = joint_names("q", n);
-        let rates = joint_names("qd", n).into_iter().chain(joint_names("qdd", n));
+        let rates = joint_names("qd", n)
+            .into_iter()
+            .chain(joint_names("qdd", n));
         let spec = match self {
             Quantity::Torque => TableSpec::new().required(q).required(rates),
             _ => TableSpec::new().required(q).ignored(rates),
@@ -168,8 +170,8 @@ pub fn run_dynamics<W: Write>(
     quantity: Quantity,
     opts: &DynamicsOptions,
 ) -> Result<usize, DynamicsToolError> {
-    let table =
-        read_numeric_table(input, &quantity.input_spec(arm.dof())).map_err(DynamicsToolError::Input)?;
+    let table = read_numeric_table(input, &quantity.input_spec(arm.dof()))
+        .map_err(DynamicsToolError::Input)?;
     let result = evaluate(arm, &table, quantity, opts);
     match output {
         Some(path) => {

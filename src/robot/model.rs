@@ -200,7 +200,13 @@ impl Robot {
             Robot::Dh(arm) => arm.rne(q, qd, qdd, opts),
             Robot::Chain(c) => {
                 let mut t = Vector6::zeros();
-                c.rne_into(q.as_slice(), qd.as_slice(), qdd.as_slice(), opts, t.as_mut_slice());
+                c.rne_into(
+                    q.as_slice(),
+                    qd.as_slice(),
+                    qdd.as_slice(),
+                    opts,
+                    t.as_mut_slice(),
+                );
                 t
             }
         }
@@ -422,7 +428,11 @@ impl From<KinematicChain> for Robot {
 }
 
 fn v6(s: &[f64]) -> Vector6<f64> {
-    assert_eq!(s.len(), 6, "a six-joint arm takes six values, got {}", s.len());
+    assert_eq!(
+        s.len(),
+        6,
+        "a six-joint arm takes six values, got {}",
+        s.len()
+    );
     Vector6::from_column_slice(s)
 }
-

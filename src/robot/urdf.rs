@@ -69,7 +69,11 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions) -> Result<LoadedUrdf, UrdfErro
 }
 
 /// Reduces URDF text; `source` names it in errors.
-pub fn urdf_from_str(text: &str, source: &str, opts: &UrdfOptions) -> Result<LoadedUrdf, UrdfError> {
+pub fn urdf_from_str(
+    text: &str,
+    source: &str,
+    opts: &UrdfOptions,
+) -> Result<LoadedUrdf, UrdfError> {
     let fail = |reason: String| UrdfError {
         source: source.to_string(),
         reason,
@@ -84,7 +88,9 @@ pub fn urdf_from_str(text: &str, source: &str, opts: &UrdfOptions) -> Result<Loa
         let line = msg.lines().next().unwrap_or("").trim().to_string();
         fail(format!("not a valid URDF: {line}"))
     })?;
-    Reducer::new(&robot, opts).and_then(|r| r.reduce()).map_err(fail)
+    Reducer::new(&robot, opts)
+        .and_then(|r| r.reduce())
+        .map_err(fail)
 }
 
 /// A rigid transform as rotation and translation.
@@ -204,7 +210,9 @@ impl Body {
 fn is_movable(t: &urdf_rs::JointType) -> bool {
     matches!(
         t,
-        urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Prismatic
+        urdf_rs::JointType::Revolute
+            | urdf_rs::JointType::Continuous
+            | urdf_rs::JointType::Prismatic
     )
 }
 
@@ -253,7 +261,10 @@ impl<'a> Reducer<'a> {
             }
             let find = |name: &str, role: &str| {
                 link_index.get(name).copied().ok_or_else(|| {
-                    format!("joint '{}': its {role} link '{name}' is not defined", j.name)
+                    format!(
+                        "joint '{}': its {role} link '{name}' is not defined",
+                        j.name
+                    )
                 })
             };
             let p = find(&j.parent.link, "parent")?;
@@ -307,9 +318,11 @@ impl<'a> Reducer<'a> {
     /// movable joints.
     fn tip(&self) -> Result<usize, String> {
         if let Some(name) = &self.opts.tip {
-            return self.link_index.get(name.as_str()).copied().ok_or_else(|| {
-                format!("tip link '{name}' is not defined (--tip / robot.tip)")
-            });
+            return self
+                .link_index
+                .get(name.as_str())
+                .copied()
+                .ok_or_else(|| format!("tip link '{name}' is not defined (--tip / robot.tip)"));
         }
         // Movable joints from the root to every link, depth first.
         let mut depth = vec![0usize; self.robot.links.len()];
@@ -369,11 +382,10 @@ impl<'a> Reducer<'a> {
                         pos: axis * value,
                     }
                 } else {
-                    Rigid::rotation(*Rotation3::from_axis_angle(
-                        &nalgebra::Unit::new_unchecked(axis),
-                        value,
+                    Rigid::rotation(
+                        *Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), value)
+                            .matrix(),
                     )
-                    .matrix())
                 };
                 Ok(origin.then(&motion))
             }
@@ -393,7 +405,10 @@ impl<'a> Reducer<'a> {
         let a = Vector3::from(j.axis.xyz.0);
         let norm = a.norm();
         if !(norm.is_finite() && norm > 1e-12) {
-            return Err(format!("joint '{}': axis {:?} has no direction", j.name, j.axis.xyz.0));
+            return Err(format!(
+                "joint '{}': axis {:?} has no direction",
+                j.name, j.axis.xyz.0
+            ));
         }
         Ok(a / norm)
     }
@@ -428,7 +443,10 @@ impl<'a> Reducer<'a> {
                 let j = &self.robot.joints[k];
                 let motion = self.locked_motion(k)?;
                 if is_movable(&j.joint_type) {
-                    locked.push((j.name.clone(), self.opts.locked.get(&j.name).copied().unwrap_or(0.0)));
+                    locked.push((
+                        j.name.clone(),
+                        self.opts.locked.get(&j.name).copied().unwrap_or(0.0),
+                    ));
                 }
                 stack.push((self.link_index[j.child.link.as_str()], at.then(&motion)));
             }
@@ -488,7 +506,8 @@ impl<'a> Reducer<'a> {
         let mut locked = Vec::new();
         // The fixed base: only the placement of the first joint matters.
         let mut base = Body::EMPTY;
-        let (first, _) = self.merge_rigid(self.root, Some(movable[0]), tip, &mut base, &mut locked)?;
+        let (first, _) =
+            self.merge_rigid(self.root, Some(movable[0]), tip, &mut base, &mut locked)?;
         let mut placement = first.expect("the first chain joint hangs off the base body");
         let mut prev_align = Matrix3::identity();
         let mut joints = Vec::with_capacity(movable.len());
@@ -504,8 +523,13 @@ impl<'a> Reducer<'a> {
                 .then(&Rigid::rotation(align));
             let child = self.link_index[j.child.link.as_str()];
             let mut body = Body::EMPTY;
-            let (next, tip_pose) =
-                self.merge_rigid(child, movable.get(b + 1).copied(), tip, &mut body, &mut locked)?;
+            let (next, tip_pose) = self.merge_rigid(
+                child,
+                movable.get(b + 1).copied(),
+                tip,
+                &mut body,
+                &mut locked,
+            )?;
             if let Some(t) = tip_pose {
                 tool = Some(Rigid::rotation(align.transpose()).then(&t));
             }
@@ -520,7 +544,13 @@ impl<'a> Reducer<'a> {
                 urdf_rs::JointType::Prismatic => (JointKind::Prismatic, limits_of(j)?),
                 _ => (JointKind::Revolute, limits_of(j)?),
             };
-            let positive_or_inf = |v: f64| if v > 0.0 && v.is_finite() { v } else { f64::INFINITY };
+            let positive_or_inf = |v: f64| {
+                if v > 0.0 && v.is_finite() {
+                    v
+                } else {
+                    f64::INFINITY
+                }
+            };
             let (damping, friction) = j
                 .dynamics
                 .as_ref()
@@ -588,11 +618,22 @@ fn check_inertial(link: &urdf_rs::Link) -> Result<(), String> {
         i.inertia.iyz,
         i.inertia.izz,
     ];
-    if values.iter().chain(i.origin.xyz.0.iter()).chain(i.origin.rpy.0.iter()).any(|v| !v.is_finite()) {
-        return Err(format!("link '{}': its <inertial> has a value that is not finite", link.name));
+    if values
+        .iter()
+        .chain(i.origin.xyz.0.iter())
+        .chain(i.origin.rpy.0.iter())
+        .any(|v| !v.is_finite())
+    {
+        return Err(format!(
+            "link '{}': its <inertial> has a value that is not finite",
+            link.name
+        ));
     }
     if i.mass.value < 0.0 {
-        return Err(format!("link '{}': negative mass {}", link.name, i.mass.value));
+        return Err(format!(
+            "link '{}': negative mass {}",
+            link.name, i.mass.value
+        ));
     }
     Ok(())
 }
@@ -649,7 +690,11 @@ pub fn chain_to_urdf(chain: &KinematicChain, comment: &str) -> String {
         let t = &j.inertia;
         let _ = writeln!(s, "  <link name=\"{link}\">");
         let _ = writeln!(s, "    <inertial>");
-        let _ = writeln!(s, "      <origin xyz=\"{}\" rpy=\"0 0 0\"/>", v3(j.com.into()));
+        let _ = writeln!(
+            s,
+            "      <origin xyz=\"{}\" rpy=\"0 0 0\"/>",
+            v3(j.com.into())
+        );
         let _ = writeln!(s, "      <mass value=\"{}\"/>", num(j.mass));
         let _ = writeln!(
             s,
@@ -706,7 +751,12 @@ pub fn chain_to_urdf(chain: &KinematicChain, comment: &str) -> String {
         let _ = writeln!(s, "  <joint name=\"tool_joint\" type=\"fixed\">");
         let _ = writeln!(s, "    <parent link=\"{parent}\"/>");
         let _ = writeln!(s, "    <child link=\"tool\"/>");
-        let _ = writeln!(s, "    <origin xyz=\"{}\" rpy=\"{}\"/>", v3(p.into()), v3(rpy(&r)));
+        let _ = writeln!(
+            s,
+            "    <origin xyz=\"{}\" rpy=\"{}\"/>",
+            v3(p.into()),
+            v3(rpy(&r))
+        );
         let _ = writeln!(s, "  </joint>");
     }
     let _ = writeln!(s, "</robot>");

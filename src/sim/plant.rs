@@ -605,13 +605,13 @@ impl JointSensor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::{puma560, CoulombModel, QZ};
+    use crate::robot::{CoulombModel, QZ};
 
     #[test]
     fn holding_gravity_keeps_the_arm_still() {
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
-        let mut plant = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
+        let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         let g = arm.gravity_load(&q0);
         for _ in 0..100 {
             plant.advance(&g, &Vector6::zeros(), 0.01);
@@ -623,10 +623,10 @@ mod tests {
     #[test]
     fn a_disturbance_acts_against_the_motors() {
         // τ = g + τ_d: the disturbance cancels the extra torque exactly.
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::from(QZ);
         let td = Vector6::new(5.0, -3.0, 2.0, 0.5, -0.5, 0.2);
-        let mut plant = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
+        let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         plant.advance(&(arm.gravity_load(&q0) + td), &td, 0.5);
         assert!((plant.state().q - q0).amax() < 1e-12);
         let d = Disturbance::new(&DisturbanceConfig {
@@ -643,11 +643,23 @@ mod tests {
         // One second of a torque-driven motion with the default 1 ms step
         // against 0.1 ms: RK4 with error ∝ step⁴ agrees to well under a
         // microradian, which justifies the default plant step.
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::from(QZ);
         let tau = arm.gravity_load(&q0) + Vector6::new(20.0, 30.0, 10.0, 2.0, 2.0, 1.0);
-        let mut fine = Plant::new(arm, Friction::Viscous, CoulombModel::DEFAULT, 1e-4, q0);
-        let mut coarse = Plant::new(arm, Friction::Viscous, CoulombModel::DEFAULT, 1e-3, q0);
+        let mut fine = Plant::new(
+            arm.clone(),
+            Friction::Viscous,
+            CoulombModel::DEFAULT,
+            1e-4,
+            q0,
+        );
+        let mut coarse = Plant::new(
+            arm.clone(),
+            Friction::Viscous,
+            CoulombModel::DEFAULT,
+            1e-3,
+            q0,
+        );
         for _ in 0..100 {
             fine.advance(&tau, &Vector6::zeros(), 0.01);
             coarse.advance(&tau, &Vector6::zeros(), 0.01);
@@ -701,7 +713,7 @@ mod tests {
     }
 
     fn laws() -> Vec<(&'static str, PlantFriction)> {
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::from(QZ);
         vec![
             ("ramp", CoulombModel::DEFAULT.into()),
@@ -786,7 +798,7 @@ mod tests {
         // Gravity held plus 0.9 (then 1.1) of joint 2's static level
         // 1.5·|G|Tc⁺ on joint 2, nothing else: held for 1 s exactly, then
         // released in the direction of the push.
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
@@ -797,13 +809,13 @@ mod tests {
             tau[1] += k * fs;
             tau
         };
-        let mut held = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+        let mut held = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
         for _ in 0..100 {
             held.advance(&push(0.9), &Vector6::zeros(), 0.01);
         }
         assert!((held.state().q - q0).amax() < 1e-12);
         assert_eq!(held.state().qd, Vector6::zeros());
-        let mut freed = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+        let mut freed = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
         freed.advance(&push(1.1), &Vector6::zeros(), 0.1);
         assert!(freed.state().q[1] - q0[1] > 1e-5, "joint 2 moved forward");
         assert!(freed.state().qd[1] > 0.0);
@@ -814,12 +826,12 @@ mod tests {
         // Joint 4 spun up at 0.5 rad/s with gravity held: kinetic friction
         // brakes it; at the located reversal it sticks (|G|Tc < Fs) and stays
         // stopped, its rate exactly 0, with no chatter afterwards.
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::from(QZ);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
         };
-        let mut plant = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+        let mut plant = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
         plant.state.qd[3] = 0.5;
         let g = arm.gravity_load(&q0);
         let mut stopped_at = None;
@@ -839,7 +851,7 @@ mod tests {
         // Gravity held exactly, the arm at rest: kinetic energy must stay at
         // rounding level for 2 s under each law (a law that chatters or
         // creeps at rest would show up here).
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
         for (name, law) in laws() {
             for h in [0.01, 0.001] {
@@ -849,7 +861,7 @@ mod tests {
                     }
                     other => other,
                 };
-                let mut plant = Plant::new(arm, Friction::Full, law, 1e-3, q0);
+                let mut plant = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
                 let g = arm.gravity_load(&q0);
                 for _ in 0..(2.0 / h) as usize {
                     plant.advance(&g, &Vector6::zeros(), h);
@@ -868,10 +880,16 @@ mod tests {
         // slides the bristles sit at their steady deflection, so the friction
         // is the Stribeck curve at the joint's rate (1 % allows the
         // relaxation still going on as the rate grows).
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::from(QZ);
         let l = LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01);
-        let mut plant = Plant::new(arm, Friction::Full, PlantFriction::LuGre(l), 1e-3, q0);
+        let mut plant = Plant::new(
+            arm.clone(),
+            Friction::Full,
+            PlantFriction::LuGre(l),
+            1e-3,
+            q0,
+        );
         let mut tau = arm.gravity_load(&q0);
         tau[0] += 3.0 * arm.joint_coulomb(0).0;
         for _ in 0..50 {
@@ -889,13 +907,13 @@ mod tests {
         // With a 3 ms delay at h = 10 ms the plant sees the previous torque
         // for 3 ms, then the new one: the same as an undelayed plant driven
         // by the two torques over 3 ms and 7 ms (rounding: 1e-12 rad).
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::from(QZ);
         let g = arm.gravity_load(&q0);
         let kick = g + Vector6::new(20.0, 0.0, 5.0, 0.0, 0.0, 1.0);
-        let mut delayed = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
+        let mut delayed = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
             .with_input_delay(0.003, 0.01);
-        let mut split = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
+        let mut split = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         let z = Vector6::zeros();
         delayed.advance(&kick, &z, 0.01);
         delayed.advance(&g, &z, 0.01);
@@ -906,9 +924,9 @@ mod tests {
         assert!((delayed.state().q - split.state().q).amax() < 1e-12);
         assert!(delayed.state().q[0] > q0[0] + 1e-5, "the kick acted");
         // A zero delay is no delay: bit for bit.
-        let mut a = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
+        let mut a = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
             .with_input_delay(0.0, 0.01);
-        let mut b = Plant::new(arm, Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
+        let mut b = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         a.advance(&kick, &z, 0.01);
         b.advance(&kick, &z, 0.01);
         assert_eq!(a.state(), b.state());
@@ -916,11 +934,17 @@ mod tests {
 
     #[test]
     fn torque_noise_is_seeded_and_of_its_size() {
-        let arm = puma560();
+        let arm = crate::robot::Robot::puma560();
         let q0 = Vector6::from(QZ);
         let make = |seed| {
-            Plant::new(arm, Friction::Viscous, CoulombModel::DEFAULT, 1e-3, q0)
-                .with_torque_noise([0.5; 6], seed)
+            Plant::new(
+                arm.clone(),
+                Friction::Viscous,
+                CoulombModel::DEFAULT,
+                1e-3,
+                q0,
+            )
+            .with_torque_noise([0.5; 6], seed)
         };
         let g = arm.gravity_load(&q0);
         let (mut a, mut b, mut c) = (make(1), make(1), make(2));
@@ -932,8 +956,14 @@ mod tests {
         assert_eq!(a.state(), b.state());
         assert_ne!(a.state(), c.state());
         assert!(a.state().qd.amax() > 0.0, "the noise moved the arm");
-        let quiet = Plant::new(arm, Friction::Viscous, CoulombModel::DEFAULT, 1e-3, q0)
-            .with_torque_noise([0.0; 6], 1);
+        let quiet = Plant::new(
+            arm.clone(),
+            Friction::Viscous,
+            CoulombModel::DEFAULT,
+            1e-3,
+            q0,
+        )
+        .with_torque_noise([0.0; 6], 1);
         assert!(quiet.torque_noise.is_none());
     }
 }

@@ -45,6 +45,8 @@ pub struct BenchQpArgs {
     /// Also write every case's QPs as NumPy files under DIR.
     #[arg(long, value_name = "DIR")]
     export: Option<PathBuf>,
+    #[command(flatten)]
+    robot: crate::RobotArgs,
 }
 
 pub fn run(args: BenchQpArgs) -> Result<(), CliError> {
@@ -65,6 +67,11 @@ pub fn run(args: BenchQpArgs) -> Result<(), CliError> {
         export: args.export,
         command_line: std::env::args().collect(),
         replay: ReplaySettings::default(),
+        robot: puma_mpc::config::Overrides {
+            robot: args.robot.robot,
+            tip: args.robot.tip,
+            ..Default::default()
+        },
     };
     let bar = if std::io::stderr().is_terminal() {
         ProgressBar::with_draw_target(Some(1), ProgressDrawTarget::stderr())

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::anyhow;
 use clap::{Args, ValueEnum};
+use puma_mpc::config::{Config, Overrides, RobotConfig};
 use puma_mpc::robot::batch::{run_dynamics, Quantity};
-use puma_mpc::config::{RobotConfig, Overrides, Config};
 use puma_mpc::robot::{DynamicsOptions, Friction};
 
 use crate::CliError;

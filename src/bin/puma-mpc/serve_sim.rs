@@ -74,7 +74,10 @@ pub fn run(args: ServeSimArgs) -> Result<(), CliError> {
         )));
     }
     let q0 = parse_pose(&args.q0).map_err(user)?;
-    let plant_config = match (&args.plant, args.robot.robot.is_some() || args.robot.tip.is_some()) {
+    let plant_config = match (
+        &args.plant,
+        args.robot.robot.is_some() || args.robot.tip.is_some(),
+    ) {
         (None, false) => None,
         (path, _) => {
             let (mut c, origin) = match path {
@@ -82,7 +85,10 @@ pub fn run(args: ServeSimArgs) -> Result<(), CliError> {
                     puma_mpc::config::load(path).map_err(|e| CliError::User(anyhow!(e)))?,
                     path.display().to_string(),
                 ),
-                None => (puma_mpc::config::Config::default(), "command line".to_string()),
+                None => (
+                    puma_mpc::config::Config::default(),
+                    "command line".to_string(),
+                ),
             };
             puma_mpc::config::Overrides {
                 robot: args.robot.robot.clone(),

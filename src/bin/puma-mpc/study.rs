@@ -29,6 +29,8 @@ pub struct StudyArgs {
     /// config.toml) under DIR/<study>/runs/<variant>/.
     #[arg(long)]
     runs: bool,
+    #[command(flatten)]
+    robot: crate::RobotArgs,
 }
 
 pub fn run(args: StudyArgs) -> Result<(), CliError> {
@@ -49,6 +51,11 @@ pub fn run(args: StudyArgs) -> Result<(), CliError> {
         let request = StudyRequest {
             kind,
             config_file: args.config.clone(),
+            robot: puma_mpc::config::Overrides {
+                robot: args.robot.robot.clone(),
+                tip: args.robot.tip.clone(),
+                ..Default::default()
+            },
             out: args.out.clone(),
             force: args.force,
             keep_runs: args.runs,

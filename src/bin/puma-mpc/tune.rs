@@ -59,6 +59,8 @@ pub struct TuneArgs {
     /// Stop after this many points (the rest can be resumed).
     #[arg(long, value_name = "N", hide = true)]
     max_points: Option<usize>,
+    #[command(flatten)]
+    robot: crate::RobotArgs,
 }
 
 #[derive(Subcommand)]
@@ -113,6 +115,7 @@ pub fn run(args: TuneArgs) -> Result<(), CliError> {
         .grid
         .ok_or_else(|| CliError::User(anyhow!("--grid is required")))?;
     let mut grid = Grid::from_file(&grid_path).map_err(|e| classify(e.into()))?;
+    apply_robot(&mut grid.base, &args.robot);
     if let Some(file) = &args.scenarios {
         let set = ScenarioSet::load(file).map_err(|e| CliError::User(anyhow!(e)))?;
         grid.scenarios = Some(set);
@@ -224,4 +227,31 @@ fn print_ranking(report: &MergeReport, top: usize, out: &std::path::Path) {
             .map(|f| format!(", {}", f.to_string_lossy()))
             .unwrap_or_default()
     );
+}
+
+/// `--robot`/`--tip` written into the grid's base configuration, as
+/// `Overrides` does for a whole configuration (another arm drops what the
+/// base said about the old one).
+fn apply_robot(base: &mut toml::Table, args: &crate::RobotArgs) {
+    let current = base
+        .get("robot")
+        .and_then(|t| t.get("urdf"))
+        .and_then(|u| u.as_str())
+        .unwrap_or("puma560")
+        .to_string();
+    if let Some(r) = args.robot.as_ref().filter(|r| **r != current) {
+        let mut table = toml::Table::new();
+        if r != "puma560" {
+            table.insert("urdf".into(), toml::Value::String(r.clone()));
+        }
+        base.insert("robot".into(), toml::Value::Table(table));
+    }
+    if let Some(t) = &args.tip {
+        let robot = base
+            .entry("robot")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let Some(table) = robot.as_table_mut() {
+            table.insert("tip".into(), toml::Value::String(t.clone()));
+        }
+    }
 }

@@ -124,6 +124,8 @@ pub struct StudyRequest {
     pub kind: StudyKind,
     /// The base configuration (default: [`StudyKind::default_config`]).
     pub config_file: Option<PathBuf>,
+    /// `--robot`, `--tip`: the arm (over the base configuration's `[robot]`).
+    pub robot: config::Overrides,
     /// The parent directory; the study writes `<out>/<study>/`.
     pub out: PathBuf,
     /// Replace an existing study directory.
@@ -247,7 +249,8 @@ pub fn base_config(request: &StudyRequest) -> Result<(Config, String), StudyErro
         .clone()
         .unwrap_or_else(|| PathBuf::from(request.kind.default_config()));
     let origin = path.display().to_string();
-    let c = config::load(&path)?;
+    let mut c = config::load(&path)?;
+    request.robot.apply(&mut c);
     config::validate(&c, &origin)?;
     Ok((c, origin))
 }

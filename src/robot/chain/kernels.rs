@@ -276,13 +276,7 @@ impl KinematicChain {
         check_len("q", q, n);
         check_len("g", g, n);
         let zeros = [0.0; MAX_JOINTS];
-        self.rne_rigid(
-            &Frames::new(self, q),
-            &self.gravity,
-            &zeros[..n],
-            None,
-            g,
-        );
+        self.rne_rigid(&Frames::new(self, q), &self.gravity, &zeros[..n], None, g);
     }
 
     /// `N(q, q̇) = C(q, q̇) q̇ + g(q) + friction(q̇)` into `out` (gravity and
@@ -397,7 +391,9 @@ mod tests {
         // A small deterministic generator: the test needs spread, not quality.
         let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
         let mut next = || {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((x >> 11) as f64 / (1u64 << 53) as f64) * 4.0 - 2.0
         };
         let mut v = || [next(), next(), next(), next(), next(), next()];
@@ -478,7 +474,13 @@ mod tests {
         };
         chain.validate().unwrap();
         let mut tau = [0.0];
-        chain.rne_into(&[0.4], &[0.7], &[1.5], &DynamicsOptions::rigid_body(), &mut tau);
+        chain.rne_into(
+            &[0.4],
+            &[0.7],
+            &[1.5],
+            &DynamicsOptions::rigid_body(),
+            &mut tau,
+        );
         assert!((tau[0] - m * (9.81 + 1.5)).abs() < 1e-12);
         let mut mm = [0.0];
         chain.inertia_into(&[0.4], false, &mut mm);
