@@ -2,7 +2,7 @@
 //! dynamics, and one 10 ms control period of RK4 with 0.1 ms sub-steps; then
 //! the chain kernels (URDF arms) on the UR5, the Panda (to panda_hand,
 //! fingers locked) and the PUMA's own table as a chain, and the PUMA
-//! through the `Robot` a run holds (`chain/…`, `robot/…`).
+//! through the `Arm` a run holds (`chain/…`, `robot/…`).
 //!
 //! `cargo bench --bench dynamics -- --warm-up-time 1 --measurement-time 3`
 //! Targets (this 2-core machine, release): RNE ≤ 1 µs, M(q) ≤ 1.5 µs,
@@ -13,7 +13,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector6;
 use puma_mpc::robot::{
-    load_urdf, puma560, DynamicsOptions, JointState, KinematicChain, Rk4Integrator, Robot,
+    load_urdf, puma560, Arm, DynamicsOptions, JointState, KinematicChain, Rk4Integrator,
     UrdfOptions, QN,
 };
 
@@ -122,8 +122,8 @@ fn chains(c: &mut Criterion) {
         "puma560",
         &KinematicChain::from_serial_arm(&puma560(), "puma560"),
     );
-    // What a run calls: the built-in kernels behind the Robot enum.
-    let robot = Robot::puma560();
+    // What a run calls: the built-in kernels behind the Arm enum.
+    let robot = Arm::puma560();
     let opts = DynamicsOptions::full();
     let q = Vector6::new(0.3, 0.9, -2.2, 0.4, 0.7, -1.1);
     let qd = Vector6::new(0.5, -0.3, 0.8, -1.2, 0.9, 1.5);

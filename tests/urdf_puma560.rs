@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector6;
 use puma_mpc::config::{self, Config};
 use puma_mpc::io::{read_numeric_table, TableSpec};
-use puma_mpc::robot::{puma560, DynamicsOptions, Friction, KinematicChain, Robot};
+use puma_mpc::robot::{puma560, Arm, DynamicsOptions, Friction, KinematicChain};
 
 fn root(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
@@ -22,7 +22,7 @@ fn names(prefix: &str, n: usize) -> Vec<String> {
     (1..=n).map(|j| format!("{prefix}{j}")).collect()
 }
 
-fn urdf_arm() -> Robot {
+fn urdf_arm() -> Arm {
     let mut c: Config = config::load(&root("experiments/puma560-urdf.toml")).unwrap();
     c.robot.urdf = Some(root("data/robots/puma560.urdf").display().to_string());
     config::robot(&c, "experiments/puma560-urdf.toml").unwrap()
@@ -115,7 +115,7 @@ fn urdf_puma_matches_the_built_in_inertia_forward_dynamics_and_pose() {
 /// read back, it is the built-in chain (joint names aside) to rounding.
 #[test]
 fn the_committed_urdf_is_the_built_in_table() {
-    let Robot::Chain(urdf) = urdf_arm() else {
+    let Arm::Chain(urdf) = urdf_arm() else {
         panic!("a URDF arm is a chain")
     };
     let built_in = KinematicChain::from_serial_arm(&puma560(), "puma560");

@@ -1,4 +1,4 @@
-//! The `[robot]` table made into a [`Robot`]: the built-in PUMA 560, or a
+//! The `[robot]` table made into an [`Arm`]: the built-in PUMA 560, or a
 //! URDF loaded, reduced to its chain and given the table's motor and
 //! friction parameters. A URDF is read once per process and per table (a
 //! `tune` grid builds hundreds of runs from one), and its SHA-256 is what a
@@ -9,10 +9,10 @@ use std::sync::{Arc, Mutex};
 use sha2::{Digest, Sha256};
 
 use super::{invalid, Config, ConfigError, JointValues, RobotConfig};
-use crate::robot::{urdf_from_str, Robot, UrdfOptions};
+use crate::robot::{urdf_from_str, Arm, UrdfOptions};
 
 /// Loaded arms, keyed by their table (without the hash): few per process.
-static LOADED: Mutex<Vec<(RobotConfig, Robot, String)>> = Mutex::new(Vec::new());
+static LOADED: Mutex<Vec<(RobotConfig, Arm, String)>> = Mutex::new(Vec::new());
 const CACHE_LEN: usize = 16;
 
 /// The SHA-256 of `bytes`, as lower-case hex.
@@ -25,12 +25,12 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 
 /// The arm of a configuration. Errors are one line naming `origin` and the
 /// field, or the URDF file and its element.
-pub fn robot(c: &Config, origin: &str) -> Result<Robot, ConfigError> {
+pub fn robot(c: &Config, origin: &str) -> Result<Arm, ConfigError> {
     load(&c.robot, origin).map(|(r, _)| r)
 }
 
 /// The arm and the URDF's SHA-256 (empty for the built-in arm).
-pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Robot, String), ConfigError> {
+pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Arm, String), ConfigError> {
     let Some(path) = &rc.urdf else {
         let stray = [
             ("robot.tip", rc.tip.is_some()),
@@ -50,7 +50,7 @@ pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Robot, String), ConfigErr
                     .into(),
             ));
         }
-        return Ok((Robot::puma560(), String::new()));
+        return Ok((Arm::puma560(), String::new()));
     };
     let key = RobotConfig {
         urdf_sha256: None,
@@ -88,7 +88,7 @@ pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Robot, String), ConfigErr
     Ok((robot, hash))
 }
 
-fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Robot, String), ConfigError> {
+fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Arm, String), ConfigError> {
     let bytes = std::fs::read(path).map_err(|e| ConfigError::Io {
         file: path.to_string(),
         reason: format!("cannot read the URDF (robot.urdf in {origin}): {e}"),
@@ -162,7 +162,7 @@ fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Robot, Strin
     chain
         .validate()
         .map_err(|e| invalid(origin, "robot", e.reason))?;
-    Ok((Robot::Chain(Arc::new(chain)), hash))
+    Ok((Arm::Chain(Arc::new(chain)), hash))
 }
 
 /// Writes the URDF's SHA-256 into the configuration (what a run records).

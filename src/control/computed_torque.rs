@@ -23,7 +23,7 @@
 use nalgebra::Vector6;
 use serde::{Deserialize, Serialize};
 
-use crate::robot::{CoulombModel, DynamicsOptions, Friction, Robot};
+use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction};
 
 /// Which velocity the friction compensation is evaluated at.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -60,7 +60,7 @@ impl Default for FrictionCompensation {
 /// compensates.
 #[derive(Clone, Debug)]
 pub struct ComputedTorque {
-    arm: Robot,
+    arm: Arm,
     /// Options for M and the rigid-body part of N (friction apart).
     options: DynamicsOptions,
     /// Viscous friction, if the model has it.
@@ -75,7 +75,7 @@ impl ComputedTorque {
     /// `coulomb` when `friction` is `Full`) as `compensation` says, with
     /// armature and gravity.
     pub fn new(
-        arm: Robot,
+        arm: Arm,
         friction: Friction,
         coulomb: CoulombModel,
         compensation: FrictionCompensation,
@@ -94,7 +94,7 @@ impl ComputedTorque {
     }
 
     /// The controller's model.
-    pub fn arm(&self) -> &Robot {
+    pub fn arm(&self) -> &Arm {
         &self.arm
     }
 
@@ -186,7 +186,7 @@ mod tests {
     fn with_a_matched_model_the_arm_accelerates_at_qdd_d_minus_u() {
         // The plant's own acceleration under τ is M⁻¹(τ − N) with the same
         // Coulomb ramp; it must equal q̈_d − u (relative rounding 1e-9).
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let ctc = ComputedTorque::new(
             arm.clone(),
             Friction::Full,
@@ -214,7 +214,7 @@ mod tests {
 
     #[test]
     fn at_rest_with_no_demand_it_holds_gravity() {
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let ctc = ComputedTorque::new(
             arm.clone(),
             Friction::Full,
@@ -230,7 +230,7 @@ mod tests {
     #[test]
     fn the_correction_is_subtracted_through_the_inertia() {
         // τ(u) − τ(0) = −M(q) u exactly (the law is affine in u).
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let ctc = ComputedTorque::new(
             arm.clone(),
             Friction::Viscous,
@@ -246,7 +246,7 @@ mod tests {
 
     #[test]
     fn friction_settings_change_only_the_friction_term() {
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let (q, qd, _, _) = state(3);
         let none = ComputedTorque::new(
             arm.clone(),
@@ -271,7 +271,7 @@ mod tests {
         // Coriolis and gravity at the estimate, viscous and Coulomb at q̇_d:
         // N_desired(q, q̇, q̇_d) = N_none(q, q̇) + B q̇_d + Tc(q̇_d), to
         // rounding (1e-12 relative to the torques, about 1e2 N·m).
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let none = ComputedTorque::new(
             arm.clone(),
             Friction::None,
@@ -305,7 +305,7 @@ mod tests {
 
     #[test]
     fn the_coulomb_gain_scales_only_the_coulomb_part() {
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let with_gain = |gain: f64| {
             ComputedTorque::new(
                 arm.clone(),

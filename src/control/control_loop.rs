@@ -46,7 +46,7 @@ use super::prediction::ReferencePreview;
 use super::torque::TorqueInput;
 use crate::qp::QpStatus;
 use crate::reference::RefPoint;
-use crate::robot::{CoulombModel, Friction, Robot};
+use crate::robot::{Arm, CoulombModel, Friction};
 
 /// Where the controller's error rate comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -71,7 +71,7 @@ pub struct ControlLoopSettings {
     /// How the error rate is obtained.
     pub estimation: Estimation,
     /// The controller's model of the arm.
-    pub model: Robot,
+    pub model: Arm,
     /// Which friction the computed torque compensates.
     pub model_friction: Friction,
     /// Its Coulomb treatment through q̇ = 0.

@@ -63,7 +63,7 @@ use super::error::MpcError;
 use super::model::N_JOINTS;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 use crate::reference::RefPoint;
-use crate::robot::{DynamicsOptions, Robot};
+use crate::robot::{Arm, DynamicsOptions};
 
 /// Maximum joint torques of the PUMA 560 [N·m], joint side: B. Armstrong,
 /// O. Khatib, J. Burdick, "The explicit dynamic model and inertial parameters
@@ -230,11 +230,11 @@ impl TorqueModel for ComputedTorque {
     }
 }
 
-/// A [`Robot`] with the dynamics options the inner loop uses.
+/// A [`Arm`] with the dynamics options the inner loop uses.
 #[derive(Clone, Debug)]
 pub struct ArmTorqueModel {
     /// The controller's arm.
-    pub arm: Robot,
+    pub arm: Arm,
     /// Which terms M and N have.
     pub options: DynamicsOptions,
 }
@@ -794,7 +794,7 @@ mod tests {
 
     fn model() -> ArmTorqueModel {
         ArmTorqueModel {
-            arm: crate::robot::Robot::puma560(),
+            arm: crate::robot::Arm::puma560(),
             options: DynamicsOptions::full(),
         }
     }

@@ -1,4 +1,4 @@
-//! The PUMA 560 (or any [`Robot`]) as the virtual robot's plant: the
+//! The PUMA 560 (or any [`Arm`]) as the virtual robot's plant: the
 //! plant of `simulate` ([`crate::sim::plant::Plant`]) — RK4 sub-steps inside
 //! each period with the torque held, viscous friction and the plant's
 //! Coulomb law (the ramp by default, or any `[plant] coulomb`), armature,
@@ -14,7 +14,7 @@
 use nalgebra::Vector6;
 
 use super::plant::VirtualPlant;
-use crate::robot::{CoulombModel, DynamicsOptions, Friction, Robot};
+use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction};
 use crate::sim::plant::Plant;
 
 /// Natural frequency of the holding law, rad/s.
@@ -30,7 +30,7 @@ pub struct ArmPlant {
 impl ArmPlant {
     /// `arm` at rest at `q0` with the full friction model and the default
     /// Coulomb ramp, integrated with sub-steps of at most `substep` s.
-    pub fn new(arm: Robot, q0: Vector6<f64>, substep: f64) -> Self {
+    pub fn new(arm: Arm, q0: Vector6<f64>, substep: f64) -> Self {
         Self::from_plant(Plant::new(
             arm,
             Friction::Full,
@@ -51,7 +51,7 @@ impl ArmPlant {
     }
 
     /// The arm.
-    pub fn arm(&self) -> &Robot {
+    pub fn arm(&self) -> &Arm {
         self.plant.arm()
     }
 }

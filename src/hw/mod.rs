@@ -8,7 +8,7 @@
 //! | `link.rs` | the `Robot` trait, link errors, the controller's counters |
 //! | `udp.rs` | `UdpRobot`: the protocol over a UDP socket |
 //! | `session.rs` | the robot's side of a session, clock- and socket-free |
-//! | `arm_plant.rs` | the PUMA 560 (any `Robot`) as the virtual robot's plant |
+//! | `arm_plant.rs` | the PUMA 560 (any `Arm`) as the virtual robot's plant |
 //! | `plant.rs` | what the virtual robot needs of a plant |
 //! | `realtime.rs` | the `run-hw` loop over the `Robot` trait |
 //! | `deadline.rs` | which answers were late: the clock-offset estimate and the robot's STATUS bits |

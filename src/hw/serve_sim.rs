@@ -616,7 +616,7 @@ pub fn puma_plant(
     }
     let arm = match plant {
         Some(c) => crate::sim::closed_loop::plant_arm(c),
-        None => crate::robot::Robot::puma560().with_payload(payload_kg, nalgebra::Vector3::zeros()),
+        None => crate::robot::Arm::puma560().with_payload(payload_kg, nalgebra::Vector3::zeros()),
     };
     let (lo, hi) = arm.joint_limits();
     for j in 0..6 {

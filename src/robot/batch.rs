@@ -14,8 +14,8 @@ use std::fmt;
 use std::io::Write;
 use std::path::Path;
 
+use super::arm_model::Arm;
 use super::dynamics::DynamicsOptions;
-use super::model::Robot;
 use crate::io::{
     read_numeric_table, write_atomically, CsvTableWriter, InputError, NumericTable, OutputError,
     TableSpec,
@@ -91,7 +91,7 @@ pub struct QuantityTable {
 /// [`Quantity::input_spec`]). `opts` applies to torque (all fields) and
 /// inertia (armature only).
 pub fn evaluate(
-    arm: &Robot,
+    arm: &Arm,
     table: &NumericTable,
     quantity: Quantity,
     opts: &DynamicsOptions,
@@ -163,7 +163,7 @@ pub fn write_quantity_table<W: Write>(
 /// to `output` (atomically) or, when `None`, to `stdout`. Returns the number
 /// of rows. The input is read and checked whole before anything is written.
 pub fn run_dynamics<W: Write>(
-    arm: &Robot,
+    arm: &Arm,
     input: &Path,
     output: Option<&Path>,
     stdout: W,

@@ -20,18 +20,18 @@
 //! recursions use.
 
 pub mod arm;
+pub mod arm_model;
 pub mod batch;
 pub mod chain;
 pub mod dynamics;
 pub mod integrate;
-pub mod model;
 pub mod trajectory;
 pub mod urdf;
 
 pub use arm::{puma560, ArmError, Link, SerialArm, QN, QR, QS, QZ};
+pub use arm_model::Arm;
 pub use chain::{ChainError, ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
 pub use dynamics::{DynamicsOptions, Friction};
 pub use integrate::{CoulombModel, JointState, Rk4Integrator};
-pub use model::Robot;
 pub use trajectory::QuinticMove;
 pub use urdf::{load_urdf, urdf_from_str, LoadedUrdf, UrdfError, UrdfOptions};

@@ -293,7 +293,7 @@ impl<'a> Reducer<'a> {
                 ));
             }
         };
-        for (name, _) in &opts.locked {
+        for name in opts.locked.keys() {
             if !joint_names.contains_key(name.as_str()) {
                 return Err(format!(
                     "robot.locked names joint '{name}', which this URDF does not have"
@@ -584,14 +584,12 @@ impl<'a> Reducer<'a> {
             }
         }
         // A joint with nothing after it moves nothing: M(q) is singular.
-        for (b, (link, _)) in bodies.iter().enumerate().rev() {
-            if bodies[b..].iter().any(|(_, has)| *has) {
-                break;
-            }
+        let moves_nothing = (0..bodies.len()).find(|&b| bodies[b..].iter().all(|(_, has)| !has));
+        if let Some(b) = moves_nothing {
             return Err(format!(
-                "link '{link}' (moved by joint '{}') has no <inertial>, nor does any link after \
+                "link '{}' (moved by joint '{}') has no <inertial>, nor does any link after \
                  it: the joint would move nothing",
-                joints[b].name
+                bodies[b].0, joints[b].name
             ));
         }
         let chain = KinematicChain {

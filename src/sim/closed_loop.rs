@@ -43,7 +43,7 @@ use crate::control::outer_loops::OuterLoopSettings;
 use crate::control::torque::{TorqueConstraintKind, TorqueLimits};
 use crate::qp::QpSettings;
 use crate::reference::{Reference, ReferenceError};
-use crate::robot::{CoulombModel, Friction, Robot};
+use crate::robot::{Arm, CoulombModel, Friction};
 
 /// A tracking error beyond this (rad) on any joint ends a run as diverged.
 pub const DIVERGENCE_ERROR: f64 = std::f64::consts::PI;
@@ -84,14 +84,14 @@ fn model_coulomb(c: &Config) -> CoulombModel {
 /// `config::validate` loads it first (and caches a URDF's chain), so for a
 /// validated configuration this cannot fail; an unvalidated one with an
 /// unreadable URDF is a caller's bug.
-pub fn configured_arm(c: &Config) -> Robot {
+pub fn configured_arm(c: &Config) -> Arm {
     crate::config::robot(c, "configuration")
         .unwrap_or_else(|e| panic!("the configuration was not validated: {e}"))
 }
 
 /// The simulated arm: the configured arm (the PUMA 560 by default) with the plant's inertia scale, friction
 /// scales and payload.
-pub fn plant_arm(c: &Config) -> Robot {
+pub fn plant_arm(c: &Config) -> Arm {
     let p = &c.plant;
     configured_arm(c)
         .with_scaled_inertia(p.inertia_scale)
@@ -101,7 +101,7 @@ pub fn plant_arm(c: &Config) -> Robot {
 
 /// The plant's Coulomb law of a configuration, scaled to `arm` at rest at
 /// `q0` (LuGre's σ0 and σ1 depend on both).
-pub fn plant_friction(c: &Config, arm: &Robot, q0: &Vector6<f64>) -> PlantFriction {
+pub fn plant_friction(c: &Config, arm: &Arm, q0: &Vector6<f64>) -> PlantFriction {
     let p = &c.plant;
     let band = p.coulomb_band;
     match p.coulomb {
@@ -145,7 +145,7 @@ pub fn build_plant(c: &Config, q0: Vector6<f64>) -> Plant {
 
 /// The controller's model: the PUMA 560 with scaled inertia and the payload
 /// the controller believes in.
-pub fn model_arm(c: &Config) -> Robot {
+pub fn model_arm(c: &Config) -> Arm {
     configured_arm(c)
         .with_scaled_inertia(c.model.inertia_scale)
         .with_payload(c.model.payload_mass, Vector3::from(c.model.payload_offset))

@@ -36,7 +36,7 @@
 
 use nalgebra::Vector6;
 
-use crate::robot::{CoulombModel, Robot};
+use crate::robot::{Arm, CoulombModel};
 
 /// The plant's Coulomb law.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,7 +78,7 @@ impl LuGre {
     /// deflection `presliding` [rad] at the Coulomb level, presliding damping
     /// ratio `damping` at the joint inertia `M_jj(q0)`.
     pub fn scaled(
-        arm: &Robot,
+        arm: &Arm,
         q0: &Vector6<f64>,
         presliding: f64,
         damping: f64,
@@ -171,7 +171,7 @@ mod tests {
     use crate::robot::QZ;
 
     fn lugre() -> LuGre {
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         LuGre::scaled(&arm, &Vector6::from(QZ), 1e-4, 0.5, 1.5, 0.01)
     }
 
@@ -180,7 +180,7 @@ mod tests {
         // At ż = 0 the force is σ0·z_ss = g(v)·sign(v) in exact arithmetic;
         // 1e-6 relative to the level allows the rounding of z_ss = g/σ0.
         let l = lugre();
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         for j in 0..6 {
             for &v in &[-1.0, -0.05, -0.01, -1e-3, 1e-4, 2e-3, 0.01, 0.3, 2.0] {
                 let stribeck = CoulombModel::Stribeck {
@@ -220,7 +220,7 @@ mod tests {
     fn lugre_is_scaled_to_each_joint() {
         // σ0·z_c is the mean Coulomb level; the presliding mode's damping
         // ratio σ1 / (2√(σ0 M_jj)) is the one asked for.
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let l = lugre();
         let m = arm.inertia(&Vector6::from(QZ), true);
         for j in 0..6 {

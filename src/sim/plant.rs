@@ -15,7 +15,7 @@ use rand_distr::StandardNormal;
 use super::friction::{static_levels, LuGre, PlantFriction};
 use crate::config::{DisturbanceConfig, DisturbanceKind, NoiseConfig};
 use crate::robot::dynamics::solve_spd;
-use crate::robot::{DynamicsOptions, Friction, JointState, Robot};
+use crate::robot::{Arm, DynamicsOptions, Friction, JointState};
 
 /// Most velocity-reversal events located inside one RK4 sub-step of a
 /// stick-slip plant; past it the sub-step is accepted as integrated (a bound
@@ -28,7 +28,7 @@ const MAX_LUGRE_SPLIT: usize = 256;
 /// The "true" arm of a simulation.
 #[derive(Clone, Debug)]
 pub struct Plant {
-    arm: Robot,
+    arm: Arm,
     /// M and the smooth part of N: viscous (or no) friction, armature,
     /// gravity; Coulomb is the law's.
     smooth: DynamicsOptions,
@@ -73,7 +73,7 @@ impl Plant {
     /// is `Full`), armature and gravity, at rest at `q0`, integrated with
     /// RK4 steps of at most `plant_step` seconds.
     pub fn new(
-        arm: Robot,
+        arm: Arm,
         friction: Friction,
         coulomb: impl Into<PlantFriction>,
         plant_step: f64,
@@ -153,7 +153,7 @@ impl Plant {
     }
 
     /// The arm being simulated.
-    pub fn arm(&self) -> &Robot {
+    pub fn arm(&self) -> &Arm {
         &self.arm
     }
 
@@ -609,7 +609,7 @@ mod tests {
 
     #[test]
     fn holding_gravity_keeps_the_arm_still() {
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
         let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         let g = arm.gravity_load(&q0);
@@ -623,7 +623,7 @@ mod tests {
     #[test]
     fn a_disturbance_acts_against_the_motors() {
         // τ = g + τ_d: the disturbance cancels the extra torque exactly.
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::from(QZ);
         let td = Vector6::new(5.0, -3.0, 2.0, 0.5, -0.5, 0.2);
         let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
@@ -643,7 +643,7 @@ mod tests {
         // One second of a torque-driven motion with the default 1 ms step
         // against 0.1 ms: RK4 with error ∝ step⁴ agrees to well under a
         // microradian, which justifies the default plant step.
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::from(QZ);
         let tau = arm.gravity_load(&q0) + Vector6::new(20.0, 30.0, 10.0, 2.0, 2.0, 1.0);
         let mut fine = Plant::new(
@@ -713,7 +713,7 @@ mod tests {
     }
 
     fn laws() -> Vec<(&'static str, PlantFriction)> {
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::from(QZ);
         vec![
             ("ramp", CoulombModel::DEFAULT.into()),
@@ -798,7 +798,7 @@ mod tests {
         // Gravity held plus 0.9 (then 1.1) of joint 2's static level
         // 1.5·|G|Tc⁺ on joint 2, nothing else: held for 1 s exactly, then
         // released in the direction of the push.
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
@@ -826,7 +826,7 @@ mod tests {
         // Joint 4 spun up at 0.5 rad/s with gravity held: kinetic friction
         // brakes it; at the located reversal it sticks (|G|Tc < Fs) and stays
         // stopped, its rate exactly 0, with no chatter afterwards.
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::from(QZ);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
@@ -851,7 +851,7 @@ mod tests {
         // Gravity held exactly, the arm at rest: kinetic energy must stay at
         // rounding level for 2 s under each law (a law that chatters or
         // creeps at rest would show up here).
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
         for (name, law) in laws() {
             for h in [0.01, 0.001] {
@@ -880,7 +880,7 @@ mod tests {
         // slides the bristles sit at their steady deflection, so the friction
         // is the Stribeck curve at the joint's rate (1 % allows the
         // relaxation still going on as the rate grows).
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::from(QZ);
         let l = LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01);
         let mut plant = Plant::new(
@@ -907,7 +907,7 @@ mod tests {
         // With a 3 ms delay at h = 10 ms the plant sees the previous torque
         // for 3 ms, then the new one: the same as an undelayed plant driven
         // by the two torques over 3 ms and 7 ms (rounding: 1e-12 rad).
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::from(QZ);
         let g = arm.gravity_load(&q0);
         let kick = g + Vector6::new(20.0, 0.0, 5.0, 0.0, 0.0, 1.0);
@@ -934,7 +934,7 @@ mod tests {
 
     #[test]
     fn torque_noise_is_seeded_and_of_its_size() {
-        let arm = crate::robot::Robot::puma560();
+        let arm = crate::robot::Arm::puma560();
         let q0 = Vector6::from(QZ);
         let make = |seed| {
             Plant::new(

@@ -223,10 +223,10 @@ impl KinematicChain {
         let fr = Frames::new(self, q);
         let mut rot = Matrix3::identity();
         let mut pos = Vector3::zeros();
-        for i in 0..n {
-            pos += rot * fr.trans[i];
-            rot *= fr.rot[i];
-            out[i] = pos;
+        for ((point, r), t) in out.iter_mut().zip(&fr.rot).zip(&fr.trans).take(n) {
+            pos += rot * t;
+            rot *= r;
+            *point = pos;
         }
         out[n] = pos + rot * Vector3::from(self.tool.fixed_view::<3, 1>(0, 3));
     }
@@ -435,6 +435,12 @@ mod tests {
             let t = chain.fkine(&q);
             let want = arm.fkine(&vq);
             assert!((t - want).amax() <= 1e-12);
+            // The last drawn point is the tip (the PUMA's tool is at the
+            // wrist centre's offset, so the points are distinct).
+            let mut points = [Vector3::zeros(); 7];
+            chain.joint_origins(&q, &mut points);
+            let tip = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+            assert!((points[6] - tip).amax() <= 1e-12);
         }
         let mut g = [0.0; 6];
         chain.gravity_into(&QN, &mut g);

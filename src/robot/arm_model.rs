@@ -1,12 +1,12 @@
-//! [`Robot`]: the arm a run uses, either the built-in DH table (the PUMA 560,
+//! [`Arm`]: the arm a run uses, either the built-in DH table (the PUMA 560,
 //! with its own fixed-size kernels, unchanged) or a [`KinematicChain`]
-//! (from a URDF). Everything above `robot/` holds a `Robot`, never a
+//! (from a URDF). Everything above `robot/` holds an `Arm`, never a
 //! `SerialArm` or a chain directly, so an arm is a value chosen at run time.
 //!
 //! Two views: slices of length n (`*_into`, any n) for the tools that work
 //! on any arm, and `Vector6` (`rne`, `inertia`, …) for the controller and
 //! plant, which drive six joints so far; the `Vector6` methods need
-//! `dof() == 6`, which [`Robot::require_six`] checks where a run is set up.
+//! `dof() == 6`, which [`Arm::require_six`] checks where a run is set up.
 
 use std::sync::Arc;
 
@@ -17,49 +17,52 @@ use super::chain::KinematicChain;
 use super::dynamics::{DynamicsOptions, Friction};
 
 /// The arm: the built-in DH table or a chain from a URDF.
+// The DH table stays inline: the built-in arm's kernels run without a
+// pointer chase, and an `Arm` is cloned only when a run is set up.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
-pub enum Robot {
+pub enum Arm {
     /// A six-joint standard-DH table (the built-in PUMA 560).
     Dh(SerialArm),
     /// A chain of 1 to [`super::MAX_JOINTS`] joints, shared (it is not `Copy`).
     Chain(Arc<KinematicChain>),
 }
 
-impl Robot {
+impl Arm {
     /// The built-in PUMA 560.
-    pub fn puma560() -> Robot {
-        Robot::Dh(SerialArm::puma560())
+    pub fn puma560() -> Arm {
+        Arm::Dh(SerialArm::puma560())
     }
 
     /// Number of joints n.
     pub fn dof(&self) -> usize {
         match self {
-            Robot::Dh(arm) => arm.links.len(),
-            Robot::Chain(c) => c.dof(),
+            Arm::Dh(arm) => arm.links.len(),
+            Arm::Chain(c) => c.dof(),
         }
     }
 
     /// Short name: `puma560`, or the URDF's robot name.
     pub fn name(&self) -> &str {
         match self {
-            Robot::Dh(_) => "puma560",
-            Robot::Chain(c) => &c.name,
+            Arm::Dh(_) => "puma560",
+            Arm::Chain(c) => &c.name,
         }
     }
 
     /// Joint names, base to tip (`joint1..` for the DH table).
     pub fn joint_names(&self) -> Vec<String> {
         match self {
-            Robot::Dh(arm) => (1..=arm.links.len()).map(|j| format!("joint{j}")).collect(),
-            Robot::Chain(c) => c.joints.iter().map(|j| j.name.clone()).collect(),
+            Arm::Dh(arm) => (1..=arm.links.len()).map(|j| format!("joint{j}")).collect(),
+            Arm::Chain(c) => c.joints.iter().map(|j| j.name.clone()).collect(),
         }
     }
 
     /// Position limits `[lower, upper]` of joint j.
     pub fn limit(&self, j: usize) -> [f64; 2] {
         match self {
-            Robot::Dh(arm) => arm.links[j].qlim,
-            Robot::Chain(c) => c.joints[j].limits,
+            Arm::Dh(arm) => arm.links[j].qlim,
+            Arm::Chain(c) => c.joints[j].limits,
         }
     }
 
@@ -67,40 +70,40 @@ impl Robot {
     /// table carries no torque limits, the configuration does).
     pub fn effort(&self, j: usize) -> f64 {
         match self {
-            Robot::Dh(_) => f64::INFINITY,
-            Robot::Chain(c) => c.joints[j].effort,
+            Arm::Dh(_) => f64::INFINITY,
+            Arm::Chain(c) => c.joints[j].effort,
         }
     }
 
     /// Velocity limit of joint j (infinite when unknown).
     pub fn velocity_limit(&self, j: usize) -> f64 {
         match self {
-            Robot::Dh(_) => f64::INFINITY,
-            Robot::Chain(c) => c.joints[j].velocity,
+            Arm::Dh(_) => f64::INFINITY,
+            Arm::Chain(c) => c.joints[j].velocity,
         }
     }
 
     /// Joint-side Coulomb levels `(Tc⁺, Tc⁻)` of joint j (Tc⁻ ≤ 0).
     pub fn joint_coulomb(&self, j: usize) -> (f64, f64) {
         match self {
-            Robot::Dh(arm) => arm.links[j].joint_coulomb(),
-            Robot::Chain(c) => (c.joints[j].coulomb_pos, c.joints[j].coulomb_neg),
+            Arm::Dh(arm) => arm.links[j].joint_coulomb(),
+            Arm::Chain(c) => (c.joints[j].coulomb_pos, c.joints[j].coulomb_neg),
         }
     }
 
     /// Joint-side viscous coefficient of joint j.
     pub fn joint_viscous(&self, j: usize) -> f64 {
         match self {
-            Robot::Dh(arm) => arm.links[j].joint_viscous(),
-            Robot::Chain(c) => c.joints[j].viscous,
+            Arm::Dh(arm) => arm.links[j].joint_viscous(),
+            Arm::Chain(c) => c.joints[j].viscous,
         }
     }
 
     /// The chain, when the arm is one.
     pub fn chain(&self) -> Option<&KinematicChain> {
         match self {
-            Robot::Dh(_) => None,
-            Robot::Chain(c) => Some(c),
+            Arm::Dh(_) => None,
+            Arm::Chain(c) => Some(c),
         }
     }
 
@@ -131,32 +134,32 @@ impl Robot {
         tau: &mut [f64],
     ) {
         match self {
-            Robot::Dh(arm) => {
+            Arm::Dh(arm) => {
                 let t = arm.rne(&v6(q), &v6(qd), &v6(qdd), opts);
                 tau.copy_from_slice(t.as_slice());
             }
-            Robot::Chain(c) => c.rne_into(q, qd, qdd, opts, tau),
+            Arm::Chain(c) => c.rne_into(q, qd, qdd, opts, tau),
         }
     }
 
     /// M(q) into `m` (n², row-major).
     pub fn inertia_into(&self, q: &[f64], armature: bool, m: &mut [f64]) {
         match self {
-            Robot::Dh(arm) => {
+            Arm::Dh(arm) => {
                 let mm = arm.inertia(&v6(q), armature);
                 for (k, v) in m.iter_mut().enumerate() {
                     *v = mm[(k / 6, k % 6)];
                 }
             }
-            Robot::Chain(c) => c.inertia_into(q, armature, m),
+            Arm::Chain(c) => c.inertia_into(q, armature, m),
         }
     }
 
     /// g(q) into `g`.
     pub fn gravity_into(&self, q: &[f64], g: &mut [f64]) {
         match self {
-            Robot::Dh(arm) => g.copy_from_slice(arm.gravity_load(&v6(q)).as_slice()),
-            Robot::Chain(c) => c.gravity_into(q, g),
+            Arm::Dh(arm) => g.copy_from_slice(arm.gravity_load(&v6(q)).as_slice()),
+            Arm::Chain(c) => c.gravity_into(q, g),
         }
     }
 
@@ -170,19 +173,19 @@ impl Robot {
         qdd: &mut [f64],
     ) {
         match self {
-            Robot::Dh(arm) => {
+            Arm::Dh(arm) => {
                 let a = arm.forward_dynamics(&v6(q), &v6(qd), &v6(tau), opts);
                 qdd.copy_from_slice(a.as_slice());
             }
-            Robot::Chain(c) => c.forward_dynamics_into(q, qd, tau, opts, qdd),
+            Arm::Chain(c) => c.forward_dynamics_into(q, qd, tau, opts, qdd),
         }
     }
 
     /// Tip pose at q (homogeneous 4×4).
     pub fn fkine_slice(&self, q: &[f64]) -> Matrix4<f64> {
         match self {
-            Robot::Dh(arm) => arm.fkine(&v6(q)),
-            Robot::Chain(c) => c.fkine(q),
+            Arm::Dh(arm) => arm.fkine(&v6(q)),
+            Arm::Chain(c) => c.fkine(q),
         }
     }
 
@@ -197,8 +200,8 @@ impl Robot {
         opts: &DynamicsOptions,
     ) -> Vector6<f64> {
         match self {
-            Robot::Dh(arm) => arm.rne(q, qd, qdd, opts),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => arm.rne(q, qd, qdd, opts),
+            Arm::Chain(c) => {
                 let mut t = Vector6::zeros();
                 c.rne_into(
                     q.as_slice(),
@@ -215,8 +218,8 @@ impl Robot {
     /// M(q) (six joints).
     pub fn inertia(&self, q: &Vector6<f64>, armature: bool) -> Matrix6<f64> {
         match self {
-            Robot::Dh(arm) => arm.inertia(q, armature),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => arm.inertia(q, armature),
+            Arm::Chain(c) => {
                 // Symmetric: the row-major slice is also column-major.
                 let mut m = Matrix6::zeros();
                 c.inertia_into(q.as_slice(), armature, m.as_mut_slice());
@@ -228,8 +231,8 @@ impl Robot {
     /// g(q) (six joints).
     pub fn gravity_load(&self, q: &Vector6<f64>) -> Vector6<f64> {
         match self {
-            Robot::Dh(arm) => arm.gravity_load(q),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => arm.gravity_load(q),
+            Arm::Chain(c) => {
                 let mut g = Vector6::zeros();
                 c.gravity_into(q.as_slice(), g.as_mut_slice());
                 g
@@ -245,8 +248,8 @@ impl Robot {
         opts: &DynamicsOptions,
     ) -> Vector6<f64> {
         match self {
-            Robot::Dh(arm) => arm.nonlinear_torque(q, qd, opts),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => arm.nonlinear_torque(q, qd, opts),
+            Arm::Chain(c) => {
                 let mut n = Vector6::zeros();
                 c.nonlinear_into(q.as_slice(), qd.as_slice(), opts, n.as_mut_slice());
                 n
@@ -262,8 +265,8 @@ impl Robot {
         opts: &DynamicsOptions,
     ) -> (Matrix6<f64>, Vector6<f64>) {
         match self {
-            Robot::Dh(arm) => arm.inertia_and_nonlinear(q, qd, opts),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => arm.inertia_and_nonlinear(q, qd, opts),
+            Arm::Chain(c) => {
                 let mut m = Matrix6::zeros();
                 let mut n = Vector6::zeros();
                 c.inertia_and_nonlinear_into(
@@ -287,8 +290,8 @@ impl Robot {
         opts: &DynamicsOptions,
     ) -> Vector6<f64> {
         match self {
-            Robot::Dh(arm) => arm.forward_dynamics(q, qd, tau, opts),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => arm.forward_dynamics(q, qd, tau, opts),
+            Arm::Chain(c) => {
                 let mut a = Vector6::zeros();
                 c.forward_dynamics_into(
                     q.as_slice(),
@@ -305,8 +308,8 @@ impl Robot {
     /// Joint-side friction torque of the chosen terms (six joints).
     pub fn friction_torque(&self, qd: &Vector6<f64>, friction: Friction) -> Vector6<f64> {
         match self {
-            Robot::Dh(arm) => arm.friction_torque(qd, friction),
-            Robot::Chain(_) => {
+            Arm::Dh(arm) => arm.friction_torque(qd, friction),
+            Arm::Chain(_) => {
                 let mut t = Vector6::zeros();
                 for j in 0..6 {
                     let v = qd[j];
@@ -340,8 +343,8 @@ impl Robot {
     /// Joint-side armature per joint (six joints).
     pub fn armature(&self) -> Vector6<f64> {
         match self {
-            Robot::Dh(arm) => arm.armature(),
-            Robot::Chain(c) => Vector6::from_fn(|j, _| c.joints[j].armature),
+            Arm::Dh(arm) => arm.armature(),
+            Arm::Chain(c) => Vector6::from_fn(|j, _| c.joints[j].armature),
         }
     }
 
@@ -349,10 +352,10 @@ impl Robot {
 
     /// The same arm carrying a point mass at `offset` in the tip frame,
     /// merged into the last body.
-    pub fn with_payload(&self, mass_kg: f64, offset: Vector3<f64>) -> Robot {
+    pub fn with_payload(&self, mass_kg: f64, offset: Vector3<f64>) -> Arm {
         match self {
-            Robot::Dh(arm) => Robot::Dh(arm.with_payload(mass_kg, offset)),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => Arm::Dh(arm.with_payload(mass_kg, offset)),
+            Arm::Chain(c) => {
                 if mass_kg == 0.0 {
                     return self.clone();
                 }
@@ -372,16 +375,16 @@ impl Robot {
                 last.inertia += shift(last.mass, last.com - com) + shift(mass_kg, at - com);
                 last.mass = total;
                 last.com = com;
-                Robot::Chain(Arc::new(chain))
+                Arm::Chain(Arc::new(chain))
             }
         }
     }
 
     /// Every body's mass and inertia multiplied by `factor`.
-    pub fn with_scaled_inertia(&self, factor: f64) -> Robot {
+    pub fn with_scaled_inertia(&self, factor: f64) -> Arm {
         match self {
-            Robot::Dh(arm) => Robot::Dh(arm.with_scaled_inertia(factor)),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => Arm::Dh(arm.with_scaled_inertia(factor)),
+            Arm::Chain(c) => {
                 if factor == 1.0 {
                     return self.clone();
                 }
@@ -390,16 +393,16 @@ impl Robot {
                     j.mass *= factor;
                     j.inertia *= factor;
                 }
-                Robot::Chain(Arc::new(chain))
+                Arm::Chain(Arc::new(chain))
             }
         }
     }
 
     /// Coulomb levels scaled by `coulomb[j]`, viscous by `viscous[j]`.
-    pub fn with_scaled_friction(&self, coulomb: [f64; 6], viscous: [f64; 6]) -> Robot {
+    pub fn with_scaled_friction(&self, coulomb: [f64; 6], viscous: [f64; 6]) -> Arm {
         match self {
-            Robot::Dh(arm) => Robot::Dh(arm.with_scaled_friction(coulomb, viscous)),
-            Robot::Chain(c) => {
+            Arm::Dh(arm) => Arm::Dh(arm.with_scaled_friction(coulomb, viscous)),
+            Arm::Chain(c) => {
                 if coulomb == [1.0; 6] && viscous == [1.0; 6] {
                     return self.clone();
                 }
@@ -409,21 +412,21 @@ impl Robot {
                     joint.coulomb_neg *= coulomb[j];
                     joint.viscous *= viscous[j];
                 }
-                Robot::Chain(Arc::new(chain))
+                Arm::Chain(Arc::new(chain))
             }
         }
     }
 }
 
-impl From<SerialArm> for Robot {
-    fn from(arm: SerialArm) -> Robot {
-        Robot::Dh(arm)
+impl From<SerialArm> for Arm {
+    fn from(arm: SerialArm) -> Arm {
+        Arm::Dh(arm)
     }
 }
 
-impl From<KinematicChain> for Robot {
-    fn from(chain: KinematicChain) -> Robot {
-        Robot::Chain(Arc::new(chain))
+impl From<KinematicChain> for Arm {
+    fn from(chain: KinematicChain) -> Arm {
+        Arm::Chain(Arc::new(chain))
     }
 }
 
