@@ -99,6 +99,16 @@ impl Arm {
         }
     }
 
+    /// The arm as a chain: itself for a URDF arm, the DH table converted
+    /// (same kinematics and dynamics to rounding) for the built-in one. For
+    /// the tools that draw or walk any arm the same way.
+    pub fn to_chain(&self) -> KinematicChain {
+        match self {
+            Arm::Dh(arm) => KinematicChain::from_serial_arm(arm, "puma560"),
+            Arm::Chain(c) => (**c).clone(),
+        }
+    }
+
     /// The chain, when the arm is one.
     pub fn chain(&self) -> Option<&KinematicChain> {
         match self {
