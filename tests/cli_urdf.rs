@@ -10,19 +10,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use puma_mpc::io::{read_numeric_table, read_numeric_table_from, TableSpec};
+use puma_mpc::robot::batch::{joint_names as names, matrix_names};
 
 fn root(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
-
-fn names(prefix: &str, n: usize) -> Vec<String> {
-    (1..=n).map(|j| format!("{prefix}{j}")).collect()
-}
-
-fn matrix_names(prefix: &str, n: usize) -> Vec<String> {
-    (1..=n)
-        .flat_map(|i| (1..=n).map(move |j| format!("{prefix}{i}{j}")))
-        .collect()
 }
 
 fn puma(args: &[&str]) -> Output {

@@ -12,14 +12,11 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector6;
 use puma_mpc::config::{self, Config};
 use puma_mpc::io::{read_numeric_table, TableSpec};
+use puma_mpc::robot::batch::joint_names as names;
 use puma_mpc::robot::{puma560, Arm, DynamicsOptions, Friction, KinematicChain};
 
 fn root(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
-
-fn names(prefix: &str, n: usize) -> Vec<String> {
-    (1..=n).map(|j| format!("{prefix}{j}")).collect()
 }
 
 fn urdf_arm() -> Arm {

@@ -12,20 +12,11 @@
 use std::path::{Path, PathBuf};
 
 use puma_mpc::io::{read_numeric_table, NumericTable, TableSpec};
+use puma_mpc::robot::batch::{joint_names as names, matrix_names};
 use puma_mpc::robot::{load_urdf, DynamicsOptions, KinematicChain, UrdfOptions};
 
 fn root(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
-
-fn names(prefix: &str, n: usize) -> Vec<String> {
-    (1..=n).map(|j| format!("{prefix}{j}")).collect()
-}
-
-fn matrix_names(prefix: &str, n: usize) -> Vec<String> {
-    (1..=n)
-        .flat_map(|i| (1..=n).map(move |j| format!("{prefix}{i}{j}")))
-        .collect()
 }
 
 struct Fixture {

@@ -111,6 +111,24 @@ pub fn puma560() -> SerialArm {
     SerialArm::puma560()
 }
 
+/// A body `(mass, com, inertia about com)` with a point mass `m` at `at`
+/// added (same frame): combined mass, combined centre of mass, and the
+/// inertia about it by the parallel-axis theorem. The caller ensures the
+/// combined mass is positive.
+pub(crate) fn add_point_mass(
+    mass: f64,
+    com: Vector3<f64>,
+    inertia: Matrix3<f64>,
+    m: f64,
+    at: Vector3<f64>,
+) -> (f64, Vector3<f64>, Matrix3<f64>) {
+    let total = mass + m;
+    let c = (com * mass + at * m) / total;
+    // Parallel axis: I_about_c = I_own + m (|d|² 1 − d dᵀ), d = own − c.
+    let shift = |m: f64, d: Vector3<f64>| (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * m;
+    (total, c, inertia + shift(mass, com - c) + shift(m, at - c))
+}
+
 /// Why a [`SerialArm`] is not physically meaningful (see
 /// [`SerialArm::validate`]).
 #[derive(Clone, Debug, PartialEq)]
@@ -263,13 +281,8 @@ impl SerialArm {
         if total <= 0.0 || !total.is_finite() {
             return arm;
         }
-        let com = (link.com * link.mass + offset_in_flange * mass_kg) / total;
-        // Parallel axis: I_about_c = I_own + m (|d|² 1 − d dᵀ), d = own − c.
-        let shift =
-            |m: f64, d: Vector3<f64>| (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * m;
-        link.inertia += shift(link.mass, link.com - com) + shift(mass_kg, offset_in_flange - com);
-        link.mass = total;
-        link.com = com;
+        (link.mass, link.com, link.inertia) =
+            add_point_mass(link.mass, link.com, link.inertia, mass_kg, offset_in_flange);
         arm
     }
 

@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
 
-use super::arm::SerialArm;
+use super::arm::{add_point_mass, SerialArm};
 use super::chain::KinematicChain;
 use super::dynamics::{DynamicsOptions, Friction};
 
@@ -378,13 +378,8 @@ impl Arm {
                 if total <= 0.0 || !total.is_finite() {
                     return self.clone();
                 }
-                let com = (last.com * last.mass + at * mass_kg) / total;
-                let shift = |m: f64, d: Vector3<f64>| {
-                    (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * m
-                };
-                last.inertia += shift(last.mass, last.com - com) + shift(mass_kg, at - com);
-                last.mass = total;
-                last.com = com;
+                (last.mass, last.com, last.inertia) =
+                    add_point_mass(last.mass, last.com, last.inertia, mass_kg, at);
                 Arm::Chain(Arc::new(chain))
             }
         }
