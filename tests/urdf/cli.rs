@@ -3,7 +3,7 @@
 //! on the UR5, and the one-line errors of a bad URDF (exit 2, naming the
 //! element, nothing written).
 //!
-//! Tolerance: 1e-9·max(1, |ref|), as tests/urdf_reference.rs (the CLI
+//! Tolerance: 1e-9·max(1, |ref|), as tests/urdf/reference.rs (the CLI
 //! writes 17 significant digits, so it adds no rounding of its own).
 
 use std::path::{Path, PathBuf};
