@@ -1,9 +1,10 @@
 //! No input makes the parsers panic, and every rejection is one line that
 //! names its place: property tests of the reference CSV reader, the TOML
-//! configuration, the tune grid file and the UDP decoder, each on 10 000
+//! configuration, the tune grid file, the scenario file, the URDF loader
+//! and the UDP decoder, each on 10 000
 //! generated inputs: random bytes, random text, and mutations of valid
 //! inputs (the shipped `data/steps.csv`, `experiments/paper.toml`,
-//! `experiments/tune-paper.toml`, encoded packets).
+//! `experiments/tune-paper.toml`, `data/robots/panda.urdf`, encoded packets).
 //!
 //! A panic inside a case is caught by proptest and reported as a failure
 //! with the (shrunk) input. Every accepted input is also used the way the
@@ -23,7 +24,7 @@ use puma_mpc::experiments::tune::{PointError, PointEvaluator};
 use puma_mpc::experiments::tune_points::SimulationPoints;
 use puma_mpc::hw::protocol::{Command, State, COMMAND_LEN, STATE_LEN};
 use puma_mpc::reference::Reference;
-use puma_mpc::robot::puma560;
+use puma_mpc::robot::{puma560, urdf_from_str, UrdfOptions};
 
 /// Generated cases per parser.
 const CASES: u32 = 10_000;
@@ -342,6 +343,26 @@ proptest! {
         // already, as a run does before it starts.
         if let Err(e) = ScenarioSet::parse(&text, "s.toml") {
             assert_one_line(&e.to_string(), "s.toml")?;
+        }
+    }
+
+    #[test]
+    fn the_urdf_loader_never_panics_and_rejects_in_one_line(
+        bytes in inputs(shipped("data/robots/panda.urdf"))
+    ) {
+        let text = String::from_utf8_lossy(&bytes);
+        let opts = UrdfOptions {
+            tip: Some("panda_hand".into()),
+            ..UrdfOptions::default()
+        };
+        match urdf_from_str(&text, "arm.urdf", &opts) {
+            // An accepted arm is used: its dynamics at rest.
+            Ok(loaded) => {
+                let n = loaded.chain.dof();
+                let mut g = vec![0.0; n];
+                loaded.chain.gravity_into(&vec![0.0; n], &mut g);
+            }
+            Err(e) => assert_one_line(&e.to_string(), "arm.urdf: ")?,
         }
     }
 

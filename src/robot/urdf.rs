@@ -20,6 +20,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
 
 use super::chain::{ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
+use crate::io::printable;
 
 /// What to build from a URDF beyond its own content.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -43,7 +44,13 @@ pub struct UrdfError {
 
 impl fmt::Display for UrdfError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.source, self.reason)
+        // Names and values quoted from the file may hold control characters.
+        write!(
+            f,
+            "{}: {}",
+            printable(&self.source),
+            printable(&self.reason)
+        )
     }
 }
 
