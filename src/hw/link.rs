@@ -112,4 +112,9 @@ pub trait Robot {
     fn now_ns(&self) -> u64 {
         sys::now_ns()
     }
+    /// Whether the robot waits for every answer (a lock-step virtual
+    /// robot): then there is no wall-clock deadline to judge answers by.
+    fn lock_step(&self) -> bool {
+        false
+    }
 }

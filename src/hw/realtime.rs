@@ -442,7 +442,12 @@ where
         hold_periods,
         realtime,
     };
-    outcome.finish_timing(h);
+    // A lock-step robot waits for each answer and its time is not the wall
+    // clock's: no answer can be late, and an offset estimate would only
+    // measure how much faster than real time it ran.
+    if !robot.lock_step() {
+        outcome.finish_timing(h);
+    }
     Ok(outcome)
 }
 

@@ -72,8 +72,12 @@ pub enum RunHwError {
     /// Configuration or reference (as for `simulate`).
     #[error(transparent)]
     Setup(#[from] SimulateError),
-    /// The run directory.
-    #[error(transparent)]
+    /// The run directory. run-hw never replaces one (a hardware run cannot
+    /// be repeated at will), so the hint is another `--out`, not `--force`.
+    #[error("{}", match .0 {
+        RunDirError::Exists(dir) => format!("{dir}: already exists (run-hw never replaces a run; choose another --out)"),
+        other => other.to_string(),
+    })]
     RunDir(#[from] RunDirError),
     /// The robot address.
     #[error(transparent)]

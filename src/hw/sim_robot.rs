@@ -50,6 +50,10 @@ impl<P: VirtualPlant> SimRobot<P> {
 }
 
 impl<P: VirtualPlant> Robot for SimRobot<P> {
+    fn lock_step(&self) -> bool {
+        true
+    }
+
     fn connect(&mut self, _timeout: Duration) -> Result<State, LinkError> {
         if self.last_state.is_some() {
             return Err(LinkError::SessionEnded);

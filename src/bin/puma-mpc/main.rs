@@ -39,7 +39,8 @@ enum Command {
     /// simulation: parallel, resumable, shardable across machines.
     Tune(tune::TuneArgs),
     /// The studies of experiments/README.md (torque limits, model mismatch,
-    /// offset-free tracking, sampling and horizon, noise): tables and figures.
+    /// offset-free tracking, sampling and horizon, noise, robustness):
+    /// tables and figures.
     Study(study::StudyArgs),
     /// Which horizons and QP solvers meet the sample period, on the QP
     /// sequence of a real closed-loop run.
