@@ -4,6 +4,7 @@
 //! registered with plotters' pure-Rust `ab_glyph` renderer under the family
 //! name `sans-serif` before the first figure is drawn.
 
+pub mod animate;
 pub mod feasibility;
 pub mod run_plots;
 pub mod scenario_plots;

@@ -4,6 +4,7 @@
 //! Exit codes: 0 success, 1 internal failure (a bug), 2 the user's input or
 //! arguments (clap's own usage errors also exit with 2).
 
+mod animate;
 mod bench_qp;
 mod dynamics;
 mod run_hw;
@@ -50,6 +51,9 @@ enum Command {
     /// The controller of simulate driving a robot in real time over UDP
     /// (docs/protocol.md): the outputs of simulate plus timing.csv.
     RunHw(run_hw::RunHwArgs),
+    /// An animated GIF of a run directory: the arm in 3D with its reference,
+    /// the tool's trail, and a strip chart of the errors.
+    Animate(animate::AnimateArgs),
 }
 
 /// The arm, on every subcommand: `--robot puma560|FILE.urdf`, `--tip LINK`
@@ -84,6 +88,7 @@ fn main() -> ExitCode {
         Command::BenchQp(args) => bench_qp::run(args),
         Command::ServeSim(args) => serve_sim::run(args),
         Command::RunHw(args) => run_hw::run(args),
+        Command::Animate(args) => animate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -10,6 +10,7 @@ use puma_mpc::config::{parse_joint_vector, OuterKind, Overrides};
 use puma_mpc::experiments::simulate::{
     scenarios_table, simulate, simulate_scenarios, summary_table, SimulateRequest,
 };
+use puma_mpc::plot::animate::{animate_run, AnimateOptions};
 use puma_mpc::qp::SolverKind;
 
 use crate::CliError;
@@ -63,6 +64,10 @@ pub struct SimulateArgs {
     /// Scenarios run at once with --scenarios [default: one per core].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1024))]
     jobs: Option<u64>,
+    /// Also write animation.gif into the run directory (each scenario's,
+    /// with --scenarios): `puma-mpc animate`'s defaults.
+    #[arg(long)]
+    animate: bool,
     #[command(flatten)]
     robot: crate::RobotArgs,
 }
@@ -90,6 +95,11 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
         return match simulate_scenarios(&request, file, args.jobs.map(|j| j as usize)) {
             Ok(outcome) => {
                 print!("{}", scenarios_table(&outcome));
+                if args.animate {
+                    for run in &outcome.runs {
+                        animate(&outcome.dir.join(&run.name))?;
+                    }
+                }
                 Ok(())
             }
             Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
@@ -122,6 +132,21 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
     match outcome {
         Ok(outcome) => {
             print!("{}", summary_table(&outcome));
+            if args.animate {
+                animate(&outcome.dir)?;
+            }
+            Ok(())
+        }
+        Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
+        Err(e) => Err(CliError::Internal(anyhow!(e))),
+    }
+}
+
+/// `--animate`: the run's animation.gif, with `animate`'s defaults.
+fn animate(dir: &std::path::Path) -> Result<(), CliError> {
+    match animate_run(dir, None, &AnimateOptions::default()) {
+        Ok(done) => {
+            println!("animation in {}", done.path.display());
             Ok(())
         }
         Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
