@@ -1,5 +1,5 @@
 //! Wall time of `puma-mpc animate` without the file: rendering and encoding
-//! the GIF of a 10 s run at 25 fps and 800×600 (251 frames), from the
+//! the GIF of a 10 s run at 25 fps and 800×600 (250 frames), from the
 //! paper-tuning run on `data/steps.csv` (simulated once, before timing).
 //! The goal is ≤ 5 s on the 2-core reference machine.
 //!
@@ -38,7 +38,7 @@ fn bench(c: &mut Criterion) {
             let anim = Animation::new(&arm, run.clone(), &opts).expect("animation");
             let mut out = Vec::with_capacity(4 << 20);
             let frames = write_gif(&anim, &mut out).expect("gif");
-            assert_eq!(frames, 251);
+            assert_eq!(frames, 250);
             out.len()
         })
     });

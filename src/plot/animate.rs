@@ -528,7 +528,9 @@ impl Animation {
                 "--from {t0} must be before --to {t1} (the run spans {start} to {end} s)"
             )));
         }
-        let count = ((t1 - t0) * opts.fps / opts.speed + 1e-9).floor() + 1.0;
+        // Frame k shows t0 + k·speed/fps for 1/fps seconds: the window
+        // plays in (t1 − t0)/speed seconds.
+        let count = ((t1 - t0) * opts.fps / opts.speed - 1e-6).ceil().max(1.0);
         if count > MAX_FRAMES as f64 {
             return Err(input(format!(
                 "{count} frames is more than {MAX_FRAMES}: shorten --from/--to, raise --speed or lower --fps"
@@ -607,8 +609,8 @@ impl Animation {
         Ok(anim)
     }
 
-    /// Frames in the animation: the window's duration · fps / speed, plus
-    /// the first frame.
+    /// Frames in the animation: the window's duration · fps / speed,
+    /// rounded up.
     pub fn frame_count(&self) -> usize {
         self.frames
     }
@@ -944,7 +946,7 @@ fn palette() -> &'static (Vec<[u8; 3]>, Vec<u8>) {
         for l in 1..=TRAIL_LEVELS {
             p.push(trail_colour(l));
         }
-        for g in (8..248).step_by(8) {
+        for g in (4..252).step_by(4) {
             p.push([g as u8; 3]);
         }
         let levels = [0u8, 64, 128, 192, 255];
@@ -1157,4 +1159,56 @@ pub fn animate_run(
         frames,
         bytes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_palette_keeps_every_drawing_colour_exactly() {
+        let (p, lut) = palette();
+        assert!(p.len() <= TRANSPARENT as usize);
+        let mut colours = vec![
+            BACKGROUND,
+            JOINT_MARKER,
+            LINK,
+            PEDESTAL,
+            GHOST,
+            MARKER_RING,
+            GRID,
+            CURSOR,
+        ];
+        colours.extend(PALETTE.iter().map(|c| [c.0, c.1, c.2]));
+        colours.extend((1..=TRAIL_LEVELS).map(trail_colour));
+        for c in colours {
+            let i = lut[lut_index(&c)];
+            assert_ne!(i, TRANSPARENT);
+            assert_eq!(p[i as usize], c, "{c:?}");
+        }
+        // Any other colour maps to a near entry.
+        for c in [[1u8, 2, 3], [250, 10, 128], [90, 91, 92], [200, 150, 100]] {
+            let e = p[lut[lut_index(&c)] as usize];
+            let far = (0..3).map(|m| c[m].abs_diff(e[m])).max().unwrap();
+            assert!(far <= 40, "{c:?} -> {e:?}");
+        }
+    }
+
+    #[test]
+    fn grid_steps_are_round() {
+        assert_eq!(nice_step(0.3), 0.2);
+        assert_eq!(nice_step(0.04), 0.05);
+        assert_eq!(nice_step(1.2), 1.0);
+        assert_eq!(nice_step(8.0), 10.0);
+    }
+
+    #[test]
+    fn sizes_and_views_parse_and_the_rest_is_refused() {
+        assert_eq!(parse_size("640x480"), Ok([640, 480]));
+        assert_eq!(parse_view("-60, 25"), Ok([-60.0, 25.0]));
+        assert!(parse_size("640").is_err());
+        assert!(parse_size("x480").is_err());
+        assert!(parse_view("1,2,3").is_err());
+        assert!(parse_view("1,NaN").is_err());
+    }
 }

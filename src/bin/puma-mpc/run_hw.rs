@@ -9,6 +9,7 @@ use puma_mpc::config::Overrides;
 use puma_mpc::hw::realtime::LoopEnd;
 use puma_mpc::hw::run_hw::{run_hw, RunHwRequest};
 use puma_mpc::hw::sys;
+use puma_mpc::plot::animate::{animate_run, AnimateOptions};
 
 use crate::CliError;
 
@@ -43,6 +44,10 @@ pub struct RunHwArgs {
     /// With a URDF: the link that ends the chain.
     #[arg(long, value_name = "LINK")]
     tip: Option<String>,
+    /// Also write animation.gif into the run directory when the run
+    /// completes (`puma-mpc animate`'s defaults).
+    #[arg(long)]
+    animate: bool,
 }
 
 pub fn run(args: RunHwArgs) -> Result<(), CliError> {
@@ -106,6 +111,16 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
     );
     let _ = writeln!(out, "results in {}", outcome.dir.display());
     match outcome.end {
+        LoopEnd::Completed if args.animate => {
+            match animate_run(&outcome.dir, None, &AnimateOptions::default()) {
+                Ok(done) => {
+                    let _ = writeln!(out, "animation in {}", done.path.display());
+                    Ok(())
+                }
+                Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
+                Err(e) => Err(CliError::Internal(anyhow!(e))),
+            }
+        }
         LoopEnd::Completed => Ok(()),
         end => {
             let _ = writeln!(
