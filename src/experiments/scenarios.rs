@@ -24,6 +24,7 @@ use serde::Deserialize;
 use toml::{Table, Value};
 
 use crate::config::{self, Config, ConfigError, EffectiveConfig};
+use crate::io::printable;
 use crate::reference::Reference;
 use crate::sim::closed_loop::run_closed_loop;
 use crate::sim::{summarise, RunRecord, SimError, Summary};
@@ -63,8 +64,9 @@ pub enum ScenarioError {
     /// shape.
     #[error(transparent)]
     File(#[from] ConfigError),
-    /// A scenario is wrong (its name, or a field of its tables).
-    #[error("{file}: scenario `{scenario}`: {reason}")]
+    /// A scenario is wrong (its name, or a field of its tables). Names and
+    /// values quoted from the file are escaped (a name may hold a newline).
+    #[error("{}: scenario `{}`: {}", printable(.file), printable(.scenario), printable(.reason))]
     Scenario {
         /// The file.
         file: String,

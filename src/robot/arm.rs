@@ -5,6 +5,8 @@ use std::fmt;
 
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
 
+use super::dynamics::parallel_axis;
+
 /// One revolute link of a serial arm: standard (distal) Denavit–Hartenberg
 /// geometry, rigid-body inertia, and the motor/transmission behind the joint.
 ///
@@ -125,7 +127,7 @@ pub(crate) fn add_point_mass(
     let total = mass + m;
     let c = (com * mass + at * m) / total;
     // Parallel axis: I_about_c = I_own + m (|d|² 1 − d dᵀ), d = own − c.
-    let shift = |m: f64, d: Vector3<f64>| (Matrix3::identity() * d.dot(&d) - d * d.transpose()) * m;
+    let shift = |m: f64, d: Vector3<f64>| parallel_axis(m, &d);
     (total, c, inertia + shift(mass, com - c) + shift(m, at - c))
 }
 

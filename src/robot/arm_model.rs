@@ -50,14 +50,6 @@ impl Arm {
         }
     }
 
-    /// Joint names, base to tip (`joint1..` for the DH table).
-    pub fn joint_names(&self) -> Vec<String> {
-        match self {
-            Arm::Dh(arm) => (1..=arm.links.len()).map(|j| format!("joint{j}")).collect(),
-            Arm::Chain(c) => c.joints.iter().map(|j| j.name.clone()).collect(),
-        }
-    }
-
     /// Position limits `[lower, upper]` of joint j.
     pub fn limit(&self, j: usize) -> [f64; 2] {
         match self {
@@ -319,19 +311,9 @@ impl Arm {
     pub fn friction_torque(&self, qd: &Vector6<f64>, friction: Friction) -> Vector6<f64> {
         match self {
             Arm::Dh(arm) => arm.friction_torque(qd, friction),
-            Arm::Chain(_) => {
+            Arm::Chain(c) => {
                 let mut t = Vector6::zeros();
-                for j in 0..6 {
-                    let v = qd[j];
-                    t[j] = match friction {
-                        Friction::None => 0.0,
-                        Friction::Viscous => self.joint_viscous(j) * v,
-                        Friction::Full => {
-                            self.joint_viscous(j) * v
-                                + super::dynamics::coulomb_exact(self.joint_coulomb(j), v)
-                        }
-                    };
-                }
+                c.add_friction(qd.as_slice(), friction, t.as_mut_slice());
                 t
             }
         }

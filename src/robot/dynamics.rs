@@ -274,7 +274,7 @@ fn crba(frames: &JointFrames, inert: &JointInertials) -> Matrix6<f64> {
 
 /// `m (|c|² 1 − c cᵀ)`: the inertia of a point mass m at c about the origin.
 #[inline]
-fn parallel_axis(m: f64, c: &Vector3<f64>) -> Matrix3<f64> {
+pub(crate) fn parallel_axis(m: f64, c: &Vector3<f64>) -> Matrix3<f64> {
     (Matrix3::from_diagonal_element(c.dot(c)) - c * c.transpose()) * m
 }
 

@@ -20,6 +20,7 @@ use std::path::Path;
 use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
 
 use super::chain::{ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
+use super::dynamics::parallel_axis;
 use crate::io::printable;
 
 /// What to build from a URDF beyond its own content.
@@ -182,10 +183,6 @@ impl Body {
         has_inertia: false,
     };
 
-    fn point_inertia(m: f64, c: &Vector3<f64>) -> Matrix3<f64> {
-        (Matrix3::from_diagonal_element(c.dot(c)) - c * c.transpose()) * m
-    }
-
     /// Adds a link's inertial, the link frame placed at `at` in this frame.
     fn add(&mut self, inertial: &urdf_rs::Inertial, at: &Rigid) {
         let i = &inertial.inertia;
@@ -198,7 +195,7 @@ impl Body {
         let rotated = frame.rot * tensor * frame.rot.transpose();
         self.mass += m;
         self.first_moment += c * m;
-        self.inertia_origin += rotated + Self::point_inertia(m, &c);
+        self.inertia_origin += rotated + parallel_axis(m, &c);
         self.has_inertia |= m != 0.0 || tensor.iter().any(|v| *v != 0.0);
     }
 
@@ -206,7 +203,7 @@ impl Body {
     fn about_com(&self) -> (f64, Vector3<f64>, Matrix3<f64>) {
         if self.mass > 0.0 {
             let c = self.first_moment / self.mass;
-            let ic = self.inertia_origin - Self::point_inertia(self.mass, &c);
+            let ic = self.inertia_origin - parallel_axis(self.mass, &c);
             (self.mass, c, (ic + ic.transpose()) * 0.5)
         } else {
             (0.0, Vector3::zeros(), self.inertia_origin)

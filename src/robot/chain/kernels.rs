@@ -11,7 +11,7 @@
 use nalgebra::{Matrix3, Matrix4, Vector3};
 
 use super::{JointKind, KinematicChain, MAX_JOINTS};
-use crate::robot::dynamics::{coulomb_exact, DynamicsOptions, Friction};
+use crate::robot::dynamics::{coulomb_exact, parallel_axis, DynamicsOptions, Friction};
 
 /// Parent-to-child geometry at one q: `rot[i]` maps joint frame i to its
 /// parent's, `trans[i]` is the origin of frame i in the parent.
@@ -46,12 +46,6 @@ impl Frames {
         }
         Frames { rot, trans }
     }
-}
-
-/// `m (|c|² 1 − c cᵀ)`: the inertia of a point mass m at c about the origin.
-#[inline]
-fn parallel_axis(m: f64, c: &Vector3<f64>) -> Matrix3<f64> {
-    (Matrix3::from_diagonal_element(c.dot(c)) - c * c.transpose()) * m
 }
 
 #[inline]
@@ -186,7 +180,7 @@ impl KinematicChain {
     }
 
     /// Adds the friction torque of the chosen terms at q̇ to `tau`.
-    fn add_friction(&self, qd: &[f64], friction: Friction, tau: &mut [f64]) {
+    pub(crate) fn add_friction(&self, qd: &[f64], friction: Friction, tau: &mut [f64]) {
         if friction == Friction::None {
             return;
         }

@@ -107,11 +107,6 @@ impl KinematicChain {
         self.joints.len()
     }
 
-    /// Lower and upper position limits, one pair per joint.
-    pub fn limits(&self) -> impl Iterator<Item = [f64; 2]> + '_ {
-        self.joints.iter().map(|j| j.limits)
-    }
-
     /// The same chain as a built-in DH table gives: standard DH frames with
     /// the base and tool folded into the first placement and the tool frame,
     /// the joint offsets into the placements, and the motor parameters
