@@ -19,7 +19,7 @@ use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
 use crate::io::run_files::{check_free_space, write_summary_files, TrajectoryCsv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, ReferenceError};
-use crate::sim::closed_loop::{load_reference, record_bounds, run_closed_loop_into, SimError};
+use crate::sim::closed_loop::{record_bounds, run_closed_loop_into, SimError};
 use crate::sim::record::{
     DecimatedRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
 };
@@ -252,20 +252,11 @@ pub fn effective_config(
     config_file: Option<&Path>,
     overrides: &Overrides,
 ) -> Result<(EffectiveConfig, crate::reference::Reference), SimulateError> {
-    let (mut config, origin) = match config_file {
+    let (config, origin) = match config_file {
         Some(path) => (config::load(path)?, path.display().to_string()),
         None => (Config::default(), "defaults".to_string()),
     };
-    overrides.apply(&mut config);
-    let origin = if *overrides == Overrides::default() {
-        origin
-    } else {
-        format!("{origin} with command-line overrides")
-    };
-    config::validate(&config, &origin)?;
-    let reference = load_reference(&config)?;
-    let effective = EffectiveConfig::new(config, reference.end_time(), &origin)?;
-    Ok((effective, reference))
+    super::in_memory::resolve(config, origin, overrides, None)
 }
 
 /// Runs `simulate`; `progress(k, n)` is called after each sample.

@@ -1,0 +1,384 @@
+//! `puma_mpc.QpSolver` (the dense dual active-set solver on any strictly
+//! convex QP `min ½xᵀPx + qᵀx s.t. Ax ≤ b`, warm-started call to call) and
+//! `puma_mpc.solve_qp` (one QP in the argument convention of the
+//! `qpsolvers` package).
+
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use puma_mpc::qp::{
+    ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpError, QpSolver as _, QpStatus,
+    RowGroup,
+};
+
+use crate::convert::{
+    array1, faer_matrix, floats, index_array, matrix, shape_text, value_error, vector, Finite,
+    FloatArray,
+};
+
+/// Problems from whose size (n·(n + rows) entries) a solve releases the
+/// interpreter.
+const DETACH_SIZE: usize = 4096;
+
+fn qp_error(e: QpError) -> PyErr {
+    value_error(e.to_string())
+}
+
+/// P as an n×n matrix (argument `name`).
+fn hessian(p: &FloatArray<'_>) -> PyResult<(usize, faer::Mat<f64>)> {
+    let (r, c) = matrix(p, "P", None)?;
+    if r != c || r == 0 {
+        return Err(value_error(format!(
+            "P: expected a square matrix of at least one variable, got shape {}",
+            shape_text(&p.shape())
+        )));
+    }
+    Ok((r, faer_matrix(r, r, p.as_slice())))
+}
+
+/// What one solve reported: `status`, `iterations`, `active` (the active
+/// rows, ascending), `multipliers` (λ ≥ 0 of those rows:
+/// `Px + q + Σ λ_r A_rᵀ = 0`), `solve_time` [s]. Attributes, or keys as
+/// in a dict (`info["status"]`).
+#[pyclass(module = "puma_mpc", frozen)]
+pub struct QpInfo {
+    status: QpStatus,
+    iterations: usize,
+    active: Vec<usize>,
+    multipliers: Vec<f64>,
+    solve_time: f64,
+}
+
+const INFO_KEYS: [&str; 5] = [
+    "status",
+    "iterations",
+    "active",
+    "multipliers",
+    "solve_time",
+];
+
+#[pymethods]
+impl QpInfo {
+    /// `optimal`, `infeasible`, `iteration_limit` or `numerical`.
+    #[getter]
+    fn status(&self) -> &'static str {
+        self.status.as_str()
+    }
+
+    /// Iterations (rows added or dropped).
+    #[getter]
+    fn iterations(&self) -> usize {
+        self.iterations
+    }
+
+    /// The active rows of A at the solution, ascending.
+    #[getter]
+    fn active<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        index_array(py, &self.active)
+    }
+
+    /// The multipliers of the active rows, in the same order.
+    #[getter]
+    fn multipliers<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        array1(py, &self.multipliers)
+    }
+
+    /// The solver's own wall time of the solve [s].
+    #[getter]
+    fn solve_time(&self) -> f64 {
+        self.solve_time
+    }
+
+    fn __getitem__<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+        Ok(match key {
+            "status" => self.status().into_pyobject(py)?.into_any(),
+            "iterations" => self.iterations.into_pyobject(py)?.into_any(),
+            "active" => self.active(py),
+            "multipliers" => self.multipliers(py),
+            "solve_time" => self.solve_time.into_pyobject(py)?.into_any(),
+            other => {
+                return Err(pyo3::exceptions::PyKeyError::new_err(other.to_string()));
+            }
+        })
+    }
+
+    /// The keys of `info[...]`.
+    fn keys<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        PyList::new(py, INFO_KEYS)
+    }
+
+    /// Everything as a dict.
+    fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for k in INFO_KEYS {
+            d.set_item(k, self.__getitem__(py, k)?)?;
+        }
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "QpInfo(status={:?}, iterations={}, active={:?}, solve_time={:.3e})",
+            self.status.as_str(),
+            self.iterations,
+            self.active,
+            self.solve_time
+        )
+    }
+}
+
+/// The dense dual active-set solver, set up once for P and A.
+#[pyclass(module = "puma_mpc")]
+pub struct QpSolver {
+    solver: ActiveSetSolver,
+    n_var: usize,
+    n_rows: usize,
+    theta: Vec<f64>,
+    /// The last solve ended optimal (the next may start from its active
+    /// set).
+    warm: bool,
+}
+
+#[pymethods]
+impl QpSolver {
+    /// Sets the solver up for `P` (n×n, symmetric positive definite) and
+    /// `A` (rows×n): factors P, splits the problem into independent parts
+    /// when its structure allows. `groups`: a partition of A's rows into
+    /// lists of row indices (the Rust API's row groups: rows of one group
+    /// stay in one part); default one group of all rows. The keywords are
+    /// the solver's settings.
+    #[new]
+    #[pyo3(signature = (P, A, groups = None, *, max_iterations = 1000, primal_tol = 1e-9,
+                        dependency_tol = 1e-10, split = true, refresh_interval = 100_000))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn new(
+        P: &Bound<'_, PyAny>,
+        A: &Bound<'_, PyAny>,
+        groups: Option<Vec<Vec<usize>>>,
+        max_iterations: usize,
+        primal_tol: f64,
+        dependency_tol: f64,
+        split: bool,
+        refresh_interval: usize,
+    ) -> PyResult<Self> {
+        let p = floats(P, "P", Finite::All)?;
+        let (n, hessian) = hessian(&p)?;
+        let a = floats(A, "A", Finite::All)?;
+        let (rows, _) = matrix(&a, "A", Some(n))?;
+        let row_groups = groups
+            .unwrap_or_default()
+            .into_iter()
+            .map(|mut rows| {
+                rows.sort_unstable();
+                RowGroup { rows }
+            })
+            .collect();
+        let data = QpData {
+            hessian,
+            constraints: faer_matrix(rows, n, a.as_slice()),
+            row_groups,
+        };
+        let settings = ActiveSetSettings {
+            max_iterations,
+            primal_tol,
+            dependency_tol,
+            split,
+            refresh_interval,
+        };
+        let solver = ActiveSetSolver::new(&data, settings).map_err(qp_error)?;
+        Ok(QpSolver {
+            solver,
+            n_var: n,
+            n_rows: rows,
+            theta: vec![0.0; n],
+            warm: false,
+        })
+    }
+
+    /// Solves for the linear term `q` (n,) and the right-hand side `b`
+    /// (rows,; `+inf` for a row that never binds), starting from the last
+    /// solve's active set when it was optimal (`warm_start=False`: from
+    /// scratch). Returns `(x, info)`.
+    #[pyo3(signature = (q, b, *, warm_start = true))]
+    fn solve<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        b: &Bound<'py, PyAny>,
+        warm_start: bool,
+    ) -> PyResult<(Bound<'py, PyAny>, QpInfo)> {
+        let qa = floats(q, "q", Finite::All)?;
+        let q = vector(&qa, "q", self.n_var)?;
+        let ba = floats(b, "b", Finite::OrPlusInf)?;
+        let b = vector(&ba, "b", self.n_rows)?;
+        // A warm start re-solves on the last active set, which needs its
+        // rows' right-hand sides finite.
+        let warm = warm_start
+            && self.warm
+            && self.solver.active_rows().iter().all(|&r| b[r].is_finite());
+        let solver = &mut self.solver;
+        let theta = &mut self.theta;
+        let mut run = || solver.solve(q, &DenseRhs(b), warm, theta);
+        let info = if self.n_var * (self.n_var + self.n_rows) >= DETACH_SIZE {
+            py.detach(run)
+        } else {
+            run()
+        };
+        self.warm = info.status == QpStatus::Optimal;
+        Ok((
+            array1(py, &self.theta),
+            QpInfo {
+                status: info.status,
+                iterations: info.iterations,
+                active: self.solver.active_rows().to_vec(),
+                multipliers: self.solver.active_multipliers().to_vec(),
+                solve_time: info.solve_time.as_secs_f64(),
+            },
+        ))
+    }
+
+    /// The next solve starts from scratch.
+    fn reset(&mut self) {
+        self.warm = false;
+    }
+
+    /// The number of variables n.
+    #[getter]
+    fn n_var(&self) -> usize {
+        self.n_var
+    }
+
+    /// The number of rows of A.
+    #[getter]
+    fn n_rows(&self) -> usize {
+        self.n_rows
+    }
+
+    /// The number of independent parts the QP was split into.
+    #[getter]
+    fn n_parts(&self) -> usize {
+        self.solver.n_parts()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "QpSolver(n_var={}, n_rows={}, parts={})",
+            self.n_var,
+            self.n_rows,
+            self.solver.n_parts()
+        )
+    }
+}
+
+/// Rows of a constraint matrix given as (rows, n) or, for one row, (n,).
+fn constraint_rows(
+    m: &Bound<'_, PyAny>,
+    name: &str,
+    n: usize,
+) -> PyResult<(usize, Vec<f64>)> {
+    let a = floats(m, name, Finite::All)?;
+    let rows = match &*a.shape() {
+        [c] if *c == n => 1,
+        _ => matrix(&a, name, Some(n))?.0,
+    };
+    Ok((rows, a.as_slice().to_vec()))
+}
+
+/// A right-hand side of `rows` values ((rows,), or a number for one row).
+fn rhs_values(v: &Bound<'_, PyAny>, name: &str, rows: usize, finite: Finite) -> PyResult<Vec<f64>> {
+    let a = floats(v, name, finite)?;
+    match &*a.shape() {
+        [] if rows == 1 => Ok(a.as_slice().to_vec()),
+        _ => Ok(vector(&a, name, rows)?.to_vec()),
+    }
+}
+
+/// `min ½xᵀPx + qᵀx` s.t. `Gx ≤ h`, `Ax = b`, `lb ≤ x ≤ ub`, in the
+/// argument convention of `qpsolvers.solve_qp`; `x`, or None when the
+/// problem is infeasible (or the solver stopped short of optimal).
+#[pyfunction]
+#[pyo3(signature = (P, q, G = None, h = None, A = None, b = None, lb = None, ub = None))]
+#[allow(non_snake_case, clippy::too_many_arguments)]
+pub fn solve_qp<'py>(
+    py: Python<'py>,
+    P: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    G: Option<&Bound<'py, PyAny>>,
+    h: Option<&Bound<'py, PyAny>>,
+    A: Option<&Bound<'py, PyAny>>,
+    b: Option<&Bound<'py, PyAny>>,
+    lb: Option<&Bound<'py, PyAny>>,
+    ub: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Option<Bound<'py, PyAny>>> {
+    let none = |o: Option<&Bound<'py, PyAny>>| o.filter(|v| !v.is_none()).cloned();
+    let p = floats(P, "P", Finite::All)?;
+    let (n, hessian) = hessian(&p)?;
+    let qa = floats(q, "q", Finite::All)?;
+    let q = vector(&qa, "q", n)?.to_vec();
+    // Ω and ω, row by row.
+    let mut omega_rows: Vec<f64> = Vec::new();
+    let mut omega: Vec<f64> = Vec::new();
+    match (none(G), none(h)) {
+        (Some(g), Some(hv)) => {
+            let (rows, data) = constraint_rows(&g, "G", n)?;
+            let hv = rhs_values(&hv, "h", rows, Finite::OrPlusInf)?;
+            for r in 0..rows {
+                // +inf: no bound.
+                if hv[r].is_finite() {
+                    omega_rows.extend_from_slice(&data[r * n..(r + 1) * n]);
+                    omega.push(hv[r]);
+                }
+            }
+        }
+        (None, None) => {}
+        _ => return Err(value_error("G and h: give both or neither")),
+    }
+    match (none(A), none(b)) {
+        (Some(a), Some(bv)) => {
+            let (rows, data) = constraint_rows(&a, "A", n)?;
+            let bv = rhs_values(&bv, "b", rows, Finite::All)?;
+            for r in 0..rows {
+                let row = &data[r * n..(r + 1) * n];
+                omega_rows.extend_from_slice(row);
+                omega.push(bv[r]);
+                omega_rows.extend(row.iter().map(|v| -v));
+                omega.push(-bv[r]);
+            }
+        }
+        (None, None) => {}
+        _ => return Err(value_error("A and b: give both or neither")),
+    }
+    if let Some(l) = none(lb) {
+        let a = floats(&l, "lb", Finite::OrMinusInf)?;
+        for (i, &v) in vector(&a, "lb", n)?.iter().enumerate() {
+            if v.is_finite() {
+                omega_rows.extend((0..n).map(|c| if c == i { -1.0 } else { 0.0 }));
+                omega.push(-v);
+            }
+        }
+    }
+    if let Some(u) = none(ub) {
+        let a = floats(&u, "ub", Finite::OrPlusInf)?;
+        for (i, &v) in vector(&a, "ub", n)?.iter().enumerate() {
+            if v.is_finite() {
+                omega_rows.extend((0..n).map(|c| if c == i { 1.0 } else { 0.0 }));
+                omega.push(v);
+            }
+        }
+    }
+    let rows = omega.len();
+    let data = QpData {
+        hessian,
+        constraints: faer_matrix(rows, n, &omega_rows),
+        row_groups: vec![],
+    };
+    let mut solver = ActiveSetSolver::new(&data, ActiveSetSettings::default()).map_err(qp_error)?;
+    let mut x = vec![0.0; n];
+    let mut run = || solver.solve(&q, &DenseRhs(&omega), false, &mut x);
+    let info = if n * (n + rows) >= DETACH_SIZE {
+        py.detach(run)
+    } else {
+        run()
+    };
+    Ok((info.status == QpStatus::Optimal).then(|| array1(py, &x)))
+}

@@ -1,0 +1,249 @@
+//! `puma_mpc.Robot`: the arm's dynamics and kinematics, one result per row
+//! (what `puma-mpc dynamics` computes along a trajectory CSV).
+
+use pyo3::prelude::*;
+use pyo3::types::PyBool;
+
+use puma_mpc::config::RobotConfig;
+use puma_mpc::robot::{Arm, DynamicsOptions, Friction};
+
+use crate::convert::{array, floats, joint_rows, pose_values, value_error, Finite, RowShape};
+use crate::errors::config_error;
+
+/// Rows from which a batch is computed with the interpreter released.
+const DETACH_ROWS: usize = 32;
+
+/// An arm: the built-in PUMA 560 or a URDF's chain.
+#[pyclass(module = "puma_mpc", frozen)]
+pub struct Robot {
+    arm: Arm,
+}
+
+fn friction_arg(friction: &str) -> PyResult<Friction> {
+    match friction {
+        "full" => Ok(Friction::Full),
+        "viscous" => Ok(Friction::Viscous),
+        "none" => Ok(Friction::None),
+        other => Err(value_error(format!(
+            "friction: expected 'full', 'viscous' or 'none', got {other:?}"
+        ))),
+    }
+}
+
+/// `armature=`/`gravity=`: a bool, or `"on"`/`"off"` as the CLI flags.
+fn on_off(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {
+    if obj.is_instance_of::<PyBool>() {
+        return obj.extract();
+    }
+    match obj.extract::<String>().as_deref() {
+        Ok("on") => Ok(true),
+        Ok("off") => Ok(false),
+        _ => Err(value_error(format!(
+            "{name}: expected True/False or 'on'/'off', got {}",
+            obj.repr().map(|r| r.to_string()).unwrap_or_default()
+        ))),
+    }
+}
+
+fn options(
+    friction: &str,
+    armature: &Bound<'_, PyAny>,
+    gravity: &Bound<'_, PyAny>,
+) -> PyResult<DynamicsOptions> {
+    Ok(DynamicsOptions {
+        friction: friction_arg(friction)?,
+        armature: on_off(armature, "armature")?,
+        gravity: on_off(gravity, "gravity")?,
+    })
+}
+
+impl Robot {
+    /// Computes `f(row inputs, row output)` for every row of the inputs
+    /// (each (n,) or (k, n); a single row is used for every row of the
+    /// others), each output row of shape `out`.
+    fn rows<'py, F>(
+        &self,
+        py: Python<'py>,
+        inputs: &[(&Bound<'py, PyAny>, &str)],
+        out: &[usize],
+        f: F,
+    ) -> PyResult<Bound<'py, PyAny>>
+    where
+        F: Fn(&Arm, &[&[f64]], &mut [f64]) + Sync,
+    {
+        let n = self.arm.dof();
+        let arrays = inputs
+            .iter()
+            .map(|(obj, name)| floats(obj, name, Finite::All))
+            .collect::<PyResult<Vec<_>>>()?;
+        let mut shapes: Vec<RowShape> = Vec::with_capacity(inputs.len());
+        for (a, (_, name)) in arrays.iter().zip(inputs) {
+            shapes.push(joint_rows(a, name, n)?);
+        }
+        let batched = shapes.iter().any(|s| s.batched);
+        let mut k = 1;
+        let mut first: Option<&str> = None;
+        for (s, (_, name)) in shapes.iter().zip(inputs) {
+            if s.batched {
+                match first {
+                    None => {
+                        k = s.rows;
+                        first = Some(name);
+                    }
+                    Some(other) if s.rows != k => {
+                        return Err(value_error(format!(
+                            "{name}: {} rows, but {other} has {k}",
+                            s.rows
+                        )))
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+        let per: usize = out.iter().product();
+        let slices: Vec<(&[f64], bool)> = arrays
+            .iter()
+            .zip(&shapes)
+            .map(|(a, s)| (a.as_slice(), s.batched))
+            .collect();
+        let mut result = vec![0.0; k * per];
+        let arm = &self.arm;
+        let work = |result: &mut [f64]| {
+            let mut row: Vec<&[f64]> = vec![&[]; slices.len()];
+            for (r, chunk) in result.chunks_mut(per.max(1)).enumerate() {
+                for (slot, (s, b)) in row.iter_mut().zip(&slices) {
+                    *slot = if *b { &s[r * n..(r + 1) * n] } else { &s[..n] };
+                }
+                f(arm, &row, chunk);
+            }
+        };
+        if k >= DETACH_ROWS {
+            py.detach(|| work(&mut result));
+        } else {
+            work(&mut result);
+        }
+        let mut shape = Vec::with_capacity(out.len() + 1);
+        if batched {
+            shape.push(k);
+        }
+        shape.extend_from_slice(out);
+        array(py, result, &shape)
+    }
+}
+
+#[pymethods]
+impl Robot {
+    /// `model`: `"puma560"` (built in) or a URDF file; `tip`: with a URDF,
+    /// the link that ends the chain (default: the end of the longest chain
+    /// of movable joints). As `--robot`/`--tip` of the CLI.
+    #[new]
+    #[pyo3(signature = (model = "puma560", tip = None))]
+    fn new(model: &str, tip: Option<String>) -> PyResult<Self> {
+        let rc = RobotConfig {
+            urdf: (model != "puma560").then(|| model.to_string()),
+            tip,
+            ..RobotConfig::default()
+        };
+        let (arm, _) = puma_mpc::config::robot::load(&rc, "command line").map_err(config_error)?;
+        Ok(Robot { arm })
+    }
+
+    /// The number of joints n.
+    #[getter]
+    fn n(&self) -> usize {
+        self.arm.dof()
+    }
+
+    /// `puma560`, or the URDF's robot name.
+    #[getter]
+    fn name(&self) -> &str {
+        self.arm.name()
+    }
+
+    /// Joint position limits, shape (n, 2): lower, upper.
+    #[getter]
+    fn limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.arm.dof();
+        let v: Vec<f64> = (0..n).flat_map(|j| self.arm.limit(j)).collect();
+        array(py, v, &[n, 2])
+    }
+
+    /// Inverse dynamics τ(q, q̇, q̈) [N·m], shape (n,) or (k, n): `puma-mpc
+    /// dynamics --quantity torque` with `--friction`, `--armature`,
+    /// `--gravity`.
+    #[pyo3(signature = (q, qd, qdd, *, friction = "full", armature = None, gravity = None))]
+    fn rne<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        qdd: &Bound<'py, PyAny>,
+        friction: &str,
+        armature: Option<&Bound<'py, PyAny>>,
+        gravity: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let on = PyBool::new(py, true).to_owned().into_any();
+        let opts = options(friction, armature.unwrap_or(&on), gravity.unwrap_or(&on))?;
+        let n = self.arm.dof();
+        self.rows(py, &[(q, "q"), (qd, "qd"), (qdd, "qdd")], &[n], |arm, x, out| {
+            arm.rne_into(x[0], x[1], x[2], &opts, out)
+        })
+    }
+
+    /// The joint-space inertia M(q) [kg·m²], shape (n, n) or (k, n, n);
+    /// `armature`: the motor armature G²Jm on the diagonal.
+    #[pyo3(signature = (q, *, armature = None))]
+    fn inertia<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        armature: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let armature = match armature {
+            Some(a) => on_off(a, "armature")?,
+            None => true,
+        };
+        let n = self.arm.dof();
+        self.rows(py, &[(q, "q")], &[n, n], |arm, x, out| {
+            arm.inertia_into(x[0], armature, out)
+        })
+    }
+
+    /// The gravity load g(q) [N·m], shape (n,) or (k, n).
+    fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.arm.dof();
+        self.rows(py, &[(q, "q")], &[n], |arm, x, out| arm.gravity_into(x[0], out))
+    }
+
+    /// Forward dynamics q̈(q, q̇, τ) [rad/s²], shape (n,) or (k, n), with
+    /// the same options as `rne`.
+    #[pyo3(signature = (q, qd, tau, *, friction = "full", armature = None, gravity = None))]
+    fn forward_dynamics<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+        friction: &str,
+        armature: Option<&Bound<'py, PyAny>>,
+        gravity: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let on = PyBool::new(py, true).to_owned().into_any();
+        let opts = options(friction, armature.unwrap_or(&on), gravity.unwrap_or(&on))?;
+        let n = self.arm.dof();
+        self.rows(py, &[(q, "q"), (qd, "qd"), (tau, "tau")], &[n], |arm, x, out| {
+            arm.forward_dynamics_into(x[0], x[1], x[2], &opts, out)
+        })
+    }
+
+    /// The tip's pose, homogeneous 4×4, shape (4, 4) or (k, 4, 4).
+    fn fkine<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        self.rows(py, &[(q, "q")], &[4, 4], |arm, x, out| {
+            out.copy_from_slice(&pose_values(&arm.fkine_slice(x[0])))
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Robot({:?}, n={})", self.arm.name(), self.arm.dof())
+    }
+}
