@@ -79,7 +79,7 @@ pub fn _rust_qp_replay(
     py: Python<'_>,
     P: &Bound<'_, PyAny>,
     A: &Bound<'_, PyAny>,
-    groups: Option<Vec<Vec<usize>>>,
+    groups: Option<&Bound<'_, PyAny>>,
     q: &Bound<'_, PyAny>,
     b: &Bound<'_, PyAny>,
     passes: usize,
@@ -91,11 +91,7 @@ pub fn _rust_qp_replay(
     let data = puma_mpc::qp::QpData {
         hessian: faer_matrix(n, n, p.as_slice()),
         constraints: faer_matrix(rows, n, a.as_slice()),
-        row_groups: groups
-            .unwrap_or_default()
-            .into_iter()
-            .map(|rows| puma_mpc::qp::RowGroup { rows })
-            .collect(),
+        row_groups: crate::qp::row_groups(groups)?,
     };
     let mut solver = puma_mpc::qp::ActiveSetSolver::new(&data, Default::default())
         .map_err(|e| value_error(e.to_string()))?;

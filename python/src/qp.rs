@@ -36,6 +36,28 @@ fn hessian(p: &FloatArray<'_>) -> PyResult<(usize, faer::Mat<f64>)> {
     Ok((r, faer_matrix(r, r, p.as_slice())))
 }
 
+/// `groups=`: None, or lists of row indices (each sorted here).
+pub fn row_groups(groups: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<RowGroup>> {
+    let Some(groups) = groups.filter(|g| !g.is_none()) else {
+        return Ok(Vec::new());
+    };
+    let bad = || value_error("groups: expected a list of lists of row indices (integers ≥ 0)");
+    let mut out = Vec::new();
+    for group in groups.try_iter().map_err(|_| bad())? {
+        let mut rows: Vec<usize> = Vec::new();
+        for r in group?.try_iter().map_err(|_| bad())? {
+            let r = r?;
+            if r.is_instance_of::<pyo3::types::PyBool>() {
+                return Err(bad());
+            }
+            rows.push(r.extract::<usize>().map_err(|_| bad())?);
+        }
+        rows.sort_unstable();
+        out.push(RowGroup { rows });
+    }
+    Ok(out)
+}
+
 /// What one solve reported: `status`, `iterations`, `active` (the active
 /// rows, ascending), `multipliers` (λ ≥ 0 of those rows:
 /// `Px + q + Σ λ_r A_rᵀ = 0`), `solve_time` [s]. Attributes, or keys as
@@ -154,29 +176,27 @@ impl QpSolver {
     fn new(
         P: &Bound<'_, PyAny>,
         A: &Bound<'_, PyAny>,
-        groups: Option<Vec<Vec<usize>>>,
-        max_iterations: usize,
+        groups: Option<&Bound<'_, PyAny>>,
+        max_iterations: i64,
         primal_tol: f64,
         dependency_tol: f64,
         split: bool,
-        refresh_interval: usize,
+        refresh_interval: i64,
     ) -> PyResult<Self> {
+        let count = |v: i64, name: &str| {
+            usize::try_from(v).map_err(|_| value_error(format!("{name} must be ≥ 1, got {v}")))
+        };
+        let max_iterations = count(max_iterations, "max_iterations")?;
+        let refresh_interval = count(refresh_interval, "refresh_interval")?;
+        let groups = row_groups(groups)?;
         let p = floats(P, "P", Finite::All)?;
         let (n, hessian) = hessian(&p)?;
         let a = floats(A, "A", Finite::All)?;
         let (rows, _) = matrix(&a, "A", Some(n))?;
-        let row_groups = groups
-            .unwrap_or_default()
-            .into_iter()
-            .map(|mut rows| {
-                rows.sort_unstable();
-                RowGroup { rows }
-            })
-            .collect();
         let data = QpData {
             hessian,
             constraints: faer_matrix(rows, n, a.as_slice()),
-            row_groups,
+            row_groups: groups,
         };
         let settings = ActiveSetSettings {
             max_iterations,

@@ -2,7 +2,7 @@
 //! (what `puma-mpc dynamics` computes along a trajectory CSV).
 
 use pyo3::prelude::*;
-use pyo3::types::PyBool;
+use pyo3::types::{PyBool, PyString};
 
 use puma_mpc::config::RobotConfig;
 use puma_mpc::robot::{Arm, DynamicsOptions, Friction};
@@ -19,13 +19,19 @@ pub struct Robot {
     arm: Arm,
 }
 
-fn friction_arg(friction: &str) -> PyResult<Friction> {
-    match friction {
-        "full" => Ok(Friction::Full),
-        "viscous" => Ok(Friction::Viscous),
-        "none" => Ok(Friction::None),
-        other => Err(value_error(format!(
-            "friction: expected 'full', 'viscous' or 'none', got {other:?}"
+/// `friction=`: `"full"` (default), `"viscous"` or `"none"`, as the CLI's
+/// `--friction`.
+fn friction_arg(friction: Option<&Bound<'_, PyAny>>) -> PyResult<Friction> {
+    let Some(f) = friction.filter(|f| !f.is_none()) else {
+        return Ok(Friction::Full);
+    };
+    match f.extract::<String>().as_deref() {
+        Ok("full") => Ok(Friction::Full),
+        Ok("viscous") => Ok(Friction::Viscous),
+        Ok("none") => Ok(Friction::None),
+        _ => Err(value_error(format!(
+            "friction: expected 'full', 'viscous' or 'none', got {}",
+            f.repr().map(|r| r.to_string()).unwrap_or_default()
         ))),
     }
 }
@@ -46,14 +52,18 @@ fn on_off(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<bool> {
 }
 
 fn options(
-    friction: &str,
-    armature: &Bound<'_, PyAny>,
-    gravity: &Bound<'_, PyAny>,
+    friction: Option<&Bound<'_, PyAny>>,
+    armature: Option<&Bound<'_, PyAny>>,
+    gravity: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<DynamicsOptions> {
+    let flag = |v: Option<&Bound<'_, PyAny>>, name| match v.filter(|v| !v.is_none()) {
+        Some(v) => on_off(v, name),
+        None => Ok(true),
+    };
     Ok(DynamicsOptions {
         friction: friction_arg(friction)?,
-        armature: on_off(armature, "armature")?,
-        gravity: on_off(gravity, "gravity")?,
+        armature: flag(armature, "armature")?,
+        gravity: flag(gravity, "gravity")?,
     })
 }
 
@@ -137,10 +147,25 @@ impl Robot {
     /// the link that ends the chain (default: the end of the longest chain
     /// of movable joints). As `--robot`/`--tip` of the CLI.
     #[new]
-    #[pyo3(signature = (model = "puma560", tip = None))]
-    fn new(model: &str, tip: Option<String>) -> PyResult<Self> {
+    #[pyo3(signature = (model = None, tip = None))]
+    fn new(model: Option<&Bound<'_, PyAny>>, tip: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let text = |obj: Option<&Bound<'_, PyAny>>, name: &str| -> PyResult<Option<String>> {
+            match obj.filter(|o| !o.is_none()) {
+                None => Ok(None),
+                Some(o) if o.is_instance_of::<PyString>() || o.hasattr("__fspath__")? => {
+                    let p: std::path::PathBuf = o.extract()?;
+                    Ok(Some(p.display().to_string()))
+                }
+                Some(o) => Err(value_error(format!(
+                    "{name}: expected a string, got {}",
+                    o.repr().map(|r| r.to_string()).unwrap_or_default()
+                ))),
+            }
+        };
+        let model = text(model, "model")?.unwrap_or_else(|| "puma560".into());
+        let tip = text(tip, "tip")?;
         let rc = RobotConfig {
-            urdf: (model != "puma560").then(|| model.to_string()),
+            urdf: (model != "puma560").then_some(model),
             tip,
             ..RobotConfig::default()
         };
@@ -171,19 +196,18 @@ impl Robot {
     /// Inverse dynamics τ(q, q̇, q̈) [N·m], shape (n,) or (k, n): `puma-mpc
     /// dynamics --quantity torque` with `--friction`, `--armature`,
     /// `--gravity`.
-    #[pyo3(signature = (q, qd, qdd, *, friction = "full", armature = None, gravity = None))]
+    #[pyo3(signature = (q, qd, qdd, *, friction = None, armature = None, gravity = None))]
     fn rne<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
         qdd: &Bound<'py, PyAny>,
-        friction: &str,
+        friction: Option<&Bound<'py, PyAny>>,
         armature: Option<&Bound<'py, PyAny>>,
         gravity: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let on = PyBool::new(py, true).to_owned().into_any();
-        let opts = options(friction, armature.unwrap_or(&on), gravity.unwrap_or(&on))?;
+        let opts = options(friction, armature, gravity)?;
         let n = self.arm.dof();
         self.rows(py, &[(q, "q"), (qd, "qd"), (qdd, "qdd")], &[n], |arm, x, out| {
             arm.rne_into(x[0], x[1], x[2], &opts, out)
@@ -199,10 +223,7 @@ impl Robot {
         q: &Bound<'py, PyAny>,
         armature: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let armature = match armature {
-            Some(a) => on_off(a, "armature")?,
-            None => true,
-        };
+        let armature = options(None, armature, None)?.armature;
         let n = self.arm.dof();
         self.rows(py, &[(q, "q")], &[n, n], |arm, x, out| {
             arm.inertia_into(x[0], armature, out)
@@ -217,19 +238,18 @@ impl Robot {
 
     /// Forward dynamics q̈(q, q̇, τ) [rad/s²], shape (n,) or (k, n), with
     /// the same options as `rne`.
-    #[pyo3(signature = (q, qd, tau, *, friction = "full", armature = None, gravity = None))]
+    #[pyo3(signature = (q, qd, tau, *, friction = None, armature = None, gravity = None))]
     fn forward_dynamics<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
-        friction: &str,
+        friction: Option<&Bound<'py, PyAny>>,
         armature: Option<&Bound<'py, PyAny>>,
         gravity: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let on = PyBool::new(py, true).to_owned().into_any();
-        let opts = options(friction, armature.unwrap_or(&on), gravity.unwrap_or(&on))?;
+        let opts = options(friction, armature, gravity)?;
         let n = self.arm.dof();
         self.rows(py, &[(q, "q"), (qd, "qd"), (tau, "tau")], &[n], |arm, x, out| {
             arm.forward_dynamics_into(x[0], x[1], x[2], &opts, out)

@@ -147,6 +147,39 @@ fn ref_error(mut e: SimulateError) -> PyErr {
     simulate_error(e)
 }
 
+/// The memory (bytes) the system can still give, from /proc/meminfo.
+fn available_memory() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Refuses a run whose record would not fit in memory (the CLI streams
+/// its runs to disk; a `Run` holds every sample).
+fn check_memory(config: &puma_mpc::config::EffectiveConfig) -> PyResult<()> {
+    let per_sample =
+        std::mem::size_of::<puma_mpc::sim::SampleRecord>() + std::mem::size_of::<RefPoint>();
+    let need = config.n_samples() as f64 * per_sample as f64;
+    match available_memory() {
+        Some(free) if need > 0.8 * free => {
+            use puma_mpc::io::run_files::human_bytes;
+            let c = config.config();
+            Err(value_error(format!(
+                "a run of {} s at h = {} s would hold about {} in memory ({} samples), \
+                 more than the {} available; shorten run.duration, or use the CLI, \
+                 which streams a run to disk",
+                config.duration(),
+                c.run.h,
+                human_bytes(need),
+                config.n_samples(),
+                human_bytes(free)
+            )))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Runs the closed loop as `puma-mpc simulate --config CONFIG --ref REF`
 /// does, keeping the run in memory.
 #[pyfunction]
@@ -172,6 +205,7 @@ pub fn simulate(
         label: REF_LABEL,
     });
     let (effective, reference) = resolve(arg.config, arg.origin, &overrides, given).map_err(ref_error)?;
+    check_memory(&effective)?;
     let mut interrupt: Option<PyErr> = None;
     let outcome = py.detach(|| {
         let mut k = 0usize;

@@ -118,7 +118,7 @@ pub fn run_in_memory(
             h: c.run.h,
             bounds: record_bounds(c),
             u_initial: [0.0; 6],
-            samples: Vec::with_capacity(config.n_samples().min(1 << 24)),
+            samples: Vec::with_capacity(config.n_samples().min(1 << 16)),
             diverged_at: None,
         },
         summary: SummaryAccumulator::new(c.run.h, record_bounds(c), [0.0; 6]),
