@@ -36,8 +36,8 @@ pub fn config_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ConfigArg> {
             Some(toml::Value::Table(t)) => t,
             _ => toml::Table::new(),
         };
-        let text = toml::to_string(&table)
-            .map_err(|e| value_error(format!("{DICT_ORIGIN}: {e}")))?;
+        let text =
+            toml::to_string(&table).map_err(|e| value_error(format!("{DICT_ORIGIN}: {e}")))?;
         let config = config::parse(&text, DICT_ORIGIN).map_err(|e| dict_error(e, &text))?;
         return Ok(ConfigArg {
             config,

@@ -15,8 +15,8 @@ use std::borrow::Cow;
 
 use nalgebra::{Matrix4, Vector6};
 use numpy::{
-    PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
-    PyUntypedArray, PyUntypedArrayMethods,
+    PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
+    PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -102,7 +102,11 @@ pub fn shape_text(shape: &[usize]) -> String {
 }
 
 /// Reads `obj` (argument `name`) as a float64 array and checks its values.
-pub fn floats<'py>(obj: &Bound<'py, PyAny>, name: &str, finite: Finite) -> PyResult<FloatArray<'py>> {
+pub fn floats<'py>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    finite: Finite,
+) -> PyResult<FloatArray<'py>> {
     let array = if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         let ro = a
             .try_readonly()
@@ -321,7 +325,11 @@ pub fn ref_point(q: &[f64], qd: &[f64], qdd: &[f64]) -> RefPoint {
 
 /// The values of a reference point, (q, q̇, q̈).
 pub fn ref_point_values(r: &RefPoint) -> [&[f64]; 3] {
-    [joint_values(&r.q), joint_values(&r.qd), joint_values(&r.qdd)]
+    [
+        joint_values(&r.q),
+        joint_values(&r.qd),
+        joint_values(&r.qdd),
+    ]
 }
 
 /// One sample's controller input.
@@ -362,7 +370,10 @@ pub fn trajectory_dict<'py>(py: Python<'py>, record: &RunRecord) -> PyResult<Bou
     for block in blocks {
         let width = s.first().map_or(6, |r| block(r).len());
         for j in 0..width {
-            put(array1(py, &s.iter().map(|r| block(r)[j]).collect::<Vec<_>>()))?;
+            put(array1(
+                py,
+                &s.iter().map(|r| block(r)[j]).collect::<Vec<_>>(),
+            ))?;
         }
     }
     put(array1(py, &s.iter().map(|r| r.qp_us).collect::<Vec<_>>()))?;

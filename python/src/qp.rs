@@ -233,9 +233,8 @@ impl QpSolver {
         let b = vector(&ba, "b", self.n_rows)?;
         // A warm start re-solves on the last active set, which needs its
         // rows' right-hand sides finite.
-        let warm = warm_start
-            && self.warm
-            && self.solver.active_rows().iter().all(|&r| b[r].is_finite());
+        let warm =
+            warm_start && self.warm && self.solver.active_rows().iter().all(|&r| b[r].is_finite());
         let solver = &mut self.solver;
         let theta = &mut self.theta;
         let mut run = || solver.solve(q, &DenseRhs(b), warm, theta);
@@ -291,11 +290,7 @@ impl QpSolver {
 }
 
 /// Rows of a constraint matrix given as (rows, n) or, for one row, (n,).
-fn constraint_rows(
-    m: &Bound<'_, PyAny>,
-    name: &str,
-    n: usize,
-) -> PyResult<(usize, Vec<f64>)> {
+fn constraint_rows(m: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<(usize, Vec<f64>)> {
     let a = floats(m, name, Finite::All)?;
     let rows = match &*a.shape() {
         [c] if *c == n => 1,

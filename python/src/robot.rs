@@ -197,6 +197,7 @@ impl Robot {
     /// dynamics --quantity torque` with `--friction`, `--armature`,
     /// `--gravity`.
     #[pyo3(signature = (q, qd, qdd, *, friction = None, armature = None, gravity = None))]
+    #[allow(clippy::too_many_arguments)]
     fn rne<'py>(
         &self,
         py: Python<'py>,
@@ -209,9 +210,12 @@ impl Robot {
     ) -> PyResult<Bound<'py, PyAny>> {
         let opts = options(friction, armature, gravity)?;
         let n = self.arm.dof();
-        self.rows(py, &[(q, "q"), (qd, "qd"), (qdd, "qdd")], &[n], |arm, x, out| {
-            arm.rne_into(x[0], x[1], x[2], &opts, out)
-        })
+        self.rows(
+            py,
+            &[(q, "q"), (qd, "qd"), (qdd, "qdd")],
+            &[n],
+            |arm, x, out| arm.rne_into(x[0], x[1], x[2], &opts, out),
+        )
     }
 
     /// The joint-space inertia M(q) [kg·m²], shape (n, n) or (k, n, n);
@@ -233,12 +237,15 @@ impl Robot {
     /// The gravity load g(q) [N·m], shape (n,) or (k, n).
     fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let n = self.arm.dof();
-        self.rows(py, &[(q, "q")], &[n], |arm, x, out| arm.gravity_into(x[0], out))
+        self.rows(py, &[(q, "q")], &[n], |arm, x, out| {
+            arm.gravity_into(x[0], out)
+        })
     }
 
     /// Forward dynamics q̈(q, q̇, τ) [rad/s²], shape (n,) or (k, n), with
     /// the same options as `rne`.
     #[pyo3(signature = (q, qd, tau, *, friction = None, armature = None, gravity = None))]
+    #[allow(clippy::too_many_arguments)]
     fn forward_dynamics<'py>(
         &self,
         py: Python<'py>,
@@ -251,9 +258,12 @@ impl Robot {
     ) -> PyResult<Bound<'py, PyAny>> {
         let opts = options(friction, armature, gravity)?;
         let n = self.arm.dof();
-        self.rows(py, &[(q, "q"), (qd, "qd"), (tau, "tau")], &[n], |arm, x, out| {
-            arm.forward_dynamics_into(x[0], x[1], x[2], &opts, out)
-        })
+        self.rows(
+            py,
+            &[(q, "q"), (qd, "qd"), (tau, "tau")],
+            &[n],
+            |arm, x, out| arm.forward_dynamics_into(x[0], x[1], x[2], &opts, out),
+        )
     }
 
     /// The tip's pose, homogeneous 4×4, shape (4, 4) or (k, 4, 4).

@@ -17,7 +17,7 @@ use puma_mpc::reference::RefPoint;
 
 use crate::config::{config_arg, config_dict};
 use crate::convert::{
-    array1, floats, json_to_py, joint_rows, ref_point_values, reference_csv, trajectory_dict,
+    array1, floats, joint_rows, json_to_py, ref_point_values, reference_csv, trajectory_dict,
     value_error, Finite,
 };
 use crate::errors::{reference_error, simulate_error};
@@ -60,56 +60,57 @@ fn ref_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<RefArg> {
     if is_path_like(obj)? {
         return Ok(RefArg::File(obj.extract()?));
     }
-    let (data, names): (Bound<'_, PyAny>, Vec<String>) = if let Ok(d) = obj.cast::<PyDict>() {
-        let mut names = Vec::new();
-        let columns = PyList::empty(obj.py());
-        for (k, v) in d.iter() {
-            names.push(k.extract().map_err(|_| {
-                value_error(format!("ref: column names must be strings, got {k}"))
-            })?);
-            let col = floats(&v, &format!("ref[{k}]"), Finite::All)?;
-            if col.shape().len() != 1 {
-                return Err(value_error(format!(
-                    "ref[{k}]: expected a 1-D column, got shape {}",
-                    crate::convert::shape_text(&col.shape())
-                )));
+    let (data, names): (Bound<'_, PyAny>, Vec<String>) =
+        if let Ok(d) = obj.cast::<PyDict>() {
+            let mut names = Vec::new();
+            let columns = PyList::empty(obj.py());
+            for (k, v) in d.iter() {
+                names.push(k.extract().map_err(|_| {
+                    value_error(format!("ref: column names must be strings, got {k}"))
+                })?);
+                let col = floats(&v, &format!("ref[{k}]"), Finite::All)?;
+                if col.shape().len() != 1 {
+                    return Err(value_error(format!(
+                        "ref[{k}]: expected a 1-D column, got shape {}",
+                        crate::convert::shape_text(&col.shape())
+                    )));
+                }
+                columns.append(v)?;
             }
-            columns.append(v)?;
-        }
-        let np = obj.py().import("numpy")?;
-        let stacked = if names.is_empty() {
-            np.call_method1("zeros", ((0, 0),))?
+            let np = obj.py().import("numpy")?;
+            let stacked = if names.is_empty() {
+                np.call_method1("zeros", ((0, 0),))?
+            } else {
+                np.call_method1("column_stack", (columns,))
+                    .map_err(|e| value_error(format!("ref: the columns differ in length ({e})")))?
+            };
+            (stacked, names)
+        } else if let Ok(t) = obj.cast::<PyTuple>() {
+            if t.len() != 2 {
+                return Err(value_error(
+                    "ref: expected a path, a dict of columns or an (array, names) pair",
+                ));
+            }
+            let names: Vec<String> = t.get_item(1)?.extract().map_err(|_| {
+                value_error("ref: the names of an (array, names) pair must be a list of strings")
+            })?;
+            (t.get_item(0)?, names)
+        } else if obj.hasattr("columns")? && obj.hasattr("to_numpy")? {
+            let names: Vec<String> = obj
+                .getattr("columns")?
+                .call_method0("tolist")?
+                .extract()
+                .map_err(|_| value_error("ref: the table's column names must be strings"))?;
+            (obj.call_method0("to_numpy")?, names)
         } else {
-            np.call_method1("column_stack", (columns,))
-                .map_err(|e| value_error(format!("ref: the columns differ in length ({e})")))?
+            return Err(value_error(format!(
+                "ref: expected a path, a dict of columns or an (array, names) pair, got a {}",
+                obj.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default()
+            )));
         };
-        (stacked, names)
-    } else if let Ok(t) = obj.cast::<PyTuple>() {
-        if t.len() != 2 {
-            return Err(value_error(
-                "ref: expected a path, a dict of columns or an (array, names) pair",
-            ));
-        }
-        let names: Vec<String> = t.get_item(1)?.extract().map_err(|_| {
-            value_error("ref: the names of an (array, names) pair must be a list of strings")
-        })?;
-        (t.get_item(0)?, names)
-    } else if obj.hasattr("columns")? && obj.hasattr("to_numpy")? {
-        let names: Vec<String> = obj
-            .getattr("columns")?
-            .call_method0("tolist")?
-            .extract()
-            .map_err(|_| value_error("ref: the table's column names must be strings"))?;
-        (obj.call_method0("to_numpy")?, names)
-    } else {
-        return Err(value_error(format!(
-            "ref: expected a path, a dict of columns or an (array, names) pair, got a {}",
-            obj.get_type()
-                .name()
-                .map(|n| n.to_string())
-                .unwrap_or_default()
-        )));
-    };
     let array = floats(&data, "ref", Finite::All)?;
     let rows = joint_rows(&array, "ref", names.len())?;
     if !rows.batched {
@@ -204,7 +205,8 @@ pub fn simulate(
         csv: t.as_bytes(),
         label: REF_LABEL,
     });
-    let (effective, reference) = resolve(arg.config, arg.origin, &overrides, given).map_err(ref_error)?;
+    let (effective, reference) =
+        resolve(arg.config, arg.origin, &overrides, given).map_err(ref_error)?;
     check_memory(&effective)?;
     let mut interrupt: Option<PyErr> = None;
     let outcome = py.detach(|| {
@@ -246,9 +248,9 @@ impl Run {
     /// `qp_active`, `qp_status`). The same dict on every access.
     #[getter]
     fn trajectory<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = self
-            .trajectory
-            .get_or_try_init(py, || trajectory_dict(py, &self.run.record).map(Bound::unbind))?;
+        let d = self.trajectory.get_or_try_init(py, || {
+            trajectory_dict(py, &self.run.record).map(Bound::unbind)
+        })?;
         Ok(d.bind(py).clone())
     }
 
