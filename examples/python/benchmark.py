@@ -12,7 +12,7 @@ Run from the repository root on an otherwise idle machine.
 1. Controller.step: the paper's tuning (experiments/paper.toml) over the
    first 3 s of data/steps.csv (301 samples, the reference from
    Run.reference), from a reset each repeat. Python loops Controller.step;
-   the Rust side (puma_mpc._rust_controller_loop, python/src/bench.rs)
+   the Rust side (puma_mpc._puma_mpc._rust_controller_loop, python/src/bench.rs)
    loops the same ControlLoop::step on the same inputs inside one call.
    Both are timed around the whole loop, repeats interleaved; the figure is
    the median over repeats of the mean per-step time, and the binding's
@@ -23,7 +23,7 @@ Run from the repository root on an otherwise idle machine.
    from a cold start and warm-started after every optimal solve, each step
    timed alone, its time the minimum over the passes; the figure is the
    median over steps. Compared with (a) the same replay in Rust on the same
-   arrays (puma_mpc._rust_qp_replay: the solve alone through the same
+   arrays (puma_mpc._puma_mpc._rust_qp_replay: the solve alone through the same
    dense right-hand side) and (b) bench-qp's own replay (its
    step_us_active-set.npy: the controller's whole QP step, forming q and ω
    from the state included, with the controller's structured right-hand
@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 import puma_mpc as pm
+from puma_mpc import _puma_mpc as _ext
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = "experiments/paper.toml"
@@ -73,7 +74,7 @@ def bench_controller(repeats: int = 40) -> dict:
         for a, b, c, d in rows:
             step(a, b, c, d)
         py.append((time.perf_counter_ns() - t0) / k / 1e3)
-        rs.extend(t / k * 1e6 for t in pm._rust_controller_loop(CONFIG, q, qr, qdr, qddr, 1))
+        rs.extend(t / k * 1e6 for t in _ext._rust_controller_loop(CONFIG, q, qr, qdr, qddr, 1))
     py_med, rs_med = statistics.median(py), statistics.median(rs)
     return {
         "samples": k,
@@ -139,7 +140,7 @@ def bench_qp(cli: Path, passes: int = 5) -> dict:
             t = clock() - t0
             best[s] = min(best[s], t / 1e3)
         worst_diff = max(worst_diff, float(np.abs(x - theta[-1]).max()))
-    rust_best, status = pm._rust_qp_replay(P, Omega, groups, Q, B, passes)
+    rust_best, status = _ext._rust_qp_replay(P, Omega, groups, Q, B, passes)
     py_med = float(np.median(best))
     rs_med = float(np.median(rust_best)) * 1e6
     bq_med = float(np.median(bench_qp_us))

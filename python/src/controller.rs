@@ -120,9 +120,13 @@ impl Controller {
         let q = joint_vector(&buf[0][..n]);
         let reference = ref_point(&buf[1][..n], &buf[2][..n], &buf[3][..n]);
         let input = control_input(&q, qd.as_ref(), &reference);
-        let control = self.control();
-        let tau = py
-            .detach(|| control.step(&input).map(|o| o.tau))
+        // Not detached: a step takes microseconds, about what releasing and
+        // re-acquiring the interpreter costs (measured: examples/python/
+        // benchmark.py); `simulate` releases it for whole runs.
+        let tau = self
+            .control()
+            .step(&input)
+            .map(|o| o.tau)
             .map_err(control_error)?;
         self.stepped = true;
         Ok(array1(py, joint_values(&tau)))

@@ -3,6 +3,7 @@
 
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyString};
+use rayon::prelude::*;
 
 use puma_mpc::config::RobotConfig;
 use puma_mpc::robot::{Arm, DynamicsOptions, Friction};
@@ -12,6 +13,9 @@ use crate::errors::config_error;
 
 /// Rows from which a batch is computed with the interpreter released.
 const DETACH_ROWS: usize = 32;
+
+/// Rows from which a batch is spread over rayon's threads (one per core).
+const PARALLEL_ROWS: usize = 2048;
 
 /// An arm: the built-in PUMA 560 or a URDF's chain.
 #[pyclass(module = "puma_mpc", frozen)]
@@ -81,6 +85,7 @@ impl Robot {
     where
         F: Fn(&Arm, &[&[f64]], &mut [f64]) + Sync,
     {
+        debug_assert!(inputs.len() <= 3);
         let n = self.arm.dof();
         let arrays = inputs
             .iter()
@@ -118,19 +123,35 @@ impl Robot {
             .collect();
         let mut result = vec![0.0; k * per];
         let arm = &self.arm;
-        let work = |result: &mut [f64]| {
-            let mut row: Vec<&[f64]> = vec![&[]; slices.len()];
-            for (r, chunk) in result.chunks_mut(per.max(1)).enumerate() {
-                for (slot, (s, b)) in row.iter_mut().zip(&slices) {
-                    *slot = if *b { &s[r * n..(r + 1) * n] } else { &s[..n] };
-                }
-                f(arm, &row, chunk);
+        let one = |r: usize, chunk: &mut [f64]| {
+            let mut row: [&[f64]; 3] = [&[]; 3];
+            for (slot, (s, b)) in row.iter_mut().zip(&slices) {
+                *slot = if *b { &s[r * n..(r + 1) * n] } else { &s[..n] };
             }
+            f(arm, &row[..slices.len()], chunk);
         };
-        if k >= DETACH_ROWS {
-            py.detach(|| work(&mut result));
+        let chunk = per.max(1);
+        if k >= PARALLEL_ROWS {
+            // Rows are independent: both halves of a 2-core machine, the
+            // same numbers as one row at a time.
+            py.detach(|| {
+                result
+                    .par_chunks_mut(chunk)
+                    .enumerate()
+                    .for_each(|(r, c)| one(r, c))
+            });
+        } else if k >= DETACH_ROWS {
+            py.detach(|| {
+                result
+                    .chunks_mut(chunk)
+                    .enumerate()
+                    .for_each(|(r, c)| one(r, c))
+            });
         } else {
-            work(&mut result);
+            result
+                .chunks_mut(chunk)
+                .enumerate()
+                .for_each(|(r, c)| one(r, c));
         }
         let mut shape = Vec::with_capacity(out.len() + 1);
         if batched {
