@@ -9,8 +9,9 @@ asserts a time).
 
 Run from the repository root on an otherwise idle machine.
 
-1. Controller.step: the paper's tuning (experiments/paper.toml) over the
-   first 3 s of data/steps.csv (301 samples, the reference from
+1. Controller.step: the paper's tuning (experiments/paper.toml), and the
+   same with the PD outer loop (a short step, so less noise around the
+   binding's own cost), over the first 3 s of data/steps.csv (301 samples, the reference from
    Run.reference), from a reset each repeat. Python loops Controller.step;
    the Rust side (puma_mpc._puma_mpc._rust_controller_loop, python/src/bench.rs)
    loops the same ControlLoop::step on the same inputs inside one call.
@@ -57,24 +58,33 @@ def cols(d: dict, stem: str) -> np.ndarray:
     return np.ascontiguousarray(np.column_stack([d[f"{stem}{j}"] for j in range(1, 7)]))
 
 
-def bench_controller(repeats: int = 40) -> dict:
+def bench_controller(outer: str = "mpc", repeats: int = 40) -> dict:
     config = pm.Controller(CONFIG).config
+    config["controller"]["outer"] = outer
     config["run"]["duration"] = 3.0
     run = pm.simulate(config=config, ref="data/steps.csv")
     traj, ref = run.trajectory, run.reference
     q, qr, qdr, qddr = cols(traj, "q"), cols(ref, "q"), cols(ref, "qd"), cols(ref, "qdd")
     rows = [tuple(np.ascontiguousarray(a[k]) for a in (q, qr, qdr, qddr)) for k in range(len(q))]
-    controller = pm.Controller(CONFIG)
+    controller = pm.Controller(config)
     step = controller.step
     k = len(rows)
-    py, rs = [], []
+    py, rs, floor = [], [], []
+
+    def nothing(a, b, c, d):
+        return None
+
     for _ in range(repeats):
+        t0 = time.perf_counter_ns()
+        for a, b, c, d in rows:
+            nothing(a, b, c, d)
+        floor.append((time.perf_counter_ns() - t0) / k / 1e3)
         controller.reset()
         t0 = time.perf_counter_ns()
         for a, b, c, d in rows:
             step(a, b, c, d)
         py.append((time.perf_counter_ns() - t0) / k / 1e3)
-        rs.extend(t / k * 1e6 for t in _ext._rust_controller_loop(CONFIG, q, qr, qdr, qddr, 1))
+        rs.extend(t / k * 1e6 for t in _ext._rust_controller_loop(config, q, qr, qdr, qddr, 1))
     py_med, rs_med = statistics.median(py), statistics.median(rs)
     return {
         "samples": k,
@@ -82,6 +92,9 @@ def bench_controller(repeats: int = 40) -> dict:
         "python_step_us": py_med,
         "rust_step_us": rs_med,
         "binding_cost_us": py_med - rs_med,
+        # The interpreter's own loop and call of a Python function of four
+        # arguments: part of the binding's cost as a caller sees it.
+        "python_loop_and_call_us": statistics.median(floor),
     }
 
 
@@ -175,27 +188,45 @@ def bench_rne(rows: int = 10_000, repeats: int = 20) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, help="also write the results here")
+    ap.add_argument("--repeats", type=int, default=1, help="run everything this many times")
     ap.add_argument("--cli", type=Path, default=Path(os.environ.get("PUMA_MPC_CLI", REPO / "target/release/puma-mpc")))
     args = ap.parse_args()
     os.chdir(REPO)
-    results = {
-        "controller_step": bench_controller(),
+    for _ in range(args.repeats - 1):
+        report(run_all(args))
+    results = run_all(args)
+    report(results)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+
+
+def run_all(args) -> dict:
+    return {
+        "controller_step": bench_controller("mpc"),
+        "controller_step_pd": bench_controller("pd"),
         "qp_solve": bench_qp(args.cli),
         "robot_rne": bench_rne(),
         "python": sys.version.split()[0],
         "numpy": np.__version__,
         "puma_mpc": pm.__version__,
+        "load_average": os.getloadavg(),
     }
+
+
+def report(results: dict) -> None:
     c, qp, rne = results["controller_step"], results["qp_solve"], results["robot_rne"]
     print(f"Controller.step  median {c['python_step_us']:.2f} µs per step, Rust step {c['rust_step_us']:.2f} µs: "
-          f"the binding adds {c['binding_cost_us']:.2f} µs (target ≤ 1.5 µs)")
+          f"the binding adds {c['binding_cost_us']:.2f} µs (target ≤ 1.5 µs), of which the interpreter's "
+          f"loop and call {c['python_loop_and_call_us']:.2f} µs")
+    d = results["controller_step_pd"]
+    print(f"  (the PD outer loop, whose step is short: {d['python_step_us']:.2f} µs against {d['rust_step_us']:.2f} µs, "
+          f"{d['binding_cost_us']:.2f} µs more)")
     print(f"QpSolver.solve   median {qp['python_solve_us']:.2f} µs per QP ({qp['steps']} paper QPs, {qp['n_var']} variables, "
           f"{qp['n_rows']} rows); Rust replay of the same arrays {qp['rust_replay_same_arrays_us']:.2f} µs "
           f"(×{qp['ratio_to_rust_same_arrays']:.2f}); bench-qp's replay step {qp['bench_qp_replay_step_us']:.2f} µs "
           f"(×{qp['ratio_to_bench_qp']:.2f}, target ≤ 1.3)")
     print(f"Robot.rne        median {rne['us_per_row']:.3f} µs per row on ({rne['rows']}, 6) (target ≤ 1 µs)")
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"(load average {', '.join(f'{v:.1f}' for v in results['load_average'])})")
 
 
 if __name__ == "__main__":

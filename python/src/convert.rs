@@ -174,6 +174,16 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
         Finite::OrPlusInf => v.is_nan() || v == f64::NEG_INFINITY,
         Finite::OrMinusInf => v.is_nan() || v == f64::INFINITY,
     };
+    // The common case first, branch-free over the whole array (it
+    // vectorises; the QP's right-hand sides have thousands of rows).
+    let ok = match finite {
+        Finite::All => data.iter().fold(true, |a, v| a & v.is_finite()),
+        Finite::OrPlusInf => data.iter().fold(true, |a, &v| a & (v > f64::NEG_INFINITY)),
+        Finite::OrMinusInf => data.iter().fold(true, |a, &v| a & (v < f64::INFINITY)),
+    };
+    if ok {
+        return Ok(());
+    }
     if let Some(i) = data.iter().position(|&v| bad(v)) {
         // The multi-index of flat index i.
         let mut index = vec![0; shape.len()];
