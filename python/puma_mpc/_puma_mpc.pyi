@@ -86,7 +86,8 @@ class Robot:
     """An arm's dynamics and kinematics (SI units, rad, joint-side
     torques). Each method takes arrays of shape (n,) for one state or
     (k, n) for k states (a single row is used for every row of the other
-    arguments) and returns one result per row."""
+    arguments) and returns one result per row. Batches of 32 rows and more
+    release the GIL; from 2048 rows they are spread over the cores."""
 
     def __init__(self, model: PathLike | None = "puma560", tip: str | None = None) -> None:
         """``model``: ``"puma560"`` (built in) or a URDF file; ``tip``: with
@@ -149,7 +150,8 @@ class Controller:
         """One sample from the measured angles ``q``, the reference at this
         sample and (perfect-state estimator only) the measured velocities
         ``qd``, each of shape (n,); returns τ [N·m] (before the plant's
-        saturation). Releases the GIL."""
+        saturation). Keeps the GIL (a step takes microseconds, about what
+        releasing it would cost)."""
     @property
     def record(self) -> dict[str, Any] | None:
         """The last sample: ``u``, ``tau``, ``qp_status`` (None without a
@@ -211,7 +213,8 @@ class QpSolver:
         of all rows."""
     def solve(self, q: ArrayLike, b: ArrayLike, *, warm_start: bool = True) -> Tuple[Floats, QpInfo]:
         """Solves for ``q`` (n,) and ``b`` (rows,; +inf for no bound),
-        starting from the last optimal solve's active set."""
+        starting from the last optimal solve's active set. Releases the GIL
+        for problems of n·(n + rows) ≥ 4096 entries."""
     def reset(self) -> None:
         """The next solve starts cold."""
     @property
