@@ -18,6 +18,7 @@ pub use schema::*;
 
 use crate::io::printable;
 use crate::qp::SolverKind;
+use crate::robot::MAX_JOINTS;
 
 /// Errors in a configuration file or value. Each prints as one line
 /// (control characters quoted from the input are escaped, see
@@ -107,9 +108,9 @@ pub struct Overrides {
     /// `--m`: `mpc.m`.
     pub m: Option<usize>,
     /// `--uwt`: `mpc.uwt`.
-    pub uwt: Option<[f64; 6]>,
+    pub uwt: Option<JointVector>,
     /// `--ywt`: `mpc.ywt`.
-    pub ywt: Option<[f64; 6]>,
+    pub ywt: Option<JointVector>,
     /// `--solver`: `controller.solver`.
     pub solver: Option<SolverKind>,
     /// `--outer`: `controller.outer`.
@@ -170,24 +171,89 @@ impl Overrides {
     }
 }
 
-/// Parses a per-joint vector as typed on the command line: six
-/// comma-separated numbers, or one number for every joint.
-pub fn parse_joint_vector(s: &str) -> Result<[f64; 6], String> {
+/// Parses a per-joint vector as typed on the command line: one
+/// comma-separated number per joint, or one number for every joint (a
+/// one-entry vector, repeated for every joint by [`fit_to_arm`]).
+pub fn parse_joint_vector(s: &str) -> Result<JointVector, String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     let mut values = Vec::with_capacity(parts.len());
     for p in &parts {
         let v: f64 = p.parse().map_err(|_| {
-            format!("`{p}` is not a number (expected 1 or 6 comma-separated numbers)")
+            format!("`{p}` is not a number (expected one number, or one per joint, comma-separated)")
         })?;
         values.push(v);
     }
-    match values.len() {
-        1 => Ok([values[0]; 6]),
-        6 => Ok([
-            values[0], values[1], values[2], values[3], values[4], values[5],
-        ]),
-        n => Err(format!("expected 1 or 6 comma-separated numbers, got {n}")),
+    JointVector::try_from_slice(&values).ok_or_else(|| {
+        format!(
+            "{} numbers given; an arm has at most {MAX_JOINTS} joints",
+            values.len()
+        )
+    })
+}
+
+/// The per-joint fields of a configuration, by their TOML names.
+fn per_joint_fields(c: &mut Config) -> Vec<(&'static str, &mut JointVector)> {
+    vec![
+        ("mpc.uwt", &mut c.mpc.uwt),
+        ("mpc.ywt", &mut c.mpc.ywt),
+        ("constraints.u_min", &mut c.constraints.u_min),
+        ("constraints.u_max", &mut c.constraints.u_max),
+        ("constraints.du_max", &mut c.constraints.du_max),
+        ("constraints.z_min", &mut c.constraints.z_min),
+        ("constraints.z_max", &mut c.constraints.z_max),
+        ("pd.kp", &mut c.pd.kp),
+        ("pd.kd", &mut c.pd.kd),
+        ("pid.kp", &mut c.pid.kp),
+        ("pid.ki", &mut c.pid.ki),
+        ("pid.kd", &mut c.pid.kd),
+        ("lqr.q_position", &mut c.lqr.q_position),
+        ("lqr.q_velocity", &mut c.lqr.q_velocity),
+        ("lqr.r", &mut c.lqr.r),
+        ("noise.position_std", &mut c.noise.position_std),
+        ("noise.encoder_resolution", &mut c.noise.encoder_resolution),
+        ("disturbance.torque", &mut c.disturbance.torque),
+        ("saturation.tau_max", &mut c.saturation.tau_max),
+        ("torque.torque_max", &mut c.torque.torque_max),
+        ("torque.torque_min", &mut c.torque.torque_min),
+        ("safety.velocity_limit", &mut c.safety.velocity_limit),
+        ("safety.torque_limit", &mut c.safety.torque_limit),
+        ("safety.tracking_error_limit", &mut c.safety.tracking_error_limit),
+    ]
+}
+
+/// Sizes every per-joint field to the configured arm's n joints:
+/// - a field with n values is kept;
+/// - one whose values are all equal (every default but `mpc.uwt` and the
+///   PUMA 560's torques, or a single number) is that value repeated n times;
+/// - `mpc.uwt` still at the paper's six weights becomes 60 (their common
+///   value) on every joint, as the paper gives no weights for other arms;
+/// - the torque limits still at the PUMA 560's become the URDF's efforts
+///   first ([`apply_robot_limits`]);
+/// - anything else is an error naming the field.
+///
+/// The PUMA 560 and six-joint URDFs are left exactly as they were.
+pub fn fit_to_arm(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
+    let n = robot(c, origin)?.dof();
+    let paper_uwt = JointVector::from(crate::control::mpc::PAPER_UWT);
+    for (name, field) in per_joint_fields(c) {
+        if name == "mpc.uwt" && n != 6 && *field == paper_uwt {
+            *field = JointVector::repeat(n, paper_uwt[0]);
+            continue;
+        }
+        *field = crate::control::constraints::resize_uniform(name, field, n)
+            .map_err(|r| invalid(origin, name, r))?;
     }
+    for (name, field) in [
+        ("plant.coulomb_scale", &mut c.plant.coulomb_scale),
+        ("plant.viscous_scale", &mut c.plant.viscous_scale),
+        ("plant.torque_noise_std", &mut c.plant.torque_noise_std),
+    ] {
+        if let PerJoint::Each(v) = field {
+            *v = crate::control::constraints::resize_uniform(name, v, n)
+                .map_err(|r| invalid(origin, name, r))?;
+        }
+    }
+    Ok(())
 }
 
 /// A checked configuration with the duration resolved: what a run uses and
@@ -203,9 +269,10 @@ impl EffectiveConfig {
     /// `reference_end` is the last time of the reference file. `origin` names
     /// the source of the configuration in errors.
     pub fn new(mut config: Config, reference_end: f64, origin: &str) -> Result<Self, ConfigError> {
+        apply_robot_limits(&mut config, origin)?;
+        fit_to_arm(&mut config, origin)?;
         validate(&config, origin)?;
         record_urdf_hash(&mut config, origin)?;
-        apply_robot_limits(&mut config, origin)?;
         if config.run.duration.is_none() {
             let d = reference_end + config.reference.settle_margin;
             if !(d.is_finite() && d >= config.run.h) {
@@ -253,37 +320,44 @@ impl EffectiveConfig {
 /// URDF's: `<limit effort>` for the torque saturation, the MPC's torque
 /// limits and run-hw's torque limit, `<limit velocity>` for run-hw's
 /// velocity limit (where the URDF gives them). A value the configuration set
-/// to anything else is kept.
-fn apply_robot_limits(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
+/// to anything else is kept. For an arm of n ≠ 6 joints a joint whose URDF
+/// gives no finite limit takes the largest the URDF gives for another joint
+/// (or, with none at all, the PUMA 560's largest), so the defaults have n
+/// entries; run `dynamics` to see an arm's limits.
+pub fn apply_robot_limits(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
     let arm = robot(c, origin)?;
     if arm.chain().is_none() {
         return Ok(());
     }
-    let effort: [f64; 6] = std::array::from_fn(|j| arm.effort(j));
-    let velocity: [f64; 6] = std::array::from_fn(|j| arm.velocity_limit(j));
-    let replace = |field: &mut [f64; 6], default: [f64; 6], from: [f64; 6]| {
-        if *field == default {
-            for j in 0..6 {
-                if from[j].is_finite() {
-                    field[j] = from[j];
-                }
+    let n = arm.dof();
+    let limits = |of: &dyn Fn(usize) -> f64, default: &JointVector| {
+        let largest = (0..n).map(of).filter(|v| v.is_finite()).fold(f64::NAN, f64::max);
+        let fill = if largest.is_nan() { default.amax() } else { largest };
+        JointVector::from_fn(n, |j| {
+            let v = of(j);
+            if v.is_finite() {
+                v
+            } else if n == 6 {
+                default[j]
+            } else {
+                fill
             }
+        })
+    };
+    let peak = JointVector::from(PUMA560_PEAK_TORQUE);
+    let velocity_default = SafetyConfig::default().velocity_limit;
+    let effort = limits(&|j| arm.effort(j), &peak);
+    let velocity = limits(&|j| arm.velocity_limit(j), &velocity_default);
+    let replace = |field: &mut JointVector, default: &JointVector, from: JointVector| {
+        if field == default {
+            *field = from;
         }
     };
-    let neg = |v: [f64; 6]| v.map(|x| -x);
-    replace(&mut c.saturation.tau_max, PUMA560_PEAK_TORQUE, effort);
-    replace(&mut c.torque.torque_max, PUMA560_PEAK_TORQUE, effort);
-    replace(
-        &mut c.torque.torque_min,
-        neg(PUMA560_PEAK_TORQUE),
-        neg(effort),
-    );
-    replace(&mut c.safety.torque_limit, PUMA560_PEAK_TORQUE, effort);
-    replace(
-        &mut c.safety.velocity_limit,
-        SafetyConfig::default().velocity_limit,
-        velocity,
-    );
+    replace(&mut c.saturation.tau_max, &peak, effort);
+    replace(&mut c.torque.torque_max, &peak, effort);
+    replace(&mut c.torque.torque_min, &-peak, -effort);
+    replace(&mut c.safety.torque_limit, &peak, effort);
+    replace(&mut c.safety.velocity_limit, &velocity_default, velocity);
     Ok(())
 }
 
@@ -322,8 +396,18 @@ pub(crate) fn invalid(origin: &str, field: &str, reason: String) -> ConfigError 
     }
 }
 
-/// Checks every field's range (see the field docs in [`schema`]).
+/// Checks every field's range (see the field docs in [`schema`]), with the
+/// per-joint fields sized to the configured arm as [`EffectiveConfig::new`]
+/// sizes them ([`fit_to_arm`]).
 pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
+    let mut fitted = c.clone();
+    apply_robot_limits(&mut fitted, origin)?;
+    fit_to_arm(&mut fitted, origin)?;
+    validate_fitted(&fitted, origin)
+}
+
+fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
+    let n = robot(c, origin)?.dof();
     let err = |field: &str, reason: String| Err(invalid(origin, field, reason));
     let positive = |field: &str, v: f64| -> Result<(), ConfigError> {
         if v.is_finite() && v > 0.0 {
@@ -405,8 +489,8 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     each("mpc.ywt", &c.mpc.ywt, &positive)?;
 
     let k = &c.constraints;
-    let bound_pair = |lo_name: &str, hi_name: &str, lo: &[f64; 6], hi: &[f64; 6]| {
-        for j in 0..6 {
+    let bound_pair = |lo_name: &str, hi_name: &str, lo: &JointVector, hi: &JointVector| {
+        for j in 0..lo.len().min(hi.len()) {
             if lo[j].is_nan()
                 || hi[j].is_nan()
                 || lo[j] == f64::INFINITY
@@ -477,12 +561,12 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     positive("plant.coulomb_band", pl.coulomb_band)?;
     each(
         "plant.coulomb_scale",
-        &pl.coulomb_scale.values(),
+        &pl.coulomb_scale.values(n),
         &non_negative,
     )?;
     each(
         "plant.viscous_scale",
-        &pl.viscous_scale.values(),
+        &pl.viscous_scale.values(n),
         &non_negative,
     )?;
     if !(pl.stiction_ratio.is_finite() && pl.stiction_ratio >= 1.0) {
@@ -506,7 +590,7 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     }
     each(
         "plant.torque_noise_std",
-        &pl.torque_noise_std.values(),
+        &pl.torque_noise_std.values(n),
         &non_negative,
     )?;
     positive("plant.inertia_scale", pl.inertia_scale)?;
@@ -580,9 +664,6 @@ pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
     }
     positive("safety.deadline_budget", s.deadline_budget)?;
     positive("safety.handshake_timeout", s.handshake_timeout)?;
-    let arm = robot(c, origin)?;
-    arm.require_six("the closed loop")
-        .map_err(|r| invalid(origin, "robot.urdf", r))?;
     Ok(())
 }
 

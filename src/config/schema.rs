@@ -4,13 +4,17 @@
 //! Each table is a struct with `#[serde(deny_unknown_fields, default)]`, so a
 //! file may give any subset of fields (the rest take the defaults written on
 //! each field) and a misspelt key is an error. Per-joint vectors are
-//! `[f64; 6]`, joint 1 first. Units SI, radians.
+//! lists of one value per joint ([`JointVector`]), joint 1 first; the
+//! defaults are the PUMA 560's six, and a uniform list (or one value) is
+//! repeated for an arm of another number of joints (`config::fit_to_arm`).
+//! Units SI, radians.
 
 use serde::{Deserialize, Serialize};
 
 pub use crate::control::computed_torque::FrictionVelocity;
 use crate::control::torque::{TorqueLinearisation, PUMA560_MAX_TORQUE};
 use crate::qp::SolverKind;
+pub use crate::robot::JointVector;
 
 /// The solver used when none is named: the real-time dual active-set solver
 /// (Clarabel stays available as the reference).
@@ -321,9 +325,9 @@ pub struct MpcConfig {
     /// Control horizon m (moves). Default 6.
     pub m: usize,
     /// Input-move weights R = diag(uwt). Default [60, 60, 60, 65, 60, 60].
-    pub uwt: [f64; 6],
+    pub uwt: JointVector,
     /// Output weights Q = diag(ywt). Default [50; 6].
-    pub ywt: [f64; 6],
+    pub ywt: JointVector,
 }
 
 impl Default for MpcConfig {
@@ -331,8 +335,8 @@ impl Default for MpcConfig {
         MpcConfig {
             p: 150,
             m: 6,
-            uwt: [60.0, 60.0, 60.0, 65.0, 60.0, 60.0],
-            ywt: [50.0; 6],
+            uwt: JointVector::from(crate::control::mpc::PAPER_UWT),
+            ywt: JointVector::repeat(6, 50.0),
         }
     }
 }
@@ -357,18 +361,18 @@ pub enum ConstraintHardness {
 #[serde(deny_unknown_fields, default)]
 pub struct ConstraintsConfig {
     /// Lower bound on u (rad/s²). Default −50.
-    pub u_min: [f64; 6],
+    pub u_min: JointVector,
     /// Upper bound on u (rad/s²). Default 50: twice the largest feed-forward
     /// acceleration the default reference filter asks for on a 1 rad step
     /// (25 rad/s²), so the correction can match the feed-forward.
-    pub u_max: [f64; 6],
+    pub u_max: JointVector,
     /// Bound on |Δu| per sample [rad/s² per sample]. Default 10.
-    pub du_max: [f64; 6],
+    pub du_max: JointVector,
     /// Lower bound on the predicted error z = e (rad). Default −0.05.
-    pub z_min: [f64; 6],
+    pub z_min: JointVector,
     /// Upper bound on the predicted error z = e (rad). Default 0.05 rad
     /// (≈ 3°): keep the arm near its reference.
-    pub z_max: [f64; 6],
+    pub z_max: JointVector,
     /// `soft` (default) or `hard` output constraints.
     pub z_hardness: ConstraintHardness,
     /// ℓ1 weight ρ₁ of the soft-constraint penalty ρ₁Σs + ρ₂Σs². Default:
@@ -385,11 +389,11 @@ pub struct ConstraintsConfig {
 impl Default for ConstraintsConfig {
     fn default() -> Self {
         ConstraintsConfig {
-            u_min: [-50.0; 6],
-            u_max: [50.0; 6],
-            du_max: [10.0; 6],
-            z_min: [-0.05; 6],
-            z_max: [0.05; 6],
+            u_min: JointVector::repeat(6, -50.0),
+            u_max: JointVector::repeat(6, 50.0),
+            du_max: JointVector::repeat(6, 10.0),
+            z_min: JointVector::repeat(6, -0.05),
+            z_max: JointVector::repeat(6, 0.05),
             z_hardness: ConstraintHardness::Soft,
             slack_linear: None,
             slack_quadratic: None,
@@ -424,16 +428,16 @@ impl Default for KalmanConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct PdConfig {
     /// Kp (1/s²). Default 100 (ωn = 10 rad/s).
-    pub kp: [f64; 6],
+    pub kp: JointVector,
     /// Kd (1/s). Default 20 (critically damped).
-    pub kd: [f64; 6],
+    pub kd: JointVector,
 }
 
 impl Default for PdConfig {
     fn default() -> Self {
         PdConfig {
-            kp: [100.0; 6],
-            kd: [20.0; 6],
+            kp: JointVector::repeat(6, 100.0),
+            kd: JointVector::repeat(6, 20.0),
         }
     }
 }
@@ -443,19 +447,19 @@ impl Default for PdConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct PidConfig {
     /// Kp (1/s²). Default 300.
-    pub kp: [f64; 6],
+    pub kp: JointVector,
     /// Ki (1/s³). Default 1000.
-    pub ki: [f64; 6],
+    pub ki: JointVector,
     /// Kd (1/s). Default 30 (with the others: a triple pole at −10 rad/s).
-    pub kd: [f64; 6],
+    pub kd: JointVector,
 }
 
 impl Default for PidConfig {
     fn default() -> Self {
         PidConfig {
-            kp: [300.0; 6],
-            ki: [1000.0; 6],
-            kd: [30.0; 6],
+            kp: JointVector::repeat(6, 300.0),
+            ki: JointVector::repeat(6, 1000.0),
+            kd: JointVector::repeat(6, 30.0),
         }
     }
 }
@@ -466,20 +470,20 @@ impl Default for PidConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct LqrConfig {
     /// Diagonal of Q_e (1/rad²). Default 1e4.
-    pub q_position: [f64; 6],
+    pub q_position: JointVector,
     /// Diagonal of Q_v (s²/rad²). Default 0.
-    pub q_velocity: [f64; 6],
+    pub q_velocity: JointVector,
     /// Diagonal of R [s⁴/rad²]. Default 1 (with Q_e = 1e4: about
     /// ωn = 10 rad/s, ζ = 0.71 in continuous time).
-    pub r: [f64; 6],
+    pub r: JointVector,
 }
 
 impl Default for LqrConfig {
     fn default() -> Self {
         LqrConfig {
-            q_position: [1e4; 6],
-            q_velocity: [0.0; 6],
-            r: [1.0; 6],
+            q_position: JointVector::repeat(6, 1e4),
+            q_velocity: JointVector::repeat(6, 0.0),
+            r: JointVector::repeat(6, 1.0),
         }
     }
 }
@@ -505,14 +509,15 @@ pub enum PerJoint {
     /// The same value on every joint.
     All(f64),
     /// One value per joint.
-    Each([f64; 6]),
+    Each(JointVector),
 }
 
 impl PerJoint {
-    /// The per-joint values.
-    pub fn values(&self) -> [f64; 6] {
+    /// The values for `n` joints (a list is used as given: the
+    /// configuration checks its length).
+    pub fn values(&self, n: usize) -> JointVector {
         match *self {
-            PerJoint::All(v) => [v; 6],
+            PerJoint::All(v) => JointVector::repeat(n, v),
             PerJoint::Each(v) => v,
         }
     }
@@ -684,18 +689,18 @@ pub struct NoiseConfig {
     pub seed: u64,
     /// Standard deviation of Gaussian noise on each measured angle (rad).
     /// Default 0 (none).
-    pub position_std: [f64; 6],
+    pub position_std: JointVector,
     /// Encoder resolution [rad per count]; the measurement is rounded to a
     /// multiple of it (after the noise). 0 = no quantisation (default).
-    pub encoder_resolution: [f64; 6],
+    pub encoder_resolution: JointVector,
 }
 
 impl Default for NoiseConfig {
     fn default() -> Self {
         NoiseConfig {
             seed: 0,
-            position_std: [0.0; 6],
-            encoder_resolution: [0.0; 6],
+            position_std: JointVector::repeat(6, 0.0),
+            encoder_resolution: JointVector::repeat(6, 0.0),
         }
     }
 }
@@ -720,7 +725,7 @@ pub struct DisturbanceConfig {
     /// `none` (default), `constant` or `step`.
     pub kind: DisturbanceKind,
     /// τ_d (N·m). Default zeros.
-    pub torque: [f64; 6],
+    pub torque: JointVector,
     /// Onset of a `step` (s). Default 0.
     pub start: f64,
 }
@@ -729,7 +734,7 @@ impl Default for DisturbanceConfig {
     fn default() -> Self {
         DisturbanceConfig {
             kind: DisturbanceKind::None,
-            torque: [0.0; 6],
+            torque: JointVector::repeat(6, 0.0),
             start: 0.0,
         }
     }
@@ -743,14 +748,14 @@ pub struct SaturationConfig {
     /// Clip or not. Default false (none, as in the paper).
     pub enabled: bool,
     /// Limits (N·m). Default [`PUMA560_PEAK_TORQUE`].
-    pub tau_max: [f64; 6],
+    pub tau_max: JointVector,
 }
 
 impl Default for SaturationConfig {
     fn default() -> Self {
         SaturationConfig {
             enabled: false,
-            tau_max: PUMA560_PEAK_TORQUE,
+            tau_max: JointVector::from(PUMA560_PEAK_TORQUE),
         }
     }
 }
@@ -766,9 +771,9 @@ pub struct TorqueConfig {
     pub enabled: bool,
     /// Upper torque limit per joint [N·m]. Default [`PUMA560_PEAK_TORQUE`].
     /// `inf` on a joint: no upper bound there.
-    pub torque_max: [f64; 6],
+    pub torque_max: JointVector,
     /// Lower torque limit per joint [N·m]. Default −[`PUMA560_PEAK_TORQUE`].
-    pub torque_min: [f64; 6],
+    pub torque_min: JointVector,
     /// `soft` (default: one slack per joint and direction with an exact
     /// penalty, so the QP stays feasible; the slack is zero whenever the hard
     /// problem is feasible) or `hard`.
@@ -800,8 +805,8 @@ impl Default for TorqueConfig {
     fn default() -> Self {
         TorqueConfig {
             enabled: false,
-            torque_max: PUMA560_PEAK_TORQUE,
-            torque_min: PUMA560_PEAK_TORQUE.map(|t| -t),
+            torque_max: JointVector::from(PUMA560_PEAK_TORQUE),
+            torque_min: -JointVector::from(PUMA560_PEAK_TORQUE),
             hardness: ConstraintHardness::Soft,
             slack_linear: None,
             slack_quadratic: None,
@@ -823,12 +828,12 @@ pub struct SafetyConfig {
     /// |q̇| per joint [rad/s] (measured, or the controller's estimate for an
     /// encoder-only robot). Default 3.0 each: the parameter set has no
     /// velocity limits; 3 rad/s is twice what the shipped references ask.
-    pub velocity_limit: [f64; 6],
+    pub velocity_limit: JointVector,
     /// |τ| commanded per joint [N·m] (the command is not sent). Default
     /// [`PUMA560_PEAK_TORQUE`].
-    pub torque_limit: [f64; 6],
+    pub torque_limit: JointVector,
     /// |q_ref − q| per joint [rad]. Default 0.2.
-    pub tracking_error_limit: [f64; 6],
+    pub tracking_error_limit: JointVector,
     /// Stop when no State came for this many periods. Default 5.
     pub state_timeout_periods: u32,
     /// Stop when ENABLE has been sent for this many periods and the robot
@@ -849,9 +854,9 @@ impl Default for SafetyConfig {
     fn default() -> Self {
         SafetyConfig {
             joint_limit_margin: 0.05,
-            velocity_limit: [3.0; 6],
-            torque_limit: PUMA560_PEAK_TORQUE,
-            tracking_error_limit: [0.2; 6],
+            velocity_limit: JointVector::repeat(6, 3.0),
+            torque_limit: JointVector::from(PUMA560_PEAK_TORQUE),
+            tracking_error_limit: JointVector::repeat(6, 0.2),
             state_timeout_periods: 5,
             not_enabled_periods: 10,
             deadline_budget: 0.8,

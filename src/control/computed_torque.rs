@@ -20,10 +20,9 @@
 //! corrects the rest), and `coulomb_gain` < 1 compensates only part of the
 //! Coulomb level. Coriolis and centripetal terms always use the estimate.
 
-use nalgebra::Vector6;
 use serde::{Deserialize, Serialize};
 
-use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction};
+use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction, JointMatrix, JointVector};
 
 /// Which velocity the friction compensation is evaluated at.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -107,16 +106,16 @@ impl ComputedTorque {
     /// compensated friction at q̇ or at `qd_desired` (per the compensation).
     pub fn nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-    ) -> Vector6<f64> {
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+    ) -> JointVector {
         let mut n = self.arm.nonlinear_torque(q, qd, &self.options);
         self.add_friction(qd, qd_desired, &mut n);
         n
     }
 
-    fn add_friction(&self, qd: &Vector6<f64>, qd_desired: &Vector6<f64>, n: &mut Vector6<f64>) {
+    fn add_friction(&self, qd: &JointVector, qd_desired: &JointVector, n: &mut JointVector) {
         let v = match self.compensation.velocity {
             FrictionVelocity::Estimated => qd,
             FrictionVelocity::Desired => qd_desired,
@@ -126,7 +125,7 @@ impl ComputedTorque {
         }
         if let Some(c) = &self.coulomb {
             let gain = self.compensation.coulomb_gain;
-            for j in 0..6 {
+            for j in 0..n.len() {
                 n[j] += gain * c.torque(self.arm.joint_coulomb(j), v[j]);
             }
         }
@@ -136,10 +135,10 @@ impl ComputedTorque {
     /// (for the MPC's torque limits, which must bound this law's torque).
     pub fn inertia_and_nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-    ) -> (nalgebra::Matrix6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+    ) -> (JointMatrix, JointVector) {
         let (m, mut n) = self.arm.inertia_and_nonlinear(q, qd, &self.options);
         self.add_friction(qd, qd_desired, &mut n);
         (m, n)
@@ -149,14 +148,14 @@ impl ComputedTorque {
     /// Allocation-free.
     pub fn torque(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-        qdd_desired: &Vector6<f64>,
-        u: &Vector6<f64>,
-    ) -> Vector6<f64> {
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+        qdd_desired: &JointVector,
+        u: &JointVector,
+    ) -> JointVector {
         let (m, n) = self.inertia_and_nonlinear(q, qd, qd_desired);
-        m * (qdd_desired - u) + n
+        m.mul_vec(&(qdd_desired - u)) + n
     }
 }
 

@@ -44,7 +44,8 @@ use faer::Mat;
 
 use super::error::MpcError;
 use super::joint_search::{CallExtremes, JointSearches, PredictedErrorSearch};
-use super::model::{AugState, N_AUG, N_JOINTS};
+use super::model::AugState;
+use crate::robot::{JointVector, MAX_JOINTS};
 use super::prediction::CondensedPrediction;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 
@@ -54,15 +55,15 @@ use crate::qp::{ConstraintRhs, QpData, RowGroup};
 #[serde(deny_unknown_fields)]
 pub struct ConstraintSpec {
     /// Lower bound of u (rad/s²).
-    pub u_min: [f64; N_JOINTS],
+    pub u_min: JointVector,
     /// Upper bound of u (rad/s²).
-    pub u_max: [f64; N_JOINTS],
+    pub u_max: JointVector,
     /// Bound of |Δu| per sample (rad/s²).
-    pub du_max: [f64; N_JOINTS],
+    pub du_max: JointVector,
     /// Lower bound of z = e (rad).
-    pub z_min: [f64; N_JOINTS],
+    pub z_min: JointVector,
     /// Upper bound of z = e (rad).
-    pub z_max: [f64; N_JOINTS],
+    pub z_max: JointVector,
     /// Whether the output bounds are soft (default) or hard.
     #[serde(default)]
     pub output: OutputConstraints,
@@ -98,7 +99,7 @@ pub struct SoftPenalty {
 impl SoftPenalty {
     /// The default for output weights `ywt` and horizon p: ρ₁ = 1000·max(ywt)·p,
     /// ρ₂ = max(ywt)·p (module doc).
-    pub fn default_for(ywt: &[f64; N_JOINTS], p: usize) -> Self {
+    pub fn default_for(ywt: &[f64], p: usize) -> Self {
         let w = ywt.iter().copied().fold(0.0, f64::max) * p as f64;
         Self {
             linear: 1000.0 * w,
@@ -108,30 +109,54 @@ impl SoftPenalty {
 }
 
 impl ConstraintSpec {
-    /// No bounds at all.
+    /// No bounds at all, for six joints (see [`Self::for_joints`]).
     pub fn unconstrained() -> Self {
-        let inf = [f64::INFINITY; N_JOINTS];
+        let inf = JointVector::repeat(6, f64::INFINITY);
         Self {
-            u_min: [f64::NEG_INFINITY; N_JOINTS],
+            u_min: -inf,
             u_max: inf,
             du_max: inf,
-            z_min: [f64::NEG_INFINITY; N_JOINTS],
+            z_min: -inf,
             z_max: inf,
             output: OutputConstraints::default(),
         }
     }
 
-    /// The bounds of the reference QPs: u ∈ [−50, 50] rad/s², |Δu| ≤ 10
-    /// rad/s² per step, z ∈ [−0.05, 0.05] rad, with `output` as given.
+    /// The bounds of the reference QPs, for six joints: u ∈ [−50, 50]
+    /// rad/s², |Δu| ≤ 10 rad/s² per step, z ∈ [−0.05, 0.05] rad, with
+    /// `output` as given (see [`Self::for_joints`]).
     pub fn reference(output: OutputConstraints) -> Self {
         Self {
-            u_min: [-50.0; N_JOINTS],
-            u_max: [50.0; N_JOINTS],
-            du_max: [10.0; N_JOINTS],
-            z_min: [-0.05; N_JOINTS],
-            z_max: [0.05; N_JOINTS],
+            u_min: JointVector::repeat(6, -50.0),
+            u_max: JointVector::repeat(6, 50.0),
+            du_max: JointVector::repeat(6, 10.0),
+            z_min: JointVector::repeat(6, -0.05),
+            z_max: JointVector::repeat(6, 0.05),
             output,
         }
+    }
+
+    /// The number of joints the bounds are given for (that of `u_min`;
+    /// [`Self::validate`] checks that the others agree).
+    pub fn joints(&self) -> usize {
+        self.u_min.len()
+    }
+
+    /// The same bounds for `n` joints: every field whose joints all share
+    /// one value (as the defaults do) is repeated n times; a field with
+    /// per-joint values must already have n of them.
+    pub fn for_joints(&self, n: usize) -> Result<Self, MpcError> {
+        let mut out = self.clone();
+        for (name, field) in [
+            ("u_min", &mut out.u_min),
+            ("u_max", &mut out.u_max),
+            ("du_max", &mut out.du_max),
+            ("z_min", &mut out.z_min),
+            ("z_max", &mut out.z_max),
+        ] {
+            *field = resize_uniform(name, field, n).map_err(MpcError::Constraint)?;
+        }
+        Ok(out)
     }
 
     /// A clear error unless every bound pair is usable: no NaN, a finite
@@ -141,7 +166,21 @@ impl ConstraintSpec {
         let bad = |field: &str, j: usize, why: String| {
             Err(MpcError::Constraint(format!("{field}[{j}]: {why}")))
         };
-        for j in 0..N_JOINTS {
+        let n = self.joints();
+        for (name, field) in [
+            ("u_max", &self.u_max),
+            ("du_max", &self.du_max),
+            ("z_min", &self.z_min),
+            ("z_max", &self.z_max),
+        ] {
+            if field.len() != n {
+                return Err(MpcError::Constraint(format!(
+                    "{name} has {} values but u_min has {n}: give one per joint",
+                    field.len()
+                )));
+            }
+        }
+        for j in 0..n {
             for (lo_name, hi_name, lo, hi) in [
                 ("u_min", "u_max", self.u_min[j], self.u_max[j]),
                 ("z_min", "z_max", self.z_min[j], self.z_max[j]),
@@ -186,6 +225,23 @@ impl ConstraintSpec {
             }
         }
         Ok(())
+    }
+}
+
+/// `values` for `n` joints: itself if it has n entries, else its one
+/// shared value repeated n times; `Err` naming `name` if its entries differ.
+pub fn resize_uniform(name: &str, values: &JointVector, n: usize) -> Result<JointVector, String> {
+    if values.len() == n {
+        return Ok(*values);
+    }
+    match values.first() {
+        Some(&v) if values.iter().all(|&w| w == v || (w.is_nan() && v.is_nan())) => {
+            Ok(JointVector::repeat(n, v))
+        }
+        _ => Err(format!(
+            "{name} has {} per-joint values; the arm has {n} joints: give {n}",
+            values.len()
+        )),
     }
 }
 
@@ -259,11 +315,12 @@ struct RowInfo {
 pub struct MpcConstraints {
     spec: ConstraintSpec,
     penalty: Option<SoftPenalty>,
+    n: usize,
     p: usize,
     m: usize,
     n_slack: usize,
     /// Slack column of (direction 0 = upper / 1 = lower, joint).
-    slack_col: [[Option<usize>; N_JOINTS]; 2],
+    slack_col: [[Option<usize>; MAX_JOINTS]; 2],
     rows: Vec<RowInfo>,
     blocks: [Range<usize>; 7],
     groups: Vec<GroupInfo>,
@@ -286,16 +343,22 @@ impl MpcConstraints {
     /// prediction and a constraint spec (validated here).
     pub fn new(pred: &CondensedPrediction, spec: &ConstraintSpec) -> Result<Self, MpcError> {
         spec.validate()?;
-        let (p, m) = (pred.p(), pred.m());
-        let nu = N_JOINTS * m;
+        let (n, p, m) = (pred.joints(), pred.p(), pred.m());
+        if spec.joints() != n {
+            return Err(MpcError::Constraint(format!(
+                "the bounds are given for {} joints; the arm has {n}",
+                spec.joints()
+            )));
+        }
+        let nu = n * m;
         let penalty = match spec.output {
             OutputConstraints::Soft(pen) => {
                 Some(pen.unwrap_or_else(|| SoftPenalty::default_for(pred.ywt(), p)))
             }
             OutputConstraints::Hard => None,
         };
-        let finite_joints = |b: &[f64; N_JOINTS]| -> Vec<usize> {
-            (0..N_JOINTS).filter(|&j| b[j].is_finite()).collect()
+        let finite_joints = |b: &JointVector| -> Vec<usize> {
+            (0..n).filter(|&j| b[j].is_finite()).collect()
         };
         let ju_up = finite_joints(&spec.u_max);
         let ju_lo = finite_joints(&spec.u_min);
@@ -303,7 +366,7 @@ impl MpcConstraints {
         let jz_up = finite_joints(&spec.z_max);
         let jz_lo = finite_joints(&spec.z_min);
 
-        let mut slack_col = [[None; N_JOINTS]; 2];
+        let mut slack_col = [[None; MAX_JOINTS]; 2];
         let mut n_slack = 0;
         if penalty.is_some() {
             for (dir, js) in [&jz_up, &jz_lo].into_iter().enumerate() {
@@ -347,7 +410,7 @@ impl MpcConstraints {
             blocks[block.index()] = start..rows.len();
         };
         let mv = |i: usize, _j: usize| i;
-        let zrow = |i: usize, j: usize| N_JOINTS * i + j;
+        let zrow = |i: usize, j: usize| n * i + j;
         let none = |_j: usize| None;
         use ConstraintBlock as B;
         push_block(B::UUpper, &ju_up, m, &mv, &none, &mut rows);
@@ -388,11 +451,11 @@ impl MpcConstraints {
                 B::UUpper | B::ULower => {
                     let sign = if info.block == B::UUpper { 1.0 } else { -1.0 };
                     for l in 0..=info.index {
-                        omega[(r, N_JOINTS * l + j)] = sign;
+                        omega[(r, n * l + j)] = sign;
                     }
                 }
-                B::DuUpper => omega[(r, N_JOINTS * info.index + j)] = 1.0,
-                B::DuLower => omega[(r, N_JOINTS * info.index + j)] = -1.0,
+                B::DuUpper => omega[(r, n * info.index + j)] = 1.0,
+                B::DuLower => omega[(r, n * info.index + j)] = -1.0,
                 B::ZUpper | B::ZLower => {
                     let (sign, dir) = if info.block == B::ZUpper {
                         (1.0, 0)
@@ -430,35 +493,38 @@ impl MpcConstraints {
             .collect();
 
         let psi = pred.psi();
-        let mut psi_rows = vec![0.0; psi.nrows() * N_AUG];
+        let n_aug = psi.ncols();
+        let mut psi_rows = vec![0.0; psi.nrows() * n_aug];
         for r in 0..psi.nrows() {
-            for c in 0..N_AUG {
-                psi_rows[N_AUG * r + c] = psi[(r, c)];
+            for c in 0..n_aug {
+                psi_rows[n_aug * r + c] = psi[(r, c)];
             }
         }
         // Both output groups of a joint bound the same rows of Θ and Ψ (the
         // upper group's rows of Ω are exactly +Θ, the lower's −Θ, each with
         // its slack's −1): one search of z serves both.
-        let output_search = std::array::from_fn(|j| {
-            if !(spec.z_max[j].is_finite() || spec.z_min[j].is_finite()) {
-                return None;
-            }
-            let zrow = |t: usize| N_JOINTS * t + j;
-            PredictedErrorSearch::new(
-                p,
-                m,
-                nu,
-                |t, c| theta[(zrow(t), c)],
-                N_AUG,
-                |t, c| psi_rows[N_AUG * zrow(t) + c],
-            )
-        });
+        let output_search = (0..n)
+            .map(|j| {
+                if !(spec.z_max[j].is_finite() || spec.z_min[j].is_finite()) {
+                    return None;
+                }
+                let zrow = |t: usize| n * t + j;
+                PredictedErrorSearch::new(
+                    p,
+                    m,
+                    nu,
+                    |t, c| theta[(zrow(t), c)],
+                    n_aug,
+                    |t, c| psi_rows[n_aug * zrow(t) + c],
+                )
+            })
+            .collect();
         let searches = JointSearches::new(m, output_search);
         let mut psi_ptr = Vec::with_capacity(psi.nrows() + 1);
         let mut psi_nz = Vec::new();
         psi_ptr.push(0);
         for r in 0..psi.nrows() {
-            for c in 0..N_AUG {
+            for c in 0..n_aug {
                 if psi[(r, c)] != 0.0 {
                     psi_nz.push((c, psi[(r, c)]));
                 }
@@ -468,6 +534,7 @@ impl MpcConstraints {
         Ok(Self {
             spec: spec.clone(),
             penalty,
+            n,
             p,
             m,
             n_slack,
@@ -512,9 +579,14 @@ impl MpcConstraints {
         self.m
     }
 
-    /// Number of moves 6m (the slacks start there).
+    /// Number of joints n.
+    pub fn joints(&self) -> usize {
+        self.n
+    }
+
+    /// Number of moves nm (the slacks start there).
     pub fn n_moves(&self) -> usize {
-        N_JOINTS * self.m
+        self.n * self.m
     }
 
     /// Number of slack variables.
@@ -553,9 +625,10 @@ impl MpcConstraints {
         self.slack_col[usize::from(!upper)][joint]
     }
 
-    /// Row `r` of Ψ (18 entries): prediction row `r = 6(i−1) + j`.
+    /// Row `r` of Ψ (3n entries): prediction row `r = n(i−1) + j`.
     pub fn psi_row(&self, r: usize) -> &[f64] {
-        &self.psi_rows[N_AUG * r..N_AUG * (r + 1)]
+        let w = 3 * self.n;
+        &self.psi_rows[w * r..w * (r + 1)]
     }
 
     /// Writes the slack part of the linear term, `q_s = ρ₁`, into
@@ -572,10 +645,10 @@ impl MpcConstraints {
 
     /// The per-sample right-hand side for state x and the last input
     /// u(k−1).
-    pub fn rhs(&self, x: &AugState, u_prev: &[f64; N_JOINTS]) -> MpcRhs<'_> {
+    pub fn rhs(&self, x: &AugState, u_prev: &JointVector) -> MpcRhs<'_> {
         MpcRhs {
             constraints: self,
-            x: (*x).into(),
+            x: *x,
             u_prev: *u_prev,
         }
     }
@@ -586,8 +659,8 @@ impl MpcConstraints {
 #[derive(Clone, Copy, Debug)]
 pub struct MpcRhs<'a> {
     constraints: &'a MpcConstraints,
-    x: [f64; N_AUG],
-    u_prev: [f64; N_JOINTS],
+    x: AugState,
+    u_prev: JointVector,
 }
 
 impl<'a> MpcRhs<'a> {
@@ -597,12 +670,12 @@ impl<'a> MpcRhs<'a> {
     }
 
     /// The state x of this sample.
-    pub fn state(&self) -> &[f64; N_AUG] {
+    pub fn state(&self) -> &[f64] {
         &self.x
     }
 
     /// u(k−1) of this sample.
-    pub fn u_prev(&self) -> &[f64; N_JOINTS] {
+    pub fn u_prev(&self) -> &[f64] {
         &self.u_prev
     }
 
@@ -714,7 +787,7 @@ impl ConstraintRhs for MpcRhs<'_> {
     fn fill(&self, omega: &mut [f64]) {
         let c = self.constraints;
         assert_eq!(omega.len(), c.n_rows());
-        let nz = N_JOINTS * c.p;
+        let (n, nz) = (c.n, c.n * c.p);
         let zu = c.block_rows(ConstraintBlock::ZUpper);
         let zl = c.block_rows(ConstraintBlock::ZLower);
         if zu.len() == nz && zl.len() == nz {
@@ -725,10 +798,10 @@ impl ConstraintRhs for MpcRhs<'_> {
             }
             let up = &mut head[zu.clone()];
             for (w6, f6) in up
-                .chunks_exact_mut(N_JOINTS)
-                .zip(free.chunks_exact_mut(N_JOINTS))
+                .chunks_exact_mut(n)
+                .zip(free.chunks_exact_mut(n))
             {
-                for j in 0..N_JOINTS {
+                for j in 0..n {
                     w6[j] = c.spec.z_max[j] - f6[j];
                     f6[j] -= c.spec.z_min[j];
                 }

@@ -33,8 +33,6 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector6;
-
 use super::computed_torque::{ComputedTorque, FrictionCompensation};
 use super::discretise::tracking_error_model;
 use super::error::MpcError;
@@ -46,7 +44,7 @@ use super::prediction::ReferencePreview;
 use super::torque::TorqueInput;
 use crate::qp::QpStatus;
 use crate::reference::RefPoint;
-use crate::robot::{Arm, CoulombModel, Friction};
+use crate::robot::{Arm, CoulombModel, Friction, JointVector};
 
 /// Where the controller's error rate comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -90,6 +88,17 @@ pub enum ControlError {
     /// NaN or infinity in a measurement or reference (named).
     #[error("non-finite value in the {0}")]
     NonFinite(&'static str),
+    /// A measurement or reference with a number of joints other than the
+    /// model's.
+    #[error("the {what} has {got} joints; the controller's model has {expected}")]
+    JointCount {
+        /// The input.
+        what: &'static str,
+        /// The model's n.
+        expected: usize,
+        /// What was given.
+        got: usize,
+    },
     /// Perfect-state estimation needs the measured velocity.
     #[error("perfect-state estimation needs the measured joint velocities")]
     VelocityRequired,
@@ -102,9 +111,9 @@ pub enum ControlError {
 #[derive(Clone, Copy, Debug)]
 pub struct ControlInput<'a> {
     /// Measured joint angles q(k) (rad).
-    pub q: &'a Vector6<f64>,
+    pub q: &'a JointVector,
     /// Measured joint velocities (rad/s), for perfect-state estimation.
-    pub qd: Option<&'a Vector6<f64>>,
+    pub qd: Option<&'a JointVector>,
     /// The reference at this sample.
     pub reference: &'a RefPoint,
 }
@@ -135,9 +144,9 @@ pub struct QpStepInfo {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ControlOutput {
     /// The torque command τ(k) (N·m).
-    pub tau: Vector6<f64>,
+    pub tau: JointVector,
     /// The outer loop's u(k) (rad/s²).
-    pub u: Vector6<f64>,
+    pub u: JointVector,
     /// The error state the outer loop saw (e filtered or measured, ė
     /// estimated or measured).
     pub error: ErrorState,
@@ -158,25 +167,27 @@ enum RateSource {
     /// Measured velocities.
     Perfect,
     /// Backward differences of the measured error.
-    FiniteDifference { prev: Option<Vector6<f64>> },
+    FiniteDifference { prev: Option<JointVector> },
 }
 
 /// The controller, one sample at a time.
 pub struct ControlLoop {
     h: f64,
+    n: usize,
     outer: OuterLoop,
     inner: ComputedTorque,
     rate: RateSource,
-    u_prev: Vector6<f64>,
+    u_prev: JointVector,
     output: ControlOutput,
 }
 
 /// The error state from an augmented estimate x̂(k|k) = [Δe; Δė; e]
 /// (module doc): e, and ė = Δe/h + Δė/2.
 pub fn error_from_augmented(x: &AugState, h: f64) -> ErrorState {
+    let n = x.len() / 3;
     ErrorState {
-        e: x.fixed_rows::<6>(12).into_owned(),
-        e_dot: x.fixed_rows::<6>(0) / h + x.fixed_rows::<6>(6) * 0.5,
+        e: JointVector::from_slice(&x[2 * n..]),
+        e_dot: JointVector::from_fn(n, |j| x[j] / h + x[n + j] * 0.5),
     }
 }
 
@@ -192,7 +203,7 @@ impl ControlLoop {
     /// Builds the outer loop (for the MPC: prediction, constraints, filter,
     /// QP solver), the inner loop and the estimator.
     pub fn new(settings: &ControlLoopSettings) -> Result<Self, ControlError> {
-        let h = settings.h;
+        let (h, n) = (settings.h, settings.model.dof());
         let outer_settings = match &settings.outer {
             OuterLoopSettings::Mpc(mpc) => {
                 if mpc.tuning.h != h {
@@ -220,21 +231,22 @@ impl ControlLoop {
             (OuterLoop::Mpc(_), Estimation::Kalman(_)) => RateSource::MpcFilter,
             (_, Estimation::Kalman(k)) => {
                 let model = AugmentedModel::from_discrete(
-                    &tracking_error_model(h).map_err(MpcError::from)?,
+                    &tracking_error_model(h, n).map_err(MpcError::from)?,
                 );
                 let gains = SteadyStateKalman::new(&model, k)?;
                 RateSource::Kalman {
-                    filter: Box::new(KalmanFilter::new(gains, model, AugState::zeros())),
+                    filter: Box::new(KalmanFilter::new(gains, model, AugState::zeros(3 * n))),
                     started: false,
                 }
             }
         };
         Ok(ControlLoop {
             h,
+            n,
             outer,
             inner,
             rate,
-            u_prev: Vector6::zeros(),
+            u_prev: JointVector::zeros(n),
             output: ControlOutput::default(),
         })
     }
@@ -254,6 +266,11 @@ impl ControlLoop {
         self.h
     }
 
+    /// Number of joints n of the controller's model.
+    pub fn joints(&self) -> usize {
+        self.n
+    }
+
     /// The last step's output.
     pub fn last_output(&self) -> &ControlOutput {
         &self.output
@@ -268,7 +285,7 @@ impl ControlLoop {
             RateSource::FiniteDifference { prev } => *prev = None,
             RateSource::MpcFilter | RateSource::Perfect => {}
         }
-        self.u_prev = Vector6::zeros();
+        self.u_prev = JointVector::zeros(self.n);
         self.output = ControlOutput::default();
     }
 
@@ -291,6 +308,25 @@ impl ControlLoop {
     ) -> Result<&ControlOutput, ControlError> {
         let t0 = Instant::now();
         let r = input.reference;
+        let n = self.n;
+        let count = |what, got: usize| {
+            if got == n {
+                Ok(())
+            } else {
+                Err(ControlError::JointCount {
+                    what,
+                    expected: n,
+                    got,
+                })
+            }
+        };
+        count("measured joint angles", input.q.len())?;
+        count("reference", r.q.len())?;
+        count("reference rate", r.qd.len())?;
+        count("reference acceleration", r.qdd.len())?;
+        if let Some(qd) = input.qd {
+            count("measured joint velocities", qd.len())?;
+        }
         if !input.q.iter().all(|v| v.is_finite()) {
             return Err(ControlError::NonFinite("measured joint angles"));
         }
@@ -309,7 +345,7 @@ impl ControlLoop {
         };
         let measured_rate = match &mut self.rate {
             RateSource::FiniteDifference { prev } => {
-                let rate = prev.map_or(Vector6::zeros(), |p| (y - p) / self.h);
+                let rate = prev.map_or(JointVector::zeros(n), |p| (y - p) / self.h);
                 *prev = Some(y);
                 Some(rate)
             }
@@ -387,7 +423,7 @@ impl ControlLoop {
                     OuterLoop::Pd(pd) => pd.output(&error),
                     OuterLoop::Pid(pid) => pid.output(&error),
                     OuterLoop::Lqr(lqr) => lqr.output(&error),
-                    OuterLoop::None => Vector6::zeros(),
+                    OuterLoop::None => JointVector::zeros(n),
                     OuterLoop::Mpc(_) => unreachable!("handled above"),
                 };
                 if let (RateSource::Kalman { filter, .. }, Some(x)) = (&mut self.rate, filtered) {

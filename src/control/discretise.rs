@@ -6,9 +6,9 @@
 //! squaring of the degree-13 Padé approximant (Higham 2005). Nothing here knows
 //! that the tracking error is a double integrator; that is only the input.
 
-use nalgebra::{DMatrix, SMatrix};
+use nalgebra::DMatrix;
 
-use super::model::{TrackingErrorModel, N_JOINTS};
+use super::model::TrackingErrorModel;
 
 /// Errors of the discretisation (bad model data).
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -126,11 +126,10 @@ pub fn zoh(
     ))
 }
 
-/// The continuous tracking-error dynamics (6) of the paper for six joints:
+/// The continuous tracking-error dynamics (6) of the paper for n joints:
 /// `d/dt [e; ė] = [[0, I], [0, 0]] [e; ė] + [0; I] u` (the disturbance w is
 /// left out, as in (24)).
-pub fn tracking_error_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
-    let n = N_JOINTS;
+pub fn tracking_error_continuous(n: usize) -> (DMatrix<f64>, DMatrix<f64>) {
     let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
     let mut b = DMatrix::<f64>::zeros(2 * n, n);
     for j in 0..n {
@@ -140,19 +139,22 @@ pub fn tracking_error_continuous() -> (DMatrix<f64>, DMatrix<f64>) {
     (a, b)
 }
 
-/// The discrete tracking-error model (24), `x_d = [e; ė]`, `y = e`, by ZOH of
-/// (6) at period `h`.
-pub fn tracking_error_model(h: f64) -> Result<TrackingErrorModel, DiscretiseError> {
-    let (a, b) = tracking_error_continuous();
+/// The discrete tracking-error model (24) of n joints, `x_d = [e; ė]`,
+/// `y = e`, by ZOH of (6) at period `h`.
+pub fn tracking_error_model(h: f64, n: usize) -> Result<TrackingErrorModel, DiscretiseError> {
+    if n == 0 {
+        return Err(DiscretiseError::Dimension("a model of 0 joints".into()));
+    }
+    let (a, b) = tracking_error_continuous(n);
     let (ad, bd) = zoh(&a, &b, h)?;
-    let mut cd = SMatrix::<f64, 6, 12>::zeros();
-    for j in 0..N_JOINTS {
+    let mut cd = DMatrix::<f64>::zeros(n, 2 * n);
+    for j in 0..n {
         cd[(j, j)] = 1.0;
     }
     Ok(TrackingErrorModel {
         h,
-        a: SMatrix::<f64, 12, 12>::from_fn(|r, c| ad[(r, c)]),
-        b: SMatrix::<f64, 12, 6>::from_fn(|r, c| bd[(r, c)]),
+        a: ad,
+        b: bd,
         c: cd,
     })
 }
@@ -168,7 +170,7 @@ mod tests {
     #[test]
     fn zoh_of_the_tracking_error_dynamics_is_the_closed_form_double_integrator() {
         for h in [1e-3, 1e-2, 0.1] {
-            let m = tracking_error_model(h).unwrap();
+            let m = tracking_error_model(h, 6).unwrap();
             for r in 0..12 {
                 for c in 0..12 {
                     let want = if r == c {
@@ -223,7 +225,7 @@ mod tests {
 
     #[test]
     fn zoh_rejects_bad_periods_and_shapes() {
-        let (a, b) = tracking_error_continuous();
+        let (a, b) = tracking_error_continuous(6);
         assert_eq!(zoh(&a, &b, 0.0), Err(DiscretiseError::BadPeriod(0.0)));
         assert!(zoh(&a, &b, f64::NAN).is_err());
         let bad_b = DMatrix::<f64>::zeros(3, 1);

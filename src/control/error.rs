@@ -31,9 +31,19 @@ pub enum MpcError {
     #[error(transparent)]
     Riccati(#[from] RiccatiError),
     /// A reference preview of the wrong length.
-    #[error("reference preview has {got} values, the horizon needs 6p = {expected}")]
+    #[error("reference preview has {got} values, the horizon needs np = {expected}")]
     PreviewLength {
-        /// 6p.
+        /// np (n for a held target).
+        expected: usize,
+        /// What was given.
+        got: usize,
+    },
+    /// A per-sample input with a number of joints other than the model's.
+    #[error("the {what} has {got} joints; the controller's model has {expected}")]
+    JointCount {
+        /// The input.
+        what: &'static str,
+        /// The model's n.
         expected: usize,
         /// What was given.
         got: usize,

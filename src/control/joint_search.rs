@@ -28,7 +28,7 @@
 //! rows at construction ([`is_quadratic_tail`]); a joint that fails the check
 //! gets no search and the solver scans its output groups.
 
-use super::model::N_JOINTS;
+use crate::robot::MAX_JOINTS;
 use crate::qp::row_search::{is_quadratic_tail, TailNodes};
 
 /// Relative size of the third differences of the row coefficients below
@@ -93,18 +93,18 @@ impl Extremes {
 }
 
 /// The extremes of a joint's input sequences over its m moves
-/// `θ[6t + joint]`: of the running sum `Σ_{l≤t} Δu_l` (the u rows) and of the
+/// `θ[nt + joint]`: of the running sum `Σ_{l≤t} Δu_l` (the u rows) and of the
 /// moves themselves (the Δu rows). `None` when m = 0.
-fn input_extremes(m: usize, joint: usize, theta: &[f64]) -> Option<(Extremes, Extremes)> {
+fn input_extremes(m: usize, n: usize, joint: usize, theta: &[f64]) -> Option<(Extremes, Extremes)> {
     if m == 0 {
         return None;
     }
-    let moves = &theta[..N_JOINTS * (m - 1) + joint + 1];
+    let moves = &theta[..n * (m - 1) + joint + 1];
     let first = moves[joint];
     let (mut sum, mut sums, mut each) =
         (first, Extremes::first(0, first), Extremes::first(0, first));
     for t in 1..m {
-        let mv = moves[N_JOINTS * t + joint];
+        let mv = moves[n * t + joint];
         sum += mv;
         sums.consider(t, sum);
         each.consider(t, mv);
@@ -112,7 +112,7 @@ fn input_extremes(m: usize, joint: usize, theta: &[f64]) -> Option<(Extremes, Ex
     // A NaN move makes every later sum NaN: the sum's end tells for both.
     if sum.is_nan() {
         let t = (0..m)
-            .position(|t| moves[N_JOINTS * t + joint].is_nan())
+            .position(|t| moves[n * t + joint].is_nan())
             .unwrap_or(0);
         return Some((Extremes::poisoned(t), Extremes::poisoned(t)));
     }
@@ -275,15 +275,22 @@ fn dot4(a: &[f64], b: &[f64]) -> f64 {
 #[derive(Clone, Debug)]
 pub(super) struct JointSearches {
     m: usize,
+    /// Number of joints n (the stride of the moves in θ).
+    n: usize,
     /// The predicted-error search of each joint with an output bound and a
     /// quadratic tail.
-    output: [Option<PredictedErrorSearch>; N_JOINTS],
+    output: Vec<Option<PredictedErrorSearch>>,
 }
 
 impl JointSearches {
-    /// The searches for control horizon `m` and the given output searches.
-    pub fn new(m: usize, output: [Option<PredictedErrorSearch>; N_JOINTS]) -> Self {
-        JointSearches { m, output }
+    /// The searches for control horizon `m` and the given output searches,
+    /// one per joint.
+    pub fn new(m: usize, output: Vec<Option<PredictedErrorSearch>>) -> Self {
+        JointSearches {
+            m,
+            n: output.len(),
+            output,
+        }
     }
 
     /// `pick` of the extremes of joint `joint`'s running sum of moves and of
@@ -297,7 +304,7 @@ impl JointSearches {
     ) -> Option<R> {
         let slot = call.inputs.get_mut(joint)?;
         if slot.is_none() {
-            *slot = Some(input_extremes(self.m, joint, theta)?);
+            *slot = Some(input_extremes(self.m, self.n, joint, theta)?);
         }
         slot.as_ref().map(pick)
     }
@@ -328,16 +335,16 @@ impl JointSearches {
 /// asks for one joint's groups, a coupled part block by block).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct CallExtremes {
-    inputs: [Option<(Extremes, Extremes)>; N_JOINTS],
-    output: [Option<Extremes>; N_JOINTS],
+    inputs: [Option<(Extremes, Extremes)>; MAX_JOINTS],
+    output: [Option<Extremes>; MAX_JOINTS],
 }
 
 impl CallExtremes {
     /// Nothing found yet.
     pub fn new() -> Self {
         CallExtremes {
-            inputs: [None; N_JOINTS],
-            output: [None; N_JOINTS],
+            inputs: [None; MAX_JOINTS],
+            output: [None; MAX_JOINTS],
         }
     }
 }

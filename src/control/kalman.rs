@@ -16,10 +16,11 @@
 //! predictor `x̂(k+1|k) = Ax̂(k|k) + BΔu(k)`. Together they are (9) with the
 //! predictor gain `L = AK`.
 
-use nalgebra::{DMatrix, SMatrix, Vector6};
+use nalgebra::DMatrix;
 
 use super::error::MpcError;
-use super::model::{AugState, AugmentedModel, N_AUG, N_JOINTS};
+use super::model::{mul_add, AugState, AugmentedModel};
+use crate::robot::JointVector;
 use super::riccati::{solve_dare, spectral_radius};
 
 /// Noise levels of the filter's model.
@@ -44,12 +45,12 @@ impl Default for KalmanSettings {
 /// The gains of the steady-state filter and what they were computed from.
 #[derive(Clone, Debug)]
 pub struct SteadyStateKalman {
-    /// Corrector gain K (18 × 6).
-    pub corrector_gain: SMatrix<f64, N_AUG, N_JOINTS>,
-    /// Predictor gain L = AK (18 × 6) of (9).
-    pub predictor_gain: SMatrix<f64, N_AUG, N_JOINTS>,
-    /// The prior covariance X.
-    pub covariance: SMatrix<f64, N_AUG, N_AUG>,
+    /// Corrector gain K (3n × n).
+    pub corrector_gain: DMatrix<f64>,
+    /// Predictor gain L = AK (3n × n) of (9).
+    pub predictor_gain: DMatrix<f64>,
+    /// The prior covariance X (3n × 3n).
+    pub covariance: DMatrix<f64>,
     /// DARE residual ‖·‖_F / ‖X‖_F of X.
     pub relative_residual: f64,
     /// Spectral radius of A − LC (< 1: the estimate error decays).
@@ -70,25 +71,24 @@ impl SteadyStateKalman {
                 "kalman measurement_std = {sv} must be positive and finite"
             )));
         }
-        let a = DMatrix::from_fn(N_AUG, N_AUG, |r, c| model.a[(r, c)]);
-        let b = DMatrix::from_fn(N_AUG, N_JOINTS, |r, c| model.b[(r, c)]);
-        let c = DMatrix::from_fn(N_JOINTS, N_AUG, |r, cc| model.c[(r, cc)]);
-        let w = &b * b.transpose() * (sw * sw);
-        let v = DMatrix::<f64>::identity(N_JOINTS, N_JOINTS) * (sv * sv);
+        let (a, b, c) = (&model.a, &model.b, &model.c);
+        let n = model.joints();
+        let w = b * b.transpose() * (sw * sw);
+        let v = DMatrix::<f64>::identity(n, n) * (sv * sv);
         let sol = solve_dare(&a.transpose(), &c.transpose(), &w, &v)?;
         let x = &sol.x;
-        let s = &c * x * c.transpose() + &v;
+        let s = c * x * c.transpose() + &v;
         let k = (s
             .cholesky()
             .ok_or_else(|| MpcError::Tuning("kalman: CXCᵀ + V is not positive definite".into()))?
-            .solve(&(&c * x)))
+            .solve(&(c * x)))
         .transpose();
-        let l = &a * &k;
-        let rho = spectral_radius(&(&a - &l * &c));
+        let l = a * &k;
+        let rho = spectral_radius(&(a - &l * c));
         Ok(Self {
-            corrector_gain: SMatrix::from_fn(|r, cc| k[(r, cc)]),
-            predictor_gain: SMatrix::from_fn(|r, cc| l[(r, cc)]),
-            covariance: SMatrix::from_fn(|r, cc| x[(r, cc)]),
+            corrector_gain: k,
+            predictor_gain: l,
+            covariance: sol.x.clone(),
             relative_residual: sol.relative_residual,
             spectral_radius: rho,
         })
@@ -129,13 +129,15 @@ impl KalmanFilter {
     }
 
     /// Corrector: x̂(k|k) from the measurement y(k).
-    pub fn correct(&self, y: &Vector6<f64>) -> AugState {
-        let innovation = y - self.model.c * self.predicted;
-        self.predicted + self.gains.corrector_gain * innovation
+    pub fn correct(&self, y: &JointVector) -> AugState {
+        let innovation = y - &self.model.output(&self.predicted);
+        let mut x = self.predicted;
+        mul_add(&self.gains.corrector_gain, &innovation, &mut x);
+        x
     }
 
     /// Predictor: x̂(k+1|k) = A x̂(k|k) + B Δu(k), kept for the next sample.
-    pub fn predict(&mut self, filtered: &AugState, du: &Vector6<f64>) {
+    pub fn predict(&mut self, filtered: &AugState, du: &JointVector) {
         self.predicted = self.model.step(filtered, du);
     }
 }
@@ -147,7 +149,7 @@ mod tests {
     use crate::control::riccati::dare_residual;
 
     fn model(h: f64) -> AugmentedModel {
-        AugmentedModel::from_discrete(&tracking_error_model(h).unwrap())
+        AugmentedModel::from_discrete(&tracking_error_model(h, 6).unwrap())
     }
 
     #[test]
@@ -163,17 +165,15 @@ mod tests {
                 let m = model(h);
                 let k = SteadyStateKalman::new(&m, &settings).unwrap();
                 // Independent residual of the filter DARE, relative to ‖X‖_F.
-                let a = DMatrix::from_fn(18, 18, |r, c| m.a[(r, c)]);
-                let b = DMatrix::from_fn(18, 6, |r, c| m.b[(r, c)]);
-                let c = DMatrix::from_fn(6, 18, |r, cc| m.c[(r, cc)]);
+                let (a, b, c) = (m.a.clone(), m.b.clone(), m.c.clone());
                 let w = &b * b.transpose() * settings.process_std.powi(2);
                 let v = DMatrix::<f64>::identity(6, 6) * settings.measurement_std.powi(2);
-                let x = DMatrix::from_fn(18, 18, |r, cc| k.covariance[(r, cc)]);
+                let x = k.covariance.clone();
                 let res = dare_residual(&a.transpose(), &c.transpose(), &w, &v, &x);
                 let rel = res.norm() / x.norm();
                 assert!(rel < 1e-9, "h = {h}: relative DARE residual {rel:e}");
                 // L = AK stabilises the predictor error A − LC.
-                let l = DMatrix::from_fn(18, 6, |r, cc| k.predictor_gain[(r, cc)]);
+                let l = k.predictor_gain.clone();
                 let rho = spectral_radius(&(&a - &l * &c));
                 assert!(rho < 1.0, "h = {h}: ρ(A − LC) = {rho}");
                 assert!((rho - k.spectral_radius).abs() < 1e-12);
@@ -186,19 +186,19 @@ mod tests {
         let m = model(0.01);
         let gains = SteadyStateKalman::new(&m, &KalmanSettings::default()).unwrap();
         // True plant starts moving; the filter starts at rest.
-        let mut x_true = AugState::zeros();
+        let mut x_true = AugState::zeros(18);
         x_true[6] = 0.02;
         x_true[12] = 0.3;
-        let mut kf = KalmanFilter::new(gains, m.clone(), AugState::zeros());
-        let e0 = (x_true - kf.predicted()).norm();
+        let mut kf = KalmanFilter::new(gains, m.clone(), AugState::zeros(18));
+        let e0 = (x_true - *kf.predicted()).norm();
         for k in 0..300 {
-            let du = Vector6::from_fn(|j, _| ((k + j) as f64 * 0.1).sin());
+            let du = JointVector::from_fn(6, |j| ((k + j) as f64 * 0.1).sin());
             let y = m.output(&x_true);
             let xf = kf.correct(&y);
             kf.predict(&xf, &du);
             x_true = m.step(&x_true, &du);
         }
-        let e1 = (x_true - kf.predicted()).norm();
+        let e1 = (x_true - *kf.predicted()).norm();
         assert!(e1 < 1e-6 * e0, "estimate error {e0} → {e1}");
     }
 

@@ -25,7 +25,7 @@ pub use control_loop::{
 };
 pub use error::MpcError;
 pub use kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
-pub use model::{AugState, AugmentedModel, TrackingErrorModel, N_AUG, N_JOINTS};
+pub use model::{AugState, AugmentedModel, TrackingErrorModel, MAX_AUG};
 pub use mpc::{
     error_rate, FallbackPolicy, MpcController, MpcSettings, MpcTuning, StateEstimation, StepRecord,
 };

@@ -1,7 +1,8 @@
 //! The discrete tracking-error model (24) and the augmented incremental model
 //! (26)–(27) the predictive controller predicts with.
 //!
-//! Augmented state `x = [Δx_d; y] = [Δe(6); Δė(6); e(6)]`, input Δu, output
+//! For n joints, augmented state `x = [Δx_d; y] = [Δe(n); Δė(n); e(n)]`
+//! (3n states; 18 for the PUMA 560), input Δu, output
 //! `y = z = e`:
 //!
 //! ```text
@@ -9,91 +10,130 @@
 //! A = [[A_d, 0], [C_d A_d, I]],  B = [[B_d], [C_d B_d]],  C = [0 I].
 //! ```
 
-use nalgebra::{SMatrix, SVector, Vector6};
+use nalgebra::DMatrix;
 
-/// Joints of the arm (inputs and outputs of the outer loop).
-pub const N_JOINTS: usize = 6;
-/// States of the augmented model.
-pub const N_AUG: usize = 18;
+use crate::robot::{BoundedVector, JointVector, MAX_JOINTS};
 
-/// The augmented state vector.
-pub type AugState = SVector<f64, N_AUG>;
+/// The most states of the augmented model (three per joint).
+pub const MAX_AUG: usize = 3 * MAX_JOINTS;
 
-/// The discrete tracking-error model (24): `x_d = [e; ė]`,
+/// The augmented state vector `[Δe(n); Δė(n); e(n)]` (3n entries).
+pub type AugState = BoundedVector<MAX_AUG>;
+
+/// The discrete tracking-error model (24) of n joints: `x_d = [e; ė]`,
 /// `x_d(k+1) = A_d x_d(k) + B_d u(k)`, `y = C_d x_d`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrackingErrorModel {
     /// Sampling period h (s).
     pub h: f64,
-    /// A_d (12 × 12).
-    pub a: SMatrix<f64, 12, 12>,
-    /// B_d (12 × 6).
-    pub b: SMatrix<f64, 12, 6>,
-    /// C_d (6 × 12).
-    pub c: SMatrix<f64, 6, 12>,
+    /// A_d (2n × 2n).
+    pub a: DMatrix<f64>,
+    /// B_d (2n × n).
+    pub b: DMatrix<f64>,
+    /// C_d (n × 2n).
+    pub c: DMatrix<f64>,
 }
 
-/// The augmented incremental model (26)–(27).
+impl TrackingErrorModel {
+    /// Number of joints n.
+    pub fn joints(&self) -> usize {
+        self.b.ncols()
+    }
+}
+
+/// The augmented incremental model (26)–(27) of n joints.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AugmentedModel {
     /// Sampling period h (s).
     pub h: f64,
-    /// A (18 × 18).
-    pub a: SMatrix<f64, N_AUG, N_AUG>,
-    /// B (18 × 6).
-    pub b: SMatrix<f64, N_AUG, N_JOINTS>,
-    /// C (6 × 18) = [0 I].
-    pub c: SMatrix<f64, N_JOINTS, N_AUG>,
+    /// A (3n × 3n).
+    pub a: DMatrix<f64>,
+    /// B (3n × n).
+    pub b: DMatrix<f64>,
+    /// C (n × 3n) = [0 I].
+    pub c: DMatrix<f64>,
 }
 
 impl AugmentedModel {
     /// Builds (27) from a discrete model (24).
     pub fn from_discrete(d: &TrackingErrorModel) -> Self {
-        let mut a = SMatrix::<f64, N_AUG, N_AUG>::zeros();
-        a.fixed_view_mut::<12, 12>(0, 0).copy_from(&d.a);
-        a.fixed_view_mut::<6, 12>(12, 0).copy_from(&(d.c * d.a));
-        a.fixed_view_mut::<6, 6>(12, 12)
-            .copy_from(&SMatrix::<f64, 6, 6>::identity());
-        let mut b = SMatrix::<f64, N_AUG, N_JOINTS>::zeros();
-        b.fixed_view_mut::<12, 6>(0, 0).copy_from(&d.b);
-        b.fixed_view_mut::<6, 6>(12, 0).copy_from(&(d.c * d.b));
-        let mut c = SMatrix::<f64, N_JOINTS, N_AUG>::zeros();
-        c.fixed_view_mut::<6, 6>(0, 12)
-            .copy_from(&SMatrix::<f64, 6, 6>::identity());
+        let n = d.joints();
+        let mut a = DMatrix::<f64>::zeros(3 * n, 3 * n);
+        a.view_mut((0, 0), (2 * n, 2 * n)).copy_from(&d.a);
+        a.view_mut((2 * n, 0), (n, 2 * n)).copy_from(&(&d.c * &d.a));
+        a.view_mut((2 * n, 2 * n), (n, n))
+            .copy_from(&DMatrix::<f64>::identity(n, n));
+        let mut b = DMatrix::<f64>::zeros(3 * n, n);
+        b.view_mut((0, 0), (2 * n, n)).copy_from(&d.b);
+        b.view_mut((2 * n, 0), (n, n)).copy_from(&(&d.c * &d.b));
+        let mut c = DMatrix::<f64>::zeros(n, 3 * n);
+        c.view_mut((0, 2 * n), (n, n))
+            .copy_from(&DMatrix::<f64>::identity(n, n));
         Self { h: d.h, a, b, c }
+    }
+
+    /// Number of joints n.
+    pub fn joints(&self) -> usize {
+        self.b.ncols()
+    }
+
+    /// Number of states 3n.
+    pub fn states(&self) -> usize {
+        self.a.nrows()
     }
 
     /// The paper's initial state: at steady state Δx_d = 0, and y(0) is the
     /// measured error (Section 2.3).
-    pub fn initial_state(y0: &Vector6<f64>) -> AugState {
-        let mut x = AugState::zeros();
-        x.fixed_rows_mut::<6>(12).copy_from(y0);
+    pub fn initial_state(y0: &JointVector) -> AugState {
+        let n = y0.len();
+        let mut x = AugState::zeros(3 * n);
+        x[2 * n..].copy_from_slice(y0);
         x
     }
 
     /// The augmented state from a full measurement of x_d now and one sample
     /// ago: `[x_d(k) − x_d(k−1); e(k)]`.
     pub fn state_from_measurement(
-        e: &Vector6<f64>,
-        e_dot: &Vector6<f64>,
-        e_prev: &Vector6<f64>,
-        e_dot_prev: &Vector6<f64>,
+        e: &JointVector,
+        e_dot: &JointVector,
+        e_prev: &JointVector,
+        e_dot_prev: &JointVector,
     ) -> AugState {
-        let mut x = AugState::zeros();
-        x.fixed_rows_mut::<6>(0).copy_from(&(e - e_prev));
-        x.fixed_rows_mut::<6>(6).copy_from(&(e_dot - e_dot_prev));
-        x.fixed_rows_mut::<6>(12).copy_from(e);
+        let n = e.len();
+        let mut x = AugState::zeros(3 * n);
+        for j in 0..n {
+            x[j] = e[j] - e_prev[j];
+            x[n + j] = e_dot[j] - e_dot_prev[j];
+            x[2 * n + j] = e[j];
+        }
         x
     }
 
-    /// One step of (26): `A x + B Δu`.
-    pub fn step(&self, x: &AugState, du: &Vector6<f64>) -> AugState {
-        self.a * x + self.b * du
+    /// One step of (26): `A x + B Δu`. Allocation-free.
+    pub fn step(&self, x: &AugState, du: &JointVector) -> AugState {
+        let mut out = AugState::zeros(self.states());
+        mul_add(&self.a, x, &mut out);
+        mul_add(&self.b, du, &mut out);
+        out
     }
 
     /// The output `C x` (= e).
-    pub fn output(&self, x: &AugState) -> Vector6<f64> {
-        self.c * x
+    pub fn output(&self, x: &AugState) -> JointVector {
+        let n = self.joints();
+        JointVector::from_slice(&x[2 * n..3 * n])
+    }
+}
+
+/// `out += M x` for a column-major `M` (allocation-free).
+pub(crate) fn mul_add(m: &DMatrix<f64>, x: &[f64], out: &mut [f64]) {
+    debug_assert_eq!(m.ncols(), x.len());
+    debug_assert_eq!(m.nrows(), out.len());
+    for (c, &xc) in x.iter().enumerate() {
+        if xc != 0.0 {
+            for (o, a) in out.iter_mut().zip(m.column(c).iter()) {
+                *o += a * xc;
+            }
+        }
     }
 }
 
@@ -106,27 +146,29 @@ mod tests {
     fn augmented_model_tracks_the_discrete_model_it_was_built_from() {
         // Drive (24) and (26) with the same inputs u / Δu from the paper's
         // initial state: y must agree and the increments must be those of x_d.
-        let d = tracking_error_model(0.01).unwrap();
+        for n in [6, 7, 1] {
+        let d = tracking_error_model(0.01, n).unwrap();
         let aug = AugmentedModel::from_discrete(&d);
-        let y0 = Vector6::new(0.5, -0.2, 0.1, 0.0, 0.3, -0.4);
-        let mut xd = SVector::<f64, 12>::zeros();
-        xd.fixed_rows_mut::<6>(0).copy_from(&y0);
+        let y0 = JointVector::from_fn(n, |j| [0.5, -0.2, 0.1, 0.0, 0.3, -0.4, 0.25][j % 7]);
+        let mut xd = nalgebra::DVector::<f64>::zeros(2 * n);
+        xd.rows_mut(0, n).copy_from_slice(&y0);
         let mut x = AugmentedModel::initial_state(&y0);
-        let mut u_prev = Vector6::zeros();
+        let mut u_prev = JointVector::zeros(n);
         for k in 0..200 {
-            let u = Vector6::from_fn(|j, _| ((k * (j + 1)) as f64 * 0.07).sin() * 3.0);
-            let xd_next = d.a * xd + d.b * u;
+            let u = JointVector::from_fn(n, |j| ((k * (j + 1)) as f64 * 0.07).sin() * 3.0);
+            let xd_next = &d.a * &xd + &d.b * nalgebra::DVector::from_column_slice(&u);
             x = aug.step(&x, &(u - u_prev));
-            let dx = xd_next - xd;
-            for r in 0..12 {
+            let dx = &xd_next - &xd;
+            for r in 0..2 * n {
                 assert!((x[r] - dx[r]).abs() < 1e-12, "Δx_d[{r}] at k={k}");
             }
             let y = aug.output(&x);
-            for j in 0..6 {
+            for j in 0..n {
                 assert!((y[j] - xd_next[j]).abs() < 1e-12, "y[{j}] at k={k}");
             }
             xd = xd_next;
             u_prev = u;
+        }
         }
     }
 }

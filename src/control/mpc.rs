@@ -26,18 +26,21 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector6;
 
 use super::constraints::{ConstraintBlock, ConstraintSpec, MpcConstraints};
 use super::discretise::tracking_error_model;
 pub use super::error::MpcError;
 use super::kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
-use super::model::{AugState, AugmentedModel, N_JOINTS};
+use super::model::{AugState, AugmentedModel};
 use super::prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
 use super::torque::{TorqueBlock, TorqueConstraints, TorqueInput, TorqueLimits, TorqueModel};
+use crate::robot::JointVector;
 use crate::qp::{
     build_solver, ConstraintRhs, QpData, QpError, QpSettings, QpSolver, QpStatus, SolverKind,
 };
+
+/// The paper's move weights uwt (Section 3.4).
+pub const PAPER_UWT: [f64; 6] = [60.0, 60.0, 60.0, 65.0, 60.0, 60.0];
 
 /// The tuning of Section 3.4: period, horizons, weights.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -49,22 +52,22 @@ pub struct MpcTuning {
     pub p: usize,
     /// Control horizon m (moves).
     pub m: usize,
-    /// Output weights ywt (Q = diag(ywt) at every step).
-    pub ywt: [f64; N_JOINTS],
-    /// Move weights uwt (R = diag(uwt) for every move).
-    pub uwt: [f64; N_JOINTS],
+    /// Output weights ywt (Q = diag(ywt) at every step), one per joint.
+    pub ywt: JointVector,
+    /// Move weights uwt (R = diag(uwt) for every move), one per joint.
+    pub uwt: JointVector,
 }
 
 impl MpcTuning {
-    /// The published tuning: h = 0.01 s, p = 150, m = 6,
+    /// The published tuning (six joints): h = 0.01 s, p = 150, m = 6,
     /// uwt = [60, 60, 60, 65, 60, 60], ywt = 50.
     pub fn paper() -> Self {
         Self {
             h: 0.01,
             p: 150,
             m: 6,
-            ywt: [50.0; N_JOINTS],
-            uwt: [60.0, 60.0, 60.0, 65.0, 60.0, 60.0],
+            ywt: JointVector::repeat(6, 50.0),
+            uwt: JointVector::from(PAPER_UWT),
         }
     }
 
@@ -87,6 +90,13 @@ impl MpcTuning {
             return Err(MpcError::Tuning(format!(
                 "p = {} must be at least m = {}",
                 self.p, self.m
+            )));
+        }
+        if self.uwt.len() != self.ywt.len() {
+            return Err(MpcError::Tuning(format!(
+                "ywt has {} values, uwt {}: give one per joint",
+                self.ywt.len(),
+                self.uwt.len()
             )));
         }
         for (name, w) in [("ywt", &self.ywt), ("uwt", &self.uwt)] {
@@ -206,9 +216,9 @@ pub struct StepRecord {
     /// The whole step: estimation, formation of (q, ω), solve, bookkeeping.
     pub step_time: Duration,
     /// The applied move Δu(k).
-    pub du: Vector6<f64>,
+    pub du: JointVector,
     /// The returned u(k).
-    pub u: Vector6<f64>,
+    pub u: JointVector,
 }
 
 impl Default for StepRecord {
@@ -226,8 +236,8 @@ impl Default for StepRecord {
             torque_slack_max: 0.0,
             solve_time: Duration::ZERO,
             step_time: Duration::ZERO,
-            du: Vector6::zeros(),
-            u: Vector6::zeros(),
+            du: JointVector::default(),
+            u: JointVector::default(),
         }
     }
 }
@@ -235,7 +245,7 @@ impl Default for StepRecord {
 enum Estimator {
     Kalman(Box<KalmanFilter>),
     Measured {
-        prev: Option<(Vector6<f64>, Vector6<f64>)>,
+        prev: Option<(JointVector, JointVector)>,
     },
 }
 
@@ -260,7 +270,7 @@ pub struct MpcController {
     solved_before: bool,
     k: usize,
     x_hat: AugState,
-    u_prev: Vector6<f64>,
+    u_prev: JointVector,
     // Workspace (sized at construction).
     vartheta: Vec<f64>,
     q: Vec<f64>,
@@ -321,7 +331,14 @@ impl MpcController {
         if let Some(limits) = &settings.torque {
             limits.validate()?;
         }
-        let model = AugmentedModel::from_discrete(&tracking_error_model(t.h)?);
+        let n = t.ywt.len();
+        if settings.constraints.joints() != n {
+            return Err(MpcError::Constraint(format!(
+                "the bounds are given for {} joints, the weights for {n}",
+                settings.constraints.joints()
+            )));
+        }
+        let model = AugmentedModel::from_discrete(&tracking_error_model(t.h, n)?);
         let prediction = CondensedPrediction::new(&model, t.p, t.m, &t.ywt, &t.uwt)?;
         let unconstrained = UnconstrainedMove::new(&prediction)?;
         let constraints = MpcConstraints::new(&prediction, &settings.constraints)?;
@@ -353,7 +370,7 @@ impl MpcController {
                 Estimator::Kalman(Box::new(KalmanFilter::new(
                     gains,
                     model.clone(),
-                    AugState::zeros(),
+                    AugState::zeros(3 * n),
                 )))
             }
             StateEstimation::Measured => Estimator::Measured { prev: None },
@@ -379,8 +396,8 @@ impl MpcController {
             initialised: false,
             solved_before: false,
             k: 0,
-            x_hat: AugState::zeros(),
-            u_prev: Vector6::zeros(),
+            x_hat: AugState::zeros(3 * n),
+            u_prev: JointVector::zeros(n),
             vartheta: vec![0.0; nu],
             q,
             theta: vec![0.0; n_var],
@@ -394,8 +411,9 @@ impl MpcController {
         self.initialised = false;
         self.solved_before = false;
         self.k = 0;
-        self.x_hat = AugState::zeros();
-        self.u_prev = Vector6::zeros();
+        let n = self.u_prev.len();
+        self.x_hat = AugState::zeros(3 * n);
+        self.u_prev = JointVector::zeros(n);
         self.record = StepRecord::default();
         if let Estimator::Measured { prev } = &mut self.estimator {
             *prev = None;
@@ -408,9 +426,9 @@ impl MpcController {
     /// One sample from the measured error y(k) = e(k) (Kalman estimation).
     pub fn step(
         &mut self,
-        y: &Vector6<f64>,
+        y: &JointVector,
         preview: ReferencePreview<'_>,
-    ) -> Result<Vector6<f64>, MpcError> {
+    ) -> Result<JointVector, MpcError> {
         self.step_inner(y, None, preview, None)
     }
 
@@ -418,10 +436,10 @@ impl MpcController {
     /// rate is not used.
     pub fn step_with_rate(
         &mut self,
-        y: &Vector6<f64>,
-        y_rate: &Vector6<f64>,
+        y: &JointVector,
+        y_rate: &JointVector,
         preview: ReferencePreview<'_>,
-    ) -> Result<Vector6<f64>, MpcError> {
+    ) -> Result<JointVector, MpcError> {
         self.step_inner(y, Some(y_rate), preview, None)
     }
 
@@ -433,23 +451,47 @@ impl MpcController {
     /// ignored.
     pub fn step_with_torque(
         &mut self,
-        y: &Vector6<f64>,
-        y_rate: Option<&Vector6<f64>>,
+        y: &JointVector,
+        y_rate: Option<&JointVector>,
         preview: ReferencePreview<'_>,
         torque: &TorqueInput<'_>,
-    ) -> Result<Vector6<f64>, MpcError> {
+    ) -> Result<JointVector, MpcError> {
         self.step_inner(y, y_rate, preview, Some(torque))
     }
 
     fn step_inner(
         &mut self,
-        y: &Vector6<f64>,
-        y_rate: Option<&Vector6<f64>>,
+        y: &JointVector,
+        y_rate: Option<&JointVector>,
         preview: ReferencePreview<'_>,
         torque_input: Option<&TorqueInput<'_>>,
-    ) -> Result<Vector6<f64>, MpcError> {
+    ) -> Result<JointVector, MpcError> {
         let t0 = Instant::now();
         // Reject bad inputs before any state changes.
+        let n = self.u_prev.len();
+        let count = |what, got: usize| {
+            if got == n {
+                Ok(())
+            } else {
+                Err(MpcError::JointCount {
+                    what,
+                    expected: n,
+                    got,
+                })
+            }
+        };
+        count("measured error", y.len())?;
+        if let Some(r) = y_rate {
+            count("measured error rate", r.len())?;
+        }
+        if let Some(input) = torque_input {
+            count("measured joint angles", input.q.len())?;
+            for r in input.reference.iter().take(self.settings.tuning.m) {
+                count("reference", r.q.len())?;
+                count("reference rate", r.qd.len())?;
+                count("reference acceleration", r.qdd.len())?;
+            }
+        }
         if !y.iter().all(|v| v.is_finite()) {
             return Err(MpcError::NonFinite("measured error"));
         }
@@ -509,8 +551,7 @@ impl MpcController {
             let plan = self.solved_before.then_some(&self.theta[..nu]);
             ta.constraints
                 .linearise(ta.model.as_ref(), input, &e_dot, &self.u_prev, plan);
-            let u_prev: [f64; N_JOINTS] = self.u_prev.into();
-            ta.constraints.write_rows(&u_prev);
+            ta.constraints.write_rows(&self.u_prev);
             let tc = &ta.constraints;
             self.solver
                 .update_rows(tc.dynamic_rows().start, tc.dynamic_row_block())?;
@@ -526,8 +567,7 @@ impl MpcController {
             ta.constraints
                 .shift_linear_term(&self.settings.tuning.uwt, &mut self.q);
         }
-        let u_prev: [f64; N_JOINTS] = self.u_prev.into();
-        let base_rhs = self.constraints.rhs(&x_hat, &u_prev);
+        let base_rhs = self.constraints.rhs(&x_hat, &self.u_prev);
 
         // 3. Solve.
         let info = match &self.torque {
@@ -547,7 +587,7 @@ impl MpcController {
         // 4. u(k) = u(k−1) + Δû(k|k), or the fallback.
         let du = if optimal {
             self.solved_before = true;
-            Vector6::from_fn(|j, _| self.theta[j])
+            JointVector::from_slice(&self.theta[..n])
         } else {
             self.solved_before = false;
             self.fallback_move(&x_hat, &preview)
@@ -614,13 +654,14 @@ impl MpcController {
         Ok(u)
     }
 
-    fn fallback_move(&self, x: &AugState, preview: &ReferencePreview<'_>) -> Vector6<f64> {
+    fn fallback_move(&self, x: &AugState, preview: &ReferencePreview<'_>) -> JointVector {
+        let n = self.u_prev.len();
         match self.settings.fallback {
-            FallbackPolicy::HoldPrevious => Vector6::zeros(),
+            FallbackPolicy::HoldPrevious => JointVector::zeros(n),
             FallbackPolicy::ClippedUnconstrained => {
                 let spec = &self.settings.constraints;
                 let du = self.unconstrained.first_move(x, preview);
-                Vector6::from_fn(|j, _| {
+                JointVector::from_fn(n, |j| {
                     let d = du[j].clamp(-spec.du_max[j], spec.du_max[j]);
                     // Keep u inside its bounds as far as the Δu bound allows.
                     let lo = (spec.u_min[j] - self.u_prev[j]).max(-spec.du_max[j]);
@@ -690,7 +731,7 @@ impl MpcController {
     }
 
     /// u(k−1) for the next step (the last returned u).
-    pub fn u_prev(&self) -> &Vector6<f64> {
+    pub fn u_prev(&self) -> &JointVector {
         &self.u_prev
     }
 
@@ -714,7 +755,7 @@ impl MpcController {
     /// `qp_data().n_rows()`), for checking a solve against another solver.
     /// Not for the hot path (it re-forms ω).
     pub fn last_rhs(&self, omega: &mut [f64]) {
-        let u_before: [f64; N_JOINTS] = (self.u_prev - self.record.du).into();
+        let u_before = self.u_prev - self.record.du;
         let base = self.constraints.rhs(&self.x_hat, &u_before);
         match &self.torque {
             Some(ta) => ta.constraints.rhs(base).fill(omega),
@@ -726,6 +767,7 @@ impl MpcController {
 /// The error rate ė(k) from an augmented state x = [Δe; Δė; e] of the ZOH
 /// double integrator: e(k) − e(k−1) = h ė(k−1) + h² a/2 and
 /// ė(k) − ė(k−1) = h a give ė(k) = Δe/h + Δė/2.
-pub fn error_rate(x: &AugState, h: f64) -> Vector6<f64> {
-    x.fixed_rows::<6>(0) / h + x.fixed_rows::<6>(6) * 0.5
+pub fn error_rate(x: &AugState, h: f64) -> JointVector {
+    let n = x.len() / 3;
+    JointVector::from_fn(n, |j| x[j] / h + x[n + j] * 0.5)
 }

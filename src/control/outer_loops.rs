@@ -11,33 +11,34 @@
 //!   ([`tracking_error_model`], [`solve_dare`]);
 //! - none: u = 0 (pure feed-forward computed torque).
 
-use nalgebra::{DMatrix, SMatrix, Vector6};
+use nalgebra::DMatrix;
 
 use super::discretise::tracking_error_model;
 use super::error::MpcError;
 use super::mpc::{MpcController, MpcSettings};
 use super::riccati::solve_dare;
 use super::torque::TorqueModel;
+use crate::robot::JointVector;
 
 /// The tracking-error state x_d = [e; ė] an outer loop acts on.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ErrorState {
     /// e = q_d − q (rad).
-    pub e: Vector6<f64>,
+    pub e: JointVector,
     /// ė = q̇_d − q̇ (rad/s).
-    pub e_dot: Vector6<f64>,
+    pub e_dot: JointVector,
 }
 
 /// u = −Kp e − Kd ė.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PdLoop {
-    kp: Vector6<f64>,
-    kd: Vector6<f64>,
+    kp: JointVector,
+    kd: JointVector,
 }
 
 impl PdLoop {
     /// Per-joint gains Kp (1/s²), Kd (1/s).
-    pub fn new(kp: [f64; 6], kd: [f64; 6]) -> Self {
+    pub fn new(kp: &[f64], kd: &[f64]) -> Self {
         PdLoop {
             kp: kp.into(),
             kd: kd.into(),
@@ -45,51 +46,51 @@ impl PdLoop {
     }
 
     /// u for the error state x.
-    pub fn output(&self, x: &ErrorState) -> Vector6<f64> {
-        -(self.kp.component_mul(&x.e) + self.kd.component_mul(&x.e_dot))
+    pub fn output(&self, x: &ErrorState) -> JointVector {
+        JointVector::from_fn(x.e.len(), |j| -(self.kp[j] * x.e[j] + self.kd[j] * x.e_dot[j]))
     }
 }
 
 /// u = −Kp e − Ki ∫e dt − Kd ė.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PidLoop {
-    kp: Vector6<f64>,
-    ki: Vector6<f64>,
-    kd: Vector6<f64>,
+    kp: JointVector,
+    ki: JointVector,
+    kd: JointVector,
     h: f64,
-    integral: Vector6<f64>,
+    integral: JointVector,
 }
 
 impl PidLoop {
     /// Per-joint gains and the sample period h of the integral.
-    pub fn new(kp: [f64; 6], ki: [f64; 6], kd: [f64; 6], h: f64) -> Self {
+    pub fn new(kp: &[f64], ki: &[f64], kd: &[f64], h: f64) -> Self {
         PidLoop {
             kp: kp.into(),
             ki: ki.into(),
             kd: kd.into(),
             h,
-            integral: Vector6::zeros(),
+            integral: JointVector::zeros(kp.len()),
         }
     }
 
     /// Adds h·e(k) to the integral and returns u(k).
-    pub fn output(&mut self, x: &ErrorState) -> Vector6<f64> {
+    pub fn output(&mut self, x: &ErrorState) -> JointVector {
         self.integral += x.e * self.h;
-        -(self.kp.component_mul(&x.e)
-            + self.ki.component_mul(&self.integral)
-            + self.kd.component_mul(&x.e_dot))
+        JointVector::from_fn(x.e.len(), |j| {
+            -(self.kp[j] * x.e[j] + self.ki[j] * self.integral[j] + self.kd[j] * x.e_dot[j])
+        })
     }
 
     /// Clears the integral.
     pub fn reset(&mut self) {
-        self.integral = Vector6::zeros();
+        self.integral = JointVector::zeros(self.kp.len());
     }
 }
 
 /// u = −K [e; ė], K the discrete LQR gain.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LqrLoop {
-    gain: SMatrix<f64, 6, 12>,
+    gain: DMatrix<f64>,
 }
 
 impl LqrLoop {
@@ -97,34 +98,42 @@ impl LqrLoop {
     /// Σ eᵀ diag(q_position) e + ėᵀ diag(q_velocity) ė + uᵀ diag(r) u.
     pub fn new(
         h: f64,
-        q_position: [f64; 6],
-        q_velocity: [f64; 6],
-        r: [f64; 6],
+        q_position: &[f64],
+        q_velocity: &[f64],
+        r: &[f64],
     ) -> Result<Self, MpcError> {
-        let model = tracking_error_model(h)?;
-        let a = DMatrix::from_fn(12, 12, |i, j| model.a[(i, j)]);
-        let b = DMatrix::from_fn(12, 6, |i, j| model.b[(i, j)]);
-        let mut q = DMatrix::zeros(12, 12);
-        for j in 0..6 {
-            q[(j, j)] = q_position[j];
-            q[(6 + j, 6 + j)] = q_velocity[j];
+        let n = q_position.len();
+        if q_velocity.len() != n || r.len() != n {
+            return Err(MpcError::Tuning(format!(
+                "lqr weights: q_position has {n} values, q_velocity {}, r {}: give one per joint",
+                q_velocity.len(),
+                r.len()
+            )));
         }
-        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&r));
-        let sol = solve_dare(&a, &b, &q, &r)?;
-        Ok(LqrLoop {
-            gain: SMatrix::<f64, 6, 12>::from_fn(|i, j| sol.gain[(i, j)]),
-        })
+        let model = tracking_error_model(h, n)?;
+        let mut q = DMatrix::zeros(2 * n, 2 * n);
+        for j in 0..n {
+            q[(j, j)] = q_position[j];
+            q[(n + j, n + j)] = q_velocity[j];
+        }
+        let r = DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(r));
+        let sol = solve_dare(&model.a, &model.b, &q, &r)?;
+        Ok(LqrLoop { gain: sol.gain })
     }
 
-    /// The gain K (6 × 12), acting on [e; ė].
-    pub fn gain(&self) -> &SMatrix<f64, 6, 12> {
+    /// The gain K (n × 2n), acting on [e; ė].
+    pub fn gain(&self) -> &DMatrix<f64> {
         &self.gain
     }
 
     /// u for the error state x.
-    pub fn output(&self, x: &ErrorState) -> Vector6<f64> {
-        let k = &self.gain;
-        -(k.fixed_view::<6, 6>(0, 0) * x.e + k.fixed_view::<6, 6>(0, 6) * x.e_dot)
+    pub fn output(&self, x: &ErrorState) -> JointVector {
+        let (k, n) = (&self.gain, x.e.len());
+        JointVector::from_fn(n, |i| {
+            -(0..n)
+                .map(|j| k[(i, j)] * x.e[j] + k[(i, n + j)] * x.e_dot[j])
+                .sum::<f64>()
+        })
     }
 }
 
@@ -136,36 +145,33 @@ pub enum OuterLoopSettings {
     /// PD gains.
     Pd {
         /// Kp (1/s²).
-        kp: [f64; 6],
+        kp: JointVector,
         /// Kd (1/s).
-        kd: [f64; 6],
+        kd: JointVector,
     },
     /// PID gains.
     Pid {
         /// Kp (1/s²).
-        kp: [f64; 6],
+        kp: JointVector,
         /// Ki (1/s³).
-        ki: [f64; 6],
+        ki: JointVector,
         /// Kd (1/s).
-        kd: [f64; 6],
+        kd: JointVector,
     },
     /// LQR weights.
     Lqr {
         /// Diagonal of the weight on e.
-        q_position: [f64; 6],
+        q_position: JointVector,
         /// Diagonal of the weight on ė.
-        q_velocity: [f64; 6],
+        q_velocity: JointVector,
         /// Diagonal of the weight on u.
-        r: [f64; 6],
+        r: JointVector,
     },
     /// u = 0.
     None,
 }
 
 /// An outer loop, ready to run: mpc | pd | pid | lqr | none.
-// One per control loop, so the size of the LQR gain inline costs nothing and
-// saves an indirection per sample.
-#[allow(clippy::large_enum_variant)]
 pub enum OuterLoop {
     /// The predictive controller.
     Mpc(Box<MpcController>),
@@ -184,13 +190,13 @@ impl OuterLoop {
     pub fn new(settings: &OuterLoopSettings, h: f64) -> Result<Self, MpcError> {
         Ok(match settings {
             OuterLoopSettings::Mpc(s) => OuterLoop::Mpc(Box::new(MpcController::new(s)?)),
-            OuterLoopSettings::Pd { kp, kd } => OuterLoop::Pd(PdLoop::new(*kp, *kd)),
-            OuterLoopSettings::Pid { kp, ki, kd } => OuterLoop::Pid(PidLoop::new(*kp, *ki, *kd, h)),
+            OuterLoopSettings::Pd { kp, kd } => OuterLoop::Pd(PdLoop::new(kp, kd)),
+            OuterLoopSettings::Pid { kp, ki, kd } => OuterLoop::Pid(PidLoop::new(kp, ki, kd, h)),
             OuterLoopSettings::Lqr {
                 q_position,
                 q_velocity,
                 r,
-            } => OuterLoop::Lqr(LqrLoop::new(h, *q_position, *q_velocity, *r)?),
+            } => OuterLoop::Lqr(LqrLoop::new(h, q_position, q_velocity, r)?),
             OuterLoopSettings::None => OuterLoop::None,
         })
     }
@@ -237,14 +243,14 @@ mod tests {
 
     /// Simulates ë = u exactly (ZOH double integrator per joint) from e(0) = e0.
     fn run(
-        mut law: impl FnMut(&ErrorState) -> Vector6<f64>,
+        mut law: impl FnMut(&ErrorState) -> JointVector,
         h: f64,
         steps: usize,
         e0: f64,
     ) -> Vec<ErrorState> {
         let mut x = ErrorState {
-            e: Vector6::from_element(e0),
-            e_dot: Vector6::zeros(),
+            e: JointVector::repeat(6, e0),
+            e_dot: JointVector::zeros(6),
         };
         let mut out = vec![x];
         for _ in 0..steps {
@@ -258,7 +264,7 @@ mod tests {
 
     #[test]
     fn pd_with_critical_gains_decays_without_overshoot() {
-        let pd = PdLoop::new([100.0; 6], [20.0; 6]);
+        let pd = PdLoop::new(&[100.0; 6], &[20.0; 6]);
         let xs = run(|x| pd.output(x), 0.001, 2000, 0.5);
         // Continuous closed loop (s + 10)²: e(t) = e0 (1 + 10t) e^{−10t};
         // at t = 1 s, 11 e^{-10} e0 = 2.5e-4. The 1 ms ZOH changes it little.
@@ -270,20 +276,24 @@ mod tests {
 
     #[test]
     fn pid_removes_a_constant_acceleration_disturbance() {
-        let mut pid = PidLoop::new([300.0; 6], [1000.0; 6], [30.0; 6], 0.001);
-        let mut x = ErrorState::default();
+        let mut pid = PidLoop::new(&[300.0; 6], &[1000.0; 6], &[30.0; 6], 0.001);
+        let zero = ErrorState {
+            e: JointVector::zeros(6),
+            e_dot: JointVector::zeros(6),
+        };
+        let mut x = zero;
         let w = 2.0; // ë = u + w
         for _ in 0..5000 {
             let u = pid.output(&x);
-            x.e += x.e_dot * 0.001 + (u + Vector6::from_element(w)) * 0.5e-6;
-            x.e_dot += (u + Vector6::from_element(w)) * 0.001;
+            x.e += x.e_dot * 0.001 + (u + JointVector::repeat(6, w)) * 0.5e-6;
+            x.e_dot += (u + JointVector::repeat(6, w)) * 0.001;
         }
         assert!(x.e.amax() < 1e-6, "{}", x.e.amax());
         // The PD alone would leave e = w / Kp.
-        let pd = PdLoop::new([300.0; 6], [30.0; 6]);
-        let mut y = ErrorState::default();
+        let pd = PdLoop::new(&[300.0; 6], &[30.0; 6]);
+        let mut y = zero;
         for _ in 0..5000 {
-            let u = pd.output(&y) + Vector6::from_element(w);
+            let u = pd.output(&y) + JointVector::repeat(6, w);
             y.e += y.e_dot * 0.001 + u * 0.5e-6;
             y.e_dot += u * 0.001;
         }
@@ -293,7 +303,7 @@ mod tests {
     #[test]
     fn lqr_gain_is_stabilising_and_matches_the_scalar_riccati_solution() {
         let h = 0.01;
-        let lqr = LqrLoop::new(h, [1e4; 6], [0.0; 6], [1.0; 6]).unwrap();
+        let lqr = LqrLoop::new(h, &[1e4; 6], &[0.0; 6], &[1.0; 6]).unwrap();
         let k = lqr.gain();
         // Decoupled joints: K = [k_e I, k_v I].
         for i in 0..6 {
@@ -333,8 +343,8 @@ mod tests {
         assert_eq!(lp.name(), "none");
         let lp = OuterLoop::new(
             &OuterLoopSettings::Pd {
-                kp: [1.0; 6],
-                kd: [1.0; 6],
+                kp: JointVector::repeat(6, 1.0),
+                kd: JointVector::repeat(6, 1.0),
             },
             0.01,
         )

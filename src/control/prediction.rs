@@ -17,10 +17,11 @@
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
-use nalgebra::{SMatrix, Vector6};
+use nalgebra::DMatrix;
 
 use super::error::MpcError;
-use super::model::{AugState, AugmentedModel, N_AUG, N_JOINTS};
+use super::model::{AugState, AugmentedModel};
+use crate::robot::JointVector;
 
 /// The future target T of the controlled output z over the horizon.
 #[derive(Clone, Copy, Debug, Default)]
@@ -29,8 +30,8 @@ pub enum ReferencePreview<'a> {
     #[default]
     Zero,
     /// Hold the current target over the whole horizon: `T(k+i) = r`.
-    Hold(Vector6<f64>),
-    /// A full preview, `T[6(i−1) + j] = r_j(k+i)`, i = 1..p (length 6p).
+    Hold(JointVector),
+    /// A full preview, `T[n(i−1) + j] = r_j(k+i)`, i = 1..p (length np).
     Horizon(&'a [f64]),
 }
 
@@ -38,10 +39,11 @@ pub enum ReferencePreview<'a> {
 /// weights).
 #[derive(Clone, Debug)]
 pub struct CondensedPrediction {
+    n: usize,
     p: usize,
     m: usize,
-    ywt: [f64; N_JOINTS],
-    uwt: [f64; N_JOINTS],
+    ywt: JointVector,
+    uwt: JointVector,
     psi: Mat<f64>,
     theta: Mat<f64>,
     hessian: Mat<f64>,
@@ -58,9 +60,19 @@ impl CondensedPrediction {
         model: &AugmentedModel,
         p: usize,
         m: usize,
-        ywt: &[f64; N_JOINTS],
-        uwt: &[f64; N_JOINTS],
+        ywt: &[f64],
+        uwt: &[f64],
     ) -> Result<Self, MpcError> {
+        let n = model.joints();
+        for (name, w) in [("ywt", ywt), ("uwt", uwt)] {
+            if w.len() != n {
+                return Err(MpcError::Tuning(format!(
+                    "{name} has {} values; the arm has {n} joints",
+                    w.len()
+                )));
+            }
+        }
+        let n_aug = model.states();
         if m < 1 || p < m {
             return Err(MpcError::Tuning(format!(
                 "horizons must satisfy p ≥ m ≥ 1 (got p = {p}, m = {m})"
@@ -74,19 +86,19 @@ impl CondensedPrediction {
                 )));
             }
         }
-        let (nz, nu) = (N_JOINTS * p, N_JOINTS * m);
+        let (nz, nu) = (n * p, n * m);
 
         // Markov parameters G_l = C A^l B (l = 0..p−1) and Ψ rows by the
-        // recursion W_{l+1} = W_l A: p·6·18·(18 + 6) multiply-adds.
-        let mut psi = Mat::<f64>::zeros(nz, N_AUG);
-        let mut markov: Vec<SMatrix<f64, N_JOINTS, N_JOINTS>> = Vec::with_capacity(p);
-        let mut w = model.c;
+        // recursion W_{l+1} = W_l A: p·n·3n·(3n + n) multiply-adds.
+        let mut psi = Mat::<f64>::zeros(nz, n_aug);
+        let mut markov: Vec<DMatrix<f64>> = Vec::with_capacity(p);
+        let mut w = model.c.clone();
         for i in 0..p {
-            markov.push(w * model.b);
-            w *= model.a;
-            for r in 0..N_JOINTS {
-                for c in 0..N_AUG {
-                    psi[(N_JOINTS * i + r, c)] = w[(r, c)];
+            markov.push(&w * &model.b);
+            w = &w * &model.a;
+            for r in 0..n {
+                for c in 0..n_aug {
+                    psi[(n * i + r, c)] = w[(r, c)];
                 }
             }
         }
@@ -95,9 +107,9 @@ impl CondensedPrediction {
         for i in 1..=p {
             for j in 0..m.min(i) {
                 let g = &markov[i - 1 - j];
-                for r in 0..N_JOINTS {
-                    for c in 0..N_JOINTS {
-                        theta[(N_JOINTS * (i - 1) + r, N_JOINTS * j + c)] = g[(r, c)];
+                for r in 0..n {
+                    for c in 0..n {
+                        theta[(n * (i - 1) + r, n * j + c)] = g[(r, c)];
                     }
                 }
             }
@@ -106,7 +118,7 @@ impl CondensedPrediction {
         // Q is diagonal: QΘ is a row scaling (6p·6m), then one product
         // Θᵀ(QΘ): 2·6p·(6m)² flops (2.3 Mflop at p = 150, m = 6). The same
         // QΘ gives F_x = 2(QΘ)ᵀΨ (2·6m·6p·18 flops) and F_T = 2(QΘ)ᵀ.
-        let q_theta = Mat::<f64>::from_fn(nz, nu, |r, c| ywt[r % N_JOINTS] * theta[(r, c)]);
+        let q_theta = Mat::<f64>::from_fn(nz, nu, |r, c| ywt[r % n] * theta[(r, c)]);
         let mut hessian = Mat::<f64>::zeros(nu, nu);
         matmul(
             hessian.as_mut(),
@@ -117,7 +129,7 @@ impl CondensedPrediction {
             Par::Seq,
         );
         for r in 0..nu {
-            hessian[(r, r)] += uwt[r % N_JOINTS];
+            hessian[(r, r)] += uwt[r % n];
         }
         // The product is symmetric only up to rounding; make it exactly so.
         for r in 0..nu {
@@ -127,7 +139,7 @@ impl CondensedPrediction {
                 hessian[(c, r)] = v;
             }
         }
-        let mut f_state = Mat::<f64>::zeros(nu, N_AUG);
+        let mut f_state = Mat::<f64>::zeros(nu, n_aug);
         matmul(
             f_state.as_mut(),
             Accum::Replace,
@@ -137,14 +149,14 @@ impl CondensedPrediction {
             Par::Seq,
         );
         let f_ref = Mat::<f64>::from_fn(nu, nz, |r, c| 2.0 * q_theta[(c, r)]);
-        let f_hold = Mat::<f64>::from_fn(nu, N_JOINTS, |r, j| {
-            (0..p).map(|i| f_ref[(r, N_JOINTS * i + j)]).sum()
-        });
+        let f_hold =
+            Mat::<f64>::from_fn(nu, n, |r, j| (0..p).map(|i| f_ref[(r, n * i + j)]).sum());
         Ok(Self {
+            n,
             p,
             m,
-            ywt: *ywt,
-            uwt: *uwt,
+            ywt: JointVector::from_slice(ywt),
+            uwt: JointVector::from_slice(uwt),
             psi,
             theta,
             hessian,
@@ -152,6 +164,11 @@ impl CondensedPrediction {
             f_ref,
             f_hold,
         })
+    }
+
+    /// Number of joints n.
+    pub fn joints(&self) -> usize {
+        self.n
     }
 
     /// Prediction horizon p.
@@ -165,36 +182,36 @@ impl CondensedPrediction {
     }
 
     /// Output weights (diagonal of Q(i)).
-    pub fn ywt(&self) -> &[f64; N_JOINTS] {
+    pub fn ywt(&self) -> &[f64] {
         &self.ywt
     }
 
     /// Move weights (diagonal of R(i)).
-    pub fn uwt(&self) -> &[f64; N_JOINTS] {
+    pub fn uwt(&self) -> &[f64] {
         &self.uwt
     }
 
-    /// Ψ (6p × 18).
+    /// Ψ (np × 3n).
     pub fn psi(&self) -> &Mat<f64> {
         &self.psi
     }
 
-    /// Θ (6p × 6m).
+    /// Θ (np × nm).
     pub fn theta(&self) -> &Mat<f64> {
         &self.theta
     }
 
-    /// H = ΘᵀQΘ + R (6m × 6m), exactly symmetric.
+    /// H = ΘᵀQΘ + R (nm × nm), exactly symmetric.
     pub fn hessian(&self) -> &Mat<f64> {
         &self.hessian
     }
 
-    /// F_x = 2ΘᵀQΨ (6m × 18).
+    /// F_x = 2ΘᵀQΨ (nm × 3n).
     pub fn state_gain(&self) -> &Mat<f64> {
         &self.f_state
     }
 
-    /// F_T = 2ΘᵀQ (6m × 6p).
+    /// F_T = 2ΘᵀQ (nm × np).
     pub fn reference_gain(&self) -> &Mat<f64> {
         &self.f_ref
     }
@@ -210,10 +227,10 @@ impl CondensedPrediction {
         preview: &ReferencePreview<'_>,
         vartheta: &mut [f64],
     ) {
-        let nu = N_JOINTS * self.m;
+        let nu = self.n * self.m;
         assert_eq!(vartheta.len(), nu);
         vartheta.fill(0.0);
-        for c in 0..N_AUG {
+        for c in 0..3 * self.n {
             let xc = x[c];
             for (v, f) in vartheta.iter_mut().zip(self.f_state.col_as_slice(c)) {
                 *v -= f * xc;
@@ -222,7 +239,7 @@ impl CondensedPrediction {
         match preview {
             ReferencePreview::Zero => {}
             ReferencePreview::Hold(r) => {
-                for j in 0..N_JOINTS {
+                for j in 0..self.n {
                     let rj = r[j];
                     for (v, f) in vartheta.iter_mut().zip(self.f_hold.col_as_slice(j)) {
                         *v += f * rj;
@@ -230,7 +247,7 @@ impl CondensedPrediction {
                 }
             }
             ReferencePreview::Horizon(t) => {
-                assert_eq!(t.len(), N_JOINTS * self.p);
+                assert_eq!(t.len(), self.n * self.p);
                 for (c, &tc) in t.iter().enumerate() {
                     if tc != 0.0 {
                         for (v, f) in vartheta.iter_mut().zip(self.f_ref.col_as_slice(c)) {
@@ -246,11 +263,19 @@ impl CondensedPrediction {
     pub fn check_preview(&self, preview: &ReferencePreview<'_>) -> Result<(), MpcError> {
         let finite = match preview {
             ReferencePreview::Zero => true,
-            ReferencePreview::Hold(r) => r.iter().all(|v| v.is_finite()),
-            ReferencePreview::Horizon(t) => {
-                if t.len() != N_JOINTS * self.p {
+            ReferencePreview::Hold(r) => {
+                if r.len() != self.n {
                     return Err(MpcError::PreviewLength {
-                        expected: N_JOINTS * self.p,
+                        expected: self.n,
+                        got: r.len(),
+                    });
+                }
+                r.iter().all(|v| v.is_finite())
+            }
+            ReferencePreview::Horizon(t) => {
+                if t.len() != self.n * self.p {
+                    return Err(MpcError::PreviewLength {
+                        expected: self.n * self.p,
                         got: t.len(),
                     });
                 }
@@ -267,11 +292,11 @@ impl CondensedPrediction {
     /// The predicted outputs `Z = Ψx + ΘΔU` (length 6p) for moves `du`
     /// (length 6m, `du[6i + j] = Δu_j(k+i)`).
     pub fn predict(&self, x: &AugState, du: &[f64], z: &mut [f64]) {
-        let (nz, nu) = (N_JOINTS * self.p, N_JOINTS * self.m);
+        let (nz, nu) = (self.n * self.p, self.n * self.m);
         assert_eq!(du.len(), nu);
         assert_eq!(z.len(), nz);
         z.fill(0.0);
-        for c in 0..N_AUG {
+        for c in 0..3 * self.n {
             for (zr, a) in z.iter_mut().zip(self.psi.col_as_slice(c)) {
                 *zr += a * x[c];
             }
@@ -285,19 +310,19 @@ impl CondensedPrediction {
 
     /// The paper's cost (10) `‖Z − T‖²_Q + ‖ΔU‖²_R` of moves `du`.
     pub fn cost(&self, x: &AugState, preview: &ReferencePreview<'_>, du: &[f64]) -> f64 {
-        let mut z = vec![0.0; N_JOINTS * self.p];
+        let mut z = vec![0.0; self.n * self.p];
         self.predict(x, du, &mut z);
         let mut j = 0.0;
         for (r, zr) in z.iter().enumerate() {
             let t = match preview {
                 ReferencePreview::Zero => 0.0,
-                ReferencePreview::Hold(v) => v[r % N_JOINTS],
+                ReferencePreview::Hold(v) => v[r % self.n],
                 ReferencePreview::Horizon(t) => t[r],
             };
-            j += self.ywt[r % N_JOINTS] * (zr - t).powi(2);
+            j += self.ywt[r % self.n] * (zr - t).powi(2);
         }
         for (r, d) in du.iter().enumerate() {
-            j += self.uwt[r % N_JOINTS] * d * d;
+            j += self.uwt[r % self.n] * d * d;
         }
         j
     }
@@ -307,16 +332,16 @@ impl CondensedPrediction {
 /// `Δu₀* = K_T T − K_x x`. The controller's fallback and a test oracle.
 #[derive(Clone, Debug)]
 pub struct UnconstrainedMove {
-    k_state: SMatrix<f64, N_JOINTS, N_AUG>,
-    k_hold: SMatrix<f64, N_JOINTS, N_JOINTS>,
+    k_state: DMatrix<f64>,
+    k_hold: DMatrix<f64>,
     k_ref: Mat<f64>,
 }
 
 impl UnconstrainedMove {
-    /// Factors H once (Cholesky) and keeps the first six rows of
+    /// Factors H once (Cholesky) and keeps the first n rows of
     /// `(2H)⁻¹F_x`, `(2H)⁻¹F_T` and their held-target sum.
     pub fn new(pred: &CondensedPrediction) -> Result<Self, MpcError> {
-        let nu = N_JOINTS * pred.m;
+        let (n, nu) = (pred.n, pred.n * pred.m);
         let two_h = Mat::<f64>::from_fn(nu, nu, |r, c| 2.0 * pred.hessian[(r, c)]);
         let llt = two_h
             .llt(faer::Side::Lower)
@@ -326,27 +351,30 @@ impl UnconstrainedMove {
         let gt = llt.solve(pred.f_ref.as_ref());
         let gh = llt.solve(pred.f_hold.as_ref());
         Ok(Self {
-            k_state: SMatrix::from_fn(|r, c| gx[(r, c)]),
-            k_hold: SMatrix::from_fn(|r, c| gh[(r, c)]),
-            k_ref: Mat::from_fn(N_JOINTS, gt.ncols(), |r, c| gt[(r, c)]),
+            k_state: DMatrix::from_fn(n, gx.ncols(), |r, c| gx[(r, c)]),
+            k_hold: DMatrix::from_fn(n, n, |r, c| gh[(r, c)]),
+            k_ref: Mat::from_fn(n, gt.ncols(), |r, c| gt[(r, c)]),
         })
     }
 
-    /// K_x (6 × 18): `Δu₀* = −K_x x` for T = 0.
-    pub fn state_gain(&self) -> &SMatrix<f64, N_JOINTS, N_AUG> {
+    /// K_x (n × 3n): `Δu₀* = −K_x x` for T = 0.
+    pub fn state_gain(&self) -> &DMatrix<f64> {
         &self.k_state
     }
 
     /// The unconstrained first move for state `x` and target `preview`
     /// (allocation-free; a Horizon preview must have length 6p).
-    pub fn first_move(&self, x: &AugState, preview: &ReferencePreview<'_>) -> Vector6<f64> {
-        let mut du = -(self.k_state * x);
+    pub fn first_move(&self, x: &AugState, preview: &ReferencePreview<'_>) -> JointVector {
+        let n = self.k_state.nrows();
+        let mut du = JointVector::zeros(n);
+        super::model::mul_add(&self.k_state, x, &mut du);
+        du = -du;
         match preview {
             ReferencePreview::Zero => {}
-            ReferencePreview::Hold(r) => du += self.k_hold * r,
+            ReferencePreview::Hold(r) => super::model::mul_add(&self.k_hold, r, &mut du),
             ReferencePreview::Horizon(t) => {
                 for (c, &tc) in t.iter().enumerate() {
-                    for j in 0..N_JOINTS {
+                    for j in 0..n {
                         du[j] += self.k_ref[(j, c)] * tc;
                     }
                 }
@@ -362,7 +390,7 @@ impl UnconstrainedMove {
 mod tests {
     use super::*;
     use crate::control::discretise::tracking_error_model;
-    use nalgebra::{DMatrix, DVector, SVector};
+    use nalgebra::{DMatrix, DVector};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -376,27 +404,24 @@ mod tests {
         // Υ_i = Σ_{l<i} C_d A_dˡ B_d, Θ_M,ij = Σ_{l≤i−1−j} C_d A_dˡ B_d —
         // built here from explicit powers, independently of the recursion.
         let (h, p, m) = (0.01, 40, 5);
-        let d = tracking_error_model(h).unwrap();
+        let d = tracking_error_model(h, 6).unwrap();
         let aug = AugmentedModel::from_discrete(&d);
         let pred = CondensedPrediction::new(&aug, p, m, &YWT, &UWT).unwrap();
-        let ad = DMatrix::from_fn(12, 12, |r, c| d.a[(r, c)]);
-        let bd = DMatrix::from_fn(12, 6, |r, c| d.b[(r, c)]);
-        let cd = DMatrix::from_fn(6, 12, |r, c| d.c[(r, c)]);
+        let (ad, bd, cd) = (d.a.clone(), d.b.clone(), d.c.clone());
         let markov: Vec<DMatrix<f64>> = (0..p).map(|l| &cd * ad.pow(l as u32) * &bd).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for _ in 0..20 {
-            let xd_prev = SVector::<f64, 12>::from_fn(|_, _| rng.gen_range(-1.0..1.0));
-            let u_prev = Vector6::<f64>::from_fn(|_, _| rng.gen_range(-5.0..5.0));
+            let xd_prev = DVector::<f64>::from_fn(12, |_, _| rng.gen_range(-1.0..1.0));
+            let u_prev = DVector::<f64>::from_fn(6, |_, _| rng.gen_range(-5.0..5.0));
             let du: Vec<f64> = (0..6 * m).map(|_| rng.gen_range(-3.0..3.0)).collect();
             // x_d(k) from x_d(k−1) under u(k−1); the augmented state.
-            let xd = d.a * xd_prev + d.b * u_prev;
-            let mut x = AugState::zeros();
-            x.fixed_rows_mut::<12>(0).copy_from(&(xd - xd_prev));
-            x.fixed_rows_mut::<6>(12).copy_from(&(d.c * xd));
+            let xd = &d.a * &xd_prev + &d.b * &u_prev;
+            let mut x = AugState::zeros(18);
+            x[..12].copy_from_slice((&xd - &xd_prev).as_slice());
+            x[12..].copy_from_slice((&d.c * &xd).as_slice());
             let mut z = vec![0.0; 6 * p];
             pred.predict(&x, &du, &mut z);
-            let xdd = DVector::from_fn(12, |r, _| xd[r]);
-            let up = DVector::from_fn(6, |r, _| u_prev[r]);
+            let (xdd, up) = (xd.clone(), u_prev.clone());
             for i in 1..=p {
                 let mut zi = &cd * ad.pow(i as u32) * &xdd;
                 for l in 0..i {
@@ -423,19 +448,19 @@ mod tests {
     #[test]
     fn prediction_equals_simulating_the_augmented_model() {
         let (p, m) = (30, 4);
-        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01).unwrap());
+        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01, 6).unwrap());
         let pred = CondensedPrediction::new(&aug, p, m, &YWT, &UWT).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let x0 = AugState::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+        let x0 = AugState::from_fn(18, |_| rng.gen_range(-1.0..1.0));
         let du: Vec<f64> = (0..6 * m).map(|_| rng.gen_range(-3.0..3.0)).collect();
         let mut z = vec![0.0; 6 * p];
         pred.predict(&x0, &du, &mut z);
         let mut x = x0;
         for i in 0..p {
             let d = if i < m {
-                Vector6::from_fn(|j, _| du[6 * i + j])
+                JointVector::from_fn(6, |j| du[6 * i + j])
             } else {
-                Vector6::zeros()
+                JointVector::zeros(6)
             };
             x = aug.step(&x, &d);
             let y = aug.output(&x);
@@ -449,12 +474,12 @@ mod tests {
     fn condensed_cost_equals_the_paper_cost_and_the_minimiser_zeroes_its_gradient() {
         // θᵀHθ − ϑᵀθ + εᵀQε = ‖Z − T‖²_Q + ‖ΔU‖²_R for any θ, x, T.
         let (p, m) = (25, 3);
-        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01).unwrap());
+        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01, 6).unwrap());
         let pred = CondensedPrediction::new(&aug, p, m, &YWT, &UWT).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let x = AugState::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+        let x = AugState::from_fn(18, |_| rng.gen_range(-1.0..1.0));
         let t: Vec<f64> = (0..6 * p).map(|_| rng.gen_range(-0.5..0.5)).collect();
-        let hold = Vector6::from_fn(|_, _| rng.gen_range(-0.5..0.5));
+        let hold = JointVector::from_fn(6, |_| rng.gen_range(-0.5..0.5));
         let held: Vec<f64> = (0..6 * p).map(|r| hold[r % 6]).collect();
         let nu = 6 * m;
         for (preview, target) in [
@@ -500,7 +525,7 @@ mod tests {
 
     #[test]
     fn hessian_is_symmetric_positive_definite_and_bad_horizons_are_errors() {
-        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01).unwrap());
+        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01, 6).unwrap());
         let pred = CondensedPrediction::new(&aug, 150, 6, &YWT, &UWT).unwrap();
         let h = pred.hessian();
         for r in 0..36 {

@@ -55,15 +55,13 @@
 //! per (block, joint), rows `first_row + stride·t` with t the move index.
 
 use faer::{Mat, MatRef};
-use nalgebra::{Matrix6, Vector6};
 
 use super::computed_torque::ComputedTorque;
 use super::constraints::{MpcConstraints, MpcRhs, SoftPenalty};
 use super::error::MpcError;
-use super::model::N_JOINTS;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
 use crate::reference::RefPoint;
-use crate::robot::{Arm, DynamicsOptions};
+use crate::robot::{Arm, DynamicsOptions, JointMatrix, JointVector, MAX_JOINTS};
 
 /// Maximum joint torques of the PUMA 560 [N·m], joint side: B. Armstrong,
 /// O. Khatib, J. Burdick, "The explicit dynamic model and inertial parameters
@@ -72,7 +70,7 @@ use crate::robot::{Arm, DynamicsOptions};
 /// trajectories; the same values as the simulator's actuator saturation).
 /// They are not part of the Corke & Armstrong-Hélouvry (1994) parameter set
 /// the plant uses. The default limits are `±` these.
-pub const PUMA560_MAX_TORQUE: [f64; N_JOINTS] = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3];
+pub const PUMA560_MAX_TORQUE: [f64; 6] = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3];
 
 /// Where the rows' M_i and N_i are evaluated (module doc).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -108,9 +106,9 @@ impl Default for TorqueConstraintKind {
 #[serde(deny_unknown_fields)]
 pub struct TorqueLimits {
     /// Lower bound of τ [N·m].
-    pub torque_min: [f64; N_JOINTS],
+    pub torque_min: JointVector,
     /// Upper bound of τ [N·m].
-    pub torque_max: [f64; N_JOINTS],
+    pub torque_max: JointVector,
     /// Soft (default) or hard.
     #[serde(default)]
     pub kind: TorqueConstraintKind,
@@ -138,13 +136,14 @@ fn yes() -> bool {
 impl TorqueLimits {
     /// ±[`PUMA560_MAX_TORQUE`], soft, along the predicted trajectory.
     pub fn puma560() -> Self {
-        Self::symmetric(PUMA560_MAX_TORQUE)
+        Self::symmetric(&PUMA560_MAX_TORQUE)
     }
 
     /// `±tau_max`, soft, along the predicted trajectory.
-    pub fn symmetric(tau_max: [f64; N_JOINTS]) -> Self {
+    pub fn symmetric(tau_max: &[f64]) -> Self {
+        let tau_max = JointVector::from_slice(tau_max);
         Self {
-            torque_min: tau_max.map(|t| -t),
+            torque_min: -tau_max,
             torque_max: tau_max,
             kind: TorqueConstraintKind::default(),
             linearisation: TorqueLinearisation::default(),
@@ -157,7 +156,14 @@ impl TorqueLimits {
     /// below its partner, no bound infinite on the wrong side, a soft penalty
     /// (if given) positive and finite.
     pub fn validate(&self) -> Result<(), MpcError> {
-        for j in 0..N_JOINTS {
+        if self.torque_min.len() != self.torque_max.len() {
+            return Err(MpcError::Constraint(format!(
+                "torque_min has {} values, torque_max {}: give one per joint",
+                self.torque_min.len(),
+                self.torque_max.len()
+            )));
+        }
+        for j in 0..self.torque_max.len() {
             let (lo, hi) = (self.torque_min[j], self.torque_max[j]);
             let bad = |field: &str, why: String| {
                 Err(MpcError::Constraint(format!("{field}[{j}]: {why}")))
@@ -213,19 +219,19 @@ pub trait TorqueModel: Send {
     /// inner loop's friction compensation may be evaluated at).
     fn inertia_and_nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-    ) -> (Matrix6<f64>, Vector6<f64>);
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+    ) -> (JointMatrix, JointVector);
 }
 
 impl TorqueModel for ComputedTorque {
     fn inertia_and_nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-    ) -> (Matrix6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+    ) -> (JointMatrix, JointVector) {
         ComputedTorque::inertia_and_nonlinear(self, q, qd, qd_desired)
     }
 }
@@ -242,10 +248,10 @@ pub struct ArmTorqueModel {
 impl TorqueModel for ArmTorqueModel {
     fn inertia_and_nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        _qd_desired: &Vector6<f64>,
-    ) -> (Matrix6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        _qd_desired: &JointVector,
+    ) -> (JointMatrix, JointVector) {
         self.arm.inertia_and_nonlinear(q, qd, &self.options)
     }
 }
@@ -254,7 +260,7 @@ impl TorqueModel for ArmTorqueModel {
 #[derive(Clone, Copy, Debug)]
 pub struct TorqueInput<'a> {
     /// The measured joint angles q(k), as the inner loop uses them.
-    pub q: &'a Vector6<f64>,
+    pub q: &'a JointVector,
     /// The reference from k on: `reference[i]` at k+i. Moves beyond its end
     /// use its last point; at least one point.
     pub reference: &'a [RefPoint],
@@ -296,6 +302,7 @@ pub struct TorqueGroupInfo {
 pub struct TorqueConstraints {
     limits: TorqueLimits,
     penalty: Option<SoftPenalty>,
+    n: usize,
     m: usize,
     h: f64,
     n_base_rows: usize,
@@ -304,27 +311,29 @@ pub struct TorqueConstraints {
     up_joints: Vec<usize>,
     lo_joints: Vec<usize>,
     /// Slack column of (direction 0 = upper / 1 = lower, joint).
-    slack_col: [[Option<usize>; N_JOINTS]; 2],
+    slack_col: [[Option<usize>; MAX_JOINTS]; 2],
     n_slack: usize,
     groups: Vec<TorqueGroupInfo>,
     qp: QpData,
     /// ω of the torque rows (dynamic rows, then the slack rows' zeros).
     omega: Vec<f64>,
     // Workspace, length m.
-    inertia: Vec<Matrix6<f64>>,
-    nonlinear: Vec<Vector6<f64>>,
-    qdd_desired: Vec<Vector6<f64>>,
+    inertia: Vec<JointMatrix>,
+    nonlinear: Vec<JointVector>,
+    qdd_desired: Vec<JointVector>,
     /// f_i: the correction that makes the feed-forward torque feasible.
-    feasibility: Vec<Vector6<f64>>,
+    feasibility: Vec<JointVector>,
     /// f_0 of the previous sample.
-    feasibility_prev: Vector6<f64>,
+    feasibility_prev: JointVector,
 }
 
 /// A generic pose at which the rows of set-up are evaluated: an entry of M
 /// that is zero there is zero everywhere for any physical arm, so the rows'
 /// sparsity pattern at set-up holds every later sample's (solvers that fix
 /// a pattern at set-up rely on it).
-const PATTERN_POSE: [f64; N_JOINTS] = [0.31, -0.47, 0.53, -0.61, 0.73, -0.89];
+const PATTERN_POSE: [f64; MAX_JOINTS] = [
+    0.31, -0.47, 0.53, -0.61, 0.73, -0.89, 0.37, -0.41, 0.59, -0.67, 0.79, -0.83,
+];
 
 impl TorqueConstraints {
     /// The base QP of `base` with the torque rows of `limits` appended
@@ -334,11 +343,17 @@ impl TorqueConstraints {
         base: &MpcConstraints,
         limits: &TorqueLimits,
         model: &dyn TorqueModel,
-        ywt: &[f64; N_JOINTS],
+        ywt: &[f64],
         h: f64,
     ) -> Result<Self, MpcError> {
         limits.validate()?;
-        let p = base.p();
+        let (n, p) = (base.joints(), base.p());
+        if limits.torque_max.len() != n {
+            return Err(MpcError::Constraint(format!(
+                "torque limits are given for {} joints; the arm has {n}",
+                limits.torque_max.len()
+            )));
+        }
         let m = limits
             .moves
             .map_or(base.m().saturating_sub(1).max(1), |k| k.min(base.m()));
@@ -348,14 +363,13 @@ impl TorqueConstraints {
             }
             TorqueConstraintKind::Hard => None,
         };
-        let finite = |b: &[f64; N_JOINTS]| -> Vec<usize> {
-            (0..N_JOINTS).filter(|&j| b[j].is_finite()).collect()
-        };
+        let finite =
+            |b: &JointVector| -> Vec<usize> { (0..n).filter(|&j| b[j].is_finite()).collect() };
         let up_joints = finite(&limits.torque_max);
         let lo_joints = finite(&limits.torque_min);
         let base_qp = base.qp_data();
         let (n_base_rows, n_base_var) = (base_qp.n_rows(), base_qp.n_var());
-        let mut slack_col = [[None; N_JOINTS]; 2];
+        let mut slack_col = [[None; MAX_JOINTS]; 2];
         let mut n_slack = 0;
         if penalty.is_some() {
             for (dir, js) in [&up_joints, &lo_joints].into_iter().enumerate() {
@@ -426,6 +440,7 @@ impl TorqueConstraints {
         let mut this = Self {
             limits: limits.clone(),
             penalty,
+            n,
             m,
             h,
             n_base_rows,
@@ -442,11 +457,11 @@ impl TorqueConstraints {
                 row_groups,
             },
             omega: vec![0.0; n_dyn + n_slack],
-            inertia: vec![Matrix6::zeros(); m],
-            nonlinear: vec![Vector6::zeros(); m],
-            qdd_desired: vec![Vector6::zeros(); m],
-            feasibility: vec![Vector6::zeros(); m],
-            feasibility_prev: Vector6::zeros(),
+            inertia: vec![JointMatrix::zeros(n); m],
+            nonlinear: vec![JointVector::zeros(n); m],
+            qdd_desired: vec![JointVector::zeros(n); m],
+            feasibility: vec![JointVector::zeros(n); m],
+            feasibility_prev: JointVector::zeros(n),
         };
         // Slack rows −s ≤ 0 (constant), then the dynamic rows at the
         // pattern pose.
@@ -457,14 +472,12 @@ impl TorqueConstraints {
                 r += 1;
             }
         }
-        let (mp, np) = model.inertia_and_nonlinear(
-            &Vector6::from(PATTERN_POSE),
-            &Vector6::zeros(),
-            &Vector6::zeros(),
-        );
+        let zero = JointVector::zeros(n);
+        let (mp, np) =
+            model.inertia_and_nonlinear(&JointVector::from_slice(&PATTERN_POSE[..n]), &zero, &zero);
         this.inertia.fill(mp);
         this.nonlinear.fill(np);
-        this.write_rows(&[0.0; N_JOINTS]);
+        this.write_rows(&zero);
         crate::qp::check_qp_data(&this.qp)?;
         Ok(this)
     }
@@ -551,7 +564,7 @@ impl TorqueConstraints {
     }
 
     /// M_i and N_i of the last [`Self::linearise`] (i = 0..m−1).
-    pub fn linearisation(&self) -> (&[Matrix6<f64>], &[Vector6<f64>]) {
+    pub fn linearisation(&self) -> (&[JointMatrix], &[JointVector]) {
         (&self.inertia, &self.nonlinear)
     }
 
@@ -563,8 +576,8 @@ impl TorqueConstraints {
         &mut self,
         model: &dyn TorqueModel,
         input: &TorqueInput<'_>,
-        e_dot: &Vector6<f64>,
-        u_prev: &Vector6<f64>,
+        e_dot: &JointVector,
+        u_prev: &JointVector,
         plan: Option<&[f64]>,
     ) {
         let reference = |i: usize| &input.reference[i.min(input.reference.len() - 1)];
@@ -593,8 +606,8 @@ impl TorqueConstraints {
                 for i in 1..self.m {
                     if let Some(plan) = plan {
                         // Move i−1 of this sample is move i of the last plan.
-                        let l = 6 * i;
-                        u += Vector6::from_fn(|j, _| plan[l + j]);
+                        let l = self.n * i;
+                        u += JointVector::from_slice(&plan[l..l + self.n]);
                     }
                     e += ed * h + u * (0.5 * h * h);
                     ed += u * h;
@@ -613,7 +626,7 @@ impl TorqueConstraints {
     /// torque, i.e. the smallest-effort correction (in the sense of clipping
     /// the feed-forward) that makes it feasible; exactly 0 where τ_ff is
     /// within the limits.
-    pub fn feasibility_corrections(&self) -> &[Vector6<f64>] {
+    pub fn feasibility_corrections(&self) -> &[JointVector] {
         &self.feasibility
     }
 
@@ -623,7 +636,7 @@ impl TorqueConstraints {
     /// (P is unchanged); Δf_0 is taken against the previous sample's f_0.
     /// Without it, or where no feed-forward torque exceeds a limit, `q` is
     /// untouched. Allocation-free.
-    pub fn shift_linear_term(&self, uwt: &[f64; N_JOINTS], q: &mut [f64]) {
+    pub fn shift_linear_term(&self, uwt: &[f64], q: &mut [f64]) {
         if !self.limits.feasibility_feedforward {
             return;
         }
@@ -634,9 +647,9 @@ impl TorqueConstraints {
                 &self.feasibility[i - 1]
             };
             let df = self.feasibility[i] - prev;
-            for j in 0..N_JOINTS {
+            for j in 0..self.n {
                 if df[j] != 0.0 {
-                    q[N_JOINTS * i + j] -= 2.0 * uwt[j] * df[j];
+                    q[self.n * i + j] -= 2.0 * uwt[j] * df[j];
                 }
             }
         }
@@ -649,23 +662,26 @@ impl TorqueConstraints {
 
     /// Back to the state after construction.
     pub fn reset(&mut self) {
-        self.feasibility_prev = Vector6::zeros();
+        self.feasibility_prev = JointVector::zeros(self.n);
     }
 
     fn compute_feasibility(&mut self) {
         let lo = &self.limits.torque_min;
         let hi = &self.limits.torque_max;
         for i in 0..self.m {
-            let tau = self.inertia[i] * self.qdd_desired[i] + self.nonlinear[i];
-            let excess = Vector6::from_fn(|j, _| tau[j] - tau[j].clamp(lo[j], hi[j]));
+            let tau = self.inertia[i].mul_vec(&self.qdd_desired[i]) + self.nonlinear[i];
+            let excess = JointVector::from_fn(self.n, |j| tau[j] - tau[j].clamp(lo[j], hi[j]));
             self.feasibility[i] = if excess.iter().all(|&x| x == 0.0) {
-                Vector6::zeros()
+                JointVector::zeros(self.n)
             } else {
                 // M is positive definite for a physical arm; a failed
-                // factorisation leaves no correction.
-                self.inertia[i]
-                    .cholesky()
-                    .map_or(Vector6::zeros(), |ch| ch.solve(&excess))
+                // factorisation (NaN) leaves no correction.
+                let f = self.inertia[i].solve_spd(&excess);
+                if f.is_finite() {
+                    f
+                } else {
+                    JointVector::zeros(self.n)
+                }
             };
         }
     }
@@ -673,9 +689,9 @@ impl TorqueConstraints {
     /// Rewrites the dynamic rows of Ω and their ω, and the feasibility
     /// corrections, from the last [`Self::linearise`] and u(k−1).
     /// Allocation-free.
-    pub fn write_rows(&mut self, u_prev: &[f64; N_JOINTS]) {
+    pub fn write_rows(&mut self, u_prev: &JointVector) {
         self.compute_feasibility();
-        let u_prev = Vector6::from(*u_prev);
+        let n = self.n;
         let first = self.n_base_rows;
         let omega = &mut self.qp.constraints;
         let mut r = first;
@@ -684,11 +700,11 @@ impl TorqueConstraints {
             for i in 0..self.m {
                 let mi = &self.inertia[i];
                 // τ_i at ΔU = 0: M_i (q̈_d(k+i) − u(k−1)) + N_i.
-                let tau_free = mi * (self.qdd_desired[i] - u_prev) + self.nonlinear[i];
+                let tau_free = mi.mul_vec(&(self.qdd_desired[i] - u_prev)) + self.nonlinear[i];
                 for &j in joints.iter() {
                     for l in 0..=i {
-                        for c in 0..N_JOINTS {
-                            omega[(r, N_JOINTS * l + c)] = sign * mi[(j, c)];
+                        for c in 0..n {
+                            omega[(r, n * l + c)] = sign * mi[(j, c)];
                         }
                     }
                     if let Some(col) = self.slack_col[dir][j] {
@@ -714,12 +730,13 @@ impl TorqueConstraints {
 
     /// The applied torque τ(k+i) = M_i (q̈_d(k+i) − u(k+i)) + N_i of moves
     /// `du` (length ≥ 6m) from u(k−1), by the rows' own model (for checks).
-    pub fn predicted_torque(&self, i: usize, u_prev: &Vector6<f64>, du: &[f64]) -> Vector6<f64> {
+    pub fn predicted_torque(&self, i: usize, u_prev: &JointVector, du: &[f64]) -> JointVector {
+        let n = self.n;
         let mut u = *u_prev;
         for l in 0..=i {
-            u += Vector6::from_fn(|j, _| du[N_JOINTS * l + j]);
+            u += JointVector::from_slice(&du[n * l..n * (l + 1)]);
         }
-        self.inertia[i] * (self.qdd_desired[i] - u) + self.nonlinear[i]
+        self.inertia[i].mul_vec(&(self.qdd_desired[i] - u)) + self.nonlinear[i]
     }
 
     /// Number of base row groups (the torque groups follow).

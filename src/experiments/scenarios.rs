@@ -292,7 +292,7 @@ pub struct ScenarioRun {
 pub fn max_abs_error_from(record: &RunRecord, from: f64) -> f64 {
     let mut worst = f64::NAN;
     for s in record.samples.iter().filter(|s| s.t >= from - 1e-9) {
-        for e in s.e {
+        for &e in s.e.iter() {
             worst = if worst.is_nan() {
                 e.abs()
             } else {

@@ -14,6 +14,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::robot::JointVector;
 use crate::config::{self, Config, ConfigError, EffectiveConfig, Overrides};
 use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
 use crate::io::run_files::{check_free_space, write_summary_files, TrajectoryCsv};
@@ -83,7 +84,7 @@ impl SampleSink for Streamed {
         self.summary.add(sample);
         self.figures.add(sample);
         if sample.t >= self.settle_from - 1e-9 {
-            for e in sample.e {
+            for &e in sample.e.iter() {
                 self.settled = if self.settled.is_nan() {
                     e.abs()
                 } else {
@@ -123,7 +124,11 @@ fn stream_run(
     let file = std::fs::File::create(dir.join("trajectory.csv")).map_err(|e| output(&e))?;
     let mut sinks = Streamed {
         csv: TrajectoryCsv::new(file).map_err(|e| output(&e))?,
-        summary: SummaryAccumulator::new(c.run.h, record_bounds(c), [0.0; 6]),
+        summary: SummaryAccumulator::new(
+            c.run.h,
+            record_bounds(c),
+            JointVector::zeros(c.constraints.u_min.len()),
+        ),
         figures: DecimatedRecord::new(c.run.h, record_bounds(c), PLOT_SAMPLES),
         settle_from,
         settled: f64::NAN,
@@ -395,7 +400,7 @@ pub fn scenarios_table(outcome: &ScenariosOutcome) -> String {
     );
     for (i, r) in outcome.runs.iter().enumerate() {
         let s = &r.summary;
-        let worst = |v: &[f64; 6]| v.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3;
+        let worst = |v: &[f64]| v.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3;
         out.push_str(&format!(
             "{:<width$}   {:>18.3}   {:>14.3}   {:>22.3}{}{}\n",
             r.name,

@@ -21,6 +21,7 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 use toml::{Table, Value};
 
+use crate::robot::JointVector;
 use crate::plot::tune_plots::{write_tune_plot, TuneAxis, TunePoint};
 use crate::sim::Summary;
 
@@ -117,8 +118,9 @@ impl PointMetrics {
     /// non-optimal steps summed, QP times the worst.
     pub fn over_scenarios(runs: Vec<PointMetrics>, aggregate: Aggregate) -> Self {
         let mut summary = runs.first().map(|r| r.summary).unwrap_or_default();
-        let joint = |pick: &dyn Fn(&Summary) -> &[f64; 6]| -> [f64; 6] {
-            std::array::from_fn(|j| aggregate.of(runs.iter().map(|r| pick(&r.summary)[j])))
+        let joint = |pick: &dyn Fn(&Summary) -> &JointVector| -> JointVector {
+            let n = runs.first().map_or(0, |r| pick(&r.summary).len());
+            JointVector::from_fn(n, |j| aggregate.of(runs.iter().map(|r| pick(&r.summary)[j])))
         };
         summary.rms_error = joint(&|s| &s.rms_error);
         summary.max_abs_error = joint(&|s| &s.max_abs_error);

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 
 use toml::Table;
 
+use crate::robot::JointVector;
 use crate::config::{self, ConfigError, EffectiveConfig};
 use crate::reference::Reference;
 use crate::sim::closed_loop::{load_reference, record_bounds, run_closed_loop_into};
@@ -77,7 +78,11 @@ impl PointEvaluator for SimulationPoints {
                 // Only the metrics: no per-sample record is kept.
                 let cfg = c.config();
                 let mut sink = PointSink {
-                    summary: SummaryAccumulator::new(cfg.run.h, record_bounds(cfg), [0.0; 6]),
+                    summary: SummaryAccumulator::new(
+                        cfg.run.h,
+                        record_bounds(cfg),
+                        JointVector::zeros(cfg.constraints.u_min.len()),
+                    ),
                     deadline: DeadlineTracker::new(cfg.run.h),
                 };
                 let end = run_closed_loop_into(c, reference, &mut sink, &mut |_, _| {})

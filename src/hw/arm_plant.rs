@@ -11,10 +11,8 @@
 //! rest critically damped (ωₙ = 20 rad/s, fast against the joints' motion
 //! yet well inside RK4's and the period's stability at h ≤ 10 ms).
 
-use nalgebra::Vector6;
-
 use super::plant::VirtualPlant;
-use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction};
+use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction, JointVector};
 use crate::sim::plant::Plant;
 
 /// Natural frequency of the holding law, rad/s.
@@ -24,13 +22,13 @@ const HOLD_OMEGA: f64 = 20.0;
 #[derive(Clone, Debug)]
 pub struct ArmPlant {
     plant: Plant,
-    limits: [(f64, f64); 6],
+    limits: Vec<(f64, f64)>,
 }
 
 impl ArmPlant {
     /// `arm` at rest at `q0` with the full friction model and the default
     /// Coulomb ramp, integrated with sub-steps of at most `substep` s.
-    pub fn new(arm: Arm, q0: Vector6<f64>, substep: f64) -> Self {
+    pub fn new(arm: Arm, q0: JointVector, substep: f64) -> Self {
         Self::from_plant(Plant::new(
             arm,
             Friction::Full,
@@ -46,7 +44,7 @@ impl ArmPlant {
         let (lo, hi) = plant.arm().joint_limits();
         ArmPlant {
             plant,
-            limits: std::array::from_fn(|j| (lo[j], hi[j])),
+            limits: lo.iter().zip(hi.iter()).map(|(&l, &h)| (l, h)).collect(),
         }
     }
 
@@ -57,19 +55,19 @@ impl ArmPlant {
 }
 
 impl VirtualPlant for ArmPlant {
-    fn q(&self) -> Vector6<f64> {
+    fn q(&self) -> JointVector {
         self.plant.state().q
     }
 
-    fn qd(&self) -> Vector6<f64> {
+    fn qd(&self) -> JointVector {
         self.plant.state().qd
     }
 
-    fn step(&mut self, tau: &Vector6<f64>, h: f64) {
-        self.plant.advance(tau, &Vector6::zeros(), h);
+    fn step(&mut self, tau: &JointVector, h: f64) {
+        self.plant.advance(tau, &JointVector::zeros(tau.len()), h);
     }
 
-    fn hold_torque(&self, q_hold: &Vector6<f64>) -> Vector6<f64> {
+    fn hold_torque(&self, q_hold: &JointVector) -> JointVector {
         let state = self.plant.state();
         let (q, qd) = (state.q, state.qd);
         // The plant's own model, with its own static Coulomb law, so that
@@ -82,14 +80,14 @@ impl VirtualPlant for ArmPlant {
         let (m, n) = self.arm().inertia_and_nonlinear(&q, &qd, &viscous);
         let n = n + self.plant.static_coulomb(&qd);
         let w = HOLD_OMEGA;
-        m * ((q_hold - q) * (w * w) - qd * (2.0 * w)) + n
+        m.mul_vec(&((q_hold - q) * (w * w) - qd * (2.0 * w))) + n
     }
 
-    fn halt_at(&mut self, q: &Vector6<f64>) {
+    fn halt_at(&mut self, q: &JointVector) {
         self.plant.halt_at(q);
     }
 
-    fn joint_limits(&self) -> [(f64, f64); 6] {
-        self.limits
+    fn joint_limits(&self) -> &[(f64, f64)] {
+        &self.limits
     }
 }

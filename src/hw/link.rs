@@ -27,6 +27,9 @@ pub struct LinkCounters {
     pub bad_magic: u64,
     /// States from the robot's address with a non-finite t or q (or infinite qd).
     pub non_finite: u64,
+    /// Well-formed States for another number of joints than the
+    /// controller's arm, or in another protocol version than the session's.
+    pub wrong_joints: u64,
     /// Datagrams from any other address, valid or not.
     pub foreign: u64,
     /// Well-formed States whose seq was not above the last one answered (late or repeated).
@@ -43,6 +46,7 @@ impl LinkCounters {
         self.wrong_size
             + self.bad_magic
             + self.non_finite
+            + self.wrong_joints
             + self.foreign
             + self.stale
             + self.superseded
@@ -72,7 +76,7 @@ pub enum LinkError {
         reason: String,
     },
     /// The robot never sent a State.
-    #[error("no State from the robot at {robot} within {waited:?} ({hellos} hellos sent)")]
+    #[error("no State from the robot at {robot} within {waited:?} ({hellos} {version} hellos for {joints} joints sent{hint})")]
     NoAnswer {
         /// The robot's address.
         robot: String,
@@ -80,6 +84,12 @@ pub enum LinkError {
         waited: Duration,
         /// Hellos sent meanwhile.
         hellos: u64,
+        /// The protocol version of the hellos.
+        version: super::protocol::Version,
+        /// The controller's joint count.
+        joints: usize,
+        /// Why the robot may not have answered, if the counters tell.
+        hint: String,
     },
     /// The session has already ended.
     #[error("the robot session has ended")]

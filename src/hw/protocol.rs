@@ -1,22 +1,165 @@
-//! The UDP v1 wire format (docs/protocol.md): encoding and decoding of the two
-//! messages, `Command` (64 bytes, controller → robot) and `State` (120 bytes,
-//! robot → controller). Little-endian, fixed layout, no I/O.
+//! The UDP wire format (docs/protocol.md): encoding and decoding of the two
+//! messages, `Command` (controller → robot) and `State` (robot →
+//! controller), in version 1 (six joints: 64 and 120 bytes, byte for byte as
+//! it always was) and version 2 (the joint count n ≤ 12 in the header:
+//! 24 + 8n and 32 + 16n bytes). Little-endian, fixed layout, no I/O. The
+//! magic tells the version.
 //!
 //! Decoding validates everything a receiver must check before it may look at
-//! a message's meaning (size, magic, finiteness) and says which check failed,
-//! so that both ends can count discarded datagrams by kind. Session-level
-//! checks (sender address, seq ordering) belong to the ends, not to the codec.
+//! a message's meaning (magic, size, joint count, finiteness) and says which
+//! check failed, so that both ends can count discarded datagrams by kind.
+//! Session-level checks (sender address, seq ordering, the joint count the
+//! end expects) belong to the ends, not to the codec.
 
 use std::fmt;
 
-/// Size of a `Command` datagram in bytes.
+use crate::robot::{JointVector, MAX_JOINTS};
+
+/// Size of a version 1 `Command` datagram in bytes.
 pub const COMMAND_LEN: usize = 64;
-/// Size of a `State` datagram in bytes.
+/// Size of a version 1 `State` datagram in bytes.
 pub const STATE_LEN: usize = 120;
-/// Magic of a `Command`: ASCII `PMC1`.
+/// Magic of a version 1 `Command`: ASCII `PMC1`.
 pub const COMMAND_MAGIC: [u8; 4] = *b"PMC1";
-/// Magic of a `State`: ASCII `PMS1`.
+/// Magic of a version 1 `State`: ASCII `PMS1`.
 pub const STATE_MAGIC: [u8; 4] = *b"PMS1";
+/// Magic of a version 2 `Command`: ASCII `PMC2`.
+pub const COMMAND_MAGIC_V2: [u8; 4] = *b"PMC2";
+/// Magic of a version 2 `State`: ASCII `PMS2`.
+pub const STATE_MAGIC_V2: [u8; 4] = *b"PMS2";
+/// The largest `Command` (version 2, twelve joints).
+pub const MAX_COMMAND_LEN: usize = 24 + 8 * MAX_JOINTS;
+/// The largest `State` (version 2, twelve joints).
+pub const MAX_STATE_LEN: usize = 32 + 16 * MAX_JOINTS;
+/// The joint count of version 1.
+pub const V1_JOINTS: usize = 6;
+
+/// A version of the wire format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Version {
+    /// Six joints, no joint count on the wire.
+    V1,
+    /// 1 to 12 joints, the count in the header.
+    V2,
+}
+
+impl Version {
+    /// The version a session of `n` joints uses by default: 1 for six
+    /// joints (so a robot that speaks only version 1 keeps working), 2
+    /// otherwise.
+    pub fn for_joints(n: usize) -> Version {
+        if n == V1_JOINTS {
+            Version::V1
+        } else {
+            Version::V2
+        }
+    }
+
+    /// Whether this version can carry `n` joints.
+    pub fn carries(self, n: usize) -> bool {
+        match self {
+            Version::V1 => n == V1_JOINTS,
+            Version::V2 => (1..=MAX_JOINTS).contains(&n),
+        }
+    }
+
+    /// Length of a `Command` of `n` joints.
+    pub fn command_len(self, n: usize) -> usize {
+        match self {
+            Version::V1 => COMMAND_LEN,
+            Version::V2 => 24 + 8 * n,
+        }
+    }
+
+    /// Length of a `State` of `n` joints.
+    pub fn state_len(self, n: usize) -> usize {
+        match self {
+            Version::V1 => STATE_LEN,
+            Version::V2 => 32 + 16 * n,
+        }
+    }
+
+    /// `v1` or `v2`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Version::V1 => "v1",
+            Version::V2 => "v2",
+        }
+    }
+
+    /// The version a command datagram claims by its magic.
+    pub fn of_command(buf: &[u8]) -> Option<Version> {
+        match buf.get(..4)? {
+            m if m == COMMAND_MAGIC => Some(Version::V1),
+            m if m == COMMAND_MAGIC_V2 => Some(Version::V2),
+            _ => None,
+        }
+    }
+
+    /// The version a state datagram claims by its magic.
+    pub fn of_state(buf: &[u8]) -> Option<Version> {
+        match buf.get(..4)? {
+            m if m == STATE_MAGIC => Some(Version::V1),
+            m if m == STATE_MAGIC_V2 => Some(Version::V2),
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for Version {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Version {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "v1" | "1" => Ok(Version::V1),
+            "v2" | "2" => Ok(Version::V2),
+            other => Err(format!("unknown protocol version `{other}` (v1 or v2)")),
+        }
+    }
+}
+
+/// An encoded datagram: the bytes of one message, stored inline.
+#[derive(Clone, Copy)]
+pub struct Frame<const CAP: usize> {
+    bytes: [u8; CAP],
+    len: usize,
+}
+
+impl<const CAP: usize> Frame<CAP> {
+    /// The datagram.
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.bytes[..self.len]
+    }
+
+    /// The datagram, mutably (for fault injection).
+    pub fn as_mut_bytes(&mut self) -> &mut [u8] {
+        &mut self.bytes[..self.len]
+    }
+}
+
+impl<const CAP: usize> std::ops::Deref for Frame<CAP> {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        self.as_bytes()
+    }
+}
+
+impl<const CAP: usize> fmt::Debug for Frame<CAP> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Frame({:02x?})", self.as_bytes())
+    }
+}
+
+/// An encoded `Command`.
+pub type CommandFrame = Frame<MAX_COMMAND_LEN>;
+/// An encoded `State`.
+pub type StateFrame = Frame<MAX_STATE_LEN>;
 
 /// Command flag bit 0: apply the torques.
 pub const FLAG_ENABLE: u32 = 1 << 0;
@@ -40,8 +183,8 @@ pub struct Command {
     pub flags: u32,
     /// The seq of the State this command answers; 0 for the hello.
     pub seq: u64,
-    /// Joint-side torques, N·m.
-    pub tau: [f64; 6],
+    /// Joint-side torques, N·m, one per joint.
+    pub tau: JointVector,
 }
 
 /// A state report, robot → controller.
@@ -53,10 +196,10 @@ pub struct State {
     pub seq: u64,
     /// Robot time in s since the session started, `(seq − 1)·h`.
     pub t: f64,
-    /// Joint angles, rad.
-    pub q: [f64; 6],
+    /// Joint angles, rad, one per joint.
+    pub q: JointVector,
     /// Joint velocities, rad/s; all NaN when the robot has encoders only.
-    pub qd: [f64; 6],
+    pub qd: JointVector,
 }
 
 /// Which field of a message failed the finiteness check.
@@ -70,6 +213,8 @@ pub enum Field {
     Q,
     /// `State::qd`.
     Qd,
+    /// The joint count of a version 2 header.
+    Joints,
 }
 
 impl fmt::Display for Field {
@@ -79,6 +224,7 @@ impl fmt::Display for Field {
             Field::Time => "t",
             Field::Q => "q",
             Field::Qd => "qd",
+            Field::Joints => "joint count",
         })
     }
 }
@@ -94,13 +240,29 @@ pub enum DecodeError {
         /// The datagram's length.
         got: usize,
     },
-    /// The first four bytes are not the message's magic.
+    /// The first four bytes are not the message's magic (of either
+    /// version; `expected` is version 1's).
     #[error("bad magic {found:02x?}, expected {expected:02x?}")]
     BadMagic {
         /// The message's magic.
         expected: [u8; 4],
         /// The datagram's first four bytes.
         found: [u8; 4],
+    },
+    /// A version 2 header's joint count is 0 or more than 12.
+    #[error("joint count {got} in the header, expected 1 to {MAX_JOINTS}")]
+    BadJointCount {
+        /// The header's count.
+        got: u32,
+    },
+    /// A well-formed message for another number of joints than this end's
+    /// (a session-level check, named here so both ends report it alike).
+    #[error("a message for {got} joints, this end has {expected}")]
+    JointMismatch {
+        /// This end's n.
+        expected: usize,
+        /// The message's.
+        got: usize,
     },
     /// A number that must be finite is not (index 0 for scalars).
     #[error("non-finite {field}[{index}]")]
@@ -126,34 +288,64 @@ fn read_f64(b: &[u8], at: usize) -> f64 {
     f64::from_bits(read_u64(b, at))
 }
 
-fn read_vec6(b: &[u8], at: usize) -> [f64; 6] {
-    std::array::from_fn(|j| read_f64(b, at + 8 * j))
+fn read_vec(b: &[u8], at: usize, n: usize) -> JointVector {
+    JointVector::from_fn(n, |j| read_f64(b, at + 8 * j))
 }
 
-fn write_vec6(b: &mut [u8], at: usize, v: &[f64; 6]) {
+fn write_vec(b: &mut [u8], at: usize, v: &[f64]) {
     for (j, x) in v.iter().enumerate() {
         b[at + 8 * j..at + 8 * j + 8].copy_from_slice(&x.to_le_bytes());
     }
 }
 
-fn check_frame(buf: &[u8], len: usize, magic: [u8; 4]) -> Result<(), DecodeError> {
-    if buf.len() != len {
+/// The version and joint count of a datagram, after checking its magic
+/// (`magics` = version 1's, version 2's), the joint count of a version 2
+/// header at `count_at`, and the size `len(version, n)`. A datagram too
+/// short for its magic is a wrong size for version 1.
+fn check_frame(
+    buf: &[u8],
+    magics: [[u8; 4]; 2],
+    count_at: usize,
+    len: impl Fn(Version, usize) -> usize,
+) -> Result<(Version, usize), DecodeError> {
+    if buf.len() < 4 {
         return Err(DecodeError::WrongSize {
-            expected: len,
+            expected: len(Version::V1, V1_JOINTS),
             got: buf.len(),
         });
     }
     let found = [buf[0], buf[1], buf[2], buf[3]];
-    if found != magic {
+    let (version, n) = if found == magics[0] {
+        (Version::V1, V1_JOINTS)
+    } else if found == magics[1] {
+        if buf.len() < count_at + 4 {
+            return Err(DecodeError::WrongSize {
+                expected: len(Version::V2, 1),
+                got: buf.len(),
+            });
+        }
+        let got = read_u32(buf, count_at);
+        if got == 0 || got as usize > MAX_JOINTS {
+            return Err(DecodeError::BadJointCount { got });
+        }
+        (Version::V2, got as usize)
+    } else {
         return Err(DecodeError::BadMagic {
-            expected: magic,
+            expected: magics[0],
             found,
         });
+    };
+    let expected = len(version, n);
+    if buf.len() != expected {
+        return Err(DecodeError::WrongSize {
+            expected,
+            got: buf.len(),
+        });
     }
-    Ok(())
+    Ok((version, n))
 }
 
-fn first_non_finite(v: &[f64; 6], field: Field) -> Result<(), DecodeError> {
+fn first_non_finite(v: &[f64], field: Field) -> Result<(), DecodeError> {
     match v.iter().position(|x| !x.is_finite()) {
         Some(index) => Err(DecodeError::NonFinite { field, index }),
         None => Ok(()),
@@ -161,19 +353,22 @@ fn first_non_finite(v: &[f64; 6], field: Field) -> Result<(), DecodeError> {
 }
 
 impl Command {
-    /// The first datagram of a session: seq 0, no flags, zero torques.
-    pub const HELLO: Command = Command {
-        flags: 0,
-        seq: 0,
-        tau: [0.0; 6],
-    };
+    /// The first datagram of a session of `n` joints: seq 0, no flags,
+    /// zero torques.
+    pub fn hello(n: usize) -> Command {
+        Command {
+            flags: 0,
+            seq: 0,
+            tau: JointVector::zeros(n),
+        }
+    }
 
-    /// A STOP answering `seq`, with zero torques.
-    pub fn stop(seq: u64) -> Command {
+    /// A STOP of `n` joints answering `seq`, with zero torques.
+    pub fn stop(seq: u64, n: usize) -> Command {
         Command {
             flags: FLAG_STOP,
             seq,
-            tau: [0.0; 6],
+            tau: JointVector::zeros(n),
         }
     }
 
@@ -187,38 +382,63 @@ impl Command {
         self.flags & FLAG_STOP != 0
     }
 
-    /// Writes the 64-byte wire form into `out`.
-    pub fn encode_into(&self, out: &mut [u8; COMMAND_LEN]) {
-        out[0..4].copy_from_slice(&COMMAND_MAGIC);
+    /// The wire form in `version` (64 bytes in version 1, 24 + 8n in
+    /// version 2).
+    ///
+    /// # Panics
+    /// If `version` cannot carry the command's joints (version 1 and n ≠ 6:
+    /// the ends choose the version from n at set-up).
+    pub fn encode(&self, version: Version) -> CommandFrame {
+        let n = self.tau.len();
+        assert!(version.carries(n), "protocol {version} cannot carry {n} joints");
+        let mut f = CommandFrame {
+            bytes: [0u8; MAX_COMMAND_LEN],
+            len: version.command_len(n),
+        };
+        let out = &mut f.bytes;
         out[4..8].copy_from_slice(&self.flags.to_le_bytes());
         out[8..16].copy_from_slice(&self.seq.to_le_bytes());
-        write_vec6(out, 16, &self.tau);
+        match version {
+            Version::V1 => {
+                out[0..4].copy_from_slice(&COMMAND_MAGIC);
+                write_vec(out, 16, &self.tau);
+            }
+            Version::V2 => {
+                out[0..4].copy_from_slice(&COMMAND_MAGIC_V2);
+                out[16..20].copy_from_slice(&(n as u32).to_le_bytes());
+                write_vec(out, 24, &self.tau);
+            }
+        }
+        f
     }
 
-    /// The 64-byte wire form.
-    pub fn encode(&self) -> [u8; COMMAND_LEN] {
-        let mut out = [0u8; COMMAND_LEN];
-        self.encode_into(&mut out);
-        out
-    }
-
-    /// Decodes a datagram, checking size, magic and finite torques (in that
-    /// order, so a datagram is reported by the first check it fails).
+    /// Decodes a datagram of either version, checking magic, joint count,
+    /// size and finite torques (in that order, so a datagram is reported by
+    /// the first check it fails).
     pub fn decode(buf: &[u8]) -> Result<Command, DecodeError> {
         let cmd = Command::decode_frame(buf)?;
         first_non_finite(&cmd.tau, Field::Tau)?;
         Ok(cmd)
     }
 
-    /// Decodes a datagram checking only size and magic: what the robot needs
-    /// to honour STOP, which ends the session "whatever its seq" and whatever
-    /// its torques (they are never applied).
+    /// Decodes a datagram checking only magic, joint count and size: what
+    /// the robot needs to honour STOP, which ends the session "whatever its
+    /// seq" and whatever its torques (they are never applied).
     pub fn decode_frame(buf: &[u8]) -> Result<Command, DecodeError> {
-        check_frame(buf, COMMAND_LEN, COMMAND_MAGIC)?;
+        let (version, n) = check_frame(
+            buf,
+            [COMMAND_MAGIC, COMMAND_MAGIC_V2],
+            16,
+            Version::command_len,
+        )?;
+        let at = match version {
+            Version::V1 => 16,
+            Version::V2 => 24,
+        };
         Ok(Command {
             flags: read_u32(buf, 4),
             seq: read_u64(buf, 8),
-            tau: read_vec6(buf, 16),
+            tau: read_vec(buf, at, n),
         })
     }
 }
@@ -244,34 +464,57 @@ impl State {
         self.qd.iter().all(|v| v.is_nan())
     }
 
-    /// Writes the 120-byte wire form into `out`.
-    pub fn encode_into(&self, out: &mut [u8; STATE_LEN]) {
-        out[0..4].copy_from_slice(&STATE_MAGIC);
+    /// The wire form in `version` (120 bytes in version 1, 32 + 16n in
+    /// version 2).
+    ///
+    /// # Panics
+    /// If `version` cannot carry the state's joints, or q and qd differ in
+    /// length.
+    pub fn encode(&self, version: Version) -> StateFrame {
+        let n = self.q.len();
+        assert!(version.carries(n), "protocol {version} cannot carry {n} joints");
+        assert_eq!(self.qd.len(), n, "q and qd of different lengths");
+        let mut f = StateFrame {
+            bytes: [0u8; MAX_STATE_LEN],
+            len: version.state_len(n),
+        };
+        let out = &mut f.bytes;
         out[4..8].copy_from_slice(&self.status.to_le_bytes());
         out[8..16].copy_from_slice(&self.seq.to_le_bytes());
         out[16..24].copy_from_slice(&self.t.to_le_bytes());
-        write_vec6(out, 24, &self.q);
-        write_vec6(out, 72, &self.qd);
+        match version {
+            Version::V1 => {
+                out[0..4].copy_from_slice(&STATE_MAGIC);
+                write_vec(out, 24, &self.q);
+                write_vec(out, 72, &self.qd);
+            }
+            Version::V2 => {
+                out[0..4].copy_from_slice(&STATE_MAGIC_V2);
+                out[24..28].copy_from_slice(&(n as u32).to_le_bytes());
+                write_vec(out, 32, &self.q);
+                write_vec(out, 32 + 8 * n, &self.qd);
+            }
+        }
+        f
     }
 
-    /// The 120-byte wire form.
-    pub fn encode(&self) -> [u8; STATE_LEN] {
-        let mut out = [0u8; STATE_LEN];
-        self.encode_into(&mut out);
-        out
-    }
-
-    /// Decodes a datagram, checking size, magic, then that t and q are
-    /// finite and that each qd is finite or NaN (NaN is how an encoder-only
-    /// robot says "no velocity"; an infinity is never a valid reading).
+    /// Decodes a datagram of either version, checking magic, joint count,
+    /// size, then that t and q are finite and that each qd is finite or NaN
+    /// (NaN is how an encoder-only robot says "no velocity"; an infinity is
+    /// never a valid reading).
     pub fn decode(buf: &[u8]) -> Result<State, DecodeError> {
-        check_frame(buf, STATE_LEN, STATE_MAGIC)?;
+        let (version, n) =
+            check_frame(buf, [STATE_MAGIC, STATE_MAGIC_V2], 24, Version::state_len)?;
+        let at = match version {
+            Version::V1 => 24,
+            Version::V2 => 32,
+        };
         let state = State {
             status: read_u32(buf, 4),
             seq: read_u64(buf, 8),
             t: read_f64(buf, 16),
-            q: read_vec6(buf, 24),
-            qd: read_vec6(buf, 72),
+            q: read_vec(buf, at, n),
+            qd: read_vec(buf, at + 8 * n, n),
         };
         if !state.t.is_finite() {
             return Err(DecodeError::NonFinite {

@@ -17,6 +17,7 @@ use serde::Serialize;
 
 use super::deadline::{self, LateCounts};
 use super::link::{LinkCounters, LinkError, Robot, Wait};
+use crate::robot::JointVector;
 use super::protocol::{Command, State, FLAG_ENABLE};
 use super::safety::{SafetyLimits, SafetyMonitor, TripReason};
 use super::sys;
@@ -29,21 +30,21 @@ pub struct Measurement {
     /// Robot time, s.
     pub t: f64,
     /// Joint angles, rad.
-    pub q: [f64; 6],
+    pub q: JointVector,
     /// Joint velocities, rad/s, if the robot measures them.
-    pub qd: Option<[f64; 6]>,
+    pub qd: Option<JointVector>,
 }
 
 /// What a controller returns for one sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepOutput {
     /// The torque to apply over the period, N·m.
-    pub tau: [f64; 6],
+    pub tau: JointVector,
     /// The reference q_d at this sample, rad (for the tracking-error check).
-    pub q_ref: [f64; 6],
+    pub q_ref: JointVector,
     /// The controller's velocity estimate, rad/s (NaN if it has none); used
     /// for the velocity check when the robot reports no velocity.
-    pub qd_estimate: [f64; 6],
+    pub qd_estimate: JointVector,
 }
 
 /// A controller driven one sample at a time by the loop.
@@ -202,11 +203,11 @@ fn measurement(s: &State) -> Measurement {
     }
 }
 
-fn hold(seq: u64) -> Command {
+fn hold(seq: u64, n: usize) -> Command {
     Command {
         flags: 0,
         seq,
-        tau: [0.0; 6],
+        tau: JointVector::zeros(n),
     }
 }
 
@@ -278,7 +279,7 @@ where
                 break;
             }
             robot
-                .send(&hold(state.seq))
+                .send(&hold(state.seq, state.q.len()))
                 .map_err(|e| fail(robot, e.into()))?;
             holds += 1;
             loop {

@@ -20,7 +20,6 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use nalgebra::Vector6;
 use serde::Serialize;
 
 use super::arm_plant::ArmPlant;
@@ -36,6 +35,7 @@ use super::sim_robot::SimRobot;
 use super::sys::RtSetup;
 use super::timing::{write_timing_csv, DeadlineStats};
 use super::udp::UdpRobot;
+use crate::robot::JointVector;
 use crate::config::{Config, EffectiveConfig, EstimatorKind, Overrides};
 use crate::control::{ControlError, ControlInput, ControlLoop};
 use crate::experiments::simulate::{effective_config, SimulateError};
@@ -64,6 +64,9 @@ pub struct RunHwRequest {
     pub out: Option<PathBuf>,
     /// `--rt`.
     pub rt: bool,
+    /// `--protocol`: the wire version (default: v1 for six joints, v2
+    /// otherwise).
+    pub protocol: Option<crate::hw::protocol::Version>,
 }
 
 /// Why `run-hw` could not run (a trip is not an error: see [`RunHwOutcome::end`]).
@@ -138,7 +141,7 @@ pub fn safety_limits(c: &Config) -> SafetyLimits {
     let s = &c.safety;
     let (lo, hi) = plant_arm(c).joint_limits();
     SafetyLimits {
-        joint_limits: std::array::from_fn(|j| (lo[j], hi[j])),
+        joint_limits: lo.iter().zip(hi.iter()).map(|(&l, &h)| (l, h)).collect(),
         joint_limit_margin: s.joint_limit_margin,
         velocity_limit: s.velocity_limit,
         torque_limit: s.torque_limit,
@@ -161,7 +164,7 @@ struct HwController {
     record: RunRecord,
     h: f64,
     perfect: bool,
-    saturation: Option<Vector6<f64>>,
+    saturation: Option<JointVector>,
 }
 
 impl PeriodController for HwController {
@@ -169,8 +172,8 @@ impl PeriodController for HwController {
         let reference = self.reference.as_ref().ok_or("no reference")?;
         let k = (k as usize).min(reference.len() - 1);
         let r = reference.at(k);
-        let q = Vector6::from(m.q);
-        let qd = m.qd.map(Vector6::from);
+        let q = m.q;
+        let qd = m.qd;
         let input = ControlInput {
             q: &q,
             qd: if self.perfect { qd.as_ref() } else { None },
@@ -189,11 +192,11 @@ impl PeriodController for HwController {
         if self.record.samples.len() < self.record.samples.capacity() {
             self.record.samples.push(SampleRecord {
                 t: k as f64 * self.h,
-                q_ref: r.q.into(),
+                q_ref: r.q,
                 q: m.q,
-                e: (r.q - q).into(),
-                u: out.u.into(),
-                tau: tau.into(),
+                e: r.q - q,
+                u: out.u,
+                tau,
                 qp_us: qp.map_or(0.0, |i| i.solve_time.as_secs_f64() * 1e6),
                 qp_iters: qp.map_or(0, |i| i.iterations as u32),
                 qp_active: qp.map_or(0, |i| i.n_active as u32),
@@ -205,9 +208,9 @@ impl PeriodController for HwController {
             });
         }
         Ok(StepOutput {
-            tau: tau.into(),
-            q_ref: r.q.into(),
-            qd_estimate: (r.qd - out.error.e_dot).into(),
+            tau,
+            q_ref: r.q,
+            qd_estimate: r.qd - out.error.e_dot,
         })
     }
 }
@@ -220,7 +223,7 @@ struct HwSummary<'a> {
     reason: String,
     exit_code: i32,
     robot_period: f64,
-    start_pose: [f64; 6],
+    start_pose: JointVector,
     hold_periods: u64,
     last_state_stopped: Option<bool>,
     rt: Option<RtSummary>,
@@ -239,7 +242,12 @@ enum AnyRobot {
     Sim(Box<SimRobot<ArmPlant>>),
 }
 
-fn open_robot(url: &str, c: &Config, reference: &Reference) -> Result<AnyRobot, RunHwError> {
+fn open_robot(
+    url: &str,
+    c: &Config,
+    reference: &Reference,
+    protocol: Option<crate::hw::protocol::Version>,
+) -> Result<AnyRobot, RunHwError> {
     if url == "sim://" || url == "sim" {
         let plant = ArmPlant::from_plant(build_plant(c, reference.start()));
         let session = SessionSettings {
@@ -251,7 +259,9 @@ fn open_robot(url: &str, c: &Config, reference: &Reference) -> Result<AnyRobot, 
         };
         return Ok(AnyRobot::Sim(Box::new(SimRobot::new(plant, session))));
     }
-    UdpRobot::open(url)
+    let n = crate::sim::closed_loop::configured_arm(c).dof();
+    let version = protocol.unwrap_or(crate::hw::protocol::Version::for_joints(n));
+    UdpRobot::open(url, n, version)
         .map(|r| AnyRobot::Udp(Box::new(r)))
         .map_err(RunHwError::Address)
 }
@@ -266,7 +276,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
         Some(dir) => dir.clone(),
         None => default_run_dir(Path::new("runs")),
     };
-    let mut robot = open_robot(&request.robot, c, &reference)?;
+    let mut robot = open_robot(&request.robot, c, &reference, request.protocol)?;
     let control = build_control_loop(c).map_err(SimulateError::Sim)?;
     let dir = RunDir::create(&target, false)?;
     let mut hw = HwController {
@@ -275,7 +285,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
         record: RunRecord {
             h,
             bounds: record_bounds(c),
-            u_initial: [0.0; 6],
+            u_initial: JointVector::zeros(c.constraints.u_min.len()),
             samples: Vec::with_capacity(n),
             diverged_at: None,
         },
@@ -284,7 +294,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
         saturation: c
             .saturation
             .enabled
-            .then(|| Vector6::from(c.saturation.tau_max)),
+            .then_some(c.saturation.tau_max),
     };
     let settings = LoopSettings {
         period: h,
@@ -300,7 +310,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
             return Err("controller.estimator = \"perfect\" needs measured velocities, and the robot reports none (encoder-only)".into());
         }
         let moved = reference
-            .starting_at(&Vector6::from(first.q), TRAJECTORY_START_TOLERANCE)
+            .starting_at(&first.q, TRAJECTORY_START_TOLERANCE)
             .map_err(|e| format!("{file}: {e}"))?;
         let sampled = moved.sample(h, n);
         sampled

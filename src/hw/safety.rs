@@ -6,6 +6,7 @@
 //! The checks are plain comparisons on fixed-size arrays: no allocation, no
 //! I/O, so they run inside the real-time loop.
 
+use crate::robot::JointVector;
 use std::fmt;
 
 use serde::Serialize;
@@ -25,16 +26,16 @@ pub enum BudgetPolicy {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SafetyLimits {
     /// Joint limits `(min, max)` of the arm, rad.
-    pub joint_limits: [(f64, f64); 6],
+    pub joint_limits: Vec<(f64, f64)>,
     /// Stop when a joint comes within this distance of a limit, rad.
     pub joint_limit_margin: f64,
     /// |q̇_j| above this stops, rad/s (measured q̇, or the estimate for an
     /// encoder-only robot).
-    pub velocity_limit: [f64; 6],
+    pub velocity_limit: JointVector,
     /// |τ_j| commanded above this stops (the command is not sent), N·m.
-    pub torque_limit: [f64; 6],
+    pub torque_limit: JointVector,
     /// |q_ref − q| above this stops, rad.
-    pub tracking_error_limit: [f64; 6],
+    pub tracking_error_limit: JointVector,
     /// Stop when no State came for this many periods.
     pub state_timeout_periods: u32,
     /// Stop when ENABLE has been sent for this many periods and the robot
@@ -238,7 +239,7 @@ impl SafetyMonitor {
     }
 
     /// Checks the joint angles against the limits less the margin.
-    pub fn check_position(&self, q: &[f64; 6]) -> Result<(), TripReason> {
+    pub fn check_position(&self, q: &[f64]) -> Result<(), TripReason> {
         let m = self.limits.joint_limit_margin;
         for (j, &(lo, hi)) in self.limits.joint_limits.iter().enumerate() {
             if q[j] < lo + m {
@@ -262,8 +263,8 @@ impl SafetyMonitor {
     }
 
     /// Checks joint velocities (NaN entries, unknown velocities, pass).
-    pub fn check_velocity(&self, qd: &[f64; 6]) -> Result<(), TripReason> {
-        for (j, (&v, &limit)) in qd.iter().zip(&self.limits.velocity_limit).enumerate() {
+    pub fn check_velocity(&self, qd: &[f64]) -> Result<(), TripReason> {
+        for (j, (&v, &limit)) in qd.iter().zip(self.limits.velocity_limit.iter()).enumerate() {
             if v.abs() > limit {
                 return Err(TripReason::Velocity {
                     joint: j + 1,
@@ -276,8 +277,8 @@ impl SafetyMonitor {
     }
 
     /// Checks the tracking error q_ref − q.
-    pub fn check_tracking(&self, q_ref: &[f64; 6], q: &[f64; 6]) -> Result<(), TripReason> {
-        for j in 0..6 {
+    pub fn check_tracking(&self, q_ref: &[f64], q: &[f64]) -> Result<(), TripReason> {
+        for j in 0..q.len() {
             let e = q_ref[j] - q[j];
             let limit = self.limits.tracking_error_limit[j];
             // A NaN error trips too.
@@ -293,8 +294,8 @@ impl SafetyMonitor {
     }
 
     /// Checks a torque command before it is sent.
-    pub fn check_torque(&self, tau: &[f64; 6]) -> Result<(), TripReason> {
-        for (j, (&t, &limit)) in tau.iter().zip(&self.limits.torque_limit).enumerate() {
+    pub fn check_torque(&self, tau: &[f64]) -> Result<(), TripReason> {
+        for (j, (&t, &limit)) in tau.iter().zip(self.limits.torque_limit.iter()).enumerate() {
             if !t.is_finite() {
                 return Err(TripReason::NonFiniteTorque { joint: j + 1 });
             }

@@ -35,14 +35,14 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use nalgebra::Vector6;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::arm_plant::ArmPlant;
 use super::plant::VirtualPlant;
-use super::protocol::{Command, STATE_LEN};
+use super::protocol::StateFrame;
+use crate::robot::JointVector;
 use super::session::{CommandOutcome, RobotCounters, RobotSession, SessionSettings};
 use super::sys;
 
@@ -156,26 +156,27 @@ pub struct ServeReport {
 
 #[derive(Clone, Copy)]
 enum Outgoing {
-    State([u8; STATE_LEN]),
+    State(StateFrame),
     WrongSize,
-    BadMagic([u8; STATE_LEN]),
-    NonFinite([u8; STATE_LEN]),
-    Spoof([u8; STATE_LEN]),
+    BadMagic(StateFrame),
+    NonFinite(StateFrame),
+    Spoof(StateFrame),
 }
 
 #[derive(Clone, Copy)]
 struct LogRow {
     seq: u64,
     t: f64,
-    q: [f64; 6],
-    qd: [f64; 6],
-    tau: [f64; 6],
+    q: JointVector,
+    qd: JointVector,
+    tau: JointVector,
     on_time: bool,
     status: u32,
 }
 
 fn spawn_log_writer(
     path: PathBuf,
+    joints: usize,
 ) -> Result<(SyncSender<LogRow>, JoinHandle<io::Result<()>>), ServeSimError> {
     let file = File::create(&path).map_err(|source| ServeSimError::Log {
         path: path.display().to_string(),
@@ -186,7 +187,7 @@ fn spawn_log_writer(
         let mut w = BufWriter::new(file);
         write!(w, "seq,t")?;
         for p in ["q", "qd", "tau"] {
-            for j in 1..=6 {
+            for j in 1..=joints {
                 write!(w, ",{p}{j}")?;
             }
         }
@@ -277,11 +278,14 @@ pub fn serve_sim<P: VirtualPlant>(
         max_tick_late_us: 0.0,
     };
     let log = match &settings.log {
-        Some(p) => Some(spawn_log_writer(p.clone())?),
+        Some(p) => Some(spawn_log_writer(p.clone(), plant.q().len())?),
         None => None,
     };
 
-    // Registration: the first datagram of the right size and magic.
+    // Registration: the first datagram of the right size and magic (of
+    // either version) for this plant's joints; its version is the session's.
+    let mut session = RobotSession::new(plant, settings.session.clone());
+    let mut warned = false;
     let start = sys::now_ns();
     let (controller, first_stop) = loop {
         if let Some(sig) = sys::pending_signal() {
@@ -294,9 +298,24 @@ pub fn serve_sim<P: VirtualPlant>(
             return finish_log(report, log);
         }
         match socket.recv_from(&mut buf) {
-            Ok((n, from)) => match Command::decode_frame(&buf[..n]) {
-                Ok(c) => break (from, c.stop_requested()),
-                Err(_) => report.unregistered += 1,
+            Ok((n, from)) => match session.register(&buf[..n]) {
+                Ok(()) => {
+                    let stop = crate::hw::protocol::Command::decode_frame(&buf[..n])
+                        .is_ok_and(|c| c.stop_requested());
+                    break (from, stop);
+                }
+                Err(e) => {
+                    report.unregistered += 1;
+                    if let (crate::hw::protocol::DecodeError::JointMismatch { .. }, false) =
+                        (e, warned)
+                    {
+                        warned = true;
+                        eprintln!(
+                            "serve-sim: ignoring a hello from {from}: {e} \
+                             (a six-joint v1 controller cannot drive this arm: use protocol v2)"
+                        );
+                    }
+                }
             },
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
                 let _ = sys::wait_readable(&socket, Duration::from_millis(50));
@@ -310,7 +329,7 @@ pub fn serve_sim<P: VirtualPlant>(
         }
     };
     report.controller = Some(controller.to_string());
-    let mut session = RobotSession::new(plant, settings.session.clone());
+    let version = session.version();
     let t0 = sys::now_ns();
     let mut queue: VecDeque<(u64, Outgoing)> = VecDeque::with_capacity(1024);
     let mut garbage_kind = 0u32;
@@ -328,9 +347,9 @@ pub fn serve_sim<P: VirtualPlant>(
             let row = LogRow {
                 seq: session.seq(),
                 t: (session.seq() - 1) as f64 * h,
-                q: p.q().into(),
-                qd: p.qd().into(),
-                tau: tau.into(),
+                q: p.q(),
+                qd: p.qd(),
+                tau,
                 on_time,
                 status: session.status(),
             };
@@ -355,7 +374,7 @@ pub fn serve_sim<P: VirtualPlant>(
         if f.drop_state > 0.0 && rng.gen::<f64>() < f.drop_state {
             report.faults.dropped_states += 1;
         } else {
-            let bytes = state.encode();
+            let bytes = state.encode(version);
             if delay_ns > 0 {
                 report.faults.delayed_states += 1;
             }
@@ -369,19 +388,19 @@ pub fn serve_sim<P: VirtualPlant>(
             let out = match garbage_kind % 4 {
                 0 => Outgoing::WrongSize,
                 1 => {
-                    let mut b = state.encode();
-                    b[..4].copy_from_slice(b"XXXX");
+                    let mut b = state.encode(version);
+                    b.as_mut_bytes()[..4].copy_from_slice(b"XXXX");
                     Outgoing::BadMagic(b)
                 }
                 2 => {
                     let mut s = state;
                     s.q[0] = f64::NAN;
-                    Outgoing::NonFinite(s.encode())
+                    Outgoing::NonFinite(s.encode(version))
                 }
                 _ => {
                     let mut s = state;
                     s.seq += 1_000_000;
-                    Outgoing::Spoof(s.encode())
+                    Outgoing::Spoof(s.encode(version))
                 }
             };
             garbage_kind += 1;
@@ -486,7 +505,7 @@ pub fn serve_sim<P: VirtualPlant>(
         push_log(&session, &mut log_dropped);
     }
     let last = session.stop_state();
-    socket.send_to(&last.encode(), controller)?;
+    socket.send_to(&last.encode(version), controller)?;
     session.count_state_sent();
     report.end = end.unwrap_or(SessionEnd::Stop);
     report.counters = session.counters().clone();
@@ -564,8 +583,9 @@ impl ServeReport {
 pub const PUMA_SUBSTEP: f64 = 1e-3;
 
 /// Parses a start pose: a named pose of the PUMA 560 (`qz`, `qr`, `qs`,
-/// `qn`) or six comma-separated angles in rad.
-pub fn parse_pose(text: &str) -> Result<Vector6<f64>, ServeSimError> {
+/// `qn`) or one comma-separated angle in rad per joint (at most 12; the
+/// plant checks the count against its arm).
+pub fn parse_pose(text: &str) -> Result<JointVector, ServeSimError> {
     use crate::robot::{QN, QR, QS, QZ};
     let named = match text {
         "qz" => Some(QZ),
@@ -575,15 +595,15 @@ pub fn parse_pose(text: &str) -> Result<Vector6<f64>, ServeSimError> {
         _ => None,
     };
     if let Some(q) = named {
-        return Ok(Vector6::from(q));
+        return Ok(JointVector::from(q));
     }
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
-    if parts.len() != 6 {
+    if parts.len() > crate::robot::MAX_JOINTS {
         return Err(ServeSimError::Setting(format!(
-            "--q0 `{text}`: expected qz, qr, qs, qn or six comma-separated angles in rad"
+            "--q0 `{text}`: expected qz, qr, qs, qn or one comma-separated angle in rad per joint"
         )));
     }
-    let mut q = Vector6::zeros();
+    let mut q = JointVector::zeros(parts.len());
     for (j, p) in parts.iter().enumerate() {
         q[j] = p
             .parse::<f64>()
@@ -605,7 +625,7 @@ pub fn parse_pose(text: &str) -> Result<Vector6<f64>, ServeSimError> {
 /// scales, payload, delay, torque noise) and `run.plant_step`, as
 /// `simulate` builds it.
 pub fn puma_plant(
-    q0: Vector6<f64>,
+    q0: JointVector,
     payload_kg: f64,
     plant: Option<&crate::config::Config>,
 ) -> Result<ArmPlant, ServeSimError> {
@@ -619,7 +639,15 @@ pub fn puma_plant(
         None => crate::robot::Arm::puma560().with_payload(payload_kg, nalgebra::Vector3::zeros()),
     };
     let (lo, hi) = arm.joint_limits();
-    for j in 0..6 {
+    if q0.len() != arm.dof() {
+        return Err(ServeSimError::Setting(format!(
+            "--q0: {} angles given; the arm ({}) has {} joints",
+            q0.len(),
+            arm.name(),
+            arm.dof()
+        )));
+    }
+    for j in 0..q0.len() {
         if q0[j] < lo[j] || q0[j] > hi[j] {
             return Err(ServeSimError::Setting(format!(
                 "--q0: joint {} at {} rad is outside its limits [{}, {}] rad",

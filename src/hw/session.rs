@@ -1,4 +1,4 @@
-//! The robot's side of a UDP v1 session (docs/protocol.md, "Session rules")
+//! The robot's side of a UDP session (docs/protocol.md, "Session rules")
 //! as a state machine with neither clock nor socket: `serve-sim` drives it
 //! from the wall clock and a UDP socket, `SimRobot` in lock-step from the
 //! caller. Keeping the rules in one place means the in-process robot of the
@@ -15,15 +15,15 @@
 //! controller's own core would otherwise integrate its plant inside the
 //! controller's send (the wake-up preempts the sender).
 
-use nalgebra::Vector6;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use super::plant::VirtualPlant;
+use crate::robot::JointVector;
 use super::protocol::{
-    Command, DecodeError, State, STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED,
+    Command, DecodeError, State, Version, STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED,
     STATUS_WATCHDOG_TRIPPED,
 };
 
@@ -82,20 +82,24 @@ pub enum CommandOutcome {
 pub struct RobotSession<P> {
     plant: P,
     settings: SessionSettings,
+    /// Joints of the plant.
+    joints: usize,
+    /// The wire version of the session (the controller's hello's).
+    version: Version,
     seq: u64,
     closed: bool,
     integrated: bool,
     answer: Option<Command>,
     mode_enabled: bool,
-    applied: Vector6<f64>,
+    applied: JointVector,
     applying_controller: bool,
     ever_enabled: bool,
     missed_in_row: u32,
     watchdog: bool,
     limit: bool,
     stopped: bool,
-    q_hold: Vector6<f64>,
-    last_tau: Vector6<f64>,
+    q_hold: JointVector,
+    last_tau: JointVector,
     last_on_time: bool,
     counters: RobotCounters,
     rng: ChaCha8Rng,
@@ -105,16 +109,19 @@ impl<P: VirtualPlant> RobotSession<P> {
     /// A session about to issue State 1, the plant at rest where it is.
     pub fn new(plant: P, settings: SessionSettings) -> Self {
         let q_hold = plant.q();
+        let n = q_hold.len();
         let rng = ChaCha8Rng::seed_from_u64(settings.seed);
         RobotSession {
             plant,
             settings,
+            joints: n,
+            version: Version::for_joints(n),
             seq: 0,
             closed: true,
             integrated: true,
             answer: None,
             mode_enabled: false,
-            applied: Vector6::zeros(),
+            applied: JointVector::zeros(n),
             applying_controller: false,
             ever_enabled: false,
             missed_in_row: 0,
@@ -122,11 +129,39 @@ impl<P: VirtualPlant> RobotSession<P> {
             limit: false,
             stopped: false,
             q_hold,
-            last_tau: Vector6::zeros(),
+            last_tau: JointVector::zeros(n),
             last_on_time: false,
             counters: RobotCounters::default(),
             rng,
         }
+    }
+
+    /// Number of joints n of the plant.
+    pub fn joints(&self) -> usize {
+        self.joints
+    }
+
+    /// The wire version the session speaks (version 1 for six joints until
+    /// a version 2 controller registers, [`Self::register`]).
+    pub fn version(&self) -> Version {
+        self.version
+    }
+
+    /// Checks a would-be controller's first datagram: a well-formed command
+    /// frame of either version that carries this plant's n joints. On
+    /// success the session speaks that datagram's version from now on.
+    pub fn register(&mut self, bytes: &[u8]) -> Result<(), DecodeError> {
+        let frame = Command::decode_frame(bytes)?;
+        if frame.tau.len() != self.joints {
+            return Err(DecodeError::JointMismatch {
+                expected: self.joints,
+                got: frame.tau.len(),
+            });
+        }
+        if let Some(v) = Version::of_command(bytes) {
+            self.version = v;
+        }
+        Ok(())
     }
 
     /// The plant (for logs and tests).
@@ -168,7 +203,7 @@ impl<P: VirtualPlant> RobotSession<P> {
 
     /// The torque applied over the last closed period, and whether it was
     /// decided by an on-time command.
-    pub fn last_period(&self) -> (Vector6<f64>, bool) {
+    pub fn last_period(&self) -> (JointVector, bool) {
         (self.last_tau, self.last_on_time)
     }
 
@@ -203,18 +238,19 @@ impl<P: VirtualPlant> RobotSession<P> {
                 *v += self.settings.noise_std * n;
             }
         }
+        let n = self.joints;
         let qd = if self.settings.encoder_only {
-            [f64::NAN; 6]
+            JointVector::repeat(n, f64::NAN)
         } else if zero_velocity {
-            [0.0; 6]
+            JointVector::zeros(n)
         } else {
-            self.plant.qd().into()
+            self.plant.qd()
         };
         State {
             status: self.status(),
             seq,
             t: (seq - 1) as f64 * self.settings.period,
-            q: q.into(),
+            q,
             qd,
         }
     }
@@ -240,7 +276,14 @@ impl<P: VirtualPlant> RobotSession<P> {
             return CommandOutcome::Stale;
         }
         let frame = match Command::decode_frame(bytes) {
-            Ok(f) => f,
+            Ok(f) if f.tau.len() == self.joints => f,
+            Ok(f) => {
+                self.counters.malformed += 1;
+                return CommandOutcome::Malformed(DecodeError::JointMismatch {
+                    expected: self.joints,
+                    got: f.tau.len(),
+                });
+            }
             Err(e) => {
                 self.counters.malformed += 1;
                 return CommandOutcome::Malformed(e);
@@ -288,7 +331,7 @@ impl<P: VirtualPlant> RobotSession<P> {
                 self.missed_in_row = 0;
                 self.mode_enabled = cmd.enable();
                 if self.mode_enabled {
-                    self.applied = Vector6::from(cmd.tau);
+                    self.applied = cmd.tau;
                     self.ever_enabled = true;
                 }
             }
@@ -335,7 +378,7 @@ impl<P: VirtualPlant> RobotSession<P> {
         let limits = self.plant.joint_limits();
         let mut clamped = q;
         let mut out = false;
-        for j in 0..6 {
+        for j in 0..q.len() {
             let (lo, hi) = limits[j];
             if q[j] < lo || q[j] > hi {
                 out = true;

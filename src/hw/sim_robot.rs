@@ -82,7 +82,8 @@ impl<P: VirtualPlant> Robot for SimRobot<P> {
         if self.session.is_stopped() {
             return Ok(());
         }
-        if self.session.on_controller_datagram(&cmd.encode()) == CommandOutcome::Stop {
+        let version = self.session.version();
+        if self.session.on_controller_datagram(&cmd.encode(version)) == CommandOutcome::Stop {
             let s = self.session.stop_state();
             self.session.count_state_sent();
             self.stop_state = Some(s);
@@ -92,7 +93,7 @@ impl<P: VirtualPlant> Robot for SimRobot<P> {
 
     fn stop(&mut self, _timeout: Duration) -> Result<Option<State>, LinkError> {
         let seq = self.last_state.map_or(0, |s| s.seq);
-        self.send(&Command::stop(seq))?;
+        self.send(&Command::stop(seq, self.session.joints()))?;
         let s = self.stop_state.take();
         if s.is_some() {
             self.counters.states_accepted += 1;

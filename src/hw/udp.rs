@@ -1,4 +1,5 @@
-//! [`UdpRobot`]: the controller's end of UDP v1 (docs/protocol.md). One
+//! [`UdpRobot`]: the controller's end of the UDP link (docs/protocol.md,
+//! version 1 for six joints, version 2 for any number). One
 //! unconnected IPv4 socket, non-blocking, so that datagrams from other
 //! senders reach us and are counted rather than dropped unseen by the
 //! kernel; waiting is a `ppoll` on it.
@@ -8,7 +9,7 @@ use std::net::{IpAddr, Ipv4Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
 use super::link::{LinkCounters, LinkError, Robot, Wait};
-use super::protocol::{Command, DecodeError, State, COMMAND_LEN};
+use super::protocol::{Command, DecodeError, State, Version};
 use super::sys;
 
 /// How often the hello is resent until the first State comes.
@@ -52,16 +53,26 @@ pub fn parse_robot_url(url: &str) -> Result<SocketAddr, LinkError> {
 pub struct UdpRobot {
     socket: UdpSocket,
     robot: SocketAddr,
+    joints: usize,
+    version: Version,
     last_seq: u64,
     counters: LinkCounters,
     buf: [u8; 2048],
 }
 
 impl UdpRobot {
-    /// Opens a socket for talking to the robot at `url` (`udp://HOST:PORT`).
-    /// The local socket is bound to 127.0.0.1 when the robot is on loopback,
-    /// otherwise to all interfaces; the port is chosen by the system.
-    pub fn open(url: &str) -> Result<UdpRobot, LinkError> {
+    /// Opens a socket for talking to the robot at `url` (`udp://HOST:PORT`)
+    /// about `joints` joints in protocol `version` (which must carry them:
+    /// [`Version::for_joints`] is the default choice). The local socket is
+    /// bound to 127.0.0.1 when the robot is on loopback, otherwise to all
+    /// interfaces; the port is chosen by the system.
+    pub fn open(url: &str, joints: usize, version: Version) -> Result<UdpRobot, LinkError> {
+        if !version.carries(joints) {
+            return Err(LinkError::BadAddress {
+                url: url.to_string(),
+                reason: format!("protocol {version} cannot carry {joints} joints (v1 is six-joint only; use v2)"),
+            });
+        }
         let robot = parse_robot_url(url)?;
         let local: IpAddr = if robot.ip().is_loopback() {
             Ipv4Addr::LOCALHOST.into()
@@ -73,6 +84,8 @@ impl UdpRobot {
         Ok(UdpRobot {
             socket,
             robot,
+            joints,
+            version,
             last_seq: 0,
             counters: LinkCounters::default(),
             buf: [0u8; 2048],
@@ -94,7 +107,12 @@ impl UdpRobot {
         self.last_seq
     }
 
-    fn send_bytes(&self, bytes: &[u8; COMMAND_LEN]) -> Result<(), LinkError> {
+    /// The protocol version of the session.
+    pub fn version(&self) -> Version {
+        self.version
+    }
+
+    fn send_bytes(&self, bytes: &[u8]) -> Result<(), LinkError> {
         self.socket.send_to(bytes, self.robot)?;
         Ok(())
     }
@@ -105,7 +123,12 @@ impl UdpRobot {
             self.counters.foreign += 1;
             return None;
         }
-        match State::decode(&self.buf[..n]) {
+        let buf = &self.buf[..n];
+        match State::decode(buf) {
+            Ok(s) if s.q.len() != self.joints || Version::of_state(buf) != Some(self.version) => {
+                self.counters.wrong_joints += 1;
+                None
+            }
             Ok(s) if s.seq > self.last_seq => Some(s),
             Ok(_) => {
                 self.counters.stale += 1;
@@ -113,6 +136,10 @@ impl UdpRobot {
             }
             Err(DecodeError::WrongSize { .. }) => {
                 self.counters.wrong_size += 1;
+                None
+            }
+            Err(DecodeError::BadJointCount { .. } | DecodeError::JointMismatch { .. }) => {
+                self.counters.wrong_joints += 1;
                 None
             }
             Err(DecodeError::BadMagic { .. }) => {
@@ -165,7 +192,7 @@ impl Robot for UdpRobot {
     fn connect(&mut self, timeout: Duration) -> Result<State, LinkError> {
         let start = Instant::now();
         loop {
-            self.send_bytes(&Command::HELLO.encode())?;
+            self.send_bytes(&Command::hello(self.joints).encode(self.version))?;
             self.counters.hellos_sent += 1;
             let left = timeout.saturating_sub(start.elapsed());
             match self.next_state(left.min(HELLO_INTERVAL))? {
@@ -178,10 +205,23 @@ impl Robot for UdpRobot {
                 Wait::Timeout => {}
             }
             if start.elapsed() >= timeout {
+                let hint = if self.counters.wrong_joints > 0 {
+                    format!(
+                        "; {} States came for another joint count or protocol version: check --arm and --protocol",
+                        self.counters.wrong_joints
+                    )
+                } else if self.version == Version::V2 {
+                    "; a robot that speaks only v1 carries six joints and ignores v2 hellos".into()
+                } else {
+                    String::new()
+                };
                 return Err(LinkError::NoAnswer {
                     robot: self.robot.to_string(),
                     waited: timeout,
                     hellos: self.counters.hellos_sent,
+                    version: self.version,
+                    joints: self.joints,
+                    hint,
                 });
             }
         }
@@ -210,7 +250,7 @@ impl Robot for UdpRobot {
     }
 
     fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
-        self.send_bytes(&cmd.encode())?;
+        self.send_bytes(&cmd.encode(self.version))?;
         if cmd.stop_requested() {
             self.counters.stops_sent += 1;
         } else {
@@ -222,7 +262,7 @@ impl Robot for UdpRobot {
     fn stop(&mut self, timeout: Duration) -> Result<Option<State>, LinkError> {
         let start = Instant::now();
         loop {
-            self.send(&Command::stop(self.last_seq))?;
+            self.send(&Command::stop(self.last_seq, self.joints))?;
             let left = timeout.saturating_sub(start.elapsed());
             let until_resend = left.min(STOP_RESEND);
             let t = Instant::now();

@@ -19,9 +19,8 @@
 //! A step of Δ from rest asks for at most |Δ|/τ² rad/s² (at the step) and
 //! |Δ|/(eτ) rad/s (at s = τ), and never overshoots.
 
-use nalgebra::Vector6;
-
 use super::RefPoint;
+use crate::robot::JointVector;
 
 /// Critically damped second-order setpoint filter over a table of
 /// piecewise-constant targets.
@@ -31,16 +30,16 @@ pub struct SetpointFilter {
     /// Row times, strictly increasing, the first 0.
     times: Vec<f64>,
     /// Target of each row.
-    targets: Vec<Vector6<f64>>,
+    targets: Vec<JointVector>,
     /// Filter state (q_d, q̇_d) at each row's time, before its target applies.
-    states: Vec<(Vector6<f64>, Vector6<f64>)>,
+    states: Vec<(JointVector, JointVector)>,
 }
 
 impl SetpointFilter {
     /// Builds the filter for rows `(times[i], targets[i])`; the filter starts
     /// at rest at `targets[0]`. `times` must be strictly increasing starting
     /// at 0 and `time_constant` > 0 (the CSV reader checks both).
-    pub fn new(times: Vec<f64>, targets: Vec<Vector6<f64>>, time_constant: f64) -> Self {
+    pub fn new(times: Vec<f64>, targets: Vec<JointVector>, time_constant: f64) -> Self {
         let start = targets[0];
         Self::build(1.0 / time_constant, times, targets, start)
     }
@@ -49,14 +48,14 @@ impl SetpointFilter {
     /// first row's target: from `q0` the filter moves to the first target,
     /// then on as before (`run-hw`: the robot's first State is the start
     /// pose).
-    pub fn starting_at(&self, q0: &Vector6<f64>) -> Self {
+    pub fn starting_at(&self, q0: &JointVector) -> Self {
         Self::build(self.omega, self.times.clone(), self.targets.clone(), *q0)
     }
 
-    fn build(omega: f64, times: Vec<f64>, targets: Vec<Vector6<f64>>, start: Vector6<f64>) -> Self {
+    fn build(omega: f64, times: Vec<f64>, targets: Vec<JointVector>, start: JointVector) -> Self {
         let mut states = Vec::with_capacity(times.len());
         let mut q = start;
-        let mut v = Vector6::zeros();
+        let mut v = JointVector::zeros(start.len());
         for i in 0..times.len() {
             states.push((q, v));
             if i + 1 < times.len() {
@@ -96,16 +95,16 @@ impl SetpointFilter {
     }
 
     /// The row targets.
-    pub fn targets(&self) -> &[Vector6<f64>] {
+    pub fn targets(&self) -> &[JointVector] {
         &self.targets
     }
 }
 
 /// The exact solution after time s from (q0, v0) towards the constant target r.
-fn segment(omega: f64, q0: &Vector6<f64>, v0: &Vector6<f64>, r: &Vector6<f64>, s: f64) -> RefPoint {
+fn segment(omega: f64, q0: &JointVector, v0: &JointVector, r: &JointVector, s: f64) -> RefPoint {
     let decay = (-omega * s).exp();
-    let mut p = RefPoint::default();
-    for j in 0..6 {
+    let mut p = RefPoint::zeros(q0.len());
+    for j in 0..q0.len() {
         let x0 = q0[j] - r[j];
         let c = v0[j] + omega * x0;
         p.q[j] = r[j] + (x0 + c * s) * decay;

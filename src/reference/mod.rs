@@ -24,25 +24,39 @@ pub mod trajectory;
 
 use std::path::Path;
 
-use nalgebra::Vector6;
-
 use crate::config::ReferenceConfig;
 use crate::io::{read_numeric_table_from, InputError, TableSpec};
+use crate::robot::JointVector;
 pub use filter::SetpointFilter;
 pub use trajectory::TrajectoryTable;
 
 /// Joint limits: (lower, upper) per joint (rad).
-pub type JointLimits = (Vector6<f64>, Vector6<f64>);
+/// Their length is the arm's number of joints n.
+pub type JointLimits = (JointVector, JointVector);
 
 /// The reference at one instant: q_d, q̇_d, q̈_d.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RefPoint {
     /// Joint angles q_d (rad).
-    pub q: Vector6<f64>,
+    pub q: JointVector,
     /// Joint velocities q̇_d (rad/s).
-    pub qd: Vector6<f64>,
+    pub qd: JointVector,
     /// Joint accelerations q̈_d (rad/s²).
-    pub qdd: Vector6<f64>,
+    pub qdd: JointVector,
+}
+
+impl RefPoint {
+    /// At rest at q = 0, for n joints.
+    pub fn zeros(n: usize) -> Self {
+        let z = JointVector::zeros(n);
+        RefPoint { q: z, qd: z, qdd: z }
+    }
+
+    /// At rest at `q`.
+    pub fn at_rest(q: JointVector) -> Self {
+        let z = JointVector::zeros(q.len());
+        RefPoint { q, qd: z, qdd: z }
+    }
 }
 
 /// A bad reference file: the shared one-line input error
@@ -52,9 +66,9 @@ pub type ReferenceError = InputError;
 /// Which of the two file forms a reference came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ReferenceForm {
-    /// `t,q1..q6` through the setpoint filter.
+    /// `t,q1..qn` through the setpoint filter.
     Setpoints,
-    /// `t,q1..q6,qd1..qd6,qdd1..qdd6` interpolated.
+    /// `t,q1..qn,qd1..qdn,qdd1..qddn` interpolated.
     Trajectory,
 }
 
@@ -124,7 +138,7 @@ impl Reference {
     }
 
     /// A setpoint reference from rows given in code.
-    pub fn from_setpoints(times: Vec<f64>, targets: Vec<Vector6<f64>>, time_constant: f64) -> Self {
+    pub fn from_setpoints(times: Vec<f64>, targets: Vec<JointVector>, time_constant: f64) -> Self {
         Reference {
             source: Source::Setpoints(SetpointFilter::new(times, targets, time_constant)),
         }
@@ -153,14 +167,14 @@ impl Reference {
     /// on. A trajectory is used as given, so it must start within
     /// `tolerance` [rad] of `q0` on every joint; otherwise the error says
     /// by how much it does not.
-    pub fn starting_at(&self, q0: &Vector6<f64>, tolerance: f64) -> Result<Reference, String> {
+    pub fn starting_at(&self, q0: &JointVector, tolerance: f64) -> Result<Reference, String> {
         match &self.source {
             Source::Setpoints(f) => Ok(Reference {
                 source: Source::Setpoints(f.starting_at(q0)),
             }),
             Source::Trajectory(_) => {
                 let d = self.start() - q0;
-                match (0..6).find(|&j| d[j].is_nan() || d[j].abs() > tolerance) {
+                match (0..d.len()).find(|&j| d[j].is_nan() || d[j].abs() > tolerance) {
                     None => Ok(self.clone()),
                     Some(j) => Err(format!(
                         "the trajectory starts with q{} = {} rad, {:.4} rad from the robot's {} rad \
@@ -177,7 +191,7 @@ impl Reference {
     }
 
     /// The start pose q_d(0).
-    pub fn start(&self) -> Vector6<f64> {
+    pub fn start(&self) -> JointVector {
         self.eval(0.0).q
     }
 
@@ -267,7 +281,7 @@ fn check_point(
     limits: &JointLimits,
     file: &str,
 ) -> Result<(), ReferenceError> {
-    for j in 0..6 {
+    for j in 0..p.q.len() {
         if p.q[j] < limits.0[j] || p.q[j] > limits.1[j] {
             return Err(InputError::in_file(
                 file,
@@ -344,17 +358,29 @@ struct Table {
 }
 
 fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, ReferenceError> {
+    let n = limits.0.len();
     let positions: Vec<String> = std::iter::once("t".to_string())
-        .chain((1..=6).map(|j| format!("q{j}")))
+        .chain((1..=n).map(|j| format!("q{j}")))
         .collect();
-    let rates: Vec<String> = (1..=6)
+    let rates: Vec<String> = (1..=n)
         .map(|j| format!("qd{j}"))
-        .chain((1..=6).map(|j| format!("qdd{j}")))
+        .chain((1..=n).map(|j| format!("qdd{j}")))
         .collect();
+    // A column of a joint the arm does not have means the file was written
+    // for another arm: refuse it rather than drop the joint.
+    let extra = format!("q{}", n + 1);
     let spec = TableSpec::new()
         .required(positions.clone())
-        .optional(rates.clone());
+        .optional(rates.iter().cloned().chain([extra.clone()]).collect::<Vec<_>>());
     let table = read_numeric_table_from(bytes, file, &spec)?;
+    if table.has_column(&extra) {
+        return Err(InputError::at(
+            file,
+            1,
+            &extra,
+            format!("the arm has {n} joints; this reference is for an arm with more"),
+        ));
+    }
     // Any rate column makes it a trajectory, which then needs all of them.
     let form = if rates.iter().any(|c| table.has_column(c)) {
         if let Some(missing) = rates.iter().find(|c| !table.has_column(c)) {
@@ -362,7 +388,7 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
                 file,
                 1,
                 missing,
-                "missing column (a trajectory needs qd1..qd6 and qdd1..qdd6)",
+                format!("missing column (a trajectory needs qd1..qd{n} and qdd1..qdd{n})"),
             ));
         }
         ReferenceForm::Trajectory
@@ -371,9 +397,9 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
     };
     let index = |name: &str| table.column_index(name).unwrap_or(0);
     let t_col = index("t");
-    let q_cols: Vec<usize> = (1..=6).map(|j| index(&format!("q{j}"))).collect();
-    let qd_cols: Vec<usize> = (1..=6).map(|j| index(&format!("qd{j}"))).collect();
-    let qdd_cols: Vec<usize> = (1..=6).map(|j| index(&format!("qdd{j}"))).collect();
+    let q_cols: Vec<usize> = (1..=n).map(|j| index(&format!("q{j}"))).collect();
+    let qd_cols: Vec<usize> = (1..=n).map(|j| index(&format!("qd{j}"))).collect();
+    let qdd_cols: Vec<usize> = (1..=n).map(|j| index(&format!("qdd{j}"))).collect();
 
     let mut times = Vec::with_capacity(table.n_rows());
     let mut points = Vec::with_capacity(table.n_rows());
@@ -400,8 +426,8 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
             }
             _ => {}
         }
-        let mut p = RefPoint::default();
-        for j in 0..6 {
+        let mut p = RefPoint::zeros(n);
+        for j in 0..n {
             let q = row[q_cols[j]];
             if q < limits.0[j] || q > limits.1[j] {
                 return Err(InputError::at(

@@ -7,9 +7,8 @@
 //! separately. Before the first knot the first row holds; after the last the
 //! last position holds at rest.
 
-use nalgebra::Vector6;
-
 use super::RefPoint;
+use crate::robot::JointVector;
 use crate::config::Interpolation;
 
 /// Knots of a given trajectory.
@@ -49,12 +48,12 @@ impl TrajectoryTable {
                 qd: if t == self.times[n - 1] {
                     last.qd
                 } else {
-                    Vector6::zeros()
+                    JointVector::zeros(last.q.len())
                 },
                 qdd: if t == self.times[n - 1] {
                     last.qdd
                 } else {
-                    Vector6::zeros()
+                    JointVector::zeros(last.q.len())
                 },
             };
         }

@@ -3,18 +3,18 @@
 //! (from a URDF). Everything above `robot/` holds an `Arm`, never a
 //! `SerialArm` or a chain directly, so an arm is a value chosen at run time.
 //!
-//! Two views: slices of length n (`*_into`, any n) for the tools that work
-//! on any arm, and `Vector6` (`rne`, `inertia`, …) for the controller and
-//! plant, which drive six joints so far; the `Vector6` methods need
-//! `dof() == 6`, which [`Arm::require_six`] checks where a run is set up.
+//! Two views of the same kernels, both for any n: slices (`*_into`) for the
+//! batch tools, and [`JointVector`]s (`rne`, `inertia`, …) for the
+//! controller and the plant, which pass joint vectors by value.
 
 use std::sync::Arc;
 
-use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
 
 use super::arm::{add_point_mass, SerialArm};
 use super::chain::KinematicChain;
 use super::dynamics::{DynamicsOptions, Friction};
+use super::joint_vector::{JointMatrix, JointVector};
 
 /// The arm: the built-in DH table or a chain from a URDF.
 // The DH table stays inline: the built-in arm's kernels run without a
@@ -191,152 +191,146 @@ impl Arm {
         }
     }
 
-    // ---- six joints: Vector6 -------------------------------------------
+    // ---- any n: joint vectors -------------------------------------------
+    // The controller and the plant work on `JointVector`s; the built-in
+    // arm's DH kernels take `Vector6`, so its branch copies in and out
+    // (twelve loads and stores, against a kernel of several hundred flops).
 
-    /// Inverse dynamics (six joints).
+    /// Inverse dynamics.
     pub fn rne(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qdd: &Vector6<f64>,
+        q: &JointVector,
+        qd: &JointVector,
+        qdd: &JointVector,
         opts: &DynamicsOptions,
-    ) -> Vector6<f64> {
+    ) -> JointVector {
         match self {
-            Arm::Dh(arm) => arm.rne(q, qd, qdd, opts),
+            Arm::Dh(arm) => arm
+                .rne(&q.to_vector6(), &qd.to_vector6(), &qdd.to_vector6(), opts)
+                .into(),
             Arm::Chain(c) => {
-                let mut t = Vector6::zeros();
-                c.rne_into(
-                    q.as_slice(),
-                    qd.as_slice(),
-                    qdd.as_slice(),
-                    opts,
-                    t.as_mut_slice(),
-                );
+                let mut t = JointVector::zeros(q.len());
+                c.rne_into(q, qd, qdd, opts, &mut t);
                 t
             }
         }
     }
 
-    /// M(q) (six joints).
-    pub fn inertia(&self, q: &Vector6<f64>, armature: bool) -> Matrix6<f64> {
+    /// M(q).
+    pub fn inertia(&self, q: &JointVector, armature: bool) -> JointMatrix {
         match self {
-            Arm::Dh(arm) => arm.inertia(q, armature),
+            Arm::Dh(arm) => arm.inertia(&q.to_vector6(), armature).into(),
             Arm::Chain(c) => {
-                // Symmetric: the row-major slice is also column-major.
-                let mut m = Matrix6::zeros();
-                c.inertia_into(q.as_slice(), armature, m.as_mut_slice());
+                let mut m = JointMatrix::zeros(q.len());
+                c.inertia_into(q, armature, m.as_mut_slice());
                 m
             }
         }
     }
 
-    /// g(q) (six joints).
-    pub fn gravity_load(&self, q: &Vector6<f64>) -> Vector6<f64> {
+    /// g(q).
+    pub fn gravity_load(&self, q: &JointVector) -> JointVector {
         match self {
-            Arm::Dh(arm) => arm.gravity_load(q),
+            Arm::Dh(arm) => arm.gravity_load(&q.to_vector6()).into(),
             Arm::Chain(c) => {
-                let mut g = Vector6::zeros();
-                c.gravity_into(q.as_slice(), g.as_mut_slice());
+                let mut g = JointVector::zeros(q.len());
+                c.gravity_into(q, &mut g);
                 g
             }
         }
     }
 
-    /// N(q, q̇) (six joints).
+    /// N(q, q̇).
     pub fn nonlinear_torque(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
+        q: &JointVector,
+        qd: &JointVector,
         opts: &DynamicsOptions,
-    ) -> Vector6<f64> {
+    ) -> JointVector {
         match self {
-            Arm::Dh(arm) => arm.nonlinear_torque(q, qd, opts),
+            Arm::Dh(arm) => arm
+                .nonlinear_torque(&q.to_vector6(), &qd.to_vector6(), opts)
+                .into(),
             Arm::Chain(c) => {
-                let mut n = Vector6::zeros();
-                c.nonlinear_into(q.as_slice(), qd.as_slice(), opts, n.as_mut_slice());
+                let mut n = JointVector::zeros(q.len());
+                c.nonlinear_into(q, qd, opts, &mut n);
                 n
             }
         }
     }
 
-    /// M(q) and N(q, q̇) together (six joints).
+    /// M(q) and N(q, q̇) together.
     pub fn inertia_and_nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
+        q: &JointVector,
+        qd: &JointVector,
         opts: &DynamicsOptions,
-    ) -> (Matrix6<f64>, Vector6<f64>) {
+    ) -> (JointMatrix, JointVector) {
         match self {
-            Arm::Dh(arm) => arm.inertia_and_nonlinear(q, qd, opts),
+            Arm::Dh(arm) => {
+                let (m, n) = arm.inertia_and_nonlinear(&q.to_vector6(), &qd.to_vector6(), opts);
+                (m.into(), n.into())
+            }
             Arm::Chain(c) => {
-                let mut m = Matrix6::zeros();
-                let mut n = Vector6::zeros();
-                c.inertia_and_nonlinear_into(
-                    q.as_slice(),
-                    qd.as_slice(),
-                    opts,
-                    m.as_mut_slice(),
-                    n.as_mut_slice(),
-                );
+                let mut m = JointMatrix::zeros(q.len());
+                let mut n = JointVector::zeros(q.len());
+                c.inertia_and_nonlinear_into(q, qd, opts, m.as_mut_slice(), &mut n);
                 (m, n)
             }
         }
     }
 
-    /// Forward dynamics (six joints).
+    /// Forward dynamics.
     pub fn forward_dynamics(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        tau: &Vector6<f64>,
+        q: &JointVector,
+        qd: &JointVector,
+        tau: &JointVector,
         opts: &DynamicsOptions,
-    ) -> Vector6<f64> {
+    ) -> JointVector {
         match self {
-            Arm::Dh(arm) => arm.forward_dynamics(q, qd, tau, opts),
+            Arm::Dh(arm) => arm
+                .forward_dynamics(&q.to_vector6(), &qd.to_vector6(), &tau.to_vector6(), opts)
+                .into(),
             Arm::Chain(c) => {
-                let mut a = Vector6::zeros();
-                c.forward_dynamics_into(
-                    q.as_slice(),
-                    qd.as_slice(),
-                    tau.as_slice(),
-                    opts,
-                    a.as_mut_slice(),
-                );
+                let mut a = JointVector::zeros(q.len());
+                c.forward_dynamics_into(q, qd, tau, opts, &mut a);
                 a
             }
         }
     }
 
-    /// Joint-side friction torque of the chosen terms (six joints).
-    pub fn friction_torque(&self, qd: &Vector6<f64>, friction: Friction) -> Vector6<f64> {
+    /// Joint-side friction torque of the chosen terms.
+    pub fn friction_torque(&self, qd: &JointVector, friction: Friction) -> JointVector {
         match self {
-            Arm::Dh(arm) => arm.friction_torque(qd, friction),
+            Arm::Dh(arm) => arm.friction_torque(&qd.to_vector6(), friction).into(),
             Arm::Chain(c) => {
-                let mut t = Vector6::zeros();
-                c.add_friction(qd.as_slice(), friction, t.as_mut_slice());
+                let mut t = JointVector::zeros(qd.len());
+                c.add_friction(qd, friction, &mut t);
                 t
             }
         }
     }
 
-    /// Tip pose (six joints).
-    pub fn fkine(&self, q: &Vector6<f64>) -> Matrix4<f64> {
-        self.fkine_slice(q.as_slice())
+    /// Tip pose.
+    pub fn fkine(&self, q: &[f64]) -> Matrix4<f64> {
+        self.fkine_slice(q)
     }
 
-    /// Position limits as `(lower, upper)` vectors (six joints).
-    pub fn joint_limits(&self) -> (Vector6<f64>, Vector6<f64>) {
+    /// Position limits as `(lower, upper)` vectors.
+    pub fn joint_limits(&self) -> (JointVector, JointVector) {
+        let n = self.dof();
         (
-            Vector6::from_fn(|j, _| self.limit(j)[0]),
-            Vector6::from_fn(|j, _| self.limit(j)[1]),
+            JointVector::from_fn(n, |j| self.limit(j)[0]),
+            JointVector::from_fn(n, |j| self.limit(j)[1]),
         )
     }
 
-    /// Joint-side armature per joint (six joints).
-    pub fn armature(&self) -> Vector6<f64> {
+    /// Joint-side armature per joint.
+    pub fn armature(&self) -> JointVector {
         match self {
-            Arm::Dh(arm) => arm.armature(),
-            Arm::Chain(c) => Vector6::from_fn(|j, _| c.joints[j].armature),
+            Arm::Dh(arm) => arm.armature().into(),
+            Arm::Chain(c) => JointVector::from_fn(c.dof(), |j| c.joints[j].armature),
         }
     }
 
@@ -386,18 +380,24 @@ impl Arm {
     }
 
     /// Coulomb levels scaled by `coulomb[j]`, viscous by `viscous[j]`.
-    pub fn with_scaled_friction(&self, coulomb: [f64; 6], viscous: [f64; 6]) -> Arm {
+    /// Missing factors (past the slices' ends) are 1.
+    pub fn with_scaled_friction(&self, coulomb: &[f64], viscous: &[f64]) -> Arm {
+        let factor = |s: &[f64], j: usize| s.get(j).copied().unwrap_or(1.0);
         match self {
-            Arm::Dh(arm) => Arm::Dh(arm.with_scaled_friction(coulomb, viscous)),
+            Arm::Dh(arm) => Arm::Dh(arm.with_scaled_friction(
+                std::array::from_fn(|j| factor(coulomb, j)),
+                std::array::from_fn(|j| factor(viscous, j)),
+            )),
             Arm::Chain(c) => {
-                if coulomb == [1.0; 6] && viscous == [1.0; 6] {
+                if coulomb.iter().chain(viscous).all(|&f| f == 1.0) {
                     return self.clone();
                 }
                 let mut chain = (**c).clone();
-                for (j, joint) in chain.joints.iter_mut().enumerate().take(6) {
-                    joint.coulomb_pos *= coulomb[j];
-                    joint.coulomb_neg *= coulomb[j];
-                    joint.viscous *= viscous[j];
+                for (j, joint) in chain.joints.iter_mut().enumerate() {
+                    let (fc, fv) = (factor(coulomb, j), factor(viscous, j));
+                    joint.coulomb_pos *= fc;
+                    joint.coulomb_neg *= fc;
+                    joint.viscous *= fv;
                 }
                 Arm::Chain(Arc::new(chain))
             }

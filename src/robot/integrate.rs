@@ -15,7 +15,7 @@
 //! ```
 //!
 //! Outside the band |q̇| < δ it is exactly the model of
-//! [`SerialArm::rne`](crate::robot::SerialArm::rne); inside it acts as a
+//! [`Arm::rne`]; inside it acts as a
 //! viscous damper of slope `|G| Tc / δ`, so a joint pushed by less than the
 //! breakaway torque does not stick but creeps, with speed below
 //! `δ · |τ| / (|G| Tc)` (at most δ). The ramp is continuous, so RK4 sees a
@@ -25,18 +25,17 @@
 //! δ = 1e-2 rad/s keeps a wide margin. [`CoulombModel::Exact`] keeps the
 //! sign function (for comparisons; expect chatter at rest).
 
-use nalgebra::Vector6;
-
-use super::arm::SerialArm;
-use super::dynamics::{coulomb_exact, solve_spd, DynamicsOptions, Friction};
+use super::arm_model::Arm;
+use super::dynamics::{coulomb_exact, DynamicsOptions, Friction};
+use super::joint_vector::JointVector;
 
 /// Joint positions and velocities.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct JointState {
     /// Joint angles [rad].
-    pub q: Vector6<f64>,
+    pub q: JointVector,
     /// Joint rates [rad/s].
-    pub qd: Vector6<f64>,
+    pub qd: JointVector,
 }
 
 /// A static Coulomb law: friction as a function of the joint rate alone,
@@ -144,12 +143,12 @@ impl Rk4Integrator {
     #[inline]
     pub fn acceleration(
         &self,
-        arm: &SerialArm,
+        arm: &Arm,
         opts: &DynamicsOptions,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        net_tau: &Vector6<f64>,
-    ) -> Vector6<f64> {
+        q: &JointVector,
+        qd: &JointVector,
+        net_tau: &JointVector,
+    ) -> JointVector {
         let smooth = DynamicsOptions {
             friction: match opts.friction {
                 Friction::Full => Friction::Viscous,
@@ -159,11 +158,11 @@ impl Rk4Integrator {
         };
         let (m, mut n) = arm.inertia_and_nonlinear(q, qd, &smooth);
         if opts.friction == Friction::Full {
-            for j in 0..6 {
-                n[j] += self.coulomb.torque(arm.links[j].joint_coulomb(), qd[j]);
+            for j in 0..n.len() {
+                n[j] += self.coulomb.torque(arm.joint_coulomb(j), qd[j]);
             }
         }
-        solve_spd(m, net_tau - n)
+        m.solve_spd(&(net_tau - n))
     }
 
     /// Advances `state` by `period` seconds under motor torque `tau` and a
@@ -173,11 +172,11 @@ impl Rk4Integrator {
     #[allow(clippy::too_many_arguments)]
     pub fn advance(
         &mut self,
-        arm: &SerialArm,
+        arm: &Arm,
         opts: &DynamicsOptions,
         state: &mut JointState,
-        tau: &Vector6<f64>,
-        tau_disturbance: &Vector6<f64>,
+        tau: &JointVector,
+        tau_disturbance: &JointVector,
         period: f64,
     ) {
         let steps = self.steps_for(period);

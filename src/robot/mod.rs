@@ -25,6 +25,7 @@ pub mod batch;
 pub mod chain;
 pub mod dynamics;
 pub mod integrate;
+pub mod joint_vector;
 pub mod trajectory;
 pub mod urdf;
 
@@ -33,5 +34,6 @@ pub use arm_model::Arm;
 pub use chain::{ChainError, ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
 pub use dynamics::{DynamicsOptions, Friction};
 pub use integrate::{CoulombModel, JointState, Rk4Integrator};
+pub use joint_vector::{BoundedVector, JointMatrix, JointVector};
 pub use trajectory::QuinticMove;
 pub use urdf::{load_urdf, urdf_from_str, LoadedUrdf, UrdfError, UrdfOptions};

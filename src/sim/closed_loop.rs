@@ -21,7 +21,7 @@
 //! [`DIVERGENCE_ERROR`]: the loop has lost the arm, and continuing would
 //! only integrate nonsense.
 
-use nalgebra::{Vector3, Vector6};
+use nalgebra::Vector3;
 
 use super::friction::{LuGre, PlantFriction};
 use super::plant::{saturate, Disturbance, JointSensor, Plant};
@@ -43,7 +43,7 @@ use crate::control::outer_loops::OuterLoopSettings;
 use crate::control::torque::{TorqueConstraintKind, TorqueLimits};
 use crate::qp::QpSettings;
 use crate::reference::{Reference, ReferenceError};
-use crate::robot::{Arm, CoulombModel, Friction};
+use crate::robot::{Arm, CoulombModel, Friction, JointVector};
 
 /// A tracking error beyond this (rad) on any joint ends a run as diverged.
 pub const DIVERGENCE_ERROR: f64 = std::f64::consts::PI;
@@ -93,15 +93,16 @@ pub fn configured_arm(c: &Config) -> Arm {
 /// scales and payload.
 pub fn plant_arm(c: &Config) -> Arm {
     let p = &c.plant;
-    configured_arm(c)
-        .with_scaled_inertia(p.inertia_scale)
-        .with_scaled_friction(p.coulomb_scale.values(), p.viscous_scale.values())
+    let arm = configured_arm(c);
+    let n = arm.dof();
+    arm.with_scaled_inertia(p.inertia_scale)
+        .with_scaled_friction(&p.coulomb_scale.values(n), &p.viscous_scale.values(n))
         .with_payload(p.payload_mass, Vector3::from(p.payload_offset))
 }
 
 /// The plant's Coulomb law of a configuration, scaled to `arm` at rest at
 /// `q0` (LuGre's σ0 and σ1 depend on both).
-pub fn plant_friction(c: &Config, arm: &Arm, q0: &Vector6<f64>) -> PlantFriction {
+pub fn plant_friction(c: &Config, arm: &Arm, q0: &JointVector) -> PlantFriction {
     let p = &c.plant;
     let band = p.coulomb_band;
     match p.coulomb {
@@ -135,12 +136,13 @@ pub fn plant_friction(c: &Config, arm: &Arm, q0: &Vector6<f64>) -> PlantFriction
 
 /// The plant of a configuration at rest at `q0`: arm, friction law, RK4
 /// step, command delay and actuator noise.
-pub fn build_plant(c: &Config, q0: Vector6<f64>) -> Plant {
+pub fn build_plant(c: &Config, q0: JointVector) -> Plant {
     let arm = plant_arm(c);
     let law = plant_friction(c, &arm, &q0);
+    let noise = c.plant.torque_noise_std.values(q0.len());
     Plant::new(arm, friction(c.plant.friction), law, c.run.plant_step, q0)
         .with_input_delay(c.plant.input_delay, c.run.h)
-        .with_torque_noise(c.plant.torque_noise_std.values(), c.noise.seed)
+        .with_torque_noise(&noise, c.noise.seed)
 }
 
 /// The controller's model: the PUMA 560 with scaled inertia and the payload
@@ -275,14 +277,18 @@ pub fn record_bounds(c: &Config) -> RecordBounds {
         z_min: if hard_z {
             k.z_min
         } else {
-            [f64::NEG_INFINITY; 6]
+            JointVector::repeat(k.z_min.len(), f64::NEG_INFINITY)
         },
-        z_max: if hard_z { k.z_max } else { [f64::INFINITY; 6] },
+        z_max: if hard_z {
+            k.z_max
+        } else {
+            JointVector::repeat(k.z_max.len(), f64::INFINITY)
+        },
     }
 }
 
-/// Reads the configuration's reference file, checked against the PUMA 560's
-/// joint limits.
+/// Reads the configuration's reference file, checked against the configured
+/// arm's joint limits (which give its number of joints).
 pub fn load_reference(c: &Config) -> Result<Reference, ReferenceError> {
     Reference::from_csv(
         std::path::Path::new(&c.reference.file),
@@ -311,7 +317,7 @@ pub fn run_closed_loop_with_progress(
     let mut record = RunRecord {
         h: c.run.h,
         bounds: record_bounds(c),
-        u_initial: [0.0; 6],
+        u_initial: JointVector::zeros(c.constraints.u_min.len()),
         samples: Vec::with_capacity(config.n_samples()),
         diverged_at: None,
     };
@@ -329,7 +335,8 @@ pub fn run_closed_loop_summary(
     reference: &Reference,
 ) -> Result<(Summary, Option<f64>), SimError> {
     let c = config.config();
-    let mut acc = SummaryAccumulator::new(c.run.h, record_bounds(c), [0.0; 6]);
+    let n = c.constraints.u_min.len();
+    let mut acc = SummaryAccumulator::new(c.run.h, record_bounds(c), JointVector::zeros(n));
     let end = run_closed_loop_into(config, reference, &mut acc, &mut |_, _| {})?;
     Ok((acc.summary(), end.diverged_at))
 }
@@ -369,8 +376,8 @@ pub fn run_closed_loop_into(
     let mut control = build_control_loop(c)?;
     let mut plant = build_plant(c, reference.start());
     let mut sensor = JointSensor::new(&c.noise);
-    let disturbance = Disturbance::new(&c.disturbance);
-    let tau_max = Vector6::from(c.saturation.tau_max);
+    let disturbance = Disturbance::new(&c.disturbance, control.joints());
+    let tau_max = c.saturation.tau_max;
     let perfect = c.controller.estimator == EstimatorKind::Perfect;
     let preview_len = c.mpc.m.max(1);
     let mut sampled = reference.window(h, n, REFERENCE_CHUNK, preview_len);
@@ -414,11 +421,11 @@ pub fn run_closed_loop_into(
         let qp = out.qp;
         sink.push(&SampleRecord {
             t,
-            q_ref: r.q.into(),
-            q: state.q.into(),
-            e: e.into(),
-            u: out.u.into(),
-            tau: tau.into(),
+            q_ref: r.q,
+            q: state.q,
+            e,
+            u: out.u,
+            tau,
             qp_us: qp.map_or(0.0, |i| i.solve_time.as_secs_f64() * 1e6),
             qp_iters: qp.map_or(0, |i| i.iterations as u32),
             qp_active: qp.map_or(0, |i| i.n_active as u32),
@@ -468,8 +475,8 @@ mod tests {
         let got = deterministic(summary);
         // Bit for bit, not within a tolerance.
         assert_eq!(
-            format!("{:?}", got.rms_error.map(f64::to_bits)),
-            format!("{:?}", want.rms_error.map(f64::to_bits))
+            format!("{:?}", got.rms_error.iter().map(|v| v.to_bits()).collect::<Vec<_>>()),
+            format!("{:?}", want.rms_error.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
         );
         assert_eq!(got, want);
         assert!(summary.qp_time_us.max > 0.0);

@@ -34,8 +34,8 @@
 //! sub-steps), σ1 = 2ζ√(σ0·M_jj(q0)) with ζ = `plant.lugre_damping` (0.5,
 //! the paper's ratio), Fs = `stiction_ratio`·Tc, vs = `stribeck_velocity`.
 
-use nalgebra::Vector6;
 
+use crate::robot::{JointVector, MAX_JOINTS};
 use crate::robot::{Arm, CoulombModel};
 
 /// The plant's Coulomb law.
@@ -61,12 +61,14 @@ impl From<CoulombModel> for PlantFriction {
 /// LuGre's parameters per joint (joint side), see the module docs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LuGre {
+    /// Number of joints n (the arrays hold n entries, zeros after them).
+    pub joints: usize,
     /// Bristle stiffness σ0 [N·m/rad].
-    pub sigma0: [f64; 6],
+    pub sigma0: [f64; MAX_JOINTS],
     /// Bristle damping σ1 [N·m·s/rad].
-    pub sigma1: [f64; 6],
+    pub sigma1: [f64; MAX_JOINTS],
     /// Coulomb levels `(Tc⁺, Tc⁻)` (Tc⁻ negative) [N·m].
-    pub levels: [(f64, f64); 6],
+    pub levels: [(f64, f64); MAX_JOINTS],
     /// Fs/Tc.
     pub stiction_ratio: f64,
     /// Stribeck velocity vs [rad/s].
@@ -79,17 +81,27 @@ impl LuGre {
     /// ratio `damping` at the joint inertia `M_jj(q0)`.
     pub fn scaled(
         arm: &Arm,
-        q0: &Vector6<f64>,
+        q0: &JointVector,
         presliding: f64,
         damping: f64,
         stiction_ratio: f64,
         stribeck_velocity: f64,
     ) -> LuGre {
+        let n = q0.len();
         let m = arm.inertia(q0, true);
-        let levels: [(f64, f64); 6] = std::array::from_fn(|j| arm.joint_coulomb(j));
-        let sigma0 = std::array::from_fn(|j| 0.5 * (levels[j].0 - levels[j].1) / presliding);
-        let sigma1 = std::array::from_fn(|j| 2.0 * damping * (sigma0[j] * m[(j, j)]).sqrt());
+        let levels: [(f64, f64); MAX_JOINTS] =
+            std::array::from_fn(|j| if j < n { arm.joint_coulomb(j) } else { (0.0, 0.0) });
+        let sigma0: [f64; MAX_JOINTS] =
+            std::array::from_fn(|j| 0.5 * (levels[j].0 - levels[j].1) / presliding);
+        let sigma1 = std::array::from_fn(|j| {
+            if j < n {
+                2.0 * damping * (sigma0[j] * m[(j, j)]).sqrt()
+            } else {
+                0.0
+            }
+        });
         LuGre {
+            joints: n,
             sigma0,
             sigma1,
             levels,
@@ -144,8 +156,8 @@ impl LuGre {
 
     /// The largest relaxation rate of the bristle equation at rates `qd`
     /// [1/s]: σ0|v|/g(v) per joint, whose RK4 stability bounds the step.
-    pub fn stiffness(&self, qd: &Vector6<f64>) -> f64 {
-        (0..6)
+    pub fn stiffness(&self, qd: &JointVector) -> f64 {
+        (0..qd.len())
             .map(|j| {
                 let g = self.level(j, qd[j]);
                 if g > 0.0 {

@@ -7,15 +7,13 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Matrix6, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use super::friction::{static_levels, LuGre, PlantFriction};
 use crate::config::{DisturbanceConfig, DisturbanceKind, NoiseConfig};
-use crate::robot::dynamics::solve_spd;
-use crate::robot::{Arm, DynamicsOptions, Friction, JointState};
+use crate::robot::{Arm, DynamicsOptions, Friction, JointMatrix, JointState, JointVector, MAX_JOINTS};
 
 /// Most velocity-reversal events located inside one RK4 sub-step of a
 /// stick-slip plant; past it the sub-step is accepted as integrated (a bound
@@ -38,7 +36,7 @@ pub struct Plant {
     substep: f64,
     state: JointState,
     /// LuGre bristle deflections [rad] (zero for the other laws).
-    bristle: Vector6<f64>,
+    bristle: JointVector,
     /// Largest presliding frequency of a LuGre plant [rad/s].
     lugre_omega: f64,
     delay: Option<CommandDelay>,
@@ -52,16 +50,16 @@ struct CommandDelay {
     /// The plant's time [s].
     now: f64,
     /// The torque acting now.
-    acting: Vector6<f64>,
+    acting: JointVector,
     /// Commands not yet acting, with the time they take effect; sized at
     /// construction for the delay, so pushing never allocates.
-    pending: VecDeque<(f64, Vector6<f64>)>,
+    pending: VecDeque<(f64, JointVector)>,
 }
 
 #[derive(Clone, Debug)]
 struct TorqueNoise {
     rng: ChaCha8Rng,
-    std: Vector6<f64>,
+    std: JointVector,
 }
 
 /// The stream of the torque noise: the position noise's seed mixed with a
@@ -77,13 +75,13 @@ impl Plant {
         friction: Friction,
         coulomb: impl Into<PlantFriction>,
         plant_step: f64,
-        q0: Vector6<f64>,
+        q0: JointVector,
     ) -> Self {
         let coulomb = coulomb.into();
         let lugre_omega = match &coulomb {
             PlantFriction::LuGre(l) => {
                 let m = arm.inertia(&q0, true);
-                (0..6)
+                (0..q0.len())
                     .map(|j| (l.sigma0[j] / m[(j, j)]).sqrt())
                     .fold(0.0, f64::max)
             }
@@ -103,9 +101,9 @@ impl Plant {
             substep: plant_step,
             state: JointState {
                 q: q0,
-                qd: Vector6::zeros(),
+                qd: JointVector::zeros(q0.len()),
             },
-            bristle: Vector6::zeros(),
+            bristle: JointVector::zeros(q0.len()),
             lugre_omega,
             delay: None,
             torque_noise: None,
@@ -132,7 +130,7 @@ impl Plant {
     /// The same plant with Gaussian actuator noise of standard deviation
     /// `std` [N·m] added to each command (drawn per command and held). All
     /// zeros changes nothing.
-    pub fn with_torque_noise(mut self, std: [f64; 6], seed: u64) -> Self {
+    pub fn with_torque_noise(mut self, std: &[f64], seed: u64) -> Self {
         if std.iter().any(|&s| s > 0.0) {
             self.torque_noise = Some(TorqueNoise {
                 rng: ChaCha8Rng::seed_from_u64(seed ^ TORQUE_NOISE_STREAM),
@@ -148,7 +146,7 @@ impl Plant {
     }
 
     /// The LuGre bristle deflections [rad] (zeros for the other laws).
-    pub fn bristle(&self) -> &Vector6<f64> {
+    pub fn bristle(&self) -> &JointVector {
         &self.bristle
     }
 
@@ -163,32 +161,32 @@ impl Plant {
     }
 
     /// Stops the arm dead at `q` (a brake).
-    pub fn halt_at(&mut self, q: &Vector6<f64>) {
+    pub fn halt_at(&mut self, q: &JointVector) {
         self.state.q = *q;
-        self.state.qd = Vector6::zeros();
-        self.bristle = Vector6::zeros();
+        self.state.qd = JointVector::zeros(q.len());
+        self.bristle = JointVector::zeros(q.len());
     }
 
     /// The Coulomb torque of the plant's law at rate `qd` for the joints a
     /// static law covers, for a holding law that compensates the plant's
     /// friction (zero for stick-slip and LuGre, whose friction at rest holds
     /// the arm by itself).
-    pub fn static_coulomb(&self, qd: &Vector6<f64>) -> Vector6<f64> {
+    pub fn static_coulomb(&self, qd: &JointVector) -> JointVector {
         match &self.coulomb {
             Some(PlantFriction::Static(c)) => {
-                Vector6::from_fn(|j, _| c.torque(self.arm.joint_coulomb(j), qd[j]))
+                JointVector::from_fn(qd.len(), |j| c.torque(self.arm.joint_coulomb(j), qd[j]))
             }
-            _ => Vector6::zeros(),
+            _ => JointVector::zeros(qd.len()),
         }
     }
 
     /// Advances by `period` under motor torque `tau` and disturbance
     /// `tau_d` (M q̈ + N + τ_d = τ, Eq. 1), both held (with the command delay
     /// and the torque noise when set). Allocation-free.
-    pub fn advance(&mut self, tau: &Vector6<f64>, tau_d: &Vector6<f64>, period: f64) {
+    pub fn advance(&mut self, tau: &JointVector, tau_d: &JointVector, period: f64) {
         let mut command = *tau;
         if let Some(noise) = &mut self.torque_noise {
-            for j in 0..6 {
+            for j in 0..command.len() {
                 let n: f64 = noise.rng.sample(StandardNormal);
                 command[j] += noise.std[j] * n;
             }
@@ -227,7 +225,7 @@ impl Plant {
     }
 
     /// Integrates `dt` seconds under the net torque `net` held.
-    fn integrate(&mut self, net: &Vector6<f64>, dt: f64) {
+    fn integrate(&mut self, net: &JointVector, dt: f64) {
         let steps = steps_for(self.substep, dt);
         if steps == 0 {
             return;
@@ -256,7 +254,7 @@ impl Plant {
 
     /// M(q) and the smooth part of N(q, q̇).
     #[inline]
-    fn smooth_terms(&self, q: &Vector6<f64>, qd: &Vector6<f64>) -> (Matrix6<f64>, Vector6<f64>) {
+    fn smooth_terms(&self, q: &JointVector, qd: &JointVector) -> (JointMatrix, JointVector) {
         self.arm.inertia_and_nonlinear(q, qd, &self.smooth)
     }
 
@@ -264,20 +262,20 @@ impl Plant {
     #[inline]
     fn static_acceleration(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        net: &Vector6<f64>,
-    ) -> Vector6<f64> {
+        q: &JointVector,
+        qd: &JointVector,
+        net: &JointVector,
+    ) -> JointVector {
         let (m, mut n) = self.smooth_terms(q, qd);
         if let Some(PlantFriction::Static(c)) = &self.coulomb {
-            for j in 0..6 {
+            for j in 0..n.len() {
                 n[j] += c.torque(self.arm.joint_coulomb(j), qd[j]);
             }
         }
-        solve_spd(m, net - n)
+        m.solve_spd(&(net - n))
     }
 
-    fn static_step(&mut self, net: &Vector6<f64>, h: f64) {
+    fn static_step(&mut self, net: &JointVector, h: f64) {
         let (q, qd) = (self.state.q, self.state.qd);
         let a1 = self.static_acceleration(&q, &qd, net);
         let v1 = qd;
@@ -296,21 +294,21 @@ impl Plant {
     fn lugre_derivative(
         &self,
         l: &LuGre,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        z: &Vector6<f64>,
-        net: &Vector6<f64>,
-    ) -> (Vector6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        z: &JointVector,
+        net: &JointVector,
+    ) -> (JointVector, JointVector) {
         let (m, mut n) = self.smooth_terms(q, qd);
-        let mut zd = Vector6::zeros();
-        for j in 0..6 {
+        let mut zd = JointVector::zeros(qd.len());
+        for j in 0..qd.len() {
             zd[j] = l.bristle_rate(j, qd[j], z[j]);
             n[j] += l.sigma0[j] * z[j] + l.sigma1[j] * zd[j];
         }
-        (solve_spd(m, net - n), zd)
+        (m.solve_spd(&(net - n)), zd)
     }
 
-    fn lugre_step(&mut self, net: &Vector6<f64>, h: f64, l: &LuGre) {
+    fn lugre_step(&mut self, net: &JointVector, h: f64, l: &LuGre) {
         let (q, qd, z) = (self.state.q, self.state.qd, self.bristle);
         let (a1, w1) = self.lugre_derivative(l, &q, &qd, &z, net);
         let v1 = qd;
@@ -334,14 +332,15 @@ impl Plant {
     #[inline]
     fn stick_slip_acceleration(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        net: &Vector6<f64>,
-        dir: &[i8; 6],
-    ) -> (Vector6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        net: &JointVector,
+        dir: &[i8; MAX_JOINTS],
+    ) -> (JointVector, JointVector) {
         let (mut m, n) = self.smooth_terms(q, qd);
         let mut rhs = net - n;
-        for j in 0..6 {
+        let n = q.len();
+        for j in 0..n {
             let (p, neg) = self.arm.joint_coulomb(j);
             match dir[j] {
                 1 => rhs[j] -= p,
@@ -350,9 +349,9 @@ impl Plant {
             }
         }
         let full_m = m;
-        for j in 0..6 {
+        for j in 0..n {
             if dir[j] == 0 {
-                for k in 0..6 {
+                for k in 0..n {
                     m[(j, k)] = 0.0;
                     m[(k, j)] = 0.0;
                 }
@@ -360,16 +359,16 @@ impl Plant {
             }
         }
         let mut reduced = rhs;
-        for j in 0..6 {
+        for j in 0..n {
             if dir[j] == 0 {
                 reduced[j] = 0.0;
             }
         }
-        let qdd = solve_spd(m, reduced);
-        let mut holding = Vector6::zeros();
-        if dir.contains(&0) {
-            let mq = full_m * qdd;
-            for j in 0..6 {
+        let qdd = m.solve_spd(&reduced);
+        let mut holding = JointVector::zeros(n);
+        if dir[..n].contains(&0) {
+            let mq = full_m.mul_vec(&qdd);
+            for j in 0..n {
                 if dir[j] == 0 {
                     holding[j] = rhs[j] - mq[j];
                 }
@@ -384,13 +383,14 @@ impl Plant {
     /// direction it is pushed) until the rest hold. `held` joints stay stuck.
     fn stick_slip_modes(
         &self,
-        net: &Vector6<f64>,
+        net: &JointVector,
         stiction_ratio: f64,
-        held: &[bool; 6],
-    ) -> [i8; 6] {
+        held: &[bool; MAX_JOINTS],
+    ) -> [i8; MAX_JOINTS] {
         let qd = &self.state.qd;
-        let mut dir = [0i8; 6];
-        for j in 0..6 {
+        let n = qd.len();
+        let mut dir = [0i8; MAX_JOINTS];
+        for j in 0..n {
             dir[j] = if held[j] {
                 0
             } else if qd[j] > 0.0 {
@@ -401,13 +401,13 @@ impl Plant {
                 0
             };
         }
-        for _ in 0..6 {
-            if !dir.contains(&0) {
+        for _ in 0..n {
+            if !dir[..n].contains(&0) {
                 break;
             }
             let (_, holding) = self.stick_slip_acceleration(&self.state.q, qd, net, &dir);
             let mut worst: Option<(usize, f64)> = None;
-            for j in 0..6 {
+            for j in 0..n {
                 if dir[j] != 0 || held[j] {
                     continue;
                 }
@@ -430,13 +430,13 @@ impl Plant {
     /// One RK4 step of `h` with the friction modes frozen.
     fn stick_slip_rk4(
         &self,
-        net: &Vector6<f64>,
-        dir: &[i8; 6],
+        net: &JointVector,
+        dir: &[i8; MAX_JOINTS],
         h: f64,
-    ) -> (Vector6<f64>, Vector6<f64>) {
+    ) -> (JointVector, JointVector) {
         let (q, qd) = (self.state.q, self.state.qd);
         let acc =
-            |q: &Vector6<f64>, qd: &Vector6<f64>| self.stick_slip_acceleration(q, qd, net, dir).0;
+            |q: &JointVector, qd: &JointVector| self.stick_slip_acceleration(q, qd, net, dir).0;
         let a1 = acc(&q, &qd);
         let v1 = qd;
         let v2 = qd + a1 * (0.5 * h);
@@ -456,14 +456,14 @@ impl Plant {
     /// changed sign, step instead to the (linearly interpolated) crossing,
     /// set its rate to exactly 0, decide the modes again, and go on with the
     /// rest of the sub-step.
-    fn stick_slip_step(&mut self, net: &Vector6<f64>, h: f64, stiction_ratio: f64) {
+    fn stick_slip_step(&mut self, net: &JointVector, h: f64, stiction_ratio: f64) {
         let mut remaining = h;
-        let mut held = [false; 6];
+        let mut held = [false; MAX_JOINTS];
         for _ in 0..MAX_EVENTS_PER_SUBSTEP {
             let dir = self.stick_slip_modes(net, stiction_ratio, &held);
             let (q1, qd1) = self.stick_slip_rk4(net, &dir, remaining);
             let mut first: Option<(usize, f64)> = None;
-            for j in 0..6 {
+            for j in 0..qd1.len() {
                 if dir[j] != 0 && f64::from(dir[j]) * qd1[j] < 0.0 {
                     let v0 = self.state.qd[j];
                     let theta = v0 / (v0 - qd1[j]);
@@ -508,46 +508,47 @@ fn steps_for(substep: f64, period: f64) -> usize {
 /// The disturbance torque τ_d(t), held over each period from its start.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Disturbance {
-    torque: Vector6<f64>,
+    torque: JointVector,
     start: f64,
 }
 
 impl Disturbance {
-    /// From the configuration: none → 0, constant → from t = 0, step → from
-    /// `start` (applied from the first sample at or after it).
-    pub fn new(c: &DisturbanceConfig) -> Self {
+    /// From the configuration, for `n` joints: none → 0, constant → from
+    /// t = 0, step → from `start` (applied from the first sample at or after
+    /// it). The configured torque has n entries (the configuration checks).
+    pub fn new(c: &DisturbanceConfig, n: usize) -> Self {
         match c.kind {
             DisturbanceKind::None => Disturbance {
-                torque: Vector6::zeros(),
+                torque: JointVector::zeros(n),
                 start: 0.0,
             },
             DisturbanceKind::Constant => Disturbance {
-                torque: c.torque.into(),
+                torque: c.torque,
                 start: 0.0,
             },
             DisturbanceKind::Step => Disturbance {
-                torque: c.torque.into(),
+                torque: c.torque,
                 start: c.start,
             },
         }
     }
 
     /// τ_d over the period starting at t.
-    pub fn at(&self, t: f64) -> Vector6<f64> {
+    pub fn at(&self, t: f64) -> JointVector {
         if t >= self.start {
             self.torque
         } else {
-            Vector6::zeros()
+            JointVector::zeros(self.torque.len())
         }
     }
 }
 
 /// Clips τ to ±limit per joint; bit j of the returned mask is set when
 /// joint j was clipped.
-pub fn saturate(tau: &Vector6<f64>, limit: &Vector6<f64>) -> (Vector6<f64>, u8) {
+pub fn saturate(tau: &JointVector, limit: &JointVector) -> (JointVector, u16) {
     let mut out = *tau;
-    let mut mask = 0u8;
-    for j in 0..6 {
+    let mut mask = 0u16;
+    for j in 0..tau.len() {
         if tau[j] > limit[j] {
             out[j] = limit[j];
             mask |= 1 << j;
@@ -565,8 +566,8 @@ pub fn saturate(tau: &Vector6<f64>, limit: &Vector6<f64>) -> (Vector6<f64>, u8) 
 #[derive(Clone, Debug)]
 pub struct JointSensor {
     rng: ChaCha8Rng,
-    std: Vector6<f64>,
-    resolution: Vector6<f64>,
+    std: JointVector,
+    resolution: JointVector,
     noisy: bool,
 }
 
@@ -575,24 +576,24 @@ impl JointSensor {
     pub fn new(c: &NoiseConfig) -> Self {
         JointSensor {
             rng: ChaCha8Rng::seed_from_u64(c.seed),
-            std: c.position_std.into(),
-            resolution: c.encoder_resolution.into(),
+            std: c.position_std,
+            resolution: c.encoder_resolution,
             noisy: c.position_std.iter().any(|&s| s > 0.0),
         }
     }
 
     /// The measurement of the true angles q.
-    pub fn measure(&mut self, q: &Vector6<f64>) -> Vector6<f64> {
+    pub fn measure(&mut self, q: &JointVector) -> JointVector {
         let mut y = *q;
         if self.noisy {
-            for j in 0..6 {
-                // Six draws per sample whatever the σ, so the stream of a
-                // joint does not depend on the others' settings.
+            for j in 0..y.len() {
+                // One draw per joint and sample whatever the σ, so the
+                // stream of a joint does not depend on the others' settings.
                 let n: f64 = self.rng.sample(StandardNormal);
                 y[j] += self.std[j] * n;
             }
         }
-        for j in 0..6 {
+        for j in 0..y.len() {
             let r = self.resolution[j];
             if r > 0.0 {
                 y[j] = (y[j] / r).round() * r;

@@ -10,6 +10,7 @@
 use serde::Serialize;
 
 use crate::qp::QpStatus;
+use crate::robot::JointVector;
 
 /// One control sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -17,16 +18,16 @@ pub struct SampleRecord {
     /// Sample time t = k h (s).
     pub t: f64,
     /// The filtered reference q_d(t) (rad).
-    pub q_ref: [f64; 6],
+    pub q_ref: JointVector,
     /// The plant's true joint angles at t (rad) (not the noisy measurement).
-    pub q: [f64; 6],
+    pub q: JointVector,
     /// The tracking error e = q_ref − q (rad).
-    pub e: [f64; 6],
+    pub e: JointVector,
     /// The outer loop's output u (rad/s²).
-    pub u: [f64; 6],
+    pub u: JointVector,
     /// The torque applied to the plant over [t, t + h) (N·m), after
     /// saturation when it is enabled.
-    pub tau: [f64; 6],
+    pub tau: JointVector,
     /// Solve time of the QP (µs) (0 without a QP).
     pub qp_us: f64,
     /// Solver iterations.
@@ -40,7 +41,7 @@ pub struct SampleRecord {
     /// Wall time of the whole controller step (estimate, outer, inner) (µs).
     pub step_us: f64,
     /// Bit j set: joint j's torque was clipped by the saturation.
-    pub saturated: u8,
+    pub saturated: u16,
     /// Active torque-limit rows of the MPC's QP (`[torque]`): > 0 when the
     /// torque limit, not a bound on u, binds.
     pub torque_active: u32,
@@ -51,27 +52,33 @@ pub struct SampleRecord {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct RecordBounds {
     /// Lower bound on u.
-    pub u_min: [f64; 6],
+    pub u_min: JointVector,
     /// Upper bound on u.
-    pub u_max: [f64; 6],
+    pub u_max: JointVector,
     /// Bound on |Δu|.
-    pub du_max: [f64; 6],
+    pub du_max: JointVector,
     /// Lower bound on e, if the output constraints are hard.
-    pub z_min: [f64; 6],
+    pub z_min: JointVector,
     /// Upper bound on e, if the output constraints are hard.
-    pub z_max: [f64; 6],
+    pub z_max: JointVector,
 }
 
 impl RecordBounds {
-    /// No bounds at all.
-    pub fn none() -> Self {
+    /// No bounds at all, for n joints.
+    pub fn none(n: usize) -> Self {
+        let inf = JointVector::repeat(n, f64::INFINITY);
         RecordBounds {
-            u_min: [f64::NEG_INFINITY; 6],
-            u_max: [f64::INFINITY; 6],
-            du_max: [f64::INFINITY; 6],
-            z_min: [f64::NEG_INFINITY; 6],
-            z_max: [f64::INFINITY; 6],
+            u_min: -inf,
+            u_max: inf,
+            du_max: inf,
+            z_min: -inf,
+            z_max: inf,
         }
+    }
+
+    /// Number of joints n.
+    pub fn joints(&self) -> usize {
+        self.u_min.len()
     }
 }
 
@@ -83,7 +90,7 @@ pub struct RunRecord {
     /// The hard bounds of the controller (for [`Summary::constraint_violation_max`]).
     pub bounds: RecordBounds,
     /// u(−1), the input before the first sample (for Δu at k = 0).
-    pub u_initial: [f64; 6],
+    pub u_initial: JointVector,
     /// The samples, k = 0, 1, ….
     pub samples: Vec<SampleRecord>,
     /// The time at which the run was stopped because the loop had lost the
@@ -144,15 +151,15 @@ pub struct ViolationMax {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Summary {
     /// RMS of e per joint over the samples (rad).
-    pub rms_error: [f64; 6],
+    pub rms_error: JointVector,
     /// max |e| per joint (rad).
-    pub max_abs_error: [f64; 6],
+    pub max_abs_error: JointVector,
     /// Integral of |e| per joint, Σ|e_k| h (rad·s).
-    pub iae: [f64; 6],
+    pub iae: JointVector,
     /// max |u| per joint (rad/s²).
-    pub max_abs_u: [f64; 6],
+    pub max_abs_u: JointVector,
     /// max |τ| per joint (N·m).
-    pub max_abs_tau: [f64; 6],
+    pub max_abs_tau: JointVector,
     /// Largest hard-constraint violation per group.
     pub constraint_violation_max: ViolationMax,
     /// QP solve times (µs) (all 0 without a QP).
@@ -166,8 +173,8 @@ pub struct Summary {
 impl Summary {
     /// The per-joint metrics with their column-name stems, in the order of
     /// the per-joint columns of `results.csv` and `scenarios.csv`
-    /// (`rms_error1..6`, `max_abs_error1..6`, …).
-    pub fn per_joint(&self) -> [(&'static str, &[f64; 6]); 5] {
+    /// (`rms_error1..n`, `max_abs_error1..n`, …).
+    pub fn per_joint(&self) -> [(&'static str, &[f64]); 5] {
         [
             ("rms_error", &self.rms_error),
             ("max_abs_error", &self.max_abs_error),
@@ -301,9 +308,9 @@ impl QpTimes {
 pub struct SummaryAccumulator {
     h: f64,
     bounds: RecordBounds,
-    u_prev: [f64; 6],
+    u_prev: JointVector,
     n: usize,
-    sum_sq: [f64; 6],
+    sum_sq: JointVector,
     s: Summary,
     viol: ViolationMax,
     qp_times: QpTimes,
@@ -314,14 +321,22 @@ pub struct SummaryAccumulator {
 impl SummaryAccumulator {
     /// An empty accumulator for a run with period `h`, checked against
     /// `bounds`, whose input before the first sample was `u_initial`.
-    pub fn new(h: f64, bounds: RecordBounds, u_initial: [f64; 6]) -> Self {
+    pub fn new(h: f64, bounds: RecordBounds, u_initial: JointVector) -> Self {
+        let z = JointVector::zeros(u_initial.len());
         SummaryAccumulator {
             h,
             bounds,
             u_prev: u_initial,
             n: 0,
-            sum_sq: [0.0; 6],
-            s: Summary::default(),
+            sum_sq: z,
+            s: Summary {
+                rms_error: z,
+                max_abs_error: z,
+                iae: z,
+                max_abs_u: z,
+                max_abs_tau: z,
+                ..Summary::default()
+            },
             viol: ViolationMax::default(),
             qp_times: QpTimes::default(),
             has_qp: false,
@@ -334,7 +349,7 @@ impl SummaryAccumulator {
         let b = &self.bounds;
         let s = &mut self.s;
         let viol = &mut self.viol;
-        for j in 0..6 {
+        for j in 0..self.u_prev.len() {
             let e = r.e[j];
             self.sum_sq[j] += e * e;
             s.max_abs_error[j] = s.max_abs_error[j].max(e.abs());
@@ -375,10 +390,10 @@ impl SummaryAccumulator {
     /// The metrics of the samples added so far (all 0 when none).
     pub fn summary(&self) -> Summary {
         if self.n == 0 {
-            return Summary::default();
+            return self.s;
         }
         let mut s = self.s;
-        for (rms, sq) in s.rms_error.iter_mut().zip(&self.sum_sq) {
+        for (rms, sq) in s.rms_error.iter_mut().zip(self.sum_sq.iter()) {
             *rms = (sq / self.n as f64).sqrt();
         }
         s.constraint_violation_max = self.viol;
@@ -410,7 +425,7 @@ pub struct DecimatedRecord {
     last: Option<SampleRecord>,
 }
 
-/// The samples [`DecimatedRecord`] keeps for `simulate`'s figures (9 MB);
+/// The samples [`DecimatedRecord`] keeps for `simulate`'s figures (17 MB);
 /// a 12 s run at h = 1 ms is drawn from every sample.
 pub const PLOT_SAMPLES: usize = 1 << 15;
 
@@ -423,7 +438,7 @@ impl DecimatedRecord {
             record: RunRecord {
                 h,
                 bounds,
-                u_initial: [0.0; 6],
+                u_initial: JointVector::zeros(bounds.joints()),
                 samples: Vec::with_capacity(capacity + 1),
                 diverged_at: None,
             },

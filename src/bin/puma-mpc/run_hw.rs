@@ -48,6 +48,10 @@ pub struct RunHwArgs {
     /// completes (`puma-mpc animate`'s defaults).
     #[arg(long)]
     animate: bool,
+    /// Wire protocol version (docs/protocol.md): v1 carries six joints, v2
+    /// any number [default: v1 for a six-joint arm, v2 otherwise].
+    #[arg(long, value_name = "v1|v2")]
+    protocol: Option<puma_mpc::hw::protocol::Version>,
 }
 
 pub fn run(args: RunHwArgs) -> Result<(), CliError> {
@@ -63,6 +67,7 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
         },
         out: args.out,
         rt: args.rt,
+        protocol: args.protocol,
     };
     sys::install_stop_signals()
         .map_err(|e| CliError::Internal(anyhow!("installing signal handlers: {e}")))?;

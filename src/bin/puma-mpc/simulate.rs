@@ -44,12 +44,12 @@ pub struct SimulateArgs {
     /// Control horizon m.
     #[arg(long)]
     m: Option<usize>,
-    /// Move weights: one number or six, comma-separated.
+    /// Move weights: one number, or one per joint, comma-separated.
     #[arg(long, value_parser = parse_joint_vector, allow_hyphen_values = true)]
-    uwt: Option<[f64; 6]>,
-    /// Output weights: one number or six, comma-separated.
+    uwt: Option<puma_mpc::robot::JointVector>,
+    /// Output weights: one number, or one per joint, comma-separated.
     #[arg(long, value_parser = parse_joint_vector, allow_hyphen_values = true)]
-    ywt: Option<[f64; 6]>,
+    ywt: Option<puma_mpc::robot::JointVector>,
     /// QP solver: active-set, clarabel, osqp.
     #[arg(long)]
     solver: Option<SolverKind>,

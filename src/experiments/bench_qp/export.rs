@@ -26,8 +26,7 @@ use super::report::micros;
 use super::sequence::QpSequence;
 use super::torque_replay::{self, TorqueSequence};
 use crate::control::{
-    ConstraintBlock, MpcConstraints, MpcTuning, OuterLoop, TorqueBlock, TorqueConstraints, N_AUG,
-    N_JOINTS,
+    ConstraintBlock, MpcConstraints, MpcTuning, OuterLoop, TorqueBlock, TorqueConstraints,
 };
 use crate::io::npy::write_f64;
 
@@ -93,7 +92,8 @@ fn base_layout(cons: &MpcConstraints) -> (Vec<serde_json::Value>, Vec<serde_json
             json!({"block": name, "first_row": r.start, "rows": r.len(), "meaning": meaning})
         })
         .collect();
-    let slacks = slack_columns(|j, upper| cons.slack_column(j, upper), ("z_max", "z_min"));
+    let n = cons.joints();
+    let slacks = slack_columns(n, |j, upper| cons.slack_column(j, upper), ("z_max", "z_min"));
     (blocks, slacks)
 }
 
@@ -101,12 +101,13 @@ fn base_layout(cons: &MpcConstraints) -> (Vec<serde_json::Value>, Vec<serde_json
 /// upper bounds first, joint by joint; `names` are the (upper, lower)
 /// bounds' names.
 fn slack_columns(
+    n: usize,
     column: impl Fn(usize, bool) -> Option<usize>,
     names: (&str, &str),
 ) -> Vec<serde_json::Value> {
     let mut slacks = Vec::new();
     for upper in [true, false] {
-        for j in 0..N_JOINTS {
+        for j in 0..n {
             if let Some(col) = column(j, upper) {
                 slacks.push(json!({
                     "column": col,
@@ -221,11 +222,16 @@ pub fn write_case(
         .iter()
         .flat_map(|s| s.x.iter().copied())
         .collect();
-    write_f64(&dir.join("x.npy"), &[u64s(steps), N_AUG as u64], &x)?;
-    let u_prev: Vec<f64> = seq.samples.iter().flat_map(|s| s.u_prev).collect();
+    let n = seq.settings.tuning.ywt.len();
+    write_f64(&dir.join("x.npy"), &[u64s(steps), u64s(3 * n)], &x)?;
+    let u_prev: Vec<f64> = seq
+        .samples
+        .iter()
+        .flat_map(|s| s.u_prev.iter().copied())
+        .collect();
     write_f64(
         &dir.join("u_prev.npy"),
-        &[u64s(steps), N_JOINTS as u64],
+        &[u64s(steps), u64s(n)],
         &u_prev,
     )?;
     let timing_files = write_step_times(dir, runs)?;
@@ -305,7 +311,8 @@ fn torque_layout(
             json!({"block": name, "first_row": first, "rows": rows.len(), "meaning": meaning}),
         );
     }
-    let slacks = slack_columns(|j, upper| tc.slack_column(j, upper), ("tau_max", "tau_min"));
+    let n = tc.limits().torque_max.len();
+    let slacks = slack_columns(n, |j, upper| tc.slack_column(j, upper), ("tau_max", "tau_min"));
     (blocks, slacks)
 }
 
@@ -352,12 +359,12 @@ pub fn write_torque_case(
     )?;
     write_f64(
         &dir.join("x.npy"),
-        &[u64s(steps), N_AUG as u64],
+        &[u64s(steps), u64s(3 * torque.limits().torque_max.len())],
         &recorded.x,
     )?;
     write_f64(
         &dir.join("u_prev.npy"),
-        &[u64s(steps), N_JOINTS as u64],
+        &[u64s(steps), u64s(torque.limits().torque_max.len())],
         &recorded.u_prev,
     )?;
     let timing_files = write_step_times(dir, runs)?;

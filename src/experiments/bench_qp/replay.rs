@@ -9,11 +9,10 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector6;
-
 use super::judge::RecordedQps;
 use super::sequence::{QpSample, QpSequence};
 use crate::control::discretise::tracking_error_model;
+use crate::robot::JointVector;
 use crate::control::{
     AugmentedModel, CondensedPrediction, ConstraintBlock, MpcConstraints, MpcError, MpcSettings,
 };
@@ -35,7 +34,7 @@ impl QpFormer {
     pub fn new(settings: &MpcSettings) -> Result<Self, MpcError> {
         let t = &settings.tuning;
         t.validate()?;
-        let model = AugmentedModel::from_discrete(&tracking_error_model(t.h)?);
+        let model = AugmentedModel::from_discrete(&tracking_error_model(t.h, t.ywt.len())?);
         let prediction = CondensedPrediction::new(&model, t.p, t.m, &t.ywt, &t.uwt)?;
         let constraints = MpcConstraints::new(&prediction, &settings.constraints)?;
         Ok(QpFormer {
@@ -86,7 +85,7 @@ pub struct ReplayController {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ReplayStep {
     /// u(k).
-    pub u: Vector6<f64>,
+    pub u: JointVector,
     /// The solver's status (`numerical` for an "optimal" non-finite move).
     pub status: QpStatus,
     /// Its iterations.
@@ -170,7 +169,7 @@ impl ReplayController {
         let optimal =
             info.status == QpStatus::Optimal && self.theta[..nu].iter().all(|v| v.is_finite());
         self.solved_before = optimal;
-        let u = Vector6::from_fn(|j, _| s.u_prev[j] + self.theta[j]);
+        let u = JointVector::from_fn(s.u_prev.len(), |j| s.u_prev[j] + self.theta[j]);
         ReplayStep {
             u,
             status: if optimal || info.status != QpStatus::Optimal {
@@ -448,8 +447,7 @@ mod tests {
             );
             // u(k) is the next sample's u(k−1).
             if let Some(next) = seq.samples.get(k + 1) {
-                let u: [f64; 6] = out.u.into();
-                assert_eq!(bits(&u), bits(&next.u_prev), "step {k}");
+                assert_eq!(bits(&out.u), bits(&next.u_prev), "step {k}");
             }
         }
         assert!(some_active, "the sequence should exercise the constraints");

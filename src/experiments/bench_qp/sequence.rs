@@ -2,23 +2,22 @@
 //! state estimate x̂(k|k), u(k−1) and reference preview, which is all the
 //! per-sample QP data (q and ω) depends on.
 
-use nalgebra::Vector6;
-
 use super::BenchError;
 use crate::config::{Config, EffectiveConfig, EstimatorKind};
-use crate::control::{AugState, MpcController, MpcSettings, ReferencePreview, N_JOINTS};
+use crate::control::{AugState, MpcController, MpcSettings, ReferencePreview};
 use crate::qp::QpStatus;
 use crate::reference::Reference;
 use crate::sim::closed_loop::{mpc_settings, run_closed_loop_with_progress};
 use crate::sim::plant::JointSensor;
 use crate::sim::RunRecord;
+use crate::robot::JointVector;
 
 /// The reference preview of one sample, as the controller was given it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RecordedPreview {
     /// T = 0 (the paper's: z = e should vanish).
     Zero,
-    /// A full horizon `T[6(i−1) + j]` (length 6p).
+    /// A full horizon `T[n(i−1) + j]` (length np).
     Horizon(Vec<f64>),
 }
 
@@ -38,7 +37,7 @@ pub struct QpSample {
     /// x̂(k|k), the state the controller predicted from.
     pub x: AugState,
     /// u(k−1).
-    pub u_prev: [f64; N_JOINTS],
+    pub u_prev: JointVector,
     /// The reference preview.
     pub preview: RecordedPreview,
 }
@@ -80,14 +79,14 @@ impl Recorder {
     }
 
     /// u(k−1) as the controller holds it before the step.
-    pub(crate) fn before(mpc: &MpcController) -> [f64; N_JOINTS] {
-        (*mpc.u_prev()).into()
+    pub(crate) fn before(mpc: &MpcController) -> JointVector {
+        *mpc.u_prev()
     }
 
     pub(crate) fn after(
         &mut self,
         mpc: &MpcController,
-        u_prev: [f64; N_JOINTS],
+        u_prev: JointVector,
         preview: RecordedPreview,
     ) {
         self.samples.push(QpSample {
@@ -234,14 +233,12 @@ pub fn record_closed_loop(
     let mut sensor = JointSensor::new(&c.noise);
     let mut rec = Recorder::new(n_run - k0.min(n_run));
     for (k, sample) in record.samples.iter().enumerate() {
-        let q = Vector6::from(sample.q);
-        let y = Vector6::from(sample.q_ref) - sensor.measure(&q);
+        let y = sample.q_ref - sensor.measure(&sample.q);
         let u_prev = Recorder::before(&mpc);
         let u = mpc.step(&y, ReferencePreview::Zero).map_err(|e| {
             BenchError::Internal(format!("re-running the controller at sample {k}: {e}"))
         })?;
-        let u: [f64; N_JOINTS] = u.into();
-        if u.map(f64::to_bits) != sample.u.map(f64::to_bits) {
+        if !u.iter().zip(sample.u.iter()).all(|(a, b)| a.to_bits() == b.to_bits()) {
             return Err(BenchError::Internal(format!(
                 "re-running the controller departed from the closed loop at sample {k}"
             )));
@@ -265,7 +262,7 @@ pub(crate) fn record_linear_loop(
     let h = settings.tuning.h;
     let n = (2.0 / h).round() as usize;
     let mut mpc = MpcController::new(settings)?;
-    let (mut e, mut e_dot) = (Vector6::repeat(0.3), Vector6::<f64>::zeros());
+    let (mut e, mut e_dot) = (JointVector::repeat(6, 0.3), JointVector::zeros(6));
     let mut rec = Recorder::new(steps.min(n));
     for _ in 0..steps.min(n) {
         let u_prev = Recorder::before(&mpc);

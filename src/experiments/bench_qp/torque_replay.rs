@@ -16,12 +16,12 @@
 
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector6;
 
 use super::judge::RecordedQps;
 use super::replay::{ReplaySettings, SolverRun, REFERENCE_SOLVER};
 use super::sequence::{run_window, RecordedWindow};
 use super::BenchError;
+use crate::robot::JointVector;
 use crate::config::Config;
 use crate::control::{ControlInput, ControlLoop, MpcController, OuterLoop, OuterLoopSettings};
 use crate::qp::{ConstraintRhs, QpStatus, SolverKind};
@@ -51,7 +51,7 @@ pub struct TorqueSequence {
     /// Index of the first timed sample.
     pub first_sample: usize,
     /// Measured angles of every sample from 0 to the window's end.
-    pub measured: Vec<Vector6<f64>>,
+    pub measured: Vec<JointVector>,
     /// The sampled reference of the cut run.
     pub reference: Vec<RefPoint>,
     /// How many reference points ahead the controller is given (m).
@@ -109,7 +109,11 @@ fn mpc_of(control: &ControlLoop) -> Result<&crate::control::MpcController, Bench
 }
 
 /// One controller step of sample `k` of `seq`.
-fn step(control: &mut ControlLoop, seq: &TorqueSequence, k: usize) -> Result<[f64; 6], BenchError> {
+fn step(
+    control: &mut ControlLoop,
+    seq: &TorqueSequence,
+    k: usize,
+) -> Result<JointVector, BenchError> {
     let n = seq.reference.len();
     let input = ControlInput {
         q: &seq.measured[k],
@@ -120,7 +124,7 @@ fn step(control: &mut ControlLoop, seq: &TorqueSequence, k: usize) -> Result<[f6
     let out = control
         .step_with_preview(&input, ahead)
         .map_err(|e| BenchError::Internal(format!("replaying sample {k}: {e}")))?;
-    Ok(out.u.into())
+    Ok(out.u)
 }
 
 /// Records the measurements of one closed-loop run of the torque-aware
@@ -145,10 +149,10 @@ pub fn record_torque_loop(
     let n_run = record.samples.len();
     let total = 2 * n_run;
     let mut sensor = JointSensor::new(&c.noise);
-    let measured: Vec<Vector6<f64>> = record
+    let measured: Vec<JointVector> = record
         .samples
         .iter()
-        .map(|s| sensor.measure(&Vector6::from(s.q)))
+        .map(|s| sensor.measure(&s.q))
         .collect();
     let mut seq = TorqueSequence {
         preview_len: c.mpc.m.max(1),
@@ -175,7 +179,7 @@ pub fn record_torque_loop(
     }
     for (k, sample) in record.samples.iter().enumerate() {
         let u = step(&mut control, &seq, k)?;
-        if u.map(f64::to_bits) != sample.u.map(f64::to_bits) {
+        if !u.iter().zip(sample.u.iter()).all(|(a, b)| a.to_bits() == b.to_bits()) {
             return Err(BenchError::Internal(format!(
                 "re-running the controller departed from the closed loop at sample {k}"
             )));
@@ -281,7 +285,7 @@ pub fn replay_torque(
         control.reset();
         for k in 0..n_run {
             // u(k−1) as the step will use it, for the record (untimed).
-            let u_before: [f64; 6] = (*mpc_of(&control)?.u_prev()).into();
+            let u_before = *mpc_of(&control)?.u_prev();
             let t = Instant::now();
             step(&mut control, seq, k)?;
             let dt = t.elapsed();
@@ -325,7 +329,7 @@ pub fn replay_torque(
 /// length n_rows.
 fn record_qp(
     mpc: &MpcController,
-    u_before: &[f64; 6],
+    u_before: &JointVector,
     omega: &mut [f64],
     recorded: &mut RecordedQps,
 ) -> Result<(), BenchError> {

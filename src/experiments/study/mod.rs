@@ -383,7 +383,7 @@ pub fn overall_max(s: &Summary) -> f64 {
 }
 
 /// Six values in mrad, `a / b / c / d / e / f`, 3 significant digits.
-pub fn joints_mrad(v: &[f64; 6]) -> String {
+pub fn joints_mrad(v: &[f64]) -> String {
     v.iter()
         .map(|x| sig3(x * 1e3))
         .collect::<Vec<_>>()

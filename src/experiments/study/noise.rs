@@ -8,6 +8,7 @@ use super::{
     joints_mrad, overall_max, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult,
     Table, VariantRun,
 };
+use crate::robot::JointVector;
 use crate::config::{Config, EstimatorKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
 
@@ -51,8 +52,8 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
     for (label, std, res) in CASES {
         for est in ESTIMATORS {
             let mut c = base.clone();
-            c.noise.position_std = [std; 6];
-            c.noise.encoder_resolution = [res; 6];
+            c.noise.position_std = JointVector::repeat(1, std);
+            c.noise.encoder_resolution = JointVector::repeat(1, res);
             c.controller.estimator = est;
             variants.push((format!("{label}-{}", estimator_name(est)), c));
         }

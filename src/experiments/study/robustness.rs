@@ -42,7 +42,7 @@ fn controller(base: &Config, label: &str) -> Config {
     c
 }
 
-fn worst(v: &[f64; 6]) -> f64 {
+fn worst(v: &[f64]) -> f64 {
     v.iter().copied().fold(0.0, f64::max)
 }
 

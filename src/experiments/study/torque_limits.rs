@@ -83,7 +83,7 @@ fn variants(base: &Config) -> Vec<(String, String, Config)> {
     ] {
         push(label, what, &|c| {
             f(c);
-            c.mpc.uwt = PAPER_UWT;
+            c.mpc.uwt = PAPER_UWT.into();
         });
     }
     out
@@ -98,7 +98,7 @@ struct TorqueStats {
     over: usize,
 }
 
-fn torque_stats(run: &VariantRun, lo: &[f64; 6], hi: &[f64; 6]) -> TorqueStats {
+fn torque_stats(run: &VariantRun, lo: &[f64], hi: &[f64]) -> TorqueStats {
     let mut peak_ratio: f64 = 0.0;
     let mut over = 0;
     for s in &run.record.samples {
