@@ -678,8 +678,8 @@ mod tests {
         assert_eq!(c.run.h, 0.01);
         assert_eq!(c.mpc.p, 150);
         assert_eq!(c.mpc.m, 6);
-        assert_eq!(c.mpc.uwt, [60.0, 60.0, 60.0, 65.0, 60.0, 60.0]);
-        assert_eq!(c.mpc.ywt, [50.0; 6]);
+        assert_eq!(c.mpc.uwt, JointVector::from([60.0, 60.0, 60.0, 65.0, 60.0, 60.0]));
+        assert_eq!(c.mpc.ywt, JointVector::from([50.0; 6]));
         assert_eq!(c.controller.outer, OuterKind::Mpc);
         assert!(!c.saturation.enabled);
     }
@@ -702,20 +702,25 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("c.toml:2:"), "{e}");
-        let e = parse("[mpc]\nuwt = [1, 2]\n", "c.toml")
+        let e = parse("[mpc]\nuwt = [\"a\", 2]\n", "c.toml")
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("c.toml:2:"), "{e}");
+        // A list of another length is read (an arm may have any number of
+        // joints) and refused by validation, naming the field.
+        let c = parse("[mpc]\nuwt = [1, 2]\n", "c.toml").unwrap();
+        let e = validate(&c, "c.toml").unwrap_err().to_string();
+        assert!(e.contains("mpc.uwt") && e.contains("6 joints"), "{e}");
     }
 
     #[test]
     fn effective_config_round_trips_bit_for_bit() {
         let mut c = Config::default();
         c.run.h = 0.1 + 0.2; // not representable as a short decimal
-        c.mpc.uwt = [1.0 / 3.0, 1e-300, 7e22, 60.0, 0.1, 5e-324];
-        c.disturbance.torque = [-0.0, 1.5, -2.25, 0.0, 1e-9, 3.0];
-        c.constraints.du_max = [f64::INFINITY, 1.0, 2.0, 3.0, 4.0, 5.0];
-        c.constraints.z_min = [f64::NEG_INFINITY; 6];
+        c.mpc.uwt = JointVector::from([1.0 / 3.0, 1e-300, 7e22, 60.0, 0.1, 5e-324]);
+        c.disturbance.torque = JointVector::from([-0.0, 1.5, -2.25, 0.0, 1e-9, 3.0]);
+        c.constraints.du_max = JointVector::from([f64::INFINITY, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        c.constraints.z_min = JointVector::from([f64::NEG_INFINITY; 6]);
         c.noise.seed = u64::MAX >> 1;
         let e = EffectiveConfig::new(c, 3.0, "test").unwrap();
         let text = e.to_toml();
@@ -737,13 +742,13 @@ mod tests {
     #[test]
     fn infinite_bounds_survive_a_round_trip() {
         let mut c = Config::default();
-        c.constraints.z_min = [f64::NEG_INFINITY; 6];
-        c.constraints.z_max = [f64::INFINITY; 6];
+        c.constraints.z_min = JointVector::from([f64::NEG_INFINITY; 6]);
+        c.constraints.z_max = JointVector::from([f64::INFINITY; 6]);
         let e = EffectiveConfig::new(c, 1.0, "t").unwrap();
         let back = parse(&e.to_toml(), "b").unwrap();
-        assert_eq!(back.constraints.z_max, [f64::INFINITY; 6]);
-        assert_eq!(back.constraints.z_min, [f64::NEG_INFINITY; 6]);
-        assert_eq!(back.constraints.u_min, [-50.0; 6]);
+        assert_eq!(back.constraints.z_max, JointVector::from([f64::INFINITY; 6]));
+        assert_eq!(back.constraints.z_min, JointVector::from([f64::NEG_INFINITY; 6]));
+        assert_eq!(back.constraints.u_min, JointVector::from([-50.0; 6]));
         assert_eq!(back.constraints.slack_linear, None);
     }
 
@@ -758,11 +763,11 @@ mod tests {
             (Box::new(|c| c.mpc.uwt[3] = -1.0), "mpc.uwt[4]"),
             (Box::new(|c| c.mpc.ywt[0] = f64::INFINITY), "mpc.ywt[1]"),
             (
-                Box::new(|c| c.constraints.u_min = [60.0; 6]),
+                Box::new(|c| c.constraints.u_min = JointVector::from([60.0; 6])),
                 "constraints.u_max[1]",
             ),
             (
-                Box::new(|c| c.constraints.du_max = [0.0; 6]),
+                Box::new(|c| c.constraints.du_max = JointVector::from([0.0; 6])),
                 "constraints.du_max[1]",
             ),
             (
@@ -813,26 +818,33 @@ mod tests {
         let mut c = Config::default();
         let o = Overrides {
             p: Some(300),
-            uwt: Some([1.0; 6]),
+            uwt: Some(JointVector::from([1.0; 6])),
             outer: Some(OuterKind::Lqr),
             ..Default::default()
         };
         o.apply(&mut c);
         assert_eq!(c.mpc.p, 300);
         assert_eq!(c.mpc.m, 6);
-        assert_eq!(c.mpc.uwt, [1.0; 6]);
+        assert_eq!(c.mpc.uwt, JointVector::from([1.0; 6]));
         assert_eq!(c.controller.outer, OuterKind::Lqr);
         assert_eq!(c.run.h, 0.01);
     }
 
     #[test]
-    fn joint_vectors_parse_from_one_or_six_numbers() {
-        assert_eq!(parse_joint_vector("50").unwrap(), [50.0; 6]);
+    fn joint_vectors_parse_from_one_or_one_per_joint_number() {
+        // One number is a one-entry vector, which fit_to_arm repeats.
+        assert_eq!(parse_joint_vector("50").unwrap(), JointVector::from([50.0]));
+        let mut c = Config::default();
+        c.mpc.ywt = parse_joint_vector("50").unwrap();
+        fit_to_arm(&mut c, "cli").unwrap();
+        assert_eq!(c.mpc.ywt, JointVector::from([50.0; 6]));
         assert_eq!(
             parse_joint_vector("60,60,60,65,60,60").unwrap(),
-            [60.0, 60.0, 60.0, 65.0, 60.0, 60.0]
+            JointVector::from([60.0, 60.0, 60.0, 65.0, 60.0, 60.0])
         );
-        assert!(parse_joint_vector("1,2").unwrap_err().contains("got 2"));
+        assert_eq!(parse_joint_vector("1,2").unwrap().len(), 2);
+        let thirteen = vec!["1"; 13].join(",");
+        assert!(parse_joint_vector(&thirteen).unwrap_err().contains("at most 12"));
         assert!(parse_joint_vector("1,x,3,4,5,6")
             .unwrap_err()
             .contains("`x`"));
@@ -875,8 +887,8 @@ mod tests {
         let paper = parse(include_str!("../../experiments/paper.toml"), "paper.toml").unwrap();
         assert_eq!(paper.run.h, 0.01);
         assert_eq!((paper.mpc.p, paper.mpc.m), (150, 6));
-        assert_eq!(paper.mpc.uwt, [60.0, 60.0, 60.0, 65.0, 60.0, 60.0]);
-        assert_eq!(paper.mpc.ywt, [50.0; 6]);
+        assert_eq!(paper.mpc.uwt, JointVector::from([60.0, 60.0, 60.0, 65.0, 60.0, 60.0]));
+        assert_eq!(paper.mpc.ywt, JointVector::from([50.0; 6]));
         assert_eq!(paper.controller.outer, OuterKind::Mpc);
         let fast = parse(include_str!("../../experiments/fast.toml"), "fast.toml").unwrap();
         assert_eq!(fast.run.h, 0.001);

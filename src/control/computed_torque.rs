@@ -161,10 +161,11 @@ impl ComputedTorque {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::robot::{Rk4Integrator, QN};
 
-    fn state(seed: u64) -> (Vector6<f64>, Vector6<f64>, Vector6<f64>, Vector6<f64>) {
+    fn state(seed: u64) -> (JointVector, JointVector, JointVector, JointVector) {
         // A small deterministic generator (splitmix64) for test states.
         let mut s = seed;
         let mut next = || {
@@ -174,10 +175,10 @@ mod tests {
             z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
             ((z ^ (z >> 31)) as f64 / u64::MAX as f64) * 2.0 - 1.0
         };
-        let q = Vector6::from_fn(|_, _| next());
-        let qd = Vector6::from_fn(|_, _| next());
-        let qdd = Vector6::from_fn(|_, _| 3.0 * next());
-        let u = Vector6::from_fn(|_, _| next());
+        let q = JointVector::from_fn(6, |_| next());
+        let qd = JointVector::from_fn(6, |_| next());
+        let qdd = JointVector::from_fn(6, |_| 3.0 * next());
+        let u = JointVector::from_fn(6, |_| next());
         (q, qd, qdd, u)
     }
 
@@ -197,7 +198,7 @@ mod tests {
             let (q, qd, qdd_d, u) = state(seed);
             let tau = ctc.torque(&q, &qd, &qd, &qdd_d, &u);
             let qdd = rk4.acceleration(
-                &crate::robot::puma560(),
+                &crate::robot::Arm::puma560(),
                 &DynamicsOptions::full(),
                 &q,
                 &qd,
@@ -220,8 +221,8 @@ mod tests {
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
         );
-        let q = Vector6::from(QN);
-        let z = Vector6::zeros();
+        let q = JointVector::from(QN);
+        let z = JointVector::zeros(6);
         let tau = ctc.torque(&q, &z, &z, &z, &z);
         assert!((tau - arm.gravity_load(&q)).amax() < 1e-12);
     }
@@ -238,7 +239,7 @@ mod tests {
         );
         let (q, qd, qdd_d, u) = state(7);
         let d = ctc.torque(&q, &qd, &qd, &qdd_d, &u)
-            - ctc.torque(&q, &qd, &qd, &qdd_d, &Vector6::zeros());
+            - ctc.torque(&q, &qd, &qd, &qdd_d, &JointVector::zeros(6));
         let want = -(arm.inertia(&q, true) * u);
         assert!((d - want).amax() < 1e-12);
     }
@@ -261,7 +262,7 @@ mod tests {
             FrictionCompensation::default(),
         )
         .nonlinear(&q, &qd, &qd);
-        let expected = Vector6::from_fn(|j, _| arm.joint_viscous(j) * qd[j]);
+        let expected = JointVector::from_fn(6, |j| arm.joint_viscous(j) * qd[j]);
         assert!((visc - none - expected).amax() < 1e-12);
     }
 
@@ -291,7 +292,7 @@ mod tests {
             let qd_d = qd_d * 0.01; // inside and outside the ramp
             let want = none.nonlinear(&q, &qd, &qd_d)
                 + arm.friction_torque(&qd_d, Friction::Viscous)
-                + Vector6::from_fn(|j, _| {
+                + JointVector::from_fn(6, |j| {
                     CoulombModel::DEFAULT.torque(arm.joint_coulomb(j), qd_d[j])
                 });
             let got = desired.nonlinear(&q, &qd, &qd_d);

@@ -828,7 +828,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn prediction(p: usize, m: usize) -> CondensedPrediction {
-        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01).unwrap());
+        let aug = AugmentedModel::from_discrete(&tracking_error_model(0.01, 6).unwrap());
         CondensedPrediction::new(&aug, p, m, &[50.0; 6], &[60.0; 6]).unwrap()
     }
 
@@ -839,7 +839,7 @@ mod tests {
         let cons = MpcConstraints::new(&pred, spec).unwrap();
         let data = cons.qp_data();
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let x = AugState::from_fn(|_, _| rng.gen_range(-1.0..1.0));
+        let x = AugState::from_fn(18, |_| rng.gen_range(-1.0..1.0));
         let u_prev: [f64; 6] = std::array::from_fn(|_| rng.gen_range(-5.0..5.0));
         let theta: Vec<f64> = (0..cons.n_var())
             .map(|_| rng.gen_range(-2.0..2.0))
@@ -847,7 +847,7 @@ mod tests {
         let nu = cons.n_moves();
         let mut z = vec![0.0; 6 * p];
         pred.predict(&x, &theta[..nu], &mut z);
-        let rhs = cons.rhs(&x, &u_prev);
+        let rhs = cons.rhs(&x, &JointVector::from(u_prev));
         let mut omega = vec![0.0; cons.n_rows()];
         rhs.fill(&mut omega);
         let mut expected_rows = Vec::new();
@@ -980,35 +980,35 @@ mod tests {
         let cases: Vec<(ConstraintSpec, &str)> = vec![
             (
                 ConstraintSpec {
-                    u_min: [f64::NAN; 6],
+                    u_min: JointVector::from([f64::NAN; 6]),
                     ..base.clone()
                 },
                 "u_min[0]: is NaN",
             ),
             (
                 ConstraintSpec {
-                    z_max: [-0.1; 6],
+                    z_max: JointVector::from([-0.1; 6]),
                     ..base.clone()
                 },
                 "z_min[0]",
             ),
             (
                 ConstraintSpec {
-                    du_max: [0.0; 6],
+                    du_max: JointVector::from([0.0; 6]),
                     ..base.clone()
                 },
                 "du_max[0]",
             ),
             (
                 ConstraintSpec {
-                    u_min: [f64::INFINITY; 6],
+                    u_min: JointVector::from([f64::INFINITY; 6]),
                     ..base.clone()
                 },
                 "+inf",
             ),
             (
                 ConstraintSpec {
-                    u_max: [f64::NEG_INFINITY; 6],
+                    u_max: JointVector::from([f64::NEG_INFINITY; 6]),
                     ..base.clone()
                 },
                 "-inf",

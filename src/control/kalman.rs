@@ -144,6 +144,7 @@ impl KalmanFilter {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::control::discretise::tracking_error_model;
     use crate::control::riccati::dare_residual;

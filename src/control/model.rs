@@ -139,6 +139,7 @@ pub(crate) fn mul_add(m: &DMatrix<f64>, x: &[f64], out: &mut [f64]) {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::control::discretise::tracking_error_model;
 

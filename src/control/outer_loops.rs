@@ -239,6 +239,7 @@ impl OuterLoop {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
 
     /// Simulates ë = u exactly (ZOH double integrator per joint) from e(0) = e0.

@@ -388,6 +388,7 @@ impl UnconstrainedMove {
 // Index loops mirror the sums of the formulas they check.
 #[allow(clippy::needless_range_loop)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::control::discretise::tracking_error_model;
     use nalgebra::{DMatrix, DVector};

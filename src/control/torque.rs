@@ -794,6 +794,7 @@ impl ConstraintRhs for TorqueAwareRhs<'_> {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::control::constraints::{ConstraintSpec, OutputConstraints};
     use crate::control::discretise::tracking_error_model;
@@ -805,7 +806,7 @@ mod tests {
     const H: f64 = 0.01;
 
     fn prediction(p: usize, m: usize) -> CondensedPrediction {
-        let aug = AugmentedModel::from_discrete(&tracking_error_model(H).unwrap());
+        let aug = AugmentedModel::from_discrete(&tracking_error_model(H, 6).unwrap());
         CondensedPrediction::new(&aug, p, m, &[50.0; 6], &[60.0; 6]).unwrap()
     }
 
@@ -816,8 +817,8 @@ mod tests {
         }
     }
 
-    fn random6(rng: &mut ChaCha8Rng, a: f64) -> Vector6<f64> {
-        Vector6::from_fn(|_, _| rng.gen_range(-a..a))
+    fn random6(rng: &mut ChaCha8Rng, a: f64) -> JointVector {
+        JointVector::from_fn(6, |_| rng.gen_range(-a..a))
     }
 
     /// Every torque row's `Ω_rθ − ω_r` is the torque of the law at move i
@@ -861,12 +862,11 @@ mod tests {
 
         // Where the rows should have evaluated M and N.
         let e0 = reference[0].q - q;
-        let mut x = AugState::zeros();
+        let mut x = AugState::zeros(18);
         let ed_prev = e_dot - u_prev * H;
-        x.fixed_rows_mut::<6>(0)
-            .copy_from(&(ed_prev * H + u_prev * (0.5 * H * H)));
-        x.fixed_rows_mut::<6>(6).copy_from(&(u_prev * H));
-        x.fixed_rows_mut::<6>(12).copy_from(&e0);
+        x[..6].copy_from_slice(&(ed_prev * H + u_prev * (0.5 * H * H)));
+        x[6..12].copy_from_slice(&(u_prev * H));
+        x[12..].copy_from_slice(&e0);
         let mut shifted = vec![0.0; 6 * m_control];
         shifted[..6 * (m_control - 1)].copy_from_slice(&plan[6..]);
         let mut z = vec![0.0; 6 * p];
@@ -875,16 +875,16 @@ mod tests {
             if i == 0 {
                 e0
             } else {
-                Vector6::from_fn(|j, _| z[6 * (i - 1) + j])
+                JointVector::from_fn(6, |j| z[6 * (i - 1) + j])
             }
         };
-        let points: Vec<(Vector6<f64>, Vector6<f64>)> = (0..m)
+        let points: Vec<(JointVector, JointVector)> = (0..m)
             .map(|i| match (i, limits.linearisation) {
                 (0, _) | (_, TorqueLinearisation::HeldState) => (q, reference[0].qd - e_dot),
                 (_, TorqueLinearisation::PredictedTrajectory) => {
                     let u_i = u_prev
-                        + (0..=i).fold(Vector6::zeros(), |s, l| {
-                            s + Vector6::from_fn(|j, _| shifted[6 * l + j])
+                        + (0..=i).fold(JointVector::zeros(6), |s, l| {
+                            s + JointVector::from_fn(6, |j| shifted[6 * l + j])
                         });
                     let ed = (e_at(i + 1) - e_at(i)) / H - u_i * (0.5 * H);
                     (reference[i].q - e_at(i), reference[i].qd - ed)
@@ -901,7 +901,7 @@ mod tests {
         let mut expected = Vec::new();
         let mut lower = Vec::new();
         for i in 0..m {
-            u += Vector6::from_fn(|j, _| theta[6 * i + j]);
+            u += JointVector::from_fn(6, |j| theta[6 * i + j]);
             let (qi, qdi) = points[i];
             let (mi, ni) = model.inertia_and_nonlinear(&qi, &qdi, &reference[i].qd);
             let tau = mi * (reference[i].qdd - u) + ni;
@@ -1026,10 +1026,10 @@ mod tests {
                 &model,
                 &input,
                 &random6(&mut rng, 1.0),
-                &Vector6::zeros(),
+                &JointVector::zeros(6),
                 None,
             );
-            tc.write_rows(&[0.0; 6]);
+            tc.write_rows(&JointVector::from([0.0; 6]));
             let rows = tc.dynamic_row_block();
             for c in 0..rows.ncols() {
                 for r in 0..rows.nrows() {
@@ -1059,20 +1059,20 @@ mod tests {
         let mut limits = TorqueLimits::puma560();
         limits.linearisation = TorqueLinearisation::HeldState;
         let mut tc = TorqueConstraints::new(&base, &limits, &model, &[50.0; 6], H).unwrap();
-        let q = Vector6::new(0.1, 0.4, -0.6, 0.2, 0.5, -0.3);
-        let qd = Vector6::new(0.5, -0.2, 0.3, 0.0, 0.1, 0.2);
+        let q = JointVector::from([0.1, 0.4, -0.6, 0.2, 0.5, -0.3]);
+        let qd = JointVector::from([0.5, -0.2, 0.3, 0.0, 0.1, 0.2]);
         // Feasible: a gentle reference needs no correction, exactly.
         let gentle = [RefPoint {
             q,
             qd,
-            qdd: Vector6::from_element(0.5),
+            qdd: JointVector::repeat(6, 0.5),
         }];
         let input = TorqueInput {
             q: &q,
             reference: &gentle,
         };
-        tc.linearise(&model, &input, &Vector6::zeros(), &Vector6::zeros(), None);
-        tc.write_rows(&[0.0; 6]);
+        tc.linearise(&model, &input, &JointVector::zeros(6), &JointVector::zeros(6), None);
+        tc.write_rows(&JointVector::from([0.0; 6]));
         assert!(tc
             .feasibility_corrections()
             .iter()
@@ -1088,21 +1088,21 @@ mod tests {
             .map(|i| RefPoint {
                 q,
                 qd,
-                qdd: Vector6::new(100.0 * i as f64, 1.0, 0.0, -150.0 * i as f64, 0.0, 2.0),
+                qdd: JointVector::from([100.0 * i as f64, 1.0, 0.0, -150.0 * i as f64, 0.0, 2.0]),
             })
             .collect();
         let input = TorqueInput {
             q: &q,
             reference: &steep,
         };
-        tc.linearise(&model, &input, &Vector6::zeros(), &Vector6::zeros(), None);
-        tc.write_rows(&[0.0; 6]);
+        tc.linearise(&model, &input, &JointVector::zeros(6), &JointVector::zeros(6), None);
+        tc.write_rows(&JointVector::from([0.0; 6]));
         let (mq, nq) = model.inertia_and_nonlinear(&q, &qd, &qd);
         let f = tc.feasibility_corrections().to_vec();
         assert_eq!(f.len(), 3);
         for (i, fi) in f.iter().enumerate() {
             let tau = mq * steep[i].qdd + nq;
-            let excess = Vector6::from_fn(|j, _| {
+            let excess = JointVector::from_fn(6, |j| {
                 tau[j] - tau[j].clamp(limits.torque_min[j], limits.torque_max[j])
             });
             // M f = τ_ff − sat(τ_ff) (to the rounding of a 6 × 6 solve).
@@ -1117,13 +1117,13 @@ mod tests {
                 assert!(corrected[j] >= limits.torque_min[j] - 1e-9);
             }
         }
-        assert_eq!(f[0], Vector6::zeros());
+        assert_eq!(f[0], JointVector::zeros(6));
         assert!(f[2][0] > 0.0 && f[2][3] < 0.0);
         // q_i −= 2 R (f_i − f_{i−1}), f_{−1} = 0 at the first sample.
         let mut q_lin = vec![0.0; tc.qp_data().n_var()];
         tc.shift_linear_term(&uwt, &mut q_lin);
         for i in 0..3 {
-            let prev = if i == 0 { Vector6::zeros() } else { f[i - 1] };
+            let prev = if i == 0 { JointVector::zeros(6) } else { f[i - 1] };
             for j in 0..6 {
                 let want = -2.0 * uwt[j] * (f[i][j] - prev[j]);
                 assert_eq!(q_lin[6 * i + j], want, "move {i} joint {j}");
@@ -1144,7 +1144,7 @@ mod tests {
     fn unusable_torque_limits_are_clear_errors() {
         let base = TorqueLimits::puma560();
         assert!(base.validate().is_ok());
-        assert_eq!(base.torque_max, PUMA560_MAX_TORQUE);
+        assert_eq!(base.torque_max, JointVector::from(PUMA560_MAX_TORQUE));
         assert_eq!(base.torque_min[1], -186.4);
         let mut cases = Vec::new();
         let mut l = base.clone();

@@ -390,6 +390,7 @@ pub fn write_scenarios_csv<W: std::io::Write>(out: W, runs: &[ScenarioRun]) -> c
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::config::CoulombLaw;
 
@@ -415,10 +416,10 @@ noise = { position_std = [1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5] }
         assert_eq!(nominal, base);
         let c = set.scenarios[1].apply(&base).unwrap();
         assert_eq!(c.plant.coulomb, CoulombLaw::Tanh);
-        assert_eq!(c.plant.coulomb_scale.values(), [1.3; 6]);
+        assert_eq!(c.plant.coulomb_scale.values(6), JointVector::from([1.3; 6]));
         assert_eq!(c.plant.payload_mass, 2.0);
         assert_eq!(c.plant.input_delay, 0.002, "unnamed plant fields stay");
-        assert_eq!(c.noise.position_std, [1e-5; 6]);
+        assert_eq!(c.noise.position_std, JointVector::from([1e-5; 6]));
         assert_eq!(c.mpc.p, 77, "the controller is the run's");
     }
 

@@ -936,11 +936,11 @@ mod tests {
             let e = (x - 2.0).powi(2) + (y - 1.0).powi(2) + 0.1;
             Ok(PointMetrics {
                 summary: Summary {
-                    rms_error: [e / 6.0; 6],
-                    max_abs_error: [e; 6],
-                    iae: [x; 6],
-                    max_abs_u: [y; 6],
-                    max_abs_tau: [x + y; 6],
+                    rms_error: JointVector::from([e / 6.0; 6]),
+                    max_abs_error: JointVector::from([e; 6]),
+                    iae: JointVector::from([x; 6]),
+                    max_abs_u: JointVector::from([y; 6]),
+                    max_abs_tau: JointVector::from([x + y; 6]),
                     ..Summary::default()
                 },
                 diverged: false,

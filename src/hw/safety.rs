@@ -340,11 +340,11 @@ mod tests {
 
     fn limits() -> SafetyLimits {
         SafetyLimits {
-            joint_limits: [(-1.0, 1.0); 6],
+            joint_limits: vec![(-1.0, 1.0); 6],
             joint_limit_margin: 0.05,
-            velocity_limit: [3.0; 6],
-            torque_limit: [97.6, 186.4, 89.4, 24.2, 20.1, 21.3],
-            tracking_error_limit: [0.2; 6],
+            velocity_limit: JointVector::from([3.0; 6]),
+            torque_limit: JointVector::from([97.6, 186.4, 89.4, 24.2, 20.1, 21.3]),
+            tracking_error_limit: JointVector::from([0.2; 6]),
             state_timeout_periods: 5,
             not_enabled_periods: 3,
             deadline_budget: 0.8,

@@ -205,6 +205,7 @@ pub fn write_summary_files(
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::config::Config;
     use crate::qp::QpStatus;
@@ -213,17 +214,17 @@ mod tests {
     fn record() -> RunRecord {
         RunRecord {
             h: 0.01,
-            bounds: RecordBounds::none(),
-            u_initial: [0.0; 6],
+            bounds: RecordBounds::none(6),
+            u_initial: JointVector::from([0.0; 6]),
             diverged_at: None,
             samples: (0..3)
                 .map(|k| SampleRecord {
                     t: k as f64 * 0.01,
-                    q_ref: [0.1 + 0.2; 6],
-                    q: [1.0 / 3.0; 6],
-                    e: [-1e-300; 6],
-                    u: [k as f64; 6],
-                    tau: [-0.0; 6],
+                    q_ref: JointVector::from([0.1 + 0.2; 6]),
+                    q: JointVector::from([1.0 / 3.0; 6]),
+                    e: JointVector::from([-1e-300; 6]),
+                    u: JointVector::from([k as f64; 6]),
+                    tau: JointVector::from([-0.0; 6]),
                     qp_us: 12.5,
                     qp_iters: 3,
                     qp_active: 1,

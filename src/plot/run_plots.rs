@@ -215,21 +215,22 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord) -> Result<(), PlotError> 
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::sim::record::{RecordBounds, SampleRecord};
 
     fn synthetic() -> RunRecord {
         RunRecord {
             h: 0.01,
-            bounds: RecordBounds::none(),
-            u_initial: [0.0; 6],
+            bounds: RecordBounds::none(6),
+            u_initial: JointVector::from([0.0; 6]),
             diverged_at: None,
             samples: (0..500)
                 .map(|k| {
                     let t = k as f64 * 0.01;
                     let mut s = SampleRecord {
                         t,
-                        ..Default::default()
+                        ..SampleRecord::zeros(6)
                     };
                     for j in 0..6 {
                         s.q_ref[j] = (t + j as f64).sin();

@@ -116,10 +116,11 @@ fn segment(omega: f64, q0: &JointVector, v0: &JointVector, r: &JointVector, s: f
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
 
-    fn v(x: f64) -> Vector6<f64> {
-        Vector6::from_element(x)
+    fn v(x: f64) -> JointVector {
+        JointVector::repeat(6, x)
     }
 
     #[test]
@@ -131,7 +132,7 @@ mod tests {
             vec![
                 v(0.0),
                 v(0.5),
-                Vector6::new(-0.3, 0.2, 0.1, 0.0, 1.0, -1.0),
+                JointVector::from([-0.3, 0.2, 0.1, 0.0, 1.0, -1.0]),
                 v(0.1),
             ],
             tau,
@@ -194,13 +195,13 @@ mod tests {
 
     #[test]
     fn the_first_row_is_the_start_pose_at_rest() {
-        let q0 = Vector6::new(0.1, 0.2, 0.3, 0.4, 0.5, 0.6);
+        let q0 = JointVector::from([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
         let f = SetpointFilter::new(vec![0.0, 2.0], vec![q0, v(0.0)], 0.2);
         for t in [-1.0, 0.0, 1.0, 1.999] {
             let p = f.eval(t);
             assert_eq!(p.q, q0);
-            assert_eq!(p.qd, Vector6::zeros());
-            assert_eq!(p.qdd, Vector6::zeros());
+            assert_eq!(p.qd, JointVector::zeros(6));
+            assert_eq!(p.qdd, JointVector::zeros(6));
         }
     }
 }

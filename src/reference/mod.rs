@@ -469,10 +469,11 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
 
     fn limits() -> JointLimits {
-        (Vector6::from_element(-2.0), Vector6::from_element(2.0))
+        (JointVector::repeat(6, -2.0), JointVector::repeat(6, 2.0))
     }
 
     fn read(text: &str) -> Result<Reference, ReferenceError> {
@@ -486,7 +487,7 @@ mod tests {
         let r = read(GOOD).unwrap();
         assert_eq!(r.form(), ReferenceForm::Setpoints);
         assert_eq!(r.end_time(), 1.0);
-        assert_eq!(r.start(), Vector6::zeros());
+        assert_eq!(r.start(), JointVector::zeros(6));
         let late = r.eval(10.0);
         assert!((late.q[0] - 0.5).abs() < 1e-12);
         let mid = r.eval(1.1);
@@ -496,9 +497,9 @@ mod tests {
     #[test]
     fn columns_are_found_by_name_in_any_order_extra_columns_ignored() {
         let text = "note,q6,q5,q4,q3,q2,q1,t\na,6,5,4,3,2,1,0\nb,0,0,0,0,0,0,2\n";
-        let lim = (Vector6::from_element(-10.0), Vector6::from_element(10.0));
+        let lim = (JointVector::repeat(6, -10.0), JointVector::repeat(6, 10.0));
         let r = Reference::from_csv_text(text, "r.csv", &lim, &ReferenceConfig::default()).unwrap();
-        assert_eq!(r.start(), Vector6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0));
+        assert_eq!(r.start(), JointVector::from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
     }
 
     #[test]
@@ -604,7 +605,7 @@ mod tests {
         assert_eq!(s.preview(297, 5).len(), 2);
         assert_eq!(s.at(10_000), s.at(299));
         assert!(s.check_limits(&limits(), "r.csv").is_ok());
-        let tight = (Vector6::from_element(-0.1), Vector6::from_element(0.4));
+        let tight = (JointVector::repeat(6, -0.1), JointVector::repeat(6, 0.4));
         let e = s.check_limits(&tight, "r.csv").unwrap_err().to_string();
         assert!(e.contains("joint 1 leaves its limits"), "{e}");
     }

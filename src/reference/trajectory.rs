@@ -86,6 +86,7 @@ impl TrajectoryTable {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
 
     /// q(t) = c0 + c1 t + c2 t² + c3 t³ per joint.
@@ -102,7 +103,7 @@ mod tests {
         let points = times
             .iter()
             .map(|&t| {
-                let mut p = RefPoint::default();
+                let mut p = RefPoint::zeros(6);
                 for j in 0..6 {
                     let (q, qd, qdd) = cubic(t, j);
                     p.q[j] = q;
@@ -148,7 +149,7 @@ mod tests {
         let tab = table(&[0.0, 1.0], Interpolation::Cubic);
         let p = tab.eval(3.0);
         assert_eq!(p.q[2], cubic(1.0, 2).0);
-        assert_eq!(p.qd, Vector6::zeros());
-        assert_eq!(p.qdd, Vector6::zeros());
+        assert_eq!(p.qd, JointVector::zeros(6));
+        assert_eq!(p.qdd, JointVector::zeros(6));
     }
 }

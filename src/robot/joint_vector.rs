@@ -403,6 +403,34 @@ impl From<Matrix6<f64>> for JointMatrix {
     }
 }
 
+impl Mul<JointVector> for JointMatrix {
+    type Output = JointVector;
+    fn mul(self, v: JointVector) -> JointVector {
+        self.mul_vec(&v)
+    }
+}
+
+impl Mul<&JointVector> for &JointMatrix {
+    type Output = JointVector;
+    fn mul(self, v: &JointVector) -> JointVector {
+        self.mul_vec(v)
+    }
+}
+
+impl Mul<JointVector> for &JointMatrix {
+    type Output = JointVector;
+    fn mul(self, v: JointVector) -> JointVector {
+        self.mul_vec(&v)
+    }
+}
+
+impl Mul<&JointVector> for JointMatrix {
+    type Output = JointVector;
+    fn mul(self, v: &JointVector) -> JointVector {
+        self.mul_vec(v)
+    }
+}
+
 impl std::ops::Index<(usize, usize)> for JointMatrix {
     type Output = f64;
     #[inline]

@@ -179,12 +179,13 @@ pub fn static_levels(levels: (f64, f64), stiction_ratio: f64) -> (f64, f64) {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::robot::QZ;
 
     fn lugre() -> LuGre {
         let arm = crate::robot::Arm::puma560();
-        LuGre::scaled(&arm, &Vector6::from(QZ), 1e-4, 0.5, 1.5, 0.01)
+        LuGre::scaled(&arm, &JointVector::from(QZ), 1e-4, 0.5, 1.5, 0.01)
     }
 
     #[test]
@@ -234,7 +235,7 @@ mod tests {
         // ratio σ1 / (2√(σ0 M_jj)) is the one asked for.
         let arm = crate::robot::Arm::puma560();
         let l = lugre();
-        let m = arm.inertia(&Vector6::from(QZ), true);
+        let m = arm.inertia(&JointVector::from(QZ), true);
         for j in 0..6 {
             let (p, n) = arm.joint_coulomb(j);
             assert!((l.sigma0[j] * 1e-4 - 0.5 * (p - n)).abs() < 1e-9);

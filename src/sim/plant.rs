@@ -605,17 +605,18 @@ impl JointSensor {
 
 #[cfg(test)]
 mod tests {
+    use crate::robot::JointVector;
     use super::*;
     use crate::robot::{CoulombModel, QZ};
 
     #[test]
     fn holding_gravity_keeps_the_arm_still() {
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        let q0 = JointVector::from([0.1, 0.5, -0.7, 0.2, 0.3, 0.0]);
         let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         let g = arm.gravity_load(&q0);
         for _ in 0..100 {
-            plant.advance(&g, &Vector6::zeros(), 0.01);
+            plant.advance(&g, &JointVector::zeros(6), 0.01);
         }
         assert!((plant.state().q - q0).amax() < 1e-12);
         assert!(plant.state().qd.amax() < 1e-12);
@@ -625,17 +626,17 @@ mod tests {
     fn a_disturbance_acts_against_the_motors() {
         // τ = g + τ_d: the disturbance cancels the extra torque exactly.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
-        let td = Vector6::new(5.0, -3.0, 2.0, 0.5, -0.5, 0.2);
+        let q0 = JointVector::from(QZ);
+        let td = JointVector::from([5.0, -3.0, 2.0, 0.5, -0.5, 0.2]);
         let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         plant.advance(&(arm.gravity_load(&q0) + td), &td, 0.5);
         assert!((plant.state().q - q0).amax() < 1e-12);
         let d = Disturbance::new(&DisturbanceConfig {
             kind: DisturbanceKind::Step,
-            torque: td.into(),
+            torque: td,
             start: 1.0,
-        });
-        assert_eq!(d.at(0.99), Vector6::zeros());
+        }, 6);
+        assert_eq!(d.at(0.99), JointVector::zeros(6));
         assert_eq!(d.at(1.0), td);
     }
 
@@ -645,8 +646,8 @@ mod tests {
         // against 0.1 ms: RK4 with error ∝ step⁴ agrees to well under a
         // microradian, which justifies the default plant step.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
-        let tau = arm.gravity_load(&q0) + Vector6::new(20.0, 30.0, 10.0, 2.0, 2.0, 1.0);
+        let q0 = JointVector::from(QZ);
+        let tau = arm.gravity_load(&q0) + JointVector::from([20.0, 30.0, 10.0, 2.0, 2.0, 1.0]);
         let mut fine = Plant::new(
             arm.clone(),
             Friction::Viscous,
@@ -662,8 +663,8 @@ mod tests {
             q0,
         );
         for _ in 0..100 {
-            fine.advance(&tau, &Vector6::zeros(), 0.01);
-            coarse.advance(&tau, &Vector6::zeros(), 0.01);
+            fine.advance(&tau, &JointVector::zeros(6), 0.01);
+            coarse.advance(&tau, &JointVector::zeros(6), 0.01);
         }
         let d = (fine.state().q - coarse.state().q).amax();
         assert!(d < 1e-6, "{d}");
@@ -672,9 +673,9 @@ mod tests {
 
     #[test]
     fn saturation_clips_and_flags_each_joint() {
-        let lim = Vector6::from_element(10.0);
-        let (t, m) = saturate(&Vector6::new(11.0, -12.0, 3.0, 10.0, -10.0, 0.0), &lim);
-        assert_eq!(t, Vector6::new(10.0, -10.0, 3.0, 10.0, -10.0, 0.0));
+        let lim = JointVector::repeat(6, 10.0);
+        let (t, m) = saturate(&JointVector::from([11.0, -12.0, 3.0, 10.0, -10.0, 0.0]), &lim);
+        assert_eq!(t, JointVector::from([10.0, -10.0, 3.0, 10.0, -10.0, 0.0]));
         assert_eq!(m, 0b11);
     }
 
@@ -682,10 +683,10 @@ mod tests {
     fn sensors_are_seeded_and_quantised() {
         let c = NoiseConfig {
             seed: 42,
-            position_std: [1e-3; 6],
-            encoder_resolution: [1e-4; 6],
+            position_std: JointVector::from([1e-3; 6]),
+            encoder_resolution: JointVector::from([1e-4; 6]),
         };
-        let q = Vector6::from_element(0.3);
+        let q = JointVector::repeat(6, 0.3);
         let mut a = JointSensor::new(&c);
         let mut b = JointSensor::new(&c);
         let ya: Vec<_> = (0..100).map(|_| a.measure(&q)).collect();
@@ -715,7 +716,7 @@ mod tests {
 
     fn laws() -> Vec<(&'static str, PlantFriction)> {
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         vec![
             ("ramp", CoulombModel::DEFAULT.into()),
             (
@@ -800,7 +801,7 @@ mod tests {
         // 1.5·|G|Tc⁺ on joint 2, nothing else: held for 1 s exactly, then
         // released in the direction of the push.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        let q0 = JointVector::from([0.1, 0.5, -0.7, 0.2, 0.3, 0.0]);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
         };
@@ -812,12 +813,12 @@ mod tests {
         };
         let mut held = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
         for _ in 0..100 {
-            held.advance(&push(0.9), &Vector6::zeros(), 0.01);
+            held.advance(&push(0.9), &JointVector::zeros(6), 0.01);
         }
         assert!((held.state().q - q0).amax() < 1e-12);
-        assert_eq!(held.state().qd, Vector6::zeros());
+        assert_eq!(held.state().qd, JointVector::zeros(6));
         let mut freed = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
-        freed.advance(&push(1.1), &Vector6::zeros(), 0.1);
+        freed.advance(&push(1.1), &JointVector::zeros(6), 0.1);
         assert!(freed.state().q[1] - q0[1] > 1e-5, "joint 2 moved forward");
         assert!(freed.state().qd[1] > 0.0);
     }
@@ -828,7 +829,7 @@ mod tests {
         // brakes it; at the located reversal it sticks (|G|Tc < Fs) and stays
         // stopped, its rate exactly 0, with no chatter afterwards.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
         };
@@ -837,13 +838,13 @@ mod tests {
         let g = arm.gravity_load(&q0);
         let mut stopped_at = None;
         for k in 0..200 {
-            plant.advance(&g, &Vector6::zeros(), 0.01);
+            plant.advance(&g, &JointVector::zeros(6), 0.01);
             if stopped_at.is_none() && plant.state().qd.amax() == 0.0 {
                 stopped_at = Some((k, plant.state().q));
             }
         }
         let (_, q_stop) = stopped_at.expect("the joint stopped");
-        assert_eq!(plant.state().qd, Vector6::zeros());
+        assert_eq!(plant.state().qd, JointVector::zeros(6));
         assert_eq!(plant.state().q, q_stop, "no creep after sticking");
     }
 
@@ -853,7 +854,7 @@ mod tests {
         // rounding level for 2 s under each law (a law that chatters or
         // creeps at rest would show up here).
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        let q0 = JointVector::from([0.1, 0.5, -0.7, 0.2, 0.3, 0.0]);
         for (name, law) in laws() {
             for h in [0.01, 0.001] {
                 let law = match law {
@@ -865,7 +866,7 @@ mod tests {
                 let mut plant = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
                 let g = arm.gravity_load(&q0);
                 for _ in 0..(2.0 / h) as usize {
-                    plant.advance(&g, &Vector6::zeros(), h);
+                    plant.advance(&g, &JointVector::zeros(6), h);
                 }
                 let qd = plant.state().qd;
                 let energy = 0.5 * qd.dot(&(arm.inertia(&plant.state().q, true) * qd));
@@ -882,7 +883,7 @@ mod tests {
         // is the Stribeck curve at the joint's rate (1 % allows the
         // relaxation still going on as the rate grows).
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let l = LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01);
         let mut plant = Plant::new(
             arm.clone(),
@@ -894,7 +895,7 @@ mod tests {
         let mut tau = arm.gravity_load(&q0);
         tau[0] += 3.0 * arm.joint_coulomb(0).0;
         for _ in 0..50 {
-            plant.advance(&tau, &Vector6::zeros(), 0.01);
+            plant.advance(&tau, &JointVector::zeros(6), 0.01);
         }
         let v = plant.state().qd[0];
         assert!(v > 0.1, "sliding: {v}");
@@ -909,13 +910,13 @@ mod tests {
         // for 3 ms, then the new one: the same as an undelayed plant driven
         // by the two torques over 3 ms and 7 ms (rounding: 1e-12 rad).
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let g = arm.gravity_load(&q0);
-        let kick = g + Vector6::new(20.0, 0.0, 5.0, 0.0, 0.0, 1.0);
+        let kick = g + JointVector::from([20.0, 0.0, 5.0, 0.0, 0.0, 1.0]);
         let mut delayed = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
             .with_input_delay(0.003, 0.01);
         let mut split = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
-        let z = Vector6::zeros();
+        let z = JointVector::zeros(6);
         delayed.advance(&kick, &z, 0.01);
         delayed.advance(&g, &z, 0.01);
         split.advance(&g, &z, 0.003);
@@ -936,7 +937,7 @@ mod tests {
     #[test]
     fn torque_noise_is_seeded_and_of_its_size() {
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let make = |seed| {
             Plant::new(
                 arm.clone(),
@@ -945,14 +946,14 @@ mod tests {
                 1e-3,
                 q0,
             )
-            .with_torque_noise([0.5; 6], seed)
+            .with_torque_noise(&[0.5; 6], seed)
         };
         let g = arm.gravity_load(&q0);
         let (mut a, mut b, mut c) = (make(1), make(1), make(2));
         for _ in 0..10 {
-            a.advance(&g, &Vector6::zeros(), 0.01);
-            b.advance(&g, &Vector6::zeros(), 0.01);
-            c.advance(&g, &Vector6::zeros(), 0.01);
+            a.advance(&g, &JointVector::zeros(6), 0.01);
+            b.advance(&g, &JointVector::zeros(6), 0.01);
+            c.advance(&g, &JointVector::zeros(6), 0.01);
         }
         assert_eq!(a.state(), b.state());
         assert_ne!(a.state(), c.state());
@@ -964,7 +965,7 @@ mod tests {
             1e-3,
             q0,
         )
-        .with_torque_noise([0.0; 6], 1);
+        .with_torque_noise(&[0.0; 6], 1);
         assert!(quiet.torque_noise.is_none());
     }
 }

@@ -47,6 +47,21 @@ pub struct SampleRecord {
     pub torque_active: u32,
 }
 
+impl SampleRecord {
+    /// A sample at t = 0 with every joint value 0, for n joints.
+    pub fn zeros(n: usize) -> Self {
+        let z = JointVector::zeros(n);
+        SampleRecord {
+            q_ref: z,
+            q: z,
+            e: z,
+            u: z,
+            tau: z,
+            ..SampleRecord::default()
+        }
+    }
+}
+
 /// The hard bounds a run's record is checked against (per joint; ±inf when
 /// absent).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -506,13 +521,13 @@ mod tests {
         RunRecord {
             h: 0.01,
             bounds: RecordBounds {
-                u_min: [-1.0; 6],
-                u_max: [1.0; 6],
-                du_max: [0.5; 6],
-                z_min: [f64::NEG_INFINITY; 6],
-                z_max: [f64::INFINITY; 6],
+                u_min: JointVector::from([-1.0; 6]),
+                u_max: JointVector::from([1.0; 6]),
+                du_max: JointVector::from([0.5; 6]),
+                z_min: JointVector::from([f64::NEG_INFINITY; 6]),
+                z_max: JointVector::from([f64::INFINITY; 6]),
             },
-            u_initial: [0.0; 6],
+            u_initial: JointVector::from([0.0; 6]),
             diverged_at: None,
             samples: errors
                 .iter()
@@ -520,9 +535,9 @@ mod tests {
                 .enumerate()
                 .map(|(k, (&e, &u))| SampleRecord {
                     t: k as f64 * 0.01,
-                    e: [e; 6],
-                    u: [u; 6],
-                    tau: [-2.0 * u; 6],
+                    e: JointVector::from([e; 6]),
+                    u: JointVector::from([u; 6]),
+                    tau: JointVector::from([-2.0 * u; 6]),
                     qp_status: Some(if k == 1 {
                         QpStatus::IterationLimit
                     } else {
@@ -611,8 +626,18 @@ mod tests {
         assert_eq!(a.summary(), summarise(&r));
         assert_eq!(a.samples(), 4);
         assert_eq!(a.saturated_samples(), 1);
-        let empty = SummaryAccumulator::new(0.01, RecordBounds::none(), [0.0; 6]);
-        assert_eq!(empty.summary(), Summary::default());
+        let empty = SummaryAccumulator::new(0.01, RecordBounds::none(6), JointVector::from([0.0; 6]));
+        // No sample: every metric 0, still one per joint.
+        let z = JointVector::zeros(6);
+        let want = Summary {
+            rms_error: z,
+            max_abs_error: z,
+            iae: z,
+            max_abs_u: z,
+            max_abs_tau: z,
+            ..Summary::default()
+        };
+        assert_eq!(empty.summary(), want);
     }
 
     #[test]
@@ -621,12 +646,12 @@ mod tests {
             t: k as f64 * 0.001,
             ..Default::default()
         };
-        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(), 8);
+        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(6), 8);
         (0..8).for_each(|k| d.add(&sample(k)));
         let whole = d.finish(None);
         assert_eq!(whole.samples, (0..8).map(sample).collect::<Vec<_>>());
         // 1001 samples into 8: stride 128 (0, 128, …, 896), then the last.
-        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(), 8);
+        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(6), 8);
         (0..1001).for_each(|k| d.add(&sample(k)));
         let r = d.finish(Some(1.0));
         let ks: Vec<usize> = r
