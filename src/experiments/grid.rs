@@ -232,6 +232,17 @@ pub struct GridPoint {
 }
 
 impl Grid {
+    /// The number of joints of the base configuration's arm (6 when the
+    /// base does not name a loadable arm: its points then fail with that
+    /// error themselves).
+    pub fn joints(&self) -> usize {
+        toml::to_string(&self.base)
+            .ok()
+            .and_then(|text| crate::config::parse(&text, "grid").ok())
+            .and_then(|c| crate::config::robot(&c, "grid").ok())
+            .map_or(6, |arm| arm.dof())
+    }
+
     /// Reads a grid file; a `base` path is resolved relative to the file.
     pub fn from_file(path: &Path) -> Result<Grid, GridError> {
         let text = std::fs::read_to_string(path).map_err(|source| GridError::Io {

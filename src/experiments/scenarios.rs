@@ -330,11 +330,11 @@ pub fn run_scenarios(
         .collect()
 }
 
-/// The columns of `scenarios.csv`.
-pub fn scenarios_csv_header() -> Vec<String> {
+/// The columns of `scenarios.csv` for an arm of `n` joints.
+pub fn scenarios_csv_header(n: usize) -> Vec<String> {
     let mut h = vec!["scenario".to_string(), "diverged".to_string()];
     for (g, _) in Summary::default().per_joint() {
-        h.extend((1..=6).map(|j| format!("{g}{j}")));
+        h.extend((1..=n).map(|j| format!("{g}{j}")));
     }
     for c in [
         "worst_rms_error",
@@ -363,7 +363,8 @@ pub const TIMING_COLUMNS: [&str; 4] = [
 /// Writes `scenarios.csv` (floats in shortest round-trip form).
 pub fn write_scenarios_csv<W: std::io::Write>(out: W, runs: &[ScenarioRun]) -> csv::Result<()> {
     let mut w = csv::Writer::from_writer(out);
-    w.write_record(scenarios_csv_header())?;
+    let n = runs.first().map_or(6, |r| r.summary.rms_error.len());
+    w.write_record(scenarios_csv_header(n))?;
     for r in runs {
         let s = &r.summary;
         let mut row = vec![r.name.clone(), r.record.diverged_at.is_some().to_string()];

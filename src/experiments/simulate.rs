@@ -123,7 +123,7 @@ fn stream_run(
     let c = config.config();
     let file = std::fs::File::create(dir.join("trajectory.csv")).map_err(|e| output(&e))?;
     let mut sinks = Streamed {
-        csv: TrajectoryCsv::new(file).map_err(|e| output(&e))?,
+        csv: TrajectoryCsv::new(file, c.constraints.u_min.len()).map_err(|e| output(&e))?,
         summary: SummaryAccumulator::new(
             c.run.h,
             record_bounds(c),
@@ -429,7 +429,7 @@ pub fn summary_table(outcome: &SimulateOutcome) -> String {
     let s = &outcome.summary;
     let mut out = String::new();
     out.push_str("joint   rms error [rad]   max |error| [rad]\n");
-    for j in 0..6 {
+    for j in 0..s.rms_error.len() {
         out.push_str(&format!(
             "{:>5}   {:>15.3e}   {:>17.3e}\n",
             j + 1,

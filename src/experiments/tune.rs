@@ -316,12 +316,14 @@ const TAIL_COLUMNS: [&str; 9] = [
     "objective",
 ];
 
-/// The header of `results.csv` for a grid.
+/// The header of `results.csv` for a grid (per-joint columns for its
+/// base configuration's arm, [`Grid::joints`]).
 pub fn results_header(grid: &Grid) -> Vec<String> {
     let mut h = vec!["index".to_string(), "key".to_string()];
     h.extend(grid.axes.iter().map(|a| a.field.clone()));
+    let n = grid.joints();
     for (g, _) in Summary::default().per_joint() {
-        h.extend((1..=6).map(|j| format!("{g}{j}")));
+        h.extend((1..=n).map(|j| format!("{g}{j}")));
     }
     h.extend(TAIL_COLUMNS.iter().map(|s| s.to_string()));
     if let Some(set) = &grid.scenarios {

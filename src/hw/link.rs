@@ -91,6 +91,14 @@ pub enum LinkError {
         /// Why the robot may not have answered, if the counters tell.
         hint: String,
     },
+    /// The chosen protocol version cannot carry the arm's joints.
+    #[error("--protocol {version} carries six joints; the arm has {joints}: use v2")]
+    Protocol {
+        /// The version asked for.
+        version: super::protocol::Version,
+        /// The arm's n.
+        joints: usize,
+    },
     /// The session has already ended.
     #[error("the robot session has ended")]
     SessionEnded,

@@ -68,10 +68,7 @@ impl UdpRobot {
     /// interfaces; the port is chosen by the system.
     pub fn open(url: &str, joints: usize, version: Version) -> Result<UdpRobot, LinkError> {
         if !version.carries(joints) {
-            return Err(LinkError::BadAddress {
-                url: url.to_string(),
-                reason: format!("protocol {version} cannot carry {joints} joints (v1 is six-joint only; use v2)"),
-            });
+            return Err(LinkError::Protocol { version, joints });
         }
         let robot = parse_robot_url(url)?;
         let local: IpAddr = if robot.ip().is_loopback() {

@@ -12,11 +12,11 @@ use std::path::Path;
 use crate::config::EffectiveConfig;
 use crate::sim::record::{RunRecord, SampleRecord, SampleSink, Summary};
 
-/// The column names of `trajectory.csv`, in order.
-pub fn trajectory_columns() -> Vec<String> {
+/// The column names of `trajectory.csv` of an arm of `n` joints, in order.
+pub fn trajectory_columns(n: usize) -> Vec<String> {
     let mut c = vec!["t".to_string()];
     for name in ["qref", "q", "e", "u", "tau"] {
-        c.extend((1..=6).map(|j| format!("{name}{j}")));
+        c.extend((1..=n).map(|j| format!("{name}{j}")));
     }
     c.extend(["qp_us", "qp_iters", "qp_active", "qp_status"].map(String::from));
     c
@@ -43,7 +43,7 @@ fn write_row<W: Write>(w: &mut W, s: &SampleRecord) -> std::io::Result<()> {
 /// Writes the per-sample record as CSV (columns [`trajectory_columns`];
 /// `qp_status` is `none` for outer loops without a QP).
 pub fn write_trajectory_csv<W: Write>(out: W, record: &RunRecord) -> std::io::Result<()> {
-    let mut w = TrajectoryCsv::new(out)?;
+    let mut w = TrajectoryCsv::new(out, record.bounds.joints())?;
     for s in &record.samples {
         w.push(s)?;
     }
@@ -60,10 +60,10 @@ pub struct TrajectoryCsv<W: Write> {
 }
 
 impl<W: Write> TrajectoryCsv<W> {
-    /// Starts the file: writes the header.
-    pub fn new(out: W) -> std::io::Result<Self> {
+    /// Starts the file of an arm of `n` joints: writes the header.
+    pub fn new(out: W, n: usize) -> std::io::Result<Self> {
         let mut out = std::io::BufWriter::with_capacity(1 << 16, out);
-        writeln!(out, "{}", trajectory_columns().join(","))?;
+        writeln!(out, "{}", trajectory_columns(n).join(","))?;
         Ok(TrajectoryCsv { out, rows: 0 })
     }
 
@@ -241,7 +241,7 @@ mod tests {
 
     #[test]
     fn trajectory_csv_has_the_contract_columns_and_round_trips() {
-        let cols = trajectory_columns();
+        let cols = trajectory_columns(6);
         assert_eq!(cols.len(), 1 + 5 * 6 + 4);
         assert_eq!(cols[1], "qref1");
         assert_eq!(cols[30], "tau6");

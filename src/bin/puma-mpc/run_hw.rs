@@ -89,7 +89,7 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
     let s = &outcome.summary;
     let mut out = std::io::stdout();
     let _ = writeln!(out, "joint   rms error [rad]   max |error| [rad]");
-    for j in 0..6 {
+    for j in 0..s.rms_error.len() {
         let _ = writeln!(
             out,
             "{:>5}   {:>15.3e}   {:>17.3e}",

@@ -21,7 +21,7 @@ pub struct ServeSimArgs {
     /// Period h [s]: one State per period.
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     period: f64,
-    /// Start pose: qz, qr, qs, qn or six comma-separated angles [rad].
+    /// Start pose: qz, qr, qs, qn (PUMA 560 poses) or one comma-separated angle per joint [rad].
     #[arg(long, default_value = "qz", allow_hyphen_values = true)]
     q0: String,
     /// Point mass at the flange [kg].
