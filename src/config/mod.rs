@@ -396,14 +396,22 @@ pub(crate) fn invalid(origin: &str, field: &str, reason: String) -> ConfigError 
     }
 }
 
+/// `c` with the URDF's limits applied and every per-joint field sized to
+/// its arm ([`apply_robot_limits`], [`fit_to_arm`]), as
+/// [`EffectiveConfig::new`] makes it: what the controller and plant are
+/// built from.
+pub fn fitted(c: &Config, origin: &str) -> Result<Config, ConfigError> {
+    let mut fitted = c.clone();
+    apply_robot_limits(&mut fitted, origin)?;
+    fit_to_arm(&mut fitted, origin)?;
+    Ok(fitted)
+}
+
 /// Checks every field's range (see the field docs in [`schema`]), with the
 /// per-joint fields sized to the configured arm as [`EffectiveConfig::new`]
 /// sizes them ([`fit_to_arm`]).
 pub fn validate(c: &Config, origin: &str) -> Result<(), ConfigError> {
-    let mut fitted = c.clone();
-    apply_robot_limits(&mut fitted, origin)?;
-    fit_to_arm(&mut fitted, origin)?;
-    validate_fitted(&fitted, origin)
+    validate_fitted(&fitted(c, origin)?, origin)
 }
 
 fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {

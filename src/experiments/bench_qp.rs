@@ -251,6 +251,7 @@ pub fn run_bench_qp(
     let config_origin = request.config.display().to_string();
     let mut base = load_config(&request.config, &request.reference)?;
     request.robot.apply(&mut base);
+    let base = config::fitted(&base, &config_origin)?;
     let reference = load_reference(&base)?;
     // Every case's configuration is checked before any work.
     for case in request.plan.cases() {

@@ -307,9 +307,22 @@ impl<const CAP: usize> serde::Serialize for BoundedVector<CAP> {
     }
 }
 
+/// A list of numbers, or one number (a one-entry vector: the configuration
+/// repeats it for every joint).
 impl<'de, const CAP: usize> serde::Deserialize<'de> for BoundedVector<CAP> {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let v = Vec::<f64>::deserialize(d)?;
+        #[derive(serde::Deserialize)]
+        #[serde(untagged)]
+        enum Given {
+            One(f64),
+            List(Vec<f64>),
+        }
+        let v = match Given::deserialize(d).map_err(|_| {
+            serde::de::Error::custom("expected a number or a list of numbers (one per joint)")
+        })? {
+            Given::One(x) => vec![x],
+            Given::List(v) => v,
+        };
         Self::try_from_slice(&v).ok_or_else(|| {
             serde::de::Error::custom(format!(
                 "{} values given, at most {CAP} (one per joint) are allowed",
@@ -498,6 +511,11 @@ mod tests {
         assert_eq!(back, a);
         let err = serde_json::from_str::<JointVector>(&format!("{:?}", [0.0; 13])).unwrap_err();
         assert!(err.to_string().contains("at most 12"), "{err}");
+        // One number is a one-entry vector (repeated per joint by the
+        // configuration); anything else is refused.
+        let one: JointVector = serde_json::from_str("2.5").unwrap();
+        assert_eq!(one.as_slice(), &[2.5]);
+        assert!(serde_json::from_str::<JointVector>("\"x\"").is_err());
     }
 
     #[test]

@@ -79,7 +79,7 @@ pub fn tail_change(run: &VariantRun) -> Option<f64> {
         .filter(|s| s.t >= last.t - SETTLE_WINDOW)
         .collect();
     Some(
-        (0..6)
+        (0..last.e.len())
             .map(|j| {
                 let (lo, hi) = tail
                     .iter()

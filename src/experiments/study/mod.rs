@@ -252,6 +252,8 @@ pub fn base_config(request: &StudyRequest) -> Result<(Config, String), StudyErro
     let mut c = config::load(&path)?;
     request.robot.apply(&mut c);
     config::validate(&c, &origin)?;
+    // Sized to the arm, so variants that edit a per-joint field edit n.
+    let c = config::fitted(&c, &origin)?;
     Ok((c, origin))
 }
 

@@ -34,10 +34,11 @@ fn estimator_name(e: EstimatorKind) -> &'static str {
 
 /// RMS over the samples of the torque change τ(k) − τ(k−1), per joint
 /// [N·m]: how much of the noise reaches the motors.
-pub fn torque_chatter(run: &VariantRun) -> [f64; 6] {
+pub fn torque_chatter(run: &VariantRun) -> JointVector {
     let s = &run.record.samples;
     let n = s.len().saturating_sub(1).max(1) as f64;
-    std::array::from_fn(|j| {
+    let joints = s.first().map_or(0, |x| x.tau.len());
+    JointVector::from_fn(joints, |j| {
         (s.windows(2)
             .map(|w| (w[1].tau[j] - w[0].tau[j]).powi(2))
             .sum::<f64>()

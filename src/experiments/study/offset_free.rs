@@ -8,6 +8,7 @@
 use super::{
     error_curve, joints_mrad, run_variants, Figure, StudyError, StudyResult, Table, VariantRun,
 };
+use crate::robot::JointVector;
 use crate::config::{Config, DisturbanceKind, OuterKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
 
@@ -22,15 +23,18 @@ const LOOPS: [OuterKind; 4] = [
 pub const STEADY_WINDOW: f64 = 0.5;
 
 /// Mean |e_j| over the last [`STEADY_WINDOW`] s of a run, per joint [rad].
-pub fn steady_state_error(run: &VariantRun) -> [f64; 6] {
+pub fn steady_state_error(run: &VariantRun) -> JointVector {
     let samples = &run.record.samples;
     let t_end = samples.last().map_or(0.0, |s| s.t);
     let tail: Vec<_> = samples
         .iter()
         .filter(|s| s.t >= t_end - STEADY_WINDOW)
         .collect();
-    let n = tail.len().max(1) as f64;
-    std::array::from_fn(|j| tail.iter().map(|s| s.e[j].abs()).sum::<f64>() / n)
+    let count = tail.len().max(1) as f64;
+    let joints = samples.first().map_or(0, |s| s.e.len());
+    JointVector::from_fn(joints, |j| {
+        tail.iter().map(|s| s.e[j].abs()).sum::<f64>() / count
+    })
 }
 
 /// Runs the study on `base` (which must have a disturbance).
@@ -77,7 +81,7 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
     // The two joints the disturbance moves most under PD.
     let pd = &runs[1];
     let sse = steady_state_error(pd);
-    let mut order: Vec<usize> = (0..6).collect();
+    let mut order: Vec<usize> = (0..sse.len()).collect();
     order.sort_by(|&a, &b| sse[b].total_cmp(&sse[a]));
     let panels = order[..2]
         .iter()

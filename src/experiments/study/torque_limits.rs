@@ -103,7 +103,7 @@ fn torque_stats(run: &VariantRun, lo: &[f64], hi: &[f64]) -> TorqueStats {
     let mut over = 0;
     for s in &run.record.samples {
         let mut exceeded = false;
-        for j in 0..6 {
+        for j in 0..s.tau.len() {
             let t = s.tau[j];
             let limit = if t >= 0.0 { hi[j] } else { -lo[j] };
             peak_ratio = peak_ratio.max(t.abs() / limit);
@@ -125,7 +125,7 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
                     .to_string(),
         });
     }
-    if (0..6).any(|j| t.torque_min[j] != -t.torque_max[j] || !t.torque_max[j].is_finite()) {
+    if (0..t.torque_max.len()).any(|j| t.torque_min[j] != -t.torque_max[j] || !t.torque_max[j].is_finite()) {
         return Err(StudyError::Unsuitable {
             origin: origin.to_string(),
             reason: "the torque limits must be finite and symmetric (torque_min = −torque_max): they are also the clipping limits of variant (b)".to_string(),
@@ -186,7 +186,7 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
         by_label("b-clipped"),
         by_label("c-torque-aware"),
     );
-    let mut excess: Vec<(usize, f64)> = (0..6)
+    let mut excess: Vec<(usize, f64)> = (0..ra.record.bounds.joints())
         .map(|j| {
             let peak = ra
                 .record
