@@ -179,7 +179,9 @@ pub fn parse_joint_vector(s: &str) -> Result<JointVector, String> {
     let mut values = Vec::with_capacity(parts.len());
     for p in &parts {
         let v: f64 = p.parse().map_err(|_| {
-            format!("`{p}` is not a number (expected one number, or one per joint, comma-separated)")
+            format!(
+                "`{p}` is not a number (expected one number, or one per joint, comma-separated)"
+            )
         })?;
         values.push(v);
     }
@@ -217,7 +219,10 @@ fn per_joint_fields(c: &mut Config) -> Vec<(&'static str, &mut JointVector)> {
         ("torque.torque_min", &mut c.torque.torque_min),
         ("safety.velocity_limit", &mut c.safety.velocity_limit),
         ("safety.torque_limit", &mut c.safety.torque_limit),
-        ("safety.tracking_error_limit", &mut c.safety.tracking_error_limit),
+        (
+            "safety.tracking_error_limit",
+            &mut c.safety.tracking_error_limit,
+        ),
     ]
 }
 
@@ -331,8 +336,15 @@ pub fn apply_robot_limits(c: &mut Config, origin: &str) -> Result<(), ConfigErro
     }
     let n = arm.dof();
     let limits = |of: &dyn Fn(usize) -> f64, default: &JointVector| {
-        let largest = (0..n).map(of).filter(|v| v.is_finite()).fold(f64::NAN, f64::max);
-        let fill = if largest.is_nan() { default.amax() } else { largest };
+        let largest = (0..n)
+            .map(of)
+            .filter(|v| v.is_finite())
+            .fold(f64::NAN, f64::max);
+        let fill = if largest.is_nan() {
+            default.amax()
+        } else {
+            largest
+        };
         JointVector::from_fn(n, |j| {
             let v = of(j);
             if v.is_finite() {
@@ -686,7 +698,10 @@ mod tests {
         assert_eq!(c.run.h, 0.01);
         assert_eq!(c.mpc.p, 150);
         assert_eq!(c.mpc.m, 6);
-        assert_eq!(c.mpc.uwt, JointVector::from([60.0, 60.0, 60.0, 65.0, 60.0, 60.0]));
+        assert_eq!(
+            c.mpc.uwt,
+            JointVector::from([60.0, 60.0, 60.0, 65.0, 60.0, 60.0])
+        );
         assert_eq!(c.mpc.ywt, JointVector::from([50.0; 6]));
         assert_eq!(c.controller.outer, OuterKind::Mpc);
         assert!(!c.saturation.enabled);
@@ -754,8 +769,14 @@ mod tests {
         c.constraints.z_max = JointVector::from([f64::INFINITY; 6]);
         let e = EffectiveConfig::new(c, 1.0, "t").unwrap();
         let back = parse(&e.to_toml(), "b").unwrap();
-        assert_eq!(back.constraints.z_max, JointVector::from([f64::INFINITY; 6]));
-        assert_eq!(back.constraints.z_min, JointVector::from([f64::NEG_INFINITY; 6]));
+        assert_eq!(
+            back.constraints.z_max,
+            JointVector::from([f64::INFINITY; 6])
+        );
+        assert_eq!(
+            back.constraints.z_min,
+            JointVector::from([f64::NEG_INFINITY; 6])
+        );
         assert_eq!(back.constraints.u_min, JointVector::from([-50.0; 6]));
         assert_eq!(back.constraints.slack_linear, None);
     }
@@ -852,7 +873,9 @@ mod tests {
         );
         assert_eq!(parse_joint_vector("1,2").unwrap().len(), 2);
         let thirteen = vec!["1"; 13].join(",");
-        assert!(parse_joint_vector(&thirteen).unwrap_err().contains("at most 12"));
+        assert!(parse_joint_vector(&thirteen)
+            .unwrap_err()
+            .contains("at most 12"));
         assert!(parse_joint_vector("1,x,3,4,5,6")
             .unwrap_err()
             .contains("`x`"));
@@ -895,7 +918,10 @@ mod tests {
         let paper = parse(include_str!("../../experiments/paper.toml"), "paper.toml").unwrap();
         assert_eq!(paper.run.h, 0.01);
         assert_eq!((paper.mpc.p, paper.mpc.m), (150, 6));
-        assert_eq!(paper.mpc.uwt, JointVector::from([60.0, 60.0, 60.0, 65.0, 60.0, 60.0]));
+        assert_eq!(
+            paper.mpc.uwt,
+            JointVector::from([60.0, 60.0, 60.0, 65.0, 60.0, 60.0])
+        );
         assert_eq!(paper.mpc.ywt, JointVector::from([50.0; 6]));
         assert_eq!(paper.controller.outer, OuterKind::Mpc);
         let fast = parse(include_str!("../../experiments/fast.toml"), "fast.toml").unwrap();

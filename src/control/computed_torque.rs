@@ -161,8 +161,8 @@ impl ComputedTorque {
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
     use crate::robot::{Rk4Integrator, QN};
 
     fn state(seed: u64) -> (JointVector, JointVector, JointVector, JointVector) {

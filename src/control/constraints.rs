@@ -45,9 +45,9 @@ use faer::Mat;
 use super::error::MpcError;
 use super::joint_search::{CallExtremes, JointSearches, PredictedErrorSearch};
 use super::model::AugState;
-use crate::robot::{JointVector, MAX_JOINTS};
 use super::prediction::CondensedPrediction;
 use crate::qp::{ConstraintRhs, QpData, RowGroup};
+use crate::robot::{JointVector, MAX_JOINTS};
 
 /// Bounds of the outer loop, constant over the horizon, per joint. An
 /// infinite bound (`±f64::INFINITY`) is absent and emits no rows.
@@ -357,9 +357,8 @@ impl MpcConstraints {
             }
             OutputConstraints::Hard => None,
         };
-        let finite_joints = |b: &JointVector| -> Vec<usize> {
-            (0..n).filter(|&j| b[j].is_finite()).collect()
-        };
+        let finite_joints =
+            |b: &JointVector| -> Vec<usize> { (0..n).filter(|&j| b[j].is_finite()).collect() };
         let ju_up = finite_joints(&spec.u_max);
         let ju_lo = finite_joints(&spec.u_min);
         let jdu = finite_joints(&spec.du_max);
@@ -797,10 +796,7 @@ impl ConstraintRhs for MpcRhs<'_> {
                 *f = self.free_response(r);
             }
             let up = &mut head[zu.clone()];
-            for (w6, f6) in up
-                .chunks_exact_mut(n)
-                .zip(free.chunks_exact_mut(n))
-            {
+            for (w6, f6) in up.chunks_exact_mut(n).zip(free.chunks_exact_mut(n)) {
                 for j in 0..n {
                     w6[j] = c.spec.z_max[j] - f6[j];
                     f6[j] -= c.spec.z_min[j];

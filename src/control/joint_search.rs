@@ -28,8 +28,8 @@
 //! rows at construction ([`is_quadratic_tail`]); a joint that fails the check
 //! gets no search and the solver scans its output groups.
 
-use crate::robot::MAX_JOINTS;
 use crate::qp::row_search::{is_quadratic_tail, TailNodes};
+use crate::robot::MAX_JOINTS;
 
 /// Relative size of the third differences of the row coefficients below
 /// which the tail counts as quadratic. Θ and Ψ come out of recursions whose

@@ -20,8 +20,8 @@ use nalgebra::DMatrix;
 
 use super::error::MpcError;
 use super::model::{mul_add, AugState, AugmentedModel};
-use crate::robot::JointVector;
 use super::riccati::{solve_dare, spectral_radius};
+use crate::robot::JointVector;
 
 /// Noise levels of the filter's model.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -144,10 +144,10 @@ impl KalmanFilter {
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
     use crate::control::discretise::tracking_error_model;
     use crate::control::riccati::dare_residual;
+    use crate::robot::JointVector;
 
     fn model(h: f64) -> AugmentedModel {
         AugmentedModel::from_discrete(&tracking_error_model(h, 6).unwrap())

@@ -26,7 +26,6 @@
 
 use std::time::{Duration, Instant};
 
-
 use super::constraints::{ConstraintBlock, ConstraintSpec, MpcConstraints};
 use super::discretise::tracking_error_model;
 pub use super::error::MpcError;
@@ -34,10 +33,10 @@ use super::kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 use super::model::{AugState, AugmentedModel};
 use super::prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};
 use super::torque::{TorqueBlock, TorqueConstraints, TorqueInput, TorqueLimits, TorqueModel};
-use crate::robot::JointVector;
 use crate::qp::{
     build_solver, ConstraintRhs, QpData, QpError, QpSettings, QpSolver, QpStatus, SolverKind,
 };
+use crate::robot::JointVector;
 
 /// The paper's move weights uwt (Section 3.4).
 pub const PAPER_UWT: [f64; 6] = [60.0, 60.0, 60.0, 65.0, 60.0, 60.0];

@@ -47,7 +47,9 @@ impl PdLoop {
 
     /// u for the error state x.
     pub fn output(&self, x: &ErrorState) -> JointVector {
-        JointVector::from_fn(x.e.len(), |j| -(self.kp[j] * x.e[j] + self.kd[j] * x.e_dot[j]))
+        JointVector::from_fn(x.e.len(), |j| {
+            -(self.kp[j] * x.e[j] + self.kd[j] * x.e_dot[j])
+        })
     }
 }
 
@@ -239,8 +241,8 @@ impl OuterLoop {
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
 
     /// Simulates ë = u exactly (ZOH double integrator per joint) from e(0) = e0.
     fn run(

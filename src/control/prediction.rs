@@ -149,8 +149,7 @@ impl CondensedPrediction {
             Par::Seq,
         );
         let f_ref = Mat::<f64>::from_fn(nu, nz, |r, c| 2.0 * q_theta[(c, r)]);
-        let f_hold =
-            Mat::<f64>::from_fn(nu, n, |r, j| (0..p).map(|i| f_ref[(r, n * i + j)]).sum());
+        let f_hold = Mat::<f64>::from_fn(nu, n, |r, j| (0..p).map(|i| f_ref[(r, n * i + j)]).sum());
         Ok(Self {
             n,
             p,
@@ -388,9 +387,9 @@ impl UnconstrainedMove {
 // Index loops mirror the sums of the formulas they check.
 #[allow(clippy::needless_range_loop)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
     use crate::control::discretise::tracking_error_model;
+    use crate::robot::JointVector;
     use nalgebra::{DMatrix, DVector};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

@@ -794,12 +794,12 @@ impl ConstraintRhs for TorqueAwareRhs<'_> {
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
     use crate::control::constraints::{ConstraintSpec, OutputConstraints};
     use crate::control::discretise::tracking_error_model;
     use crate::control::model::{AugState, AugmentedModel};
     use crate::control::prediction::CondensedPrediction;
+    use crate::robot::JointVector;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -1071,7 +1071,13 @@ mod tests {
             q: &q,
             reference: &gentle,
         };
-        tc.linearise(&model, &input, &JointVector::zeros(6), &JointVector::zeros(6), None);
+        tc.linearise(
+            &model,
+            &input,
+            &JointVector::zeros(6),
+            &JointVector::zeros(6),
+            None,
+        );
         tc.write_rows(&JointVector::from([0.0; 6]));
         assert!(tc
             .feasibility_corrections()
@@ -1095,7 +1101,13 @@ mod tests {
             q: &q,
             reference: &steep,
         };
-        tc.linearise(&model, &input, &JointVector::zeros(6), &JointVector::zeros(6), None);
+        tc.linearise(
+            &model,
+            &input,
+            &JointVector::zeros(6),
+            &JointVector::zeros(6),
+            None,
+        );
         tc.write_rows(&JointVector::from([0.0; 6]));
         let (mq, nq) = model.inertia_and_nonlinear(&q, &qd, &qd);
         let f = tc.feasibility_corrections().to_vec();
@@ -1123,7 +1135,11 @@ mod tests {
         let mut q_lin = vec![0.0; tc.qp_data().n_var()];
         tc.shift_linear_term(&uwt, &mut q_lin);
         for i in 0..3 {
-            let prev = if i == 0 { JointVector::zeros(6) } else { f[i - 1] };
+            let prev = if i == 0 {
+                JointVector::zeros(6)
+            } else {
+                f[i - 1]
+            };
             for j in 0..6 {
                 let want = -2.0 * uwt[j] * (f[i][j] - prev[j]);
                 assert_eq!(q_lin[6 * i + j], want, "move {i} joint {j}");

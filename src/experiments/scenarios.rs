@@ -391,9 +391,9 @@ pub fn write_scenarios_csv<W: std::io::Write>(out: W, runs: &[ScenarioRun]) -> c
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
     use crate::config::CoulombLaw;
+    use crate::robot::JointVector;
 
     const TWO: &str = r#"
 [[scenario]]

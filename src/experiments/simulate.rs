@@ -14,12 +14,12 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::robot::JointVector;
 use crate::config::{self, Config, ConfigError, EffectiveConfig, Overrides};
 use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
 use crate::io::run_files::{check_free_space, write_summary_files, TrajectoryCsv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, ReferenceError};
+use crate::robot::JointVector;
 use crate::sim::closed_loop::{load_reference, record_bounds, run_closed_loop_into, SimError};
 use crate::sim::record::{
     DecimatedRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,

@@ -21,8 +21,8 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 use toml::{Table, Value};
 
-use crate::robot::JointVector;
 use crate::plot::tune_plots::{write_tune_plot, TuneAxis, TunePoint};
+use crate::robot::JointVector;
 use crate::sim::Summary;
 
 use super::grid::{
@@ -120,7 +120,9 @@ impl PointMetrics {
         let mut summary = runs.first().map(|r| r.summary).unwrap_or_default();
         let joint = |pick: &dyn Fn(&Summary) -> &JointVector| -> JointVector {
             let n = runs.first().map_or(0, |r| pick(&r.summary).len());
-            JointVector::from_fn(n, |j| aggregate.of(runs.iter().map(|r| pick(&r.summary)[j])))
+            JointVector::from_fn(n, |j| {
+                aggregate.of(runs.iter().map(|r| pick(&r.summary)[j]))
+            })
         };
         summary.rms_error = joint(&|s| &s.rms_error);
         summary.max_abs_error = joint(&|s| &s.max_abs_error);

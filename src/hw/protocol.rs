@@ -390,7 +390,10 @@ impl Command {
     /// the ends choose the version from n at set-up).
     pub fn encode(&self, version: Version) -> CommandFrame {
         let n = self.tau.len();
-        assert!(version.carries(n), "protocol {version} cannot carry {n} joints");
+        assert!(
+            version.carries(n),
+            "protocol {version} cannot carry {n} joints"
+        );
         let mut f = CommandFrame {
             bytes: [0u8; MAX_COMMAND_LEN],
             len: version.command_len(n),
@@ -472,7 +475,10 @@ impl State {
     /// length.
     pub fn encode(&self, version: Version) -> StateFrame {
         let n = self.q.len();
-        assert!(version.carries(n), "protocol {version} cannot carry {n} joints");
+        assert!(
+            version.carries(n),
+            "protocol {version} cannot carry {n} joints"
+        );
         assert_eq!(self.qd.len(), n, "q and qd of different lengths");
         let mut f = StateFrame {
             bytes: [0u8; MAX_STATE_LEN],
@@ -503,8 +509,7 @@ impl State {
     /// (NaN is how an encoder-only robot says "no velocity"; an infinity is
     /// never a valid reading).
     pub fn decode(buf: &[u8]) -> Result<State, DecodeError> {
-        let (version, n) =
-            check_frame(buf, [STATE_MAGIC, STATE_MAGIC_V2], 24, Version::state_len)?;
+        let (version, n) = check_frame(buf, [STATE_MAGIC, STATE_MAGIC_V2], 24, Version::state_len)?;
         let at = match version {
             Version::V1 => 24,
             Version::V2 => 32,

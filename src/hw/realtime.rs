@@ -17,10 +17,10 @@ use serde::Serialize;
 
 use super::deadline::{self, LateCounts};
 use super::link::{LinkCounters, LinkError, Robot, Wait};
-use crate::robot::JointVector;
 use super::protocol::{Command, State, FLAG_ENABLE};
 use super::safety::{SafetyLimits, SafetyMonitor, TripReason};
 use super::sys;
+use crate::robot::JointVector;
 
 /// What a controller sees of one State.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -35,7 +35,6 @@ use super::sim_robot::SimRobot;
 use super::sys::RtSetup;
 use super::timing::{write_timing_csv, DeadlineStats};
 use super::udp::UdpRobot;
-use crate::robot::JointVector;
 use crate::config::{Config, EffectiveConfig, EstimatorKind, Overrides};
 use crate::control::{ControlError, ControlInput, ControlLoop};
 use crate::experiments::simulate::{effective_config, SimulateError};
@@ -43,6 +42,7 @@ use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
 use crate::io::run_files::{summary_json, write_trajectory_csv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, SampledReference};
+use crate::robot::JointVector;
 use crate::sim::closed_loop::{build_control_loop, build_plant, plant_arm, record_bounds};
 use crate::sim::plant::saturate;
 use crate::sim::record::TimeStats;
@@ -291,10 +291,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
         },
         h,
         perfect: c.controller.estimator == EstimatorKind::Perfect,
-        saturation: c
-            .saturation
-            .enabled
-            .then_some(c.saturation.tau_max),
+        saturation: c.saturation.enabled.then_some(c.saturation.tau_max),
     };
     let settings = LoopSettings {
         period: h,

@@ -42,9 +42,9 @@ use serde::Serialize;
 use super::arm_plant::ArmPlant;
 use super::plant::VirtualPlant;
 use super::protocol::StateFrame;
-use crate::robot::JointVector;
 use super::session::{CommandOutcome, RobotCounters, RobotSession, SessionSettings};
 use super::sys;
+use crate::robot::JointVector;
 
 /// The seed of the fault-injection generator.
 pub const FAULT_SEED: u64 = 0x5EED_0008;

@@ -21,11 +21,11 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use super::plant::VirtualPlant;
-use crate::robot::JointVector;
 use super::protocol::{
     Command, DecodeError, State, Version, STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED,
     STATUS_WATCHDOG_TRIPPED,
 };
+use crate::robot::JointVector;
 
 /// The robot's settings for one session.
 #[derive(Clone, Debug)]

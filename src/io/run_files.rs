@@ -205,10 +205,10 @@ pub fn write_summary_files(
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
     use crate::config::Config;
     use crate::qp::QpStatus;
+    use crate::robot::JointVector;
     use crate::sim::record::{summarise, RecordBounds, SampleRecord};
 
     fn record() -> RunRecord {

@@ -215,8 +215,8 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord) -> Result<(), PlotError> 
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
     use crate::sim::record::{RecordBounds, SampleRecord};
 
     fn synthetic() -> RunRecord {

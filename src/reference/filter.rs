@@ -116,8 +116,8 @@ fn segment(omega: f64, q0: &JointVector, v0: &JointVector, r: &JointVector, s: f
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
 
     fn v(x: f64) -> JointVector {
         JointVector::repeat(6, x)

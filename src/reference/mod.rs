@@ -49,7 +49,11 @@ impl RefPoint {
     /// At rest at q = 0, for n joints.
     pub fn zeros(n: usize) -> Self {
         let z = JointVector::zeros(n);
-        RefPoint { q: z, qd: z, qdd: z }
+        RefPoint {
+            q: z,
+            qd: z,
+            qdd: z,
+        }
     }
 
     /// At rest at `q`.
@@ -369,9 +373,13 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
     // A column of a joint the arm does not have means the file was written
     // for another arm: refuse it rather than drop the joint.
     let extra = format!("q{}", n + 1);
-    let spec = TableSpec::new()
-        .required(positions.clone())
-        .optional(rates.iter().cloned().chain([extra.clone()]).collect::<Vec<_>>());
+    let spec = TableSpec::new().required(positions.clone()).optional(
+        rates
+            .iter()
+            .cloned()
+            .chain([extra.clone()])
+            .collect::<Vec<_>>(),
+    );
     let table = read_numeric_table_from(bytes, file, &spec)?;
     if table.has_column(&extra) {
         return Err(InputError::at(
@@ -469,8 +477,8 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
 
     fn limits() -> JointLimits {
         (JointVector::repeat(6, -2.0), JointVector::repeat(6, 2.0))

@@ -8,8 +8,8 @@
 //! last position holds at rest.
 
 use super::RefPoint;
-use crate::robot::JointVector;
 use crate::config::Interpolation;
+use crate::robot::JointVector;
 
 /// Knots of a given trajectory.
 #[derive(Clone, Debug)]
@@ -86,8 +86,8 @@ impl TrajectoryTable {
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
 
     /// q(t) = c0 + c1 t + c2 t² + c3 t³ per joint.
     fn cubic(t: f64, j: usize) -> (f64, f64, f64) {

@@ -40,7 +40,10 @@ impl<const CAP: usize> BoundedVector<CAP> {
     /// # Panics
     /// If `n > CAP` (callers size vectors from a validated arm).
     pub fn zeros(n: usize) -> Self {
-        assert!(n <= CAP, "a vector of {n} entries exceeds the capacity {CAP}");
+        assert!(
+            n <= CAP,
+            "a vector of {n} entries exceeds the capacity {CAP}"
+        );
         Self {
             len: n,
             data: [0.0; CAP],
@@ -525,7 +528,11 @@ mod tests {
         let mut m = JointMatrix::zeros(n);
         for r in 0..n {
             for c in 0..n {
-                m[(r, c)] = if r == c { 10.0 + r as f64 } else { 1.0 / (1 + r + c) as f64 };
+                m[(r, c)] = if r == c {
+                    10.0 + r as f64
+                } else {
+                    1.0 / (1 + r + c) as f64
+                };
             }
         }
         let x = JointVector::from_fn(n, |j| (j as f64 * 0.7).sin());

@@ -475,8 +475,20 @@ mod tests {
         let got = deterministic(summary);
         // Bit for bit, not within a tolerance.
         assert_eq!(
-            format!("{:?}", got.rms_error.iter().map(|v| v.to_bits()).collect::<Vec<_>>()),
-            format!("{:?}", want.rms_error.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+            format!(
+                "{:?}",
+                got.rms_error
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect::<Vec<_>>()
+            ),
+            format!(
+                "{:?}",
+                want.rms_error
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect::<Vec<_>>()
+            )
         );
         assert_eq!(got, want);
         assert!(summary.qp_time_us.max > 0.0);

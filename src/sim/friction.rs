@@ -34,9 +34,8 @@
 //! sub-steps), σ1 = 2ζ√(σ0·M_jj(q0)) with ζ = `plant.lugre_damping` (0.5,
 //! the paper's ratio), Fs = `stiction_ratio`·Tc, vs = `stribeck_velocity`.
 
-
-use crate::robot::{JointVector, MAX_JOINTS};
 use crate::robot::{Arm, CoulombModel};
+use crate::robot::{JointVector, MAX_JOINTS};
 
 /// The plant's Coulomb law.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -89,8 +88,13 @@ impl LuGre {
     ) -> LuGre {
         let n = q0.len();
         let m = arm.inertia(q0, true);
-        let levels: [(f64, f64); MAX_JOINTS] =
-            std::array::from_fn(|j| if j < n { arm.joint_coulomb(j) } else { (0.0, 0.0) });
+        let levels: [(f64, f64); MAX_JOINTS] = std::array::from_fn(|j| {
+            if j < n {
+                arm.joint_coulomb(j)
+            } else {
+                (0.0, 0.0)
+            }
+        });
         let sigma0: [f64; MAX_JOINTS] =
             std::array::from_fn(|j| 0.5 * (levels[j].0 - levels[j].1) / presliding);
         let sigma1 = std::array::from_fn(|j| {
@@ -179,8 +183,8 @@ pub fn static_levels(levels: (f64, f64), stiction_ratio: f64) -> (f64, f64) {
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
     use crate::robot::QZ;
 
     fn lugre() -> LuGre {

@@ -13,7 +13,9 @@ use rand_distr::StandardNormal;
 
 use super::friction::{static_levels, LuGre, PlantFriction};
 use crate::config::{DisturbanceConfig, DisturbanceKind, NoiseConfig};
-use crate::robot::{Arm, DynamicsOptions, Friction, JointMatrix, JointState, JointVector, MAX_JOINTS};
+use crate::robot::{
+    Arm, DynamicsOptions, Friction, JointMatrix, JointState, JointVector, MAX_JOINTS,
+};
 
 /// Most velocity-reversal events located inside one RK4 sub-step of a
 /// stick-slip plant; past it the sub-step is accepted as integrated (a bound
@@ -605,8 +607,8 @@ impl JointSensor {
 
 #[cfg(test)]
 mod tests {
-    use crate::robot::JointVector;
     use super::*;
+    use crate::robot::JointVector;
     use crate::robot::{CoulombModel, QZ};
 
     #[test]
@@ -631,11 +633,14 @@ mod tests {
         let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         plant.advance(&(arm.gravity_load(&q0) + td), &td, 0.5);
         assert!((plant.state().q - q0).amax() < 1e-12);
-        let d = Disturbance::new(&DisturbanceConfig {
-            kind: DisturbanceKind::Step,
-            torque: td,
-            start: 1.0,
-        }, 6);
+        let d = Disturbance::new(
+            &DisturbanceConfig {
+                kind: DisturbanceKind::Step,
+                torque: td,
+                start: 1.0,
+            },
+            6,
+        );
         assert_eq!(d.at(0.99), JointVector::zeros(6));
         assert_eq!(d.at(1.0), td);
     }
@@ -674,7 +679,10 @@ mod tests {
     #[test]
     fn saturation_clips_and_flags_each_joint() {
         let lim = JointVector::repeat(6, 10.0);
-        let (t, m) = saturate(&JointVector::from([11.0, -12.0, 3.0, 10.0, -10.0, 0.0]), &lim);
+        let (t, m) = saturate(
+            &JointVector::from([11.0, -12.0, 3.0, 10.0, -10.0, 0.0]),
+            &lim,
+        );
         assert_eq!(t, JointVector::from([10.0, -10.0, 3.0, 10.0, -10.0, 0.0]));
         assert_eq!(m, 0b11);
     }

@@ -626,7 +626,8 @@ mod tests {
         assert_eq!(a.summary(), summarise(&r));
         assert_eq!(a.samples(), 4);
         assert_eq!(a.saturated_samples(), 1);
-        let empty = SummaryAccumulator::new(0.01, RecordBounds::none(6), JointVector::from([0.0; 6]));
+        let empty =
+            SummaryAccumulator::new(0.01, RecordBounds::none(6), JointVector::from([0.0; 6]));
         // No sample: every metric 0, still one per joint.
         let z = JointVector::zeros(6);
         let want = Summary {

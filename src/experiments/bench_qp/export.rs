@@ -93,7 +93,11 @@ fn base_layout(cons: &MpcConstraints) -> (Vec<serde_json::Value>, Vec<serde_json
         })
         .collect();
     let n = cons.joints();
-    let slacks = slack_columns(n, |j, upper| cons.slack_column(j, upper), ("z_max", "z_min"));
+    let slacks = slack_columns(
+        n,
+        |j, upper| cons.slack_column(j, upper),
+        ("z_max", "z_min"),
+    );
     (blocks, slacks)
 }
 
@@ -229,11 +233,7 @@ pub fn write_case(
         .iter()
         .flat_map(|s| s.u_prev.iter().copied())
         .collect();
-    write_f64(
-        &dir.join("u_prev.npy"),
-        &[u64s(steps), u64s(n)],
-        &u_prev,
-    )?;
+    write_f64(&dir.join("u_prev.npy"), &[u64s(steps), u64s(n)], &u_prev)?;
     let timing_files = write_step_times(dir, runs)?;
 
     let t = &seq.settings.tuning;
@@ -312,7 +312,11 @@ fn torque_layout(
         );
     }
     let n = tc.limits().torque_max.len();
-    let slacks = slack_columns(n, |j, upper| tc.slack_column(j, upper), ("tau_max", "tau_min"));
+    let slacks = slack_columns(
+        n,
+        |j, upper| tc.slack_column(j, upper),
+        ("tau_max", "tau_min"),
+    );
     (blocks, slacks)
 }
 

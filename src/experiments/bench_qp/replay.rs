@@ -12,7 +12,6 @@ use std::time::{Duration, Instant};
 use super::judge::RecordedQps;
 use super::sequence::{QpSample, QpSequence};
 use crate::control::discretise::tracking_error_model;
-use crate::robot::JointVector;
 use crate::control::{
     AugmentedModel, CondensedPrediction, ConstraintBlock, MpcConstraints, MpcError, MpcSettings,
 };
@@ -20,6 +19,7 @@ use crate::qp::{
     build_solver, ClarabelSettings, ClarabelSolver, ConstraintRhs, QpData, QpError, QpSolver,
     QpStatus, SolverKind,
 };
+use crate::robot::JointVector;
 
 /// The per-sample QP data of a tuning: q and ω from a recorded sample,
 /// formed exactly as [`crate::control::MpcController`] forms them.

@@ -7,10 +7,10 @@ use crate::config::{Config, EffectiveConfig, EstimatorKind};
 use crate::control::{AugState, MpcController, MpcSettings, ReferencePreview};
 use crate::qp::QpStatus;
 use crate::reference::Reference;
+use crate::robot::JointVector;
 use crate::sim::closed_loop::{mpc_settings, run_closed_loop_with_progress};
 use crate::sim::plant::JointSensor;
 use crate::sim::RunRecord;
-use crate::robot::JointVector;
 
 /// The reference preview of one sample, as the controller was given it.
 #[derive(Clone, Debug, PartialEq)]
@@ -238,7 +238,11 @@ pub fn record_closed_loop(
         let u = mpc.step(&y, ReferencePreview::Zero).map_err(|e| {
             BenchError::Internal(format!("re-running the controller at sample {k}: {e}"))
         })?;
-        if !u.iter().zip(sample.u.iter()).all(|(a, b)| a.to_bits() == b.to_bits()) {
+        if !u
+            .iter()
+            .zip(sample.u.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+        {
             return Err(BenchError::Internal(format!(
                 "re-running the controller departed from the closed loop at sample {k}"
             )));

@@ -16,16 +16,15 @@
 
 use std::time::{Duration, Instant};
 
-
 use super::judge::RecordedQps;
 use super::replay::{ReplaySettings, SolverRun, REFERENCE_SOLVER};
 use super::sequence::{run_window, RecordedWindow};
 use super::BenchError;
-use crate::robot::JointVector;
 use crate::config::Config;
 use crate::control::{ControlInput, ControlLoop, MpcController, OuterLoop, OuterLoopSettings};
 use crate::qp::{ConstraintRhs, QpStatus, SolverKind};
 use crate::reference::{RefPoint, Reference};
+use crate::robot::JointVector;
 use crate::sim::closed_loop::control_loop_settings;
 use crate::sim::plant::JointSensor;
 use crate::sim::SimError;
@@ -179,7 +178,11 @@ pub fn record_torque_loop(
     }
     for (k, sample) in record.samples.iter().enumerate() {
         let u = step(&mut control, &seq, k)?;
-        if !u.iter().zip(sample.u.iter()).all(|(a, b)| a.to_bits() == b.to_bits()) {
+        if !u
+            .iter()
+            .zip(sample.u.iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+        {
             return Err(BenchError::Internal(format!(
                 "re-running the controller departed from the closed loop at sample {k}"
             )));

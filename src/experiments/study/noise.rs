@@ -8,9 +8,9 @@ use super::{
     joints_mrad, overall_max, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult,
     Table, VariantRun,
 };
-use crate::robot::JointVector;
 use crate::config::{Config, EstimatorKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+use crate::robot::JointVector;
 
 /// The sensor cases: (label, σ [rad], encoder resolution [rad]).
 pub const CASES: [(&str, f64, f64); 6] = [

@@ -8,9 +8,9 @@
 use super::{
     error_curve, joints_mrad, run_variants, Figure, StudyError, StudyResult, Table, VariantRun,
 };
-use crate::robot::JointVector;
 use crate::config::{Config, DisturbanceKind, OuterKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+use crate::robot::JointVector;
 
 const LOOPS: [OuterKind; 4] = [
     OuterKind::Mpc,

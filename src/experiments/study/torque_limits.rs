@@ -125,7 +125,9 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
                     .to_string(),
         });
     }
-    if (0..t.torque_max.len()).any(|j| t.torque_min[j] != -t.torque_max[j] || !t.torque_max[j].is_finite()) {
+    if (0..t.torque_max.len())
+        .any(|j| t.torque_min[j] != -t.torque_max[j] || !t.torque_max[j].is_finite())
+    {
         return Err(StudyError::Unsuitable {
             origin: origin.to_string(),
             reason: "the torque limits must be finite and symmetric (torque_min = −torque_max): they are also the clipping limits of variant (b)".to_string(),
