@@ -109,21 +109,6 @@ impl Arm {
         }
     }
 
-    /// `Err` naming the arm unless it has six joints (what the controller,
-    /// the plant and wire protocol v1 drive so far).
-    pub fn require_six(&self, what: &str) -> Result<(), String> {
-        if self.dof() == 6 {
-            Ok(())
-        } else {
-            Err(format!(
-                "robot '{}' has {} joints: {what} drives six-joint arms so far \
-                 (`dynamics` takes any arm)",
-                self.name(),
-                self.dof()
-            ))
-        }
-    }
-
     // ---- any n: slices --------------------------------------------------
 
     /// Inverse dynamics into `tau` (length n).
