@@ -9,6 +9,7 @@ pub mod feasibility;
 pub mod run_plots;
 pub mod scenario_plots;
 pub mod study_plots;
+pub mod style;
 pub mod tune_plots;
 
 pub use run_plots::write_run_plots;
@@ -20,22 +21,8 @@ pub(crate) const FONT: &str = "sans-serif";
 
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
-/// The curve colours of every figure, by index (wrapping): the tab10
-/// palette, distinguishable in print and for the common colour-vision
-/// deficiencies.
-pub(crate) const PALETTE: [plotters::style::RGBColor; 8] = {
-    use plotters::style::RGBColor;
-    [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(127, 127, 127),
-    ]
-};
+/// The series colours of every figure (see [`style::PALETTE`]).
+pub(crate) use style::PALETTE;
 
 /// The (min, max) of the finite values with a 5 % margin, never empty: an
 /// axis range.

@@ -8,7 +8,7 @@ use super::{
     VariantRun,
 };
 use crate::config::{Config, EffectiveConfig, FrictionSetting, OuterKind};
-use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+use crate::plot::study_plots::{Curve, CurveStyle, Mark, Panel, Scale};
 use crate::sim::closed_loop::load_reference;
 use crate::sim::summarise;
 
@@ -190,10 +190,37 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
         x_label: "payload [kg]".into(),
         y_label: "RMS e over all joints [mrad]".into(),
         curves: curves(&|i| (PAYLOADS[i], i)),
+        // LOOPS: mpc, pd, pid, lqr.
+        marks: vec![
+            Mark::Crossing {
+                curves: (0, 3),
+                label: "MPC below LQR from ≈{x} kg".into(),
+            },
+            Mark::Crossing {
+                curves: (0, 1),
+                label: "MPC below PD from ≈{x} kg: its integrating model absorbs the load".into(),
+            },
+        ],
+        // Linear: the errors grow about linearly with the mass (the
+        // crossings are then the straight lines' between 0 and 1 kg).
+        y_scale: Scale::Linear,
+        ..Panel::default()
     };
     let other_panel = Panel {
-        title: "0: matched, 1: inertia ×0.8, 2: inertia ×1.2, 3: friction not modelled".into(),
-        x_label: "model case".into(),
+        title: "the controller's model wrong in other ways".into(),
+        x_label: "controller's model".into(),
+        x_scale: Scale::Categories(
+            [
+                "matched",
+                "masses, inertias ×0.8",
+                "masses, inertias ×1.2",
+                "friction not modelled",
+            ]
+            .map(String::from)
+            .to_vec(),
+        ),
+        marks: Vec::new(),
+        y_scale: Scale::Auto,
         y_label: "RMS e over all joints [mrad]".into(),
         curves: LOOPS
             .iter()
@@ -222,7 +249,6 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             name: "mismatch".into(),
             panels: vec![payload_panel, other_panel],
             panel_height: 330,
-            svg: false,
         }],
         runs,
     })

@@ -206,8 +206,8 @@ pub struct VariantRun {
     pub summary: Summary,
 }
 
-/// A figure a study draws: file stem, panels, height per panel, and whether
-/// an SVG copy is written too.
+/// A figure a study draws: file stem, panels, height per panel. It is
+/// written as `<name>.png` and `<name>.svg`.
 #[derive(Clone, Debug)]
 pub struct Figure {
     /// File name without extension.
@@ -216,8 +216,6 @@ pub struct Figure {
     pub panels: Vec<Panel>,
     /// Pixels per panel.
     pub panel_height: u32,
-    /// Also write `<name>.svg`.
-    pub svg: bool,
 }
 
 /// What a study computed.
@@ -353,13 +351,7 @@ fn write_result(
     std::fs::write(&md_path, md).map_err(output_err(&md_path))?;
     for fig in &result.figures {
         let png = dir.join(format!("{}.png", fig.name));
-        let svg = dir.join(format!("{}.svg", fig.name));
-        write_panels(
-            &png,
-            fig.svg.then_some(svg.as_path()),
-            &fig.panels,
-            fig.panel_height,
-        )?;
+        write_panels(&png, &fig.panels, fig.panel_height)?;
     }
     if request.keep_runs {
         for run in &result.runs {

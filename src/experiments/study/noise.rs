@@ -9,7 +9,7 @@ use super::{
     Table, VariantRun,
 };
 use crate::config::{Config, EstimatorKind};
-use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+use crate::plot::study_plots::{Curve, CurveStyle, Panel, Scale};
 
 /// The sensor cases: (label, σ [rad], encoder resolution [rad]).
 pub const CASES: [(&str, f64, f64); 6] = [
@@ -124,11 +124,23 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                     style: CurveStyle::Line,
                 })
                 .collect(),
+            ..Panel::default()
         });
     }
     panels.push(Panel {
-        title: "tracking per sensor case (0 exact … 5 noise and quantisation; see table)".into(),
-        x_label: "sensor case".into(),
+        title: "tracking per sensor case (σ: noise, res.: quantisation)".into(),
+        x_label: "sensor".into(),
+        x_scale: Scale::Categories(
+            CASES
+                .iter()
+                .map(|(_, std, res)| match (*std > 0.0, *res > 0.0) {
+                    (false, false) => "exact".to_string(),
+                    (true, false) => format!("σ = {std:e} rad"),
+                    (false, true) => format!("res. {res:e} rad"),
+                    (true, true) => format!("σ = {std:e}, res. {res:e} rad"),
+                })
+                .collect(),
+        ),
         y_label: "RMS e over all joints [mrad]".into(),
         curves: ESTIMATORS
             .iter()
@@ -147,6 +159,7 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                 style: CurveStyle::Markers,
             })
             .collect(),
+        ..Panel::default()
     });
     Ok(StudyResult {
         question: "How much do measurement noise and encoder quantisation cost in tracking and in torque chatter, with the Kalman filter of the paper against raw measurements (finite-difference velocity)?".to_string(),
@@ -155,7 +168,6 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             name: "noise".into(),
             panels,
             panel_height: 300,
-            svg: false,
         }],
         runs,
     })

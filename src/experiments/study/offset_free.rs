@@ -99,6 +99,7 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                     },
                 })
                 .collect(),
+            ..Panel::default()
         })
         .collect();
     Ok(StudyResult {
@@ -108,7 +109,6 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             name: "offset_free".into(),
             panels,
             panel_height: 300,
-            svg: false,
         }],
         runs,
     })

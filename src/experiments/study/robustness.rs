@@ -11,7 +11,7 @@ use std::path::Path;
 use super::{overall_max, run_variants, sig3, Figure, StudyError, StudyResult, Table, VariantRun};
 use crate::config::{Config, MpcConfig, OuterKind};
 use crate::experiments::scenarios::{max_abs_error_from, ScenarioSet, SETTLE_AFTER};
-use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+use crate::plot::study_plots::{Curve, CurveStyle, Panel, Scale};
 use crate::sim::closed_loop::load_reference;
 
 /// The scenario set the study runs on.
@@ -157,22 +157,15 @@ pub fn study(base: &Config, scenarios: &Path) -> Result<StudyResult, StudyError>
             .map(|(k, label)| Curve {
                 label: label.to_string(),
                 points: (0..n)
-                    .map(|i| (i as f64 + 1.0, metric(run(k, i)) * 1e3))
+                    .map(|i| (i as f64, metric(run(k, i)) * 1e3))
                     .collect(),
                 colour: k,
                 style: CurveStyle::Markers,
             })
             .collect()
     };
-    let x_label = format!(
-        "scenario: {}",
-        set.scenarios
-            .iter()
-            .enumerate()
-            .map(|(i, s)| format!("{} {}", i + 1, s.name))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    let x_label = "plant (scenario)".to_string();
+    let plants = Scale::Categories(set.scenarios.iter().map(|s| s.name.clone()).collect());
     let figure = Figure {
         name: "robustness".into(),
         panels: vec![
@@ -181,16 +174,19 @@ pub fn study(base: &Config, scenarios: &Path) -> Result<StudyResult, StudyError>
                 x_label: x_label.clone(),
                 y_label: "RMS e [mrad]".into(),
                 curves: curves(&|r| worst(&r.summary.rms_error)),
+                x_scale: plants.clone(),
+                ..Panel::default()
             },
             Panel {
                 title: "Largest |e| from 2 s after the last setpoint".into(),
                 x_label,
                 y_label: "settled max |e| [mrad]".into(),
                 curves: curves(&|r| settled(r)),
+                x_scale: plants,
+                ..Panel::default()
             },
         ],
         panel_height: 420,
-        svg: true,
     };
     Ok(StudyResult {
         question: format!(

@@ -44,6 +44,7 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
     );
     let mut rms_points = Vec::new();
     let (mut med_points, mut max_points) = (Vec::new(), Vec::new());
+    let mut deadline_points = Vec::new();
     for run in &runs {
         let c = run.config.config();
         let s = &run.summary;
@@ -67,7 +68,8 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
         ]);
         rms_points.push((h_ms, overall_rms(s) * 1e3));
         med_points.push((h_ms, st.median));
-        max_points.push((h_ms, st.p99));
+        max_points.push((h_ms, st.max));
+        deadline_points.push((h_ms, h_ms * 1e3));
     }
     table.notes.push(
         "Step: the whole controller step (Kalman filter, forming q and ω, QP, computed torque), wall-clock in the closed-loop run on the machine that ran the study (shared; medians are meaningful, maxima include pre-emption). A deadline miss is a step longer than h. The per-sample weights are the paper's at every h, so at small h the output weight sums over more samples.".to_string(),
@@ -83,9 +85,10 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                 colour: 0,
                 style: CurveStyle::Markers,
             }],
+            ..Panel::default()
         },
         Panel {
-            title: "cost per sample".into(),
+            title: "cost per sample (the maxima are pre-emptions on the shared machine)".into(),
             x_label: "h [ms]".into(),
             y_label: "controller step [µs]".into(),
             curves: vec![
@@ -96,12 +99,19 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                     style: CurveStyle::Markers,
                 },
                 Curve {
-                    label: "99th percentile".into(),
+                    label: "max".into(),
                     points: max_points,
                     colour: 3,
                     style: CurveStyle::Markers,
                 },
+                Curve {
+                    label: "deadline h".into(),
+                    points: deadline_points,
+                    colour: 0,
+                    style: CurveStyle::Limit,
+                },
             ],
+            ..Panel::default()
         },
     ];
     Ok(StudyResult {
@@ -111,7 +121,6 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             name: "sampling".into(),
             panels,
             panel_height: 320,
-            svg: false,
         }],
         runs,
     })

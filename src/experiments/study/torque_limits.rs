@@ -231,6 +231,7 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
             x_label: "time [s]".into(),
             y_label: format!("τ{} [N·m]", j + 1),
             curves,
+            ..Panel::default()
         });
     }
     for &j in &joints {
@@ -249,6 +250,7 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
                     style: CurveStyle::Line,
                 })
                 .collect(),
+            ..Panel::default()
         });
     }
     Ok(StudyResult {
@@ -258,7 +260,6 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
             name: "torque_limits".into(),
             panels,
             panel_height: 260,
-            svg: true,
         }],
         runs,
     })
