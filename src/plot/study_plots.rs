@@ -27,6 +27,8 @@ pub enum CurveStyle {
     Markers,
     /// A thin black line (bounds, limits); not in the legend when unlabelled.
     Limit,
+    /// A black line as wide as a curve (a reference the others follow).
+    Reference,
 }
 
 /// One labelled curve.
@@ -89,6 +91,7 @@ fn series_style(curve: &Curve, categorical: bool) -> SeriesStyle {
     let marker = Marker::nth(curve.colour);
     match (curve.style, categorical) {
         (CurveStyle::Limit, _) => SeriesStyle::line(BLACK, 1),
+        (CurveStyle::Reference, _) => SeriesStyle::line(BLACK, 2),
         (_, true) => SeriesStyle {
             size: 5,
             ..SeriesStyle::points(c, marker)
@@ -133,7 +136,7 @@ fn resolve(panel: &Panel) -> Resolved {
         .curves
         .iter()
         .enumerate()
-        .filter(|(_, c)| c.style != CurveStyle::Limit)
+        .filter(|(_, c)| !matches!(c.style, CurveStyle::Limit | CurveStyle::Reference))
         .map(|(i, _)| i)
         .collect();
     let k = dodged.len().max(1) as f64;
@@ -318,22 +321,30 @@ where
     Ok(())
 }
 
-fn draw<DB: DrawingBackend>(
+/// Draws `panels` on `root` in a grid of `cols` columns, row by row; a
+/// panel without title and curves leaves its cell blank.
+pub(crate) fn draw_grid<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     panels: &[Panel],
+    cols: usize,
 ) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(err("figure"))?;
-    let areas = root.split_evenly((panels.len().max(1), 1));
+    let cols = cols.max(1);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let areas = root.split_evenly((rows, cols));
     let resolved: Vec<Resolved> = panels.iter().map(resolve).collect();
-    // One decision for the whole figure, so stacked panels keep one x axis
+    let blank = |p: &Panel| p.title.is_empty() && p.curves.is_empty();
+    // One decision for the whole figure, so aligned panels keep one x axis
     // width: every legend inside if each fits clear of the data, else all
     // in a column on the right.
     let mut inside = true;
     for ((panel, r), area) in panels.iter().zip(&resolved).zip(&areas) {
-        inside &= legend_fits_inside(area, panel, r)?;
+        if !blank(panel) {
+            inside &= legend_fits_inside(area, panel, r)?;
+        }
     }
     let column = if inside {
         0
@@ -345,7 +356,9 @@ where
             .unwrap_or(0)
     };
     for ((panel, r), area) in panels.iter().zip(&resolved).zip(&areas) {
-        draw_panel(area, panel, r, column)?;
+        if !blank(panel) {
+            draw_panel(area, panel, r, column)?;
+        }
     }
     root.present().map_err(err("figure"))
 }
@@ -369,7 +382,7 @@ fn width(panels: &[Panel]) -> u32 {
 pub fn write_panels(png: &Path, panels: &[Panel], height: u32) -> Result<(), PlotError> {
     register_bundled_font()?;
     let size = (width(panels), height * panels.len().max(1) as u32);
-    crate::write_png_and_svg!(png, size, |root| draw(root, panels))
+    crate::write_png_and_svg!(png, size, |root| draw_grid(root, panels, 1))
 }
 
 #[cfg(test)]

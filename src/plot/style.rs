@@ -1222,10 +1222,14 @@ macro_rules! write_png_and_svg {
         let svg = png.with_extension("svg");
         let r: Result<(), $crate::plot::PlotError> = (|| {
             {
-                let root = plotters::prelude::BitMapBackend::new(png, size).into_drawing_area();
+                let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
+                    plotters::prelude::BitMapBackend::new(png, size),
+                );
                 ($draw)(&root)?;
             }
-            let root = plotters::prelude::SVGBackend::new(&svg, size).into_drawing_area();
+            let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
+                plotters::prelude::SVGBackend::new(&svg, size),
+            );
             ($draw)(&root)
         })();
         r
