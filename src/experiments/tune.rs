@@ -850,6 +850,7 @@ pub fn merge<E: PointEvaluator>(
         .map(|a| TuneAxis {
             field: a.field.clone(),
             labels: a.values.iter().map(value_label).collect(),
+            paper: paper_index(a),
         })
         .collect();
     let points: Vec<TunePoint> = ranked
@@ -870,6 +871,37 @@ pub fn merge<E: PointEvaluator>(
         ranked,
         header,
     })
+}
+
+/// The index of the paper's value on an axis (`experiments/paper.toml`
+/// with every other field at its default, the paper's), for the figure to
+/// mark; a scalar matches a per-joint vector of that value.
+fn paper_index(axis: &super::grid::Axis) -> Option<usize> {
+    let paper =
+        crate::config::parse(include_str!("../../experiments/paper.toml"), "paper.toml").ok()?;
+    let tree = Value::try_from(&paper).ok()?;
+    let value = axis
+        .field
+        .split('.')
+        .try_fold(&tree, |v, key| v.as_table()?.get(key))?;
+    let num = |v: &Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    let same = |a: &Value, b: &Value| -> bool {
+        match (a, b) {
+            (Value::Array(x), Value::Array(y)) => {
+                x.len() == y.len()
+                    && x.iter().zip(y).all(|(p, q)| match (num(p), num(q)) {
+                        (Some(p), Some(q)) => p == q,
+                        _ => p == q,
+                    })
+            }
+            (x, Value::Array(y)) => num(x).is_some_and(|x| y.iter().all(|q| num(q) == Some(x))),
+            (x, y) => match (num(x), num(y)) {
+                (Some(p), Some(q)) => p == q,
+                _ => x == y,
+            },
+        }
+    };
+    axis.values.iter().position(|v| same(v, value))
 }
 
 /// The objective as a label, e.g. `rms_error` or `1·rms_error + 0.01·effort`.

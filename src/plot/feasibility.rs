@@ -1,13 +1,18 @@
 //! `bench-qp`'s figure, `feasibility.png` / `.svg`: one panel per sample
 //! period h, the controller step time against the prediction horizon p on
-//! log–log axes, the median (solid, circles) and the worst step (dashed,
-//! triangles) of each solver, and the deadline h drawn across.
+//! log–log axes with decade ticks, the median (solid, circles) and the
+//! worst step (dashed, triangles) of each solver, and the deadline h drawn
+//! across and named on the line.
 
 use std::path::Path;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::style::{
+    self, build, colour, draw_axes, draw_series, err, mark_series, Axis, Frame, Legend, Marker,
+    Occupancy, Scale, SeriesStyle,
+};
 use super::{register_bundled_font, PlotError, FONT};
 
 /// One measured case of a line.
@@ -32,25 +37,12 @@ pub struct FeasibilityLine {
     pub points: Vec<FeasibilityPoint>,
 }
 
-const COLOURS: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
-
-fn err<E: std::fmt::Debug>(e: E) -> PlotError {
-    PlotError(format!("feasibility: {e:?}"))
-}
-
 fn period_label(h: f64) -> String {
     let ms = h * 1e3;
     if ms >= 1.0 {
-        format!("{ms} ms")
+        format!("{} ms", style::format_sig(ms, 3))
     } else {
-        format!("{} µs", ms * 1e3)
+        format!("{} µs", style::format_sig(ms * 1e3, 3))
     }
 }
 
@@ -61,7 +53,7 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE).map_err(err)?;
+    root.fill(&WHITE).map_err(err("feasibility"))?;
     let mut periods: Vec<f64> = Vec::new();
     for l in lines {
         if !periods.contains(&l.h) {
@@ -69,146 +61,148 @@ where
         }
     }
     if periods.is_empty() {
-        return root.present().map_err(err);
+        return root.present().map_err(err("feasibility"));
     }
     let panels = root.split_evenly((1, periods.len()));
     for (area, &h) in panels.iter().zip(&periods) {
         let mine: Vec<&FeasibilityLine> = lines.iter().filter(|l| l.h == h).collect();
         let deadline_us = h * 1e6;
-        let ps = mine
-            .iter()
-            .flat_map(|l| l.points.iter().map(|pt| pt.p as f64));
-        let (p_lo, p_hi) = ps.fold((f64::INFINITY, 0.0f64), |(a, b), p| (a.min(p), b.max(p)));
-        let (p_lo, p_hi) = if p_lo.is_finite() {
-            (p_lo / 1.3, p_hi * 1.3)
-        } else {
-            (1.0, 10.0)
-        };
-        let ys = mine
-            .iter()
-            .flat_map(|l| l.points.iter().flat_map(|pt| [pt.median_us, pt.max_us]))
-            .filter(|y| y.is_finite() && *y > 0.0)
-            .chain([deadline_us]);
-        let (y_lo, y_hi) = ys.fold((f64::INFINITY, 0.0f64), |(a, b), y| (a.min(y), b.max(y)));
-        let (y_lo, y_hi) = (y_lo / 2.0, y_hi * 3.0);
-        // Ticks at the measured horizons and at the powers of ten.
-        let mut p_ticks: Vec<f64> = mine
+        let ps: Vec<f64> = mine
             .iter()
             .flat_map(|l| l.points.iter().map(|pt| pt.p as f64))
             .collect();
-        p_ticks.sort_by(f64::total_cmp);
-        p_ticks.dedup();
-        let y_ticks: Vec<f64> = (-3..=9)
-            .map(|e| 10f64.powi(e))
-            .filter(|y| (y_lo..=y_hi).contains(y))
+        let ys: Vec<f64> = mine
+            .iter()
+            .flat_map(|l| l.points.iter().flat_map(|pt| [pt.median_us, pt.max_us]))
+            .filter(|y| y.is_finite() && *y > 0.0)
+            .chain([deadline_us])
             .collect();
-        let mut chart = ChartBuilder::on(area)
-            .caption(format!("h = {}", period_label(h)), (FONT, 22))
-            .margin(14)
-            .x_label_area_size(44)
-            .y_label_area_size(70)
-            .build_cartesian_2d(
-                (p_lo..p_hi).log_scale().with_key_points(p_ticks),
-                (y_lo..y_hi).log_scale().with_key_points(y_ticks),
-            )
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_label_formatter(&|p| format!("{p:.0}"))
-            .y_label_formatter(&|y| {
-                if *y >= 1.0 {
-                    format!("{y:.0}")
-                } else {
-                    format!("{y}")
-                }
-            })
-            .x_desc("prediction horizon p [samples]")
-            .y_desc("controller step [µs]")
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(err)?;
-        let deadline = ShapeStyle::from(&BLACK).stroke_width(2);
-        chart
-            .draw_series(LineSeries::new(
-                [(p_lo, deadline_us), (p_hi, deadline_us)],
-                deadline,
-            ))
-            .map_err(err)?
-            .label(format!("deadline h = {}", period_label(h)))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], deadline));
+        let x = Axis::new(&Scale::Log, &ps, "prediction horizon p [samples]", true);
+        let y = Axis::new(&Scale::Log, &ys, "controller step [µs]", true);
+        let body = style::titled(area, &format!("h = {}", period_label(h)))?;
+        let mut chart = build(&body, &x, &y, Frame::default())?;
+        draw_axes(&body, &mut chart, &x, &y)?;
+        let mut occ = Occupancy::of(&chart);
+        let to = |p: f64, v: f64| Some((x.to_plot(p)?, y.to_plot(v)?));
+        // The deadline across the whole panel, labelled on the line.
+        let deadline = SeriesStyle::line(BLACK, 2);
+        let dl = [
+            Some((x.range.start, y.to_plot(deadline_us).unwrap_or(0.0))),
+            Some((x.range.end, y.to_plot(deadline_us).unwrap_or(0.0))),
+        ];
+        draw_series(&body, &mut chart, &dl, &deadline)?;
+        let mut legend = Legend::default();
+        legend.push(format!("deadline h = {}", period_label(h)), deadline);
         for (i, line) in mine.iter().enumerate() {
-            let c = COLOURS[i % COLOURS.len()];
-            let solid = ShapeStyle::from(&c).stroke_width(2);
+            let c = colour(i);
             let mut pts = line.points.clone();
             pts.sort_by_key(|pt| pt.p);
-            let med: Vec<(f64, f64)> = pts
-                .iter()
-                .filter(|pt| pt.median_us.is_finite() && pt.median_us > 0.0)
-                .map(|pt| (pt.p as f64, pt.median_us))
-                .collect();
-            let max: Vec<(f64, f64)> = pts
-                .iter()
-                .filter(|pt| pt.max_us.is_finite() && pt.max_us > 0.0)
-                .map(|pt| (pt.p as f64, pt.max_us))
-                .collect();
-            chart
-                .draw_series(LineSeries::new(med.clone(), solid))
-                .map_err(err)?
-                .label(format!("{} median", line.label))
-                .legend(move |(x, y)| {
-                    EmptyElement::at((x + 12, y))
-                        + PathElement::new(vec![(-12, 0), (12, 0)], solid)
-                        + Circle::new((0, 0), 4, c.filled())
-                });
-            chart
-                .draw_series(med.iter().map(|&xy| Circle::new(xy, 4, c.filled())))
-                .map_err(err)?;
-            chart
-                .draw_series(DashedLineSeries::new(max.clone(), 8, 5, solid))
-                .map_err(err)?
-                .label(format!("{} max", line.label))
-                .legend(move |(x, y)| {
-                    EmptyElement::at((x + 12, y))
-                        + PathElement::new(vec![(-12, 0), (-4, 0)], solid)
-                        + PathElement::new(vec![(4, 0), (12, 0)], solid)
-                        + TriangleMarker::new((0, 0), 5, c.filled())
-                });
-            chart
-                .draw_series(max.iter().map(|&xy| TriangleMarker::new(xy, 5, c.filled())))
-                .map_err(err)?;
+            let med: Vec<Option<(f64, f64)>> =
+                pts.iter().map(|pt| to(pt.p as f64, pt.median_us)).collect();
+            let max: Vec<Option<(f64, f64)>> =
+                pts.iter().map(|pt| to(pt.p as f64, pt.max_us)).collect();
+            let med_style = SeriesStyle {
+                marker: Some(Marker::Circle),
+                ..SeriesStyle::line(c, 2)
+            };
+            let max_style = SeriesStyle {
+                marker: Some(Marker::Triangle),
+                dashed: true,
+                ..SeriesStyle::line(c, 2)
+            };
+            draw_series(&body, &mut chart, &med, &med_style)?;
+            draw_series(&body, &mut chart, &max, &max_style)?;
+            mark_series(&chart, &med, &med_style, &mut occ);
+            mark_series(&chart, &max, &max_style, &mut occ);
+            legend.push(format!("{} median", line.label), med_style);
+            legend.push(format!("{} max", line.label), max_style);
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(err)?;
+        mark_series(&chart, &dl, &deadline, &mut occ);
+        // The deadline's name on the line, where it covers no data.
+        let (xr, _) = chart.plotting_area().get_pixel_range();
+        let (_, py) = chart.backend_coord(&(x.range.start, y.to_plot(deadline_us).unwrap_or(0.0)));
+        let label = format!("deadline h = {}", period_label(h));
+        let w = style::text_width(&body, &label, style::NOTE) as i32 + 8;
+        let text_h = style::NOTE as i32 + 6;
+        let spot = [xr.end - w - 6, xr.start + 6, (xr.start + xr.end - w) / 2]
+            .into_iter()
+            .flat_map(|lx| [(lx, py - text_h - 3), (lx, py + 3)])
+            .find(|&(lx, ly)| occ.count((lx, ly, w, text_h)) == 0);
+        if let Some((lx, ly)) = spot {
+            let base = body.get_base_pixel();
+            body.draw(&Text::new(
+                label,
+                (lx + 4 - base.0, ly + 2 - base.1),
+                TextStyle::from((FONT, style::NOTE).into_font()).color(&BLACK),
+            ))
+            .map_err(err("feasibility"))?;
+            occ.mark_rect((lx, ly, w, text_h));
+        }
+        match legend.free_spot(&body, &occ) {
+            Some(at) => legend.draw(&body, at)?,
+            None => {
+                // Below the plot, over the axis description's right end.
+                let (bw, bh) = body.dim_in_pixel();
+                let (lw, lh) = legend.size(&body);
+                let b = body.get_base_pixel();
+                legend.draw(&body, (b.0 + bw as i32 - lw - 4, b.1 + bh as i32 - lh - 2))?;
+            }
+        }
     }
-    root.present().map_err(err)
+    root.present().map_err(err("feasibility"))
 }
 
 /// Writes `feasibility.png` and `feasibility.svg` into `dir`.
 pub fn write_feasibility_plots(dir: &Path, lines: &[FeasibilityLine]) -> Result<(), PlotError> {
     register_bundled_font()?;
-    let mut n_panels = 0;
     let mut seen: Vec<f64> = Vec::new();
     for l in lines {
         if !seen.contains(&l.h) {
             seen.push(l.h);
-            n_panels += 1;
         }
     }
-    let size = (620 * n_panels.max(1) as u32, 540);
-    let png = dir.join("feasibility.png");
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
-        draw(&root, lines)?;
+    let size = (640 * seen.len().max(1) as u32, 560);
+    crate::write_png_and_svg!(&dir.join("feasibility.png"), size, |root| draw(root, lines))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_deadline_is_drawn_and_labelled_on_decade_axes() {
+        let dir = tempfile::tempdir().unwrap();
+        let line = |label: &str, h: f64, us: f64| FeasibilityLine {
+            label: label.into(),
+            h,
+            points: [10, 50, 150, 500, 1500]
+                .iter()
+                .map(|&p| FeasibilityPoint {
+                    p,
+                    median_us: us * p as f64,
+                    max_us: 2.0 * us * p as f64,
+                })
+                .collect(),
+        };
+        let lines = [
+            line("active-set", 0.01, 0.005),
+            line("clarabel", 0.01, 100.0),
+            line("active-set", 0.001, 0.005),
+        ];
+        write_feasibility_plots(dir.path(), &lines).unwrap();
+        let svg = std::fs::read_to_string(dir.path().join("feasibility.svg")).unwrap();
+        for text in [
+            "deadline h = 10 ms",
+            "deadline h = 1 ms",
+            "prediction horizon p [samples] (log)",
+            "controller step [µs] (log)",
+            ">100<",
+            ">1000<",
+            "clarabel max",
+        ] {
+            assert!(svg.contains(text), "feasibility.svg lacks {text}");
+        }
+        // The deadline is named on its line as well as in the legend.
+        assert!(svg.matches("deadline h = 10 ms").count() >= 2);
     }
-    let svg = dir.join("feasibility.svg");
-    let root = SVGBackend::new(&svg, size).into_drawing_area();
-    draw(&root, lines)
 }

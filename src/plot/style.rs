@@ -216,6 +216,21 @@ pub fn format_sig(v: f64, sig: usize) -> String {
     }
 }
 
+/// A number in scientific notation with `sig` significant digits, without
+/// trailing zeros ("7.75e-3", "8.2e-4", "1e-2").
+pub fn format_sci(v: f64, sig: usize) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let s = format!("{:.*e}", sig.saturating_sub(1), v);
+    match s.split_once('e') {
+        Some((m, e)) if m.contains('.') => {
+            format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+        }
+        _ => s,
+    }
+}
+
 /// A per-joint vector shown compactly: "6" when every element is 6,
 /// "6 (6.5 on q4)" when one or two differ from the most common value,
 /// otherwise every element, "[1, 2, 3, 4, 5, 6]". Elements are separated by
@@ -429,8 +444,14 @@ impl Axis {
         match &self.kind {
             Kind::Linear { step } => format_linear(p, *step),
             Kind::Log { plain } => format_decade(10f64.powf(p), *plain),
-            // Drawn by [`draw_category_labels`], not by the mesh.
-            Kind::Categories(_) => String::new(),
+            Kind::Categories(names) => {
+                let k = p.round();
+                if (p - k).abs() < 1e-9 && k >= 0.0 {
+                    names.get(k as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            }
         }
     }
 
@@ -575,7 +596,15 @@ pub(crate) fn draw_axes<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let xf = |v: &f64| x.label(*v);
+    // Group names under an x axis are drawn by `draw_category_labels`.
+    let x_groups = matches!(x.kind, Kind::Categories(_));
+    let xf = |v: &f64| {
+        if x_groups {
+            String::new()
+        } else {
+            x.label(*v)
+        }
+    };
     let yf = |v: &f64| y.label(*v);
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(x.desc.as_str())
