@@ -63,8 +63,41 @@ where
     if periods.is_empty() {
         return root.present().map_err(err("feasibility"));
     }
-    let panels = root.split_evenly((1, periods.len()));
-    for (area, &h) in panels.iter().zip(&periods) {
+    // One legend for the figure, in a column on the right: the solvers'
+    // lines keep one colour in every panel.
+    let mut labels: Vec<&str> = Vec::new();
+    for l in lines {
+        if !labels.contains(&l.label.as_str()) {
+            labels.push(&l.label);
+        }
+    }
+    let styles = |i: usize| {
+        let c = colour(i);
+        (
+            SeriesStyle {
+                marker: Some(Marker::Circle),
+                ..SeriesStyle::line(c, 2)
+            },
+            SeriesStyle {
+                marker: Some(Marker::Triangle),
+                dashed: true,
+                ..SeriesStyle::line(c, 2)
+            },
+        )
+    };
+    let deadline = SeriesStyle::line(BLACK, 2);
+    let mut legend = Legend::default();
+    legend.push("deadline h", deadline);
+    for (i, label) in labels.iter().enumerate() {
+        let (med, max) = styles(i);
+        legend.push(format!("{label} median"), med);
+        legend.push(format!("{label} max"), max);
+    }
+    let (w, _) = root.dim_in_pixel();
+    let column = legend.size(root).0 as u32 + 16;
+    let (plots, legend_area) = root.split_horizontally(w.saturating_sub(column));
+    let panels = plots.split_evenly((1, periods.len()));
+    for (k, (area, &h)) in panels.iter().zip(&periods).enumerate() {
         let mine: Vec<&FeasibilityLine> = lines.iter().filter(|l| l.h == h).collect();
         let deadline_us = h * 1e6;
         let ps: Vec<f64> = mine
@@ -85,37 +118,24 @@ where
         let mut occ = Occupancy::of(&chart);
         let to = |p: f64, v: f64| Some((x.to_plot(p)?, y.to_plot(v)?));
         // The deadline across the whole panel, labelled on the line.
-        let deadline = SeriesStyle::line(BLACK, 2);
         let dl = [
             Some((x.range.start, y.to_plot(deadline_us).unwrap_or(0.0))),
             Some((x.range.end, y.to_plot(deadline_us).unwrap_or(0.0))),
         ];
         draw_series(&body, &mut chart, &dl, &deadline)?;
-        let mut legend = Legend::default();
-        legend.push(format!("deadline h = {}", period_label(h)), deadline);
-        for (i, line) in mine.iter().enumerate() {
-            let c = colour(i);
+        for line in &mine {
+            let i = labels.iter().position(|l| *l == line.label).unwrap_or(0);
             let mut pts = line.points.clone();
             pts.sort_by_key(|pt| pt.p);
             let med: Vec<Option<(f64, f64)>> =
                 pts.iter().map(|pt| to(pt.p as f64, pt.median_us)).collect();
             let max: Vec<Option<(f64, f64)>> =
                 pts.iter().map(|pt| to(pt.p as f64, pt.max_us)).collect();
-            let med_style = SeriesStyle {
-                marker: Some(Marker::Circle),
-                ..SeriesStyle::line(c, 2)
-            };
-            let max_style = SeriesStyle {
-                marker: Some(Marker::Triangle),
-                dashed: true,
-                ..SeriesStyle::line(c, 2)
-            };
+            let (med_style, max_style) = styles(i);
             draw_series(&body, &mut chart, &med, &med_style)?;
             draw_series(&body, &mut chart, &max, &max_style)?;
             mark_series(&chart, &med, &med_style, &mut occ);
             mark_series(&chart, &max, &max_style, &mut occ);
-            legend.push(format!("{} median", line.label), med_style);
-            legend.push(format!("{} max", line.label), max_style);
         }
         mark_series(&chart, &dl, &deadline, &mut occ);
         // The deadline's name on the line, where it covers no data.
@@ -126,7 +146,7 @@ where
         let text_h = style::NOTE as i32 + 6;
         let spot = [xr.end - w - 6, xr.start + 6, (xr.start + xr.end - w) / 2]
             .into_iter()
-            .flat_map(|lx| [(lx, py - text_h - 3), (lx, py + 3)])
+            .flat_map(|lx| [(lx, py - text_h - 6), (lx, py + 6)])
             .find(|&(lx, ly)| occ.count((lx, ly, w, text_h)) == 0);
         if let Some((lx, ly)) = spot {
             let base = body.get_base_pixel();
@@ -138,15 +158,10 @@ where
             .map_err(err("feasibility"))?;
             occ.mark_rect((lx, ly, w, text_h));
         }
-        match legend.free_spot(&body, &occ) {
-            Some(at) => legend.draw(&body, at)?,
-            None => {
-                // Below the plot, over the axis description's right end.
-                let (bw, bh) = body.dim_in_pixel();
-                let (lw, lh) = legend.size(&body);
-                let b = body.get_base_pixel();
-                legend.draw(&body, (b.0 + bw as i32 - lw - 4, b.1 + bh as i32 - lh - 2))?;
-            }
+        if k == 0 {
+            let (_, yr) = chart.plotting_area().get_pixel_range();
+            let (lx, _) = legend_area.get_base_pixel();
+            legend.draw(&legend_area, (lx + 4, yr.start))?;
         }
     }
     root.present().map_err(err("feasibility"))
@@ -161,7 +176,7 @@ pub fn write_feasibility_plots(dir: &Path, lines: &[FeasibilityLine]) -> Result<
             seen.push(l.h);
         }
     }
-    let size = (640 * seen.len().max(1) as u32, 560);
+    let size = (620 * seen.len().max(1) as u32 + 200, 560);
     crate::write_png_and_svg!(&dir.join("feasibility.png"), size, |root| draw(root, lines))
 }
 

@@ -42,9 +42,7 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             "deadline misses",
         ],
     );
-    let mut rms_points = Vec::new();
-    let (mut med_points, mut max_points) = (Vec::new(), Vec::new());
-    let mut deadline_points = Vec::new();
+    let mut points = Vec::new();
     for run in &runs {
         let c = run.config.config();
         let s = &run.summary;
@@ -66,22 +64,55 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             format!("{} / {}", sig3(st.median), sig3(st.max)),
             s.deadline_misses.to_string(),
         ]);
-        rms_points.push((h_ms, overall_rms(s) * 1e3));
-        med_points.push((h_ms, st.median));
-        max_points.push((h_ms, st.max));
-        deadline_points.push((h_ms, h_ms * 1e3));
+        points.push(SamplingPoint {
+            h_ms,
+            rms_mrad: overall_rms(s) * 1e3,
+            step_median_us: st.median,
+            step_max_us: st.max,
+        });
     }
     table.notes.push(
         "Step: the whole controller step (Kalman filter, forming q and ω, QP, computed torque), wall-clock in the closed-loop run on the machine that ran the study (shared; medians are meaningful, maxima include pre-emption). A deadline miss is a step longer than h. The per-sample weights are the paper's at every h, so at small h the output weight sums over more samples.".to_string(),
     );
-    let panels = vec![
+    let panels = panels(&points);
+    Ok(StudyResult {
+        question: "What does a faster loop buy once it is feasible: tracking error for h ∈ {10, 5, 2, 1} ms at the paper's 1.5 s look-ahead (p = 150 … 1500), against the time a controller step takes?".to_string(),
+        tables: vec![table],
+        figures: vec![Figure {
+            name: "sampling".into(),
+            panels,
+            panel_height: 320,
+        }],
+        runs,
+    })
+}
+
+/// One row of the study, as its figure draws it (the table's columns
+/// `h [ms]`, `RMS e [mrad]` and `step median / max [µs]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SamplingPoint {
+    /// Sample period [ms].
+    pub h_ms: f64,
+    /// RMS error over all joints [mrad].
+    pub rms_mrad: f64,
+    /// Median controller step [µs].
+    pub step_median_us: f64,
+    /// Longest controller step [µs].
+    pub step_max_us: f64,
+}
+
+/// The figure's panels: RMS error against h, and the step time against h
+/// with the deadline h (`examples/replot_sampling.rs` redraws them from a
+/// committed `sampling.csv`).
+pub fn panels(points: &[SamplingPoint]) -> Vec<Panel> {
+    vec![
         Panel {
             title: "tracking".into(),
             x_label: "h [ms]".into(),
             y_label: "RMS e over all joints [mrad]".into(),
             curves: vec![Curve {
                 label: "MPC, p = 1.5 s / h".into(),
-                points: rms_points,
+                points: points.iter().map(|p| (p.h_ms, p.rms_mrad)).collect(),
                 colour: 0,
                 style: CurveStyle::Markers,
             }],
@@ -94,34 +125,24 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             curves: vec![
                 Curve {
                     label: "median".into(),
-                    points: med_points,
+                    points: points.iter().map(|p| (p.h_ms, p.step_median_us)).collect(),
                     colour: 1,
                     style: CurveStyle::Markers,
                 },
                 Curve {
                     label: "max".into(),
-                    points: max_points,
+                    points: points.iter().map(|p| (p.h_ms, p.step_max_us)).collect(),
                     colour: 3,
                     style: CurveStyle::Markers,
                 },
                 Curve {
                     label: "deadline h".into(),
-                    points: deadline_points,
+                    points: points.iter().map(|p| (p.h_ms, p.h_ms * 1e3)).collect(),
                     colour: 0,
                     style: CurveStyle::Limit,
                 },
             ],
             ..Panel::default()
         },
-    ];
-    Ok(StudyResult {
-        question: "What does a faster loop buy once it is feasible: tracking error for h ∈ {10, 5, 2, 1} ms at the paper's 1.5 s look-ahead (p = 150 … 1500), against the time a controller step takes?".to_string(),
-        tables: vec![table],
-        figures: vec![Figure {
-            name: "sampling".into(),
-            panels,
-            panel_height: 320,
-        }],
-        runs,
-    })
+    ]
 }
