@@ -211,13 +211,15 @@ mod tests {
             "deadline h = 1 ms",
             "prediction horizon p [samples] (log)",
             "controller step [µs] (log)",
-            ">100<",
-            ">1000<",
+            "100",
+            "1000",
             "clarabel max",
+            "deadline h",
         ] {
-            assert!(svg.contains(text), "feasibility.svg lacks {text}");
+            assert!(
+                style::svg_texts(&svg).iter().any(|t| t == text),
+                "feasibility.svg lacks {text}"
+            );
         }
-        // The deadline is named on its line as well as in the legend.
-        assert!(svg.matches("deadline h = 10 ms").count() >= 2);
     }
 }

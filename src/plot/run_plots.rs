@@ -308,8 +308,9 @@ mod tests {
             assert!(svg.contains(text), "svg lacks {text}");
         }
         let svg = std::fs::read_to_string(dir.path().join("errors.svg")).unwrap();
-        for text in ["e1…e6 [mrad]", ">e1<", ">e6<"] {
-            assert!(svg.contains(text), "errors.svg lacks {text}");
+        let texts = crate::plot::style::svg_texts(&svg);
+        for text in ["e1…e6 [mrad]", "e1", "e6"] {
+            assert!(texts.iter().any(|t| t == text), "errors.svg lacks {text}");
         }
     }
 

@@ -462,10 +462,13 @@ mod tests {
         };
         write_panels(&png, &[p], 400).unwrap();
         let svg = std::fs::read_to_string(dir.path().join("f.svg")).unwrap();
-        assert!(svg.contains("h [ms] (log)"), "x axis not log");
-        assert!(svg.contains("RMS e [mrad] (log)"), "y axis not log");
-        for decade in [">0.01<", ">0.1<", ">1<", ">10<"] {
-            assert!(svg.contains(decade), "no tick {decade}");
+        let texts = style::svg_texts(&svg);
+        let has = |s: &str| texts.iter().any(|t| t == s);
+        assert!(has("h [ms] (log)"), "x axis not log");
+        assert!(has("RMS e [mrad] (log)"), "y axis not log");
+        // x over 1…10 ms, y over 0.0175…1.75 mrad.
+        for decade in ["0.1", "1", "10"] {
+            assert!(has(decade), "no tick {decade}");
         }
     }
 }

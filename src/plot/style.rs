@@ -1265,6 +1265,27 @@ macro_rules! write_png_and_svg {
     }};
 }
 
+/// The text elements of an SVG written by plotters, unescaped and trimmed
+/// (for tests).
+#[cfg(test)]
+pub(crate) fn svg_texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| {
+            let body = &t[t.find('>')? + 1..];
+            let body = &body[..body.find("</text>")?];
+            Some(
+                body.trim()
+                    .replace("&apos;", "'")
+                    .replace("&quot;", "\"")
+                    .replace("&lt;", "<")
+                    .replace("&gt;", ">")
+                    .replace("&amp;", "&"),
+            )
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

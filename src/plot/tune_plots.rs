@@ -510,15 +510,11 @@ mod tests {
         assert_eq!(&png[1..4], b"PNG");
         let svg = std::fs::read_to_string(dir.path().join("heatmap.svg")).unwrap();
         // Compact vector labels, the marked points, decade ticks.
-        for text in [
-            ">2 (2.5 on q4)<",
-            ">best<",
-            ">paper's tuning<",
-            ">0.01<",
-            "(log)",
-        ] {
-            assert!(svg.contains(text), "heatmap.svg lacks {text}");
+        let texts = style::svg_texts(&svg);
+        for text in ["2 (2.5 on q4)", "best", "paper's tuning", "1e-3", "1e-2"] {
+            assert!(texts.iter().any(|t| t == text), "heatmap.svg lacks {text}");
         }
+        assert!(texts.iter().any(|t| t.ends_with("(log)")), "no log axis");
         assert!(!svg.contains('…'), "no label is cut");
         let three: Vec<TunePoint> = points
             .iter()
@@ -533,14 +529,16 @@ mod tests {
             write_tune_plot(dir.path(), &[axis("a"), axis("b"), c], &three, "rms_error").unwrap();
         assert_eq!(f, Some(dir.path().join("scatter.png")));
         let svg = std::fs::read_to_string(dir.path().join("scatter.svg")).unwrap();
+        let texts = style::svg_texts(&svg);
         for text in [
             "best: 1e-3",
             "paper's tuning: 5e-3",
-            ">2 (2.5 on q4)<",
-            "(log)",
+            "2 (2.5 on q4)",
+            "1e-3",
         ] {
-            assert!(svg.contains(text), "scatter.svg lacks {text}");
+            assert!(texts.iter().any(|t| t == text), "scatter.svg lacks {text}");
         }
+        assert!(texts.iter().any(|t| t.ends_with("(log)")), "no log axis");
         assert!(write_tune_plot(dir.path(), &[], &points, "rms_error")
             .unwrap()
             .is_none());
