@@ -108,12 +108,15 @@ fn series_style(curve: &Curve, categorical: bool) -> SeriesStyle {
     }
 }
 
+/// A curve in plot coordinates (`None`: a point the axes cannot show).
+type PlotPoints = Vec<Option<(f64, f64)>>;
+
 /// A panel resolved for drawing: axes, each curve in plot coordinates with
 /// its style, the legend.
 struct Resolved {
     x: Axis,
     y: Axis,
-    curves: Vec<(Vec<Option<(f64, f64)>>, SeriesStyle)>,
+    curves: Vec<(PlotPoints, SeriesStyle)>,
     legend: Legend,
 }
 
