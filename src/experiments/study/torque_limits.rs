@@ -233,6 +233,7 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
             x_label: "time [s]".into(),
             y_label: format!("τ{} [N·m]", j + 1),
             curves,
+            ..Panel::default()
         });
     }
     for &j in &joints {
@@ -251,6 +252,7 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
                     style: CurveStyle::Line,
                 })
                 .collect(),
+            ..Panel::default()
         });
     }
     Ok(StudyResult {
@@ -260,7 +262,6 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
             name: "torque_limits".into(),
             panels,
             panel_height: 260,
-            svg: true,
         }],
         runs,
     })
