@@ -7,10 +7,11 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::style::PALETTE;
 use super::style::{
     build, colour, draw_axes, draw_series, err, titled, Axis, Frame, Legend, Scale, SeriesStyle,
 };
-use super::{register_bundled_font, PlotError, PALETTE};
+use super::{register_bundled_font, PlotError};
 use crate::sim::RunRecord;
 
 /// Smallest |e| the log axis shows [mrad]: below it the error is plotted at
