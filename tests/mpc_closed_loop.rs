@@ -7,7 +7,7 @@
 //! ρ the spectral radius of A − BK_x (0.9876 at the paper's tuning). From
 //! 0.5 rad to 1e-3 rad that is `T = h · ln(1e-3 / 0.5) / ln ρ` (≈ 4.98 s).
 
-use nalgebra::{DMatrix, Vector6};
+use nalgebra::DMatrix;
 use puma_mpc::control::constraints::MpcConstraints;
 use puma_mpc::control::riccati::spectral_radius;
 use puma_mpc::control::{
@@ -18,24 +18,25 @@ use puma_mpc::qp::{
     max_violation, ClarabelSettings, ClarabelSolver, QpSolver, QpStatus, SolverKind,
     UnconstrainedSolver,
 };
+use puma_mpc::robot::JointVector;
 
 /// The exact sampled plant: e(k+1) = e + hė + h²/2 u, ė(k+1) = ė + hu.
 struct Plant {
     h: f64,
-    e: Vector6<f64>,
-    e_dot: Vector6<f64>,
+    e: JointVector,
+    e_dot: JointVector,
 }
 
 impl Plant {
     fn at_rest(e0: f64) -> Self {
         Self {
             h: 0.01,
-            e: Vector6::repeat(e0),
-            e_dot: Vector6::zeros(),
+            e: JointVector::repeat(6, e0),
+            e_dot: JointVector::zeros(6),
         }
     }
 
-    fn step(&mut self, u: &Vector6<f64>) {
+    fn step(&mut self, u: &JointVector) {
         let h = self.h;
         self.e += self.e_dot * h + u * (h * h / 2.0);
         self.e_dot += u * h;
@@ -55,7 +56,7 @@ fn settings(constraints: ConstraintSpec, estimation: StateEstimation) -> MpcSett
 /// h · ln(1e-3 / 0.5) / ln ρ(A − BK_x), and K_x.
 fn expected_settling_time(mpc: &MpcController) -> f64 {
     let m = mpc.model();
-    let acl = m.a - m.b * mpc.unconstrained_move().state_gain();
+    let acl = &m.a - &m.b * mpc.unconstrained_move().state_gain();
     let rho = spectral_radius(&DMatrix::from_fn(18, 18, |r, c| acl[(r, c)]));
     assert!(rho < 1.0);
     m.h * (1e-3f64 / 0.5).ln() / rho.ln()
@@ -70,11 +71,11 @@ fn without_active_bounds_the_loop_is_the_linear_gain_and_settles_as_its_poles_pr
     // QP's solution) at every step — Clarabel returns the same point on the
     // reference QPs without active rows (tests/mpc_reference_qp.rs).
     let spec = ConstraintSpec {
-        u_min: [-1e3; 6],
-        u_max: [1e3; 6],
-        du_max: [1e3; 6],
-        z_min: [-10.0; 6],
-        z_max: [10.0; 6],
+        u_min: JointVector::repeat(6, -1e3),
+        u_max: JointVector::repeat(6, 1e3),
+        du_max: JointVector::repeat(6, 1e3),
+        z_min: JointVector::repeat(6, -10.0),
+        z_max: JointVector::repeat(6, 10.0),
         output: OutputConstraints::Hard,
     };
     let mut mpc = MpcController::with_solver(&settings(spec, StateEstimation::Measured), |d| {
@@ -82,10 +83,10 @@ fn without_active_bounds_the_loop_is_the_linear_gain_and_settles_as_its_poles_pr
     })
     .unwrap();
     let expected = expected_settling_time(&mpc);
-    let k_x = *mpc.unconstrained_move().state_gain();
+    let k_x = mpc.unconstrained_move().state_gain().clone();
     let mut plant = Plant::at_rest(0.5);
     let (mut e_prev, mut r_prev) = (plant.e, plant.e_dot);
-    let mut u_lin = Vector6::<f64>::zeros();
+    let mut u_lin = JointVector::zeros(6);
     let mut settled = 0;
     for k in 0..700 {
         let u = mpc
@@ -94,13 +95,12 @@ fn without_active_bounds_the_loop_is_the_linear_gain_and_settles_as_its_poles_pr
         let rec = mpc.last_record();
         assert_eq!(rec.status, QpStatus::Optimal, "k = {k}");
         let x_hat = *mpc.state_estimate();
-        let u_prev_arr: [f64; 6] = u_lin.into();
-        let rhs = mpc.constraints().rhs(&x_hat, &u_prev_arr);
+        let rhs = mpc.constraints().rhs(&x_hat, &u_lin);
         let (_, viol) = max_violation(mpc.qp_data(), &rhs, mpc.last_solution()).unwrap();
         assert!(viol < 0.0, "k = {k}: a bound would be active ({viol})");
         // The linear law from the true augmented state.
         let x = AugmentedModel::state_from_measurement(&plant.e, &plant.e_dot, &e_prev, &r_prev);
-        u_lin -= k_x * x;
+        u_lin -= JointVector::from_fn(6, |r| (0..18).map(|c| k_x[(r, c)] * x[c]).sum());
         for j in 0..6 {
             assert!(
                 (u[j] - u_lin[j]).abs() <= 1e-6 * u_lin[j].abs().max(1.0),
@@ -128,8 +128,8 @@ fn from_half_a_radian_the_constrained_loop_settles_in_time_within_its_bounds() {
     // and the soft one must relax it until the error is back under the bound;
     // z ≥ −0.02 limits the undershoot (−0.036 rad unconstrained).
     let spec = ConstraintSpec {
-        z_max: [0.45; 6],
-        z_min: [-0.02; 6],
+        z_max: JointVector::repeat(6, 0.45),
+        z_min: JointVector::repeat(6, -0.02),
         ..ConstraintSpec::reference(OutputConstraints::Soft(None))
     };
     let mut mpc = MpcController::new(&settings(spec.clone(), StateEstimation::default())).unwrap();
@@ -149,7 +149,7 @@ fn from_half_a_radian_the_constrained_loop_settles_in_time_within_its_bounds() {
     let mut hard_theta = vec![0.0; hard.n_var()];
 
     let mut plant = Plant::at_rest(0.5);
-    let mut u_prev = Vector6::<f64>::zeros();
+    let mut u_prev = JointVector::zeros(6);
     let mut u_prev_next;
     let (mut feasible, mut infeasible) = (0, 0);
     let mut settled = 0;
@@ -175,9 +175,8 @@ fn from_half_a_radian_the_constrained_loop_settles_in_time_within_its_bounds() {
             continue;
         }
         let x = *mpc.state_estimate();
-        let u_prev_arr: [f64; 6] = u_prev.into();
         let q_hard = &mpc.last_linear_term()[..hard.n_var()];
-        let info = hard_solver.solve(q_hard, &hard.rhs(&x, &u_prev_arr), false, &mut hard_theta);
+        let info = hard_solver.solve(q_hard, &hard.rhs(&x, &u_prev), false, &mut hard_theta);
         match info.status {
             QpStatus::Optimal => {
                 feasible += 1;

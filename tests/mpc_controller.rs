@@ -1,7 +1,6 @@
 //! The controller's contract: validation, per-sample errors, the fallback
 //! policy, reference previews, solver selection.
 
-use nalgebra::Vector6;
 use puma_mpc::control::{
     ConstraintSpec, FallbackPolicy, MpcController, MpcError, MpcSettings, MpcTuning,
     OutputConstraints, ReferencePreview, StateEstimation,
@@ -9,6 +8,7 @@ use puma_mpc::control::{
 use puma_mpc::qp::{
     build_solver, QpError, QpSettings, QpSolver, QpStatus, SolverKind, UnconstrainedSolver,
 };
+use puma_mpc::robot::JointVector;
 
 fn unconstrained_solver(data: &puma_mpc::qp::QpData) -> Result<Box<dyn QpSolver>, QpError> {
     Ok(Box::new(UnconstrainedSolver::new(data)?))
@@ -55,14 +55,14 @@ fn tuning_errors_name_the_bad_value() {
         ),
         (
             MpcTuning {
-                ywt: [50.0, 50.0, -1.0, 50.0, 50.0, 50.0],
+                ywt: JointVector::from([50.0, 50.0, -1.0, 50.0, 50.0, 50.0]),
                 ..MpcTuning::paper()
             },
             "ywt[2] = -1",
         ),
         (
             MpcTuning {
-                uwt: [0.0; 6],
+                uwt: JointVector::repeat(6, 0.0),
                 ..MpcTuning::paper()
             },
             "uwt[0] = 0",
@@ -111,7 +111,7 @@ fn bad_per_sample_inputs_are_errors_that_leave_the_state_alone() {
         ..MpcSettings::default()
     };
     let mut c = MpcController::with_solver(&s, unconstrained_solver).unwrap();
-    let y = Vector6::repeat(0.01);
+    let y = JointVector::repeat(6, 0.01);
     c.step(&y, ReferencePreview::Zero).unwrap();
     let (u_before, k_before) = (*c.u_prev(), c.last_record().k);
     let mut bad = y;
@@ -142,7 +142,7 @@ fn bad_per_sample_inputs_are_errors_that_leave_the_state_alone() {
         Err(MpcError::RateRequired)
     );
     assert!(c
-        .step_with_rate(&y, &Vector6::zeros(), ReferencePreview::Zero)
+        .step_with_rate(&y, &JointVector::zeros(6), ReferencePreview::Zero)
         .is_ok());
 }
 
@@ -151,11 +151,11 @@ fn an_infeasible_hard_problem_is_reported_and_answered_by_the_fallback_policy() 
     // Hard z ≤ 0.45 with the error at 0.5 rad: no move can satisfy z(k+1).
     // |Δu| ≤ 0.1 rad/s² so that the unconstrained move (−0.32) is clipped.
     let spec = ConstraintSpec {
-        z_max: [0.45; 6],
-        du_max: [0.1; 6],
+        z_max: JointVector::repeat(6, 0.45),
+        du_max: JointVector::repeat(6, 0.1),
         ..ConstraintSpec::reference(OutputConstraints::Hard)
     };
-    let y = Vector6::repeat(0.5);
+    let y = JointVector::repeat(6, 0.5);
     for policy in [
         FallbackPolicy::ClippedUnconstrained,
         FallbackPolicy::HoldPrevious,
@@ -167,7 +167,7 @@ fn an_infeasible_hard_problem_is_reported_and_answered_by_the_fallback_policy() 
             ..MpcSettings::default()
         };
         let mut c = MpcController::new(&s).unwrap();
-        let mut u_prev = Vector6::<f64>::zeros();
+        let mut u_prev = JointVector::zeros(6);
         for k in 0..5 {
             let u = c.step(&y, ReferencePreview::Zero).unwrap();
             let rec = *c.last_record();
@@ -199,8 +199,8 @@ fn held_and_previewed_targets_agree_and_are_tracked() {
     // plant is the nominal model so the Kalman estimate is exact).
     // Tighter weights than the paper's for a loop that settles in seconds.
     let tuning = MpcTuning {
-        ywt: [1000.0; 6],
-        uwt: [1.0; 6],
+        ywt: JointVector::repeat(6, 1000.0),
+        uwt: JointVector::repeat(6, 1.0),
         ..small_tuning()
     };
     let s = MpcSettings {
@@ -210,9 +210,9 @@ fn held_and_previewed_targets_agree_and_are_tracked() {
     };
     let mut a = MpcController::with_solver(&s, unconstrained_solver).unwrap();
     let mut b = MpcController::with_solver(&s, unconstrained_solver).unwrap();
-    let r = Vector6::new(0.1, -0.2, 0.05, 0.0, 0.3, -0.1);
+    let r = JointVector::from([0.1, -0.2, 0.05, 0.0, 0.3, -0.1]);
     let t: Vec<f64> = (0..6 * 40).map(|i| r[i % 6]).collect();
-    let (h, mut e, mut e_dot) = (0.01, Vector6::<f64>::zeros(), Vector6::<f64>::zeros());
+    let (h, mut e, mut e_dot) = (0.01, JointVector::zeros(6), JointVector::zeros(6));
     for k in 0..1000 {
         let ua = a.step(&e, ReferencePreview::Hold(r)).unwrap();
         let ub = b.step(&e, ReferencePreview::Horizon(&t)).unwrap();

@@ -6,9 +6,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use nalgebra::Vector6;
 use puma_mpc::control::{MpcController, MpcSettings, ReferencePreview, StateEstimation};
 use puma_mpc::qp::{ConstraintRhs, QpSolver, UnconstrainedSolver};
+use puma_mpc::robot::JointVector;
 
 struct Counting;
 
@@ -63,16 +63,16 @@ fn controller_steps_and_rhs_formation_do_not_allocate() {
         })
         .unwrap();
         let mut omega = vec![0.0; c.constraints().n_rows()];
-        let (mut e, mut e_dot) = (Vector6::<f64>::repeat(0.3), Vector6::<f64>::zeros());
+        let (mut e, mut e_dot) = (JointVector::repeat(6, 0.3), JointVector::zeros(6));
         let n = allocations_in(|| {
             for k in 0..200 {
                 let preview = match k % 3 {
                     0 => ReferencePreview::Zero,
-                    1 => ReferencePreview::Hold(Vector6::repeat(0.01)),
+                    1 => ReferencePreview::Hold(JointVector::repeat(6, 0.01)),
                     _ => ReferencePreview::Horizon(&target),
                 };
                 let u = c.step_with_rate(&e, &e_dot, preview).unwrap();
-                let u_prev: [f64; 6] = (*c.u_prev()).into();
+                let u_prev = *c.u_prev();
                 c.constraints()
                     .rhs(c.state_estimate(), &u_prev)
                     .fill(&mut omega);

@@ -16,11 +16,12 @@ use puma_mpc::control::{
 use puma_mpc::qp::{
     kkt_residuals, ActiveSetSettings, ActiveSetSolver, ConstraintRhs, DenseRhs, QpSolver, QpStatus,
 };
+use puma_mpc::robot::JointVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn constraints(h: f64, p: usize, m: usize, output: OutputConstraints) -> MpcConstraints {
-    let model = AugmentedModel::from_discrete(&tracking_error_model(h).unwrap());
+    let model = AugmentedModel::from_discrete(&tracking_error_model(h, 6).unwrap());
     let pred = CondensedPrediction::new(
         &model,
         p,
@@ -35,7 +36,7 @@ fn constraints(h: f64, p: usize, m: usize, output: OutputConstraints) -> MpcCons
 /// A state near the output bounds with error rates that carry the
 /// prediction across them: x = [Δe; Δė; e].
 fn random_state(rng: &mut ChaCha8Rng, h: f64) -> AugState {
-    let mut x = AugState::zeros();
+    let mut x = AugState::zeros(18);
     for j in 0..6 {
         let e_dot: f64 = rng.gen_range(-0.3..0.3);
         let e_ddot: f64 = rng.gen_range(-3.0..3.0);
@@ -86,7 +87,7 @@ fn the_closed_form_finds_the_scanned_maximum_of_every_output_and_input_group() {
             let cons = constraints(h, p, m, output);
             for _ in 0..20 {
                 let x = random_state(&mut rng, h);
-                let u_prev: [f64; 6] = std::array::from_fn(|_| rng.gen_range(-20.0..20.0));
+                let u_prev = JointVector::from_fn(6, |_| rng.gen_range(-20.0..20.0));
                 let rhs = cons.rhs(&x, &u_prev);
                 let theta: Vec<f64> = (0..cons.n_var())
                     .map(|c| {
@@ -163,7 +164,7 @@ fn the_solver_with_the_closed_form_equals_the_solver_scanning_every_row() {
             let mut omega = vec![0.0; cons.n_rows()];
             for sample in 0..15 {
                 let x = random_state(&mut rng, h);
-                let u_prev: [f64; 6] = std::array::from_fn(|_| rng.gen_range(-20.0..20.0));
+                let u_prev = JointVector::from_fn(6, |_| rng.gen_range(-20.0..20.0));
                 for v in &mut q[..cons.n_moves()] {
                     *v = rng.gen_range(-50.0..50.0) * 1e-2 / h;
                 }
@@ -237,7 +238,7 @@ fn the_solver_with_the_closed_form_equals_the_solver_scanning_every_row() {
 fn a_nan_move_is_reported_violated_in_every_searched_group_of_its_joint() {
     let cons = constraints(0.01, 150, 6, OutputConstraints::Soft(None));
     let x = random_state(&mut ChaCha8Rng::seed_from_u64(3), 0.01);
-    let rhs = cons.rhs(&x, &[0.0; 6]);
+    let rhs = cons.rhs(&x, &JointVector::zeros(6));
     let mut theta = vec![0.1; cons.n_var()];
     theta[6 * 3 + 2] = f64::NAN; // joint 2's fourth move
     let all: Vec<usize> = (0..cons.groups().len()).collect();

@@ -18,6 +18,7 @@ use puma_mpc::qp::{
     max_violation, ClarabelSettings, ClarabelSolver, ConstraintRhs, QpSolver, QpStatus,
     UnconstrainedSolver,
 };
+use puma_mpc::robot::JointVector;
 use serde_json::Value;
 
 const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/qp");
@@ -46,8 +47,9 @@ fn mat_of(v: &Value) -> Vec<Vec<f64>> {
     v.as_array().expect("rows").iter().map(vec_of).collect()
 }
 
-fn arr6(v: &Value) -> [f64; 6] {
-    vec_of(v).try_into().expect("6 values")
+fn arr6(v: &Value) -> JointVector {
+    let v: [f64; 6] = vec_of(v).try_into().expect("6 values");
+    JointVector::from(v)
 }
 
 /// Normwise relative difference max|a − b| / max|b|.
@@ -87,7 +89,7 @@ fn reference() -> Reference {
     let h = common["h"].as_f64().unwrap();
     let p = common["p"].as_u64().unwrap() as usize;
     let m = common["m"].as_u64().unwrap() as usize;
-    let model = AugmentedModel::from_discrete(&tracking_error_model(h).unwrap());
+    let model = AugmentedModel::from_discrete(&tracking_error_model(h, 6).unwrap());
     let prediction =
         CondensedPrediction::new(&model, p, m, &arr6(&common["ywt"]), &arr6(&common["uwt"]))
             .unwrap();
@@ -107,8 +109,8 @@ fn reference() -> Reference {
     }
 }
 
-fn state_of(step: &Value) -> (AugState, [f64; 6]) {
-    let x = AugState::from_vec(vec_of(&step["x"]));
+fn state_of(step: &Value) -> (AugState, JointVector) {
+    let x = AugState::from_slice(&vec_of(&step["x"]));
     (x, arr6(&step["u_prev"]))
 }
 
@@ -116,7 +118,7 @@ fn state_of(step: &Value) -> (AugState, [f64; 6]) {
 fn model_prediction_and_hessian_match_the_reference() {
     let r = reference();
     let c = &r.common;
-    let model = AugmentedModel::from_discrete(&tracking_error_model(0.01).unwrap());
+    let model = AugmentedModel::from_discrete(&tracking_error_model(0.01, 6).unwrap());
     let to_mat = |m: &dyn Fn(usize, usize) -> f64, nr, nc| Mat::<f64>::from_fn(nr, nc, m);
     let a = to_mat(&|i, j| model.a[(i, j)], 18, 18);
     let b = to_mat(&|i, j| model.b[(i, j)], 18, 6);

@@ -9,7 +9,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use common::*;
-use nalgebra::Vector6;
+use puma_mpc::robot::JointVector;
 use puma_mpc::control::{MpcController, ReferencePreview};
 use puma_mpc::qp::{ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus};
 use rand::SeedableRng;
@@ -93,7 +93,7 @@ fn the_controller_step_with_the_active_set_solver_does_not_allocate() {
     for (h, p, m) in [(0.01, 150, 6), (0.001, 1500, 6)] {
         let settings = closed_loop::settings(h, p, m, puma_mpc::qp::SolverKind::ActiveSet);
         let mut mpc = MpcController::new(&settings).unwrap();
-        let (mut e, mut e_dot) = (Vector6::<f64>::zeros(), Vector6::<f64>::zeros());
+        let (mut e, mut e_dot) = (JointVector::zeros(6), JointVector::zeros(6));
         let mut active_output = 0;
         let mut before = 0;
         for k in 0..(1.5 / h) as usize {

@@ -14,18 +14,18 @@
 //! |Δu| ≤ 10 rad/s², z ∈ [−0.05, 0.05] rad); the paper's weights.
 #![allow(dead_code)]
 
-use nalgebra::Vector6;
 use puma_mpc::control::{
     AugState, ConstraintSpec, MpcController, MpcSettings, MpcTuning, OutputConstraints,
     ReferencePreview, StateEstimation,
 };
 use puma_mpc::qp::{QpStatus, SolverKind};
+use puma_mpc::robot::JointVector;
 
 /// One sample's QP data: the state estimate and u(k−1) it was formed from.
 #[derive(Clone, Copy, Debug)]
 pub struct QpSample {
     pub x: AugState,
-    pub u_prev: [f64; 6],
+    pub u_prev: JointVector,
     /// Active rows (all, and output rows) and status of the controller's own
     /// solve (active set).
     pub n_active: usize,
@@ -42,7 +42,7 @@ const STEP_TIMES: [(f64, f64); 2] = [(0.1, 1.0), (1.1, -1.0)];
 
 /// The disturbance acceleration w_j(t): the second derivative of
 /// `Σ s·A_j (1 − (1 + τ'/τ) e^{−τ'/τ})`, τ' = t − t_step ≥ 0.
-pub fn disturbance(t: f64) -> Vector6<f64> {
+pub fn disturbance(t: f64) -> JointVector {
     let mut a = 0.0;
     for (t0, sign) in STEP_TIMES {
         let s = t - t0;
@@ -51,7 +51,7 @@ pub fn disturbance(t: f64) -> Vector6<f64> {
                 sign * (1.0 - s / FILTER_TAU) * (-s / FILTER_TAU).exp() / (FILTER_TAU * FILTER_TAU);
         }
     }
-    Vector6::from_fn(|j, _| STEP_AMPLITUDE[j] * a)
+    JointVector::from_fn(6, |j| STEP_AMPLITUDE[j] * a)
 }
 
 /// The settings of the scenario at (h, p, m), with solver `solver`.
@@ -75,10 +75,10 @@ pub fn settings(h: f64, p: usize, m: usize, solver: SolverKind) -> MpcSettings {
 pub fn run(h: f64, p: usize, m: usize) -> (MpcController, Vec<QpSample>) {
     let mut mpc = MpcController::new(&settings(h, p, m, SolverKind::ActiveSet)).expect("tuning");
     let n = (DURATION / h).round() as usize;
-    let (mut e, mut e_dot) = (Vector6::<f64>::zeros(), Vector6::<f64>::zeros());
+    let (mut e, mut e_dot) = (JointVector::zeros(6), JointVector::zeros(6));
     let mut samples = Vec::with_capacity(n);
     for k in 0..n {
-        let u_prev: [f64; 6] = (*mpc.u_prev()).into();
+        let u_prev = *mpc.u_prev();
         let u = mpc
             .step_with_rate(&e, &e_dot, ReferencePreview::Zero)
             .expect("finite measurements");
