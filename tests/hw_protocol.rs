@@ -5,6 +5,7 @@
 #![allow(clippy::approx_constant)]
 
 use puma_mpc::hw::protocol::*;
+use puma_mpc::robot::JointVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -25,35 +26,36 @@ fn fixture(name: &str) -> Vec<u8> {
     bytes
 }
 
-fn bits6(v: &[f64; 6]) -> [u64; 6] {
+fn bits6(v: &[f64]) -> [u64; 6] {
+    let v: [f64; 6] = v.try_into().expect("six joints");
     v.map(f64::to_bits)
 }
 
 #[test]
 fn commands_match_the_independent_encoding() {
     let cases: [(&str, Command); 4] = [
-        ("command_hello", Command::HELLO),
+        ("command_hello", Command::hello(6)),
         (
             "command_enable",
             Command {
                 flags: FLAG_ENABLE,
                 seq: 0x0102030405060708,
-                tau: [1.0, -2.5, 3.25e-7, -0.0, 123456.789, -1e300],
+                tau: JointVector::from([1.0, -2.5, 3.25e-7, -0.0, 123456.789, -1e300]),
             },
         ),
-        ("command_stop", Command::stop(42)),
+        ("command_stop", Command::stop(42, 6)),
         (
             "command_enable_stop",
             Command {
                 flags: FLAG_ENABLE | FLAG_STOP,
                 seq: u64::MAX,
-                tau: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+                tau: JointVector::from([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]),
             },
         ),
     ];
     for (name, cmd) in cases {
         let bytes = fixture(name);
-        assert_eq!(cmd.encode().as_slice(), bytes.as_slice(), "{name}");
+        assert_eq!(cmd.encode(Version::V1).as_bytes(), bytes.as_slice(), "{name}");
         let back = Command::decode(&bytes).unwrap();
         assert_eq!(back.flags, cmd.flags, "{name}");
         assert_eq!(back.seq, cmd.seq, "{name}");
@@ -76,8 +78,8 @@ fn states_match_the_independent_encoding() {
                 status: 0,
                 seq: 1,
                 t: 0.0,
-                q: [0.0, 1.5707963267948966, -1.5707963267948966, 0.0, 0.0, 0.0],
-                qd: [0.0; 6],
+                q: JointVector::from([0.0, 1.5707963267948966, -1.5707963267948966, 0.0, 0.0, 0.0]),
+                qd: JointVector::zeros(6),
             },
         ),
         (
@@ -86,8 +88,8 @@ fn states_match_the_independent_encoding() {
                 status: STATUS_ENABLED,
                 seq: 1001,
                 t: 10.0,
-                q: [0.1, -0.2, 0.3, -0.4, 0.5, -0.6],
-                qd: [1e-3, -2e-3, 3e-3, -4e-3, 5e-3, -6e-3],
+                q: JointVector::from([0.1, -0.2, 0.3, -0.4, 0.5, -0.6]),
+                qd: JointVector::from([1e-3, -2e-3, 3e-3, -4e-3, 5e-3, -6e-3]),
             },
         ),
         (
@@ -96,15 +98,15 @@ fn states_match_the_independent_encoding() {
                 status: STATUS_STOPPED | STATUS_WATCHDOG_TRIPPED,
                 seq: 7,
                 t: 0.06,
-                q: [
+                q: JointVector::from([
                     0.0,
                     0.7853981633974483,
                     -3.141592653589793,
                     0.0,
                     0.7853981633974483,
                     0.0,
-                ],
-                qd: [nan; 6],
+                ]),
+                qd: JointVector::repeat(6, nan),
             },
         ),
         (
@@ -113,14 +115,14 @@ fn states_match_the_independent_encoding() {
                 status: STATUS_LIMIT_TRIPPED,
                 seq: 1 << 40,
                 t: 1099511627.775,
-                q: [2.792526803190927, 0.0, 0.0, 0.0, 0.0, 0.0],
-                qd: [0.0; 6],
+                q: JointVector::from([2.792526803190927, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                qd: JointVector::zeros(6),
             },
         ),
     ];
     for (name, st) in cases {
         let bytes = fixture(name);
-        assert_eq!(st.encode().as_slice(), bytes.as_slice(), "{name}");
+        assert_eq!(st.encode(Version::V1).as_bytes(), bytes.as_slice(), "{name}");
         let back = State::decode(&bytes).unwrap();
         assert_eq!(back.status, st.status, "{name}");
         assert_eq!(back.seq, st.seq, "{name}");
@@ -148,14 +150,14 @@ fn random_messages_round_trip_bit_for_bit() {
         let cmd = Command {
             flags: 0,
             seq: 0,
-            tau: std::array::from_fn(|_| f()),
+            tau: JointVector::from_fn(6, |_| f()),
         };
         let st = State {
             status: 0,
             seq: 0,
             t: f(),
-            q: std::array::from_fn(|_| f()),
-            qd: std::array::from_fn(|_| f()),
+            q: JointVector::from_fn(6, |_| f()),
+            qd: JointVector::from_fn(6, |_| f()),
         };
         let cmd = Command {
             flags: rng.gen(),
@@ -167,12 +169,12 @@ fn random_messages_round_trip_bit_for_bit() {
             seq: rng.gen(),
             ..st
         };
-        let c2 = Command::decode(&cmd.encode()).unwrap();
+        let c2 = Command::decode(&cmd.encode(Version::V1)).unwrap();
         assert_eq!(
             (c2.flags, c2.seq, bits6(&c2.tau)),
             (cmd.flags, cmd.seq, bits6(&cmd.tau))
         );
-        let s2 = State::decode(&st.encode()).unwrap();
+        let s2 = State::decode(&st.encode(Version::V1)).unwrap();
         assert_eq!(
             (
                 s2.status,
@@ -302,21 +304,21 @@ fn non_finite_numbers_are_rejected_where_they_must_be() {
     let good_cmd = Command {
         flags: FLAG_ENABLE,
         seq: 5,
-        tau: [1.0; 6],
+        tau: JointVector::repeat(6, 1.0),
     };
     for j in 0..6 {
         for x in specials {
             let mut c = good_cmd;
             c.tau[j] = x;
             assert_eq!(
-                Command::decode(&c.encode()),
+                Command::decode(&c.encode(Version::V1)),
                 Err(DecodeError::NonFinite {
                     field: Field::Tau,
                     index: j
                 })
             );
             // Size and magic are right, so a STOP must still be readable.
-            let frame = Command::decode_frame(&c.encode()).unwrap();
+            let frame = Command::decode_frame(&c.encode(Version::V1)).unwrap();
             assert_eq!(frame.seq, 5);
         }
     }
@@ -324,14 +326,14 @@ fn non_finite_numbers_are_rejected_where_they_must_be() {
         status: 0,
         seq: 3,
         t: 0.02,
-        q: [0.5; 6],
-        qd: [0.1; 6],
+        q: JointVector::repeat(6, 0.5),
+        qd: JointVector::repeat(6, 0.1),
     };
     for x in specials {
         let mut s = good;
         s.t = x;
         assert_eq!(
-            State::decode(&s.encode()),
+            State::decode(&s.encode(Version::V1)),
             Err(DecodeError::NonFinite {
                 field: Field::Time,
                 index: 0
@@ -343,7 +345,7 @@ fn non_finite_numbers_are_rejected_where_they_must_be() {
             let mut s = good;
             s.q[j] = x;
             assert_eq!(
-                State::decode(&s.encode()),
+                State::decode(&s.encode(Version::V1)),
                 Err(DecodeError::NonFinite {
                     field: Field::Q,
                     index: j
@@ -354,7 +356,7 @@ fn non_finite_numbers_are_rejected_where_they_must_be() {
             let mut s = good;
             s.qd[j] = x;
             assert_eq!(
-                State::decode(&s.encode()),
+                State::decode(&s.encode(Version::V1)),
                 Err(DecodeError::NonFinite {
                     field: Field::Qd,
                     index: j
@@ -364,14 +366,14 @@ fn non_finite_numbers_are_rejected_where_they_must_be() {
         // NaN velocity is the encoder-only marker, not an error.
         let mut s = good;
         s.qd[j] = f64::NAN;
-        assert!(State::decode(&s.encode()).is_ok());
+        assert!(State::decode(&s.encode(Version::V1)).is_ok());
     }
     // The first failing element is the one reported.
     let mut s = good;
     s.q[4] = f64::NAN;
     s.q[2] = f64::INFINITY;
     assert_eq!(
-        State::decode(&s.encode()),
+        State::decode(&s.encode(Version::V1)),
         Err(DecodeError::NonFinite {
             field: Field::Q,
             index: 2
@@ -384,9 +386,9 @@ fn unknown_flag_bits_are_carried_not_rejected() {
     let c = Command {
         flags: 0xffff_fff0 | FLAG_ENABLE,
         seq: 9,
-        tau: [0.0; 6],
+        tau: JointVector::zeros(6),
     };
-    let back = Command::decode(&c.encode()).unwrap();
+    let back = Command::decode(&c.encode(Version::V1)).unwrap();
     assert_eq!(back.flags, c.flags);
     assert!(back.enable() && !back.stop_requested());
 }
