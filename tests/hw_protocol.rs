@@ -200,9 +200,15 @@ fn every_wrong_length_is_reported_as_such() {
     let st = fixture("state_enabled");
     for len in 0..=256 {
         let mut buf = vec![0u8; len];
-        // Keep a right magic where it fits, so only the length is wrong.
+        // Keep a right magic where it fits, so only the length is wrong
+        // (the command's here, the state's in `sbuf`: the codec checks the
+        // magic before the size, which depends on the version).
         for (i, b) in buf.iter_mut().take(4).enumerate() {
             *b = COMMAND_MAGIC[i];
+        }
+        let mut sbuf = vec![0u8; len];
+        for (i, b) in sbuf.iter_mut().take(4).enumerate() {
+            *b = STATE_MAGIC[i];
         }
         if len != COMMAND_LEN {
             assert_eq!(
@@ -222,7 +228,7 @@ fn every_wrong_length_is_reported_as_such() {
         }
         if len != STATE_LEN {
             assert_eq!(
-                State::decode(&buf),
+                State::decode(&sbuf),
                 Err(DecodeError::WrongSize {
                     expected: 120,
                     got: len

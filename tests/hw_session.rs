@@ -5,9 +5,9 @@
 
 use std::time::Duration;
 
-use nalgebra::Vector6;
 use puma_mpc::hw::protocol::*;
 use puma_mpc::hw::*;
+use puma_mpc::robot::JointVector;
 
 const H: f64 = 0.01;
 const T: Duration = Duration::from_millis(10);
@@ -27,8 +27,8 @@ fn settings() -> SessionSettings {
 }
 
 fn robot() -> SimRobot<DoubleIntegratorPlant> {
-    let q0 = Vector6::new(0.1, -0.2, 0.3, -0.4, 0.5, -0.6);
-    SimRobot::new(DoubleIntegratorPlant::new(q0, limits()), settings())
+    let q0 = JointVector::from([0.1, -0.2, 0.3, -0.4, 0.5, -0.6]);
+    SimRobot::new(DoubleIntegratorPlant::new(q0, &limits()), settings())
 }
 
 fn next(r: &mut impl Robot) -> State {
@@ -42,12 +42,13 @@ fn enable(seq: u64, tau: [f64; 6]) -> Command {
     Command {
         flags: FLAG_ENABLE,
         seq,
-        tau,
+        tau: JointVector::from(tau),
     }
 }
 
-fn close(a: &[f64; 6], b: &[f64; 6]) -> bool {
-    a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12)
+fn close(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12)
 }
 
 #[test]
@@ -55,7 +56,7 @@ fn states_carry_seq_time_and_the_closed_form_motion() {
     let mut r = robot();
     let s1 = r.connect(T).unwrap();
     assert_eq!((s1.seq, s1.t, s1.status), (1, 0.0, 0));
-    assert_eq!(s1.qd, [0.0; 6]);
+    assert_eq!(s1.qd.as_slice(), &[0.0; 6]);
     let tau = [1.0, -2.0, 3.0, -4.0, 5.0, -6.0];
     r.send(&enable(1, tau)).unwrap();
     let s2 = next(&mut r);
@@ -84,7 +85,7 @@ fn enable_clear_holds_still_and_is_not_reported_enabled() {
         r.send(&Command {
             flags: 0,
             seq: s.seq,
-            tau: [100.0; 6],
+            tau: JointVector::repeat(6, 100.0),
         })
         .unwrap();
         s = next(&mut r);
@@ -92,7 +93,7 @@ fn enable_clear_holds_still_and_is_not_reported_enabled() {
     }
     // Holding at rest at the hold pose: the holding law's torque is exactly 0.
     assert_eq!(s.q, s1.q);
-    assert_eq!(s.qd, [0.0; 6]);
+    assert_eq!(s.qd.as_slice(), &[0.0; 6]);
 }
 
 #[test]
@@ -163,7 +164,7 @@ fn leaving_a_joint_limit_stops_there_and_ignores_torques() {
         assert!(periods < 100, "never reached the limit");
     }
     assert_eq!(s.q[2], 1.0, "stopped at the limit");
-    assert_eq!(s.qd, [0.0; 6]);
+    assert_eq!(s.qd.as_slice(), &[0.0; 6]);
     assert_eq!(s.status & STATUS_ENABLED, 0);
     // q3 = 0.3 + ½·200·(n h)² = 0.3 + 0.01 n² exceeds 1 first at n = 9.
     assert_eq!(periods, 9);
@@ -185,14 +186,14 @@ fn stop_ends_the_session_whatever_its_seq_and_torques() {
     r.send(&Command {
         flags: FLAG_STOP | FLAG_ENABLE,
         seq: 999,
-        tau: [f64::NAN; 6],
+        tau: JointVector::repeat(6, f64::NAN),
     })
     .unwrap();
     let last = next(&mut r);
     assert!(last.stopped());
     assert_eq!(last.seq, s2.seq + 1);
     assert_eq!(last.q, s2.q, "q unchanged");
-    assert_eq!(last.qd, [0.0; 6]);
+    assert_eq!(last.qd.as_slice(), &[0.0; 6]);
     assert_eq!(last.status & STATUS_ENABLED, 0);
     assert_eq!(r.next_state(T).unwrap(), Wait::Timeout);
     let _ = s1;
@@ -200,25 +201,27 @@ fn stop_ends_the_session_whatever_its_seq_and_torques() {
 
 #[test]
 fn stale_and_malformed_commands_are_counted_and_not_applied() {
-    let q0 = Vector6::zeros();
-    let mut session = RobotSession::new(DoubleIntegratorPlant::new(q0, limits()), settings());
+    let q0 = JointVector::zeros(6);
+    let mut session = RobotSession::new(DoubleIntegratorPlant::new(q0, &limits()), settings());
     let s1 = session.begin_period();
     assert_eq!(s1.seq, 1);
     let big = [9.0; 6];
     assert_eq!(
-        session.on_controller_datagram(&enable(0, big).encode()),
+        session.on_controller_datagram(&enable(0, big).encode(Version::V1)),
         CommandOutcome::Stale
     );
     assert_eq!(
-        session.on_controller_datagram(&enable(2, big).encode()),
+        session.on_controller_datagram(&enable(2, big).encode(Version::V1)),
         CommandOutcome::Stale
     );
     assert!(matches!(
-        session.on_controller_datagram(&[0u8; 63]),
+        // A real command cut short, so that only the size is wrong (the
+        // codec checks the magic first, then the size).
+        session.on_controller_datagram(&enable(1, big).encode(Version::V1)[..63]),
         CommandOutcome::Malformed(DecodeError::WrongSize { .. })
     ));
-    let mut bad_magic = enable(1, big).encode();
-    bad_magic[0] = b'X';
+    let mut bad_magic = enable(1, big).encode(Version::V1);
+    bad_magic.as_mut_bytes()[0] = b'X';
     assert!(matches!(
         session.on_controller_datagram(&bad_magic),
         CommandOutcome::Malformed(DecodeError::BadMagic { .. })
@@ -226,19 +229,19 @@ fn stale_and_malformed_commands_are_counted_and_not_applied() {
     let mut nan = enable(1, [0.0; 6]);
     nan.tau[3] = f64::NAN;
     assert!(matches!(
-        session.on_controller_datagram(&nan.encode()),
+        session.on_controller_datagram(&nan.encode(Version::V1)),
         CommandOutcome::Malformed(DecodeError::NonFinite { .. })
     ));
     assert!(!session.period_closed());
     let tau = [0.25; 6];
     assert_eq!(
-        session.on_controller_datagram(&enable(1, tau).encode()),
+        session.on_controller_datagram(&enable(1, tau).encode(Version::V1)),
         CommandOutcome::OnTime
     );
     assert!(session.period_closed());
     // A duplicate of the on-time command is stale.
     assert_eq!(
-        session.on_controller_datagram(&enable(1, big).encode()),
+        session.on_controller_datagram(&enable(1, big).encode(Version::V1)),
         CommandOutcome::Stale
     );
     let c = session.counters();
@@ -252,9 +255,9 @@ fn encoder_only_reports_nan_velocity_and_noise_is_seeded_gaussian() {
     let mut st = settings();
     st.encoder_only = true;
     st.noise_std = 1e-3;
-    let q0 = Vector6::new(0.1, 0.2, 0.3, 0.4, 0.5, 0.6);
-    let mut a = RobotSession::new(DoubleIntegratorPlant::new(q0, limits()), st.clone());
-    let mut b = RobotSession::new(DoubleIntegratorPlant::new(q0, limits()), st);
+    let q0 = JointVector::from([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
+    let mut a = RobotSession::new(DoubleIntegratorPlant::new(q0, &limits()), st.clone());
+    let mut b = RobotSession::new(DoubleIntegratorPlant::new(q0, &limits()), st);
     let n = 4000;
     let (mut sum, mut sum2) = (0.0, 0.0);
     for _ in 0..n {
