@@ -9,11 +9,11 @@ use nalgebra::Vector6;
 use puma_mpc::hw::protocol::*;
 use puma_mpc::hw::serve_sim::{parse_pose, puma_plant};
 use puma_mpc::hw::*;
-use puma_mpc::robot::{puma560, QN};
+use puma_mpc::robot::{puma560, JointVector, QN};
 
 const H: f64 = 0.01;
 
-fn robot(q0: Vector6<f64>) -> SimRobot<ArmPlant> {
+fn robot(q0: JointVector) -> SimRobot<ArmPlant> {
     SimRobot::new(
         puma_plant(q0, 0.0, None).unwrap(),
         SessionSettings {
@@ -35,28 +35,28 @@ fn next(r: &mut impl Robot) -> State {
 
 #[test]
 fn held_at_rest_the_arm_does_not_move() {
-    let q0 = Vector6::from(QN);
+    let q0 = JointVector::from(QN);
     let mut r = robot(q0);
     let mut s = r.connect(Duration::ZERO).unwrap();
     for _ in 0..200 {
         r.send(&Command {
             flags: 0,
             seq: s.seq,
-            tau: [0.0; 6],
+            tau: JointVector::zeros(6),
         })
         .unwrap();
         s = next(&mut r);
     }
     // Gravity is balanced to rounding (M⁻¹ of ~1e-14 N·m residuals over 2 s).
-    let dq = (Vector6::from(s.q) - q0).amax();
+    let dq = (s.q - q0).amax();
     assert!(dq < 1e-9, "drifted {dq}");
-    assert!(Vector6::from(s.qd).amax() < 1e-9);
+    assert!(s.qd.amax() < 1e-9);
 }
 
 #[test]
 fn gravity_torque_enabled_also_holds_still_and_is_reported_enabled() {
-    let q0 = Vector6::from(QN);
-    let g: [f64; 6] = puma560().gravity_load(&q0).into();
+    let q0 = JointVector::from(QN);
+    let g = JointVector::from(puma560().gravity_load(&Vector6::from(QN)));
     let mut r = robot(q0);
     let mut s = r.connect(Duration::ZERO).unwrap();
     for _ in 0..100 {
@@ -69,13 +69,13 @@ fn gravity_torque_enabled_also_holds_still_and_is_reported_enabled() {
         s = next(&mut r);
         assert_eq!(s.status, STATUS_ENABLED);
     }
-    assert!((Vector6::from(s.q) - q0).amax() < 1e-9);
+    assert!((s.q - q0).amax() < 1e-9);
 }
 
 #[test]
 fn released_while_moving_it_returns_to_rest_at_the_hold_pose() {
-    let q0 = Vector6::from(QN);
-    let g = puma560().gravity_load(&q0);
+    let q0 = JointVector::from(QN);
+    let g = JointVector::from(puma560().gravity_load(&Vector6::from(QN)));
     let mut r = robot(q0);
     let mut s = r.connect(Duration::ZERO).unwrap();
     let mut push = g;
@@ -85,26 +85,26 @@ fn released_while_moving_it_returns_to_rest_at_the_hold_pose() {
         r.send(&Command {
             flags: FLAG_ENABLE,
             seq: s.seq,
-            tau: push.into(),
+            tau: push,
         })
         .unwrap();
         s = next(&mut r);
     }
-    let moving = Vector6::from(s.qd);
+    let moving = s.qd;
     assert!(moving.amax() > 0.05, "{moving:?}");
     let q_release = r.session().plant().q();
     for _ in 0..300 {
         r.send(&Command {
             flags: 0,
             seq: s.seq,
-            tau: [0.0; 6],
+            tau: JointVector::zeros(6),
         })
         .unwrap();
         s = next(&mut r);
     }
-    assert!(Vector6::from(s.qd).amax() < 1e-3, "{:?}", s.qd);
+    assert!(s.qd.amax() < 1e-3, "{:?}", s.qd);
     assert!(
-        (Vector6::from(s.q) - q_release).amax() < 1e-3,
+        (s.q - q_release).amax() < 1e-3,
         "{:?} vs {q_release:?}",
         s.q
     );
@@ -112,10 +112,10 @@ fn released_while_moving_it_returns_to_rest_at_the_hold_pose() {
 
 #[test]
 fn start_poses_parse_and_are_checked_against_the_limits() {
-    assert_eq!(parse_pose("qn").unwrap(), Vector6::from(QN));
+    assert_eq!(parse_pose("qn").unwrap(), JointVector::from(QN));
     assert_eq!(
         parse_pose("0.1, -0.2,0.3,0,0,-1e-3").unwrap(),
-        Vector6::new(0.1, -0.2, 0.3, 0.0, 0.0, -1e-3)
+        JointVector::from([0.1, -0.2, 0.3, 0.0, 0.0, -1e-3])
     );
     for bad in [
         "",
@@ -127,8 +127,8 @@ fn start_poses_parse_and_are_checked_against_the_limits() {
     ] {
         assert!(parse_pose(bad).is_err(), "{bad}");
     }
-    let e = puma_plant(Vector6::new(0.0, -1.0, 0.0, 0.0, 0.0, 0.0), 0.0, None).unwrap_err();
+    let e = puma_plant(JointVector::from([0.0, -1.0, 0.0, 0.0, 0.0, 0.0]), 0.0, None).unwrap_err();
     assert!(e.to_string().contains("joint 2"), "{e}");
-    assert!(puma_plant(Vector6::zeros(), -1.0, None).is_err());
-    assert!(puma_plant(Vector6::zeros(), 2.0, None).is_ok());
+    assert!(puma_plant(JointVector::zeros(6), -1.0, None).is_err());
+    assert!(puma_plant(JointVector::zeros(6), 2.0, None).is_ok());
 }
