@@ -6,22 +6,22 @@
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector6;
 use puma_mpc::hw::protocol::*;
 use puma_mpc::hw::realtime::*;
 use puma_mpc::hw::safety::*;
 use puma_mpc::hw::serve_sim::{serve_sim, FaultSettings, ServeSimSettings, SessionEnd};
 use puma_mpc::hw::*;
+use puma_mpc::robot::JointVector;
 
 const H: f64 = 0.01;
 
 fn limits() -> SafetyLimits {
     SafetyLimits {
-        joint_limits: [(-1.0, 1.0); 6],
+        joint_limits: vec![(-1.0, 1.0); 6],
         joint_limit_margin: 0.05,
-        velocity_limit: [5.0; 6],
-        torque_limit: [500.0; 6],
-        tracking_error_limit: [1.0; 6],
+        velocity_limit: JointVector::repeat(6, 5.0),
+        torque_limit: JointVector::repeat(6, 500.0),
+        tracking_error_limit: JointVector::repeat(6, 1.0),
         // Generous: a busy machine must not look like a silent robot.
         state_timeout_periods: 50,
         not_enabled_periods: 10,
@@ -42,7 +42,7 @@ fn settings(samples: u64) -> LoopSettings {
 
 fn sim_robot(period: f64) -> SimRobot<DoubleIntegratorPlant> {
     SimRobot::new(
-        DoubleIntegratorPlant::new(Vector6::repeat(0.1), [(-1.0, 1.0); 6]),
+        DoubleIntegratorPlant::new(JointVector::repeat(6, 0.1), &[(-1.0, 1.0); 6]),
         SessionSettings {
             period,
             watchdog_periods: 5,
@@ -80,10 +80,12 @@ impl PeriodController for Pd {
         self.steps += 1;
         let t = Instant::now();
         while t.elapsed() < self.spin {}
-        let qd = m.qd.unwrap_or([0.0; 6]);
+        let qd = m.qd.unwrap_or(JointVector::zeros(6));
         Ok(StepOutput {
-            tau: std::array::from_fn(|j| self.kp * (self.target - m.q[j]) - self.kd * qd[j]),
-            q_ref: [self.target; 6],
+            tau: JointVector::from_fn(6, |j| {
+                self.kp * (self.target - m.q[j]) - self.kd * qd[j]
+            }),
+            q_ref: JointVector::repeat(6, self.target),
             qd_estimate: qd,
         })
     }
@@ -118,7 +120,7 @@ fn a_session_runs_its_samples_then_stops() {
         |_, q0| seen = Some(q0),
     )
     .unwrap();
-    assert_eq!(seen, Some([0.1; 6]), "prepared for the robot's start pose");
+    assert_eq!(seen, Some(JointVector::repeat(6, 0.1)), "prepared for the robot's start pose");
     assert_eq!(out.end, LoopEnd::Completed);
     assert_eq!(out.end.exit_code(), 0);
     assert_eq!(pd.steps, 300);
@@ -149,7 +151,7 @@ fn a_robot_with_another_period_is_refused_before_anything_is_enabled() {
     assert!(robot.session().is_stopped(), "STOP sent");
     assert_eq!(
         robot.session().plant().q(),
-        Vector6::repeat(0.1),
+        JointVector::repeat(6, 0.1),
         "nothing moved"
     );
     assert_eq!(
@@ -184,7 +186,7 @@ fn a_joint_approaching_its_limit_is_stopped_before_the_robot_trips() {
 fn too_much_torque_is_never_sent() {
     let mut robot = sim_robot(H);
     let mut s = settings(100);
-    s.limits.torque_limit = [10.0; 6]; // the first step asks for 100·0.2 = 20 N·m
+    s.limits.torque_limit = JointVector::repeat(6, 10.0); // the first step asks for 100·0.2 = 20 N·m
     let (out, _) = run(&mut robot, &s, Pd::new(0.3)).unwrap();
     match tripped(&out.end) {
         TripReason::Torque { joint, tau, limit } => {
@@ -195,14 +197,14 @@ fn too_much_torque_is_never_sent() {
     }
     // Only the hold commands reached the robot; nothing was ever enabled.
     assert_eq!(robot.robot_counters().commands_on_time, out.hold_periods);
-    assert_eq!(robot.session().plant().q(), Vector6::repeat(0.1));
+    assert_eq!(robot.session().plant().q(), JointVector::repeat(6, 0.1));
 }
 
 #[test]
 fn a_large_tracking_error_stops_the_session() {
     let mut robot = sim_robot(H);
     let mut s = settings(100);
-    s.limits.tracking_error_limit = [0.1; 6];
+    s.limits.tracking_error_limit = JointVector::repeat(6, 0.1);
     let (out, pd) = run(&mut robot, &s, Pd::new(0.3)).unwrap();
     match tripped(&out.end) {
         TripReason::TrackingError {
@@ -222,7 +224,7 @@ fn a_large_tracking_error_stops_the_session() {
 fn too_fast_a_joint_stops_the_session() {
     let mut robot = sim_robot(H);
     let mut s = settings(300);
-    s.limits.velocity_limit = [0.5; 6]; // the PD move peaks at about 0.2·10/e ≈ 0.74 rad/s
+    s.limits.velocity_limit = JointVector::repeat(6, 0.5); // the PD move peaks at about 0.2·10/e ≈ 0.74 rad/s
     let (out, _) = run(&mut robot, &s, Pd::new(0.3)).unwrap();
     match tripped(&out.end) {
         TripReason::Velocity { joint, qd, limit } => {
@@ -317,7 +319,7 @@ fn serve(
         log: None,
     };
     let handle = std::thread::spawn(move || {
-        let plant = DoubleIntegratorPlant::new(Vector6::repeat(0.1), [(-1.0, 1.0); 6]);
+        let plant = DoubleIntegratorPlant::new(JointVector::repeat(6, 0.1), &[(-1.0, 1.0); 6]);
         serve_sim(socket, plant, &s).unwrap()
     });
     (url, handle)
@@ -326,7 +328,7 @@ fn serve(
 #[test]
 fn over_udp_a_session_completes_with_the_books_balanced() {
     let (url, handle) = serve(FaultSettings::default(), None);
-    let mut robot = UdpRobot::open(&url).unwrap();
+    let mut robot = UdpRobot::open(&url, 6, Version::V1).unwrap();
     let mut s = settings(100);
     // A busy machine may make answers late for a while: not this test's subject.
     s.limits.not_enabled_periods = 1000;
@@ -346,7 +348,7 @@ fn over_udp_a_session_completes_with_the_books_balanced() {
 #[test]
 fn a_robot_that_ends_the_session_itself_stops_the_loop() {
     let (url, handle) = serve(FaultSettings::default(), Some(0.3));
-    let mut robot = UdpRobot::open(&url).unwrap();
+    let mut robot = UdpRobot::open(&url, 6, Version::V1).unwrap();
     let (out, _) = run(&mut robot, &settings(1000), Pd::new(0.3)).unwrap();
     let report = handle.join().unwrap();
     assert_eq!(report.end, SessionEnd::MaxSeconds);
@@ -364,7 +366,7 @@ fn answers_that_always_arrive_late_are_noticed_as_torques_not_applied() {
         },
         None,
     );
-    let mut robot = UdpRobot::open(&url).unwrap();
+    let mut robot = UdpRobot::open(&url, 6, Version::V1).unwrap();
     let (out, _) = run(&mut robot, &settings(1000), Pd::new(0.3)).unwrap();
     let report = handle.join().unwrap();
     assert_eq!(
@@ -397,10 +399,10 @@ fn a_robot_that_goes_silent_is_stopped_with_the_reason() {
                 status: if k > 3 { STATUS_ENABLED } else { 0 },
                 seq: k,
                 t: (k - 1) as f64 * H,
-                q: [0.1; 6],
-                qd: [0.0; 6],
+                q: JointVector::repeat(6, 0.1),
+                qd: JointVector::zeros(6),
             };
-            socket.send_to(&s.encode(), ctrl).unwrap();
+            socket.send_to(&s.encode(Version::V1), ctrl).unwrap();
         }
         // Then only listen, and report what came: the STOP must come.
         socket
@@ -414,7 +416,7 @@ fn a_robot_that_goes_silent_is_stopped_with_the_reason() {
             }
         }
     });
-    let mut robot = UdpRobot::open(&url).unwrap();
+    let mut robot = UdpRobot::open(&url, 6, Version::V1).unwrap();
     let mut s = settings(1000);
     s.limits.state_timeout_periods = 20;
     let (out, _) = run(&mut robot, &s, Pd::new(0.3)).unwrap();
