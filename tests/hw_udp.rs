@@ -8,12 +8,12 @@ use std::net::{SocketAddr, UdpSocket};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use nalgebra::Vector6;
 use puma_mpc::hw::protocol::*;
 use puma_mpc::hw::serve_sim::{
     serve_sim, FaultSettings, ServeReport, ServeSimSettings, SessionEnd,
 };
 use puma_mpc::hw::*;
+use puma_mpc::robot::JointVector;
 
 const H: f64 = 0.005;
 
@@ -37,7 +37,7 @@ fn settings(faults: FaultSettings) -> ServeSimSettings {
 
 fn start_robot_on(socket: UdpSocket, s: ServeSimSettings) -> JoinHandle<ServeReport> {
     std::thread::spawn(move || {
-        let plant = DoubleIntegratorPlant::new(Vector6::repeat(0.1), [(-3.0, 3.0); 6]);
+        let plant = DoubleIntegratorPlant::new(JointVector::repeat(6, 0.1), &[(-3.0, 3.0); 6]);
         serve_sim(socket, plant, &s).expect("serve_sim")
     })
 }
@@ -53,7 +53,7 @@ fn pd(s: &State) -> Command {
     Command {
         flags: FLAG_ENABLE,
         seq: s.seq,
-        tau: std::array::from_fn(|j| 400.0 * (0.3 - s.q[j]) - 40.0 * s.qd[j]),
+        tau: JointVector::from_fn(6, |j| 400.0 * (0.3 - s.q[j]) - 40.0 * s.qd[j]),
     }
 }
 
@@ -71,7 +71,7 @@ fn run(
     periods: usize,
     mut law: impl FnMut(&State) -> Option<Command>,
 ) -> Run {
-    let mut link = UdpRobot::open(&format!("udp://{addr}")).unwrap();
+    let mut link = UdpRobot::open(&format!("udp://{addr}"), 6, Version::V1).unwrap();
     let mut s = link.connect(Duration::from_secs(2)).unwrap();
     let mut states = vec![s];
     while states.len() < periods {
@@ -236,7 +236,7 @@ fn states_delayed_past_the_deadline_get_stale_answers_and_no_torque() {
     assert!(r
         .states
         .iter()
-        .all(|s| s.status & STATUS_ENABLED == 0 && s.q == [0.1; 6]));
+        .all(|s| s.status & STATUS_ENABLED == 0 && s.q.as_slice() == [0.1; 6]));
 }
 
 #[test]
@@ -252,9 +252,9 @@ fn commands_from_a_second_sender_are_foreign_and_not_applied() {
             let cmd = Command {
                 flags: FLAG_ENABLE | FLAG_STOP,
                 seq: s.seq,
-                tau: [1e3; 6],
+                tau: JointVector::repeat(6, 1e3),
             };
-            intruder.send_to(&cmd.encode(), addr).unwrap();
+            intruder.send_to(&cmd.encode(Version::V1), addr).unwrap();
             intruder.send_to(b"junk", addr).unwrap();
             sent += 2;
         }
@@ -262,14 +262,14 @@ fn commands_from_a_second_sender_are_foreign_and_not_applied() {
         Some(Command {
             flags: 0,
             seq: s.seq,
-            tau: [0.0; 6],
+            tau: JointVector::zeros(6),
         })
     });
     check_books(&r);
     assert_eq!(r.robot.counters.foreign, sent);
     assert!(sent >= 18);
     assert!(
-        r.states.iter().all(|s| s.q == [0.1; 6]),
+        r.states.iter().all(|s| s.q.as_slice() == [0.1; 6]),
         "intruder's torque applied"
     );
 }
@@ -283,7 +283,7 @@ fn the_hello_is_resent_until_a_late_robot_answers() {
         std::thread::sleep(Duration::from_millis(350));
         start_robot_on(socket, settings(FaultSettings::default()))
     });
-    let mut link = UdpRobot::open(&format!("udp://{addr}")).unwrap();
+    let mut link = UdpRobot::open(&format!("udp://{addr}"), 6, Version::V1).unwrap();
     let t = Instant::now();
     let first = link.connect(Duration::from_secs(3)).unwrap();
     assert!(t.elapsed() >= Duration::from_millis(300));
@@ -303,7 +303,7 @@ fn the_hello_is_resent_until_a_late_robot_answers() {
 fn a_robot_that_never_answers_is_a_clear_error_after_the_timeout() {
     let silent = UdpSocket::bind("127.0.0.1:0").unwrap();
     let addr = silent.local_addr().unwrap();
-    let mut link = UdpRobot::open(&format!("udp://{addr}")).unwrap();
+    let mut link = UdpRobot::open(&format!("udp://{addr}"), 6, Version::V1).unwrap();
     let t = Instant::now();
     let err = link.connect(Duration::from_millis(350)).unwrap_err();
     let waited = t.elapsed();
@@ -318,7 +318,7 @@ fn a_robot_that_never_answers_is_a_clear_error_after_the_timeout() {
     let mut buf = [0u8; 256];
     let mut n_hellos = 0;
     while let Ok((n, _)) = silent.recv_from(&mut buf) {
-        assert_eq!(Command::decode(&buf[..n]).unwrap(), Command::HELLO);
+        assert_eq!(Command::decode(&buf[..n]).unwrap(), Command::hello(6));
         n_hellos += 1;
     }
     assert_eq!(n_hellos, link.counters().hellos_sent);
@@ -376,7 +376,7 @@ fn bad_robot_addresses_are_refused_with_a_reason() {
         ("udp://127.0.0.1:0", "port 0"),
         ("udp://[::1]:5", "IPv4"),
     ] {
-        match UdpRobot::open(url) {
+        match UdpRobot::open(url, 6, Version::V1) {
             Err(e @ LinkError::BadAddress { .. }) => {
                 let m = e.to_string();
                 assert!(m.contains(url) && m.contains(why), "{m}");
