@@ -17,6 +17,7 @@ use puma_mpc::hw::realtime::*;
 use puma_mpc::hw::safety::*;
 use puma_mpc::hw::timing::DeadlineStats;
 use puma_mpc::hw::*;
+use puma_mpc::robot::JointVector;
 
 const H: f64 = 1e-3;
 const H_NS: f64 = 1e6;
@@ -97,8 +98,8 @@ impl VirtualRobot {
             status,
             seq,
             t: (seq - 1) as f64 * H,
-            q: [0.1; 6],
-            qd: [0.0; 6],
+            q: JointVector::repeat(6, 0.1),
+            qd: JointVector::zeros(6),
         }
     }
 
@@ -202,9 +203,9 @@ impl PeriodController for Steady {
         };
         self.clock.set(self.clock.get() + took as u64);
         Ok(StepOutput {
-            tau: [0.0; 6],
+            tau: JointVector::zeros(6),
             q_ref: m.q,
-            qd_estimate: [0.0; 6],
+            qd_estimate: JointVector::zeros(6),
         })
     }
 }
@@ -216,11 +217,11 @@ fn settings(samples: u64) -> LoopSettings {
         handshake_timeout: Duration::from_secs(2),
         realtime: false,
         limits: SafetyLimits {
-            joint_limits: [(-1.0, 1.0); 6],
+            joint_limits: vec![(-1.0, 1.0); 6],
             joint_limit_margin: 0.05,
-            velocity_limit: [5.0; 6],
-            torque_limit: [500.0; 6],
-            tracking_error_limit: [1.0; 6],
+            velocity_limit: JointVector::repeat(6, 5.0),
+            torque_limit: JointVector::repeat(6, 500.0),
+            tracking_error_limit: JointVector::repeat(6, 1.0),
             state_timeout_periods: 50,
             not_enabled_periods: 10,
             deadline_budget: 0.99,

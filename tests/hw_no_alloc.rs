@@ -7,11 +7,11 @@ use std::cell::Cell;
 use std::net::UdpSocket;
 use std::time::Duration;
 
-use nalgebra::Vector6;
 use puma_mpc::hw::realtime::*;
 use puma_mpc::hw::safety::*;
 use puma_mpc::hw::serve_sim::{serve_sim, FaultSettings, ServeSimSettings};
 use puma_mpc::hw::*;
+use puma_mpc::robot::JointVector;
 
 struct Counting;
 
@@ -68,9 +68,9 @@ impl PeriodController for Watch {
             self.last = allocs();
         }
         Ok(StepOutput {
-            tau: std::array::from_fn(|j| 50.0 * (0.2 - m.q[j])),
-            q_ref: [0.2; 6],
-            qd_estimate: [0.0; 6],
+            tau: JointVector::from_fn(6, |j| 50.0 * (0.2 - m.q[j])),
+            q_ref: JointVector::repeat(6, 0.2),
+            qd_estimate: JointVector::zeros(6),
         })
     }
 }
@@ -82,11 +82,11 @@ fn settings(samples: u64) -> LoopSettings {
         handshake_timeout: Duration::from_secs(2),
         realtime: false,
         limits: SafetyLimits {
-            joint_limits: [(-3.0, 3.0); 6],
+            joint_limits: vec![(-3.0, 3.0); 6],
             joint_limit_margin: 0.05,
-            velocity_limit: [10.0; 6],
-            torque_limit: [500.0; 6],
-            tracking_error_limit: [1.0; 6],
+            velocity_limit: JointVector::repeat(6, 10.0),
+            torque_limit: JointVector::repeat(6, 500.0),
+            tracking_error_limit: JointVector::repeat(6, 1.0),
             state_timeout_periods: 50,
             not_enabled_periods: 50,
             deadline_budget: 0.9,
@@ -117,7 +117,7 @@ fn watch(samples: u64) -> Watch {
 
 #[test]
 fn the_loop_does_not_allocate_over_either_robot() {
-    let plant = DoubleIntegratorPlant::new(Vector6::repeat(0.1), [(-3.0, 3.0); 6]);
+    let plant = DoubleIntegratorPlant::new(JointVector::repeat(6, 0.1), &[(-3.0, 3.0); 6]);
     let mut robot = SimRobot::new(plant, session());
     let (out, w) = run(&mut robot, &settings(500), watch(500)).unwrap();
     assert_eq!(out.end, LoopEnd::Completed);
@@ -130,7 +130,7 @@ fn the_loop_does_not_allocate_over_either_robot() {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let url = format!("udp://{}", socket.local_addr().unwrap());
     let robot_thread = std::thread::spawn(move || {
-        let plant = DoubleIntegratorPlant::new(Vector6::repeat(0.1), [(-3.0, 3.0); 6]);
+        let plant = DoubleIntegratorPlant::new(JointVector::repeat(6, 0.1), &[(-3.0, 3.0); 6]);
         let s = ServeSimSettings {
             session: session(),
             max_seconds: Some(20.0),
@@ -144,7 +144,7 @@ fn the_loop_does_not_allocate_over_either_robot() {
         };
         serve_sim(socket, plant, &s).unwrap()
     });
-    let mut robot = UdpRobot::open(&url).unwrap();
+    let mut robot = UdpRobot::open(&url, 6, protocol::Version::V1).unwrap();
     let (out, w) = run(&mut robot, &settings(500), watch(480)).unwrap();
     robot_thread.join().unwrap();
     assert_eq!(out.end, LoopEnd::Completed);
@@ -166,7 +166,7 @@ fn the_counter_does_see_an_allocation_in_the_loop() {
             self.0.step(k, m)
         }
     }
-    let plant = DoubleIntegratorPlant::new(Vector6::repeat(0.1), [(-3.0, 3.0); 6]);
+    let plant = DoubleIntegratorPlant::new(JointVector::repeat(6, 0.1), &[(-3.0, 3.0); 6]);
     let mut robot = SimRobot::new(plant, session());
     let (_, l) = run(
         &mut robot,
