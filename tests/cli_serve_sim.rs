@@ -8,10 +8,9 @@ use std::net::UdpSocket;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use nalgebra::Vector6;
-use puma_mpc::hw::protocol::{Command as Cmd, FLAG_ENABLE};
+use puma_mpc::hw::protocol::{Command as Cmd, Version, FLAG_ENABLE};
 use puma_mpc::hw::*;
-use puma_mpc::robot::puma560;
+use puma_mpc::robot::{puma560, JointVector};
 
 struct Proc(Child);
 
@@ -62,8 +61,8 @@ fn finish(p: Proc) -> (i32, serde_json::Value) {
 
 /// Gravity compensation with a little damping: the arm stays where it is.
 fn hold_with_gravity(s: &puma_mpc::hw::State) -> Cmd {
-    let q = Vector6::from(s.q);
-    let qd = Vector6::from(s.qd);
+    let q = s.q.to_vector6();
+    let qd = s.qd.to_vector6();
     let tau = puma560().gravity_load(&q) - qd * 5.0;
     Cmd {
         flags: FLAG_ENABLE,
@@ -78,11 +77,11 @@ fn a_session_with_the_process_balances_its_books() {
     let log = dir.path().join("robot.csv");
     let (p, addr) = serve(&["--q0", "qn", "--log", log.to_str().unwrap()]);
     let intruder = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let mut link = UdpRobot::open(&format!("udp://{addr}")).unwrap();
+    let mut link = UdpRobot::open(&format!("udp://{addr}"), 6, Version::V1).unwrap();
     let mut s = link.connect(Duration::from_secs(5)).unwrap();
     for k in 0..100 {
         if k % 25 == 0 {
-            intruder.send_to(&Cmd::stop(s.seq).encode(), &addr).unwrap();
+            intruder.send_to(&Cmd::stop(s.seq, 6).encode(Version::V1), &addr).unwrap();
         }
         link.send(&hold_with_gravity(&s)).unwrap();
         match link.next_state(Duration::from_secs(1)).unwrap() {
@@ -107,10 +106,10 @@ fn a_session_with_the_process_balances_its_books() {
     assert_eq!(n("states_sent"), l.states_accepted + l.stale + l.superseded);
     assert_eq!(n("malformed"), 0);
     assert_eq!(n("watchdog_trips") + n("limit_trips"), 0);
-    assert!(last.stopped() && last.qd == [0.0; 6]);
+    assert!(last.stopped() && last.qd.as_slice() == [0.0; 6]);
     // Held by gravity compensation: the arm stayed at qn.
-    let qn = Vector6::from(puma_mpc::robot::QN);
-    assert!((Vector6::from(last.q) - qn).amax() < 1e-3, "{:?}", last.q);
+    let qn = JointVector::from(puma_mpc::robot::QN);
+    assert!((last.q - qn).amax() < 1e-3, "{:?}", last.q);
     // One log row per closed period.
     let rows = std::fs::read_to_string(&log).unwrap();
     let mut lines = rows.lines();
@@ -121,7 +120,7 @@ fn a_session_with_the_process_balances_its_books() {
 #[test]
 fn sigterm_ends_the_session_with_a_last_stopped_state_and_exit_143() {
     let (p, addr) = serve(&["--encoder-only"]);
-    let mut link = UdpRobot::open(&format!("udp://{addr}")).unwrap();
+    let mut link = UdpRobot::open(&format!("udp://{addr}"), 6, Version::V1).unwrap();
     let mut s = link.connect(Duration::from_secs(5)).unwrap();
     let pid = p.0.id() as i32;
     let mut last = None;
@@ -133,7 +132,7 @@ fn sigterm_ends_the_session_with_a_last_stopped_state_and_exit_143() {
         link.send(&Cmd {
             flags: 0,
             seq: s.seq,
-            tau: [0.0; 6],
+            tau: JointVector::zeros(6),
         })
         .unwrap();
         match link.next_state(Duration::from_secs(1)).unwrap() {
