@@ -4,8 +4,8 @@
 
 use nalgebra::{Matrix6, Vector3, Vector6};
 use puma_mpc::robot::{
-    puma560, CoulombModel, DynamicsOptions, Friction, JointState, QuinticMove, Rk4Integrator,
-    SerialArm, QN, QR, QZ,
+    puma560, Arm, CoulombModel, DynamicsOptions, Friction, JointState, JointVector, QuinticMove,
+    Rk4Integrator, SerialArm, QN, QR, QZ,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -246,19 +246,19 @@ fn named_poses_and_limits() {
 #[test]
 fn rk4_is_fourth_order() {
     // Global error over one period from halving the step should shrink ~16×.
-    let arm = puma560();
+    let arm = Arm::puma560();
     let opts = DynamicsOptions {
         friction: Friction::Viscous,
         ..DynamicsOptions::full()
     };
     let start = JointState {
-        q: Vector6::from(QN),
-        qd: Vector6::new(0.5, -0.4, 0.3, 1.0, -0.8, 1.5),
+        q: JointVector::from(QN),
+        qd: JointVector::from([0.5, -0.4, 0.3, 1.0, -0.8, 1.5]),
     };
-    let tau = arm.gravity_load(&start.q) + Vector6::new(10.0, -20.0, 5.0, 0.5, -0.3, 0.2);
+    let tau = arm.gravity_load(&start.q) + JointVector::from([10.0, -20.0, 5.0, 0.5, -0.3, 0.2]);
     let run = |h: f64| {
         let mut s = start;
-        Rk4Integrator::new(h).advance(&arm, &opts, &mut s, &tau, &Vector6::zeros(), 0.05);
+        Rk4Integrator::new(h).advance(&arm, &opts, &mut s, &tau, &JointVector::zeros(6), 0.05);
         s
     };
     let fine = run(1e-5);
@@ -273,19 +273,19 @@ fn rk4_is_fourth_order() {
 
 #[test]
 fn disturbance_acts_against_the_motor_torque() {
-    let arm = puma560();
+    let arm = Arm::puma560();
     let opts = DynamicsOptions::full();
     let start = JointState {
-        q: Vector6::from(QN),
-        qd: Vector6::repeat(0.3),
+        q: JointVector::from(QN),
+        qd: JointVector::repeat(6, 0.3),
     };
-    let tau = Vector6::new(20.0, 30.0, 10.0, 1.0, 0.5, 0.2);
-    let dist = Vector6::new(3.0, -2.0, 1.0, 0.1, 0.0, -0.05);
+    let tau = JointVector::from([20.0, 30.0, 10.0, 1.0, 0.5, 0.2]);
+    let dist = JointVector::from([3.0, -2.0, 1.0, 0.1, 0.0, -0.05]);
     let mut a = start;
     let mut b = start;
     let mut rk4 = Rk4Integrator::new(1e-4);
     rk4.advance(&arm, &opts, &mut a, &tau, &dist, 0.01);
-    rk4.advance(&arm, &opts, &mut b, &(tau - dist), &Vector6::zeros(), 0.01);
+    rk4.advance(&arm, &opts, &mut b, &(tau - dist), &JointVector::zeros(6), 0.01);
     assert_eq!(a, b);
     assert!((a.q - start.q).amax() > 1e-4);
 }
@@ -299,15 +299,18 @@ fn steps_for_handles_rounding_and_bad_periods() {
     assert_eq!(rk4.steps_for(1e-6), 1);
     assert_eq!(rk4.steps_for(0.0), 0);
     assert_eq!(rk4.steps_for(f64::NAN), 0);
-    let mut s = JointState::default();
+    let mut s = JointState {
+        q: JointVector::zeros(6),
+        qd: JointVector::zeros(6),
+    };
     let before = s;
     let mut r = rk4;
     r.advance(
-        &puma560(),
+        &Arm::puma560(),
         &DynamicsOptions::full(),
         &mut s,
-        &Vector6::repeat(1.0),
-        &Vector6::zeros(),
+        &JointVector::repeat(6, 1.0),
+        &JointVector::zeros(6),
         -1.0,
     );
     assert_eq!(s, before);
@@ -326,7 +329,15 @@ fn coulomb_ramp_equals_exact_model_outside_its_band() {
             *v += 0.011f64.copysign(*v);
         }
         let tau = Vector6::from_fn(|_, _| rng.gen_range(-30.0..30.0));
-        let got = rk4.acceleration(&arm, &opts, &q, &qd, &tau);
+        let got = rk4
+            .acceleration(
+                &Arm::from(arm.clone()),
+                &opts,
+                &q.into(),
+                &qd.into(),
+                &tau.into(),
+            )
+            .to_vector6();
         let want = arm.forward_dynamics(&q, &qd, &tau, &opts);
         assert!(rel_err(&got, &want) < 1e-12);
     }
@@ -371,23 +382,25 @@ fn below_breakaway_the_arm_creeps_within_the_band() {
     };
     let q0 = Vector6::from(QN);
     let mut state = JointState {
-        q: q0,
-        qd: Vector6::zeros(),
+        q: q0.into(),
+        qd: JointVector::zeros(6),
     };
     let push = Vector6::from_fn(|j, _| 0.5 * arm.links[j].joint_coulomb().0);
+    let plant = Arm::from(arm.clone());
+    let min = |v: &JointVector| v.iter().copied().fold(f64::INFINITY, f64::min);
     for _ in 0..100 {
-        let tau = arm.gravity_load(&q0) + push;
-        rk4.advance(&arm, &opts, &mut state, &tau, &Vector6::zeros(), 0.01);
-        assert!(state.qd.amax() < 0.55 * band, "creep speed {}", state.qd);
+        let tau = JointVector::from(arm.gravity_load(&q0) + push);
+        rk4.advance(&plant, &opts, &mut state, &tau, &JointVector::zeros(6), 0.01);
+        assert!(state.qd.amax() < 0.55 * band, "creep speed {:?}", state.qd);
         assert!(
-            state.qd.min() > -1e-3 * band,
-            "moves backwards {}",
+            min(&state.qd) > -1e-3 * band,
+            "moves backwards {:?}",
             state.qd
         );
     }
-    assert!((state.q - q0).amax() < 0.55 * band * 1.0);
+    assert!((state.q - JointVector::from(q0)).amax() < 0.55 * band * 1.0);
     // It does creep, forwards (a ramp cannot hold a torque at rest).
-    assert!(state.qd.min() > 0.0);
+    assert!(min(&state.qd) > 0.0);
 }
 
 #[test]

@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix4, Vector3, Vector6};
 use puma_mpc::io::{read_numeric_table, NumericTable, TableSpec};
-use puma_mpc::robot::{puma560, DynamicsOptions, Friction, JointState, Rk4Integrator, QN};
+use puma_mpc::robot::{
+    puma560, Arm, DynamicsOptions, Friction, JointState, JointVector, Rk4Integrator, QN,
+};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -252,7 +254,7 @@ fn forward_kinematics_applies_base_and_tool() {
 }
 
 fn check_fdyn(file: &str, opts: DynamicsOptions) {
-    let arm = puma560();
+    let arm = Arm::puma560();
     let table = read(
         file,
         &[
@@ -264,10 +266,10 @@ fn check_fdyn(file: &str, opts: DynamicsOptions) {
     );
     let first = table.row(0);
     assert_eq!(block(&first[1..], 0), Vector6::from(QN));
-    let tau = block(&first[1..], 2);
+    let tau = JointVector::from(block(&first[1..], 2));
     let mut state = JointState {
-        q: Vector6::from(QN),
-        qd: Vector6::zeros(),
+        q: JointVector::from(QN),
+        qd: JointVector::zeros(6),
     };
     let mut rk4 = Rk4Integrator::new(1e-4);
     for r in 1..table.n_rows() {
@@ -275,7 +277,7 @@ fn check_fdyn(file: &str, opts: DynamicsOptions) {
         let period = row[0] - table.row(r - 1)[0];
         assert!((period - 0.01).abs() < 1e-12);
         assert_eq!(rk4.steps_for(period), 100);
-        rk4.advance(&arm, &opts, &mut state, &tau, &Vector6::zeros(), period);
+        rk4.advance(&arm, &opts, &mut state, &tau, &JointVector::zeros(6), period);
         // The reference's accumulated RK4 round-off is ~1e-13; 1e-9 as for torques.
         assert_close(
             &format!("{file} q at row {r}"),
@@ -293,7 +295,7 @@ fn check_fdyn(file: &str, opts: DynamicsOptions) {
         );
     }
     // The run must have moved the arm well beyond the tolerance.
-    assert!((state.q - Vector6::from(QN)).amax() > 1e-2);
+    assert!((state.q - JointVector::from(QN)).amax() > 1e-2);
 }
 
 #[test]
