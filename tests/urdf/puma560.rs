@@ -13,7 +13,7 @@ use nalgebra::Vector6;
 use puma_mpc::config::{self, Config};
 use puma_mpc::io::{read_numeric_table, TableSpec};
 use puma_mpc::robot::batch::joint_names as names;
-use puma_mpc::robot::{puma560, Arm, DynamicsOptions, Friction, KinematicChain};
+use puma_mpc::robot::{puma560, Arm, DynamicsOptions, Friction, JointVector, KinematicChain};
 
 fn root(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
@@ -89,12 +89,12 @@ fn urdf_puma_matches_the_built_in_inertia_forward_dynamics_and_pose() {
         let row = table.row(r);
         let q = Vector6::from_column_slice(&row[0..6]);
         let qd = Vector6::from_column_slice(&row[6..12]);
-        let m = arm.inertia(&q, true);
+        let m = arm.inertia(&JointVector::from(q), true).to_matrix6();
         let want = dh.inertia(&q, true);
         close(&format!("M row {r}"), m.as_slice(), want.as_slice(), 1e-10);
         let tau = dh.gravity_load(&q) + Vector6::from_column_slice(&row[12..18]);
         for opts in [DynamicsOptions::full(), DynamicsOptions::rigid_body()] {
-            let a = arm.forward_dynamics(&q, &qd, &tau, &opts);
+            let a = arm.forward_dynamics(&q.into(), &qd.into(), &tau.into(), &opts);
             let want = dh.forward_dynamics(&q, &qd, &tau, &opts);
             close(
                 &format!("qdd row {r}"),
@@ -103,7 +103,7 @@ fn urdf_puma_matches_the_built_in_inertia_forward_dynamics_and_pose() {
                 1e-10,
             );
         }
-        let t = arm.fkine(&q);
+        let t = arm.fkine(q.as_slice());
         assert!((t - dh.fkine(&q)).amax() <= 1e-12, "pose row {r}");
     }
 }
