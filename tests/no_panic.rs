@@ -22,9 +22,9 @@ use puma_mpc::experiments::grid::Grid;
 use puma_mpc::experiments::scenarios::ScenarioSet;
 use puma_mpc::experiments::tune::{PointError, PointEvaluator};
 use puma_mpc::experiments::tune_points::SimulationPoints;
-use puma_mpc::hw::protocol::{Command, State, COMMAND_LEN, STATE_LEN};
+use puma_mpc::hw::protocol::{Command, State, Version};
 use puma_mpc::reference::Reference;
-use puma_mpc::robot::{puma560, urdf_from_str, UrdfOptions};
+use puma_mpc::robot::{urdf_from_str, Arm, JointVector, UrdfOptions};
 
 /// Generated cases per parser.
 const CASES: u32 = 10_000;
@@ -256,7 +256,7 @@ proptest! {
     fn the_reference_reader_never_panics_and_rejects_in_one_line(
         bytes in inputs(shipped("data/steps.csv"))
     ) {
-        let limits = puma560().joint_limits();
+        let limits = Arm::puma560().joint_limits();
         match Reference::from_csv_bytes(&bytes, "r.csv", &limits, &ReferenceConfig::default()) {
             Err(e) => assert_one_line(&e.to_string(), "r.csv")?,
             Ok(r) => {
@@ -371,18 +371,30 @@ proptest! {
         bytes in prop_oneof![
             1 => prop::collection::vec(any::<u8>(), 0..256),
             1 => (any::<u64>(), any::<u32>(), prop::array::uniform6(any::<f64>()))
-                .prop_map(|(seq, flags, tau)| Command { flags, seq, tau }.encode().to_vec()),
+                .prop_map(|(seq, flags, tau)| {
+                    Command { flags, seq, tau: tau.into() }.encode(Version::V1).to_vec()
+                }),
             1 => (any::<u64>(), any::<u32>(), any::<f64>(),
                   prop::array::uniform6(any::<f64>()), prop::array::uniform6(any::<f64>()))
-                .prop_map(|(seq, status, t, q, qd)| State { status, seq, t, q, qd }.encode().to_vec()),
+                .prop_map(|(seq, status, t, q, qd)| {
+                    State { status, seq, t, q: q.into(), qd: qd.into() }.encode(Version::V1).to_vec()
+                }),
             2 => (prop::bool::ANY, edits(), prop::collection::vec((any::<usize>(), any::<u8>()), 0..4))
                 .prop_map(|(command, e, flips)| {
                     let valid = if command {
-                        Command { flags: 1, seq: 7, tau: [1.5; 6] }.encode().to_vec()
-                    } else {
-                        State { status: 1, seq: 7, t: 0.07, q: [0.1; 6], qd: [f64::NAN; 6] }
-                            .encode()
+                        Command { flags: 1, seq: 7, tau: JointVector::repeat(6, 1.5) }
+                            .encode(Version::V1)
                             .to_vec()
+                    } else {
+                        State {
+                            status: 1,
+                            seq: 7,
+                            t: 0.07,
+                            q: JointVector::repeat(6, 0.1),
+                            qd: JointVector::repeat(6, f64::NAN),
+                        }
+                        .encode(Version::V1)
+                        .to_vec()
                     };
                     // Byte flips keep the size; token edits change it.
                     let mut v = if e.len() % 2 == 0 { valid } else { mutate(&valid, &e) };
@@ -399,21 +411,25 @@ proptest! {
         match Command::decode(&bytes) {
             Err(e) => assert_decode_error(&e.to_string())?,
             Ok(c) => {
-                prop_assert_eq!(bytes.len(), COMMAND_LEN);
+                // The datagram's own version (its magic), and its length.
+                let v = Version::of_command(&bytes).unwrap();
+                prop_assert_eq!(bytes.len(), v.command_len(c.tau.len()));
                 prop_assert!(c.tau.iter().all(|v| v.is_finite()));
-                prop_assert_eq!(c.encode().to_vec(), bytes.clone());
+                prop_assert_eq!(c.encode(v).to_vec(), bytes.clone());
             }
         }
         if let Ok(c) = Command::decode_frame(&bytes) {
-            prop_assert_eq!(c.encode().to_vec(), bytes.clone());
+            let v = Version::of_command(&bytes).unwrap();
+            prop_assert_eq!(c.encode(v).to_vec(), bytes.clone());
         }
         match State::decode(&bytes) {
             Err(e) => assert_decode_error(&e.to_string())?,
             Ok(s) => {
-                prop_assert_eq!(bytes.len(), STATE_LEN);
+                let v = Version::of_state(&bytes).unwrap();
+                prop_assert_eq!(bytes.len(), v.state_len(s.q.len()));
                 prop_assert!(s.t.is_finite() && s.q.iter().all(|v| v.is_finite()));
                 prop_assert!(s.qd.iter().all(|v| !v.is_infinite()));
-                prop_assert_eq!(s.encode().to_vec(), bytes);
+                prop_assert_eq!(s.encode(v).to_vec(), bytes);
             }
         }
     }
