@@ -7,11 +7,11 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use nalgebra::Vector6;
 use puma_mpc::config::{Config, OuterKind};
 use puma_mpc::control::control_loop::ControlInput;
 use puma_mpc::qp::SolverKind;
 use puma_mpc::reference::Reference;
+use puma_mpc::robot::JointVector;
 use puma_mpc::sim::closed_loop::{build_control_loop, model_arm};
 use puma_mpc::sim::plant::{JointSensor, Plant};
 
@@ -52,13 +52,13 @@ static GLOBAL: Counting = Counting;
 /// the most QP rows active at any of them.
 fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> (usize, usize) {
     let mut c = config.clone();
-    c.noise.position_std = [1e-5; 6];
-    c.noise.encoder_resolution = [1e-5; 6];
+    c.noise.position_std = JointVector::repeat(6, 1e-5);
+    c.noise.encoder_resolution = JointVector::repeat(6, 1e-5);
     let reference = Reference::from_setpoints(
         vec![0.0, 0.1],
         vec![
-            Vector6::zeros(),
-            Vector6::new(0.3, 0.2, -0.2, 0.3, 0.2, 0.3),
+            JointVector::zeros(6),
+            JointVector::from([0.3, 0.2, -0.2, 0.3, 0.2, 0.3]),
         ],
         0.2,
     );
@@ -69,7 +69,7 @@ fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> (usize
         puma_mpc::robot::Friction::Full,
         puma_mpc::robot::CoulombModel::DEFAULT,
         c.run.plant_step,
-        Vector6::zeros(),
+        JointVector::zeros(6),
     );
     let mut sensor = JointSensor::new(&c.noise);
     let mut count_from = 0;
@@ -86,7 +86,7 @@ fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> (usize
                 reference: sampled.at(k),
             })
             .expect("step");
-        plant.advance(&out.tau, &Vector6::zeros(), c.run.h);
+        plant.advance(&out.tau, &JointVector::zeros(6), c.run.h);
         most_active = most_active.max(out.qp.map_or(0, |q| q.n_active));
     }
     (allocations() - count_from, most_active)
@@ -113,7 +113,7 @@ fn the_mpc_with_the_active_set_solver_does_not_allocate_per_sample() {
     c.controller.solver = SolverKind::ActiveSet;
     c.mpc.p = 50;
     // Tight move bounds, so the active set changes along the run.
-    c.constraints.du_max = [0.05; 6];
+    c.constraints.du_max = JointVector::repeat(6, 0.05);
     let (allocs, most_active) = allocations_per_run(&c, 5, 300);
     assert!(most_active > 0, "constraints became active");
     assert_eq!(allocs, 0);

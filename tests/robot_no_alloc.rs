@@ -5,7 +5,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{Vector3, Vector6};
-use puma_mpc::robot::{puma560, DynamicsOptions, JointState, Rk4Integrator, QN};
+use puma_mpc::robot::{puma560, Arm, DynamicsOptions, JointState, JointVector, Rk4Integrator, QN};
 
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
@@ -31,7 +31,13 @@ fn model_evaluations_and_integration_do_not_allocate() {
     let qd = Vector6::new(0.1, -0.2, 0.3, -0.4, 0.5, -0.6);
     let tau = arm.gravity_load(&q);
     let mut rk4 = Rk4Integrator::new(1e-4);
-    let mut state = JointState { q, qd };
+    // The integrator runs on the arm model the plant uses (here the DH arm).
+    let plant = Arm::from(arm.clone());
+    let (tau_j, zero) = (JointVector::from(tau), JointVector::zeros(6));
+    let mut state = JointState {
+        q: q.into(),
+        qd: qd.into(),
+    };
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     let mut sink = 0.0;
     sink += arm.fkine(&q)[(0, 3)];
@@ -40,7 +46,7 @@ fn model_evaluations_and_integration_do_not_allocate() {
     sink += arm.gravity_load(&q)[1];
     sink += arm.nonlinear_torque(&q, &qd, &opts)[2];
     sink += arm.forward_dynamics(&q, &qd, &tau, &opts)[3];
-    rk4.advance(&arm, &opts, &mut state, &tau, &Vector6::zeros(), 0.01);
+    rk4.advance(&plant, &opts, &mut state, &tau_j, &zero, 0.01);
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     assert!(sink.is_finite() && state.q.iter().all(|v| v.is_finite()));
     assert_eq!(after - before, 0, "allocations in the model's hot paths");
