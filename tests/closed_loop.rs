@@ -5,7 +5,6 @@
 
 use std::path::PathBuf;
 
-use nalgebra::Vector6;
 use puma_mpc::config::{
     self, Config, ConstraintHardness, EffectiveConfig, OuterKind, PUMA560_PEAK_TORQUE,
 };
@@ -14,7 +13,7 @@ use puma_mpc::control::{
 };
 use puma_mpc::qp::{build_solver, QpSettings, QpStatus, SolverKind};
 use puma_mpc::reference::Reference;
-use puma_mpc::robot::{puma560, DynamicsOptions};
+use puma_mpc::robot::{puma560, DynamicsOptions, JointVector};
 use puma_mpc::sim::closed_loop::{build_control_loop, load_reference, plant_arm, run_closed_loop};
 use puma_mpc::sim::plant::Plant;
 use puma_mpc::sim::{summarise, RunRecord};
@@ -61,7 +60,7 @@ fn deterministic_part(r: &RunRecord) -> Vec<u64> {
 fn runs_are_deterministic_and_the_seed_matters() {
     let mut c = Config::default();
     c.controller.outer = OuterKind::Lqr;
-    c.noise.position_std = [2e-4; 6];
+    c.noise.position_std = JointVector::repeat(6, 2e-4);
     c.run.duration = Some(3.0);
     let (e, r) = effective(c.clone());
     let a = run_closed_loop(&e, &r).unwrap();
@@ -82,8 +81,8 @@ fn soft_output_slack_appears_only_when_needed() {
     // output bounds must be infeasible; whenever it did not, feasible.
     let mut c = Config::default();
     c.mpc.p = 30;
-    c.constraints.z_min = [-0.004; 6];
-    c.constraints.z_max = [0.004; 6];
+    c.constraints.z_min = JointVector::repeat(6, -0.004);
+    c.constraints.z_max = JointVector::repeat(6, 0.004);
     c.plant.payload_mass = 2.0;
     c.run.duration = Some(3.0);
     c.controller.solver = SolverKind::Clarabel;
@@ -122,7 +121,7 @@ fn soft_output_slack_appears_only_when_needed() {
             .linear
     };
     let (mut with_slack, mut without) = (0, 0);
-    let mut u_prev = [0.0; 6];
+    let mut u_prev = JointVector::zeros(6);
     for k in 0..e.n_samples() {
         let q = plant.state().q;
         let out = *control
@@ -169,8 +168,8 @@ fn soft_output_slack_appears_only_when_needed() {
                 );
             }
         }
-        u_prev = out.u.into();
-        plant.advance(&out.tau, &Vector6::zeros(), cfg.run.h);
+        u_prev = out.u;
+        plant.advance(&out.tau, &JointVector::zeros(6), cfg.run.h);
     }
     assert!(with_slack > 0, "the bound was reached");
     eprintln!("{with_slack} samples with slack, {without} checked without");
@@ -193,7 +192,7 @@ fn saturation_clips_the_applied_torque_and_records_it() {
     let mut c = Config::default();
     c.controller.outer = OuterKind::Pd;
     c.saturation.enabled = true;
-    c.saturation.tau_max = [30.0, 60.0, 20.0, 5.0, 5.0, 5.0];
+    c.saturation.tau_max = JointVector::from([30.0, 60.0, 20.0, 5.0, 5.0, 5.0]);
     c.run.duration = Some(4.0);
     let (e, r) = effective(c.clone());
     let rec = run_closed_loop(&e, &r).unwrap();
@@ -218,7 +217,7 @@ fn saturation_clips_the_applied_torque_and_records_it() {
 fn a_disturbance_step_is_rejected_by_the_pid_but_not_the_pd() {
     let mut c = Config::default();
     c.disturbance.kind = config::DisturbanceKind::Step;
-    c.disturbance.torque = [0.0, 10.0, 0.0, 0.0, 0.0, 0.0];
+    c.disturbance.torque = JointVector::from([0.0, 10.0, 0.0, 0.0, 0.0, 0.0]);
     c.disturbance.start = 9.0;
     c.run.duration = Some(14.0);
     let last_e2 = |outer| {
@@ -245,7 +244,12 @@ fn the_default_filter_on_the_shipped_steps_stays_within_the_peak_torques() {
     let mut peak = [0.0f64; 6];
     for k in 0..=(e.duration() / 1e-3) as usize {
         let p = r.eval(k as f64 * 1e-3);
-        let tau = arm.rne(&p.q, &p.qd, &p.qdd, &DynamicsOptions::full());
+        let tau = arm.rne(
+            &p.q.to_vector6(),
+            &p.qd.to_vector6(),
+            &p.qdd.to_vector6(),
+            &DynamicsOptions::full(),
+        );
         for j in 0..6 {
             peak[j] = peak[j].max(tau[j].abs());
         }
@@ -262,7 +266,7 @@ fn the_default_filter_on_the_shipped_steps_stays_within_the_peak_torques() {
     let mut c = Config::default();
     c.constraints.z_hardness = ConstraintHardness::Hard;
     let b = puma_mpc::sim::closed_loop::record_bounds(&c);
-    assert_eq!(b.z_max, [0.05; 6]);
+    assert_eq!(b.z_max.as_slice(), &[0.05; 6]);
 }
 
 #[test]
@@ -288,7 +292,7 @@ fn every_mismatch_setting_changes_the_run_and_the_loop_stays_stable() {
             c.controller.estimator = config::EstimatorKind::Perfect
         }),
         ("encoder quantisation", |c| {
-            c.noise.encoder_resolution = [1e-4; 6]
+            c.noise.encoder_resolution = JointVector::repeat(6, 1e-4)
         }),
     ];
     for (name, change) in changes {
