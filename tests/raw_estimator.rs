@@ -3,10 +3,10 @@
 //! after a reset; a PD outer loop then applies exactly u = −(Kp e + Kd ė)
 //! to it (the error dynamics are ë = u).
 
-use nalgebra::Vector6;
 use puma_mpc::config::{Config, EstimatorKind, OuterKind};
 use puma_mpc::control::ControlInput;
 use puma_mpc::reference::RefPoint;
+use puma_mpc::robot::JointVector;
 use puma_mpc::sim::closed_loop::build_control_loop;
 
 #[test]
@@ -16,16 +16,13 @@ fn raw_measurements_give_the_backward_difference_of_the_error() {
     c.controller.estimator = EstimatorKind::Raw;
     let h = c.run.h;
     let mut control = build_control_loop(&c).unwrap();
-    let reference = RefPoint {
-        q: Vector6::new(0.1, 0.2, -0.3, 0.4, -0.5, 0.6),
-        ..RefPoint::default()
-    };
+    let reference = RefPoint::at_rest(JointVector::from([0.1, 0.2, -0.3, 0.4, -0.5, 0.6]));
     let angles = [
-        Vector6::new(0.0, 0.1, -0.2, 0.3, -0.4, 0.5),
-        Vector6::new(0.01, 0.12, -0.25, 0.31, -0.38, 0.52),
-        Vector6::new(0.03, 0.11, -0.27, 0.35, -0.41, 0.55),
+        JointVector::from([0.0, 0.1, -0.2, 0.3, -0.4, 0.5]),
+        JointVector::from([0.01, 0.12, -0.25, 0.31, -0.38, 0.52]),
+        JointVector::from([0.03, 0.11, -0.27, 0.35, -0.41, 0.55]),
     ];
-    let mut e_prev: Option<Vector6<f64>> = None;
+    let mut e_prev: Option<JointVector> = None;
     for (k, q) in angles.iter().enumerate() {
         let input = ControlInput {
             q,
@@ -34,14 +31,14 @@ fn raw_measurements_give_the_backward_difference_of_the_error() {
         };
         let out = *control.step(&input).unwrap();
         let e = reference.q - q;
-        let rate = e_prev.map_or(Vector6::zeros(), |p| (e - p) / h);
+        let rate = e_prev.map_or(JointVector::zeros(6), |p| (e - p) / h);
         // Exact up to the rounding of one subtraction and division.
         assert!((out.error.e - e).amax() == 0.0, "sample {k}");
         assert!((out.error.e_dot - rate).amax() <= 1e-12 / h, "sample {k}");
-        let pd = Vector6::from_fn(|j, _| -(c.pd.kp[j] * e[j] + c.pd.kd[j] * rate[j]));
+        let pd = JointVector::from_fn(6, |j| -(c.pd.kp[j] * e[j] + c.pd.kd[j] * rate[j]));
         assert!(
             (out.u - pd).amax() <= 1e-9 * pd.amax().max(1.0),
-            "sample {k}: u {}",
+            "sample {k}: u {:?}",
             out.u
         );
         e_prev = Some(e);
@@ -53,5 +50,8 @@ fn raw_measurements_give_the_backward_difference_of_the_error() {
         qd: None,
         reference: &reference,
     };
-    assert_eq!(control.step(&input).unwrap().error.e_dot, Vector6::zeros());
+    assert_eq!(
+        control.step(&input).unwrap().error.e_dot,
+        JointVector::zeros(6)
+    );
 }

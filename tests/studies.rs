@@ -31,12 +31,11 @@ fn the_mpc_removes_a_constant_disturbance_and_pd_keeps_its_closed_form_offset() 
     // of the Coulomb ramp at q̇ ≈ 0 is far below it; observed 2.5e-11).
     let pd = run(OuterKind::Pd);
     let last = pd.record.samples.last().unwrap();
-    let q = Vector6::from(last.q);
-    let m = plant_arm(&base).inertia(&q, true);
-    let tau_d = Vector6::from(base.disturbance.torque);
-    let kp = Vector6::from(base.pd.kp);
+    let m = plant_arm(&base).inertia(&last.q, true).to_matrix6();
+    let tau_d: Vector6<f64> = base.disturbance.torque.to_vector6();
+    let kp = base.pd.kp.to_vector6();
     let offset = (m.try_inverse().unwrap() * tau_d).component_div(&kp);
-    let e = Vector6::from(last.e);
+    let e = last.e.to_vector6();
     let off_by = (e - offset).amax().min((e + offset).amax());
     assert!(
         off_by <= 1e-9 * offset.amax(),
