@@ -24,7 +24,7 @@ fn on_lab(config_file: &str) -> Vec<ScenarioRun> {
     run_scenarios(&set, &configs, &reference).unwrap()
 }
 
-fn worst(v: &[f64; 6]) -> f64 {
+fn worst(v: &[f64]) -> f64 {
     v.iter().copied().fold(0.0, f64::max)
 }
 
@@ -74,7 +74,7 @@ fn every_law_stays_bounded_in_closed_loop_at_both_periods() {
             let max = record
                 .samples
                 .iter()
-                .flat_map(|s| s.e)
+                .flat_map(|s| s.e.iter().copied())
                 .fold(0.0_f64, |a, b| a.max(b.abs()));
             assert!(max < 5e-3, "{file} {law:?}: max |e| {max}");
         }

@@ -6,11 +6,10 @@
 
 use std::path::Path;
 
-use nalgebra::Vector6;
 use puma_mpc::config::{self, Config, ConstraintHardness, EffectiveConfig};
 use puma_mpc::control::{ControlInput, OuterLoop};
 use puma_mpc::qp::{kkt_residuals, ClarabelSettings, ClarabelSolver, DenseRhs, QpSolver, QpStatus};
-use puma_mpc::robot::{CoulombModel, Friction};
+use puma_mpc::robot::{CoulombModel, Friction, JointVector};
 use puma_mpc::sim::closed_loop::{build_control_loop, load_reference, plant_arm, run_closed_loop};
 use puma_mpc::sim::plant::Plant;
 
@@ -106,7 +105,7 @@ fn warm_started_active_set_solves_every_torque_aware_qp_as_clarabel_does() {
             compared += 1;
             with_torque_rows += usize::from(rec.n_active_torque > 0);
         }
-        plant.advance(&tau, &Vector6::zeros(), c.run.h);
+        plant.advance(&tau, &JointVector::zeros(6), c.run.h);
     }
     assert!(compared > 100, "{compared}");
     assert!(
