@@ -17,6 +17,7 @@ use puma_mpc::experiments::bench_qp::{
     SampleQp, CSV_COLUMNS, OBJECTIVE_TOLERANCE, ROW_TOLERANCE,
 };
 use puma_mpc::io::npy::read_f64;
+use puma_mpc::robot::JointVector;
 use puma_mpc::qp::{
     ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus, SolverKind,
 };
@@ -236,8 +237,8 @@ fn a_small_case_is_measured_checked_and_exported() {
         let mut active_steps = 0;
         for k in 0..steps {
             let sample = QpSample {
-                x: AugState::from_column_slice(&x.data[18 * k..18 * (k + 1)]),
-                u_prev: std::array::from_fn(|j| u_prev.data[6 * k + j]),
+                x: AugState::from_slice(&x.data[18 * k..18 * (k + 1)]),
+                u_prev: JointVector::from_fn(6, |j| u_prev.data[6 * k + j]),
                 preview: RecordedPreview::Zero,
             };
             former.form(&sample, &mut qk, &mut wk);

@@ -7,6 +7,7 @@ use std::path::Path;
 use std::process::Command;
 
 use puma_mpc::config::{self, Config};
+use puma_mpc::robot::JointVector;
 
 fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_puma-mpc"));
@@ -155,8 +156,8 @@ fn wide_torque_limits_reproduce_the_plain_controller() {
     let mut plain = base();
     plain.torque.enabled = false;
     let mut wide = base();
-    wide.torque.torque_max = [1e5; 6];
-    wide.torque.torque_min = [-1e5; 6];
+    wide.torque.torque_max = JointVector::repeat(6, 1e5);
+    wide.torque.torque_min = JointVector::repeat(6, -1e5);
     let (pp, pw) = (write("plain.toml", &plain), write("wide.toml", &wide));
     let (op, ow) = (tmp.path().join("plain"), tmp.path().join("wide"));
     for (cfg, out) in [(&pp, &op), (&pw, &ow)] {
