@@ -13,8 +13,8 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector6;
 use puma_mpc::robot::{
-    load_urdf, puma560, Arm, DynamicsOptions, JointState, KinematicChain, Rk4Integrator,
-    UrdfOptions, QN,
+    load_urdf, puma560, Arm, DynamicsOptions, JointState, JointVector, KinematicChain,
+    Rk4Integrator, UrdfOptions, QN,
 };
 
 fn dynamics(c: &mut Criterion) {
@@ -42,23 +42,19 @@ fn dynamics(c: &mut Criterion) {
     c.bench_function("forward_dynamics_aba", |b| {
         b.iter(|| arm.forward_dynamics_aba(black_box(&q), black_box(&qd), black_box(&tau), &opts))
     });
+    // The integrator runs on the `Arm` a run holds (the same DH kernels).
+    let plant = Arm::from(arm.clone());
     let start = JointState {
-        q: Vector6::from(QN),
-        qd,
+        q: JointVector::from(QN),
+        qd: JointVector::from(qd),
     };
-    let hold = arm.gravity_load(&start.q);
+    let hold = JointVector::from(arm.gravity_load(&Vector6::from(QN)));
+    let zero = JointVector::zeros(6);
     let mut rk4 = Rk4Integrator::new(1e-4);
     c.bench_function("rk4_period_10ms_100_substeps", |b| {
         b.iter(|| {
             let mut s = black_box(start);
-            rk4.advance(
-                &arm,
-                &opts,
-                &mut s,
-                black_box(&hold),
-                &Vector6::zeros(),
-                0.01,
-            );
+            rk4.advance(&plant, &opts, &mut s, black_box(&hold), &zero, 0.01);
             s
         })
     });
@@ -125,9 +121,9 @@ fn chains(c: &mut Criterion) {
     // What a run calls: the built-in kernels behind the Arm enum.
     let robot = Arm::puma560();
     let opts = DynamicsOptions::full();
-    let q = Vector6::new(0.3, 0.9, -2.2, 0.4, 0.7, -1.1);
-    let qd = Vector6::new(0.5, -0.3, 0.8, -1.2, 0.9, 1.5);
-    let qdd = Vector6::new(1.0, -2.0, 3.0, -4.0, 5.0, -6.0);
+    let q = JointVector::from([0.3, 0.9, -2.2, 0.4, 0.7, -1.1]);
+    let qd = JointVector::from([0.5, -0.3, 0.8, -1.2, 0.9, 1.5]);
+    let qdd = JointVector::from([1.0, -2.0, 3.0, -4.0, 5.0, -6.0]);
     let tau = robot.rne(&q, &qd, &qdd, &opts);
     c.bench_function("robot/puma560/rne", |b| {
         b.iter(|| robot.rne(black_box(&q), black_box(&qd), black_box(&qdd), &opts))

@@ -11,7 +11,6 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use nalgebra::Vector6;
 use puma_mpc::control::discretise::tracking_error_model;
 use puma_mpc::control::{
     AugState, AugmentedModel, CondensedPrediction, ConstraintSpec, MpcConstraints, MpcController,
@@ -20,8 +19,9 @@ use puma_mpc::control::{
 use puma_mpc::qp::{
     ClarabelSettings, ClarabelSolver, ConstraintRhs, QpSolver, QpStatus, UnconstrainedSolver,
 };
+use puma_mpc::robot::JointVector;
 
-fn fixture_state() -> (AugState, [f64; 6]) {
+fn fixture_state() -> (AugState, JointVector) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/tests/fixtures/qp/step_0001.json"
@@ -37,7 +37,7 @@ fn fixture_state() -> (AugState, [f64; 6]) {
             .collect()
     };
     let u: [f64; 6] = f("u_prev").try_into().expect("6");
-    (AugState::from_vec(f("x")), u)
+    (AugState::from_slice(&f("x")), JointVector::from(u))
 }
 
 fn mpc(c: &mut Criterion) {
@@ -45,7 +45,7 @@ fn mpc(c: &mut Criterion) {
     let mut group = c.benchmark_group("prediction_build");
     group.sample_size(10);
     for (h, p) in [(0.01, 150), (0.001, 1500)] {
-        let model = AugmentedModel::from_discrete(&tracking_error_model(h).unwrap());
+        let model = AugmentedModel::from_discrete(&tracking_error_model(h, 6).unwrap());
         group.bench_with_input(BenchmarkId::from_parameter(p), &p, |b, &p| {
             b.iter(|| CondensedPrediction::new(&model, black_box(p), 6, &t.ywt, &t.uwt).unwrap())
         });
@@ -55,7 +55,7 @@ fn mpc(c: &mut Criterion) {
     let (x, u_prev) = fixture_state();
     let mut group = c.benchmark_group("form_q_omega");
     for (h, p) in [(0.01, 150), (0.001, 1500)] {
-        let model = AugmentedModel::from_discrete(&tracking_error_model(h).unwrap());
+        let model = AugmentedModel::from_discrete(&tracking_error_model(h, 6).unwrap());
         let pred = CondensedPrediction::new(&model, p, 6, &t.ywt, &t.uwt).unwrap();
         let cons = MpcConstraints::new(
             &pred,
@@ -79,7 +79,7 @@ fn mpc(c: &mut Criterion) {
     }
     group.finish();
 
-    let model = AugmentedModel::from_discrete(&tracking_error_model(0.01).unwrap());
+    let model = AugmentedModel::from_discrete(&tracking_error_model(0.01, 6).unwrap());
     let pred = CondensedPrediction::new(&model, 150, 6, &t.ywt, &t.uwt).unwrap();
     let cons =
         MpcConstraints::new(&pred, &ConstraintSpec::reference(OutputConstraints::Hard)).unwrap();
@@ -104,7 +104,7 @@ fn mpc(c: &mut Criterion) {
         Ok(Box::new(UnconstrainedSolver::new(d)?) as Box<dyn QpSolver>)
     })
     .unwrap();
-    let y = Vector6::repeat(0.01);
+    let y = JointVector::repeat(6, 0.01);
     c.bench_function("controller_step_unconstrained", |b| {
         b.iter(|| ctl.step(black_box(&y), ReferencePreview::Zero).unwrap())
     });
