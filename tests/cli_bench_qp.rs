@@ -17,10 +17,10 @@ use puma_mpc::experiments::bench_qp::{
     SampleQp, CSV_COLUMNS, OBJECTIVE_TOLERANCE, ROW_TOLERANCE,
 };
 use puma_mpc::io::npy::read_f64;
-use puma_mpc::robot::JointVector;
 use puma_mpc::qp::{
     ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus, SolverKind,
 };
+use puma_mpc::robot::JointVector;
 
 fn repo(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(path)

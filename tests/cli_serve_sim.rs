@@ -81,7 +81,9 @@ fn a_session_with_the_process_balances_its_books() {
     let mut s = link.connect(Duration::from_secs(5)).unwrap();
     for k in 0..100 {
         if k % 25 == 0 {
-            intruder.send_to(&Cmd::stop(s.seq, 6).encode(Version::V1), &addr).unwrap();
+            intruder
+                .send_to(&Cmd::stop(s.seq, 6).encode(Version::V1), &addr)
+                .unwrap();
         }
         link.send(&hold_with_gravity(&s)).unwrap();
         match link.next_state(Duration::from_secs(1)).unwrap() {

@@ -285,7 +285,14 @@ fn disturbance_acts_against_the_motor_torque() {
     let mut b = start;
     let mut rk4 = Rk4Integrator::new(1e-4);
     rk4.advance(&arm, &opts, &mut a, &tau, &dist, 0.01);
-    rk4.advance(&arm, &opts, &mut b, &(tau - dist), &JointVector::zeros(6), 0.01);
+    rk4.advance(
+        &arm,
+        &opts,
+        &mut b,
+        &(tau - dist),
+        &JointVector::zeros(6),
+        0.01,
+    );
     assert_eq!(a, b);
     assert!((a.q - start.q).amax() > 1e-4);
 }
@@ -390,7 +397,14 @@ fn below_breakaway_the_arm_creeps_within_the_band() {
     let min = |v: &JointVector| v.iter().copied().fold(f64::INFINITY, f64::min);
     for _ in 0..100 {
         let tau = JointVector::from(arm.gravity_load(&q0) + push);
-        rk4.advance(&plant, &opts, &mut state, &tau, &JointVector::zeros(6), 0.01);
+        rk4.advance(
+            &plant,
+            &opts,
+            &mut state,
+            &tau,
+            &JointVector::zeros(6),
+            0.01,
+        );
         assert!(state.qd.amax() < 0.55 * band, "creep speed {:?}", state.qd);
         assert!(
             min(&state.qd) > -1e-3 * band,

@@ -277,7 +277,14 @@ fn check_fdyn(file: &str, opts: DynamicsOptions) {
         let period = row[0] - table.row(r - 1)[0];
         assert!((period - 0.01).abs() < 1e-12);
         assert_eq!(rk4.steps_for(period), 100);
-        rk4.advance(&arm, &opts, &mut state, &tau, &JointVector::zeros(6), period);
+        rk4.advance(
+            &arm,
+            &opts,
+            &mut state,
+            &tau,
+            &JointVector::zeros(6),
+            period,
+        );
         // The reference's accumulated RK4 round-off is ~1e-13; 1e-9 as for torques.
         assert_close(
             &format!("{file} q at row {r}"),

@@ -127,7 +127,12 @@ fn start_poses_parse_and_are_checked_against_the_limits() {
     ] {
         assert!(parse_pose(bad).is_err(), "{bad}");
     }
-    let e = puma_plant(JointVector::from([0.0, -1.0, 0.0, 0.0, 0.0, 0.0]), 0.0, None).unwrap_err();
+    let e = puma_plant(
+        JointVector::from([0.0, -1.0, 0.0, 0.0, 0.0, 0.0]),
+        0.0,
+        None,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("joint 2"), "{e}");
     assert!(puma_plant(JointVector::zeros(6), -1.0, None).is_err());
     assert!(puma_plant(JointVector::zeros(6), 2.0, None).is_ok());

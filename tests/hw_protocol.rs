@@ -55,7 +55,11 @@ fn commands_match_the_independent_encoding() {
     ];
     for (name, cmd) in cases {
         let bytes = fixture(name);
-        assert_eq!(cmd.encode(Version::V1).as_bytes(), bytes.as_slice(), "{name}");
+        assert_eq!(
+            cmd.encode(Version::V1).as_bytes(),
+            bytes.as_slice(),
+            "{name}"
+        );
         let back = Command::decode(&bytes).unwrap();
         assert_eq!(back.flags, cmd.flags, "{name}");
         assert_eq!(back.seq, cmd.seq, "{name}");
@@ -122,7 +126,11 @@ fn states_match_the_independent_encoding() {
     ];
     for (name, st) in cases {
         let bytes = fixture(name);
-        assert_eq!(st.encode(Version::V1).as_bytes(), bytes.as_slice(), "{name}");
+        assert_eq!(
+            st.encode(Version::V1).as_bytes(),
+            bytes.as_slice(),
+            "{name}"
+        );
         let back = State::decode(&bytes).unwrap();
         assert_eq!(back.status, st.status, "{name}");
         assert_eq!(back.seq, st.seq, "{name}");

@@ -82,9 +82,7 @@ impl PeriodController for Pd {
         while t.elapsed() < self.spin {}
         let qd = m.qd.unwrap_or(JointVector::zeros(6));
         Ok(StepOutput {
-            tau: JointVector::from_fn(6, |j| {
-                self.kp * (self.target - m.q[j]) - self.kd * qd[j]
-            }),
+            tau: JointVector::from_fn(6, |j| self.kp * (self.target - m.q[j]) - self.kd * qd[j]),
             q_ref: JointVector::repeat(6, self.target),
             qd_estimate: qd,
         })
@@ -120,7 +118,11 @@ fn a_session_runs_its_samples_then_stops() {
         |_, q0| seen = Some(q0),
     )
     .unwrap();
-    assert_eq!(seen, Some(JointVector::repeat(6, 0.1)), "prepared for the robot's start pose");
+    assert_eq!(
+        seen,
+        Some(JointVector::repeat(6, 0.1)),
+        "prepared for the robot's start pose"
+    );
     assert_eq!(out.end, LoopEnd::Completed);
     assert_eq!(out.end.exit_code(), 0);
     assert_eq!(pd.steps, 300);

@@ -9,9 +9,9 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use common::*;
-use puma_mpc::robot::JointVector;
 use puma_mpc::control::{MpcController, ReferencePreview};
 use puma_mpc::qp::{ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus};
+use puma_mpc::robot::JointVector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
