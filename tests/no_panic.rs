@@ -219,12 +219,12 @@ fn inputs(base: Vec<u8>) -> impl Strategy<Value = Vec<u8>> {
     ]
 }
 
-/// A datagram's rejection names what failed: its size, its magic or a
-/// field.
+/// A datagram's rejection names what failed: its size, its magic, its
+/// joint count (version 2) or a field.
 fn assert_decode_error(message: &str) -> Result<(), TestCaseError> {
     assert_one_line(message, "")?;
     prop_assert!(
-        ["datagram of ", "bad magic ", "non-finite "]
+        ["datagram of ", "bad magic ", "non-finite ", "joint count "]
             .iter()
             .any(|p| message.starts_with(p)),
         "{message:?}"

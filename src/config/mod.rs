@@ -122,6 +122,30 @@ pub struct Overrides {
 }
 
 impl Overrides {
+    /// The flags given, as typed (`--ref, --uwt`), for naming the origin of
+    /// a configuration in errors.
+    pub fn flags(&self) -> String {
+        let given = [
+            ("--ref", self.reference_file.is_some()),
+            ("--duration", self.duration.is_some()),
+            ("--h", self.h.is_some()),
+            ("--p", self.p.is_some()),
+            ("--m", self.m.is_some()),
+            ("--uwt", self.uwt.is_some()),
+            ("--ywt", self.ywt.is_some()),
+            ("--solver", self.solver.is_some()),
+            ("--outer", self.outer.is_some()),
+            ("--robot", self.robot.is_some()),
+            ("--tip", self.tip.is_some()),
+        ];
+        let names: Vec<&str> = given.iter().filter(|(_, g)| *g).map(|(n, _)| *n).collect();
+        if names.is_empty() {
+            "no command-line overrides".into()
+        } else {
+            names.join(", ")
+        }
+    }
+
     /// Writes the given overrides into `config`.
     pub fn apply(&self, config: &mut Config) {
         if let Some(f) = &self.reference_file {
@@ -245,7 +269,7 @@ pub fn fit_to_arm(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
             *field = JointVector::repeat(n, paper_uwt[0]);
             continue;
         }
-        *field = crate::control::constraints::resize_uniform(name, field, n)
+        *field = crate::control::constraints::resize_uniform(field, n)
             .map_err(|r| invalid(origin, name, r))?;
     }
     for (name, field) in [
@@ -254,7 +278,7 @@ pub fn fit_to_arm(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
         ("plant.torque_noise_std", &mut c.plant.torque_noise_std),
     ] {
         if let PerJoint::Each(v) = field {
-            *v = crate::control::constraints::resize_uniform(name, v, n)
+            *v = crate::control::constraints::resize_uniform(v, n)
                 .map_err(|r| invalid(origin, name, r))?;
         }
     }

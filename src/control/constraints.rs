@@ -154,7 +154,8 @@ impl ConstraintSpec {
             ("z_min", &mut out.z_min),
             ("z_max", &mut out.z_max),
         ] {
-            *field = resize_uniform(name, field, n).map_err(MpcError::Constraint)?;
+            *field = resize_uniform(field, n)
+                .map_err(|r| MpcError::Constraint(format!("{name} {r}")))?;
         }
         Ok(out)
     }
@@ -229,8 +230,9 @@ impl ConstraintSpec {
 }
 
 /// `values` for `n` joints: itself if it has n entries, else its one
-/// shared value repeated n times; `Err` naming `name` if its entries differ.
-pub fn resize_uniform(name: &str, values: &JointVector, n: usize) -> Result<JointVector, String> {
+/// shared value repeated n times; `Err` (to be prefixed with the field's
+/// name) if its entries differ.
+pub fn resize_uniform(values: &JointVector, n: usize) -> Result<JointVector, String> {
     if values.len() == n {
         return Ok(*values);
     }
@@ -239,7 +241,7 @@ pub fn resize_uniform(name: &str, values: &JointVector, n: usize) -> Result<Join
             Ok(JointVector::repeat(n, v))
         }
         _ => Err(format!(
-            "{name} has {} per-joint values; the arm has {n} joints: give {n}",
+            "has {} per-joint values; the arm has {n} joints: give {n} (or one for all)",
             values.len()
         )),
     }

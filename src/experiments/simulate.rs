@@ -265,7 +265,7 @@ pub fn effective_config(
     let origin = if *overrides == Overrides::default() {
         origin
     } else {
-        format!("{origin} with command-line overrides")
+        format!("{origin} with {}", overrides.flags())
     };
     config::validate(&config, &origin)?;
     let reference = load_reference(&config)?;

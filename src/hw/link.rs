@@ -76,7 +76,7 @@ pub enum LinkError {
         reason: String,
     },
     /// The robot never sent a State.
-    #[error("no State from the robot at {robot} within {waited:?} ({hellos} {version} hellos for {joints} joints sent{hint})")]
+    #[error("no State from the robot at {robot} within {waited:?} ({hellos} hellos sent, protocol {version}, {joints} joints{hint})")]
     NoAnswer {
         /// The robot's address.
         robot: String,

@@ -308,16 +308,25 @@ fn check_frame(
     count_at: usize,
     len: impl Fn(Version, usize) -> usize,
 ) -> Result<(Version, usize), DecodeError> {
-    if buf.len() < 4 {
-        return Err(DecodeError::WrongSize {
-            expected: len(Version::V1, V1_JOINTS),
-            got: buf.len(),
+    let v1_len = len(Version::V1, V1_JOINTS);
+    let found = buf.get(..4).map(|m| [m[0], m[1], m[2], m[3]]);
+    // A datagram with neither magic is judged as a version 1 message, as
+    // version 1 always did: first its size, then its magic.
+    let Some(found) = found.filter(|m| *m == magics[0] || *m == magics[1]) else {
+        if buf.len() != v1_len {
+            return Err(DecodeError::WrongSize {
+                expected: v1_len,
+                got: buf.len(),
+            });
+        }
+        return Err(DecodeError::BadMagic {
+            expected: magics[0],
+            found: [buf[0], buf[1], buf[2], buf[3]],
         });
-    }
-    let found = [buf[0], buf[1], buf[2], buf[3]];
+    };
     let (version, n) = if found == magics[0] {
         (Version::V1, V1_JOINTS)
-    } else if found == magics[1] {
+    } else {
         if buf.len() < count_at + 4 {
             return Err(DecodeError::WrongSize {
                 expected: len(Version::V2, 1),
@@ -329,11 +338,6 @@ fn check_frame(
             return Err(DecodeError::BadJointCount { got });
         }
         (Version::V2, got as usize)
-    } else {
-        return Err(DecodeError::BadMagic {
-            expected: magics[0],
-            found,
-        });
     };
     let expected = len(version, n);
     if buf.len() != expected {
