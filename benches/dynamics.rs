@@ -43,7 +43,7 @@ fn dynamics(c: &mut Criterion) {
         b.iter(|| arm.forward_dynamics_aba(black_box(&q), black_box(&qd), black_box(&tau), &opts))
     });
     // The integrator runs on the `Arm` a run holds (the same DH kernels).
-    let plant = Arm::from(arm.clone());
+    let plant = Arm::from(arm);
     let start = JointState {
         q: JointVector::from(QN),
         qd: JointVector::from(qd),

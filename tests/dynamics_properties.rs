@@ -337,13 +337,7 @@ fn coulomb_ramp_equals_exact_model_outside_its_band() {
         }
         let tau = Vector6::from_fn(|_, _| rng.gen_range(-30.0..30.0));
         let got = rk4
-            .acceleration(
-                &Arm::from(arm.clone()),
-                &opts,
-                &q.into(),
-                &qd.into(),
-                &tau.into(),
-            )
+            .acceleration(&Arm::from(arm), &opts, &q.into(), &qd.into(), &tau.into())
             .to_vector6();
         let want = arm.forward_dynamics(&q, &qd, &tau, &opts);
         assert!(rel_err(&got, &want) < 1e-12);
@@ -393,7 +387,7 @@ fn below_breakaway_the_arm_creeps_within_the_band() {
         qd: JointVector::zeros(6),
     };
     let push = Vector6::from_fn(|j, _| 0.5 * arm.links[j].joint_coulomb().0);
-    let plant = Arm::from(arm.clone());
+    let plant = Arm::from(arm);
     let min = |v: &JointVector| v.iter().copied().fold(f64::INFINITY, f64::min);
     for _ in 0..100 {
         let tau = JointVector::from(arm.gravity_load(&q0) + push);

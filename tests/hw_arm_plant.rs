@@ -117,7 +117,13 @@ fn start_poses_parse_and_are_checked_against_the_limits() {
         parse_pose("0.1, -0.2,0.3,0,0,-1e-3").unwrap(),
         JointVector::from([0.1, -0.2, 0.3, 0.0, 0.0, -1e-3])
     );
-    for bad in ["", "qq", "1,2,3,4,5,x", "1,2,3,4,5,nan", "1,2,3,4,5,6,7,8,9,10,11,12,13"] {
+    for bad in [
+        "",
+        "qq",
+        "1,2,3,4,5,x",
+        "1,2,3,4,5,nan",
+        "1,2,3,4,5,6,7,8,9,10,11,12,13",
+    ] {
         assert!(parse_pose(bad).is_err(), "{bad}");
     }
     // A pose of another number of joints parses (arms have 1 to 12) and is
@@ -127,7 +133,12 @@ fn start_poses_parse_and_are_checked_against_the_limits() {
         let e = puma_plant(q, 0.0, None).unwrap_err().to_string();
         assert!(e.contains("has 6 joints"), "{other}: {e}");
     }
-    let e = puma_plant(JointVector::from([0.0, -1.0, 0.0, 0.0, 0.0, 0.0]), 0.0, None).unwrap_err();
+    let e = puma_plant(
+        JointVector::from([0.0, -1.0, 0.0, 0.0, 0.0, 0.0]),
+        0.0,
+        None,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("joint 2"), "{e}");
     assert!(puma_plant(JointVector::zeros(6), -1.0, None).is_err());
     assert!(puma_plant(JointVector::zeros(6), 2.0, None).is_ok());

@@ -32,7 +32,7 @@ fn model_evaluations_and_integration_do_not_allocate() {
     let tau = arm.gravity_load(&q);
     let mut rk4 = Rk4Integrator::new(1e-4);
     // The integrator runs on the arm model the plant uses (here the DH arm).
-    let plant = Arm::from(arm.clone());
+    let plant = Arm::from(arm);
     let (tau_j, zero) = (JointVector::from(tau), JointVector::zeros(6));
     let mut state = JointState {
         q: q.into(),

@@ -130,7 +130,7 @@ impl KalmanFilter {
 
     /// Corrector: x̂(k|k) from the measurement y(k).
     pub fn correct(&self, y: &JointVector) -> AugState {
-        let innovation = y - &self.model.output(&self.predicted);
+        let innovation = y - self.model.output(&self.predicted);
         let mut x = self.predicted;
         mul_add(&self.gains.corrector_gain, &innovation, &mut x);
         x

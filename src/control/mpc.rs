@@ -241,6 +241,8 @@ impl Default for StepRecord {
     }
 }
 
+// One per controller, inline: its joint vectors are copied per sample.
+#[allow(clippy::large_enum_variant)]
 enum Estimator {
     Kalman(Box<KalmanFilter>),
     Measured {

@@ -174,6 +174,9 @@ pub enum OuterLoopSettings {
 }
 
 /// An outer loop, ready to run: mpc | pd | pid | lqr | none.
+// One per control loop, so the gains inline cost nothing and save an
+// indirection per sample.
+#[allow(clippy::large_enum_variant)]
 pub enum OuterLoop {
     /// The predictive controller.
     Mpc(Box<MpcController>),

@@ -856,7 +856,7 @@ mod tests {
             reference: &reference,
         };
         tc.linearise(&model, &input, &e_dot, &u_prev, Some(&plan));
-        tc.write_rows(&u_prev.into());
+        tc.write_rows(&u_prev);
         let n_var = tc.qp_data().n_var();
         let theta: Vec<f64> = (0..n_var).map(|_| rng.gen_range(-2.0..2.0)).collect();
 
@@ -895,7 +895,7 @@ mod tests {
         let data = tc.qp_data();
         let rows = tc.dynamic_rows();
         let mut rhs_all = vec![0.0; data.n_rows()];
-        let base_rhs = base.rhs(&x, &u_prev.into());
+        let base_rhs = base.rhs(&x, &u_prev);
         tc.rhs(base_rhs).fill(&mut rhs_all);
         let mut u = u_prev;
         let mut expected = Vec::new();
@@ -945,7 +945,7 @@ mod tests {
         // The base rows, P's base block and the base ω are the base QP's.
         let b = base.qp_data();
         let mut base_omega = vec![0.0; b.n_rows()];
-        base.rhs(&x, &u_prev.into()).fill(&mut base_omega);
+        base.rhs(&x, &u_prev).fill(&mut base_omega);
         assert_eq!(&rhs_all[..b.n_rows()], &base_omega[..]);
         for c in 0..n_var {
             for r in 0..b.n_rows() {

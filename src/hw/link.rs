@@ -55,6 +55,8 @@ impl LinkCounters {
 
 /// The outcome of waiting for the next State.
 #[derive(Clone, Copy, Debug, PartialEq)]
+// Returned once per period; boxing the State would allocate in the loop.
+#[allow(clippy::large_enum_variant)]
 pub enum Wait {
     /// A State to answer: the newest acceptable one.
     State(State),

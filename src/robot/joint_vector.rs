@@ -486,7 +486,7 @@ mod tests {
         let a = JointVector::from([1.0, 2.0, 3.0]);
         let b = JointVector::from([0.5, -1.0, 4.0]);
         assert_eq!((a + b).as_slice(), &[1.5, 1.0, 7.0]);
-        assert_eq!((&a - &b).as_slice(), &[0.5, 3.0, -1.0]);
+        assert_eq!((a - b).as_slice(), &[0.5, 3.0, -1.0]);
         assert_eq!((a * 2.0).as_slice(), &[2.0, 4.0, 6.0]);
         assert_eq!((-a / 2.0).as_slice(), &[-0.5, -1.0, -1.5]);
         assert_eq!(a.dot(&b), 0.5 - 2.0 + 12.0);

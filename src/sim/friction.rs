@@ -39,6 +39,9 @@ use crate::robot::{JointVector, MAX_JOINTS};
 
 /// The plant's Coulomb law.
 #[derive(Clone, Copy, Debug, PartialEq)]
+// One per plant; LuGre's per-joint arrays inline keep its sub-steps free of
+// a pointer chase.
+#[allow(clippy::large_enum_variant)]
 pub enum PlantFriction {
     /// A law of q̇ alone (ramp, tanh, Stribeck, exact sign).
     Static(CoulombModel),

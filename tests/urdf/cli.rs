@@ -234,10 +234,12 @@ fn simulate_ur5_tracks_and_records_its_urdf() {
     );
 }
 
-/// A seven-joint arm is refused by the closed loop with one line (the
-/// controller drives six joints so far), before anything is written.
+/// A seven-joint arm on a six-joint reference (the default
+/// `data/steps.csv`) is refused in one line naming the missing column,
+/// before anything is written (the Panda's own closed loop is in
+/// tests/n_joints.rs).
 #[test]
-fn simulate_refuses_a_seven_joint_arm_in_one_line() {
+fn a_seven_joint_arm_on_a_six_joint_reference_is_refused_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("panda");
     let err = user_error(&[
@@ -249,9 +251,6 @@ fn simulate_refuses_a_seven_joint_arm_in_one_line() {
         "--out",
         run.to_str().unwrap(),
     ]);
-    assert!(
-        err.contains("7 joints") && err.contains("six-joint"),
-        "{err}"
-    );
+    assert!(err.contains("q7") && err.contains("missing"), "{err}");
     assert!(!run.exists());
 }
