@@ -20,6 +20,7 @@ use puma_mpc::io::npy::read_f64;
 use puma_mpc::qp::{
     ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus, SolverKind,
 };
+use puma_mpc::robot::JointVector;
 
 fn repo(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
@@ -236,8 +237,8 @@ fn a_small_case_is_measured_checked_and_exported() {
         let mut active_steps = 0;
         for k in 0..steps {
             let sample = QpSample {
-                x: AugState::from_column_slice(&x.data[18 * k..18 * (k + 1)]),
-                u_prev: std::array::from_fn(|j| u_prev.data[6 * k + j]),
+                x: AugState::from_slice(&x.data[18 * k..18 * (k + 1)]),
+                u_prev: JointVector::from_fn(6, |j| u_prev.data[6 * k + j]),
                 preview: RecordedPreview::Zero,
             };
             former.form(&sample, &mut qk, &mut wk);

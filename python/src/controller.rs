@@ -15,9 +15,8 @@ use crate::convert::{
     value_error,
 };
 
-/// The largest joint count a joint vector holds here (the library drives
-/// six joints so far).
-const MAX_JOINTS: usize = 6;
+/// The largest joint count a joint vector holds.
+const MAX_JOINTS: usize = puma_mpc::robot::MAX_JOINTS;
 
 /// The controller of a configuration, one sample at a time.
 #[pyclass(module = "puma_mpc")]

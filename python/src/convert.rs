@@ -13,7 +13,7 @@
 
 use std::borrow::Cow;
 
-use nalgebra::{Matrix4, Vector6};
+use nalgebra::Matrix4;
 use numpy::{
     PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
     PyUntypedArrayMethods,
@@ -26,6 +26,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use puma_mpc::control::ControlInput;
 use puma_mpc::io::run_files::trajectory_columns;
 use puma_mpc::reference::RefPoint;
+use puma_mpc::robot::JointVector;
 use puma_mpc::sim::RunRecord;
 
 // ---- arrays in -----------------------------------------------------------
@@ -314,13 +315,14 @@ pub fn index_array<'py>(py: Python<'py>, data: &[usize]) -> Bound<'py, PyAny> {
 // The joint vectors of the controller, the plant and the reference. Only
 // these adapters know their type.
 
-/// A joint vector from n values (n = 6 today).
-pub fn joint_vector(values: &[f64]) -> Vector6<f64> {
-    Vector6::from_column_slice(values)
+/// A joint vector from n values (n ≤ [`JointVector::CAPACITY`], which the
+/// caller has checked against the arm).
+pub fn joint_vector(values: &[f64]) -> JointVector {
+    JointVector::from_slice(values)
 }
 
 /// A joint vector's values.
-pub fn joint_values(v: &Vector6<f64>) -> &[f64] {
+pub fn joint_values(v: &JointVector) -> &[f64] {
     v.as_slice()
 }
 
@@ -344,8 +346,8 @@ pub fn ref_point_values(r: &RefPoint) -> [&[f64]; 3] {
 
 /// One sample's controller input.
 pub fn control_input<'a>(
-    q: &'a Vector6<f64>,
-    qd: Option<&'a Vector6<f64>>,
+    q: &'a JointVector,
+    qd: Option<&'a JointVector>,
     reference: &'a RefPoint,
 ) -> ControlInput<'a> {
     ControlInput { q, qd, reference }
@@ -367,7 +369,8 @@ pub fn faer_matrix(rows: usize, cols: usize, data: &[f64]) -> faer::Mat<f64> {
 /// `qp_status`.
 pub fn trajectory_dict<'py>(py: Python<'py>, record: &RunRecord) -> PyResult<Bound<'py, PyDict>> {
     let s = &record.samples;
-    let names = trajectory_columns();
+    let n = record.bounds.u_min.len();
+    let names = trajectory_columns(n);
     let dict = PyDict::new(py);
     let mut name = names.iter();
     let mut put = |value: Bound<'py, PyAny>| -> PyResult<()> {
@@ -378,7 +381,7 @@ pub fn trajectory_dict<'py>(py: Python<'py>, record: &RunRecord) -> PyResult<Bou
     type Block = fn(&puma_mpc::sim::SampleRecord) -> &[f64];
     let blocks: [Block; 5] = [|r| &r.q_ref, |r| &r.q, |r| &r.e, |r| &r.u, |r| &r.tau];
     for block in blocks {
-        let width = s.first().map_or(6, |r| block(r).len());
+        let width = s.first().map_or(n, |r| block(r).len());
         for j in 0..width {
             put(array1(
                 py,

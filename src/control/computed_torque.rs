@@ -20,10 +20,9 @@
 //! corrects the rest), and `coulomb_gain` < 1 compensates only part of the
 //! Coulomb level. Coriolis and centripetal terms always use the estimate.
 
-use nalgebra::Vector6;
 use serde::{Deserialize, Serialize};
 
-use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction};
+use crate::robot::{Arm, CoulombModel, DynamicsOptions, Friction, JointMatrix, JointVector};
 
 /// Which velocity the friction compensation is evaluated at.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -107,16 +106,16 @@ impl ComputedTorque {
     /// compensated friction at q̇ or at `qd_desired` (per the compensation).
     pub fn nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-    ) -> Vector6<f64> {
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+    ) -> JointVector {
         let mut n = self.arm.nonlinear_torque(q, qd, &self.options);
         self.add_friction(qd, qd_desired, &mut n);
         n
     }
 
-    fn add_friction(&self, qd: &Vector6<f64>, qd_desired: &Vector6<f64>, n: &mut Vector6<f64>) {
+    fn add_friction(&self, qd: &JointVector, qd_desired: &JointVector, n: &mut JointVector) {
         let v = match self.compensation.velocity {
             FrictionVelocity::Estimated => qd,
             FrictionVelocity::Desired => qd_desired,
@@ -126,7 +125,7 @@ impl ComputedTorque {
         }
         if let Some(c) = &self.coulomb {
             let gain = self.compensation.coulomb_gain;
-            for j in 0..6 {
+            for j in 0..n.len() {
                 n[j] += gain * c.torque(self.arm.joint_coulomb(j), v[j]);
             }
         }
@@ -136,10 +135,10 @@ impl ComputedTorque {
     /// (for the MPC's torque limits, which must bound this law's torque).
     pub fn inertia_and_nonlinear(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-    ) -> (nalgebra::Matrix6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+    ) -> (JointMatrix, JointVector) {
         let (m, mut n) = self.arm.inertia_and_nonlinear(q, qd, &self.options);
         self.add_friction(qd, qd_desired, &mut n);
         (m, n)
@@ -149,23 +148,24 @@ impl ComputedTorque {
     /// Allocation-free.
     pub fn torque(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        qd_desired: &Vector6<f64>,
-        qdd_desired: &Vector6<f64>,
-        u: &Vector6<f64>,
-    ) -> Vector6<f64> {
+        q: &JointVector,
+        qd: &JointVector,
+        qd_desired: &JointVector,
+        qdd_desired: &JointVector,
+        u: &JointVector,
+    ) -> JointVector {
         let (m, n) = self.inertia_and_nonlinear(q, qd, qd_desired);
-        m * (qdd_desired - u) + n
+        m.mul_vec(&(qdd_desired - u)) + n
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::robot::JointVector;
     use crate::robot::{Rk4Integrator, QN};
 
-    fn state(seed: u64) -> (Vector6<f64>, Vector6<f64>, Vector6<f64>, Vector6<f64>) {
+    fn state(seed: u64) -> (JointVector, JointVector, JointVector, JointVector) {
         // A small deterministic generator (splitmix64) for test states.
         let mut s = seed;
         let mut next = || {
@@ -175,10 +175,10 @@ mod tests {
             z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
             ((z ^ (z >> 31)) as f64 / u64::MAX as f64) * 2.0 - 1.0
         };
-        let q = Vector6::from_fn(|_, _| next());
-        let qd = Vector6::from_fn(|_, _| next());
-        let qdd = Vector6::from_fn(|_, _| 3.0 * next());
-        let u = Vector6::from_fn(|_, _| next());
+        let q = JointVector::from_fn(6, |_| next());
+        let qd = JointVector::from_fn(6, |_| next());
+        let qdd = JointVector::from_fn(6, |_| 3.0 * next());
+        let u = JointVector::from_fn(6, |_| next());
         (q, qd, qdd, u)
     }
 
@@ -198,7 +198,7 @@ mod tests {
             let (q, qd, qdd_d, u) = state(seed);
             let tau = ctc.torque(&q, &qd, &qd, &qdd_d, &u);
             let qdd = rk4.acceleration(
-                &crate::robot::puma560(),
+                &crate::robot::Arm::puma560(),
                 &DynamicsOptions::full(),
                 &q,
                 &qd,
@@ -221,8 +221,8 @@ mod tests {
             CoulombModel::DEFAULT,
             FrictionCompensation::default(),
         );
-        let q = Vector6::from(QN);
-        let z = Vector6::zeros();
+        let q = JointVector::from(QN);
+        let z = JointVector::zeros(6);
         let tau = ctc.torque(&q, &z, &z, &z, &z);
         assert!((tau - arm.gravity_load(&q)).amax() < 1e-12);
     }
@@ -239,7 +239,7 @@ mod tests {
         );
         let (q, qd, qdd_d, u) = state(7);
         let d = ctc.torque(&q, &qd, &qd, &qdd_d, &u)
-            - ctc.torque(&q, &qd, &qd, &qdd_d, &Vector6::zeros());
+            - ctc.torque(&q, &qd, &qd, &qdd_d, &JointVector::zeros(6));
         let want = -(arm.inertia(&q, true) * u);
         assert!((d - want).amax() < 1e-12);
     }
@@ -262,7 +262,7 @@ mod tests {
             FrictionCompensation::default(),
         )
         .nonlinear(&q, &qd, &qd);
-        let expected = Vector6::from_fn(|j, _| arm.joint_viscous(j) * qd[j]);
+        let expected = JointVector::from_fn(6, |j| arm.joint_viscous(j) * qd[j]);
         assert!((visc - none - expected).amax() < 1e-12);
     }
 
@@ -292,7 +292,7 @@ mod tests {
             let qd_d = qd_d * 0.01; // inside and outside the ramp
             let want = none.nonlinear(&q, &qd, &qd_d)
                 + arm.friction_torque(&qd_d, Friction::Viscous)
-                + Vector6::from_fn(|j, _| {
+                + JointVector::from_fn(6, |j| {
                     CoulombModel::DEFAULT.torque(arm.joint_coulomb(j), qd_d[j])
                 });
             let got = desired.nonlinear(&q, &qd, &qd_d);

@@ -19,6 +19,7 @@ use crate::io::run_dir::RunDir;
 use crate::io::run_files::{check_free_space, write_run_files};
 use crate::plot::write_run_plots;
 use crate::reference::Reference;
+use crate::robot::JointVector;
 use crate::sim::closed_loop::{
     configured_arm, load_reference, record_bounds, run_closed_loop_into, SimError,
 };
@@ -58,7 +59,7 @@ pub fn resolve(
     let origin = if *overrides == Overrides::default() {
         origin
     } else {
-        format!("{origin} with command-line overrides")
+        format!("{origin} with {}", overrides.flags())
     };
     config::validate(&config, &origin)?;
     let reference = match reference {
@@ -113,15 +114,16 @@ pub fn run_in_memory(
     hook: &mut dyn FnMut(&SampleRecord) -> std::io::Result<()>,
 ) -> Result<RunInMemory, SimulateError> {
     let c = config.config();
+    let n = c.constraints.u_min.len();
     let mut kept = Kept {
         record: RunRecord {
             h: c.run.h,
             bounds: record_bounds(c),
-            u_initial: [0.0; 6],
+            u_initial: JointVector::zeros(n),
             samples: Vec::with_capacity(config.n_samples().min(1 << 16)),
             diverged_at: None,
         },
-        summary: SummaryAccumulator::new(c.run.h, record_bounds(c), [0.0; 6]),
+        summary: SummaryAccumulator::new(c.run.h, record_bounds(c), JointVector::zeros(n)),
         hook,
     };
     let end = run_closed_loop_into(config, reference, &mut kept, &mut |_, _| {})?;

@@ -292,7 +292,7 @@ pub struct ScenarioRun {
 pub fn max_abs_error_from(record: &RunRecord, from: f64) -> f64 {
     let mut worst = f64::NAN;
     for s in record.samples.iter().filter(|s| s.t >= from - 1e-9) {
-        for e in s.e {
+        for &e in s.e.iter() {
             worst = if worst.is_nan() {
                 e.abs()
             } else {
@@ -330,11 +330,11 @@ pub fn run_scenarios(
         .collect()
 }
 
-/// The columns of `scenarios.csv`.
-pub fn scenarios_csv_header() -> Vec<String> {
+/// The columns of `scenarios.csv` for an arm of `n` joints.
+pub fn scenarios_csv_header(n: usize) -> Vec<String> {
     let mut h = vec!["scenario".to_string(), "diverged".to_string()];
     for (g, _) in Summary::default().per_joint() {
-        h.extend((1..=6).map(|j| format!("{g}{j}")));
+        h.extend((1..=n).map(|j| format!("{g}{j}")));
     }
     for c in [
         "worst_rms_error",
@@ -363,7 +363,8 @@ pub const TIMING_COLUMNS: [&str; 4] = [
 /// Writes `scenarios.csv` (floats in shortest round-trip form).
 pub fn write_scenarios_csv<W: std::io::Write>(out: W, runs: &[ScenarioRun]) -> csv::Result<()> {
     let mut w = csv::Writer::from_writer(out);
-    w.write_record(scenarios_csv_header())?;
+    let n = runs.first().map_or(6, |r| r.summary.rms_error.len());
+    w.write_record(scenarios_csv_header(n))?;
     for r in runs {
         let s = &r.summary;
         let mut row = vec![r.name.clone(), r.record.diverged_at.is_some().to_string()];
@@ -392,6 +393,7 @@ pub fn write_scenarios_csv<W: std::io::Write>(out: W, runs: &[ScenarioRun]) -> c
 mod tests {
     use super::*;
     use crate::config::CoulombLaw;
+    use crate::robot::JointVector;
 
     const TWO: &str = r#"
 [[scenario]]
@@ -415,10 +417,10 @@ noise = { position_std = [1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5] }
         assert_eq!(nominal, base);
         let c = set.scenarios[1].apply(&base).unwrap();
         assert_eq!(c.plant.coulomb, CoulombLaw::Tanh);
-        assert_eq!(c.plant.coulomb_scale.values(), [1.3; 6]);
+        assert_eq!(c.plant.coulomb_scale.values(6), JointVector::from([1.3; 6]));
         assert_eq!(c.plant.payload_mass, 2.0);
         assert_eq!(c.plant.input_delay, 0.002, "unnamed plant fields stay");
-        assert_eq!(c.noise.position_std, [1e-5; 6]);
+        assert_eq!(c.noise.position_std, JointVector::from([1e-5; 6]));
         assert_eq!(c.mpc.p, 77, "the controller is the run's");
     }
 

@@ -19,6 +19,7 @@ use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
 use crate::io::run_files::{check_free_space, write_summary_files, TrajectoryCsv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, ReferenceError};
+use crate::robot::JointVector;
 use crate::sim::closed_loop::{record_bounds, run_closed_loop_into, SimError};
 use crate::sim::record::{
     DecimatedRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
@@ -83,7 +84,7 @@ impl SampleSink for Streamed {
         self.summary.add(sample);
         self.figures.add(sample);
         if sample.t >= self.settle_from - 1e-9 {
-            for e in sample.e {
+            for &e in sample.e.iter() {
                 self.settled = if self.settled.is_nan() {
                     e.abs()
                 } else {
@@ -122,8 +123,12 @@ fn stream_run(
     let c = config.config();
     let file = std::fs::File::create(dir.join("trajectory.csv")).map_err(|e| output(&e))?;
     let mut sinks = Streamed {
-        csv: TrajectoryCsv::new(file).map_err(|e| output(&e))?,
-        summary: SummaryAccumulator::new(c.run.h, record_bounds(c), [0.0; 6]),
+        csv: TrajectoryCsv::new(file, c.constraints.u_min.len()).map_err(|e| output(&e))?,
+        summary: SummaryAccumulator::new(
+            c.run.h,
+            record_bounds(c),
+            JointVector::zeros(c.constraints.u_min.len()),
+        ),
         figures: DecimatedRecord::new(c.run.h, record_bounds(c), PLOT_SAMPLES),
         settle_from,
         settled: f64::NAN,
@@ -386,7 +391,7 @@ pub fn scenarios_table(outcome: &ScenariosOutcome) -> String {
     );
     for (i, r) in outcome.runs.iter().enumerate() {
         let s = &r.summary;
-        let worst = |v: &[f64; 6]| v.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3;
+        let worst = |v: &[f64]| v.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3;
         out.push_str(&format!(
             "{:<width$}   {:>18.3}   {:>14.3}   {:>22.3}{}{}\n",
             r.name,
@@ -415,7 +420,7 @@ pub fn summary_table(outcome: &SimulateOutcome) -> String {
     let s = &outcome.summary;
     let mut out = String::new();
     out.push_str("joint   rms error [rad]   max |error| [rad]\n");
-    for j in 0..6 {
+    for j in 0..s.rms_error.len() {
         out.push_str(&format!(
             "{:>5}   {:>15.3e}   {:>17.3e}\n",
             j + 1,

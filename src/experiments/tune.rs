@@ -22,6 +22,7 @@ use rayon::prelude::*;
 use toml::{Table, Value};
 
 use crate::plot::tune_plots::{write_tune_plot, TuneAxis, TunePoint};
+use crate::robot::JointVector;
 use crate::sim::Summary;
 
 use super::grid::{
@@ -117,8 +118,11 @@ impl PointMetrics {
     /// non-optimal steps summed, QP times the worst.
     pub fn over_scenarios(runs: Vec<PointMetrics>, aggregate: Aggregate) -> Self {
         let mut summary = runs.first().map(|r| r.summary).unwrap_or_default();
-        let joint = |pick: &dyn Fn(&Summary) -> &[f64; 6]| -> [f64; 6] {
-            std::array::from_fn(|j| aggregate.of(runs.iter().map(|r| pick(&r.summary)[j])))
+        let joint = |pick: &dyn Fn(&Summary) -> &JointVector| -> JointVector {
+            let n = runs.first().map_or(0, |r| pick(&r.summary).len());
+            JointVector::from_fn(n, |j| {
+                aggregate.of(runs.iter().map(|r| pick(&r.summary)[j]))
+            })
         };
         summary.rms_error = joint(&|s| &s.rms_error);
         summary.max_abs_error = joint(&|s| &s.max_abs_error);
@@ -314,12 +318,14 @@ const TAIL_COLUMNS: [&str; 9] = [
     "objective",
 ];
 
-/// The header of `results.csv` for a grid.
+/// The header of `results.csv` for a grid (per-joint columns for its
+/// base configuration's arm, [`Grid::joints`]).
 pub fn results_header(grid: &Grid) -> Vec<String> {
     let mut h = vec!["index".to_string(), "key".to_string()];
     h.extend(grid.axes.iter().map(|a| a.field.clone()));
+    let n = grid.joints();
     for (g, _) in Summary::default().per_joint() {
-        h.extend((1..=6).map(|j| format!("{g}{j}")));
+        h.extend((1..=n).map(|j| format!("{g}{j}")));
     }
     h.extend(TAIL_COLUMNS.iter().map(|s| s.to_string()));
     if let Some(set) = &grid.scenarios {
@@ -850,6 +856,7 @@ pub fn merge<E: PointEvaluator>(
         .map(|a| TuneAxis {
             field: a.field.clone(),
             labels: a.values.iter().map(value_label).collect(),
+            paper: paper_index(a),
         })
         .collect();
     let points: Vec<TunePoint> = ranked
@@ -870,6 +877,37 @@ pub fn merge<E: PointEvaluator>(
         ranked,
         header,
     })
+}
+
+/// The index of the paper's value on an axis (`experiments/paper.toml`
+/// with every other field at its default, the paper's), for the figure to
+/// mark; a scalar matches a per-joint vector of that value.
+fn paper_index(axis: &super::grid::Axis) -> Option<usize> {
+    let paper =
+        crate::config::parse(include_str!("../../experiments/paper.toml"), "paper.toml").ok()?;
+    let tree = Value::try_from(&paper).ok()?;
+    let value = axis
+        .field
+        .split('.')
+        .try_fold(&tree, |v, key| v.as_table()?.get(key))?;
+    let num = |v: &Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    let same = |a: &Value, b: &Value| -> bool {
+        match (a, b) {
+            (Value::Array(x), Value::Array(y)) => {
+                x.len() == y.len()
+                    && x.iter().zip(y).all(|(p, q)| match (num(p), num(q)) {
+                        (Some(p), Some(q)) => p == q,
+                        _ => p == q,
+                    })
+            }
+            (x, Value::Array(y)) => num(x).is_some_and(|x| y.iter().all(|q| num(q) == Some(x))),
+            (x, y) => match (num(x), num(y)) {
+                (Some(p), Some(q)) => p == q,
+                _ => x == y,
+            },
+        }
+    };
+    axis.values.iter().position(|v| same(v, value))
 }
 
 /// The objective as a label, e.g. `rms_error` or `1·rms_error + 0.01·effort`.
@@ -934,11 +972,11 @@ mod tests {
             let e = (x - 2.0).powi(2) + (y - 1.0).powi(2) + 0.1;
             Ok(PointMetrics {
                 summary: Summary {
-                    rms_error: [e / 6.0; 6],
-                    max_abs_error: [e; 6],
-                    iae: [x; 6],
-                    max_abs_u: [y; 6],
-                    max_abs_tau: [x + y; 6],
+                    rms_error: JointVector::from([e / 6.0; 6]),
+                    max_abs_error: JointVector::from([e; 6]),
+                    iae: JointVector::from([x; 6]),
+                    max_abs_u: JointVector::from([y; 6]),
+                    max_abs_tau: JointVector::from([x + y; 6]),
                     ..Summary::default()
                 },
                 diverged: false,

@@ -10,6 +10,7 @@ use toml::Table;
 
 use crate::config::{self, ConfigError, EffectiveConfig};
 use crate::reference::Reference;
+use crate::robot::JointVector;
 use crate::sim::closed_loop::{load_reference, record_bounds, run_closed_loop_into};
 use crate::sim::record::{SampleSink, SummaryAccumulator};
 use crate::sim::SampleRecord;
@@ -77,7 +78,11 @@ impl PointEvaluator for SimulationPoints {
                 // Only the metrics: no per-sample record is kept.
                 let cfg = c.config();
                 let mut sink = PointSink {
-                    summary: SummaryAccumulator::new(cfg.run.h, record_bounds(cfg), [0.0; 6]),
+                    summary: SummaryAccumulator::new(
+                        cfg.run.h,
+                        record_bounds(cfg),
+                        JointVector::zeros(cfg.constraints.u_min.len()),
+                    ),
                     deadline: DeadlineTracker::new(cfg.run.h),
                 };
                 let end = run_closed_loop_into(c, reference, &mut sink, &mut |_, _| {})

@@ -27,6 +27,9 @@ pub struct LinkCounters {
     pub bad_magic: u64,
     /// States from the robot's address with a non-finite t or q (or infinite qd).
     pub non_finite: u64,
+    /// Well-formed States for another number of joints than the
+    /// controller's arm, or in another protocol version than the session's.
+    pub wrong_joints: u64,
     /// Datagrams from any other address, valid or not.
     pub foreign: u64,
     /// Well-formed States whose seq was not above the last one answered (late or repeated).
@@ -43,6 +46,7 @@ impl LinkCounters {
         self.wrong_size
             + self.bad_magic
             + self.non_finite
+            + self.wrong_joints
             + self.foreign
             + self.stale
             + self.superseded
@@ -51,6 +55,8 @@ impl LinkCounters {
 
 /// The outcome of waiting for the next State.
 #[derive(Clone, Copy, Debug, PartialEq)]
+// Returned once per period; boxing the State would allocate in the loop.
+#[allow(clippy::large_enum_variant)]
 pub enum Wait {
     /// A State to answer: the newest acceptable one.
     State(State),
@@ -72,7 +78,7 @@ pub enum LinkError {
         reason: String,
     },
     /// The robot never sent a State.
-    #[error("no State from the robot at {robot} within {waited:?} ({hellos} hellos sent)")]
+    #[error("no State from the robot at {robot} within {waited:?} ({hellos} hellos sent, protocol {version}, {joints} joints{hint})")]
     NoAnswer {
         /// The robot's address.
         robot: String,
@@ -80,6 +86,20 @@ pub enum LinkError {
         waited: Duration,
         /// Hellos sent meanwhile.
         hellos: u64,
+        /// The protocol version of the hellos.
+        version: super::protocol::Version,
+        /// The controller's joint count.
+        joints: usize,
+        /// Why the robot may not have answered, if the counters tell.
+        hint: String,
+    },
+    /// The chosen protocol version cannot carry the arm's joints.
+    #[error("--protocol {version} carries six joints; the arm has {joints}: use v2")]
+    Protocol {
+        /// The version asked for.
+        version: super::protocol::Version,
+        /// The arm's n.
+        joints: usize,
     },
     /// The session has already ended.
     #[error("the robot session has ended")]

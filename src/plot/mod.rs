@@ -9,6 +9,7 @@ pub mod feasibility;
 pub mod run_plots;
 pub mod scenario_plots;
 pub mod study_plots;
+pub mod style;
 pub mod tune_plots;
 
 pub use run_plots::write_run_plots;
@@ -20,9 +21,10 @@ pub(crate) const FONT: &str = "sans-serif";
 
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
-/// The curve colours of every figure, by index (wrapping): the tab10
-/// palette, distinguishable in print and for the common colour-vision
-/// deficiencies.
+/// The joint colours of the animation (`animate.rs`, whose fixed GIF
+/// palette is built around them): the earlier tab10 set. Every other
+/// figure uses [`style::PALETTE`]; moving the animation to it needs its GIF
+/// palette to cover the new colours' anti-aliased blends.
 pub(crate) const PALETTE: [plotters::style::RGBColor; 8] = {
     use plotters::style::RGBColor;
     [

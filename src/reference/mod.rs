@@ -24,25 +24,43 @@ pub mod trajectory;
 
 use std::path::Path;
 
-use nalgebra::Vector6;
-
 use crate::config::ReferenceConfig;
 use crate::io::{read_numeric_table_from, InputError, TableSpec};
+use crate::robot::JointVector;
 pub use filter::SetpointFilter;
 pub use trajectory::TrajectoryTable;
 
 /// Joint limits: (lower, upper) per joint (rad).
-pub type JointLimits = (Vector6<f64>, Vector6<f64>);
+/// Their length is the arm's number of joints n.
+pub type JointLimits = (JointVector, JointVector);
 
 /// The reference at one instant: q_d, q̇_d, q̈_d.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RefPoint {
     /// Joint angles q_d (rad).
-    pub q: Vector6<f64>,
+    pub q: JointVector,
     /// Joint velocities q̇_d (rad/s).
-    pub qd: Vector6<f64>,
+    pub qd: JointVector,
     /// Joint accelerations q̈_d (rad/s²).
-    pub qdd: Vector6<f64>,
+    pub qdd: JointVector,
+}
+
+impl RefPoint {
+    /// At rest at q = 0, for n joints.
+    pub fn zeros(n: usize) -> Self {
+        let z = JointVector::zeros(n);
+        RefPoint {
+            q: z,
+            qd: z,
+            qdd: z,
+        }
+    }
+
+    /// At rest at `q`.
+    pub fn at_rest(q: JointVector) -> Self {
+        let z = JointVector::zeros(q.len());
+        RefPoint { q, qd: z, qdd: z }
+    }
 }
 
 /// A bad reference file: the shared one-line input error
@@ -52,9 +70,9 @@ pub type ReferenceError = InputError;
 /// Which of the two file forms a reference came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ReferenceForm {
-    /// `t,q1..q6` through the setpoint filter.
+    /// `t,q1..qn` through the setpoint filter.
     Setpoints,
-    /// `t,q1..q6,qd1..qd6,qdd1..qdd6` interpolated.
+    /// `t,q1..qn,qd1..qdn,qdd1..qddn` interpolated.
     Trajectory,
 }
 
@@ -124,7 +142,7 @@ impl Reference {
     }
 
     /// A setpoint reference from rows given in code.
-    pub fn from_setpoints(times: Vec<f64>, targets: Vec<Vector6<f64>>, time_constant: f64) -> Self {
+    pub fn from_setpoints(times: Vec<f64>, targets: Vec<JointVector>, time_constant: f64) -> Self {
         Reference {
             source: Source::Setpoints(SetpointFilter::new(times, targets, time_constant)),
         }
@@ -153,14 +171,14 @@ impl Reference {
     /// on. A trajectory is used as given, so it must start within
     /// `tolerance` [rad] of `q0` on every joint; otherwise the error says
     /// by how much it does not.
-    pub fn starting_at(&self, q0: &Vector6<f64>, tolerance: f64) -> Result<Reference, String> {
+    pub fn starting_at(&self, q0: &JointVector, tolerance: f64) -> Result<Reference, String> {
         match &self.source {
             Source::Setpoints(f) => Ok(Reference {
                 source: Source::Setpoints(f.starting_at(q0)),
             }),
             Source::Trajectory(_) => {
                 let d = self.start() - q0;
-                match (0..6).find(|&j| d[j].is_nan() || d[j].abs() > tolerance) {
+                match (0..d.len()).find(|&j| d[j].is_nan() || d[j].abs() > tolerance) {
                     None => Ok(self.clone()),
                     Some(j) => Err(format!(
                         "the trajectory starts with q{} = {} rad, {:.4} rad from the robot's {} rad \
@@ -177,7 +195,7 @@ impl Reference {
     }
 
     /// The start pose q_d(0).
-    pub fn start(&self) -> Vector6<f64> {
+    pub fn start(&self) -> JointVector {
         self.eval(0.0).q
     }
 
@@ -267,7 +285,7 @@ fn check_point(
     limits: &JointLimits,
     file: &str,
 ) -> Result<(), ReferenceError> {
-    for j in 0..6 {
+    for j in 0..p.q.len() {
         if p.q[j] < limits.0[j] || p.q[j] > limits.1[j] {
             return Err(InputError::in_file(
                 file,
@@ -344,17 +362,33 @@ struct Table {
 }
 
 fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, ReferenceError> {
+    let n = limits.0.len();
     let positions: Vec<String> = std::iter::once("t".to_string())
-        .chain((1..=6).map(|j| format!("q{j}")))
+        .chain((1..=n).map(|j| format!("q{j}")))
         .collect();
-    let rates: Vec<String> = (1..=6)
+    let rates: Vec<String> = (1..=n)
         .map(|j| format!("qd{j}"))
-        .chain((1..=6).map(|j| format!("qdd{j}")))
+        .chain((1..=n).map(|j| format!("qdd{j}")))
         .collect();
-    let spec = TableSpec::new()
-        .required(positions.clone())
-        .optional(rates.clone());
+    // A column of a joint the arm does not have means the file was written
+    // for another arm: refuse it rather than drop the joint.
+    let extra = format!("q{}", n + 1);
+    let spec = TableSpec::new().required(positions.clone()).optional(
+        rates
+            .iter()
+            .cloned()
+            .chain([extra.clone()])
+            .collect::<Vec<_>>(),
+    );
     let table = read_numeric_table_from(bytes, file, &spec)?;
+    if table.has_column(&extra) {
+        return Err(InputError::at(
+            file,
+            1,
+            &extra,
+            format!("the arm has {n} joints; this reference is for an arm with more"),
+        ));
+    }
     // Any rate column makes it a trajectory, which then needs all of them.
     let form = if rates.iter().any(|c| table.has_column(c)) {
         if let Some(missing) = rates.iter().find(|c| !table.has_column(c)) {
@@ -362,7 +396,7 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
                 file,
                 1,
                 missing,
-                "missing column (a trajectory needs qd1..qd6 and qdd1..qdd6)",
+                format!("missing column (a trajectory needs qd1..qd{n} and qdd1..qdd{n})"),
             ));
         }
         ReferenceForm::Trajectory
@@ -371,9 +405,9 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
     };
     let index = |name: &str| table.column_index(name).unwrap_or(0);
     let t_col = index("t");
-    let q_cols: Vec<usize> = (1..=6).map(|j| index(&format!("q{j}"))).collect();
-    let qd_cols: Vec<usize> = (1..=6).map(|j| index(&format!("qd{j}"))).collect();
-    let qdd_cols: Vec<usize> = (1..=6).map(|j| index(&format!("qdd{j}"))).collect();
+    let q_cols: Vec<usize> = (1..=n).map(|j| index(&format!("q{j}"))).collect();
+    let qd_cols: Vec<usize> = (1..=n).map(|j| index(&format!("qd{j}"))).collect();
+    let qdd_cols: Vec<usize> = (1..=n).map(|j| index(&format!("qdd{j}"))).collect();
 
     let mut times = Vec::with_capacity(table.n_rows());
     let mut points = Vec::with_capacity(table.n_rows());
@@ -400,8 +434,8 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
             }
             _ => {}
         }
-        let mut p = RefPoint::default();
-        for j in 0..6 {
+        let mut p = RefPoint::zeros(n);
+        for j in 0..n {
             let q = row[q_cols[j]];
             if q < limits.0[j] || q > limits.1[j] {
                 return Err(InputError::at(
@@ -444,9 +478,10 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::robot::JointVector;
 
     fn limits() -> JointLimits {
-        (Vector6::from_element(-2.0), Vector6::from_element(2.0))
+        (JointVector::repeat(6, -2.0), JointVector::repeat(6, 2.0))
     }
 
     fn read(text: &str) -> Result<Reference, ReferenceError> {
@@ -460,7 +495,7 @@ mod tests {
         let r = read(GOOD).unwrap();
         assert_eq!(r.form(), ReferenceForm::Setpoints);
         assert_eq!(r.end_time(), 1.0);
-        assert_eq!(r.start(), Vector6::zeros());
+        assert_eq!(r.start(), JointVector::zeros(6));
         let late = r.eval(10.0);
         assert!((late.q[0] - 0.5).abs() < 1e-12);
         let mid = r.eval(1.1);
@@ -470,9 +505,9 @@ mod tests {
     #[test]
     fn columns_are_found_by_name_in_any_order_extra_columns_ignored() {
         let text = "note,q6,q5,q4,q3,q2,q1,t\na,6,5,4,3,2,1,0\nb,0,0,0,0,0,0,2\n";
-        let lim = (Vector6::from_element(-10.0), Vector6::from_element(10.0));
+        let lim = (JointVector::repeat(6, -10.0), JointVector::repeat(6, 10.0));
         let r = Reference::from_csv_text(text, "r.csv", &lim, &ReferenceConfig::default()).unwrap();
-        assert_eq!(r.start(), Vector6::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0));
+        assert_eq!(r.start(), JointVector::from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
     }
 
     #[test]
@@ -578,7 +613,7 @@ mod tests {
         assert_eq!(s.preview(297, 5).len(), 2);
         assert_eq!(s.at(10_000), s.at(299));
         assert!(s.check_limits(&limits(), "r.csv").is_ok());
-        let tight = (Vector6::from_element(-0.1), Vector6::from_element(0.4));
+        let tight = (JointVector::repeat(6, -0.1), JointVector::repeat(6, 0.4));
         let e = s.check_limits(&tight, "r.csv").unwrap_err().to_string();
         assert!(e.contains("joint 1 leaves its limits"), "{e}");
     }

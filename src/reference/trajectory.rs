@@ -7,10 +7,9 @@
 //! separately. Before the first knot the first row holds; after the last the
 //! last position holds at rest.
 
-use nalgebra::Vector6;
-
 use super::RefPoint;
 use crate::config::Interpolation;
+use crate::robot::JointVector;
 
 /// Knots of a given trajectory.
 #[derive(Clone, Debug)]
@@ -49,12 +48,12 @@ impl TrajectoryTable {
                 qd: if t == self.times[n - 1] {
                     last.qd
                 } else {
-                    Vector6::zeros()
+                    JointVector::zeros(last.q.len())
                 },
                 qdd: if t == self.times[n - 1] {
                     last.qdd
                 } else {
-                    Vector6::zeros()
+                    JointVector::zeros(last.q.len())
                 },
             };
         }
@@ -88,6 +87,7 @@ impl TrajectoryTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::robot::JointVector;
 
     /// q(t) = c0 + c1 t + c2 t² + c3 t³ per joint.
     fn cubic(t: f64, j: usize) -> (f64, f64, f64) {
@@ -103,7 +103,7 @@ mod tests {
         let points = times
             .iter()
             .map(|&t| {
-                let mut p = RefPoint::default();
+                let mut p = RefPoint::zeros(6);
                 for j in 0..6 {
                     let (q, qd, qdd) = cubic(t, j);
                     p.q[j] = q;
@@ -149,7 +149,7 @@ mod tests {
         let tab = table(&[0.0, 1.0], Interpolation::Cubic);
         let p = tab.eval(3.0);
         assert_eq!(p.q[2], cubic(1.0, 2).0);
-        assert_eq!(p.qd, Vector6::zeros());
-        assert_eq!(p.qdd, Vector6::zeros());
+        assert_eq!(p.qd, JointVector::zeros(6));
+        assert_eq!(p.qdd, JointVector::zeros(6));
     }
 }

@@ -34,12 +34,14 @@
 //! sub-steps), σ1 = 2ζ√(σ0·M_jj(q0)) with ζ = `plant.lugre_damping` (0.5,
 //! the paper's ratio), Fs = `stiction_ratio`·Tc, vs = `stribeck_velocity`.
 
-use nalgebra::Vector6;
-
 use crate::robot::{Arm, CoulombModel};
+use crate::robot::{JointVector, MAX_JOINTS};
 
 /// The plant's Coulomb law.
 #[derive(Clone, Copy, Debug, PartialEq)]
+// One per plant; LuGre's per-joint arrays inline keep its sub-steps free of
+// a pointer chase.
+#[allow(clippy::large_enum_variant)]
 pub enum PlantFriction {
     /// A law of q̇ alone (ramp, tanh, Stribeck, exact sign).
     Static(CoulombModel),
@@ -61,12 +63,14 @@ impl From<CoulombModel> for PlantFriction {
 /// LuGre's parameters per joint (joint side), see the module docs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LuGre {
+    /// Number of joints n (the arrays hold n entries, zeros after them).
+    pub joints: usize,
     /// Bristle stiffness σ0 [N·m/rad].
-    pub sigma0: [f64; 6],
+    pub sigma0: [f64; MAX_JOINTS],
     /// Bristle damping σ1 [N·m·s/rad].
-    pub sigma1: [f64; 6],
+    pub sigma1: [f64; MAX_JOINTS],
     /// Coulomb levels `(Tc⁺, Tc⁻)` (Tc⁻ negative) [N·m].
-    pub levels: [(f64, f64); 6],
+    pub levels: [(f64, f64); MAX_JOINTS],
     /// Fs/Tc.
     pub stiction_ratio: f64,
     /// Stribeck velocity vs [rad/s].
@@ -79,17 +83,32 @@ impl LuGre {
     /// ratio `damping` at the joint inertia `M_jj(q0)`.
     pub fn scaled(
         arm: &Arm,
-        q0: &Vector6<f64>,
+        q0: &JointVector,
         presliding: f64,
         damping: f64,
         stiction_ratio: f64,
         stribeck_velocity: f64,
     ) -> LuGre {
+        let n = q0.len();
         let m = arm.inertia(q0, true);
-        let levels: [(f64, f64); 6] = std::array::from_fn(|j| arm.joint_coulomb(j));
-        let sigma0 = std::array::from_fn(|j| 0.5 * (levels[j].0 - levels[j].1) / presliding);
-        let sigma1 = std::array::from_fn(|j| 2.0 * damping * (sigma0[j] * m[(j, j)]).sqrt());
+        let levels: [(f64, f64); MAX_JOINTS] = std::array::from_fn(|j| {
+            if j < n {
+                arm.joint_coulomb(j)
+            } else {
+                (0.0, 0.0)
+            }
+        });
+        let sigma0: [f64; MAX_JOINTS] =
+            std::array::from_fn(|j| 0.5 * (levels[j].0 - levels[j].1) / presliding);
+        let sigma1 = std::array::from_fn(|j| {
+            if j < n {
+                2.0 * damping * (sigma0[j] * m[(j, j)]).sqrt()
+            } else {
+                0.0
+            }
+        });
         LuGre {
+            joints: n,
             sigma0,
             sigma1,
             levels,
@@ -144,8 +163,8 @@ impl LuGre {
 
     /// The largest relaxation rate of the bristle equation at rates `qd`
     /// [1/s]: σ0|v|/g(v) per joint, whose RK4 stability bounds the step.
-    pub fn stiffness(&self, qd: &Vector6<f64>) -> f64 {
-        (0..6)
+    pub fn stiffness(&self, qd: &JointVector) -> f64 {
+        (0..qd.len())
             .map(|j| {
                 let g = self.level(j, qd[j]);
                 if g > 0.0 {
@@ -168,11 +187,12 @@ pub fn static_levels(levels: (f64, f64), stiction_ratio: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::robot::JointVector;
     use crate::robot::QZ;
 
     fn lugre() -> LuGre {
         let arm = crate::robot::Arm::puma560();
-        LuGre::scaled(&arm, &Vector6::from(QZ), 1e-4, 0.5, 1.5, 0.01)
+        LuGre::scaled(&arm, &JointVector::from(QZ), 1e-4, 0.5, 1.5, 0.01)
     }
 
     #[test]
@@ -222,7 +242,7 @@ mod tests {
         // ratio σ1 / (2√(σ0 M_jj)) is the one asked for.
         let arm = crate::robot::Arm::puma560();
         let l = lugre();
-        let m = arm.inertia(&Vector6::from(QZ), true);
+        let m = arm.inertia(&JointVector::from(QZ), true);
         for j in 0..6 {
             let (p, n) = arm.joint_coulomb(j);
             assert!((l.sigma0[j] * 1e-4 - 0.5 * (p - n)).abs() < 1e-9);

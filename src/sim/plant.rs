@@ -7,15 +7,15 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Matrix6, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use super::friction::{static_levels, LuGre, PlantFriction};
 use crate::config::{DisturbanceConfig, DisturbanceKind, NoiseConfig};
-use crate::robot::dynamics::solve_spd;
-use crate::robot::{Arm, DynamicsOptions, Friction, JointState};
+use crate::robot::{
+    Arm, DynamicsOptions, Friction, JointMatrix, JointState, JointVector, MAX_JOINTS,
+};
 
 /// Most velocity-reversal events located inside one RK4 sub-step of a
 /// stick-slip plant; past it the sub-step is accepted as integrated (a bound
@@ -38,7 +38,7 @@ pub struct Plant {
     substep: f64,
     state: JointState,
     /// LuGre bristle deflections [rad] (zero for the other laws).
-    bristle: Vector6<f64>,
+    bristle: JointVector,
     /// Largest presliding frequency of a LuGre plant [rad/s].
     lugre_omega: f64,
     delay: Option<CommandDelay>,
@@ -52,16 +52,16 @@ struct CommandDelay {
     /// The plant's time [s].
     now: f64,
     /// The torque acting now.
-    acting: Vector6<f64>,
+    acting: JointVector,
     /// Commands not yet acting, with the time they take effect; sized at
     /// construction for the delay, so pushing never allocates.
-    pending: VecDeque<(f64, Vector6<f64>)>,
+    pending: VecDeque<(f64, JointVector)>,
 }
 
 #[derive(Clone, Debug)]
 struct TorqueNoise {
     rng: ChaCha8Rng,
-    std: Vector6<f64>,
+    std: JointVector,
 }
 
 /// The stream of the torque noise: the position noise's seed mixed with a
@@ -77,13 +77,13 @@ impl Plant {
         friction: Friction,
         coulomb: impl Into<PlantFriction>,
         plant_step: f64,
-        q0: Vector6<f64>,
+        q0: JointVector,
     ) -> Self {
         let coulomb = coulomb.into();
         let lugre_omega = match &coulomb {
             PlantFriction::LuGre(l) => {
                 let m = arm.inertia(&q0, true);
-                (0..6)
+                (0..q0.len())
                     .map(|j| (l.sigma0[j] / m[(j, j)]).sqrt())
                     .fold(0.0, f64::max)
             }
@@ -103,9 +103,9 @@ impl Plant {
             substep: plant_step,
             state: JointState {
                 q: q0,
-                qd: Vector6::zeros(),
+                qd: JointVector::zeros(q0.len()),
             },
-            bristle: Vector6::zeros(),
+            bristle: JointVector::zeros(q0.len()),
             lugre_omega,
             delay: None,
             torque_noise: None,
@@ -132,7 +132,7 @@ impl Plant {
     /// The same plant with Gaussian actuator noise of standard deviation
     /// `std` [N·m] added to each command (drawn per command and held). All
     /// zeros changes nothing.
-    pub fn with_torque_noise(mut self, std: [f64; 6], seed: u64) -> Self {
+    pub fn with_torque_noise(mut self, std: &[f64], seed: u64) -> Self {
         if std.iter().any(|&s| s > 0.0) {
             self.torque_noise = Some(TorqueNoise {
                 rng: ChaCha8Rng::seed_from_u64(seed ^ TORQUE_NOISE_STREAM),
@@ -148,7 +148,7 @@ impl Plant {
     }
 
     /// The LuGre bristle deflections [rad] (zeros for the other laws).
-    pub fn bristle(&self) -> &Vector6<f64> {
+    pub fn bristle(&self) -> &JointVector {
         &self.bristle
     }
 
@@ -163,32 +163,32 @@ impl Plant {
     }
 
     /// Stops the arm dead at `q` (a brake).
-    pub fn halt_at(&mut self, q: &Vector6<f64>) {
+    pub fn halt_at(&mut self, q: &JointVector) {
         self.state.q = *q;
-        self.state.qd = Vector6::zeros();
-        self.bristle = Vector6::zeros();
+        self.state.qd = JointVector::zeros(q.len());
+        self.bristle = JointVector::zeros(q.len());
     }
 
     /// The Coulomb torque of the plant's law at rate `qd` for the joints a
     /// static law covers, for a holding law that compensates the plant's
     /// friction (zero for stick-slip and LuGre, whose friction at rest holds
     /// the arm by itself).
-    pub fn static_coulomb(&self, qd: &Vector6<f64>) -> Vector6<f64> {
+    pub fn static_coulomb(&self, qd: &JointVector) -> JointVector {
         match &self.coulomb {
             Some(PlantFriction::Static(c)) => {
-                Vector6::from_fn(|j, _| c.torque(self.arm.joint_coulomb(j), qd[j]))
+                JointVector::from_fn(qd.len(), |j| c.torque(self.arm.joint_coulomb(j), qd[j]))
             }
-            _ => Vector6::zeros(),
+            _ => JointVector::zeros(qd.len()),
         }
     }
 
     /// Advances by `period` under motor torque `tau` and disturbance
     /// `tau_d` (M q̈ + N + τ_d = τ, Eq. 1), both held (with the command delay
     /// and the torque noise when set). Allocation-free.
-    pub fn advance(&mut self, tau: &Vector6<f64>, tau_d: &Vector6<f64>, period: f64) {
+    pub fn advance(&mut self, tau: &JointVector, tau_d: &JointVector, period: f64) {
         let mut command = *tau;
         if let Some(noise) = &mut self.torque_noise {
-            for j in 0..6 {
+            for j in 0..command.len() {
                 let n: f64 = noise.rng.sample(StandardNormal);
                 command[j] += noise.std[j] * n;
             }
@@ -227,7 +227,7 @@ impl Plant {
     }
 
     /// Integrates `dt` seconds under the net torque `net` held.
-    fn integrate(&mut self, net: &Vector6<f64>, dt: f64) {
+    fn integrate(&mut self, net: &JointVector, dt: f64) {
         let steps = steps_for(self.substep, dt);
         if steps == 0 {
             return;
@@ -256,7 +256,7 @@ impl Plant {
 
     /// M(q) and the smooth part of N(q, q̇).
     #[inline]
-    fn smooth_terms(&self, q: &Vector6<f64>, qd: &Vector6<f64>) -> (Matrix6<f64>, Vector6<f64>) {
+    fn smooth_terms(&self, q: &JointVector, qd: &JointVector) -> (JointMatrix, JointVector) {
         self.arm.inertia_and_nonlinear(q, qd, &self.smooth)
     }
 
@@ -264,20 +264,20 @@ impl Plant {
     #[inline]
     fn static_acceleration(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        net: &Vector6<f64>,
-    ) -> Vector6<f64> {
+        q: &JointVector,
+        qd: &JointVector,
+        net: &JointVector,
+    ) -> JointVector {
         let (m, mut n) = self.smooth_terms(q, qd);
         if let Some(PlantFriction::Static(c)) = &self.coulomb {
-            for j in 0..6 {
+            for j in 0..n.len() {
                 n[j] += c.torque(self.arm.joint_coulomb(j), qd[j]);
             }
         }
-        solve_spd(m, net - n)
+        m.solve_spd(&(net - n))
     }
 
-    fn static_step(&mut self, net: &Vector6<f64>, h: f64) {
+    fn static_step(&mut self, net: &JointVector, h: f64) {
         let (q, qd) = (self.state.q, self.state.qd);
         let a1 = self.static_acceleration(&q, &qd, net);
         let v1 = qd;
@@ -296,21 +296,21 @@ impl Plant {
     fn lugre_derivative(
         &self,
         l: &LuGre,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        z: &Vector6<f64>,
-        net: &Vector6<f64>,
-    ) -> (Vector6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        z: &JointVector,
+        net: &JointVector,
+    ) -> (JointVector, JointVector) {
         let (m, mut n) = self.smooth_terms(q, qd);
-        let mut zd = Vector6::zeros();
-        for j in 0..6 {
+        let mut zd = JointVector::zeros(qd.len());
+        for j in 0..qd.len() {
             zd[j] = l.bristle_rate(j, qd[j], z[j]);
             n[j] += l.sigma0[j] * z[j] + l.sigma1[j] * zd[j];
         }
-        (solve_spd(m, net - n), zd)
+        (m.solve_spd(&(net - n)), zd)
     }
 
-    fn lugre_step(&mut self, net: &Vector6<f64>, h: f64, l: &LuGre) {
+    fn lugre_step(&mut self, net: &JointVector, h: f64, l: &LuGre) {
         let (q, qd, z) = (self.state.q, self.state.qd, self.bristle);
         let (a1, w1) = self.lugre_derivative(l, &q, &qd, &z, net);
         let v1 = qd;
@@ -334,14 +334,15 @@ impl Plant {
     #[inline]
     fn stick_slip_acceleration(
         &self,
-        q: &Vector6<f64>,
-        qd: &Vector6<f64>,
-        net: &Vector6<f64>,
-        dir: &[i8; 6],
-    ) -> (Vector6<f64>, Vector6<f64>) {
+        q: &JointVector,
+        qd: &JointVector,
+        net: &JointVector,
+        dir: &[i8; MAX_JOINTS],
+    ) -> (JointVector, JointVector) {
         let (mut m, n) = self.smooth_terms(q, qd);
         let mut rhs = net - n;
-        for j in 0..6 {
+        let n = q.len();
+        for j in 0..n {
             let (p, neg) = self.arm.joint_coulomb(j);
             match dir[j] {
                 1 => rhs[j] -= p,
@@ -350,9 +351,9 @@ impl Plant {
             }
         }
         let full_m = m;
-        for j in 0..6 {
+        for j in 0..n {
             if dir[j] == 0 {
-                for k in 0..6 {
+                for k in 0..n {
                     m[(j, k)] = 0.0;
                     m[(k, j)] = 0.0;
                 }
@@ -360,16 +361,16 @@ impl Plant {
             }
         }
         let mut reduced = rhs;
-        for j in 0..6 {
+        for j in 0..n {
             if dir[j] == 0 {
                 reduced[j] = 0.0;
             }
         }
-        let qdd = solve_spd(m, reduced);
-        let mut holding = Vector6::zeros();
-        if dir.contains(&0) {
-            let mq = full_m * qdd;
-            for j in 0..6 {
+        let qdd = m.solve_spd(&reduced);
+        let mut holding = JointVector::zeros(n);
+        if dir[..n].contains(&0) {
+            let mq = full_m.mul_vec(&qdd);
+            for j in 0..n {
                 if dir[j] == 0 {
                     holding[j] = rhs[j] - mq[j];
                 }
@@ -384,13 +385,14 @@ impl Plant {
     /// direction it is pushed) until the rest hold. `held` joints stay stuck.
     fn stick_slip_modes(
         &self,
-        net: &Vector6<f64>,
+        net: &JointVector,
         stiction_ratio: f64,
-        held: &[bool; 6],
-    ) -> [i8; 6] {
+        held: &[bool; MAX_JOINTS],
+    ) -> [i8; MAX_JOINTS] {
         let qd = &self.state.qd;
-        let mut dir = [0i8; 6];
-        for j in 0..6 {
+        let n = qd.len();
+        let mut dir = [0i8; MAX_JOINTS];
+        for j in 0..n {
             dir[j] = if held[j] {
                 0
             } else if qd[j] > 0.0 {
@@ -401,13 +403,13 @@ impl Plant {
                 0
             };
         }
-        for _ in 0..6 {
-            if !dir.contains(&0) {
+        for _ in 0..n {
+            if !dir[..n].contains(&0) {
                 break;
             }
             let (_, holding) = self.stick_slip_acceleration(&self.state.q, qd, net, &dir);
             let mut worst: Option<(usize, f64)> = None;
-            for j in 0..6 {
+            for j in 0..n {
                 if dir[j] != 0 || held[j] {
                     continue;
                 }
@@ -430,13 +432,13 @@ impl Plant {
     /// One RK4 step of `h` with the friction modes frozen.
     fn stick_slip_rk4(
         &self,
-        net: &Vector6<f64>,
-        dir: &[i8; 6],
+        net: &JointVector,
+        dir: &[i8; MAX_JOINTS],
         h: f64,
-    ) -> (Vector6<f64>, Vector6<f64>) {
+    ) -> (JointVector, JointVector) {
         let (q, qd) = (self.state.q, self.state.qd);
         let acc =
-            |q: &Vector6<f64>, qd: &Vector6<f64>| self.stick_slip_acceleration(q, qd, net, dir).0;
+            |q: &JointVector, qd: &JointVector| self.stick_slip_acceleration(q, qd, net, dir).0;
         let a1 = acc(&q, &qd);
         let v1 = qd;
         let v2 = qd + a1 * (0.5 * h);
@@ -456,14 +458,14 @@ impl Plant {
     /// changed sign, step instead to the (linearly interpolated) crossing,
     /// set its rate to exactly 0, decide the modes again, and go on with the
     /// rest of the sub-step.
-    fn stick_slip_step(&mut self, net: &Vector6<f64>, h: f64, stiction_ratio: f64) {
+    fn stick_slip_step(&mut self, net: &JointVector, h: f64, stiction_ratio: f64) {
         let mut remaining = h;
-        let mut held = [false; 6];
+        let mut held = [false; MAX_JOINTS];
         for _ in 0..MAX_EVENTS_PER_SUBSTEP {
             let dir = self.stick_slip_modes(net, stiction_ratio, &held);
             let (q1, qd1) = self.stick_slip_rk4(net, &dir, remaining);
             let mut first: Option<(usize, f64)> = None;
-            for j in 0..6 {
+            for j in 0..qd1.len() {
                 if dir[j] != 0 && f64::from(dir[j]) * qd1[j] < 0.0 {
                     let v0 = self.state.qd[j];
                     let theta = v0 / (v0 - qd1[j]);
@@ -508,46 +510,47 @@ fn steps_for(substep: f64, period: f64) -> usize {
 /// The disturbance torque τ_d(t), held over each period from its start.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Disturbance {
-    torque: Vector6<f64>,
+    torque: JointVector,
     start: f64,
 }
 
 impl Disturbance {
-    /// From the configuration: none → 0, constant → from t = 0, step → from
-    /// `start` (applied from the first sample at or after it).
-    pub fn new(c: &DisturbanceConfig) -> Self {
+    /// From the configuration, for `n` joints: none → 0, constant → from
+    /// t = 0, step → from `start` (applied from the first sample at or after
+    /// it). The configured torque has n entries (the configuration checks).
+    pub fn new(c: &DisturbanceConfig, n: usize) -> Self {
         match c.kind {
             DisturbanceKind::None => Disturbance {
-                torque: Vector6::zeros(),
+                torque: JointVector::zeros(n),
                 start: 0.0,
             },
             DisturbanceKind::Constant => Disturbance {
-                torque: c.torque.into(),
+                torque: c.torque,
                 start: 0.0,
             },
             DisturbanceKind::Step => Disturbance {
-                torque: c.torque.into(),
+                torque: c.torque,
                 start: c.start,
             },
         }
     }
 
     /// τ_d over the period starting at t.
-    pub fn at(&self, t: f64) -> Vector6<f64> {
+    pub fn at(&self, t: f64) -> JointVector {
         if t >= self.start {
             self.torque
         } else {
-            Vector6::zeros()
+            JointVector::zeros(self.torque.len())
         }
     }
 }
 
 /// Clips τ to ±limit per joint; bit j of the returned mask is set when
 /// joint j was clipped.
-pub fn saturate(tau: &Vector6<f64>, limit: &Vector6<f64>) -> (Vector6<f64>, u8) {
+pub fn saturate(tau: &JointVector, limit: &JointVector) -> (JointVector, u16) {
     let mut out = *tau;
-    let mut mask = 0u8;
-    for j in 0..6 {
+    let mut mask = 0u16;
+    for j in 0..tau.len() {
         if tau[j] > limit[j] {
             out[j] = limit[j];
             mask |= 1 << j;
@@ -565,8 +568,8 @@ pub fn saturate(tau: &Vector6<f64>, limit: &Vector6<f64>) -> (Vector6<f64>, u8) 
 #[derive(Clone, Debug)]
 pub struct JointSensor {
     rng: ChaCha8Rng,
-    std: Vector6<f64>,
-    resolution: Vector6<f64>,
+    std: JointVector,
+    resolution: JointVector,
     noisy: bool,
 }
 
@@ -575,24 +578,24 @@ impl JointSensor {
     pub fn new(c: &NoiseConfig) -> Self {
         JointSensor {
             rng: ChaCha8Rng::seed_from_u64(c.seed),
-            std: c.position_std.into(),
-            resolution: c.encoder_resolution.into(),
+            std: c.position_std,
+            resolution: c.encoder_resolution,
             noisy: c.position_std.iter().any(|&s| s > 0.0),
         }
     }
 
     /// The measurement of the true angles q.
-    pub fn measure(&mut self, q: &Vector6<f64>) -> Vector6<f64> {
+    pub fn measure(&mut self, q: &JointVector) -> JointVector {
         let mut y = *q;
         if self.noisy {
-            for j in 0..6 {
-                // Six draws per sample whatever the σ, so the stream of a
-                // joint does not depend on the others' settings.
+            for j in 0..y.len() {
+                // One draw per joint and sample whatever the σ, so the
+                // stream of a joint does not depend on the others' settings.
                 let n: f64 = self.rng.sample(StandardNormal);
                 y[j] += self.std[j] * n;
             }
         }
-        for j in 0..6 {
+        for j in 0..y.len() {
             let r = self.resolution[j];
             if r > 0.0 {
                 y[j] = (y[j] / r).round() * r;
@@ -605,16 +608,17 @@ impl JointSensor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::robot::JointVector;
     use crate::robot::{CoulombModel, QZ};
 
     #[test]
     fn holding_gravity_keeps_the_arm_still() {
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        let q0 = JointVector::from([0.1, 0.5, -0.7, 0.2, 0.3, 0.0]);
         let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         let g = arm.gravity_load(&q0);
         for _ in 0..100 {
-            plant.advance(&g, &Vector6::zeros(), 0.01);
+            plant.advance(&g, &JointVector::zeros(6), 0.01);
         }
         assert!((plant.state().q - q0).amax() < 1e-12);
         assert!(plant.state().qd.amax() < 1e-12);
@@ -624,17 +628,20 @@ mod tests {
     fn a_disturbance_acts_against_the_motors() {
         // τ = g + τ_d: the disturbance cancels the extra torque exactly.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
-        let td = Vector6::new(5.0, -3.0, 2.0, 0.5, -0.5, 0.2);
+        let q0 = JointVector::from(QZ);
+        let td = JointVector::from([5.0, -3.0, 2.0, 0.5, -0.5, 0.2]);
         let mut plant = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
         plant.advance(&(arm.gravity_load(&q0) + td), &td, 0.5);
         assert!((plant.state().q - q0).amax() < 1e-12);
-        let d = Disturbance::new(&DisturbanceConfig {
-            kind: DisturbanceKind::Step,
-            torque: td.into(),
-            start: 1.0,
-        });
-        assert_eq!(d.at(0.99), Vector6::zeros());
+        let d = Disturbance::new(
+            &DisturbanceConfig {
+                kind: DisturbanceKind::Step,
+                torque: td,
+                start: 1.0,
+            },
+            6,
+        );
+        assert_eq!(d.at(0.99), JointVector::zeros(6));
         assert_eq!(d.at(1.0), td);
     }
 
@@ -644,8 +651,8 @@ mod tests {
         // against 0.1 ms: RK4 with error ∝ step⁴ agrees to well under a
         // microradian, which justifies the default plant step.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
-        let tau = arm.gravity_load(&q0) + Vector6::new(20.0, 30.0, 10.0, 2.0, 2.0, 1.0);
+        let q0 = JointVector::from(QZ);
+        let tau = arm.gravity_load(&q0) + JointVector::from([20.0, 30.0, 10.0, 2.0, 2.0, 1.0]);
         let mut fine = Plant::new(
             arm.clone(),
             Friction::Viscous,
@@ -661,8 +668,8 @@ mod tests {
             q0,
         );
         for _ in 0..100 {
-            fine.advance(&tau, &Vector6::zeros(), 0.01);
-            coarse.advance(&tau, &Vector6::zeros(), 0.01);
+            fine.advance(&tau, &JointVector::zeros(6), 0.01);
+            coarse.advance(&tau, &JointVector::zeros(6), 0.01);
         }
         let d = (fine.state().q - coarse.state().q).amax();
         assert!(d < 1e-6, "{d}");
@@ -671,9 +678,12 @@ mod tests {
 
     #[test]
     fn saturation_clips_and_flags_each_joint() {
-        let lim = Vector6::from_element(10.0);
-        let (t, m) = saturate(&Vector6::new(11.0, -12.0, 3.0, 10.0, -10.0, 0.0), &lim);
-        assert_eq!(t, Vector6::new(10.0, -10.0, 3.0, 10.0, -10.0, 0.0));
+        let lim = JointVector::repeat(6, 10.0);
+        let (t, m) = saturate(
+            &JointVector::from([11.0, -12.0, 3.0, 10.0, -10.0, 0.0]),
+            &lim,
+        );
+        assert_eq!(t, JointVector::from([10.0, -10.0, 3.0, 10.0, -10.0, 0.0]));
         assert_eq!(m, 0b11);
     }
 
@@ -681,10 +691,10 @@ mod tests {
     fn sensors_are_seeded_and_quantised() {
         let c = NoiseConfig {
             seed: 42,
-            position_std: [1e-3; 6],
-            encoder_resolution: [1e-4; 6],
+            position_std: JointVector::from([1e-3; 6]),
+            encoder_resolution: JointVector::from([1e-4; 6]),
         };
-        let q = Vector6::from_element(0.3);
+        let q = JointVector::repeat(6, 0.3);
         let mut a = JointSensor::new(&c);
         let mut b = JointSensor::new(&c);
         let ya: Vec<_> = (0..100).map(|_| a.measure(&q)).collect();
@@ -714,7 +724,7 @@ mod tests {
 
     fn laws() -> Vec<(&'static str, PlantFriction)> {
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         vec![
             ("ramp", CoulombModel::DEFAULT.into()),
             (
@@ -799,7 +809,7 @@ mod tests {
         // 1.5·|G|Tc⁺ on joint 2, nothing else: held for 1 s exactly, then
         // released in the direction of the push.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        let q0 = JointVector::from([0.1, 0.5, -0.7, 0.2, 0.3, 0.0]);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
         };
@@ -811,12 +821,12 @@ mod tests {
         };
         let mut held = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
         for _ in 0..100 {
-            held.advance(&push(0.9), &Vector6::zeros(), 0.01);
+            held.advance(&push(0.9), &JointVector::zeros(6), 0.01);
         }
         assert!((held.state().q - q0).amax() < 1e-12);
-        assert_eq!(held.state().qd, Vector6::zeros());
+        assert_eq!(held.state().qd, JointVector::zeros(6));
         let mut freed = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
-        freed.advance(&push(1.1), &Vector6::zeros(), 0.1);
+        freed.advance(&push(1.1), &JointVector::zeros(6), 0.1);
         assert!(freed.state().q[1] - q0[1] > 1e-5, "joint 2 moved forward");
         assert!(freed.state().qd[1] > 0.0);
     }
@@ -827,7 +837,7 @@ mod tests {
         // brakes it; at the located reversal it sticks (|G|Tc < Fs) and stays
         // stopped, its rate exactly 0, with no chatter afterwards.
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let law = PlantFriction::StickSlip {
             stiction_ratio: 1.5,
         };
@@ -836,13 +846,13 @@ mod tests {
         let g = arm.gravity_load(&q0);
         let mut stopped_at = None;
         for k in 0..200 {
-            plant.advance(&g, &Vector6::zeros(), 0.01);
+            plant.advance(&g, &JointVector::zeros(6), 0.01);
             if stopped_at.is_none() && plant.state().qd.amax() == 0.0 {
                 stopped_at = Some((k, plant.state().q));
             }
         }
         let (_, q_stop) = stopped_at.expect("the joint stopped");
-        assert_eq!(plant.state().qd, Vector6::zeros());
+        assert_eq!(plant.state().qd, JointVector::zeros(6));
         assert_eq!(plant.state().q, q_stop, "no creep after sticking");
     }
 
@@ -852,7 +862,7 @@ mod tests {
         // rounding level for 2 s under each law (a law that chatters or
         // creeps at rest would show up here).
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::new(0.1, 0.5, -0.7, 0.2, 0.3, 0.0);
+        let q0 = JointVector::from([0.1, 0.5, -0.7, 0.2, 0.3, 0.0]);
         for (name, law) in laws() {
             for h in [0.01, 0.001] {
                 let law = match law {
@@ -864,7 +874,7 @@ mod tests {
                 let mut plant = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
                 let g = arm.gravity_load(&q0);
                 for _ in 0..(2.0 / h) as usize {
-                    plant.advance(&g, &Vector6::zeros(), h);
+                    plant.advance(&g, &JointVector::zeros(6), h);
                 }
                 let qd = plant.state().qd;
                 let energy = 0.5 * qd.dot(&(arm.inertia(&plant.state().q, true) * qd));
@@ -881,7 +891,7 @@ mod tests {
         // is the Stribeck curve at the joint's rate (1 % allows the
         // relaxation still going on as the rate grows).
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let l = LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01);
         let mut plant = Plant::new(
             arm.clone(),
@@ -893,7 +903,7 @@ mod tests {
         let mut tau = arm.gravity_load(&q0);
         tau[0] += 3.0 * arm.joint_coulomb(0).0;
         for _ in 0..50 {
-            plant.advance(&tau, &Vector6::zeros(), 0.01);
+            plant.advance(&tau, &JointVector::zeros(6), 0.01);
         }
         let v = plant.state().qd[0];
         assert!(v > 0.1, "sliding: {v}");
@@ -908,13 +918,13 @@ mod tests {
         // for 3 ms, then the new one: the same as an undelayed plant driven
         // by the two torques over 3 ms and 7 ms (rounding: 1e-12 rad).
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let g = arm.gravity_load(&q0);
-        let kick = g + Vector6::new(20.0, 0.0, 5.0, 0.0, 0.0, 1.0);
+        let kick = g + JointVector::from([20.0, 0.0, 5.0, 0.0, 0.0, 1.0]);
         let mut delayed = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0)
             .with_input_delay(0.003, 0.01);
         let mut split = Plant::new(arm.clone(), Friction::Full, CoulombModel::DEFAULT, 1e-3, q0);
-        let z = Vector6::zeros();
+        let z = JointVector::zeros(6);
         delayed.advance(&kick, &z, 0.01);
         delayed.advance(&g, &z, 0.01);
         split.advance(&g, &z, 0.003);
@@ -935,7 +945,7 @@ mod tests {
     #[test]
     fn torque_noise_is_seeded_and_of_its_size() {
         let arm = crate::robot::Arm::puma560();
-        let q0 = Vector6::from(QZ);
+        let q0 = JointVector::from(QZ);
         let make = |seed| {
             Plant::new(
                 arm.clone(),
@@ -944,14 +954,14 @@ mod tests {
                 1e-3,
                 q0,
             )
-            .with_torque_noise([0.5; 6], seed)
+            .with_torque_noise(&[0.5; 6], seed)
         };
         let g = arm.gravity_load(&q0);
         let (mut a, mut b, mut c) = (make(1), make(1), make(2));
         for _ in 0..10 {
-            a.advance(&g, &Vector6::zeros(), 0.01);
-            b.advance(&g, &Vector6::zeros(), 0.01);
-            c.advance(&g, &Vector6::zeros(), 0.01);
+            a.advance(&g, &JointVector::zeros(6), 0.01);
+            b.advance(&g, &JointVector::zeros(6), 0.01);
+            c.advance(&g, &JointVector::zeros(6), 0.01);
         }
         assert_eq!(a.state(), b.state());
         assert_ne!(a.state(), c.state());
@@ -963,7 +973,7 @@ mod tests {
             1e-3,
             q0,
         )
-        .with_torque_noise([0.0; 6], 1);
+        .with_torque_noise(&[0.0; 6], 1);
         assert!(quiet.torque_noise.is_none());
     }
 }

@@ -10,6 +10,7 @@
 use serde::Serialize;
 
 use crate::qp::QpStatus;
+use crate::robot::JointVector;
 
 /// One control sample.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -17,16 +18,16 @@ pub struct SampleRecord {
     /// Sample time t = k h (s).
     pub t: f64,
     /// The filtered reference q_d(t) (rad).
-    pub q_ref: [f64; 6],
+    pub q_ref: JointVector,
     /// The plant's true joint angles at t (rad) (not the noisy measurement).
-    pub q: [f64; 6],
+    pub q: JointVector,
     /// The tracking error e = q_ref − q (rad).
-    pub e: [f64; 6],
+    pub e: JointVector,
     /// The outer loop's output u (rad/s²).
-    pub u: [f64; 6],
+    pub u: JointVector,
     /// The torque applied to the plant over [t, t + h) (N·m), after
     /// saturation when it is enabled.
-    pub tau: [f64; 6],
+    pub tau: JointVector,
     /// Solve time of the QP (µs) (0 without a QP).
     pub qp_us: f64,
     /// Solver iterations.
@@ -40,10 +41,25 @@ pub struct SampleRecord {
     /// Wall time of the whole controller step (estimate, outer, inner) (µs).
     pub step_us: f64,
     /// Bit j set: joint j's torque was clipped by the saturation.
-    pub saturated: u8,
+    pub saturated: u16,
     /// Active torque-limit rows of the MPC's QP (`[torque]`): > 0 when the
     /// torque limit, not a bound on u, binds.
     pub torque_active: u32,
+}
+
+impl SampleRecord {
+    /// A sample at t = 0 with every joint value 0, for n joints.
+    pub fn zeros(n: usize) -> Self {
+        let z = JointVector::zeros(n);
+        SampleRecord {
+            q_ref: z,
+            q: z,
+            e: z,
+            u: z,
+            tau: z,
+            ..SampleRecord::default()
+        }
+    }
 }
 
 /// The hard bounds a run's record is checked against (per joint; ±inf when
@@ -51,27 +67,33 @@ pub struct SampleRecord {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct RecordBounds {
     /// Lower bound on u.
-    pub u_min: [f64; 6],
+    pub u_min: JointVector,
     /// Upper bound on u.
-    pub u_max: [f64; 6],
+    pub u_max: JointVector,
     /// Bound on |Δu|.
-    pub du_max: [f64; 6],
+    pub du_max: JointVector,
     /// Lower bound on e, if the output constraints are hard.
-    pub z_min: [f64; 6],
+    pub z_min: JointVector,
     /// Upper bound on e, if the output constraints are hard.
-    pub z_max: [f64; 6],
+    pub z_max: JointVector,
 }
 
 impl RecordBounds {
-    /// No bounds at all.
-    pub fn none() -> Self {
+    /// No bounds at all, for n joints.
+    pub fn none(n: usize) -> Self {
+        let inf = JointVector::repeat(n, f64::INFINITY);
         RecordBounds {
-            u_min: [f64::NEG_INFINITY; 6],
-            u_max: [f64::INFINITY; 6],
-            du_max: [f64::INFINITY; 6],
-            z_min: [f64::NEG_INFINITY; 6],
-            z_max: [f64::INFINITY; 6],
+            u_min: -inf,
+            u_max: inf,
+            du_max: inf,
+            z_min: -inf,
+            z_max: inf,
         }
+    }
+
+    /// Number of joints n.
+    pub fn joints(&self) -> usize {
+        self.u_min.len()
     }
 }
 
@@ -83,7 +105,7 @@ pub struct RunRecord {
     /// The hard bounds of the controller (for [`Summary::constraint_violation_max`]).
     pub bounds: RecordBounds,
     /// u(−1), the input before the first sample (for Δu at k = 0).
-    pub u_initial: [f64; 6],
+    pub u_initial: JointVector,
     /// The samples, k = 0, 1, ….
     pub samples: Vec<SampleRecord>,
     /// The time at which the run was stopped because the loop had lost the
@@ -144,15 +166,15 @@ pub struct ViolationMax {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Summary {
     /// RMS of e per joint over the samples (rad).
-    pub rms_error: [f64; 6],
+    pub rms_error: JointVector,
     /// max |e| per joint (rad).
-    pub max_abs_error: [f64; 6],
+    pub max_abs_error: JointVector,
     /// Integral of |e| per joint, Σ|e_k| h (rad·s).
-    pub iae: [f64; 6],
+    pub iae: JointVector,
     /// max |u| per joint (rad/s²).
-    pub max_abs_u: [f64; 6],
+    pub max_abs_u: JointVector,
     /// max |τ| per joint (N·m).
-    pub max_abs_tau: [f64; 6],
+    pub max_abs_tau: JointVector,
     /// Largest hard-constraint violation per group.
     pub constraint_violation_max: ViolationMax,
     /// QP solve times (µs) (all 0 without a QP).
@@ -166,8 +188,8 @@ pub struct Summary {
 impl Summary {
     /// The per-joint metrics with their column-name stems, in the order of
     /// the per-joint columns of `results.csv` and `scenarios.csv`
-    /// (`rms_error1..6`, `max_abs_error1..6`, …).
-    pub fn per_joint(&self) -> [(&'static str, &[f64; 6]); 5] {
+    /// (`rms_error1..n`, `max_abs_error1..n`, …).
+    pub fn per_joint(&self) -> [(&'static str, &[f64]); 5] {
         [
             ("rms_error", &self.rms_error),
             ("max_abs_error", &self.max_abs_error),
@@ -301,9 +323,9 @@ impl QpTimes {
 pub struct SummaryAccumulator {
     h: f64,
     bounds: RecordBounds,
-    u_prev: [f64; 6],
+    u_prev: JointVector,
     n: usize,
-    sum_sq: [f64; 6],
+    sum_sq: JointVector,
     s: Summary,
     viol: ViolationMax,
     qp_times: QpTimes,
@@ -314,14 +336,22 @@ pub struct SummaryAccumulator {
 impl SummaryAccumulator {
     /// An empty accumulator for a run with period `h`, checked against
     /// `bounds`, whose input before the first sample was `u_initial`.
-    pub fn new(h: f64, bounds: RecordBounds, u_initial: [f64; 6]) -> Self {
+    pub fn new(h: f64, bounds: RecordBounds, u_initial: JointVector) -> Self {
+        let z = JointVector::zeros(u_initial.len());
         SummaryAccumulator {
             h,
             bounds,
             u_prev: u_initial,
             n: 0,
-            sum_sq: [0.0; 6],
-            s: Summary::default(),
+            sum_sq: z,
+            s: Summary {
+                rms_error: z,
+                max_abs_error: z,
+                iae: z,
+                max_abs_u: z,
+                max_abs_tau: z,
+                ..Summary::default()
+            },
             viol: ViolationMax::default(),
             qp_times: QpTimes::default(),
             has_qp: false,
@@ -334,7 +364,7 @@ impl SummaryAccumulator {
         let b = &self.bounds;
         let s = &mut self.s;
         let viol = &mut self.viol;
-        for j in 0..6 {
+        for j in 0..self.u_prev.len() {
             let e = r.e[j];
             self.sum_sq[j] += e * e;
             s.max_abs_error[j] = s.max_abs_error[j].max(e.abs());
@@ -375,10 +405,10 @@ impl SummaryAccumulator {
     /// The metrics of the samples added so far (all 0 when none).
     pub fn summary(&self) -> Summary {
         if self.n == 0 {
-            return Summary::default();
+            return self.s;
         }
         let mut s = self.s;
-        for (rms, sq) in s.rms_error.iter_mut().zip(&self.sum_sq) {
+        for (rms, sq) in s.rms_error.iter_mut().zip(self.sum_sq.iter()) {
             *rms = (sq / self.n as f64).sqrt();
         }
         s.constraint_violation_max = self.viol;
@@ -410,7 +440,7 @@ pub struct DecimatedRecord {
     last: Option<SampleRecord>,
 }
 
-/// The samples [`DecimatedRecord`] keeps for `simulate`'s figures (9 MB);
+/// The samples [`DecimatedRecord`] keeps for `simulate`'s figures (17 MB);
 /// a 12 s run at h = 1 ms is drawn from every sample.
 pub const PLOT_SAMPLES: usize = 1 << 15;
 
@@ -423,7 +453,7 @@ impl DecimatedRecord {
             record: RunRecord {
                 h,
                 bounds,
-                u_initial: [0.0; 6],
+                u_initial: JointVector::zeros(bounds.joints()),
                 samples: Vec::with_capacity(capacity + 1),
                 diverged_at: None,
             },
@@ -491,13 +521,13 @@ mod tests {
         RunRecord {
             h: 0.01,
             bounds: RecordBounds {
-                u_min: [-1.0; 6],
-                u_max: [1.0; 6],
-                du_max: [0.5; 6],
-                z_min: [f64::NEG_INFINITY; 6],
-                z_max: [f64::INFINITY; 6],
+                u_min: JointVector::from([-1.0; 6]),
+                u_max: JointVector::from([1.0; 6]),
+                du_max: JointVector::from([0.5; 6]),
+                z_min: JointVector::from([f64::NEG_INFINITY; 6]),
+                z_max: JointVector::from([f64::INFINITY; 6]),
             },
-            u_initial: [0.0; 6],
+            u_initial: JointVector::from([0.0; 6]),
             diverged_at: None,
             samples: errors
                 .iter()
@@ -505,9 +535,9 @@ mod tests {
                 .enumerate()
                 .map(|(k, (&e, &u))| SampleRecord {
                     t: k as f64 * 0.01,
-                    e: [e; 6],
-                    u: [u; 6],
-                    tau: [-2.0 * u; 6],
+                    e: JointVector::from([e; 6]),
+                    u: JointVector::from([u; 6]),
+                    tau: JointVector::from([-2.0 * u; 6]),
                     qp_status: Some(if k == 1 {
                         QpStatus::IterationLimit
                     } else {
@@ -596,8 +626,19 @@ mod tests {
         assert_eq!(a.summary(), summarise(&r));
         assert_eq!(a.samples(), 4);
         assert_eq!(a.saturated_samples(), 1);
-        let empty = SummaryAccumulator::new(0.01, RecordBounds::none(), [0.0; 6]);
-        assert_eq!(empty.summary(), Summary::default());
+        let empty =
+            SummaryAccumulator::new(0.01, RecordBounds::none(6), JointVector::from([0.0; 6]));
+        // No sample: every metric 0, still one per joint.
+        let z = JointVector::zeros(6);
+        let want = Summary {
+            rms_error: z,
+            max_abs_error: z,
+            iae: z,
+            max_abs_u: z,
+            max_abs_tau: z,
+            ..Summary::default()
+        };
+        assert_eq!(empty.summary(), want);
     }
 
     #[test]
@@ -606,12 +647,12 @@ mod tests {
             t: k as f64 * 0.001,
             ..Default::default()
         };
-        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(), 8);
+        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(6), 8);
         (0..8).for_each(|k| d.add(&sample(k)));
         let whole = d.finish(None);
         assert_eq!(whole.samples, (0..8).map(sample).collect::<Vec<_>>());
         // 1001 samples into 8: stride 128 (0, 128, …, 896), then the last.
-        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(), 8);
+        let mut d = DecimatedRecord::new(0.001, RecordBounds::none(6), 8);
         (0..1001).for_each(|k| d.add(&sample(k)));
         let r = d.finish(Some(1.0));
         let ks: Vec<usize> = r

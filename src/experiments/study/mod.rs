@@ -206,8 +206,8 @@ pub struct VariantRun {
     pub summary: Summary,
 }
 
-/// A figure a study draws: file stem, panels, height per panel, and whether
-/// an SVG copy is written too.
+/// A figure a study draws: file stem, panels, height per panel. It is
+/// written as `<name>.png` and `<name>.svg`.
 #[derive(Clone, Debug)]
 pub struct Figure {
     /// File name without extension.
@@ -216,8 +216,6 @@ pub struct Figure {
     pub panels: Vec<Panel>,
     /// Pixels per panel.
     pub panel_height: u32,
-    /// Also write `<name>.svg`.
-    pub svg: bool,
 }
 
 /// What a study computed.
@@ -252,6 +250,8 @@ pub fn base_config(request: &StudyRequest) -> Result<(Config, String), StudyErro
     let mut c = config::load(&path)?;
     request.robot.apply(&mut c);
     config::validate(&c, &origin)?;
+    // Sized to the arm, so variants that edit a per-joint field edit n.
+    let c = config::fitted(&c, &origin)?;
     Ok((c, origin))
 }
 
@@ -353,13 +353,7 @@ fn write_result(
     std::fs::write(&md_path, md).map_err(output_err(&md_path))?;
     for fig in &result.figures {
         let png = dir.join(format!("{}.png", fig.name));
-        let svg = dir.join(format!("{}.svg", fig.name));
-        write_panels(
-            &png,
-            fig.svg.then_some(svg.as_path()),
-            &fig.panels,
-            fig.panel_height,
-        )?;
+        write_panels(&png, &fig.panels, fig.panel_height)?;
     }
     if request.keep_runs {
         for run in &result.runs {
@@ -383,7 +377,7 @@ pub fn overall_max(s: &Summary) -> f64 {
 }
 
 /// Six values in mrad, `a / b / c / d / e / f`, 3 significant digits.
-pub fn joints_mrad(v: &[f64; 6]) -> String {
+pub fn joints_mrad(v: &[f64]) -> String {
     v.iter()
         .map(|x| sig3(x * 1e3))
         .collect::<Vec<_>>()

@@ -9,7 +9,8 @@ use super::{
     Table, VariantRun,
 };
 use crate::config::{Config, EstimatorKind};
-use crate::plot::study_plots::{Curve, CurveStyle, Panel};
+use crate::plot::study_plots::{Curve, CurveStyle, Panel, Scale};
+use crate::robot::JointVector;
 
 /// The sensor cases: (label, σ [rad], encoder resolution [rad]).
 pub const CASES: [(&str, f64, f64); 6] = [
@@ -33,10 +34,11 @@ fn estimator_name(e: EstimatorKind) -> &'static str {
 
 /// RMS over the samples of the torque change τ(k) − τ(k−1), per joint
 /// [N·m]: how much of the noise reaches the motors.
-pub fn torque_chatter(run: &VariantRun) -> [f64; 6] {
+pub fn torque_chatter(run: &VariantRun) -> JointVector {
     let s = &run.record.samples;
     let n = s.len().saturating_sub(1).max(1) as f64;
-    std::array::from_fn(|j| {
+    let joints = s.first().map_or(0, |x| x.tau.len());
+    JointVector::from_fn(joints, |j| {
         (s.windows(2)
             .map(|w| (w[1].tau[j] - w[0].tau[j]).powi(2))
             .sum::<f64>()
@@ -51,8 +53,8 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
     for (label, std, res) in CASES {
         for est in ESTIMATORS {
             let mut c = base.clone();
-            c.noise.position_std = [std; 6];
-            c.noise.encoder_resolution = [res; 6];
+            c.noise.position_std = JointVector::repeat(1, std);
+            c.noise.encoder_resolution = JointVector::repeat(1, res);
             c.controller.estimator = est;
             variants.push((format!("{label}-{}", estimator_name(est)), c));
         }
@@ -124,11 +126,23 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                     style: CurveStyle::Line,
                 })
                 .collect(),
+            ..Panel::default()
         });
     }
     panels.push(Panel {
-        title: "tracking per sensor case (0 exact … 5 noise and quantisation; see table)".into(),
-        x_label: "sensor case".into(),
+        title: "tracking per sensor case (σ: noise, res.: quantisation)".into(),
+        x_label: "sensor".into(),
+        x_scale: Scale::Categories(
+            CASES
+                .iter()
+                .map(|(_, std, res)| match (*std > 0.0, *res > 0.0) {
+                    (false, false) => "exact".to_string(),
+                    (true, false) => format!("σ = {std:e} rad"),
+                    (false, true) => format!("res. {res:e} rad"),
+                    (true, true) => format!("σ = {std:e}, res. {res:e} rad"),
+                })
+                .collect(),
+        ),
         y_label: "RMS e over all joints [mrad]".into(),
         curves: ESTIMATORS
             .iter()
@@ -147,6 +161,7 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
                 style: CurveStyle::Markers,
             })
             .collect(),
+        ..Panel::default()
     });
     Ok(StudyResult {
         question: "How much do measurement noise and encoder quantisation cost in tracking and in torque chatter, with the Kalman filter of the paper against raw measurements (finite-difference velocity)?".to_string(),
@@ -155,7 +170,6 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
             name: "noise".into(),
             panels,
             panel_height: 300,
-            svg: false,
         }],
         runs,
     })
