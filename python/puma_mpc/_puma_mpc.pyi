@@ -214,7 +214,8 @@ class QpSolver:
     def solve(self, q: ArrayLike, b: ArrayLike, *, warm_start: bool = True) -> Tuple[Floats, QpInfo]:
         """Solves for ``q`` (n,) and ``b`` (rows,; +inf for no bound),
         starting from the last optimal solve's active set. Releases the GIL
-        for problems of n·(n + rows) ≥ 4096 entries."""
+        for problems of n·(n + rows) ≥ 2**20 entries (smaller ones solve in
+        microseconds, about what releasing it costs)."""
     def reset(self) -> None:
         """The next solve starts cold."""
     @property

@@ -175,12 +175,24 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
         Finite::OrPlusInf => v.is_nan() || v == f64::NEG_INFINITY,
         Finite::OrMinusInf => v.is_nan() || v == f64::INFINITY,
     };
-    // The common case first, branch-free over the whole array (it
-    // vectorises; the QP's right-hand sides have thousands of rows).
+    // The common case first, branch-free in eight lanes of 1.0 (kept) or
+    // 0.0 (a refused value seen), which vectorises: the QP's right-hand
+    // sides have thousands of rows, and a fold of booleans compiles to a
+    // branch per value.
+    fn all_of(data: &[f64], ok: impl Fn(f64) -> bool) -> bool {
+        let mut lanes = [1.0f64; 8];
+        let mut blocks = data.chunks_exact(8);
+        for block in &mut blocks {
+            for (lane, &v) in lanes.iter_mut().zip(block) {
+                *lane *= if ok(v) { 1.0 } else { 0.0 };
+            }
+        }
+        lanes.iter().all(|&l| l == 1.0) && blocks.remainder().iter().all(|&v| ok(v))
+    }
     let ok = match finite {
-        Finite::All => data.iter().fold(true, |a, v| a & v.is_finite()),
-        Finite::OrPlusInf => data.iter().fold(true, |a, &v| a & (v > f64::NEG_INFINITY)),
-        Finite::OrMinusInf => data.iter().fold(true, |a, &v| a & (v < f64::INFINITY)),
+        Finite::All => all_of(data, |v| v.abs() < f64::INFINITY),
+        Finite::OrPlusInf => all_of(data, |v| v > f64::NEG_INFINITY),
+        Finite::OrMinusInf => all_of(data, |v| v < f64::INFINITY),
     };
     if ok {
         return Ok(());
@@ -217,20 +229,32 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
 /// `name`) into `out`: the per-sample path (`Controller.step`), which reads
 /// a float64 array without borrow bookkeeping or allocation.
 pub fn read_vector(obj: &Bound<'_, PyAny>, name: &str, out: &mut [f64]) -> PyResult<()> {
-    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
-        if a.ndim() == 1 && a.len() == out.len() && a.is_c_contiguous() {
-            // SAFETY: the interpreter is attached (no Python code runs
-            // meanwhile) and nothing in this crate holds a mutable view of
-            // the array; the values are copied out at once.
-            if let Ok(s) = unsafe { a.as_slice() } {
-                out.copy_from_slice(s);
-                return check_finite(out, &[out.len()], name, Finite::All);
-            }
-        }
+    // SAFETY: the values are copied out at once, with the interpreter
+    // attached.
+    if let Some(s) = unsafe { contiguous_vector(obj, out.len()) } {
+        out.copy_from_slice(s);
+        return check_finite(out, &[out.len()], name, Finite::All);
     }
     let f = floats(obj, name, Finite::All)?;
     out.copy_from_slice(vector(&f, name, out.len())?);
     Ok(())
+}
+
+/// `obj`'s values in place when it is a 1-D C-contiguous float64 array of
+/// `n` values, without rust-numpy's borrow bookkeeping (which costs more
+/// than reading a QP's right-hand side); `None` otherwise.
+///
+/// # Safety
+/// The slice may be used only while the interpreter stays attached and no
+/// Python code runs (nothing can then write to or free the array): the
+/// caller must not detach, or call into Python, while holding it.
+pub unsafe fn contiguous_vector<'a>(obj: &'a Bound<'_, PyAny>, n: usize) -> Option<&'a [f64]> {
+    let a = obj.cast::<PyArrayDyn<f64>>().ok()?;
+    if a.ndim() != 1 || a.len() != n || !a.is_c_contiguous() {
+        return None;
+    }
+    // SAFETY: as the caller promises (see above).
+    unsafe { a.as_slice() }.ok()
 }
 
 /// Rows of n values: shape (n,) is one row (`batched` false), (k, n) is k.

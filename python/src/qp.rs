@@ -7,18 +7,22 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use puma_mpc::qp::{
-    ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpError, QpSolver as _, QpStatus,
-    RowGroup,
+    ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpError, QpInfo as SolveInfo,
+    QpSolver as _, QpStatus, RowGroup,
 };
 
 use crate::convert::{
-    array1, faer_matrix, floats, index_array, matrix, shape_text, value_error, vector, Finite,
-    FloatArray,
+    array1, check_finite, contiguous_vector, faer_matrix, floats, index_array, matrix, shape_text,
+    value_error, vector, Finite, FloatArray,
 };
 
 /// Problems from whose size (n·(n + rows) entries) a solve releases the
-/// interpreter.
-const DETACH_SIZE: usize = 4096;
+/// interpreter. The paper's MPC QP (48 variables, 1956 rows: 96 000
+/// entries) solves warm in about 10 µs, a few times what releasing and
+/// re-acquiring the interpreter and borrowing its arrays cost
+/// (examples/python/benchmark.py); from a million entries a solve takes a
+/// hundred microseconds or more, worth another thread's while.
+const DETACH_SIZE: usize = 1 << 20;
 
 fn qp_error(e: QpError) -> PyErr {
     value_error(e.to_string())
@@ -161,6 +165,28 @@ pub struct QpSolver {
     warm: bool,
 }
 
+impl QpSolver {
+    /// One solve on checked slices, run through `call` (which may release
+    /// the interpreter around it).
+    fn solve_slices(
+        &mut self,
+        q: &[f64],
+        b: &[f64],
+        warm_start: bool,
+        call: impl FnOnce(&mut (dyn FnMut() -> SolveInfo + Send)) -> SolveInfo,
+    ) -> SolveInfo {
+        // A warm start re-solves on the last active set, which needs its
+        // rows' right-hand sides finite.
+        let warm =
+            warm_start && self.warm && self.solver.active_rows().iter().all(|&r| b[r].is_finite());
+        let solver = &mut self.solver;
+        let theta = &mut self.theta;
+        let info = call(&mut || solver.solve(q, &DenseRhs(b), warm, theta));
+        self.warm = info.status == QpStatus::Optimal;
+        info
+    }
+}
+
 #[pymethods]
 impl QpSolver {
     /// Sets the solver up for `P` (n×n, symmetric positive definite) and
@@ -227,23 +253,34 @@ impl QpSolver {
         b: &Bound<'py, PyAny>,
         warm_start: bool,
     ) -> PyResult<(Bound<'py, PyAny>, QpInfo)> {
-        let qa = floats(q, "q", Finite::All)?;
-        let q = vector(&qa, "q", self.n_var)?;
-        let ba = floats(b, "b", Finite::OrPlusInf)?;
-        let b = vector(&ba, "b", self.n_rows)?;
-        // A warm start re-solves on the last active set, which needs its
-        // rows' right-hand sides finite.
-        let warm =
-            warm_start && self.warm && self.solver.active_rows().iter().all(|&r| b[r].is_finite());
-        let solver = &mut self.solver;
-        let theta = &mut self.theta;
-        let mut run = || solver.solve(q, &DenseRhs(b), warm, theta);
-        let info = if self.n_var * (self.n_var + self.n_rows) >= DETACH_SIZE {
-            py.detach(run)
-        } else {
-            run()
+        let detach = self.n_var * (self.n_var + self.n_rows) >= DETACH_SIZE;
+        // In place without rust-numpy's borrow registry when the arrays are
+        // already C-contiguous float64 vectors: the interpreter stays
+        // attached and the solve runs no Python code.
+        // SAFETY: not detached below while the slices are held (`!detach`).
+        let in_place = (!detach)
+            .then(|| unsafe {
+                contiguous_vector(q, self.n_var).zip(contiguous_vector(b, self.n_rows))
+            })
+            .flatten();
+        let info = match in_place {
+            Some((q, b)) => {
+                check_finite(q, &[q.len()], "q", Finite::All)?;
+                check_finite(b, &[b.len()], "b", Finite::OrPlusInf)?;
+                self.solve_slices(q, b, warm_start, |run| run())
+            }
+            None => {
+                let qa = floats(q, "q", Finite::All)?;
+                let q = vector(&qa, "q", self.n_var)?;
+                let ba = floats(b, "b", Finite::OrPlusInf)?;
+                let b = vector(&ba, "b", self.n_rows)?;
+                if detach {
+                    self.solve_slices(q, b, warm_start, |run| py.detach(run))
+                } else {
+                    self.solve_slices(q, b, warm_start, |run| run())
+                }
+            }
         };
-        self.warm = info.status == QpStatus::Optimal;
         Ok((
             array1(py, &self.theta),
             QpInfo {

@@ -23,7 +23,8 @@ use std::sync::OnceLock;
 use nalgebra::Vector3;
 use plotters::prelude::*;
 
-use super::{padded_range, register_bundled_font, PlotError, FONT, PALETTE};
+use super::style::PALETTE;
+use super::{padded_range, register_bundled_font, PlotError, FONT};
 use crate::io::{read_numeric_table, TableSpec};
 use crate::robot::chain::KinematicChain;
 use crate::robot::Arm;
@@ -940,8 +941,15 @@ fn palette() -> &'static (Vec<[u8; 3]>, Vec<u8>) {
             [228, 228, 228],
             [200, 200, 200],
         ];
+        // The joint colours of every figure (`style::PALETTE`), each with
+        // its half-way blend into the background: the anti-aliased edges
+        // of the error curves and the joints' names in the chart.
         for c in PALETTE {
-            p.push([c.0, c.1, c.2]);
+            let c = [c.0, c.1, c.2];
+            p.push(c);
+            p.push(std::array::from_fn(|m| {
+                ((u16::from(c[m]) + u16::from(BACKGROUND[m])) / 2) as u8
+            }));
         }
         for l in 1..=TRAIL_LEVELS {
             p.push(trail_colour(l));

@@ -21,24 +21,6 @@ pub(crate) const FONT: &str = "sans-serif";
 
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
-/// The joint colours of the animation (`animate.rs`, whose fixed GIF
-/// palette is built around them): the earlier tab10 set. Every other
-/// figure uses [`style::PALETTE`]; moving the animation to it needs its GIF
-/// palette to cover the new colours' anti-aliased blends.
-pub(crate) const PALETTE: [plotters::style::RGBColor; 8] = {
-    use plotters::style::RGBColor;
-    [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(127, 127, 127),
-    ]
-};
-
 /// The (min, max) of the finite values with a 5 % margin, never empty: an
 /// axis range.
 pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {

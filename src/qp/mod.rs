@@ -102,6 +102,15 @@ pub trait ConstraintRhs {
         }
     }
 
+    /// Writes ω of rows `first + stride·k` into `out[k]`: what the solver
+    /// calls for a group of evenly spaced rows (a block's rows of one
+    /// joint).
+    fn values_strided(&self, first: usize, stride: usize, out: &mut [f64]) {
+        for (k, w) in out.iter_mut().enumerate() {
+            *w = self.value(first + stride * k);
+        }
+    }
+
     /// The row r of group `group` with the largest violation `Ω_r θ − ω_r`, and
     /// that value, found exactly (the same row a full scan would find, up to
     /// rounding and ties). `None` means this right-hand side has no faster
@@ -138,6 +147,17 @@ impl ConstraintRhs for DenseRhs<'_> {
     fn values(&self, rows: &[usize], out: &mut [f64]) {
         for (w, &r) in out.iter_mut().zip(rows) {
             *w = self.0[r];
+        }
+    }
+
+    fn values_strided(&self, first: usize, stride: usize, out: &mut [f64]) {
+        if stride == 1 {
+            out.copy_from_slice(&self.0[first..first + out.len()]);
+        } else if let Some(last) = out.len().checked_sub(1) {
+            let rows = &self.0[first..=first + stride * last];
+            for (w, &v) in out.iter_mut().zip(rows.iter().step_by(stride)) {
+                *w = v;
+            }
         }
     }
 }

@@ -12,6 +12,7 @@
 //! Nothing is refactored: J and R depend only on the active set, so a warm
 //! start reuses them as the previous sample left them.
 
+use crate::qp::row_search::TailNodes;
 use crate::qp::{ConstraintRhs, QpStatus};
 
 use super::dense::{self, at, column_pair, dot, Givens};
@@ -26,6 +27,141 @@ const SMALL_GROUP: usize = 16;
 struct LocalGroup {
     start: usize,
     end: usize,
+    /// `(first, stride)` when the group's global rows are `first + stride·k`
+    /// in order (a block's rows of one joint): ω is then read without the
+    /// index list ([`ConstraintRhs::values_strided`]).
+    global_stride: Option<(usize, usize)>,
+    /// The group's rows from some position on as a quadratic polynomial of
+    /// the position, when they are one.
+    tail: Option<QuadraticTail>,
+}
+
+/// Rows `first..end` of a group (local indices) whose values `Ω_t x` are,
+/// for every x, a quadratic polynomial in the position t: a predictive
+/// controller's output rows once its moves stop (see
+/// [`crate::qp::row_search`]). A scan of such a group with a plain ω
+/// evaluates the polynomial (three dot products, then one multiply-add per
+/// row) instead of one dot product per row.
+///
+/// The polynomial is used only to choose a row. The row chosen is evaluated
+/// exactly, and a group whose polynomial estimate comes within
+/// `deviation · ‖x‖∞` of a decision is scanned exactly, so which rows are
+/// violated beyond the tolerance is decided on the rows themselves, never
+/// on the polynomial.
+#[derive(Clone, Debug)]
+struct QuadraticTail {
+    /// First local row of the tail; the tail ends with its group.
+    first: usize,
+    /// The three rows (3 × n, row-major) whose products with x are the
+    /// Newton coefficients `(f(a), d1, d2)` of `t ↦ Ω_t x`.
+    coefficients: Vec<f64>,
+    /// `t − a` and `(t − a)(t − b)` at each position t of the tail, so
+    /// that `f(t) = f(a) + d1·linear[t] + d2·quadratic[t]` is two
+    /// multiply-adds a row.
+    linear: Vec<f64>,
+    quadratic: Vec<f64>,
+    /// A bound on `|Ω_t x − f(t)| / ‖x‖∞` over the tail: the largest
+    /// `‖Ω_t − Q_t‖₁` of the rows against their polynomial (as evaluated in
+    /// floating point), with an allowance for the rounding of both
+    /// evaluations.
+    deviation: f64,
+}
+
+/// Groups shorter than this get no quadratic tail: a direct scan of them
+/// is as cheap.
+const MIN_TAIL_GROUP: usize = 2 * SMALL_GROUP;
+
+/// Relative size of the third differences below which rows are taken as
+/// quadratic in their position. This only chooses where a tail starts; its
+/// measured `deviation` is what keeps decisions exact.
+const TAIL_DETECTION_TOL: f64 = 1e-9;
+
+/// Largest accepted `deviation` relative to the rows' size: a tail that
+/// fits worse is not worth its fallback scans.
+const TAIL_MAX_DEVIATION: f64 = 1e-10;
+
+impl QuadraticTail {
+    /// The longest quadratic tail of the group whose rows (row-major, n
+    /// wide) are `rows`, with local rows starting at `start`; `None` when it
+    /// would be shorter than [`SMALL_GROUP`] rows or fits badly.
+    fn detect(rows: &[f64], n: usize, start: usize) -> Option<QuadraticTail> {
+        let len = rows.len() / n.max(1);
+        if n == 0 || len < MIN_TAIL_GROUP {
+            return None;
+        }
+        let at = |t: usize, k: usize| rows[t * n + k];
+        let scale: Vec<f64> = (0..n)
+            .map(|k| (0..len).map(|t| at(t, k).abs()).fold(0.0, f64::max))
+            .collect();
+        // The tail starts after the last window of four rows whose third
+        // difference does not vanish.
+        let mut tail_start = 0;
+        for t in (0..len - 3).rev() {
+            let bent = (0..n).any(|k| {
+                let d3 = at(t + 3, k) - 3.0 * at(t + 2, k) + 3.0 * at(t + 1, k) - at(t, k);
+                d3.is_nan() || d3.abs() > TAIL_DETECTION_TOL * scale[k]
+            });
+            if bent {
+                tail_start = t + 1;
+                break;
+            }
+        }
+        if len - tail_start < SMALL_GROUP {
+            return None;
+        }
+        let nodes = TailNodes::of_tail(0, len - tail_start)?;
+        let row = |p: usize| &rows[(tail_start + p) * n..(tail_start + p + 1) * n];
+        let mut coefficients = vec![0.0; 3 * n];
+        for k in 0..n {
+            let (fa, d1, d2) = nodes.newton(row(nodes.a)[k], row(nodes.b)[k], row(nodes.c)[k]);
+            coefficients[k] = fa;
+            coefficients[n + k] = d1;
+            coefficients[2 * n + k] = d2;
+        }
+        let positions = 0..len - tail_start;
+        let tail = QuadraticTail {
+            first: start + tail_start,
+            coefficients,
+            linear: positions.clone().map(|t| (t - nodes.a) as f64).collect(),
+            quadratic: positions
+                .map(|t| (t - nodes.a) as f64 * (t as f64 - nodes.b as f64))
+                .collect(),
+            deviation: 0.0,
+        };
+        let mut worst: f64 = 0.0;
+        let mut size: f64 = 0.0;
+        for p in 0..len - tail_start {
+            let r = row(p);
+            let mut off = 0.0;
+            let mut norm = 0.0;
+            for (k, &v) in r.iter().enumerate() {
+                let c = &tail.coefficients;
+                let fitted = tail.evaluate(p, c[k], c[n + k], c[2 * n + k]);
+                off += (v - fitted).abs();
+                norm += v.abs();
+            }
+            worst = worst.max(off);
+            size = size.max(norm);
+        }
+        if worst.is_nan() || worst > TAIL_MAX_DEVIATION * size {
+            return None;
+        }
+        // Rounding: a dot product of n terms and the Newton evaluation
+        // (whose coefficients, multiplied by positions up to the tail's
+        // length squared, stay of the rows' size) each err by a few n·ε of
+        // ‖Ω_t‖₁ ‖x‖∞; 1e-12 covers both for n up to thousands.
+        Some(QuadraticTail {
+            deviation: worst + 1e-12 * size,
+            ..tail
+        })
+    }
+
+    /// `f(p)` at position p of the tail from the Newton coefficients, as
+    /// the scan evaluates it.
+    #[inline(always)]
+    fn evaluate(&self, p: usize, fa: f64, d1: f64, d2: f64) -> f64 {
+        fa + d1 * self.linear[p] + d2 * self.quadratic[p]
+    }
 }
 
 /// The constant data of one part.
@@ -132,9 +268,27 @@ impl Part {
         let group_global = groups.iter().map(|(g, _)| *g).collect();
         let groups = groups
             .into_iter()
-            .map(|(_, range)| LocalGroup {
-                start: range.start,
-                end: range.end,
+            .map(|(_, range)| {
+                let global = &row_global[range.clone()];
+                let global_stride = match global {
+                    [] => None,
+                    [first] => Some((*first, 1)),
+                    [first, second, ..] => second
+                        .checked_sub(*first)
+                        .filter(|&d| d > 0)
+                        .filter(|&d| global.iter().enumerate().all(|(k, &r)| r == first + d * k))
+                        .map(|d| (*first, d)),
+                };
+                LocalGroup {
+                    start: range.start,
+                    end: range.end,
+                    global_stride,
+                    tail: QuadraticTail::detect(
+                        &rows[range.start * n..range.end * n],
+                        n,
+                        range.start,
+                    ),
+                }
             })
             .collect();
         Some(Part {
@@ -182,6 +336,11 @@ impl Part {
         self.data.row_global.len()
     }
 
+    /// Number of row groups with a quadratic tail.
+    pub fn n_quadratic_tails(&self) -> usize {
+        self.data.groups.iter().filter(|g| g.tail.is_some()).count()
+    }
+
     /// Global variable indices.
     pub fn vars(&self) -> &[usize] {
         &self.data.vars
@@ -195,6 +354,16 @@ impl Part {
     pub fn overwrite_row(&mut self, local: usize, value: impl Fn(usize) -> f64) {
         let n = self.n;
         let n_rows = self.data.row_global.len();
+        // The polynomial was fitted to the old rows.
+        for group in &mut self.data.groups {
+            if group
+                .tail
+                .as_ref()
+                .is_some_and(|t| local >= t.first && local < group.end)
+            {
+                group.tail = None;
+            }
+        }
         for (c, &v) in self.data.vars.iter().enumerate() {
             let x = value(v);
             self.data.rows[local * n + c] = x;
@@ -509,11 +678,18 @@ impl Workspace {
                 }
             }
             if !self.omega_cached[g] {
-                rhs.values(
-                    &data.row_global[group.start..group.end],
-                    &mut self.omega[group.start..group.end],
-                );
+                let omega = &mut self.omega[group.start..group.end];
+                match group.global_stride {
+                    Some((first, stride)) => rhs.values_strided(first, stride, omega),
+                    None => rhs.values(&data.row_global[group.start..group.end], omega),
+                }
                 self.omega_cached[g] = true;
+            }
+            if let Some(tail) = group.tail.as_ref().filter(|_| self.found[g].is_none()) {
+                match self.scan_with_tail(data, group, tail, &mut best, &mut best_violation) {
+                    Ok(()) => continue,
+                    Err(nan) => return Some(nan),
+                }
             }
             let range = group.start..group.end;
             if range.len() < SMALL_GROUP {
@@ -567,6 +743,113 @@ impl Workspace {
             }
         }
         best
+    }
+
+    /// The scan of `group` (ω cached) through its quadratic `tail`: rows
+    /// before the tail by their dot products, the tail's by its polynomial,
+    /// the row it names checked exactly, and the whole tail scanned exactly
+    /// when the polynomial cannot decide. Updates `best` as the scan in
+    /// [`Workspace::most_violated`] does; `Err` is a row with a NaN
+    /// violation.
+    fn scan_with_tail(
+        &mut self,
+        data: &PartData,
+        group: &LocalGroup,
+        tail: &QuadraticTail,
+        best: &mut Option<Candidate>,
+        best_violation: &mut f64,
+    ) -> Result<(), Candidate> {
+        let n = data.vars.len();
+        let rows = tail.first..group.end;
+        // Branch-free over the tail so that it vectorises: the estimated
+        // violations (−∞ for active rows), their largest value by lanes, and
+        // whether any is NaN.
+        {
+            let c = &tail.coefficients;
+            let (fa, d1, d2) = (
+                dot(&c[..n], &self.x),
+                dot(&c[n..2 * n], &self.x),
+                dot(&c[2 * n..], &self.x),
+            );
+            let v = &mut self.violation[rows.clone()];
+            let inputs = self.omega[rows.clone()]
+                .iter()
+                .zip(&self.is_active[rows.clone()])
+                .zip(tail.linear.iter().zip(&tail.quadratic));
+            for (vi, ((&w, &active), (&s, &q))) in v.iter_mut().zip(inputs) {
+                let e = fa + d1 * s + d2 * q - w;
+                *vi = if active { f64::NEG_INFINITY } else { e };
+            }
+        }
+        let v = &self.violation[rows.clone()];
+        let mut lanes = [f64::NEG_INFINITY; 4];
+        let mut nan = [false; 4];
+        let mut blocks = v.chunks_exact(4);
+        for block in &mut blocks {
+            for k in 0..4 {
+                lanes[k] = if block[k] > lanes[k] {
+                    block[k]
+                } else {
+                    lanes[k]
+                };
+                nan[k] |= block[k].is_nan();
+            }
+        }
+        let mut top = lanes.iter().fold(f64::NEG_INFINITY, |m, &l| m.max(l));
+        let mut any_nan = nan.iter().any(|&b| b);
+        for &e in blocks.remainder() {
+            top = top.max(e);
+            any_nan |= e.is_nan();
+        }
+        let exact = |r: usize, best: &mut Option<Candidate>, best_violation: &mut f64| {
+            let v = dot(data.row(n, r), &self.x) - self.omega[r];
+            let cand = Candidate {
+                row: r,
+                omega: self.omega[r],
+            };
+            if v > *best_violation {
+                *best_violation = v;
+                *best = Some(cand);
+            } else if v.is_nan() {
+                return Err(cand);
+            }
+            Ok(())
+        };
+        for r in group.start..tail.first {
+            if !self.is_active[r] {
+                exact(r, best, best_violation)?;
+            }
+        }
+        if any_nan {
+            let p = v.iter().position(|e| e.is_nan()).unwrap_or(0);
+            return Err(Candidate {
+                row: tail.first + p,
+                omega: self.omega[tail.first + p],
+            });
+        }
+        let x_max = self.x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let margin = tail.deviation * x_max;
+        if top + margin <= *best_violation {
+            // No row of the tail can beat the best so far, nor the tolerance
+            // (a NaN margin falls through to the exact scan).
+            return Ok(());
+        }
+        let top_row = tail.first + v.iter().position(|&e| e == top).unwrap_or(0);
+        let before = *best_violation;
+        exact(top_row, best, best_violation)?;
+        if *best_violation > before {
+            // The named row beats the best so far (any other row of the
+            // tail is within 2·margin of it): a violated row to add.
+            return Ok(());
+        }
+        // The polynomial said a row might beat the best so far and the row
+        // it named does not: decide on the rows themselves.
+        for r in rows {
+            if !self.is_active[r] {
+                exact(r, best, best_violation)?;
+            }
+        }
+        Ok(())
     }
 
     /// `r = R⁻¹ d₁` on the leading active square.
@@ -643,5 +926,142 @@ impl Workspace {
             let (left, right) = column_pair(&mut self.j, n, c);
             g.rotate(left, right);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::qp::DenseRhs;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// One part of `n` variables with identity Hessian and one group of
+    /// `rows` (row-major, n wide), global rows `0..len`.
+    fn part(n: usize, rows: Vec<f64>) -> Part {
+        let len = rows.len() / n;
+        let mut hessian = vec![0.0; n * n];
+        for i in 0..n {
+            hessian[at(n, i, i)] = 1.0;
+        }
+        Part::new(
+            (0..n).collect(),
+            hessian,
+            rows,
+            (0..len).collect(),
+            vec![(0, 0..len)],
+        )
+        .unwrap()
+    }
+
+    /// Rows of a double integrator's predicted output over `len` steps, as a
+    /// function of `m` moves (held from step i on) and a slack: piecewise
+    /// quadratic in t while the moves act, quadratic after the last one.
+    fn integrator_rows(len: usize, m: usize, noise: f64, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        let n = m + 1;
+        let mut rows = vec![0.0; len * n];
+        for t in 0..len {
+            for i in 0..m {
+                let s = (t + 1).saturating_sub(i) as f64;
+                rows[t * n + i] = 0.5 * 1e-4 * s * s * (1.0 + noise * rng.gen_range(-1.0..1.0));
+            }
+            rows[t * n + m] = -1.0;
+        }
+        rows
+    }
+
+    /// The inactive row with the largest exact violation above `tol`, by a
+    /// plain scan.
+    fn scanned(p: &Part, omega: &[f64], tol: f64) -> (Option<usize>, f64) {
+        let n = p.n;
+        let mut best = (None, tol);
+        for (r, w) in omega.iter().enumerate() {
+            let v = dot(p.data.row(n, r), &p.ws.x) - w;
+            if v > best.1 && !p.ws.is_active[r] {
+                best = (Some(r), v);
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn a_quadratic_tail_is_found_where_the_moves_stop_and_not_in_noisy_rows() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let p = part(7, integrator_rows(150, 6, 0.0, &mut rng));
+        let tail = p.data.groups[0].tail.as_ref().expect("a tail");
+        // Rows t ≥ 5 hold all six moves, so the third differences vanish
+        // from the window starting at t = 5 on... the exact start depends
+        // on (t + 1 − i)², which is quadratic once t + 1 ≥ m − 1.
+        assert!(tail.first <= 6, "tail from {}", tail.first);
+        assert!(tail.deviation < 1e-11, "deviation {}", tail.deviation);
+        assert_eq!(p.n_quadratic_tails(), 1);
+        // Relative noise of 1e-6 on every coefficient: no quadratic tail.
+        let noisy = part(7, integrator_rows(150, 6, 1e-6, &mut rng));
+        assert_eq!(noisy.n_quadratic_tails(), 0);
+        // Short groups are scanned directly.
+        let short = part(7, integrator_rows(MIN_TAIL_GROUP - 1, 6, 0.0, &mut rng));
+        assert_eq!(short.n_quadratic_tails(), 0);
+    }
+
+    #[test]
+    fn the_tail_scan_decides_as_the_exact_scan() {
+        // Random points and right-hand sides, many rows placed within 1e-10
+        // of the tolerance (where the polynomial cannot decide alone) and
+        // some rows active: the tail's choice must be a row the exact scan
+        // calls violated, within 2·margin of the exact scan's best, and
+        // none exactly when the exact scan finds none.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let tol = 1e-9;
+        let (len, m) = (150, 6);
+        // Rows off their quadratic by up to 1e-12 relative (accepted as a
+        // tail, deviation ~1e-11), so that the polynomial's estimates and
+        // the rows' values disagree by ~1e-10 at |x| ~ 50.
+        let mut p = part(m + 1, integrator_rows(len, m, 1e-12, &mut rng));
+        let deviation = p.data.groups[0].tail.as_ref().unwrap().deviation;
+        let row_global: Vec<u32> = (0..len as u32).collect();
+        let mut found_some = 0;
+        for case in 0..3000 {
+            for x in p.ws.x.iter_mut() {
+                *x = rng.gen_range(-50.0..50.0);
+            }
+            let n = p.n;
+            let exact: Vec<f64> = (0..len).map(|r| dot(p.data.row(n, r), &p.ws.x)).collect();
+            // Every other case without clearly violated rows, so that the
+            // decision is left to the rows near the tolerance.
+            let modes = if case % 2 == 0 { 0..4 } else { 2..4 };
+            let omega: Vec<f64> = exact
+                .iter()
+                .map(|&v| match rng.gen_range(modes.clone()) {
+                    // Within the polynomial's error of the tolerance.
+                    2 => v - tol + rng.gen_range(-1e-10..1e-10),
+                    0 => v - tol * rng.gen_range(0.0..2.0),
+                    _ => v + rng.gen_range(0.0..1.0),
+                })
+                .collect();
+            for r in 0..len {
+                p.ws.is_active[r] = rng.gen_range(0..10) == 0;
+            }
+            p.ws.omega_cached.fill(false);
+            let (want, want_v) = scanned(&p, &omega, tol);
+            let theta = p.ws.x.clone();
+            let ws = &mut p.ws;
+            let got = ws.most_violated(&p.data, &DenseRhs(&omega), &theta, &row_global, tol);
+            let x_max = theta.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            match (got, want) {
+                (None, None) => {}
+                (Some(c), Some(_)) => {
+                    found_some += 1;
+                    let v = exact[c.row] - omega[c.row];
+                    assert!(v > tol && !p.ws.is_active[c.row], "case {case}");
+                    assert!(
+                        v >= want_v - 2.0 * deviation * x_max,
+                        "case {case}: {v} vs {want_v}"
+                    );
+                    assert_eq!(c.omega, omega[c.row]);
+                }
+                (got, want) => panic!("case {case}: tail scan {got:?}, exact scan {want:?}"),
+            }
+        }
+        assert!(found_some > 1000, "{found_some}");
     }
 }

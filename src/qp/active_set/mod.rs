@@ -187,6 +187,15 @@ impl ActiveSetSolver {
     pub fn part_rows(&self, i: usize) -> usize {
         self.parts[i].n_rows()
     }
+
+    /// How many row groups have a quadratic tail: rows that, from some
+    /// position on, are a quadratic polynomial of their position (a
+    /// predictive controller's output rows once its moves stop). Without a
+    /// structured search from the right-hand side, such a group is scanned
+    /// by evaluating the polynomial, its decisions checked on the rows.
+    pub fn n_quadratic_tails(&self) -> usize {
+        self.parts.iter().map(|p| p.n_quadratic_tails()).sum()
+    }
 }
 
 fn validate_data(data: &QpData) -> Result<(), QpError> {
