@@ -203,6 +203,17 @@ fn the_gif_decodes_to_the_requested_size_frame_count_and_the_rendered_frames() {
     }
     // The arm moves: the frames differ.
     assert_ne!(frames[0], frames[frames.len() - 1]);
+    // The error curves and the joints' names are in the joint colours of
+    // every other figure (`plot::style::PALETTE`), exactly.
+    let last = &frames[frames.len() - 1];
+    for (j, c) in puma_mpc::plot::style::PALETTE[..6].iter().enumerate() {
+        let found = last.chunks_exact(3).any(|p| p == [c.0, c.1, c.2]);
+        assert!(
+            found,
+            "joint {} colour {c:?} not in the decoded frame",
+            j + 1
+        );
+    }
 }
 
 /// Checks that the joint markers drawn at `q` lie at the projected joint
