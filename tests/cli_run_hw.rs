@@ -8,44 +8,16 @@
 //! configuration, same plant) when neither side missed a deadline — the
 //! idle-machine claim — and otherwise only to staying on track, with a note.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 use serde_json::Value;
 
+mod served;
+use served::Served;
+
 const EXE: &str = env!("CARGO_BIN_EXE_puma-mpc");
-
-struct Proc(Option<Child>);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Some(c) = &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-impl Proc {
-    fn pid(&self) -> i32 {
-        self.0.as_ref().unwrap().id() as i32
-    }
-    /// Waits for the process; its exit code and the last line of stdout as JSON.
-    fn finish(mut self) -> (i32, Value) {
-        let out = self.0.take().unwrap().wait_with_output().unwrap();
-        let text = String::from_utf8(out.stdout).unwrap();
-        let line = text
-            .lines()
-            .last()
-            .unwrap_or_else(|| panic!("no JSON line: {text:?}"));
-        (
-            out.status.code().unwrap_or(-1),
-            serde_json::from_str(line).unwrap(),
-        )
-    }
-}
 
 /// Best effort: SCHED_FIFO for a child (as `--rt` does for run-hw); a
 /// machine that does not permit it runs the test on the normal scheduler.
@@ -55,27 +27,13 @@ fn raise_priority(pid: i32) {
     unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO, &p) };
 }
 
-/// serve-sim on a free port: the process and its address.
-fn serve(extra: &[&str]) -> (Proc, String) {
-    let mut child = Command::new(EXE)
-        .args(["serve-sim", "--bind", "127.0.0.1:0", "--max-seconds", "40"])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    err.read_line(&mut line).unwrap();
-    std::thread::spawn(move || for _ in err.lines() {});
-    let addr = line
-        .split("listening on ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .unwrap_or_else(|| panic!("no address in {line:?}"))
-        .to_string();
-    raise_priority(child.id() as i32);
-    (Proc(Some(child)), addr)
+/// serve-sim on a free port, at real-time priority where permitted: the
+/// process and its address.
+fn serve(extra: &[&str]) -> (Served, String) {
+    let served = Served::start("40", extra);
+    raise_priority(served.pid());
+    let addr = served.addr.clone();
+    (served, addr)
 }
 
 /// A configuration: a shipped tuning plus test-friendly safety settings

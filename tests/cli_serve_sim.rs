@@ -3,60 +3,22 @@
 //! SIGTERM, the log, and the flag errors. Every process is bounded by
 //! `--max-seconds` and killed on drop.
 
-use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use puma_mpc::hw::protocol::{Command as Cmd, Version, FLAG_ENABLE};
 use puma_mpc::hw::*;
 use puma_mpc::robot::{puma560, JointVector};
 
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod served;
+use served::Served;
 
 /// Starts serve-sim on a free port; returns the process and its address.
-fn serve(extra: &[&str]) -> (Proc, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
-        .args(["serve-sim", "--bind", "127.0.0.1:0", "--max-seconds", "20"])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    err.read_line(&mut line).unwrap();
-    // Keep draining stderr so that the process never writes into a closed pipe.
-    std::thread::spawn(move || for _ in err.lines() {});
-    let addr = line
-        .split("listening on ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .unwrap_or_else(|| panic!("no address in {line:?}"))
-        .to_string();
-    (Proc(child), addr)
-}
-
-fn finish(p: Proc) -> (i32, serde_json::Value) {
-    let mut p = p;
-    let out = std::mem::replace(&mut p.0, Command::new("true").spawn().unwrap());
-    let out = out.wait_with_output().unwrap();
-    let text = String::from_utf8(out.stdout).unwrap();
-    let line = text
-        .lines()
-        .last()
-        .unwrap_or_else(|| panic!("no JSON line: {text:?}"));
-    (
-        out.status.code().unwrap_or(-1),
-        serde_json::from_str(line).unwrap(),
-    )
+fn serve(extra: &[&str]) -> (Served, String) {
+    let served = Served::start("20", extra);
+    let addr = served.addr.clone();
+    (served, addr)
 }
 
 /// Gravity compensation with a little damping: the arm stays where it is.
@@ -95,7 +57,7 @@ fn a_session_with_the_process_balances_its_books() {
         .stop(Duration::from_secs(1))
         .unwrap()
         .expect("STOPPED State");
-    let (code, j) = finish(p);
+    let (code, j) = p.finish();
     assert_eq!(code, 0);
     assert_eq!(j["end"], "stop");
     let l = link.counters();
@@ -124,7 +86,7 @@ fn sigterm_ends_the_session_with_a_last_stopped_state_and_exit_143() {
     let (p, addr) = serve(&["--encoder-only"]);
     let mut link = UdpRobot::open(&format!("udp://{addr}"), 6, Version::V1).unwrap();
     let mut s = link.connect(Duration::from_secs(5)).unwrap();
-    let pid = p.0.id() as i32;
+    let pid = p.pid();
     let mut last = None;
     for k in 0..500 {
         if k == 30 {
@@ -148,7 +110,7 @@ fn sigterm_ends_the_session_with_a_last_stopped_state_and_exit_143() {
     }
     let last = last.expect("a STOPPED State after SIGTERM");
     assert!(last.qd.iter().all(|v| v.is_nan()), "encoder-only: qd NaN");
-    let (code, j) = finish(p);
+    let (code, j) = p.finish();
     assert_eq!(code, 143);
     assert_eq!(j["end"], "signal");
     assert_eq!(j["signal"], 15);

@@ -12,9 +12,8 @@
 //!   refuses a hello for another number of joints;
 //! - the one-line errors of an n-joint run that does not fit its arm.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 
 use puma_mpc::control::discretise::tracking_error_model;
 use puma_mpc::control::{AugmentedModel, CondensedPrediction};
@@ -23,6 +22,9 @@ use puma_mpc::hw::protocol::{Command as Cmd, DecodeError, State, Version, MAX_CO
 use puma_mpc::hw::session::{RobotSession, SessionSettings};
 use puma_mpc::robot::JointVector;
 use serde_json::Value;
+
+mod served;
+use served::Served;
 
 const EXE: &str = env!("CARGO_BIN_EXE_puma-mpc");
 
@@ -147,17 +149,6 @@ fn the_panda_tracks_its_reference_and_its_config_reproduces_the_run() {
     assert_eq!(rms(&json(&again.join("summary.json"))), e);
 }
 
-struct Proc(Option<Child>);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Some(c) = &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 /// `run-hw` against `serve-sim` simulating the Panda, over UDP: the hello
 /// and the States are version 2 (seven joints), and the loop tracks as in
 /// `simulate` (the same bound; the exact numbers depend on which commands
@@ -165,35 +156,17 @@ impl Drop for Proc {
 #[test]
 fn run_hw_drives_a_served_panda_over_protocol_v2() {
     let q0 = "0,-0.785,0,-2.356,0,1.571,0.785";
-    let mut child = Command::new(EXE)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args([
-            "serve-sim",
-            "--bind",
-            "127.0.0.1:0",
-            "--max-seconds",
-            "60",
+    let served = Served::start(
+        "60",
+        &[
             "--robot",
             "data/robots/panda.urdf",
             "--tip",
             "panda_hand",
             &format!("--q0={q0}"),
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut err = BufReader::new(child.stderr.take().unwrap());
-    let mut line = String::new();
-    err.read_line(&mut line).unwrap();
-    std::thread::spawn(move || for _ in err.lines() {});
-    let addr = line
-        .split("listening on ")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .unwrap_or_else(|| panic!("no address in {line:?}"))
-        .to_string();
-    let mut served = Proc(Some(child));
+        ],
+    );
+    let addr = served.addr.clone();
 
     let dir = tempfile::tempdir().unwrap();
     // A busy machine must not look like a silent robot or a slow controller.
@@ -220,12 +193,7 @@ fn run_hw_drives_a_served_panda_over_protocol_v2() {
     for (j, v) in e.iter().enumerate() {
         assert!(*v > 1e-5 && *v <= 5e-3, "joint {}: rms {v} rad", j + 1);
     }
-    let robot = {
-        let c = served.0.take().unwrap();
-        let out = c.wait_with_output().unwrap();
-        let text = String::from_utf8(out.stdout).unwrap();
-        serde_json::from_str::<Value>(text.lines().last().unwrap()).unwrap()
-    };
+    let (_, robot) = served.finish();
     assert_eq!(robot["malformed"], 0, "{robot}");
     assert!(robot["commands_on_time"].as_u64().unwrap() > 300, "{robot}");
 }
