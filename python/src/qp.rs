@@ -18,10 +18,10 @@ use crate::convert::{
 
 /// Problems from whose size (n·(n + rows) entries) a solve releases the
 /// interpreter. The paper's MPC QP (48 variables, 1956 rows: 96 000
-/// entries) solves warm in about 10 µs, a few times what releasing and
-/// re-acquiring the interpreter and borrowing its arrays cost
-/// (examples/python/benchmark.py); from a million entries a solve takes a
-/// hundred microseconds or more, worth another thread's while.
+/// entries) solves warm in about 10 µs (examples/python/benchmark.py): too
+/// short for another thread to use, and a released call must borrow its
+/// arrays through rust-numpy's registry instead of reading them in place.
+/// From a million entries a solve takes a hundred microseconds or more.
 const DETACH_SIZE: usize = 1 << 20;
 
 fn qp_error(e: QpError) -> PyErr {

@@ -40,7 +40,7 @@ struct LocalGroup {
 /// for every x, a quadratic polynomial in the position t: a predictive
 /// controller's output rows once its moves stop (see
 /// [`crate::qp::row_search`]). A scan of such a group with a plain ω
-/// evaluates the polynomial (three dot products, then one multiply-add per
+/// evaluates the polynomial (three dot products, then two multiply-adds a
 /// row) instead of one dot product per row.
 ///
 /// The polynomial is used only to choose a row. The row chosen is evaluated
