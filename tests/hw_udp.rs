@@ -343,8 +343,9 @@ fn a_controller_that_goes_quiet_trips_the_watchdog() {
         .unwrap();
     // Ten answers, the last to State s10, then 5 missed periods: State
     // s10 + 6 carries the trip (s10 = 10 unless a busy controller skipped
-    // superseded States). Were some of the ten answers late, it tripped
-    // earlier.
+    // superseded States). Were some of the ten answers late, it tripped no
+    // later: earlier if the late ones were the last, at s10 + 6 if the last
+    // was on time.
     let trip_seq = r.states[first_trip].seq;
     let s10 = r.states[9].seq;
     if r.robot.counters.commands_on_time == 10 {
@@ -359,7 +360,7 @@ fn a_controller_that_goes_quiet_trips_the_watchdog() {
             assert_eq!(trip_seq, s10 + 6);
         }
     } else {
-        assert!(trip_seq < s10 + 6 && trip_seq > 1, "{trip_seq}");
+        assert!(trip_seq <= s10 + 6 && trip_seq > 1, "{trip_seq} {s10}");
     }
     assert!(r.states[first_trip..]
         .iter()
