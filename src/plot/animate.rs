@@ -23,7 +23,7 @@ use std::sync::OnceLock;
 use nalgebra::Vector3;
 use plotters::prelude::*;
 
-use super::style::PALETTE;
+use super::style::{nice_step, PALETTE};
 use super::{padded_range, register_bundled_font, PlotError, FONT};
 use crate::io::{read_numeric_table, TableSpec};
 use crate::robot::chain::KinematicChain;
@@ -487,21 +487,6 @@ fn fit_points(chain: &KinematicChain, run: &RunData) -> Vec<Vector3<f64>> {
         };
     }
     all
-}
-
-/// A round grid step near `x` (1, 2 or 5 × 10^k).
-fn nice_step(x: f64) -> f64 {
-    let p = 10f64.powf(x.log10().floor());
-    let m = x / p;
-    p * if m < 1.5 {
-        1.0
-    } else if m < 3.5 {
-        2.0
-    } else if m < 7.5 {
-        5.0
-    } else {
-        10.0
-    }
 }
 
 impl Animation {
