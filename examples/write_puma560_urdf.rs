@@ -53,7 +53,7 @@ fn main() -> std::io::Result<()> {
         "# The PUMA 560 through its URDF (data/robots/puma560.urdf), with the motor\n\
          # parameters URDF cannot hold, joint side: armature G²Jm, viscous G²B and\n\
          # the Coulomb levels |G|Tc± of the built-in table. It reproduces the\n\
-         # built-in arm's dynamics (tests/urdf/puma560.rs).\n\
+         # built-in arm's dynamics (tests/robot/urdf/puma560.rs).\n\
          # Written by `cargo run --release --example write_puma560_urdf`.\n\
          #\n\
          #   puma-mpc simulate --config experiments/puma560-urdf.toml --ref data/steps.csv\n\

@@ -29,7 +29,7 @@
 //!
 //! Nothing here allocates per sample (the QP back end aside: Clarabel
 //! allocates inside its solve; the active-set solver does not; checked by
-//! `tests/control_loop_alloc.rs` with a counting allocator).
+//! `tests/alloc/control_loop_alloc.rs` with a counting allocator).
 
 use std::time::{Duration, Instant};
 

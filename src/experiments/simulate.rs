@@ -68,8 +68,8 @@ pub struct SimulateOutcome {
 
 /// The sinks of a streamed run: `trajectory.csv` row by row, the metrics,
 /// and the decimated copy for the figures.
-struct Streamed {
-    csv: TrajectoryCsv<std::fs::File>,
+struct Streamed<W: std::io::Write> {
+    csv: TrajectoryCsv<W>,
     summary: SummaryAccumulator,
     figures: DecimatedRecord,
     /// From when (s) the settled error is taken, and its running maximum
@@ -78,7 +78,7 @@ struct Streamed {
     settled: f64,
 }
 
-impl SampleSink for Streamed {
+impl<W: std::io::Write> SampleSink for Streamed<W> {
     fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
         self.csv.push(sample)?;
         self.summary.add(sample);
@@ -96,34 +96,39 @@ impl SampleSink for Streamed {
     }
 }
 
-/// A streamed run's results: every file of its run directory is written.
-struct StreamedRun {
-    figures: RunRecord,
-    samples: usize,
-    saturated_samples: usize,
-    summary: Summary,
-    settled_max_abs_error: f64,
+/// A streamed run's results.
+pub struct StreamedRun {
+    /// The bounded copy of the run the figures are drawn from.
+    pub figures: RunRecord,
+    /// Samples streamed.
+    pub samples: usize,
+    /// Samples on which the saturation clipped a torque.
+    pub saturated_samples: usize,
+    /// The run's metrics, accumulated sample by sample.
+    pub summary: Summary,
+    /// The largest |e| from `settle_from` on (NaN when no sample is that late).
+    pub settled_max_abs_error: f64,
 }
 
-/// Runs `config` on `reference` into the run directory `dir` (existing):
-/// `trajectory.csv` streamed, then `summary.json`, `config.toml` and the
-/// figures; `target` names the directory in errors.
-fn stream_run(
+/// Runs `config` on `reference` with every sample streamed as a
+/// `trajectory.csv` row into `csv`, the metrics accumulated and the
+/// figures' bounded copy kept, exactly as `simulate` does, but without a
+/// run directory: what `simulate`'s memory is made of, whatever `csv` is
+/// (`tests/cli/long_runs.rs` measures it into `std::io::sink()`).
+pub fn stream_run_into<W: std::io::Write>(
     config: &EffectiveConfig,
     reference: &Reference,
-    dir: &Path,
-    target: &Path,
+    csv: W,
     settle_from: f64,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<StreamedRun, SimulateError> {
+) -> Result<(StreamedRun, W), SimulateError> {
     let output = |e: &dyn std::fmt::Display| SimulateError::Output {
-        path: target.display().to_string(),
+        path: "trajectory.csv".to_string(),
         reason: e.to_string(),
     };
     let c = config.config();
-    let file = std::fs::File::create(dir.join("trajectory.csv")).map_err(|e| output(&e))?;
     let mut sinks = Streamed {
-        csv: TrajectoryCsv::new(file, c.constraints.u_min.len()).map_err(|e| output(&e))?,
+        csv: TrajectoryCsv::new(csv, c.constraints.u_min.len()).map_err(|e| output(&e))?,
         summary: SummaryAccumulator::new(
             c.run.h,
             record_bounds(c),
@@ -144,19 +149,41 @@ fn stream_run(
         settled,
         ..
     } = sinks;
-    csv.finish().map_err(|e| output(&e))?;
-    let saturated_samples = summary.saturated_samples();
-    let summary = summary.summary();
-    write_summary_files(dir, &summary, config).map_err(|e| output(&e))?;
-    let figures = figures.finish(end.diverged_at);
-    write_run_plots(dir, &figures)?;
-    Ok(StreamedRun {
-        figures,
+    let csv = csv.finish().map_err(|e| output(&e))?;
+    let run = StreamedRun {
+        figures: figures.finish(end.diverged_at),
         samples: end.samples,
-        saturated_samples,
-        summary,
+        saturated_samples: summary.saturated_samples(),
+        summary: summary.summary(),
         settled_max_abs_error: settled,
-    })
+    };
+    Ok((run, csv))
+}
+
+/// Runs `config` on `reference` into the run directory `dir` (existing):
+/// `trajectory.csv` streamed, then `summary.json`, `config.toml` and the
+/// figures; `target` names the directory in errors.
+fn stream_run(
+    config: &EffectiveConfig,
+    reference: &Reference,
+    dir: &Path,
+    target: &Path,
+    settle_from: f64,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<StreamedRun, SimulateError> {
+    let output = |e: &dyn std::fmt::Display| SimulateError::Output {
+        path: target.display().to_string(),
+        reason: e.to_string(),
+    };
+    let file = std::fs::File::create(dir.join("trajectory.csv")).map_err(|e| output(&e))?;
+    let (run, _) =
+        stream_run_into(config, reference, file, settle_from, progress).map_err(|e| match e {
+            SimulateError::Output { reason, .. } => output(&reason),
+            other => other,
+        })?;
+    write_summary_files(dir, &run.summary, config).map_err(|e| output(&e))?;
+    write_run_plots(dir, &run.figures)?;
+    Ok(run)
 }
 
 /// Every `step`-th sample of `record` and its last, at most about `cap`.

@@ -1,6 +1,6 @@
 //! A closed-loop QP sequence of the predictive controller on the linear
 //! error model, where output constraints become active: shared by
-//! tests/qp_closed_loop.rs and benches/qp.rs (included by path).
+//! tests/qp/qp_closed_loop.rs and benches/qp.rs (included by path).
 //!
 //! Plant: per joint the exact sampled double integrator of the tracking
 //! error, `ë = u + w`, with `w` a disturbance the controller does not know:

@@ -66,7 +66,7 @@ def test_reference_qps_equal_the_reference_solutions(common, grouped, warm):
         assert np.abs(x - np.array(sol["theta"])).max() < 1e-8, k
         # The reference's rows with a multiplier above 1e-5 of the largest
         # are our active set (the rest are interior-point artefacts with
-        # slack 1e-7, tests/qp_active_set.rs).
+        # slack 1e-7, tests/qp/qp_active_set.rs).
         lam = np.array(sol["lambda_Omega"])
         strong = [r for r in sol["active_rows"] if lam[r] > 1e-5 * max(1.0, np.abs(lam).max())]
         assert info.active.tolist() == strong, k

@@ -3,7 +3,7 @@ tests/fixtures/dynamics (Robotics Toolbox 1.5.0, cross-checked with
 Pinocchio 4.1.0; provenance in its README) and against the CLI's
 ``dynamics`` subcommand.
 
-Tolerance 1e-9, as the issue asks and as tests/dynamics_reference.rs
+Tolerance 1e-9, as the issue asks and as tests/robot/dynamics_reference.rs
 uses: the references have 17 significant digits and agree with Pinocchio
 to 1e-13, so anything beyond round-off is a modelling error. Torques and
 inertias are compared with |x − ref| ≤ 1e-9·max(1, |ref|) (they range over

@@ -2,8 +2,6 @@
 //! allocator (per thread) watches the loop's thread between the first and
 //! the last controller step, over both robot implementations.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::net::UdpSocket;
 use std::time::Duration;
 
@@ -12,29 +10,6 @@ use puma_mpc::hw::safety::*;
 use puma_mpc::hw::serve_sim::{serve_sim, FaultSettings, ServeSimSettings};
 use puma_mpc::hw::*;
 use puma_mpc::robot::JointVector;
-
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
 
 /// Runs a session with a ready controller and nothing to prepare.
 fn run<C: PeriodController>(
@@ -46,7 +21,7 @@ fn run<C: PeriodController>(
 }
 
 fn allocs() -> u64 {
-    ALLOCS.with(|c| c.get())
+    crate::allocations() as u64
 }
 
 /// Records the allocation count at its first step and at each step up to

@@ -23,7 +23,7 @@ use puma_mpc::hw::session::{RobotSession, SessionSettings};
 use puma_mpc::robot::JointVector;
 use serde_json::Value;
 
-mod served;
+use crate::served;
 use served::Served;
 
 const EXE: &str = env!("CARGO_BIN_EXE_puma-mpc");

@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn fixture(name: &str) -> Vec<u8> {
-    let text = include_str!("fixtures/protocol/messages.txt");
+    let text = include_str!("../fixtures/protocol/messages.txt");
     let line = text
         .lines()
         .find(|l| l.split(' ').next() == Some(name))

@@ -69,7 +69,7 @@ fn without_active_bounds_the_loop_is_the_linear_gain_and_settles_as_its_poles_pr
     // loop is linear. Measured-state estimation;
     // the unconstrained solver, with its point checked feasible (hence the
     // QP's solution) at every step — Clarabel returns the same point on the
-    // reference QPs without active rows (tests/mpc_reference_qp.rs).
+    // reference QPs without active rows (tests/control/mpc_reference_qp.rs).
     let spec = ConstraintSpec {
         u_min: JointVector::repeat(6, -1e3),
         u_max: JointVector::repeat(6, 1e3),

@@ -1,48 +1,13 @@
 //! `ActiveSetSolver::solve` allocates nothing after set-up: counted by a
 //! global allocator that tallies allocations made on the current thread.
 
-#[path = "common/closed_loop.rs"]
-mod closed_loop;
-mod common;
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
+use crate::{allocations, closed_loop, common};
 use common::*;
 use puma_mpc::control::{MpcController, ReferencePreview};
 use puma_mpc::qp::{ActiveSetSettings, ActiveSetSolver, DenseRhs, QpData, QpSolver, QpStatus};
 use puma_mpc::robot::JointVector;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: CountingAllocator = CountingAllocator;
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|a| a.get())
-}
 
 #[test]
 fn solves_after_set_up_do_not_allocate() {

@@ -3,50 +3,11 @@
 //! (With the allocation-free unconstrained solver; Clarabel allocates inside
 //! its own solve and is the reference, not the real-time path.)
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use puma_mpc::control::{MpcController, MpcSettings, ReferencePreview, StateEstimation};
 use puma_mpc::qp::{ConstraintRhs, QpSolver, UnconstrainedSolver};
 use puma_mpc::robot::JointVector;
 
-struct Counting;
-
-thread_local! {
-    static ON: Cell<bool> = const { Cell::new(false) };
-    static COUNT: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ON.with(|c| c.get()) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ON.with(|c| c.get()) {
-            COUNT.with(|c| c.set(c.get() + 1));
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations_in(f: impl FnOnce()) -> usize {
-    COUNT.with(|c| c.set(0));
-    ON.with(|c| c.set(true));
-    f();
-    ON.with(|c| c.set(false));
-    COUNT.with(|c| c.get())
-}
+use crate::allocations_in;
 
 #[test]
 fn controller_steps_and_rhs_formation_do_not_allocate() {

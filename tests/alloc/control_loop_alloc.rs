@@ -4,9 +4,6 @@
 //! and the MPC with the active-set solver (Clarabel allocates inside its
 //! solve by design and is excluded).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use puma_mpc::config::{Config, OuterKind};
 use puma_mpc::control::control_loop::ControlInput;
 use puma_mpc::qp::SolverKind;
@@ -15,38 +12,7 @@ use puma_mpc::robot::JointVector;
 use puma_mpc::sim::closed_loop::{build_control_loop, model_arm};
 use puma_mpc::sim::plant::{JointSensor, Plant};
 
-struct Counting;
-
-thread_local! {
-    // Per thread: the test harness runs tests (which allocate) in parallel.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    // `try_with`: the slot may be gone while a thread shuts down.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use crate::allocations;
 
 /// Allocations during `samples` closed-loop samples after `warmup` ones, and
 /// the most QP rows active at any of them.

@@ -3,7 +3,7 @@
 //! on the UR5, and the one-line errors of a bad URDF (exit 2, naming the
 //! element, nothing written).
 //!
-//! Tolerance: 1e-9·max(1, |ref|), as tests/urdf/reference.rs (the CLI
+//! Tolerance: 1e-9·max(1, |ref|), as tests/robot/urdf/reference.rs (the CLI
 //! writes 17 significant digits, so it adds no rounding of its own).
 
 use std::path::{Path, PathBuf};
@@ -237,7 +237,7 @@ fn simulate_ur5_tracks_and_records_its_urdf() {
 /// A seven-joint arm on a six-joint reference (the default
 /// `data/steps.csv`) is refused in one line naming the missing column,
 /// before anything is written (the Panda's own closed loop is in
-/// tests/n_joints.rs).
+/// tests/cli/n_joints.rs).
 #[test]
 fn a_seven_joint_arm_on_a_six_joint_reference_is_refused_in_one_line() {
     let dir = tempfile::tempdir().unwrap();

@@ -1,6 +1,7 @@
 //! Runs whose length is a user's number: `simulate` streams `trajectory.csv`
-//! and keeps its memory bounded (a 1-hour run at h = 1 ms measured by its
-//! peak RSS), refuses a run whose output would not fit on the disk before
+//! and keeps its memory bounded (the peak RSS of a 60 s and a 600 s run at
+//! h = 1 ms, streamed into nothing, differ by less than 5 MB; the 1-hour run
+//! through the binary, which writes 3.4 GB, is an ignored test), refuses a run whose output would not fit on the disk before
 //! it starts, and the streamed run writes what the in-memory engine
 //! records, bit for bit (wall-clock columns aside).
 
@@ -9,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use puma_mpc::config::{Config, EffectiveConfig, Overrides};
-use puma_mpc::experiments::simulate::{simulate, SimulateRequest};
+use puma_mpc::experiments::simulate::{simulate, stream_run_into, SimulateRequest};
 use puma_mpc::io::run_files::write_trajectory_csv;
 use puma_mpc::sim::{load_reference, run_closed_loop, summarise};
 
@@ -30,6 +31,15 @@ fn children_max_rss_kb() -> i64 {
     unsafe { u.assume_init() }.ru_maxrss
 }
 
+fn self_max_rss_kb() -> i64 {
+    let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: `u` is a writable rusage.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, u.as_mut_ptr()) };
+    assert_eq!(rc, 0);
+    // SAFETY: getrusage returned 0, so it filled `u`.
+    unsafe { u.assume_init() }.ru_maxrss
+}
+
 fn data_rows(path: &Path) -> usize {
     let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(path).unwrap());
     let mut lines = 0usize;
@@ -45,23 +55,122 @@ fn data_rows(path: &Path) -> usize {
     lines - 1
 }
 
-/// One hour of simulated time at h = 1 ms (3 600 001 samples: 1 GB of
-/// record in memory before streaming, and 4.8 GB of CSV on disk) with the
-/// PD outer loop and one RK4 step per sample, the cheapest loop there is
-/// (about 25 µs of CPU a sample here, half of it formatting the row). Its
-/// peak RSS must stay under 200 MB. Only one child is run in this test binary
-/// with a large footprint, so RUSAGE_CHILDREN's maximum is this run's.
+/// The configuration of the long runs: h = 1 ms, the PD outer loop and one
+/// RK4 step per sample, the cheapest loop there is (about 20 µs of CPU a
+/// sample here, half of it formatting the row).
+fn long_run_toml(duration: f64) -> String {
+    format!(
+        "[run]\nh = 0.001\nduration = {duration:?}\nplant_step = 0.001\n\
+         [controller]\nouter = \"pd\"\n"
+    )
+}
+
+/// Counts the bytes written to it and keeps none.
+#[derive(Default)]
+struct CountingSink(u64);
+
+impl std::io::Write for CountingSink {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0 += buf.len() as u64;
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// The environment variable that makes [`streamed_run_memory_probe`] the
+/// child of [`memory_does_not_grow_with_the_duration`], with its duration.
+const PROBE_SECONDS: &str = "PUMA_MPC_MEMORY_PROBE_SECONDS";
+
+/// One streamed run, as `simulate` streams it (every row formatted, the
+/// metrics and the figures' copy accumulated), into a sink that keeps
+/// nothing; prints its process's peak RSS. Run by itself in a child process
+/// of this test binary, so that no other test shares its address space;
+/// alone (`--ignored`) it runs 60 s.
 #[test]
-#[cfg_attr(debug_assertions, ignore = "a 1-hour simulation: release only")]
+#[ignore = "the child process of memory_does_not_grow_with_the_duration"]
+fn streamed_run_memory_probe() {
+    let seconds: f64 = std::env::var(PROBE_SECONDS)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(60.0);
+    let mut c: Config = toml::from_str(&long_run_toml(seconds)).unwrap();
+    c.reference.file = repo().join("data/steps.csv").display().to_string();
+    let reference = load_reference(&c).unwrap();
+    let effective = EffectiveConfig::new(c, reference.end_time(), "probe").unwrap();
+    let (run, sink) = stream_run_into(
+        &effective,
+        &reference,
+        CountingSink::default(),
+        f64::INFINITY,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let samples = (seconds * 1000.0).round() as usize + 1;
+    assert_eq!(run.samples, samples);
+    assert_eq!(run.figures.samples.last().unwrap().t, seconds);
+    // Every row went through the formatter: at least 20 bytes each.
+    assert!(sink.0 > 20 * samples as u64, "{} bytes", sink.0);
+    println!("peak_rss_kb={}", self_max_rss_kb());
+}
+
+/// The peak RSS of the probe run for `seconds` in a child process [kB].
+fn probe_peak_rss_kb(seconds: f64) -> i64 {
+    let o = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "long_runs::streamed_run_memory_probe",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(PROBE_SECONDS, seconds.to_string())
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let line = out
+        .lines()
+        .find_map(|l| l.split_once("peak_rss_kb=").map(|(_, v)| v))
+        .unwrap_or_else(|| panic!("no peak_rss_kb in: {out}"));
+    line.trim().parse().unwrap()
+}
+
+/// Memory bounded whatever the duration: a 600 s run at h = 1 ms (600 001
+/// samples; 180 MB of records if they were kept, 570 MB of CSV if written)
+/// peaks within 5 MB of a 60 s one, whose figures' copy is already full
+/// (32 768 samples, 10 MB), streamed through the same sinks as `simulate`'s
+/// into nothing, so the test writes no file.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "600 s at 1 kHz: release only")]
+fn memory_does_not_grow_with_the_duration() {
+    let short = probe_peak_rss_kb(60.0);
+    let long = probe_peak_rss_kb(600.0);
+    eprintln!("peak RSS: 60 s {short} kB, 600 s {long} kB");
+    assert!(
+        long - short < 5 * 1024,
+        "peak RSS grew by {} kB from 60 s to 600 s",
+        long - short
+    );
+}
+
+/// One hour of simulated time at h = 1 ms through the binary (3 600 001
+/// samples: 1 GB of record in memory before streaming, and 3.4 GB of CSV on
+/// disk). Its peak RSS must stay under 200 MB. Ignored: it writes gigabytes
+/// and takes minutes (`cargo test --release --test cli -- --ignored
+/// a_one_hour_run`); [`memory_does_not_grow_with_the_duration`] is the
+/// check CI runs.
+#[test]
+#[ignore = "writes 3.4 GB and takes about 90 s: run with --ignored"]
 fn a_one_hour_run_at_1_ms_stays_within_200_mb() {
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("hour.toml");
-    std::fs::write(
-        &config,
-        "[run]\nh = 0.001\nduration = 3600.0\nplant_step = 0.001\n\
-         [controller]\nouter = \"pd\"\n",
-    )
-    .unwrap();
+    std::fs::write(&config, long_run_toml(3600.0)).unwrap();
     let out = tmp.path().join("run");
     let started = std::time::Instant::now();
     let o = Command::new(BIN)

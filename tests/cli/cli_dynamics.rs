@@ -1,5 +1,5 @@
 //! `puma-mpc dynamics` through the binary: results against the reference
-//! fixtures (same tolerances as tests/dynamics_reference.rs), round-trip
+//! fixtures (same tolerances as tests/robot/dynamics_reference.rs), round-trip
 //! formatting, pass-through columns, and every error path a user can hit.
 
 use std::fs;

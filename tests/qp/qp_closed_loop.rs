@@ -30,8 +30,7 @@
 //! interior point's classification is a matter of threshold. Whole
 //! sequences against Clarabel are `bench-qp`'s job (too slow for CI).
 
-#[path = "common/closed_loop.rs"]
-mod closed_loop;
+use crate::closed_loop;
 
 use puma_mpc::control::{ConstraintBlock, ReferencePreview};
 use puma_mpc::qp::{

@@ -11,7 +11,7 @@ use puma_mpc::hw::protocol::{Command as Cmd, Version, FLAG_ENABLE};
 use puma_mpc::hw::*;
 use puma_mpc::robot::{puma560, JointVector};
 
-mod served;
+use crate::served;
 use served::Served;
 
 /// Starts serve-sim on a free port; returns the process and its address.

@@ -8,7 +8,7 @@
 //! (the solver's primal tolerance is 1e-9 and its steps are exact up to
 //! rounding in a factor with cond ≈ 1e2–1e4).
 
-mod common;
+use crate::common;
 
 use common::*;
 use faer::Mat;

@@ -1,27 +1,9 @@
-//! The per-sample paths of the model do not allocate (counting allocator;
-//! one test in this binary so no other thread allocates meanwhile).
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+//! The per-sample paths of the model do not allocate (counted on this thread).
 
 use nalgebra::{Vector3, Vector6};
 use puma_mpc::robot::{puma560, Arm, DynamicsOptions, JointState, JointVector, Rk4Integrator, QN};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use crate::allocations;
 
 #[test]
 fn model_evaluations_and_integration_do_not_allocate() {
@@ -38,7 +20,7 @@ fn model_evaluations_and_integration_do_not_allocate() {
         q: q.into(),
         qd: qd.into(),
     };
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let mut sink = 0.0;
     sink += arm.fkine(&q)[(0, 3)];
     sink += arm.rne(&q, &qd, &qd, &opts)[0];
@@ -47,7 +29,7 @@ fn model_evaluations_and_integration_do_not_allocate() {
     sink += arm.nonlinear_torque(&q, &qd, &opts)[2];
     sink += arm.forward_dynamics(&q, &qd, &tau, &opts)[3];
     rk4.advance(&plant, &opts, &mut state, &tau_j, &zero, 0.01);
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert!(sink.is_finite() && state.q.iter().all(|v| v.is_finite()));
     assert_eq!(after - before, 0, "allocations in the model's hot paths");
 }

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-mod served;
+use crate::served;
 use served::Served;
 
 const EXE: &str = env!("CARGO_BIN_EXE_puma-mpc");

@@ -1,0 +1,12 @@
+//! The robot link: wire protocol, deadlines, the real-time session and the UDP robot.
+//!
+//! One test binary per area, so that CI links a few binaries rather than
+//! one per file; each module is the file that used to be its own binary.
+
+mod hw_arm_plant;
+mod hw_deadline;
+mod hw_protocol;
+mod hw_realtime;
+mod hw_reference_start;
+mod hw_session;
+mod hw_udp;
