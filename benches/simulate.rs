@@ -14,8 +14,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use puma_mpc::assembly::{load_reference, run_closed_loop};
 use puma_mpc::config::{self, EffectiveConfig};
-use puma_mpc::sim::closed_loop::{load_reference, run_closed_loop};
 
 fn setup(
     file: &str,

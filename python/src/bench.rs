@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use pyo3::prelude::*;
 
+use puma_mpc::assembly::Assembly;
 use puma_mpc::qp::{DenseRhs, QpSolver as _, QpStatus};
-use puma_mpc::sim::build_control_loop;
 
 use crate::config::{config_arg, controller_config};
 use crate::convert::{
@@ -31,9 +31,11 @@ pub fn _rust_controller_loop(
     repeats: usize,
 ) -> PyResult<Vec<f64>> {
     let effective = controller_config(config_arg(config)?)?;
-    let mut control =
-        build_control_loop(effective.config()).map_err(|e| value_error(e.to_string()))?;
-    let n = puma_mpc::sim::closed_loop::configured_arm(effective.config()).dof();
+    let assembly = Assembly::of(&effective);
+    let mut control = assembly
+        .control_loop()
+        .map_err(|e| value_error(e.to_string()))?;
+    let n = assembly.arm().dof();
     let arrays = [
         floats(q, "q", Finite::All)?,
         floats(qref, "qref", Finite::All)?,

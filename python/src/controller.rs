@@ -5,9 +5,9 @@
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use puma_mpc::assembly::Assembly;
 use puma_mpc::config::{EffectiveConfig, EstimatorKind};
 use puma_mpc::control::{ControlError, ControlLoop, ControlOutput, OuterLoop};
-use puma_mpc::sim::build_control_loop;
 
 use crate::config::{config_arg, config_dict, controller_config};
 use crate::convert::{
@@ -67,8 +67,11 @@ impl Controller {
     fn new(config: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let effective = controller_config(config_arg(config)?)?;
         let c = effective.config();
-        let control = build_control_loop(c).map_err(|e| value_error(e.to_string()))?;
-        let n = puma_mpc::sim::closed_loop::configured_arm(c).dof();
+        let assembly = Assembly::of(&effective);
+        let control = assembly
+            .control_loop()
+            .map_err(|e| value_error(e.to_string()))?;
+        let n = assembly.arm().dof();
         if n > MAX_JOINTS {
             return Err(value_error(format!(
                 "the controller drives at most {MAX_JOINTS} joints, the arm has {n}"

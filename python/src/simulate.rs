@@ -8,9 +8,10 @@ use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
+use puma_mpc::assembly::ReferenceText;
 use puma_mpc::config::Overrides;
 use puma_mpc::experiments::in_memory::{
-    resolve, run_in_memory, save_run, stopped_by_hook, ReferenceText, RunInMemory,
+    resolve, run_in_memory, save_run, stopped_by_hook, RunInMemory,
 };
 use puma_mpc::experiments::simulate::SimulateError;
 use puma_mpc::reference::RefPoint;

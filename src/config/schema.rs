@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 pub use crate::control::computed_torque::FrictionVelocity;
 use crate::control::torque::{TorqueLinearisation, PUMA560_MAX_TORQUE};
 use crate::qp::SolverKind;
+pub use crate::reference::{Interpolation, ReferenceConfig};
 pub use crate::robot::JointVector;
 
 /// The solver used when none is named: the real-time dual active-set solver
@@ -155,52 +156,6 @@ impl Default for RunConfig {
             h: 0.01,
             duration: None,
             plant_step: 1e-3,
-        }
-    }
-}
-
-/// How a trajectory file is interpolated to the sample times.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Interpolation {
-    /// Cubic Hermite: q from (q, q̇) at the knots, q̇ from (q̇, q̈), q̈ linear.
-    /// Exact for cubic q(t) and consistent between q, q̇ and q̈ when the file
-    /// is. The default.
-    #[default]
-    Cubic,
-    /// Piecewise linear in each column separately.
-    Linear,
-}
-
-/// The reference file and the reference filter.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ReferenceConfig {
-    /// The reference CSV (setpoints `t,q1..q6` or trajectory
-    /// `t,q1..q6,qd1..qd6,qdd1..qdd6`), relative to the working directory.
-    /// `--ref` overrides it. Default `data/steps.csv`.
-    pub file: String,
-    /// Time constant τ (s) of the critically damped setpoint filter
-    /// 1/(τs + 1)² on each joint. Default 0.2 s: a step of Δ rad then asks for
-    /// at most Δ/τ² = 25·Δ rad/s² and Δ/(e·τ) = 1.84·Δ rad/s, which for the
-    /// steps of `data/steps.csv` (≤ 0.6 rad) keeps the computed torque under
-    /// the PUMA 560's peak joint torques (see `PUMA560_PEAK_TORQUE`; a test
-    /// checks it on the shipped file).
-    pub time_constant: f64,
-    /// Time added after the reference's last row when `run.duration` is not
-    /// given (s). Default 2 s (ten filter time constants).
-    pub settle_margin: f64,
-    /// Interpolation of trajectory files. Default `cubic`.
-    pub interpolation: Interpolation,
-}
-
-impl Default for ReferenceConfig {
-    fn default() -> Self {
-        ReferenceConfig {
-            file: "data/steps.csv".to_string(),
-            time_constant: 0.2,
-            settle_margin: 2.0,
-            interpolation: Interpolation::Cubic,
         }
     }
 }

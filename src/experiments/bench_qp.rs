@@ -50,16 +50,18 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use judge::{
-    Judgement, NoQps, PlainQps, RecordedQps, SampleQp, StepQps, OBJECTIVE_TOLERANCE, ROW_TOLERANCE,
+    Judgement, NoQps, PlainQps, SampleQp, StepQps, DEVIATION_TOLERANCE, OBJECTIVE_TOLERANCE,
+    ROW_TOLERANCE,
 };
 pub use plan::{BenchCase, BenchFlags, BenchPlan, FlagError, Horizons};
 pub use replay::{
     QpFormer, ReplayController, ReplaySettings, SolverRun, REFERENCE_SOLVER, REFERENCE_TOLERANCE,
 };
-pub use report::{BenchReport, BenchRow, CaseInfo, CSV_COLUMNS, DEVIATION_TOLERANCE};
-pub use sequence::{QpSample, QpSequence, RecordedPreview};
+pub use report::{BenchReport, BenchRow, CaseInfo, CSV_COLUMNS};
+pub use sequence::{QpSample, QpSequence, RecordedPreview, RecordedQps};
 pub use torque_replay::{record_torque_loop, replay_torque, TorqueSequence};
 
+use crate::assembly::{load_reference, mpc_settings};
 use crate::config::{self, Config, ConfigError, OuterKind, Overrides};
 use crate::control::{MpcError, MpcSettings};
 use crate::experiments::machine::MachineInfo;
@@ -70,7 +72,6 @@ use crate::plot::{
 };
 use crate::qp::SolverKind;
 use crate::reference::ReferenceError;
-use crate::sim::closed_loop::{load_reference, mpc_settings};
 use crate::sim::SimError;
 
 /// What `bench-qp` is asked to do.

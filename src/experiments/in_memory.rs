@@ -4,7 +4,7 @@
 //! with the same files `simulate` writes.
 //!
 //! Bit for bit: [`resolve`] is what [`super::simulate::effective_config`]
-//! does (it delegates here), [`run_in_memory`] feeds the same engine
+//! does (both are [`Assembly::resolve`]), [`run_in_memory`] feeds the same engine
 //! ([`run_closed_loop_into`]) into the same [`SummaryAccumulator`] that
 //! `simulate` streams into, and [`save_run`] writes `trajectory.csv`,
 //! `summary.json` and `config.toml` with the writers of
@@ -14,65 +14,31 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::config::{self, Config, EffectiveConfig, Overrides};
+use crate::assembly::{record_bounds, run_closed_loop_into, Assembly, ReferenceText};
+use crate::config::{Config, EffectiveConfig, Overrides};
 use crate::io::run_dir::RunDir;
 use crate::io::run_files::{check_free_space, write_run_files};
 use crate::plot::write_run_plots;
 use crate::reference::Reference;
 use crate::robot::JointVector;
-use crate::sim::closed_loop::{
-    configured_arm, load_reference, record_bounds, run_closed_loop_into, SimError,
-};
 use crate::sim::record::{
     DecimatedRecord, RunRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
 };
+use crate::sim::SimError;
 use crate::sim::Summary;
 
 use super::simulate::SimulateError;
 
-/// A reference given as CSV bytes rather than a file (e.g. built from an
-/// array): `label` stands for the file in errors and becomes
-/// `reference.file` of the effective configuration.
-#[derive(Clone, Copy, Debug)]
-pub struct ReferenceText<'a> {
-    /// The CSV, header first, in either form of [`crate::reference`].
-    pub csv: &'a [u8],
-    /// What errors call it.
-    pub label: &'a str,
-}
-
 /// The effective configuration and reference of `config` (read from
-/// `origin`, which errors name) with `overrides` applied: validated, the
-/// reference read (from `reference` when given, else the file the
-/// configuration names) and the duration resolved, exactly as `simulate`
-/// does.
+/// `origin`, which errors name) with `overrides` applied, exactly as
+/// `simulate` resolves them ([`Assembly::resolve`]).
 pub fn resolve(
-    mut config: Config,
+    config: Config,
     origin: String,
     overrides: &Overrides,
     reference: Option<ReferenceText<'_>>,
 ) -> Result<(EffectiveConfig, Reference), SimulateError> {
-    overrides.apply(&mut config);
-    if let Some(text) = &reference {
-        config.reference.file = text.label.to_string();
-    }
-    let origin = if *overrides == Overrides::default() {
-        origin
-    } else {
-        format!("{origin} with {}", overrides.flags())
-    };
-    config::validate(&config, &origin)?;
-    let reference = match reference {
-        None => load_reference(&config)?,
-        Some(text) => Reference::from_csv_bytes(
-            text.csv,
-            text.label,
-            &configured_arm(&config).joint_limits(),
-            &config.reference,
-        )?,
-    };
-    let effective = EffectiveConfig::new(config, reference.end_time(), &origin)?;
-    Ok((effective, reference))
+    Ok(Assembly::resolve(config, origin, overrides, reference)?)
 }
 
 /// A finished run held in memory.

@@ -23,10 +23,10 @@ use rayon::prelude::*;
 use serde::Deserialize;
 use toml::{Table, Value};
 
+use crate::assembly::run_closed_loop;
 use crate::config::{self, Config, ConfigError, EffectiveConfig};
 use crate::io::printable;
 use crate::reference::Reference;
-use crate::sim::closed_loop::run_closed_loop;
 use crate::sim::{summarise, RunRecord, SimError, Summary};
 
 /// The tables a scenario may change.

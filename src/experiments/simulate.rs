@@ -14,16 +14,17 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::config::{self, Config, ConfigError, EffectiveConfig, Overrides};
+use crate::assembly::{record_bounds, run_closed_loop_into, Assembly, AssemblyError};
+use crate::config::{ConfigError, EffectiveConfig, Overrides};
 use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
 use crate::io::run_files::{check_free_space, write_summary_files, TrajectoryCsv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, ReferenceError};
 use crate::robot::JointVector;
-use crate::sim::closed_loop::{record_bounds, run_closed_loop_into, SimError};
 use crate::sim::record::{
     DecimatedRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
 };
+use crate::sim::SimError;
 use crate::sim::{RunRecord, Summary};
 
 use rayon::prelude::*;
@@ -262,6 +263,15 @@ pub enum SimulateError {
     Space(String),
 }
 
+impl From<AssemblyError> for SimulateError {
+    fn from(e: AssemblyError) -> Self {
+        match e {
+            AssemblyError::Config(e) => SimulateError::Config(e),
+            AssemblyError::Reference(e) => SimulateError::Reference(e),
+        }
+    }
+}
+
 impl SimulateError {
     /// Whether the user can fix it (bad input, existing output): exit code 2.
     pub fn is_user_error(&self) -> bool {
@@ -284,11 +294,7 @@ pub fn effective_config(
     config_file: Option<&Path>,
     overrides: &Overrides,
 ) -> Result<(EffectiveConfig, crate::reference::Reference), SimulateError> {
-    let (config, origin) = match config_file {
-        Some(path) => (config::load(path)?, path.display().to_string()),
-        None => (Config::default(), "defaults".to_string()),
-    };
-    super::in_memory::resolve(config, origin, overrides, None)
+    Ok(Assembly::load(config_file, overrides)?)
 }
 
 /// Runs `simulate`; `progress(k, n)` is called after each sample.

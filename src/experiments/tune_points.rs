@@ -8,10 +8,10 @@ use std::path::PathBuf;
 
 use toml::Table;
 
+use crate::assembly::{load_reference, record_bounds, run_closed_loop_into};
 use crate::config::{self, ConfigError, EffectiveConfig};
 use crate::reference::Reference;
 use crate::robot::JointVector;
-use crate::sim::closed_loop::{load_reference, record_bounds, run_closed_loop_into};
 use crate::sim::record::{SampleSink, SummaryAccumulator};
 use crate::sim::SampleRecord;
 

@@ -39,7 +39,7 @@ impl ArmPlant {
     }
 
     /// Any plant of `simulate` (its friction law, delay and noise included;
-    /// see `sim::closed_loop::build_plant`).
+    /// see `assembly::Assembly::plant`).
     pub fn from_plant(plant: Plant) -> Self {
         let (lo, hi) = plant.arm().joint_limits();
         ArmPlant {

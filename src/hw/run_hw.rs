@@ -2,7 +2,7 @@
 //! `simulate`, a robot (`udp://HOST:PORT`, or `sim://` for the in-process
 //! virtual robot in lock-step), the real-time loop of [`super::realtime`]
 //! around the same [`ControlLoop`] `simulate` runs (built by the same
-//! `sim::closed_loop::build_control_loop`), and the outputs of `simulate`
+//! `assembly::Assembly::control_loop`), and the outputs of `simulate`
 //! (`trajectory.csv`, `summary.json`, `config.toml`, the plots, by the same
 //! writers) plus `timing.csv` and, in `summary.json`, `deadline` and `hw`.
 //!
@@ -35,6 +35,7 @@ use super::sim_robot::SimRobot;
 use super::sys::RtSetup;
 use super::timing::{write_timing_csv, DeadlineStats};
 use super::udp::UdpRobot;
+use crate::assembly::Assembly;
 use crate::config::{Config, EffectiveConfig, EstimatorKind, Overrides};
 use crate::control::{ControlError, ControlInput, ControlLoop};
 use crate::experiments::simulate::{effective_config, SimulateError};
@@ -43,7 +44,6 @@ use crate::io::run_files::{summary_json, write_trajectory_csv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, SampledReference};
 use crate::robot::JointVector;
-use crate::sim::closed_loop::{build_control_loop, build_plant, plant_arm, record_bounds};
 use crate::sim::plant::saturate;
 use crate::sim::record::TimeStats;
 use crate::sim::{summarise, RunRecord, SampleRecord, Summary};
@@ -139,7 +139,7 @@ pub struct RunHwOutcome {
 /// joint limits.
 pub fn safety_limits(c: &Config) -> SafetyLimits {
     let s = &c.safety;
-    let (lo, hi) = plant_arm(c).joint_limits();
+    let (lo, hi) = Assembly::of_validated(c).plant_arm().joint_limits();
     SafetyLimits {
         joint_limits: lo.iter().zip(hi.iter()).map(|(&l, &h)| (l, h)).collect(),
         joint_limit_margin: s.joint_limit_margin,
@@ -244,14 +244,14 @@ enum AnyRobot {
 
 fn open_robot(
     url: &str,
-    c: &Config,
+    assembly: &Assembly,
     reference: &Reference,
     protocol: Option<crate::hw::protocol::Version>,
 ) -> Result<AnyRobot, RunHwError> {
     if url == "sim://" || url == "sim" {
-        let plant = ArmPlant::from_plant(build_plant(c, reference.start()));
+        let plant = ArmPlant::from_plant(assembly.plant(reference.start()));
         let session = SessionSettings {
-            period: c.run.h,
+            period: assembly.config().run.h,
             watchdog_periods: 5,
             encoder_only: false,
             noise_std: 0.0,
@@ -259,7 +259,7 @@ fn open_robot(
         };
         return Ok(AnyRobot::Sim(Box::new(SimRobot::new(plant, session))));
     }
-    let n = crate::sim::closed_loop::configured_arm(c).dof();
+    let n = assembly.arm().dof();
     let version = protocol.unwrap_or(crate::hw::protocol::Version::for_joints(n));
     UdpRobot::open(url, n, version)
         .map(|r| AnyRobot::Udp(Box::new(r)))
@@ -276,15 +276,18 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
         Some(dir) => dir.clone(),
         None => default_run_dir(Path::new("runs")),
     };
-    let mut robot = open_robot(&request.robot, c, &reference, request.protocol)?;
-    let control = build_control_loop(c).map_err(SimulateError::Sim)?;
+    let assembly = Assembly::of(&config);
+    let mut robot = open_robot(&request.robot, &assembly, &reference, request.protocol)?;
+    let control = assembly
+        .control_loop()
+        .map_err(|e| SimulateError::Sim(e.into()))?;
     let dir = RunDir::create(&target, false)?;
     let mut hw = HwController {
         control,
         reference: None,
         record: RunRecord {
             h,
-            bounds: record_bounds(c),
+            bounds: assembly.record_bounds(),
             u_initial: JointVector::zeros(c.constraints.u_min.len()),
             samples: Vec::with_capacity(n),
             diverged_at: None,
@@ -311,10 +314,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
             .map_err(|e| format!("{file}: {e}"))?;
         let sampled = moved.sample(h, n);
         sampled
-            .check_limits(
-                &crate::sim::closed_loop::configured_arm(c).joint_limits(),
-                &file,
-            )
+            .check_limits(&assembly.arm().joint_limits(), &file)
             .map_err(|e| e.to_string())?;
         Ok(sampled)
     };

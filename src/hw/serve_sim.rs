@@ -44,6 +44,7 @@ use super::plant::VirtualPlant;
 use super::protocol::StateFrame;
 use super::session::{CommandOutcome, RobotCounters, RobotSession, SessionSettings};
 use super::sys;
+use crate::assembly::Assembly;
 use crate::robot::JointVector;
 
 /// The seed of the fault-injection generator.
@@ -635,7 +636,9 @@ pub fn puma_plant(
         )));
     }
     let arm = match plant {
-        Some(c) => crate::sim::closed_loop::plant_arm(c),
+        Some(c) => Assembly::new(c, "--plant")
+            .map_err(|e| ServeSimError::Setting(e.to_string()))?
+            .plant_arm(),
         None => crate::robot::Arm::puma560().with_payload(payload_kg, nalgebra::Vector3::zeros()),
     };
     let (lo, hi) = arm.joint_limits();
@@ -665,9 +668,7 @@ pub fn puma_plant(
                     .to_string(),
             ));
         }
-        return Ok(ArmPlant::from_plant(crate::sim::closed_loop::build_plant(
-            c, q0,
-        )));
+        return Ok(ArmPlant::from_plant(Assembly::of_validated(c).plant(q0)));
     }
     Ok(ArmPlant::new(arm, q0, PUMA_SUBSTEP))
 }

@@ -6,7 +6,7 @@
 //!   on, the first row (t = 0) the start pose; they pass through the
 //!   critically damped filter of [`filter`] (time constant
 //!   `reference.time_constant`, default 0.2 s; why that value is explained
-//!   on [`crate::config::ReferenceConfig::time_constant`]);
+//!   on [`ReferenceConfig::time_constant`]);
 //! - trajectory `t,q1..q6,qd1..qd6,qdd1..qdd6`: used as given, interpolated
 //!   as [`trajectory`] says (cubic Hermite by default).
 //!
@@ -20,14 +20,15 @@
 //! whole run's samples at once (for `run-hw` and `bench-qp`).
 
 pub mod filter;
+pub mod settings;
 pub mod trajectory;
 
 use std::path::Path;
 
-use crate::config::ReferenceConfig;
 use crate::io::{read_numeric_table_from, InputError, TableSpec};
 use crate::robot::JointVector;
 pub use filter::SetpointFilter;
+pub use settings::{Interpolation, ReferenceConfig};
 pub use trajectory::TrajectoryTable;
 
 /// Joint limits: (lower, upper) per joint (rad).

@@ -7,8 +7,8 @@
 //! separately. Before the first knot the first row holds; after the last the
 //! last position holds at rest.
 
+use super::settings::Interpolation;
 use super::RefPoint;
-use crate::config::Interpolation;
 use crate::robot::JointVector;
 
 /// Knots of a given trajectory.

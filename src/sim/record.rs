@@ -201,7 +201,7 @@ impl Summary {
 }
 
 /// Where the engine puts each sample of a run as it is made
-/// ([`crate::sim::closed_loop::run_closed_loop_into`]): a [`RunRecord`]
+/// ([`crate::sim::closed_loop::run_loop`]): a [`RunRecord`]
 /// keeps them all in memory, a [`SummaryAccumulator`] only the metrics,
 /// [`DecimatedRecord`] a bounded copy for figures, and `simulate` streams
 /// them to `trajectory.csv` ([`crate::io::run_files::TrajectoryCsv`]).

@@ -4,12 +4,12 @@
 //! and the MPC with the active-set solver (Clarabel allocates inside its
 //! solve by design and is excluded).
 
+use puma_mpc::assembly::Assembly;
 use puma_mpc::config::{Config, OuterKind};
 use puma_mpc::control::control_loop::ControlInput;
 use puma_mpc::qp::SolverKind;
 use puma_mpc::reference::Reference;
 use puma_mpc::robot::JointVector;
-use puma_mpc::sim::closed_loop::{build_control_loop, model_arm};
 use puma_mpc::sim::plant::{JointSensor, Plant};
 
 use crate::allocations;
@@ -29,9 +29,11 @@ fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> (usize
         0.2,
     );
     let sampled = reference.sample(c.run.h, warmup + samples);
-    let mut control = build_control_loop(&c).expect("control loop");
+    let mut control = Assembly::of_validated(&c)
+        .control_loop()
+        .expect("control loop");
     let mut plant = Plant::new(
-        model_arm(&c),
+        Assembly::of_validated(&c).model_arm(),
         puma_mpc::robot::Friction::Full,
         puma_mpc::robot::CoulombModel::DEFAULT,
         c.run.plant_step,

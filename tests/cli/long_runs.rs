@@ -9,10 +9,11 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use puma_mpc::assembly::{load_reference, run_closed_loop};
 use puma_mpc::config::{Config, EffectiveConfig, Overrides};
 use puma_mpc::experiments::simulate::{simulate, stream_run_into, SimulateRequest};
 use puma_mpc::io::run_files::write_trajectory_csv;
-use puma_mpc::sim::{load_reference, run_closed_loop, summarise};
+use puma_mpc::sim::summarise;
 
 const BIN: &str = env!("CARGO_BIN_EXE_puma-mpc");
 

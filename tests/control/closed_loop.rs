@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+use puma_mpc::assembly::{load_reference, run_closed_loop, Assembly};
 use puma_mpc::config::{
     self, Config, ConstraintHardness, EffectiveConfig, OuterKind, PUMA560_PEAK_TORQUE,
 };
@@ -14,7 +15,6 @@ use puma_mpc::control::{
 use puma_mpc::qp::{build_solver, QpSettings, QpStatus, SolverKind};
 use puma_mpc::reference::Reference;
 use puma_mpc::robot::{puma560, DynamicsOptions, JointVector};
-use puma_mpc::sim::closed_loop::{build_control_loop, load_reference, plant_arm, run_closed_loop};
 use puma_mpc::sim::plant::Plant;
 use puma_mpc::sim::{summarise, RunRecord};
 
@@ -89,9 +89,9 @@ fn soft_output_slack_appears_only_when_needed() {
     let (e, r) = effective(c.clone());
     let cfg = e.config();
     let sampled = r.sample(cfg.run.h, e.n_samples());
-    let mut control = build_control_loop(cfg).unwrap();
+    let mut control = Assembly::of_validated(cfg).control_loop().unwrap();
     let mut plant = Plant::new(
-        plant_arm(cfg),
+        Assembly::of_validated(cfg).plant_arm(),
         puma_mpc::robot::Friction::Full,
         puma_mpc::robot::CoulombModel::DEFAULT,
         cfg.run.plant_step,
@@ -265,7 +265,7 @@ fn the_default_filter_on_the_shipped_steps_stays_within_the_peak_torques() {
     // The hard constraint setting is honoured by the record bounds too.
     let mut c = Config::default();
     c.constraints.z_hardness = ConstraintHardness::Hard;
-    let b = puma_mpc::sim::closed_loop::record_bounds(&c);
+    let b = puma_mpc::assembly::record_bounds(&c);
     assert_eq!(b.z_max.as_slice(), &[0.05; 6]);
 }
 

@@ -3,11 +3,11 @@
 //! after a reset; a PD outer loop then applies exactly u = −(Kp e + Kd ė)
 //! to it (the error dynamics are ë = u).
 
+use puma_mpc::assembly::Assembly;
 use puma_mpc::config::{Config, EstimatorKind, OuterKind};
 use puma_mpc::control::ControlInput;
 use puma_mpc::reference::RefPoint;
 use puma_mpc::robot::JointVector;
-use puma_mpc::sim::closed_loop::build_control_loop;
 
 #[test]
 fn raw_measurements_give_the_backward_difference_of_the_error() {
@@ -15,7 +15,7 @@ fn raw_measurements_give_the_backward_difference_of_the_error() {
     c.controller.outer = OuterKind::Pd;
     c.controller.estimator = EstimatorKind::Raw;
     let h = c.run.h;
-    let mut control = build_control_loop(&c).unwrap();
+    let mut control = Assembly::of_validated(&c).control_loop().unwrap();
     let reference = RefPoint::at_rest(JointVector::from([0.1, 0.2, -0.3, 0.4, -0.5, 0.6]));
     let angles = [
         JointVector::from([0.0, 0.1, -0.2, 0.3, -0.4, 0.5]),

@@ -4,11 +4,11 @@
 
 use std::path::Path;
 
+use puma_mpc::assembly::{load_reference, run_closed_loop};
 use puma_mpc::config::{self, CoulombLaw, EffectiveConfig};
 use puma_mpc::experiments::scenarios::{
     run_scenarios, write_scenarios_csv, ScenarioRun, ScenarioSet, TIMING_COLUMNS,
 };
-use puma_mpc::sim::closed_loop::{load_reference, run_closed_loop};
 
 fn lab() -> ScenarioSet {
     ScenarioSet::load(Path::new("experiments/scenarios/lab.toml")).unwrap()

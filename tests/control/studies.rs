@@ -7,9 +7,9 @@
 use std::path::Path;
 
 use nalgebra::Vector6;
+use puma_mpc::assembly::Assembly;
 use puma_mpc::config::{self, OuterKind};
 use puma_mpc::experiments::study::offset_free::{steady_state_error, study};
-use puma_mpc::sim::closed_loop::plant_arm;
 
 #[test]
 fn the_mpc_removes_a_constant_disturbance_and_pd_keeps_its_closed_form_offset() {
@@ -31,7 +31,10 @@ fn the_mpc_removes_a_constant_disturbance_and_pd_keeps_its_closed_form_offset() 
     // of the Coulomb ramp at q̇ ≈ 0 is far below it; observed 2.5e-11).
     let pd = run(OuterKind::Pd);
     let last = pd.record.samples.last().unwrap();
-    let m = plant_arm(&base).inertia(&last.q, true).to_matrix6();
+    let m = Assembly::of_validated(&base)
+        .plant_arm()
+        .inertia(&last.q, true)
+        .to_matrix6();
     let tau_d: Vector6<f64> = base.disturbance.torque.to_vector6();
     let kp = base.pd.kp.to_vector6();
     let offset = (m.try_inverse().unwrap() * tau_d).component_div(&kp);

@@ -6,11 +6,11 @@
 
 use std::path::Path;
 
+use puma_mpc::assembly::{load_reference, run_closed_loop, Assembly};
 use puma_mpc::config::{self, Config, ConstraintHardness, EffectiveConfig};
 use puma_mpc::control::{ControlInput, OuterLoop};
 use puma_mpc::qp::{kkt_residuals, ClarabelSettings, ClarabelSolver, DenseRhs, QpSolver, QpStatus};
 use puma_mpc::robot::{CoulombModel, Friction, JointVector};
-use puma_mpc::sim::closed_loop::{build_control_loop, load_reference, plant_arm, run_closed_loop};
 use puma_mpc::sim::plant::Plant;
 
 fn base() -> Config {
@@ -27,9 +27,9 @@ fn warm_started_active_set_solves_every_torque_aware_qp_as_clarabel_does() {
     let eff = EffectiveConfig::new(c.clone(), reference.end_time(), "test").unwrap();
     let n = eff.n_samples();
     let sampled = reference.sample(c.run.h, n);
-    let mut control = build_control_loop(&c).unwrap();
+    let mut control = Assembly::of_validated(&c).control_loop().unwrap();
     let mut plant = Plant::new(
-        plant_arm(&c),
+        Assembly::of_validated(&c).plant_arm(),
         Friction::Full,
         CoulombModel::Ramp {
             velocity_band: c.plant.coulomb_band,

@@ -19,11 +19,11 @@ use std::path::Path;
 
 use serde_json::json;
 
-use super::judge::RecordedQps;
 use super::plan::BenchCase;
 use super::replay::{QpFormer, SolverRun};
 use super::report::micros;
 use super::sequence::QpSequence;
+use super::sequence::RecordedQps;
 use super::torque_replay::{self, TorqueSequence};
 use crate::control::{
     ConstraintBlock, MpcConstraints, MpcTuning, OuterLoop, TorqueBlock, TorqueConstraints,

@@ -24,15 +24,21 @@
 //! its QPs are its own, recorded as it ran ([`RecordedQps`]), and the
 //! reference's θ is evaluated on them too.
 
-use std::ops::Range;
-
-use faer::{Mat, MatRef};
+use faer::MatRef;
 use serde::Serialize;
 
 use super::replay::{max_deviation, QpFormer, SolverRun};
-use super::report::DEVIATION_TOLERANCE;
-use super::sequence::QpSequence;
+use super::sequence::{QpSequence, RecordedQps};
 use crate::qp::QpStatus;
+
+/// A solver whose θ is within this of the reference's on every step is
+/// correct without further checks; a step further off is judged on its QP
+/// by objective and feasibility (this module), and the solver is wrong
+/// only if a judged step fails one of them. The solvers stop at 1e-9
+/// (primal feasibility, duality gap); 1e-6 in θ leaves room for the
+/// conditioning of P (cond ≈ 2e7 at p = 1500), beyond which the distance
+/// alone cannot tell a wrong point from an inexact reference.
+pub const DEVIATION_TOLERANCE: f64 = 1e-6;
 
 /// How much worse than the reference's a judged point's objective may be,
 /// relative to the scale of the objective's terms (module doc). The
@@ -151,88 +157,6 @@ impl StepQps for PlainQps<'_> {
     }
 }
 
-/// QPs recorded step by step: P constant, Ω constant except for a range of
-/// rows given per step (the torque rows of a torque-aware controller), q
-/// and ω per step, and what they were formed from.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RecordedQps {
-    /// P.
-    pub hessian: Mat<f64>,
-    /// Ω; its [`Self::dynamic_rows`] hold the last step asked of
-    /// [`StepQps::qp`] (after recording: the first step's).
-    pub constraints: Mat<f64>,
-    /// The rows of Ω given per step (empty: Ω is constant).
-    pub dynamic_rows: Range<usize>,
-    /// Those rows per step (steps × rows × n_var, row-major).
-    pub rows: Vec<f64>,
-    /// q per step (steps × n_var).
-    pub q: Vec<f64>,
-    /// ω per step (steps × n_rows).
-    pub omega: Vec<f64>,
-    /// The controller's state estimate x̂(k|k) per step (steps × 18).
-    pub x: Vec<f64>,
-    /// u(k−1) per step (steps × 6).
-    pub u_prev: Vec<f64>,
-}
-
-impl RecordedQps {
-    /// An empty record for a QP with P `hessian` and Ω `constraints`, whose
-    /// rows `dynamic_rows` change per step.
-    pub fn new(hessian: Mat<f64>, constraints: Mat<f64>, dynamic_rows: Range<usize>) -> Self {
-        RecordedQps {
-            hessian,
-            constraints,
-            dynamic_rows,
-            rows: Vec::new(),
-            q: Vec::new(),
-            omega: Vec::new(),
-            x: Vec::new(),
-            u_prev: Vec::new(),
-        }
-    }
-
-    /// Variables.
-    pub fn n_var(&self) -> usize {
-        self.hessian.nrows()
-    }
-
-    /// Rows of Ω.
-    pub fn n_rows(&self) -> usize {
-        self.constraints.nrows()
-    }
-
-    /// Steps recorded.
-    pub fn steps(&self) -> usize {
-        self.q.len() / self.n_var().max(1)
-    }
-
-    /// Appends a step: its dynamic rows (`dynamic_rows.len() × n_var`), q,
-    /// ω, x̂ and u(k−1).
-    pub fn push(&mut self, rows: MatRef<'_, f64>, q: &[f64], omega: &[f64], x: &[f64], u: &[f64]) {
-        for r in 0..rows.nrows() {
-            for c in 0..rows.ncols() {
-                self.rows.push(rows[(r, c)]);
-            }
-        }
-        self.q.extend_from_slice(q);
-        self.omega.extend_from_slice(omega);
-        self.x.extend_from_slice(x);
-        self.u_prev.extend_from_slice(u);
-    }
-
-    /// Writes step `k` (< [`Self::steps`])'s dynamic rows into
-    /// [`Self::constraints`].
-    pub fn load_rows(&mut self, k: usize) {
-        let (n, d) = (self.n_var(), self.dynamic_rows.len());
-        let block = &self.rows[k * d * n..(k + 1) * d * n];
-        for (i, r) in self.dynamic_rows.clone().enumerate() {
-            for c in 0..n {
-                self.constraints[(r, c)] = block[i * n + c];
-            }
-        }
-    }
-}
-
 impl StepQps for RecordedQps {
     fn qp(&mut self, k: usize) -> Option<SampleQp<'_>> {
         if k >= self.steps() {
@@ -347,6 +271,7 @@ pub fn judge(run: &SolverRun, reference: &SolverRun, qps: &mut dyn StepQps) -> J
 mod tests {
     use super::*;
     use crate::qp::SolverKind;
+    use faer::Mat;
     use std::time::Duration;
 
     fn run(theta: Vec<f64>) -> SolverRun {

@@ -9,7 +9,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::judge::RecordedQps;
+use super::sequence::RecordedQps;
 use super::sequence::{QpSample, QpSequence};
 use crate::control::discretise::tracking_error_model;
 use crate::control::{

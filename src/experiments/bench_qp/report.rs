@@ -5,7 +5,9 @@ use std::io::Write;
 
 use serde::Serialize;
 
-use super::judge::{judge, Judgement, StepQps, OBJECTIVE_TOLERANCE, ROW_TOLERANCE};
+use super::judge::{
+    judge, Judgement, StepQps, DEVIATION_TOLERANCE, OBJECTIVE_TOLERANCE, ROW_TOLERANCE,
+};
 use super::plan::BenchCase;
 use super::replay::{deviation_from_reference, SolverRun};
 use crate::experiments::machine::MachineInfo;
@@ -40,15 +42,6 @@ pub const CSV_COLUMNS: [&str; 20] = [
     "objective_excess",
     "row_violation",
 ];
-
-/// A solver whose θ is within this of the reference's on every step is
-/// correct without further checks; a step further off is judged on its QP
-/// by objective and feasibility ([`super::judge`]), and the solver is wrong
-/// only if a judged step fails one of them. The solvers stop at 1e-9
-/// (primal feasibility, duality gap); 1e-6 in θ leaves room for the
-/// conditioning of P (cond ≈ 2e7 at p = 1500), beyond which the distance
-/// alone cannot tell a wrong point from an inexact reference.
-pub const DEVIATION_TOLERANCE: f64 = 1e-6;
 
 /// One row of the results.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -476,7 +469,7 @@ pub fn table(rows: &[BenchRow]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::super::judge::RecordedQps;
+    use super::super::sequence::RecordedQps;
     use super::*;
     use crate::qp::SolverKind;
     use faer::Mat;

@@ -2,13 +2,17 @@
 //! state estimate x̂(k|k), u(k−1) and reference preview, which is all the
 //! per-sample QP data (q and ω) depends on.
 
+use std::ops::Range;
+
+use faer::{Mat, MatRef};
+
 use super::BenchError;
+use crate::assembly::{mpc_settings, run_closed_loop_with_progress};
 use crate::config::{Config, EffectiveConfig, EstimatorKind};
 use crate::control::{AugState, MpcController, MpcSettings, ReferencePreview};
 use crate::qp::QpStatus;
 use crate::reference::Reference;
 use crate::robot::JointVector;
-use crate::sim::closed_loop::{mpc_settings, run_closed_loop_with_progress};
 use crate::sim::plant::JointSensor;
 use crate::sim::RunRecord;
 
@@ -258,6 +262,88 @@ pub fn record_closed_loop(
 /// A closed loop without files for unit tests: the nominal linear
 /// tracking-error plant (ë = u, sampled exactly) from 0.3 rad of error on
 /// every joint at rest, 2 s long, window from the start.
+/// QPs recorded step by step: P constant, Ω constant except for a range of
+/// rows given per step (the torque rows of a torque-aware controller), q
+/// and ω per step, and what they were formed from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordedQps {
+    /// P.
+    pub hessian: Mat<f64>,
+    /// Ω; its [`Self::dynamic_rows`] hold the last step asked of
+    /// [`StepQps::qp`] (after recording: the first step's).
+    pub constraints: Mat<f64>,
+    /// The rows of Ω given per step (empty: Ω is constant).
+    pub dynamic_rows: Range<usize>,
+    /// Those rows per step (steps × rows × n_var, row-major).
+    pub rows: Vec<f64>,
+    /// q per step (steps × n_var).
+    pub q: Vec<f64>,
+    /// ω per step (steps × n_rows).
+    pub omega: Vec<f64>,
+    /// The controller's state estimate x̂(k|k) per step (steps × 18).
+    pub x: Vec<f64>,
+    /// u(k−1) per step (steps × 6).
+    pub u_prev: Vec<f64>,
+}
+
+impl RecordedQps {
+    /// An empty record for a QP with P `hessian` and Ω `constraints`, whose
+    /// rows `dynamic_rows` change per step.
+    pub fn new(hessian: Mat<f64>, constraints: Mat<f64>, dynamic_rows: Range<usize>) -> Self {
+        RecordedQps {
+            hessian,
+            constraints,
+            dynamic_rows,
+            rows: Vec::new(),
+            q: Vec::new(),
+            omega: Vec::new(),
+            x: Vec::new(),
+            u_prev: Vec::new(),
+        }
+    }
+
+    /// Variables.
+    pub fn n_var(&self) -> usize {
+        self.hessian.nrows()
+    }
+
+    /// Rows of Ω.
+    pub fn n_rows(&self) -> usize {
+        self.constraints.nrows()
+    }
+
+    /// Steps recorded.
+    pub fn steps(&self) -> usize {
+        self.q.len() / self.n_var().max(1)
+    }
+
+    /// Appends a step: its dynamic rows (`dynamic_rows.len() × n_var`), q,
+    /// ω, x̂ and u(k−1).
+    pub fn push(&mut self, rows: MatRef<'_, f64>, q: &[f64], omega: &[f64], x: &[f64], u: &[f64]) {
+        for r in 0..rows.nrows() {
+            for c in 0..rows.ncols() {
+                self.rows.push(rows[(r, c)]);
+            }
+        }
+        self.q.extend_from_slice(q);
+        self.omega.extend_from_slice(omega);
+        self.x.extend_from_slice(x);
+        self.u_prev.extend_from_slice(u);
+    }
+
+    /// Writes step `k` (< [`Self::steps`])'s dynamic rows into
+    /// [`Self::constraints`].
+    pub fn load_rows(&mut self, k: usize) {
+        let (n, d) = (self.n_var(), self.dynamic_rows.len());
+        let block = &self.rows[k * d * n..(k + 1) * d * n];
+        for (i, r) in self.dynamic_rows.clone().enumerate() {
+            for c in 0..n {
+                self.constraints[(r, c)] = block[i * n + c];
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 pub(crate) fn record_linear_loop(
     settings: &MpcSettings,

@@ -16,16 +16,16 @@
 
 use std::time::{Duration, Instant};
 
-use super::judge::RecordedQps;
 use super::replay::{ReplaySettings, SolverRun, REFERENCE_SOLVER};
+use super::sequence::RecordedQps;
 use super::sequence::{run_window, RecordedWindow};
 use super::BenchError;
+use crate::assembly::Assembly;
 use crate::config::Config;
 use crate::control::{ControlInput, ControlLoop, MpcController, OuterLoop, OuterLoopSettings};
 use crate::qp::{ConstraintRhs, QpStatus, SolverKind};
 use crate::reference::{RefPoint, Reference};
 use crate::robot::JointVector;
-use crate::sim::closed_loop::control_loop_settings;
 use crate::sim::plant::JointSensor;
 use crate::sim::SimError;
 
@@ -83,7 +83,7 @@ fn build_loop(
     kind: SolverKind,
     is_reference: bool,
 ) -> Result<ControlLoop, BenchError> {
-    let mut settings = control_loop_settings(config);
+    let mut settings = Assembly::of_validated(config).control_loop_settings();
     if let OuterLoopSettings::Mpc(mpc) = &mut settings.outer {
         mpc.solver = kind;
         if is_reference {

@@ -7,9 +7,9 @@ use super::{
     joints_mrad, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult, Table,
     VariantRun,
 };
+use crate::assembly::load_reference;
 use crate::config::{Config, EffectiveConfig, FrictionSetting, OuterKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Mark, Panel, Scale};
-use crate::sim::closed_loop::load_reference;
 use crate::sim::summarise;
 
 const LOOPS: [OuterKind; 4] = [

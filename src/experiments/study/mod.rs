@@ -34,13 +34,14 @@ use rayon::prelude::*;
 
 pub use table::Table;
 
+use crate::assembly::{load_reference, run_closed_loop};
 use crate::config::{self, Config, ConfigError, EffectiveConfig};
 use crate::io::run_dir::{RunDir, RunDirError};
 use crate::io::run_files::write_run_files;
 use crate::plot::study_plots::{write_panels, Panel};
 use crate::plot::PlotError;
 use crate::reference::ReferenceError;
-use crate::sim::closed_loop::{load_reference, run_closed_loop, SimError};
+use crate::sim::SimError;
 use crate::sim::{summarise, RunRecord, Summary};
 
 /// The studies, by the names users type.

@@ -9,10 +9,10 @@
 use std::path::Path;
 
 use super::{overall_max, run_variants, sig3, Figure, StudyError, StudyResult, Table, VariantRun};
+use crate::assembly::load_reference;
 use crate::config::{Config, MpcConfig, OuterKind};
 use crate::experiments::scenarios::{max_abs_error_from, ScenarioSet, SETTLE_AFTER};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel, Scale};
-use crate::sim::closed_loop::load_reference;
 
 /// The scenario set the study runs on.
 pub const LAB_SCENARIOS: &str = "experiments/scenarios/lab.toml";
