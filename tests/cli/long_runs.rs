@@ -32,13 +32,16 @@ fn children_max_rss_kb() -> i64 {
     unsafe { u.assume_init() }.ru_maxrss
 }
 
-fn self_max_rss_kb() -> i64 {
-    let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
-    // SAFETY: `u` is a writable rusage.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, u.as_mut_ptr()) };
-    assert_eq!(rc, 0);
-    // SAFETY: getrusage returned 0, so it filled `u`.
-    unsafe { u.assume_init() }.ru_maxrss
+/// This process's own peak resident set [kB]: `VmHWM` of its address space
+/// (not `getrusage`'s `ru_maxrss`, which Linux carries over an `exec` from
+/// the process that spawned it).
+fn own_peak_rss_kb() -> i64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let line = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .expect("VmHWM in /proc/self/status");
+    line.trim().trim_end_matches("kB").trim().parse().unwrap()
 }
 
 fn data_rows(path: &Path) -> usize {
@@ -112,7 +115,7 @@ fn streamed_run_memory_probe() {
     assert_eq!(run.figures.samples.last().unwrap().t, seconds);
     // Every row went through the formatter: at least 20 bytes each.
     assert!(sink.0 > 20 * samples as u64, "{} bytes", sink.0);
-    println!("peak_rss_kb={}", self_max_rss_kb());
+    println!("peak_rss_kb={}", own_peak_rss_kb());
 }
 
 /// The peak RSS of the probe run for `seconds` in a child process [kB].

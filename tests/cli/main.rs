@@ -3,17 +3,11 @@
 //! One test binary per area, so that CI links a few binaries rather than
 //! one per file; each module is the file that used to be its own binary.
 
-#[path = "../served/mod.rs"]
-mod served;
-
 mod animate;
 mod cli_bench_qp;
 mod cli_dynamics;
-mod cli_run_hw;
-mod cli_serve_sim;
 mod cli_study;
 mod cli_tune;
 mod long_runs;
-mod n_joints;
 mod shipped_data;
 mod simulate_cli;

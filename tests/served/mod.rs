@@ -1,5 +1,5 @@
 //! A `puma-mpc serve-sim` process for the tests that talk to it over UDP
-//! (`cli_run_hw`, `cli_serve_sim`, `n_joints`): started on a free loopback
+//! (`tests/loopback/`: `cli_run_hw`, `cli_serve_sim`, `n_joints`): started on a free loopback
 //! port, its address read from the first line it prints, its stderr
 //! drained so that it never writes into a full pipe, and killed on drop.
 #![allow(dead_code)]

@@ -237,7 +237,7 @@ fn simulate_ur5_tracks_and_records_its_urdf() {
 /// A seven-joint arm on a six-joint reference (the default
 /// `data/steps.csv`) is refused in one line naming the missing column,
 /// before anything is written (the Panda's own closed loop is in
-/// tests/cli/n_joints.rs).
+/// tests/loopback/n_joints.rs).
 #[test]
 fn a_seven_joint_arm_on_a_six_joint_reference_is_refused_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
