@@ -176,12 +176,7 @@ impl Overrides {
             config.controller.outer = o;
         }
         if let Some(r) = &self.robot {
-            if r != &config
-                .robot
-                .urdf
-                .clone()
-                .unwrap_or_else(|| "puma560".into())
-            {
+            if !same_arm(r, config.robot.urdf.as_deref()) {
                 // Another arm: what was said about the old one does not apply.
                 config.robot = RobotConfig::default();
                 if r != "puma560" {
@@ -192,6 +187,21 @@ impl Overrides {
         if let Some(t) = &self.tip {
             config.robot.tip = Some(t.clone());
         }
+    }
+}
+
+/// Whether `--robot ARG` names the arm `robot.urdf` already holds (`None`:
+/// the built-in PUMA 560): the same file by its canonical path (so
+/// `./data/robots/x.urdf` is `data/robots/x.urdf`), as text when either
+/// cannot be resolved.
+fn same_arm(arg: &str, urdf: Option<&str>) -> bool {
+    match (arg == "puma560", urdf) {
+        (true, None) => true,
+        (true, Some(_)) | (false, None) => false,
+        (false, Some(u)) => match (std::fs::canonicalize(arg), std::fs::canonicalize(u)) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => arg == u,
+        },
     }
 }
 
@@ -714,6 +724,43 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn robot_naming_the_same_file_otherwise_keeps_the_robot_table() {
+        // Tests run in the package root, where the shipped URDFs are.
+        let mut c = Config::default();
+        c.robot.urdf = Some("data/robots/puma560.urdf".into());
+        c.robot.armature = Some(JointValues::All(0.5));
+        for same in [
+            "./data/robots/puma560.urdf",
+            "data/robots/../robots/puma560.urdf",
+        ] {
+            let mut k = c.clone();
+            Overrides {
+                robot: Some(same.into()),
+                ..Overrides::default()
+            }
+            .apply(&mut k);
+            assert_eq!(k.robot, c.robot, "--robot {same}");
+        }
+        // Another file, or the built-in arm: the table is reset.
+        for other in ["data/robots/ur5.urdf", "puma560"] {
+            let mut k = c.clone();
+            Overrides {
+                robot: Some(other.into()),
+                ..Overrides::default()
+            }
+            .apply(&mut k);
+            assert_eq!(k.robot.armature, None, "--robot {other}");
+        }
+        let mut k = Config::default();
+        Overrides {
+            robot: Some("puma560".into()),
+            ..Overrides::default()
+        }
+        .apply(&mut k);
+        assert_eq!(k.robot, RobotConfig::default());
+    }
 
     #[test]
     fn an_empty_file_gives_the_documented_defaults() {

@@ -14,7 +14,7 @@
 
 use std::collections::{BTreeMap, HashSet};
 use std::fs::{self, File, OpenOptions};
-use std::io::{BufRead, BufReader, Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -348,12 +348,15 @@ fn fmt_f(x: f64) -> String {
     format!("{x:?}")
 }
 
+/// One row of `results.csv` for an arm of `n_joints` joints: the same
+/// columns as [`results_header`] whether the point ran or failed.
 fn result_row(
     index: usize,
     key: &str,
     values: &[Value],
     m: &Result<PointMetrics, String>,
     objective: &Objective,
+    n_joints: usize,
     n_scenarios: usize,
 ) -> Vec<String> {
     let mut row = vec![index.to_string(), key.to_string()];
@@ -379,7 +382,10 @@ fn result_row(
             }
         }
         Err(_) => {
-            row.extend(std::iter::repeat_n(String::new(), 30 + 7));
+            // The per-joint groups and the tail before `status`, empty.
+            let per_joint = Summary::default().per_joint().len() * n_joints;
+            let tail = TAIL_COLUMNS.len() - 2;
+            row.extend(std::iter::repeat_n(String::new(), per_joint + tail));
             row.push("failed".to_string());
             row.push(fmt_f(f64::INFINITY));
             row.extend(std::iter::repeat_n(fmt_f(f64::INFINITY), n_scenarios));
@@ -395,47 +401,57 @@ fn csv_line(fields: &[String]) -> Vec<u8> {
     w.into_inner().unwrap_or_default()
 }
 
-/// Reads `results.csv` (or `skipped.csv`) rows, cutting off a torn last line
-/// (one without its newline, or with the wrong number of fields) so that a
-/// resumed run appends cleanly.
+/// Reads `results.csv` (or `skipped.csv`) rows. Only a torn last line (one
+/// without its newline, or the last line with the wrong number of fields:
+/// what a kill mid-write leaves) is cut off, so that a resumed run appends
+/// cleanly; a malformed line anywhere before it, the header included, is an
+/// error naming the line, and nothing is cut: finished results are never
+/// deleted.
 fn read_rows(path: &Path, n_fields: usize) -> Result<Vec<Vec<String>>, TuneError> {
     let mut file = match OpenOptions::new().read(true).write(true).open(path) {
         Ok(f) => f,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => return Err(io_err(path)(e)),
     };
-    let mut reader = BufReader::new(&mut file);
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes).map_err(io_err(path))?;
     let mut rows = Vec::new();
-    let mut good_len = 0u64;
-    let mut line = String::new();
-    let mut first = true;
-    loop {
-        line.clear();
-        let n = reader.read_line(&mut line).map_err(io_err(path))?;
-        if n == 0 {
-            break;
-        }
-        if !line.ends_with('\n') {
-            break;
-        }
-        let mut r = csv::ReaderBuilder::new()
+    let mut good_len = 0usize;
+    let mut lines = bytes
+        .split_inclusive(|&b| b == b'\n')
+        .enumerate()
+        .peekable();
+    while let Some((i, line)) = lines.next() {
+        let last = lines.peek().is_none();
+        let whole = line.ends_with(b"\n");
+        let rec = csv::ReaderBuilder::new()
             .has_headers(false)
-            .from_reader(line.as_bytes());
-        let rec = r.records().next().and_then(Result::ok);
-        match rec {
-            Some(rec) if rec.len() == n_fields => {
-                if !first {
-                    rows.push(rec.iter().map(str::to_string).collect());
-                }
-                first = false;
-                good_len += n as u64;
+            .from_reader(line)
+            .records()
+            .next()
+            .and_then(Result::ok);
+        let fields = rec.as_ref().map_or(0, |r| r.len());
+        if whole && fields == n_fields {
+            if i > 0 {
+                let rec = rec.expect("a record of n_fields fields");
+                rows.push(rec.iter().map(str::to_string).collect());
             }
-            _ => break,
+            good_len += line.len();
+        } else if last {
+            break;
+        } else {
+            return Err(TuneError::Usage(format!(
+                "{}:{}: {} fields where the header of this grid has {n_fields}; \
+                 the file is not this grid's (another arm or axes?) or was edited; \
+                 nothing was changed",
+                path.display(),
+                i + 1,
+                fields
+            )));
         }
     }
-    drop(reader);
-    if good_len < file.metadata().map_err(io_err(path))?.len() {
-        file.set_len(good_len).map_err(io_err(path))?;
+    if good_len < bytes.len() {
+        file.set_len(good_len as u64).map_err(io_err(path))?;
     }
     Ok(rows)
 }
@@ -585,6 +601,7 @@ pub fn run_tune<E: PointEvaluator>(
     let (results_existed, skipped_existed) = (results_path.exists(), skipped_path.exists());
     let skipped_sink = Mutex::new(RowSink::open(&skipped_path, &skipped_header())?);
     let n_scenarios = grid.scenarios.as_ref().map_or(0, |s| s.scenarios.len());
+    let n_joints = grid.joints();
     let sink = Mutex::new(RowSink::open(&results_path, &header)?);
     let bar = progress_bar(report.shard_points as u64, opts.progress);
     let pool = rayon::ThreadPoolBuilder::new()
@@ -650,7 +667,15 @@ pub fn run_tune<E: PointEvaluator>(
     pool.install(|| {
         todo.par_bridge().for_each(|(index, key, values, config)| {
             let metrics = eval.evaluate(&config);
-            let row = result_row(index, &key, &values, &metrics, &grid.objective, n_scenarios);
+            let row = result_row(
+                index,
+                &key,
+                &values,
+                &metrics,
+                &grid.objective,
+                n_joints,
+                n_scenarios,
+            );
             if let Ok(mut s) = sink.lock() {
                 if let Err(e) = s.push(&row) {
                     keep_error(&results_path, e);
@@ -1045,6 +1070,63 @@ mod tests {
         fn evaluate(&self, (_, xy): &Self::Config) -> Result<PointMetrics, String> {
             Quadratic.evaluate(xy)
         }
+    }
+
+    #[test]
+    fn a_failed_row_has_the_fields_of_a_finished_one_on_any_arm() {
+        let g = grid();
+        let values = [Value::Float(1.0), Value::Float(2.0)];
+        for n in [1, 6, 7, 12] {
+            let mut ok = Quadratic.evaluate(&(1.0, 2.0)).unwrap();
+            let s = &mut ok.summary;
+            for v in [
+                &mut s.rms_error,
+                &mut s.max_abs_error,
+                &mut s.iae,
+                &mut s.max_abs_u,
+                &mut s.max_abs_tau,
+            ] {
+                *v = JointVector::repeat(n, v[0]);
+            }
+            let finished = result_row(3, "k", &values, &Ok(ok), &g.objective, n, 0);
+            let failed = result_row(3, "k", &values, &Err("nan".into()), &g.objective, n, 0);
+            assert_eq!(failed.len(), finished.len(), "{n} joints");
+            let status = failed.len() - 2;
+            assert_eq!(failed[status], "failed", "{n} joints: {failed:?}");
+        }
+        // Six joints: the header's own count.
+        let ok = Quadratic.evaluate(&(1.0, 2.0)).unwrap();
+        let row = result_row(0, "k", &values, &Ok(ok), &g.objective, 6, 0);
+        assert_eq!(row.len(), results_header(&g).len());
+    }
+
+    #[test]
+    fn only_a_torn_last_line_is_cut_and_a_bad_line_before_it_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("results.csv");
+        // A row of the wrong width in the middle (a failed point written
+        // with another arm's columns): an error naming line 3, file intact.
+        let text = "a,b,c\n1,2,3\n4,5\n6,7,8\n";
+        std::fs::write(&path, text).unwrap();
+        let e = read_rows(&path, 3).unwrap_err().to_string();
+        assert!(
+            e.contains("results.csv:3: 2 fields") && e.contains("has 3"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
+        // A header of another width, rows after it: an error, nothing cut.
+        std::fs::write(&path, "a,b\n1,2,3\n").unwrap();
+        assert!(read_rows(&path, 3).is_err());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b\n1,2,3\n");
+        // A torn last line (no newline, or cut mid-row) is cut off.
+        for torn in ["9,9", "9,9,9"] {
+            std::fs::write(&path, format!("a,b,c\n1,2,3\n{torn}")).unwrap();
+            assert_eq!(read_rows(&path, 3).unwrap(), vec![vec!["1", "2", "3"]]);
+            assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b,c\n1,2,3\n");
+        }
+        std::fs::write(&path, "a,b,c\n1,2,3\n9,9\n").unwrap();
+        assert_eq!(read_rows(&path, 3).unwrap().len(), 1);
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b,c\n1,2,3\n");
     }
 
     #[test]

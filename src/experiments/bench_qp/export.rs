@@ -4,8 +4,8 @@
 //! (n_rows × n_var), constant; per replayed sample (rows, in order)
 //! `q.npy` (steps × n_var), `omega.npy` (steps × n_rows), `theta.npy`
 //! (steps × n_var, the reference solver's solutions), the recorded
-//! `x.npy` (steps × 18, x̂(k|k) = [Δe; Δė; e]) and `u_prev.npy`
-//! (steps × 6) they were formed from, `step_us_<solver>.npy` (each solver's
+//! `x.npy` (steps × 3n for an arm of n joints, x̂(k|k) = [Δe; Δė; e]) and
+//! `u_prev.npy` (steps × n) they were formed from, `step_us_<solver>.npy` (each solver's
 //! measured step times [µs]), and `index.json` describing all of it.
 //!
 //! A torque-aware case ([`write_torque_case`]) writes the same files, the
@@ -251,22 +251,22 @@ pub fn write_case(
             "q.npy": format!("q per sample, {steps} × {n_var}"),
             "omega.npy": format!("ω per sample, {steps} × {n_rows}"),
             "theta.npy": format!("the reference solver's θ per sample, {steps} × {n_var}"),
-            "x.npy": format!("the controller's state estimate x̂(k|k) = [Δe; Δė; e] per sample, {steps} × 18"),
-            "u_prev.npy": format!("u(k−1) per sample [rad/s²], {steps} × 6"),
+            "x.npy": format!("the controller's state estimate x̂(k|k) = [Δe; Δė; e] per sample, {steps} × {}", 3 * n),
+            "u_prev.npy": format!("u(k−1) per sample [rad/s²], {steps} × {n}"),
             "step_us": timing_files,
         },
         "reference_solver": reference.solver.as_str(),
         "variables": {
             "moves": format!(
-                "θ[6i + j] = Δu_j(k+i) [rad/s²], i = 0..{} (move), j = 0..5 (joint j+1); columns 0..{}",
-                t.m - 1, n_moves
+                "θ[{n}i + j] = Δu_j(k+i) [rad/s²], i = 0..{} (move), j = 0..{} (joint j+1); columns 0..{}",
+                t.m - 1, n - 1, n_moves
             ),
             "slacks": slacks,
             "slack_note": note,
         },
         "rows": blocks,
         "row_order": "blocks in the order listed; inside a block time-major (step or move index), joint fastest, over the joints whose bound is finite",
-        "predictions": "z(k+i) = row 6(i−1) + j of Z = Ψx + ΘΔU, the joint tracking error e = q_d − q [rad]",
+        "predictions": format!("z(k+i) = row {n}(i−1) + j of Z = Ψx + ΘΔU, the joint tracking error e = q_d − q [rad]"),
         "tuning": tuning_json(t),
         "bounds": bounds,
     });
@@ -361,14 +361,11 @@ pub fn write_torque_case(
         &[u64s(steps), u64s(n_var)],
         &reference.theta,
     )?;
-    write_f64(
-        &dir.join("x.npy"),
-        &[u64s(steps), u64s(3 * torque.limits().torque_max.len())],
-        &recorded.x,
-    )?;
+    let n = torque.limits().torque_max.len();
+    write_f64(&dir.join("x.npy"), &[u64s(steps), u64s(3 * n)], &recorded.x)?;
     write_f64(
         &dir.join("u_prev.npy"),
-        &[u64s(steps), u64s(torque.limits().torque_max.len())],
+        &[u64s(steps), u64s(n)],
         &recorded.u_prev,
     )?;
     let timing_files = write_step_times(dir, runs)?;
@@ -400,8 +397,8 @@ pub fn write_torque_case(
             "q.npy": format!("q per sample, {steps} × {n_var}"),
             "omega.npy": format!("ω per sample, {steps} × {n_rows}"),
             "theta.npy": format!("the reference solver's θ per sample, {steps} × {n_var}"),
-            "x.npy": format!("the reference controller's state estimate x̂(k|k) = [Δe; Δė; e] per sample, {steps} × 18"),
-            "u_prev.npy": format!("u(k−1) per sample [rad/s²], {steps} × 6"),
+            "x.npy": format!("the reference controller's state estimate x̂(k|k) = [Δe; Δė; e] per sample, {steps} × {}", 3 * n),
+            "u_prev.npy": format!("u(k−1) per sample [rad/s²], {steps} × {n}"),
             "step_us": timing_files,
         },
         "torque_rows": {
@@ -414,8 +411,8 @@ pub fn write_torque_case(
         "reference_solver": reference.solver.as_str(),
         "variables": {
             "moves": format!(
-                "θ[6i + j] = Δu_j(k+i) [rad/s²], i = 0..{} (move), j = 0..5 (joint j+1); columns 0..{}",
-                t.m - 1, base.n_moves()
+                "θ[{n}i + j] = Δu_j(k+i) [rad/s²], i = 0..{} (move), j = 0..{} (joint j+1); columns 0..{}",
+                t.m - 1, n - 1, base.n_moves()
             ),
             "slacks": slacks,
             "slack_note": slack_note(base),
@@ -430,7 +427,7 @@ pub fn write_torque_case(
         },
         "rows": blocks,
         "row_order": "blocks in the order listed; inside a block time-major (step or move index), joint fastest, over the joints whose bound is finite",
-        "predictions": "z(k+i) = row 6(i−1) + j of Z = Ψx + ΘΔU, the joint tracking error e = q_d − q [rad]",
+        "predictions": format!("z(k+i) = row {n}(i−1) + j of Z = Ψx + ΘΔU, the joint tracking error e = q_d − q [rad]"),
         "tuning": tuning_json(t),
         "bounds": bounds_json(base),
         "torque": {

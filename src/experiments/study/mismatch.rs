@@ -4,8 +4,8 @@
 //! LQR outer loops on the same reference.
 
 use super::{
-    joints_mrad, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult, Table,
-    VariantRun,
+    joint_range, joints_mrad, overall_rms, run_variants, runs_joints, sig3, Figure, StudyError,
+    StudyResult, Table, VariantRun,
 };
 use crate::assembly::load_reference;
 use crate::config::{Config, EffectiveConfig, FrictionSetting, OuterKind};
@@ -131,14 +131,15 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
         }
         run.summary = summarise(&run.record);
     }
+    let n = runs_joints(&runs);
     let mut table = Table::new(
         "mismatch",
         "Tracking under model mismatch",
         &[
             "model",
             "outer loop",
-            "RMS e1…e6 [mrad]",
-            "max |e1|…|e6| [mrad]",
+            &format!("RMS {} [mrad]", joint_range("e", n, "")),
+            &format!("max {} [mrad]", joint_range("|e", n, "|")),
             "RMS e [mrad]",
             "stable",
         ],

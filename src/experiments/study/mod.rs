@@ -366,10 +366,22 @@ fn write_result(
     Ok(())
 }
 
-/// RMS over the six joints of the per-joint RMS errors (the RMS of all
+/// RMS over the arm's n joints of the per-joint RMS errors (the RMS of all
 /// samples of all joints) [rad].
 pub fn overall_rms(s: &Summary) -> f64 {
-    (s.rms_error.iter().map(|v| v * v).sum::<f64>() / 6.0).sqrt()
+    let n = s.rms_error.len().max(1) as f64;
+    (s.rms_error.iter().map(|v| v * v).sum::<f64>() / n).sqrt()
+}
+
+/// The joints of the runs' arm in a column head: `"e"` and 7 give
+/// `e1…e7`, `"|e"`, `"|"` give `|e1|…|e7|`.
+pub fn joint_range(prefix: &str, n: usize, suffix: &str) -> String {
+    format!("{prefix}1{suffix}…{prefix}{n}{suffix}")
+}
+
+/// The number of joints of the runs (6 when there are none).
+pub fn runs_joints(runs: &[VariantRun]) -> usize {
+    runs.first().map_or(6, |r| r.summary.rms_error.len())
 }
 
 /// The largest of the per-joint max |e| [rad].
@@ -413,6 +425,7 @@ pub fn error_curve(run: &VariantRun, j: usize) -> Vec<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::robot::JointVector;
 
     #[test]
     fn a_study_too_long_to_hold_is_refused_before_it_runs() {
@@ -426,6 +439,27 @@ mod tests {
         assert!(msg.contains("200000002 samples in all"), "{msg}");
         assert!(!msg.contains('\n'));
         assert!(started.elapsed().as_secs_f64() < 5.0);
+    }
+
+    #[test]
+    fn the_overall_rms_is_over_the_arms_joints() {
+        // Every joint at 1 mrad RMS is 1 mrad over all samples, whatever n
+        // (dividing by six gave √(7/6) mrad on the Panda).
+        for n in [1, 6, 7, 12] {
+            let s = Summary {
+                rms_error: JointVector::repeat(n, 1e-3),
+                ..Summary::default()
+            };
+            assert!((overall_rms(&s) - 1e-3).abs() < 1e-18, "{n} joints");
+        }
+        // Unequal joints: √((1² + 2² + 2²)/3) = √3.
+        let s = Summary {
+            rms_error: JointVector::from_slice(&[1.0, 2.0, 2.0]),
+            ..Summary::default()
+        };
+        assert!((overall_rms(&s) - 3f64.sqrt()).abs() < 1e-15);
+        assert_eq!(joint_range("e", 7, ""), "e1…e7");
+        assert_eq!(joint_range("|e", 6, "|"), "|e1|…|e6|");
     }
 
     #[test]

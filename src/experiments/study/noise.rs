@@ -5,8 +5,8 @@
 //! (σ_v = 1e-4 rad) in every case: it is not re-tuned per noise level.
 
 use super::{
-    joints_mrad, overall_max, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult,
-    Table, VariantRun,
+    joint_range, joints_mrad, overall_max, overall_rms, run_variants, runs_joints, sig3, Figure,
+    StudyError, StudyResult, Table, VariantRun,
 };
 use crate::config::{Config, EstimatorKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel, Scale};
@@ -60,16 +60,17 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
         }
     }
     let runs = run_variants(variants)?;
+    let n = runs_joints(&runs);
     let mut table = Table::new(
         "noise",
         "Measurement noise and quantisation: Kalman filter vs raw measurements",
         &[
             "sensor",
             "state from",
-            "RMS e1…e6 [mrad]",
+            &format!("RMS {} [mrad]", joint_range("e", n, "")),
             "RMS e [mrad]",
             "max |e| [mrad]",
-            "RMS Δτ1…Δτ6 per sample [N·m]",
+            &format!("RMS {} per sample [N·m]", joint_range("Δτ", n, "")),
             "stable",
         ],
     );

@@ -6,7 +6,8 @@
 //! `Kp⁻¹ M⁻¹ τ_d`; PID removes it by its integrator; LQR on [e; ė] keeps one.
 
 use super::{
-    error_curve, joints_mrad, run_variants, Figure, StudyError, StudyResult, Table, VariantRun,
+    error_curve, joint_range, joints_mrad, run_variants, runs_joints, Figure, StudyError,
+    StudyResult, Table, VariantRun,
 };
 use crate::config::{Config, DisturbanceKind, OuterKind};
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
@@ -56,13 +57,14 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
         })
         .collect();
     let runs = run_variants(variants)?;
+    let n = runs_joints(&runs);
     let mut table = Table::new(
         "offset_free",
         "Steady-state error under a constant disturbance torque",
         &[
             "outer loop",
-            "steady-state |e1|…|e6| [mrad]",
-            "max |e1|…|e6| [mrad]",
+            &format!("steady-state {} [mrad]", joint_range("|e", n, "|")),
+            &format!("max {} [mrad]", joint_range("|e", n, "|")),
         ],
     );
     for run in &runs {

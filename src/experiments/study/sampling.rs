@@ -4,8 +4,8 @@
 //! the faster loop buys in tracking, against what it costs per sample.
 
 use super::{
-    joints_mrad, overall_max, overall_rms, run_variants, sig3, Figure, StudyError, StudyResult,
-    Table,
+    joint_range, joints_mrad, overall_max, overall_rms, run_variants, runs_joints, sig3, Figure,
+    StudyError, StudyResult, Table,
 };
 use crate::config::Config;
 use crate::plot::study_plots::{Curve, CurveStyle, Panel};
@@ -28,13 +28,14 @@ pub fn study(base: &Config) -> Result<StudyResult, StudyError> {
         })
         .collect();
     let runs = run_variants(variants)?;
+    let n = runs_joints(&runs);
     let mut table = Table::new(
         "sampling",
         "Sampling period at a fixed 1.5 s look-ahead",
         &[
             "h [ms]",
             "p",
-            "RMS e1…e6 [mrad]",
+            &format!("RMS {} [mrad]", joint_range("e", n, "")),
             "RMS e [mrad]",
             "max |e| [mrad]",
             "QP median / p99 / max [µs]",

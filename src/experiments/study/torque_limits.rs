@@ -11,8 +11,8 @@
 //! commanded, and the check that it stays within the limits means something.
 
 use super::{
-    error_curve, joints_mrad, overall_max, overall_rms, run_variants, sig3, Figure, StudyError,
-    StudyResult, Table, VariantRun,
+    error_curve, joint_range, joints_mrad, overall_max, overall_rms, run_variants, runs_joints,
+    sig3, Figure, StudyError, StudyResult, Table, VariantRun,
 };
 use crate::config::Config;
 use crate::control::torque::TorqueLinearisation;
@@ -138,13 +138,14 @@ pub fn study(base: &Config, origin: &str) -> Result<StudyResult, StudyError> {
     let descriptions: Vec<String> = vars.iter().map(|v| v.1.clone()).collect();
     let runs = run_variants(vars.into_iter().map(|(l, _, c)| (l, c)).collect())?;
 
+    let n = runs_joints(&runs);
     let mut table = Table::new(
         "torque_limits",
         "Tracking and torque on the aggressive reference",
         &[
             "variant",
             "RMS e [mrad]",
-            "RMS e1…e6 [mrad]",
+            &format!("RMS {} [mrad]", joint_range("e", n, "")),
             "max |e| [mrad]",
             "max |τ|/τ_max",
             "samples over the limit",
