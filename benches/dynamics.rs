@@ -1,8 +1,8 @@
-//! Rigid-body dynamics of the PUMA 560: RNE, M(q), g(q), N(q, q̇), forward
-//! dynamics, and one 10 ms control period of RK4 with 0.1 ms sub-steps; then
-//! the chain kernels (URDF arms) on the UR5, the Panda (to panda_hand,
-//! fingers locked) and the PUMA's own table as a chain, and the PUMA
-//! through the `Arm` a run holds (`chain/…`, `robot/…`).
+//! Rigid-body dynamics of the PUMA 560 through the `Arm` a run holds (the
+//! chain of its DH table): fkine, RNE, M(q), g(q), N(q, q̇), forward
+//! dynamics, and one 10 ms control period of RK4 with 0.1 ms sub-steps;
+//! then the chain kernels themselves, on slices (`chain/…`), on the UR5,
+//! the Panda (to panda_hand, fingers locked) and the PUMA 560.
 //!
 //! `cargo bench --bench dynamics -- --warm-up-time 1 --measurement-time 3`
 //! Targets (this 2-core machine, release): RNE ≤ 1 µs, M(q) ≤ 1.5 µs,
@@ -11,18 +11,17 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::Vector6;
 use puma_mpc::robot::{
-    load_urdf, puma560, Arm, DynamicsOptions, JointState, JointVector, KinematicChain,
-    Rk4Integrator, UrdfOptions, QN,
+    load_urdf, puma560, DynamicsOptions, JointState, JointVector, KinematicChain, Rk4Integrator,
+    UrdfOptions, QN,
 };
 
 fn dynamics(c: &mut Criterion) {
     let arm = puma560();
     let opts = DynamicsOptions::full();
-    let q = Vector6::new(0.3, 0.9, -2.2, 0.4, 0.7, -1.1);
-    let qd = Vector6::new(0.5, -0.3, 0.8, -1.2, 0.9, 1.5);
-    let qdd = Vector6::new(1.0, -2.0, 3.0, -4.0, 5.0, -6.0);
+    let q = JointVector::from([0.3, 0.9, -2.2, 0.4, 0.7, -1.1]);
+    let qd = JointVector::from([0.5, -0.3, 0.8, -1.2, 0.9, 1.5]);
+    let qdd = JointVector::from([1.0, -2.0, 3.0, -4.0, 5.0, -6.0]);
     let tau = arm.rne(&q, &qd, &qdd, &opts);
 
     c.bench_function("fkine", |b| b.iter(|| arm.fkine(black_box(&q))));
@@ -39,22 +38,17 @@ fn dynamics(c: &mut Criterion) {
     c.bench_function("forward_dynamics", |b| {
         b.iter(|| arm.forward_dynamics(black_box(&q), black_box(&qd), black_box(&tau), &opts))
     });
-    c.bench_function("forward_dynamics_aba", |b| {
-        b.iter(|| arm.forward_dynamics_aba(black_box(&q), black_box(&qd), black_box(&tau), &opts))
-    });
-    // The integrator runs on the `Arm` a run holds (the same DH kernels).
-    let plant = Arm::from(arm);
     let start = JointState {
         q: JointVector::from(QN),
-        qd: JointVector::from(qd),
+        qd,
     };
-    let hold = JointVector::from(arm.gravity_load(&Vector6::from(QN)));
+    let hold = arm.gravity_load(&JointVector::from(QN));
     let zero = JointVector::zeros(6);
     let mut rk4 = Rk4Integrator::new(1e-4);
     c.bench_function("rk4_period_10ms_100_substeps", |b| {
         b.iter(|| {
             let mut s = black_box(start);
-            rk4.advance(&plant, &opts, &mut s, black_box(&hold), &zero, 0.01);
+            rk4.advance(&arm, &opts, &mut s, black_box(&hold), &zero, 0.01);
             s
         })
     });
@@ -113,24 +107,7 @@ fn chains(c: &mut Criterion) {
         &load("data/robots/panda.urdf", Some("panda_hand")),
     );
     bench_chain(c, "ur5", &load("data/robots/ur5.urdf", None));
-    bench_chain(
-        c,
-        "puma560",
-        &KinematicChain::from_serial_arm(&puma560(), "puma560"),
-    );
-    // What a run calls: the built-in kernels behind the Arm enum.
-    let robot = Arm::puma560();
-    let opts = DynamicsOptions::full();
-    let q = JointVector::from([0.3, 0.9, -2.2, 0.4, 0.7, -1.1]);
-    let qd = JointVector::from([0.5, -0.3, 0.8, -1.2, 0.9, 1.5]);
-    let qdd = JointVector::from([1.0, -2.0, 3.0, -4.0, 5.0, -6.0]);
-    let tau = robot.rne(&q, &qd, &qdd, &opts);
-    c.bench_function("robot/puma560/rne", |b| {
-        b.iter(|| robot.rne(black_box(&q), black_box(&qd), black_box(&qdd), &opts))
-    });
-    c.bench_function("robot/puma560/forward_dynamics", |b| {
-        b.iter(|| robot.forward_dynamics(black_box(&q), black_box(&qd), black_box(&tau), &opts))
-    });
+    bench_chain(c, "puma560", puma560().chain());
 }
 
 criterion_group!(benches, dynamics, chains);

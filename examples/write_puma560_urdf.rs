@@ -12,15 +12,16 @@
 use std::fmt::Write as _;
 
 use puma_mpc::config::PUMA560_PEAK_TORQUE;
+use puma_mpc::robot::puma560;
 use puma_mpc::robot::urdf::chain_to_urdf;
-use puma_mpc::robot::{puma560, KinematicChain};
 
 /// run-hw's default velocity limit for the PUMA 560 (`[safety]
 /// velocity_limit`); the parameter set has none, URDF requires one.
 const VELOCITY_LIMIT: f64 = 3.0;
 
 fn main() -> std::io::Result<()> {
-    let mut chain = KinematicChain::from_serial_arm(&puma560(), "puma560");
+    // The built-in arm is the chain of the DH table.
+    let mut chain = puma560().chain().clone();
     chain.root_link = "base_link".into();
     chain.tip_link = "link6".into();
     let motors = chain.clone();

@@ -1,7 +1,7 @@
 //! The one place where Python values and NumPy arrays become the library's
 //! types, and back. Everything else in the bindings works on `&[f64]`
 //! slices, `FloatArray`s and the adapters here; when the library's joint
-//! vectors change type (`Vector6<f64>` today), only the adapters of the
+//! vectors change type (`JointVector` today), only the adapters of the
 //! "library types" section below change.
 //!
 //! Inputs: any array-like of real numbers (NumPy arrays of any real dtype,

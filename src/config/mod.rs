@@ -354,10 +354,11 @@ impl EffectiveConfig {
 /// (or, with none at all, the PUMA 560's largest), so the defaults have n
 /// entries; run `dynamics` to see an arm's limits.
 pub fn apply_robot_limits(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
-    let arm = robot(c, origin)?;
-    if arm.chain().is_none() {
+    if c.robot.urdf.is_none() {
+        // The built-in arm: the defaults are its own limits.
         return Ok(());
     }
+    let arm = robot(c, origin)?;
     let n = arm.dof();
     let limits = |of: &dyn Fn(usize) -> f64, default: &JointVector| {
         let largest = (0..n)

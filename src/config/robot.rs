@@ -4,7 +4,7 @@
 //! `tune` grid builds hundreds of runs from one), and its SHA-256 is what a
 //! run records so that its `config.toml` reproduces the same arm.
 
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 use sha2::{Digest, Sha256};
 
@@ -162,7 +162,7 @@ fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Arm, String)
     chain
         .validate()
         .map_err(|e| invalid(origin, "robot", e.reason))?;
-    Ok((Arm::Chain(Arc::new(chain)), hash))
+    Ok((Arm::from(chain), hash))
 }
 
 /// Writes the URDF's SHA-256 into the configuration (what a run records).
@@ -205,7 +205,7 @@ mod tests {
         };
         let (arm, hash) = load(&rc, "c.toml").unwrap();
         assert_eq!(hash.len(), 64);
-        let chain = arm.chain().unwrap();
+        let chain = arm.chain();
         assert!(chain.joints.iter().all(|j| j.armature == 0.25));
         assert_eq!(chain.joints[2].coulomb_neg, -3.0);
         // Not given: the URDF's (UR5 has no <dynamics>).

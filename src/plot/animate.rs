@@ -3,7 +3,7 @@
 //! floor grid and the base axes, the time, worst-joint |e| and QP time as
 //! text, and below it a strip chart of e(t) per joint with a moving cursor.
 //!
-//! Works for any arm the suite loads ([`Arm::to_chain`] and
+//! Works for any arm the suite loads ([`Arm::chain`] and
 //! [`KinematicChain::joint_origins`]; nothing here knows the PUMA 560).
 //! Rendering and encoding are separate: [`Animation::render`] draws one
 //! frame into an RGB [`Frame`] (what the tests inspect), and [`GifWriter`]
@@ -496,7 +496,7 @@ impl Animation {
     pub fn new(arm: &Arm, run: RunData, opts: &AnimateOptions) -> Result<Animation, AnimateError> {
         opts.validate()?;
         register_bundled_font()?;
-        let chain = arm.to_chain();
+        let chain = arm.chain().clone();
         let n = chain.dof();
         if run.n != n || run.rows() < 2 {
             return Err(input(format!(

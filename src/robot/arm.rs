@@ -1,11 +1,17 @@
-//! The arm as a parameter table: [`Link`], [`SerialArm`], the PUMA 560
-//! instance and its named poses, and the plant/model mismatch variants.
+//! A standard-DH parameter table as data: [`Link`], [`SerialArm`], the PUMA
+//! 560 instance as the Robotics Toolbox defines it (with its motor
+//! parameters G, Jm, B, Tc) and its named poses. A table has no algorithms
+//! of its own: `KinematicChain::from_serial_arm` (in `robot/chain/`) turns
+//! it into the chain every kernel runs on, as the toolbox turns a DH robot
+//! into an elementary-transform one, and `Arm::puma560` is that chain for
+//! this table.
+//!
+//! This module is below the chain: it uses nothing else in `robot/` (and
+//! names the modules above it only in prose, not as paths).
 
 use std::fmt;
 
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
-
-use super::dynamics::parallel_axis;
+use nalgebra::{Matrix3, Matrix4, Vector3};
 
 /// One revolute link of a serial arm: standard (distal) Denavit–Hartenberg
 /// geometry, rigid-body inertia, and the motor/transmission behind the joint.
@@ -67,7 +73,7 @@ impl Link {
 
 /// A six-joint serial arm with revolute joints, as plain data.
 ///
-/// The algorithms (`fkine`, `rne`, `inertia`, …) are generic over the table;
+/// `KinematicChain::from_serial_arm` converts it for the kernels;
 /// [`SerialArm::puma560`] is one instance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SerialArm {
@@ -104,32 +110,6 @@ pub const QN: [f64; 6] = [
     std::f64::consts::FRAC_PI_4,
     0.0,
 ];
-
-/// The PUMA 560 with the parameters of Corke & Armstrong-Hélouvry (1994) as
-/// held by `roboticstoolbox.models.DH.Puma560()` (roboticstoolbox-python
-/// 1.5.0, including the 26.45-inch pedestal in d1). Same as
-/// [`SerialArm::puma560`].
-pub fn puma560() -> SerialArm {
-    SerialArm::puma560()
-}
-
-/// A body `(mass, com, inertia about com)` with a point mass `m` at `at`
-/// added (same frame): combined mass, combined centre of mass, and the
-/// inertia about it by the parallel-axis theorem. The caller ensures the
-/// combined mass is positive.
-pub(crate) fn add_point_mass(
-    mass: f64,
-    com: Vector3<f64>,
-    inertia: Matrix3<f64>,
-    m: f64,
-    at: Vector3<f64>,
-) -> (f64, Vector3<f64>, Matrix3<f64>) {
-    let total = mass + m;
-    let c = (com * mass + at * m) / total;
-    // Parallel axis: I_about_c = I_own + m (|d|² 1 − d dᵀ), d = own − c.
-    let shift = |m: f64, d: Vector3<f64>| parallel_axis(m, &d);
-    (total, c, inertia + shift(mass, com - c) + shift(m, at - c))
-}
 
 /// Why a [`SerialArm`] is not physically meaningful (see
 /// [`SerialArm::validate`]).
@@ -182,8 +162,11 @@ fn puma_link(
 }
 
 impl SerialArm {
-    /// The PUMA 560 (see [`puma560`]); every value exactly as in the
-    /// reference parameter table (tests/fixtures/dynamics/PARAMS.md).
+    /// The PUMA 560 with the parameters of Corke & Armstrong-Hélouvry (1994)
+    /// as held by `roboticstoolbox.models.DH.Puma560()`
+    /// (roboticstoolbox-python 1.5.0, including the 26.45-inch pedestal in
+    /// d1); every value exactly as in the reference parameter table
+    /// (tests/fixtures/dynamics/PARAMS.md).
     pub fn puma560() -> SerialArm {
         use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
         // Joint limits from Wang & Chen 1991, exactly as the toolbox stores them.
@@ -255,61 +238,6 @@ impl SerialArm {
             base: Matrix4::identity(),
             tool: Matrix4::identity(),
         }
-    }
-
-    /// Joint limits as `(lower, upper)` vectors [rad].
-    pub fn joint_limits(&self) -> (Vector6<f64>, Vector6<f64>) {
-        (
-            Vector6::from_fn(|j, _| self.links[j].qlim[0]),
-            Vector6::from_fn(|j, _| self.links[j].qlim[1]),
-        )
-    }
-
-    /// The joint-side armature inertias `G² Jm`, one per joint.
-    pub fn armature(&self) -> Vector6<f64> {
-        Vector6::from_fn(|j, _| self.links[j].armature())
-    }
-
-    /// The same arm carrying a point mass `mass_kg` at `offset_in_flange`
-    /// (metres, in the flange frame, frame 6), merged into link 6: combined
-    /// mass, combined centre of mass, and the inertia about the new centre of
-    /// mass by the parallel-axis theorem. A non-positive combined mass leaves
-    /// the arm unchanged (nothing to merge); [`SerialArm::validate`] reports
-    /// negative masses.
-    pub fn with_payload(&self, mass_kg: f64, offset_in_flange: Vector3<f64>) -> SerialArm {
-        let mut arm = *self;
-        let link = &mut arm.links[5];
-        let total = link.mass + mass_kg;
-        if total <= 0.0 || !total.is_finite() {
-            return arm;
-        }
-        (link.mass, link.com, link.inertia) =
-            add_point_mass(link.mass, link.com, link.inertia, mass_kg, offset_in_flange);
-        arm
-    }
-
-    /// The same arm with every link mass and link inertia multiplied by
-    /// `factor` (centres of mass, geometry, motors and friction unchanged):
-    /// the rigid-body part of M(q), C(q, q̇) and g(q) scales by `factor`.
-    pub fn with_scaled_inertia(&self, factor: f64) -> SerialArm {
-        let mut arm = *self;
-        for link in &mut arm.links {
-            link.mass *= factor;
-            link.inertia *= factor;
-        }
-        arm
-    }
-
-    /// The same arm with each joint's Coulomb levels Tc± multiplied by
-    /// `coulomb[j]` and its viscous coefficient B by `viscous[j]`.
-    pub fn with_scaled_friction(&self, coulomb: [f64; 6], viscous: [f64; 6]) -> SerialArm {
-        let mut arm = *self;
-        for (j, link) in arm.links.iter_mut().enumerate() {
-            link.coulomb_pos *= coulomb[j];
-            link.coulomb_neg *= coulomb[j];
-            link.viscous *= viscous[j];
-        }
-        arm
     }
 
     /// Checks that every parameter is finite and physically possible:

@@ -1,112 +1,93 @@
-//! [`Arm`]: the arm a run uses, either the built-in DH table (the PUMA 560,
-//! with its own fixed-size kernels, unchanged) or a [`KinematicChain`]
-//! (from a URDF). Everything above `robot/` holds an `Arm`, never a
-//! `SerialArm` or a chain directly, so an arm is a value chosen at run time.
+//! [`Arm`]: the arm a run uses, a [`KinematicChain`] shared behind an
+//! `Arc`: the built-in PUMA 560 (its DH table converted once, see
+//! [`Arm::puma560`]) or a chain from a URDF. There is one kernel family, the
+//! chain's ([`super::chain::kernels`]); everything above `robot/` holds an
+//! `Arm`, never a chain directly, so an arm is a value chosen at run time.
 //!
 //! Two views of the same kernels, both for any n: slices (`*_into`) for the
 //! batch tools, and [`JointVector`]s (`rne`, `inertia`, …) for the
-//! controller and the plant, which pass joint vectors by value.
+//! controller and the plant, which pass joint vectors by value. The model
+//! variants (payload, scaled inertia or friction) a study or a mismatched
+//! plant needs are built here, at set-up.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix4, Vector3};
 
-use super::arm::{add_point_mass, SerialArm};
+use super::arm::SerialArm;
 use super::chain::KinematicChain;
-use super::dynamics::{DynamicsOptions, Friction};
+use super::dynamics::{parallel_axis, DynamicsOptions, Friction};
 use super::joint_vector::{JointMatrix, JointVector};
 
-/// The arm: the built-in DH table or a chain from a URDF.
-// The DH table stays inline: the built-in arm's kernels run without a
-// pointer chase, and an `Arm` is cloned only when a run is set up.
-#[allow(clippy::large_enum_variant)]
+/// The arm: a chain of 1 to [`super::MAX_JOINTS`] joints, shared (cloning an
+/// `Arm` clones a pointer).
 #[derive(Clone, Debug, PartialEq)]
-pub enum Arm {
-    /// A six-joint standard-DH table (the built-in PUMA 560).
-    Dh(SerialArm),
-    /// A chain of 1 to [`super::MAX_JOINTS`] joints, shared (it is not `Copy`).
-    Chain(Arc<KinematicChain>),
+pub struct Arm {
+    chain: Arc<KinematicChain>,
+}
+
+/// The built-in PUMA 560 (see [`Arm::puma560`]).
+pub fn puma560() -> Arm {
+    Arm::puma560()
 }
 
 impl Arm {
-    /// The built-in PUMA 560.
+    /// The built-in PUMA 560: the chain of its DH table
+    /// ([`SerialArm::puma560`], the Robotics Toolbox's parameters), built
+    /// once per process and shared.
     pub fn puma560() -> Arm {
-        Arm::Dh(SerialArm::puma560())
+        static PUMA560: OnceLock<Arc<KinematicChain>> = OnceLock::new();
+        let chain = PUMA560
+            .get_or_init(|| {
+                Arc::new(KinematicChain::from_serial_arm(
+                    &SerialArm::puma560(),
+                    "puma560",
+                ))
+            })
+            .clone();
+        Arm { chain }
     }
 
     /// Number of joints n.
     pub fn dof(&self) -> usize {
-        match self {
-            Arm::Dh(arm) => arm.links.len(),
-            Arm::Chain(c) => c.dof(),
-        }
+        self.chain.dof()
     }
 
     /// Short name: `puma560`, or the URDF's robot name.
     pub fn name(&self) -> &str {
-        match self {
-            Arm::Dh(_) => "puma560",
-            Arm::Chain(c) => &c.name,
-        }
+        &self.chain.name
     }
 
     /// Position limits `[lower, upper]` of joint j.
     pub fn limit(&self, j: usize) -> [f64; 2] {
-        match self {
-            Arm::Dh(arm) => arm.links[j].qlim,
-            Arm::Chain(c) => c.joints[j].limits,
-        }
+        self.chain.joints[j].limits
     }
 
-    /// Effort limit of joint j (infinite when the model has none: the DH
-    /// table carries no torque limits, the configuration does).
+    /// Effort limit of joint j (infinite when the model has none: the
+    /// PUMA's DH table carries no torque limits, the configuration does).
     pub fn effort(&self, j: usize) -> f64 {
-        match self {
-            Arm::Dh(_) => f64::INFINITY,
-            Arm::Chain(c) => c.joints[j].effort,
-        }
+        self.chain.joints[j].effort
     }
 
     /// Velocity limit of joint j (infinite when unknown).
     pub fn velocity_limit(&self, j: usize) -> f64 {
-        match self {
-            Arm::Dh(_) => f64::INFINITY,
-            Arm::Chain(c) => c.joints[j].velocity,
-        }
+        self.chain.joints[j].velocity
     }
 
     /// Joint-side Coulomb levels `(Tc⁺, Tc⁻)` of joint j (Tc⁻ ≤ 0).
     pub fn joint_coulomb(&self, j: usize) -> (f64, f64) {
-        match self {
-            Arm::Dh(arm) => arm.links[j].joint_coulomb(),
-            Arm::Chain(c) => (c.joints[j].coulomb_pos, c.joints[j].coulomb_neg),
-        }
+        let joint = &self.chain.joints[j];
+        (joint.coulomb_pos, joint.coulomb_neg)
     }
 
     /// Joint-side viscous coefficient of joint j.
     pub fn joint_viscous(&self, j: usize) -> f64 {
-        match self {
-            Arm::Dh(arm) => arm.links[j].joint_viscous(),
-            Arm::Chain(c) => c.joints[j].viscous,
-        }
+        self.chain.joints[j].viscous
     }
 
-    /// The arm as a chain: itself for a URDF arm, the DH table converted
-    /// (same kinematics and dynamics to rounding) for the built-in one. For
-    /// the tools that draw or walk any arm the same way.
-    pub fn to_chain(&self) -> KinematicChain {
-        match self {
-            Arm::Dh(arm) => KinematicChain::from_serial_arm(arm, "puma560"),
-            Arm::Chain(c) => (**c).clone(),
-        }
-    }
-
-    /// The chain, when the arm is one.
-    pub fn chain(&self) -> Option<&KinematicChain> {
-        match self {
-            Arm::Dh(_) => None,
-            Arm::Chain(c) => Some(c),
-        }
+    /// The chain: for the tools that draw or walk any arm the same way.
+    pub fn chain(&self) -> &KinematicChain {
+        &self.chain
     }
 
     // ---- any n: slices --------------------------------------------------
@@ -120,34 +101,17 @@ impl Arm {
         opts: &DynamicsOptions,
         tau: &mut [f64],
     ) {
-        match self {
-            Arm::Dh(arm) => {
-                let t = arm.rne(&v6(q), &v6(qd), &v6(qdd), opts);
-                tau.copy_from_slice(t.as_slice());
-            }
-            Arm::Chain(c) => c.rne_into(q, qd, qdd, opts, tau),
-        }
+        self.chain.rne_into(q, qd, qdd, opts, tau)
     }
 
     /// M(q) into `m` (n², row-major).
     pub fn inertia_into(&self, q: &[f64], armature: bool, m: &mut [f64]) {
-        match self {
-            Arm::Dh(arm) => {
-                let mm = arm.inertia(&v6(q), armature);
-                for (k, v) in m.iter_mut().enumerate() {
-                    *v = mm[(k / 6, k % 6)];
-                }
-            }
-            Arm::Chain(c) => c.inertia_into(q, armature, m),
-        }
+        self.chain.inertia_into(q, armature, m)
     }
 
     /// g(q) into `g`.
     pub fn gravity_into(&self, q: &[f64], g: &mut [f64]) {
-        match self {
-            Arm::Dh(arm) => g.copy_from_slice(arm.gravity_load(&v6(q)).as_slice()),
-            Arm::Chain(c) => c.gravity_into(q, g),
-        }
+        self.chain.gravity_into(q, g)
     }
 
     /// Forward dynamics into `qdd`.
@@ -159,27 +123,15 @@ impl Arm {
         opts: &DynamicsOptions,
         qdd: &mut [f64],
     ) {
-        match self {
-            Arm::Dh(arm) => {
-                let a = arm.forward_dynamics(&v6(q), &v6(qd), &v6(tau), opts);
-                qdd.copy_from_slice(a.as_slice());
-            }
-            Arm::Chain(c) => c.forward_dynamics_into(q, qd, tau, opts, qdd),
-        }
+        self.chain.forward_dynamics_into(q, qd, tau, opts, qdd)
     }
 
     /// Tip pose at q (homogeneous 4×4).
     pub fn fkine_slice(&self, q: &[f64]) -> Matrix4<f64> {
-        match self {
-            Arm::Dh(arm) => arm.fkine(&v6(q)),
-            Arm::Chain(c) => c.fkine(q),
-        }
+        self.chain.fkine(q)
     }
 
     // ---- any n: joint vectors -------------------------------------------
-    // The controller and the plant work on `JointVector`s; the built-in
-    // arm's DH kernels take `Vector6`, so its branch copies in and out
-    // (twelve loads and stores, against a kernel of several hundred flops).
 
     /// Inverse dynamics.
     pub fn rne(
@@ -189,40 +141,23 @@ impl Arm {
         qdd: &JointVector,
         opts: &DynamicsOptions,
     ) -> JointVector {
-        match self {
-            Arm::Dh(arm) => arm
-                .rne(&q.to_vector6(), &qd.to_vector6(), &qdd.to_vector6(), opts)
-                .into(),
-            Arm::Chain(c) => {
-                let mut t = JointVector::zeros(q.len());
-                c.rne_into(q, qd, qdd, opts, &mut t);
-                t
-            }
-        }
+        let mut t = JointVector::zeros(q.len());
+        self.chain.rne_into(q, qd, qdd, opts, &mut t);
+        t
     }
 
     /// M(q).
     pub fn inertia(&self, q: &JointVector, armature: bool) -> JointMatrix {
-        match self {
-            Arm::Dh(arm) => arm.inertia(&q.to_vector6(), armature).into(),
-            Arm::Chain(c) => {
-                let mut m = JointMatrix::zeros(q.len());
-                c.inertia_into(q, armature, m.as_mut_slice());
-                m
-            }
-        }
+        let mut m = JointMatrix::zeros(q.len());
+        self.chain.inertia_into(q, armature, m.as_mut_slice());
+        m
     }
 
     /// g(q).
     pub fn gravity_load(&self, q: &JointVector) -> JointVector {
-        match self {
-            Arm::Dh(arm) => arm.gravity_load(&q.to_vector6()).into(),
-            Arm::Chain(c) => {
-                let mut g = JointVector::zeros(q.len());
-                c.gravity_into(q, &mut g);
-                g
-            }
-        }
+        let mut g = JointVector::zeros(q.len());
+        self.chain.gravity_into(q, &mut g);
+        g
     }
 
     /// N(q, q̇).
@@ -232,16 +167,9 @@ impl Arm {
         qd: &JointVector,
         opts: &DynamicsOptions,
     ) -> JointVector {
-        match self {
-            Arm::Dh(arm) => arm
-                .nonlinear_torque(&q.to_vector6(), &qd.to_vector6(), opts)
-                .into(),
-            Arm::Chain(c) => {
-                let mut n = JointVector::zeros(q.len());
-                c.nonlinear_into(q, qd, opts, &mut n);
-                n
-            }
-        }
+        let mut n = JointVector::zeros(q.len());
+        self.chain.nonlinear_into(q, qd, opts, &mut n);
+        n
     }
 
     /// M(q) and N(q, q̇) together.
@@ -251,18 +179,11 @@ impl Arm {
         qd: &JointVector,
         opts: &DynamicsOptions,
     ) -> (JointMatrix, JointVector) {
-        match self {
-            Arm::Dh(arm) => {
-                let (m, n) = arm.inertia_and_nonlinear(&q.to_vector6(), &qd.to_vector6(), opts);
-                (m.into(), n.into())
-            }
-            Arm::Chain(c) => {
-                let mut m = JointMatrix::zeros(q.len());
-                let mut n = JointVector::zeros(q.len());
-                c.inertia_and_nonlinear_into(q, qd, opts, m.as_mut_slice(), &mut n);
-                (m, n)
-            }
-        }
+        let mut m = JointMatrix::zeros(q.len());
+        let mut n = JointVector::zeros(q.len());
+        self.chain
+            .inertia_and_nonlinear_into(q, qd, opts, m.as_mut_slice(), &mut n);
+        (m, n)
     }
 
     /// Forward dynamics.
@@ -273,33 +194,21 @@ impl Arm {
         tau: &JointVector,
         opts: &DynamicsOptions,
     ) -> JointVector {
-        match self {
-            Arm::Dh(arm) => arm
-                .forward_dynamics(&q.to_vector6(), &qd.to_vector6(), &tau.to_vector6(), opts)
-                .into(),
-            Arm::Chain(c) => {
-                let mut a = JointVector::zeros(q.len());
-                c.forward_dynamics_into(q, qd, tau, opts, &mut a);
-                a
-            }
-        }
+        let mut a = JointVector::zeros(q.len());
+        self.chain.forward_dynamics_into(q, qd, tau, opts, &mut a);
+        a
     }
 
     /// Joint-side friction torque of the chosen terms.
     pub fn friction_torque(&self, qd: &JointVector, friction: Friction) -> JointVector {
-        match self {
-            Arm::Dh(arm) => arm.friction_torque(&qd.to_vector6(), friction).into(),
-            Arm::Chain(c) => {
-                let mut t = JointVector::zeros(qd.len());
-                c.add_friction(qd, friction, &mut t);
-                t
-            }
-        }
+        let mut t = JointVector::zeros(qd.len());
+        self.chain.add_friction(qd, friction, &mut t);
+        t
     }
 
     /// Tip pose.
     pub fn fkine(&self, q: &[f64]) -> Matrix4<f64> {
-        self.fkine_slice(q)
+        self.chain.fkine(q)
     }
 
     /// Position limits as `(lower, upper)` vectors.
@@ -313,101 +222,93 @@ impl Arm {
 
     /// Joint-side armature per joint.
     pub fn armature(&self) -> JointVector {
-        match self {
-            Arm::Dh(arm) => arm.armature().into(),
-            Arm::Chain(c) => JointVector::from_fn(c.dof(), |j| c.joints[j].armature),
-        }
+        JointVector::from_fn(self.dof(), |j| self.chain.joints[j].armature)
     }
 
     // ---- variants ---------------------------------------------------------
 
-    /// The same arm carrying a point mass at `offset` in the tip frame,
-    /// merged into the last body.
+    /// The same arm carrying a point mass `mass_kg` at `offset` (metres, in
+    /// the tip frame: the PUMA's flange, frame 6), merged into the last
+    /// body: combined mass, combined centre of mass, and the inertia about
+    /// it by the parallel-axis theorem. A zero payload, or a non-positive
+    /// or non-finite combined mass (nothing to merge), leaves the arm as it
+    /// is.
     pub fn with_payload(&self, mass_kg: f64, offset: Vector3<f64>) -> Arm {
-        match self {
-            Arm::Dh(arm) => Arm::Dh(arm.with_payload(mass_kg, offset)),
-            Arm::Chain(c) => {
-                if mass_kg == 0.0 {
-                    return self.clone();
-                }
-                let mut chain = (**c).clone();
-                let tool_rot: Matrix3<f64> = chain.tool.fixed_view::<3, 3>(0, 0).into();
-                let tool_pos: Vector3<f64> = chain.tool.fixed_view::<3, 1>(0, 3).into();
-                let at = tool_pos + tool_rot * offset;
-                let last = chain.joints.last_mut().expect("a chain has a joint");
-                let total = last.mass + mass_kg;
-                if total <= 0.0 || !total.is_finite() {
-                    return self.clone();
-                }
-                (last.mass, last.com, last.inertia) =
-                    add_point_mass(last.mass, last.com, last.inertia, mass_kg, at);
-                Arm::Chain(Arc::new(chain))
-            }
+        if mass_kg == 0.0 {
+            return self.clone();
         }
+        let mut chain = (*self.chain).clone();
+        let tool_rot: Matrix3<f64> = chain.tool.fixed_view::<3, 3>(0, 0).into();
+        let tool_pos: Vector3<f64> = chain.tool.fixed_view::<3, 1>(0, 3).into();
+        let at = tool_pos + tool_rot * offset;
+        let last = chain.joints.last_mut().expect("a chain has a joint");
+        let total = last.mass + mass_kg;
+        if total <= 0.0 || !total.is_finite() {
+            return self.clone();
+        }
+        (last.mass, last.com, last.inertia) =
+            add_point_mass(last.mass, last.com, last.inertia, mass_kg, at);
+        Arm::from(chain)
     }
 
-    /// Every body's mass and inertia multiplied by `factor`.
+    /// Every body's mass and inertia multiplied by `factor` (centres of
+    /// mass, geometry, motors and friction unchanged): the rigid-body part
+    /// of M(q), C(q, q̇) and g(q) scales by `factor`.
     pub fn with_scaled_inertia(&self, factor: f64) -> Arm {
-        match self {
-            Arm::Dh(arm) => Arm::Dh(arm.with_scaled_inertia(factor)),
-            Arm::Chain(c) => {
-                if factor == 1.0 {
-                    return self.clone();
-                }
-                let mut chain = (**c).clone();
-                for j in &mut chain.joints {
-                    j.mass *= factor;
-                    j.inertia *= factor;
-                }
-                Arm::Chain(Arc::new(chain))
-            }
+        if factor == 1.0 {
+            return self.clone();
         }
+        let mut chain = (*self.chain).clone();
+        for j in &mut chain.joints {
+            j.mass *= factor;
+            j.inertia *= factor;
+        }
+        Arm::from(chain)
     }
 
     /// Coulomb levels scaled by `coulomb[j]`, viscous by `viscous[j]`.
     /// Missing factors (past the slices' ends) are 1.
     pub fn with_scaled_friction(&self, coulomb: &[f64], viscous: &[f64]) -> Arm {
         let factor = |s: &[f64], j: usize| s.get(j).copied().unwrap_or(1.0);
-        match self {
-            Arm::Dh(arm) => Arm::Dh(arm.with_scaled_friction(
-                std::array::from_fn(|j| factor(coulomb, j)),
-                std::array::from_fn(|j| factor(viscous, j)),
-            )),
-            Arm::Chain(c) => {
-                if coulomb.iter().chain(viscous).all(|&f| f == 1.0) {
-                    return self.clone();
-                }
-                let mut chain = (**c).clone();
-                for (j, joint) in chain.joints.iter_mut().enumerate() {
-                    let (fc, fv) = (factor(coulomb, j), factor(viscous, j));
-                    joint.coulomb_pos *= fc;
-                    joint.coulomb_neg *= fc;
-                    joint.viscous *= fv;
-                }
-                Arm::Chain(Arc::new(chain))
-            }
+        if coulomb.iter().chain(viscous).all(|&f| f == 1.0) {
+            return self.clone();
         }
-    }
-}
-
-impl From<SerialArm> for Arm {
-    fn from(arm: SerialArm) -> Arm {
-        Arm::Dh(arm)
+        let mut chain = (*self.chain).clone();
+        for (j, joint) in chain.joints.iter_mut().enumerate() {
+            let (fc, fv) = (factor(coulomb, j), factor(viscous, j));
+            joint.coulomb_pos *= fc;
+            joint.coulomb_neg *= fc;
+            joint.viscous *= fv;
+        }
+        Arm::from(chain)
     }
 }
 
 impl From<KinematicChain> for Arm {
     fn from(chain: KinematicChain) -> Arm {
-        Arm::Chain(Arc::new(chain))
+        Arm {
+            chain: Arc::new(chain),
+        }
     }
 }
 
-fn v6(s: &[f64]) -> Vector6<f64> {
-    assert_eq!(
-        s.len(),
-        6,
-        "a six-joint arm takes six values, got {}",
-        s.len()
-    );
-    Vector6::from_column_slice(s)
+/// A body `(mass, com, inertia about com)` with a point mass `m` at `at`
+/// added (same frame): combined mass, combined centre of mass, and the
+/// inertia about it by the parallel-axis theorem. The caller ensures the
+/// combined mass is positive.
+fn add_point_mass(
+    mass: f64,
+    com: Vector3<f64>,
+    inertia: Matrix3<f64>,
+    m: f64,
+    at: Vector3<f64>,
+) -> (f64, Vector3<f64>, Matrix3<f64>) {
+    let total = mass + m;
+    let c = (com * mass + at * m) / total;
+    // Parallel axis: I_about_c = I_own + m (|d|² 1 − d dᵀ), d = own − c.
+    (
+        total,
+        c,
+        inertia + parallel_axis(mass, &(com - c)) + parallel_axis(m, &(at - c)),
+    )
 }

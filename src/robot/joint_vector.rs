@@ -141,8 +141,8 @@ impl<const CAP: usize> BoundedVector<CAP> {
         self.iter().zip(other.iter()).map(|(a, b)| a * b).sum()
     }
 
-    /// The entries as a `Vector6` (six-entry vectors only, for the DH
-    /// kernels of the built-in PUMA 560).
+    /// The entries as a `Vector6` (six-entry vectors only: for code that
+    /// works in nalgebra's fixed-size types on a six-joint arm).
     ///
     /// # Panics
     /// If the length is not 6.

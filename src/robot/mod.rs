@@ -1,23 +1,27 @@
-//! The arm as data (a serial link table of DH, inertial, motor and friction
-//! parameters) and the rigid-body algorithms that work on any such table:
+//! The arm: one model, [`Arm`], a serial [`KinematicChain`] of revolute
+//! and prismatic joints with inertial, motor and friction parameters, and
+//! the one family of rigid-body algorithms on it ([`chain::kernels`]):
 //! forward kinematics, recursive Newton–Euler, M(q), g(q), N(q, q̇), forward
-//! dynamics and its integration. `Puma560` is one instance.
+//! dynamics, and its integration ([`integrate`]). A chain comes from a URDF
+//! ([`urdf`]) or from a standard-DH table ([`arm`]): the built-in PUMA 560
+//! is the chain of its DH table.
 //!
 //! ```
-//! use nalgebra::Vector6;
-//! use puma_mpc::robot::{puma560, DynamicsOptions, QN};
+//! use puma_mpc::robot::{puma560, DynamicsOptions, JointVector, QN};
 //!
 //! let arm = puma560();
-//! let q = Vector6::from(QN);
+//! let q = JointVector::from(QN);
 //! let g = arm.gravity_load(&q);
 //! // Holding the arm still needs exactly the gravity torque.
-//! let qdd = arm.forward_dynamics(&q, &Vector6::zeros(), &g, &DynamicsOptions::full());
+//! let qdd = arm.forward_dynamics(&q, &JointVector::zeros(6), &g, &DynamicsOptions::full());
 //! assert!(qdd.amax() < 1e-12);
 //! ```
 //!
-//! Conventions: SI units, radians, joint-side torques; standard DH; see
-//! [`arm`] for the parameter table and [`dynamics`] for the frames the
-//! recursions use.
+//! Conventions: SI units, radians, joint-side torques; see [`chain`] for the
+//! joint frames the recursions use. The modules are layered, each using only
+//! those below it: [`dynamics`] (what an evaluation includes) and [`arm`]
+//! (the DH table) at the bottom, then [`chain`], [`joint_vector`], [`urdf`],
+//! [`arm_model`], and [`integrate`] and [`batch`] on top.
 
 pub mod arm;
 pub mod arm_model;
@@ -29,8 +33,8 @@ pub mod joint_vector;
 pub mod trajectory;
 pub mod urdf;
 
-pub use arm::{puma560, ArmError, Link, SerialArm, QN, QR, QS, QZ};
-pub use arm_model::Arm;
+pub use arm::{ArmError, Link, SerialArm, QN, QR, QS, QZ};
+pub use arm_model::{puma560, Arm};
 pub use chain::{ChainError, ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
 pub use dynamics::{DynamicsOptions, Friction};
 pub use integrate::{CoulombModel, JointState, Rk4Integrator};

@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 
 use nalgebra::Vector6;
 use puma_mpc::io::{read_numeric_table_from, TableSpec};
-use puma_mpc::robot::{puma560, DynamicsOptions};
+use puma_mpc::robot::{puma560, DynamicsOptions, JointVector};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -168,7 +168,10 @@ fn passes_other_columns_through_first_and_numbers_round_trip() {
         lines.next().unwrap(),
         "t,label,tau1,tau2,tau3,tau4,tau5,tau6"
     );
-    let parse = |s: &str| Vector6::from_iterator(s.split(',').map(|v| v.parse::<f64>().unwrap()));
+    let parse = |s: &str| {
+        let v: Vec<f64> = s.split(',').map(|v| v.parse::<f64>().unwrap()).collect();
+        JointVector::from_slice(&v)
+    };
     let want = puma560().rne(&parse(q), &parse(qd), &parse(qdd), &DynamicsOptions::full());
     let row1 = lines.next().unwrap();
     assert!(row1.starts_with("0.010,\"a, b\","), "{row1}");
@@ -179,7 +182,7 @@ fn passes_other_columns_through_first_and_numbers_round_trip() {
         let tau =
             Vector6::from_iterator(fields[..6].iter().rev().map(|v| v.parse::<f64>().unwrap()));
         // Bit-identical: 17 significant digits round-trip.
-        assert_eq!(tau, want);
+        assert_eq!(tau.as_slice(), want.as_slice());
     }
     assert!(lines.next().is_none());
 }

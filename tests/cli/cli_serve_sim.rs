@@ -23,13 +23,11 @@ fn serve(extra: &[&str]) -> (Served, String) {
 
 /// Gravity compensation with a little damping: the arm stays where it is.
 fn hold_with_gravity(s: &puma_mpc::hw::State) -> Cmd {
-    let q = s.q.to_vector6();
-    let qd = s.qd.to_vector6();
-    let tau = puma560().gravity_load(&q) - qd * 5.0;
+    let tau = puma560().gravity_load(&s.q) - s.qd * 5.0;
     Cmd {
         flags: FLAG_ENABLE,
         seq: s.seq,
-        tau: tau.into(),
+        tau,
     }
 }
 

@@ -244,12 +244,7 @@ fn the_default_filter_on_the_shipped_steps_stays_within_the_peak_torques() {
     let mut peak = [0.0f64; 6];
     for k in 0..=(e.duration() / 1e-3) as usize {
         let p = r.eval(k as f64 * 1e-3);
-        let tau = arm.rne(
-            &p.q.to_vector6(),
-            &p.qd.to_vector6(),
-            &p.qdd.to_vector6(),
-            &DynamicsOptions::full(),
-        );
+        let tau = arm.rne(&p.q, &p.qd, &p.qdd, &DynamicsOptions::full());
         for j in 0..6 {
             peak[j] = peak[j].max(tau[j].abs());
         }

@@ -5,7 +5,6 @@
 
 use std::time::Duration;
 
-use nalgebra::Vector6;
 use puma_mpc::hw::protocol::*;
 use puma_mpc::hw::serve_sim::{parse_pose, puma_plant};
 use puma_mpc::hw::*;
@@ -56,7 +55,7 @@ fn held_at_rest_the_arm_does_not_move() {
 #[test]
 fn gravity_torque_enabled_also_holds_still_and_is_reported_enabled() {
     let q0 = JointVector::from(QN);
-    let g = JointVector::from(puma560().gravity_load(&Vector6::from(QN)));
+    let g = puma560().gravity_load(&q0);
     let mut r = robot(q0);
     let mut s = r.connect(Duration::ZERO).unwrap();
     for _ in 0..100 {
@@ -75,7 +74,7 @@ fn gravity_torque_enabled_also_holds_still_and_is_reported_enabled() {
 #[test]
 fn released_while_moving_it_returns_to_rest_at_the_hold_pose() {
     let q0 = JointVector::from(QN);
-    let g = JointVector::from(puma560().gravity_load(&Vector6::from(QN)));
+    let g = puma560().gravity_load(&q0);
     let mut r = robot(q0);
     let mut s = r.connect(Duration::ZERO).unwrap();
     let mut push = g;

@@ -2,10 +2,10 @@
 //! inverse dynamics, CRBA agrees with RNE, payload and scaling act as
 //! physics says, and the plant integrator behaves as documented.
 
-use nalgebra::{Matrix6, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 use puma_mpc::robot::{
-    puma560, Arm, CoulombModel, DynamicsOptions, Friction, JointState, JointVector, QuinticMove,
-    Rk4Integrator, SerialArm, QN, QR, QZ,
+    puma560, Arm, CoulombModel, DynamicsOptions, Friction, JointMatrix, JointState, JointVector,
+    KinematicChain, QuinticMove, Rk4Integrator, SerialArm, QN, QR, QZ,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,15 +35,24 @@ const ALL_OPTIONS: [DynamicsOptions; 6] = [
     },
 ];
 
-fn random_state(rng: &mut ChaCha8Rng, arm: &SerialArm) -> (Vector6<f64>, Vector6<f64>) {
+fn random_state(rng: &mut ChaCha8Rng, arm: &Arm) -> (JointVector, JointVector) {
     let (lo, hi) = arm.joint_limits();
-    let q = Vector6::from_fn(|j, _| rng.gen_range(lo[j]..hi[j]));
-    let qd = Vector6::from_fn(|_, _| rng.gen_range(-2.0..2.0));
+    let q = JointVector::from_fn(6, |j| rng.gen_range(lo[j]..hi[j]));
+    let qd = JointVector::from_fn(6, |_| rng.gen_range(-2.0..2.0));
     (q, qd)
 }
 
-fn rel_err(a: &Vector6<f64>, b: &Vector6<f64>) -> f64 {
-    (a - b).amax() / b.amax().max(1.0)
+fn uniform(rng: &mut ChaCha8Rng, bound: f64) -> JointVector {
+    JointVector::from_fn(6, |_| rng.gen_range(-bound..bound))
+}
+
+fn rel_err(a: &JointVector, b: &JointVector) -> f64 {
+    (*a - *b).amax() / b.amax().max(1.0)
+}
+
+/// The unit vector e_i of six joints, times `v`.
+fn ith(i: usize, v: f64) -> JointVector {
+    JointVector::from_fn(6, |j| if j == i { v } else { 0.0 })
 }
 
 #[test]
@@ -56,15 +65,21 @@ fn forward_dynamics_inverts_inverse_dynamics() {
     for opts in ALL_OPTIONS {
         for _ in 0..200 {
             let (q, qd) = random_state(&mut rng, &arm);
-            let tau = Vector6::from_fn(|_, _| rng.gen_range(-50.0..50.0));
+            let tau = uniform(&mut rng, 50.0);
             let qdd = arm.forward_dynamics(&q, &qd, &tau, &opts);
             let back = arm.rne(&q, &qd, &qdd, &opts);
-            assert!(rel_err(&back, &tau) < 1e-9, "{opts:?}: τ {tau} → {back}");
+            assert!(
+                rel_err(&back, &tau) < 1e-9,
+                "{opts:?}: τ {tau:?} → {back:?}"
+            );
 
-            let qdd = Vector6::from_fn(|_, _| rng.gen_range(-5.0..5.0));
+            let qdd = uniform(&mut rng, 5.0);
             let tau = arm.rne(&q, &qd, &qdd, &opts);
             let back = arm.forward_dynamics(&q, &qd, &tau, &opts);
-            assert!(rel_err(&back, &qdd) < 1e-9, "{opts:?}: q̈ {qdd} → {back}");
+            assert!(
+                rel_err(&back, &qdd) < 1e-9,
+                "{opts:?}: q̈ {qdd:?} → {back:?}"
+            );
         }
     }
 }
@@ -81,10 +96,15 @@ fn crba_matches_rne_columns_and_is_positive_definite() {
     };
     for _ in 0..100 {
         let (q, _) = random_state(&mut rng, &arm);
-        let m = arm.inertia(&q, true);
-        let by_rne = Matrix6::from_fn(|i, j| {
-            arm.rne(&q, &Vector6::zeros(), &Vector6::ith(j, 1.0), &opts)[i]
-        });
+        let m = arm.inertia(&q, true).to_matrix6();
+        let mut by_rne = JointMatrix::zeros(6);
+        for j in 0..6 {
+            let column = arm.rne(&q, &JointVector::zeros(6), &ith(j, 1.0), &opts);
+            for i in 0..6 {
+                by_rne[(i, j)] = column[i];
+            }
+        }
+        let by_rne = by_rne.to_matrix6();
         assert!((m - by_rne).amax() < 1e-12, "{m} vs {by_rne}");
         assert!((m - m.transpose()).amax() == 0.0);
         assert!(m.cholesky().is_some());
@@ -98,7 +118,7 @@ fn nonlinear_torque_and_combined_evaluation_agree() {
     for opts in ALL_OPTIONS {
         let (q, qd) = random_state(&mut rng, &arm);
         let n = arm.nonlinear_torque(&q, &qd, &opts);
-        assert!((n - arm.rne(&q, &qd, &Vector6::zeros(), &opts)).amax() < 1e-12);
+        assert!((n - arm.rne(&q, &qd, &JointVector::zeros(6), &opts)).amax() < 1e-12);
         let (m, n2) = arm.inertia_and_nonlinear(&q, &qd, &opts);
         assert_eq!(m, arm.inertia(&q, opts.armature));
         assert_eq!(n, n2);
@@ -108,20 +128,21 @@ fn nonlinear_torque_and_combined_evaluation_agree() {
 #[test]
 fn rne_coulomb_is_zero_at_rest_and_signed_otherwise() {
     let arm = puma560();
-    let q = Vector6::from(QR);
+    let q = JointVector::from(QR);
     let full = DynamicsOptions::full();
     let viscous = DynamicsOptions {
         friction: Friction::Viscous,
         ..full
     };
-    let zero = Vector6::zeros();
+    let zero = JointVector::zeros(6);
     assert_eq!(
         arm.rne(&q, &zero, &zero, &full),
         arm.rne(&q, &zero, &zero, &viscous)
     );
-    let qd = Vector6::from_fn(|j, _| if j % 2 == 0 { 1e-300 } else { -1e-300 });
+    let qd = JointVector::from_fn(6, |j| if j % 2 == 0 { 1e-300 } else { -1e-300 });
     let diff = arm.rne(&q, &qd, &zero, &full) - arm.rne(&q, &qd, &zero, &viscous);
-    for (j, l) in arm.links.iter().enumerate() {
+    for (j, l) in SerialArm::puma560().links.iter().enumerate() {
+        // The DH table's motor side, referred to the joint side: |G| Tc±.
         let (pos, neg) = l.joint_coulomb();
         let want = if j % 2 == 0 { pos } else { neg };
         assert!(
@@ -133,13 +154,9 @@ fn rne_coulomb_is_zero_at_rest_and_signed_otherwise() {
 }
 
 /// Positional Jacobian of a point fixed in the flange, by central differences.
-fn point_jacobian(
-    arm: &SerialArm,
-    q: &Vector6<f64>,
-    offset: &Vector3<f64>,
-) -> nalgebra::Matrix3x6<f64> {
+fn point_jacobian(arm: &Arm, q: &Vector6<f64>, offset: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
     let point = |q: &Vector6<f64>| {
-        let t = arm.fkine(q);
+        let t = arm.fkine(q.as_slice());
         (t * offset.push(1.0)).xyz()
     };
     let h = 1e-6;
@@ -158,16 +175,16 @@ fn payload_adds_a_point_mass() {
     let offset = Vector3::new(0.02, -0.03, 0.1);
     let mass = 2.5;
     let loaded = arm.with_payload(mass, offset);
-    assert!((loaded.links[5].mass - (0.09 + 2.5)).abs() < 1e-15);
-    assert!(loaded.validate().is_ok());
+    assert!((loaded.chain().joints[5].mass - (0.09 + 2.5)).abs() < 1e-15);
+    assert!(loaded.chain().validate().is_ok());
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for _ in 0..20 {
         let (q, _) = random_state(&mut rng, &arm);
-        let j = point_jacobian(&arm, &q, &offset);
-        let dm = loaded.inertia(&q, true) - arm.inertia(&q, true);
+        let j = point_jacobian(&arm, &q.to_vector6(), &offset);
+        let dm = loaded.inertia(&q, true).to_matrix6() - arm.inertia(&q, true).to_matrix6();
         assert!((dm - j.transpose() * j * mass).amax() < 1e-7, "{dm}");
-        let dg = loaded.gravity_load(&q) - arm.gravity_load(&q);
-        let want = j.transpose() * (-arm.gravity) * mass;
+        let dg = (loaded.gravity_load(&q) - arm.gravity_load(&q)).to_vector6();
+        let want = j.transpose() * (-arm.chain().gravity) * mass;
         assert!((dg - want).amax() < 1e-7, "{dg} vs {want}");
     }
     // A zero payload changes nothing.
@@ -182,7 +199,7 @@ fn scaled_inertia_scales_rigid_body_torques() {
     let opts = DynamicsOptions::rigid_body();
     for _ in 0..20 {
         let (q, qd) = random_state(&mut rng, &arm);
-        let qdd = Vector6::from_fn(|_, _| rng.gen_range(-3.0..3.0));
+        let qdd = uniform(&mut rng, 3.0);
         let want = arm.rne(&q, &qd, &qdd, &opts) * 1.3;
         assert!(rel_err(&scaled.rne(&q, &qd, &qdd, &opts), &want) < 1e-12);
     }
@@ -192,21 +209,21 @@ fn scaled_inertia_scales_rigid_body_torques() {
 
 #[test]
 fn validate_rejects_unphysical_tables() {
-    assert!(puma560().validate().is_ok());
-    let mut arm = puma560();
+    assert!(SerialArm::puma560().validate().is_ok());
+    let mut arm = SerialArm::puma560();
     arm.links[2].mass = -1.0;
     assert_eq!(arm.validate().unwrap_err().link, 3);
-    let mut arm = puma560();
+    let mut arm = SerialArm::puma560();
     arm.links[1].inertia[(0, 0)] = -0.1;
     assert!(arm
         .validate()
         .unwrap_err()
         .reason
         .contains("negative principal"));
-    let mut arm = puma560();
+    let mut arm = SerialArm::puma560();
     arm.links[3].inertia[(0, 1)] = 0.01;
     assert!(arm.validate().unwrap_err().reason.contains("symmetric"));
-    let mut arm = puma560();
+    let mut arm = SerialArm::puma560();
     arm.gravity.z = f64::NAN;
     assert_eq!(arm.validate().unwrap_err().link, 0);
 }
@@ -239,8 +256,8 @@ fn named_poses_and_limits() {
         -1.7453292519943295,
         -4.642575810304916,
     ];
-    assert_eq!(lo, Vector6::from(want_lo));
-    assert_eq!(hi, Vector6::from(want_hi));
+    assert_eq!(lo, JointVector::from(want_lo));
+    assert_eq!(hi, JointVector::from(want_hi));
 }
 
 #[test]
@@ -335,10 +352,8 @@ fn coulomb_ramp_equals_exact_model_outside_its_band() {
             // At least the band away from zero.
             *v += 0.011f64.copysign(*v);
         }
-        let tau = Vector6::from_fn(|_, _| rng.gen_range(-30.0..30.0));
-        let got = rk4
-            .acceleration(&Arm::from(arm), &opts, &q.into(), &qd.into(), &tau.into())
-            .to_vector6();
+        let tau = uniform(&mut rng, 30.0);
+        let got = rk4.acceleration(&arm, &opts, &q, &qd, &tau);
         let want = arm.forward_dynamics(&q, &qd, &tau, &opts);
         assert!(rel_err(&got, &want) < 1e-12);
     }
@@ -381,24 +396,16 @@ fn below_breakaway_the_arm_creeps_within_the_band() {
             velocity_band: band,
         },
     };
-    let q0 = Vector6::from(QN);
+    let q0 = JointVector::from(QN);
     let mut state = JointState {
-        q: q0.into(),
+        q: q0,
         qd: JointVector::zeros(6),
     };
-    let push = Vector6::from_fn(|j, _| 0.5 * arm.links[j].joint_coulomb().0);
-    let plant = Arm::from(arm);
+    let push = JointVector::from_fn(6, |j| 0.5 * arm.joint_coulomb(j).0);
     let min = |v: &JointVector| v.iter().copied().fold(f64::INFINITY, f64::min);
     for _ in 0..100 {
-        let tau = JointVector::from(arm.gravity_load(&q0) + push);
-        rk4.advance(
-            &plant,
-            &opts,
-            &mut state,
-            &tau,
-            &JointVector::zeros(6),
-            0.01,
-        );
+        let tau = arm.gravity_load(&q0) + push;
+        rk4.advance(&arm, &opts, &mut state, &tau, &JointVector::zeros(6), 0.01);
         assert!(state.qd.amax() < 0.55 * band, "creep speed {:?}", state.qd);
         assert!(
             min(&state.qd) > -1e-3 * band,
@@ -406,7 +413,7 @@ fn below_breakaway_the_arm_creeps_within_the_band() {
             state.qd
         );
     }
-    assert!((state.q - JointVector::from(q0)).amax() < 0.55 * band * 1.0);
+    assert!((state.q - q0).amax() < 0.55 * band * 1.0);
     // It does creep, forwards (a ramp cannot hold a torque at rest).
     assert!(min(&state.qd) > 0.0);
 }
@@ -437,20 +444,23 @@ fn quintic_move_is_rest_to_rest() {
 
 #[test]
 fn arbitrary_twists_and_offsets_use_general_trigonometry() {
-    // A table with twists off the ±π/2 grid and non-zero offsets must agree
-    // with the same arm expressed through q (offset) and with CRBA/RNE.
-    let mut arm = puma560();
-    arm.links[1].alpha = 0.3;
-    arm.links[3].alpha = -1.1;
-    let mut shifted = arm;
+    // A DH table with twists off the ±π/2 grid and non-zero offsets must
+    // convert to a chain that agrees with the same arm expressed through q
+    // (offset), and whose CRBA and RNE agree.
+    let mut table = SerialArm::puma560();
+    table.links[1].alpha = 0.3;
+    table.links[3].alpha = -1.1;
+    let mut shifted = table;
     shifted.links[2].offset = 0.25;
-    let q = Vector6::new(0.1, 0.2, 0.3, 0.4, 0.5, 0.6);
+    let arm = Arm::from(KinematicChain::from_serial_arm(&table, "twisted"));
+    let shifted = Arm::from(KinematicChain::from_serial_arm(&shifted, "shifted"));
+    let q = JointVector::from([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
     let mut q_plus = q;
     q_plus[2] += 0.25;
     assert!((shifted.fkine(&q) - arm.fkine(&q_plus)).amax() < 1e-15);
     let opts = DynamicsOptions::full();
-    let qd = Vector6::repeat(0.7);
-    let qdd = Vector6::repeat(-0.4);
+    let qd = JointVector::repeat(6, 0.7);
+    let qdd = JointVector::repeat(6, -0.4);
     let tau = arm.rne(&q, &qd, &qdd, &opts);
     let back = arm.forward_dynamics(&q, &qd, &tau, &opts);
     assert!((back - qdd).amax() < 1e-10);
@@ -460,21 +470,8 @@ fn arbitrary_twists_and_offsets_use_general_trigonometry() {
         armature: false,
         gravity: false,
     };
-    let col = arm.rne(&q, &Vector6::zeros(), &Vector6::ith(4, 1.0), &no_g);
-    assert!((m.column(4) - col).amax() < 1e-13);
-}
-
-#[test]
-fn articulated_body_algorithm_agrees_with_cholesky() {
-    let arm = puma560();
-    let mut rng = ChaCha8Rng::seed_from_u64(17);
-    for opts in ALL_OPTIONS {
-        for _ in 0..50 {
-            let (q, qd) = random_state(&mut rng, &arm);
-            let tau = Vector6::from_fn(|_, _| rng.gen_range(-50.0..50.0));
-            let a = arm.forward_dynamics_aba(&q, &qd, &tau, &opts);
-            let b = arm.forward_dynamics(&q, &qd, &tau, &opts);
-            assert!(rel_err(&a, &b) < 1e-9, "{opts:?}: {a} vs {b}");
-        }
+    let col = arm.rne(&q, &JointVector::zeros(6), &ith(4, 1.0), &no_g);
+    for i in 0..6 {
+        assert!((m[(i, 4)] - col[i]).abs() < 1e-13);
     }
 }

@@ -1,5 +1,8 @@
-//! The PUMA 560 model against the Robotics Toolbox / Pinocchio reference
-//! values in tests/fixtures/dynamics (provenance in its README).
+//! The PUMA 560 model, the chain built from its DH table
+//! ([`puma560`], [`KinematicChain::from_serial_arm`]), against the Robotics
+//! Toolbox / Pinocchio reference values of the DH robot in
+//! tests/fixtures/dynamics (provenance in its README): the conversion and
+//! the chain kernels together reproduce the toolbox's DH model.
 //!
 //! Tolerances: the references are printed with 17 significant digits and
 //! agree with Pinocchio to 1e-13, so any disagreement beyond round-off is a
@@ -11,10 +14,11 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Matrix4, Vector3, Vector6};
+use nalgebra::{Matrix4, Vector3};
 use puma_mpc::io::{read_numeric_table, NumericTable, TableSpec};
 use puma_mpc::robot::{
-    puma560, Arm, DynamicsOptions, Friction, JointState, JointVector, Rk4Integrator, QN,
+    puma560, Arm, DynamicsOptions, Friction, JointState, JointVector, KinematicChain,
+    Rk4Integrator, SerialArm, QN,
 };
 
 fn fixture(name: &str) -> PathBuf {
@@ -40,8 +44,8 @@ fn read(name: &str, columns: &[Vec<String>]) -> NumericTable {
     table
 }
 
-fn block(row: &[f64], k: usize) -> Vector6<f64> {
-    Vector6::from_column_slice(&row[6 * k..6 * k + 6])
+fn block(row: &[f64], k: usize) -> JointVector {
+    JointVector::from_slice(&row[6 * k..6 * k + 6])
 }
 
 fn assert_close(what: &str, got: &[f64], want: &[f64], tol: f64, relative: bool) {
@@ -130,10 +134,10 @@ fn check_inertia(file: &str, armature: bool) {
     for r in 0..table.n_rows() {
         let row = table.row(r);
         let m = arm.inertia(&block(row, 0), armature);
-        // Fixture is row-major; nalgebra storage is column-major.
+        // Fixture and JointMatrix are both row-major.
         assert_close(
             &format!("{file} row {r}"),
-            m.transpose().as_slice(),
+            m.as_slice(),
             &row[6..42],
             1e-9,
             true,
@@ -174,7 +178,11 @@ fn nonlinear_torque_at_rest_is_gravity() {
     let table = read("gravity_reference.csv", &[names("q", 6), names("g", 6)]);
     for r in 0..table.n_rows() {
         let row = table.row(r);
-        let n = arm.nonlinear_torque(&block(row, 0), &Vector6::zeros(), &DynamicsOptions::full());
+        let n = arm.nonlinear_torque(
+            &block(row, 0),
+            &JointVector::zeros(6),
+            &DynamicsOptions::full(),
+        );
         assert_close(
             &format!("N(q, 0) row {r}"),
             n.as_slice(),
@@ -240,16 +248,18 @@ fn forward_kinematics() {
 
 #[test]
 fn forward_kinematics_applies_base_and_tool() {
-    let mut arm = puma560();
-    let q = Vector6::new(0.3, -0.2, 0.5, 1.0, -0.7, 2.0);
-    let plain = arm.fkine(&q);
+    // A DH table's base and tool go into the chain's first placement and
+    // tool frame (the PUMA's are identity, so the fixtures do not see them).
+    let mut table = SerialArm::puma560();
+    let q = [0.3, -0.2, 0.5, 1.0, -0.7, 2.0];
+    let plain = puma560().fkine(&q);
     let base = Matrix4::new_translation(&Vector3::new(0.1, -0.2, 0.3))
         * Matrix4::from_euler_angles(0.1, 0.2, 0.3);
     let tool = Matrix4::new_translation(&Vector3::new(0.0, 0.0, 0.15))
         * Matrix4::from_euler_angles(-0.3, 0.0, 0.4);
-    arm.base = base;
-    arm.tool = tool;
-    let got = arm.fkine(&q);
+    table.base = base;
+    table.tool = tool;
+    let got = KinematicChain::from_serial_arm(&table, "moved").fkine(&q);
     assert!((got - base * plain * tool).amax() < 1e-14);
 }
 
@@ -265,8 +275,8 @@ fn check_fdyn(file: &str, opts: DynamicsOptions) {
         ],
     );
     let first = table.row(0);
-    assert_eq!(block(&first[1..], 0), Vector6::from(QN));
-    let tau = JointVector::from(block(&first[1..], 2));
+    assert_eq!(block(&first[1..], 0), JointVector::from(QN));
+    let tau = block(&first[1..], 2);
     let mut state = JointState {
         q: JointVector::from(QN),
         qd: JointVector::zeros(6),

@@ -2,11 +2,15 @@
 //! [`MAX_JOINTS`]: forward kinematics, recursive Newton–Euler, the
 //! composite-rigid-body M(q), g(q), N(q, q̇) and the forward dynamics.
 //!
-//! The recursions are those of [`crate::robot::dynamics`], in joint frames,
-//! generalised from DH placements to any placement and to prismatic joints.
-//! Joint vectors are slices of length n; M(q) is written row-major into a
-//! slice of n² (it is symmetric, so the order does not matter). Scratch lives
-//! in fixed-size stack arrays: nothing allocates.
+//! All recursions run in *joint frames* (see [`super`]): joint i moves about
+//! or along its own z axis, so its motion subspace is `e_z` and its torque
+//! (force) is the z component of the moment (force) its body transmits; the
+//! bodies' inertial parameters are constant in those frames. The
+//! parent-to-child step at q is the joint's placement followed by `Rz(q)`
+//! (revolute) or `Tz(q)` (prismatic). Joint vectors are slices of length n;
+//! M(q) is written row-major into a slice of n² (it is symmetric, so the
+//! order does not matter). Scratch lives in fixed-size stack arrays: nothing
+//! allocates.
 
 use nalgebra::{Matrix3, Matrix4, Vector3};
 
@@ -376,10 +380,8 @@ pub(crate) fn solve_spd_in_place(m: &mut [f64], n: usize, b: &mut [f64]) {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::Vector6;
-
     use super::*;
-    use crate::robot::{puma560, QN};
+    use crate::robot::{Arm, QN};
 
     fn state(seed: u64) -> ([f64; 6], [f64; 6], [f64; 6]) {
         // A small deterministic generator: the test needs spread, not quality.
@@ -394,54 +396,45 @@ mod tests {
         (v(), v(), v())
     }
 
-    /// The chain kernels on the PUMA's DH table agree with the DH kernels:
-    /// two implementations of the same recursions, so only rounding may
-    /// differ (1e-12 relative).
+    /// On the PUMA's chain (the toolbox fixtures in tests/robot check its
+    /// values), the entry points agree with each other: forward dynamics
+    /// inverts RNE (1e-9 relative: M's condition number is ~1e2), M and N
+    /// together equal M and N apart exactly (same arithmetic), g is N at
+    /// rest, and the last drawn point is the tip pose's origin (1e-12 m).
     #[test]
-    fn chain_from_dh_matches_dh_kernels() {
-        let arm = puma560();
-        let chain = KinematicChain::from_serial_arm(&arm, "puma560");
+    fn puma_chain_entry_points_agree() {
+        let arm = Arm::puma560();
+        let chain = arm.chain();
         chain.validate().unwrap();
         let opts = DynamicsOptions::full();
         for seed in 0..20 {
             let (q, qd, qdd) = state(seed);
-            let (vq, vqd, vqdd) = (Vector6::from(q), Vector6::from(qd), Vector6::from(qdd));
             let mut tau = [0.0; 6];
             chain.rne_into(&q, &qd, &qdd, &opts, &mut tau);
-            let want = arm.rne(&vq, &vqd, &vqdd, &opts);
-            for i in 0..6 {
-                assert!((tau[i] - want[i]).abs() <= 1e-12 * want[i].abs().max(1.0));
-            }
-            let mut m = [0.0; 36];
-            chain.inertia_into(&q, true, &mut m);
-            let want = arm.inertia(&vq, true);
-            for i in 0..6 {
-                for k in 0..6 {
-                    let w = want[(i, k)];
-                    assert!((m[i * 6 + k] - w).abs() <= 1e-12 * w.abs().max(1.0));
-                }
-            }
             let mut qdd_out = [0.0; 6];
             chain.forward_dynamics_into(&q, &qd, &tau, &opts, &mut qdd_out);
             for i in 0..6 {
                 assert!((qdd_out[i] - qdd[i]).abs() <= 1e-9 * qdd[i].abs().max(1.0));
             }
+            let (mut m, mut n) = ([0.0; 36], [0.0; 6]);
+            chain.inertia_and_nonlinear_into(&q, &qd, &opts, &mut m, &mut n);
+            let (mut m_alone, mut n_alone) = ([0.0; 36], [0.0; 6]);
+            chain.inertia_into(&q, opts.armature, &mut m_alone);
+            chain.nonlinear_into(&q, &qd, &opts, &mut n_alone);
+            assert_eq!((m, n), (m_alone, n_alone));
             let t = chain.fkine(&q);
-            let want = arm.fkine(&vq);
-            assert!((t - want).amax() <= 1e-12);
-            // The last drawn point is the tip (the PUMA's tool is at the
-            // wrist centre's offset, so the points are distinct).
+            // The PUMA's tool is at the wrist centre's offset, so the drawn
+            // points are distinct.
             let mut points = [Vector3::zeros(); 7];
             chain.joint_origins(&q, &mut points);
             let tip = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
             assert!((points[6] - tip).amax() <= 1e-12);
         }
-        let mut g = [0.0; 6];
+        let (mut g, mut n) = ([0.0; 6], [0.0; 6]);
         chain.gravity_into(&QN, &mut g);
-        let want = arm.gravity_load(&Vector6::from(QN));
-        for i in 0..6 {
-            assert!((g[i] - want[i]).abs() <= 1e-12 * want[i].abs().max(1.0));
-        }
+        let at_rest = DynamicsOptions::full();
+        chain.nonlinear_into(&QN, &[0.0; 6], &at_rest, &mut n);
+        assert_eq!(g, n);
     }
 
     /// A prismatic joint carrying a mass m straight up needs m(g + q̈) and

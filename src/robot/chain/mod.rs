@@ -1,8 +1,9 @@
 //! A serial chain of 1 to [`MAX_JOINTS`] revolute or prismatic joints as
 //! plain data ([`KinematicChain`], [`ChainJoint`]): what a URDF reduces to
-//! (see [`crate::robot::urdf`]) and what the built-in DH table converts to
-//! ([`KinematicChain::from_serial_arm`]). The rigid-body algorithms on it
-//! live in [`kernels`].
+//! (see `robot/urdf.rs`) and what a DH table converts to
+//! ([`KinematicChain::from_serial_arm`], which is how the built-in PUMA 560
+//! is built). The rigid-body algorithms on it live in [`kernels`]; they are
+//! the only ones in the crate.
 //!
 //! Each joint owns a *joint frame*: its origin on the joint axis and its z
 //! axis along the axis, so that every joint moves about or along its own z.
@@ -19,7 +20,6 @@ use std::fmt;
 use nalgebra::{Matrix3, Matrix4, Vector3};
 
 use super::arm::SerialArm;
-use super::dynamics::twist_sin_cos;
 
 /// The largest number of joints a chain may have. The kernels keep their
 /// per-joint scratch on the stack in arrays of this length.
@@ -107,13 +107,18 @@ impl KinematicChain {
         self.joints.len()
     }
 
-    /// The same chain as a built-in DH table gives: standard DH frames with
-    /// the base and tool folded into the first placement and the tool frame,
-    /// the joint offsets into the placements, and the motor parameters
-    /// referred to the joint side (`G² Jm`, `G² B`, `|G| Tc±`).
+    /// The chain of a standard-DH table, as the Robotics Toolbox turns a DH
+    /// robot into an elementary-transform one: joint frame i is DH frame i−1
+    /// turned by the joint offset, reached from the previous joint frame by
+    /// `Rx(α_{i−1}) Rz(offset_i)` after `Tz(d_{i−1}) Tx(a_{i−1})`; the base
+    /// is folded into the first placement and the last link's
+    /// `Tz(d) Tx(a) Rx(α)` and the tool into the tool frame; each link's
+    /// inertial parameters move from its distal DH frame into its joint
+    /// frame once, here; the motor parameters are referred to the joint side
+    /// (`G² Jm`, `G² B`, `|G| Tc±`).
     pub fn from_serial_arm(arm: &SerialArm, name: &str) -> KinematicChain {
         let rx = |alpha: f64| {
-            let (sa, ca) = twist_sin_cos(alpha);
+            let (sa, ca) = alpha.sin_cos();
             Matrix3::new(1.0, 0.0, 0.0, 0.0, ca, -sa, 0.0, sa, ca)
         };
         let rz = |theta: f64| {

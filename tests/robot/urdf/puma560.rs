@@ -1,19 +1,20 @@
 //! The PUMA 560 through its URDF (`data/robots/puma560.urdf`, motor table in
 //! `experiments/puma560-urdf.toml`, both written by
 //! `examples/write_puma560_urdf.rs`) against the Robotics Toolbox reference
-//! rows of tests/fixtures/dynamics and against the built-in DH arm.
+//! rows of tests/fixtures/dynamics and against the built-in arm (the chain
+//! of the DH table).
 //!
 //! Tolerances: 1e-10·max(1, |ref|) for torques, inertias and accelerations
 //! (the bound; the reference files carry 17 digits, and the two
-//! kernels differ only in rounding, 1e-13 here); 1e-12 for poses.
+//! chains differ only in the rounding of their placements and inertias,
+//! 1e-13 here); 1e-12 for poses.
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::Vector6;
 use puma_mpc::config::{self, Config};
 use puma_mpc::io::{read_numeric_table, TableSpec};
 use puma_mpc::robot::batch::joint_names as names;
-use puma_mpc::robot::{puma560, Arm, DynamicsOptions, Friction, JointVector, KinematicChain};
+use puma_mpc::robot::{puma560, Arm, DynamicsOptions, Friction, JointVector};
 
 fn root(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
@@ -87,14 +88,14 @@ fn urdf_puma_matches_the_built_in_inertia_forward_dynamics_and_pose() {
     .unwrap();
     for r in 0..table.n_rows() {
         let row = table.row(r);
-        let q = Vector6::from_column_slice(&row[0..6]);
-        let qd = Vector6::from_column_slice(&row[6..12]);
-        let m = arm.inertia(&JointVector::from(q), true).to_matrix6();
+        let q = JointVector::from_slice(&row[0..6]);
+        let qd = JointVector::from_slice(&row[6..12]);
+        let m = arm.inertia(&q, true);
         let want = dh.inertia(&q, true);
         close(&format!("M row {r}"), m.as_slice(), want.as_slice(), 1e-10);
-        let tau = dh.gravity_load(&q) + Vector6::from_column_slice(&row[12..18]);
+        let tau = dh.gravity_load(&q) + JointVector::from_slice(&row[12..18]);
         for opts in [DynamicsOptions::full(), DynamicsOptions::rigid_body()] {
-            let a = arm.forward_dynamics(&q.into(), &qd.into(), &tau.into(), &opts);
+            let a = arm.forward_dynamics(&q, &qd, &tau, &opts);
             let want = dh.forward_dynamics(&q, &qd, &tau, &opts);
             close(
                 &format!("qdd row {r}"),
@@ -103,7 +104,7 @@ fn urdf_puma_matches_the_built_in_inertia_forward_dynamics_and_pose() {
                 1e-10,
             );
         }
-        let t = arm.fkine(q.as_slice());
+        let t = arm.fkine(&q);
         assert!((t - dh.fkine(&q)).amax() <= 1e-12, "pose row {r}");
     }
 }
@@ -112,10 +113,9 @@ fn urdf_puma_matches_the_built_in_inertia_forward_dynamics_and_pose() {
 /// read back, it is the built-in chain (joint names aside) to rounding.
 #[test]
 fn the_committed_urdf_is_the_built_in_table() {
-    let Arm::Chain(urdf) = urdf_arm() else {
-        panic!("a URDF arm is a chain")
-    };
-    let built_in = KinematicChain::from_serial_arm(&puma560(), "puma560");
+    let urdf = urdf_arm();
+    let puma = puma560();
+    let (urdf, built_in) = (urdf.chain(), puma.chain());
     for (a, b) in urdf.joints.iter().zip(&built_in.joints) {
         assert!((a.rotation - b.rotation).amax() < 1e-15, "{}", a.name);
         assert!((a.translation - b.translation).amax() < 1e-15, "{}", a.name);
