@@ -1,8 +1,9 @@
 //! Rigid-body dynamics of the PUMA 560 through the `Arm` a run holds (the
 //! chain of its DH table): fkine, RNE, M(q), g(q), N(q, q̇), forward
 //! dynamics, and one 10 ms control period of RK4 with 0.1 ms sub-steps;
-//! then the chain kernels themselves, on slices (`chain/…`), on the UR5,
-//! the Panda (to panda_hand, fingers locked) and the PUMA 560.
+//! then the chain kernels themselves, on slices and with every term
+//! (`chain/…`), on the UR5, the Panda (to panda_hand, fingers locked) and
+//! the PUMA 560.
 //!
 //! `cargo bench --bench dynamics -- --warm-up-time 1 --measurement-time 3`
 //! Targets (this 2-core machine, release): RNE ≤ 1 µs, M(q) ≤ 1.5 µs,
@@ -54,13 +55,15 @@ fn dynamics(c: &mut Criterion) {
     });
 }
 
-/// The chain kernels at one state of `n` joints (spread-out values).
+/// The chain kernels on slices at one state of `n` joints (spread-out
+/// values), with every term (as the `Arm` benches above, so that on the PUMA
+/// the two differ only by the `Arm`'s joint-vector wrapping).
 fn bench_chain(c: &mut Criterion, label: &str, chain: &KinematicChain) {
     let n = chain.dof();
     let q: Vec<f64> = (0..n).map(|j| 0.3 - 0.17 * j as f64).collect();
     let qd: Vec<f64> = (0..n).map(|j| 0.5 - 0.21 * j as f64).collect();
     let qdd: Vec<f64> = (0..n).map(|j| 1.0 - 0.6 * j as f64).collect();
-    let opts = DynamicsOptions::rigid_body();
+    let opts = DynamicsOptions::full();
     let mut tau = vec![0.0; n];
     chain.rne_into(&q, &qd, &qdd, &opts, &mut tau);
     let mut out = vec![0.0; n];
@@ -77,7 +80,7 @@ fn bench_chain(c: &mut Criterion, label: &str, chain: &KinematicChain) {
         })
     });
     c.bench_function(&format!("chain/{label}/inertia"), |b| {
-        b.iter(|| chain.inertia_into(black_box(&q), false, &mut m))
+        b.iter(|| chain.inertia_into(black_box(&q), true, &mut m))
     });
     c.bench_function(&format!("chain/{label}/forward_dynamics"), |b| {
         b.iter(|| {
