@@ -41,10 +41,10 @@
 
 use serde::Serialize;
 
+use super::period::TimingRow;
 use super::protocol::{
     STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED, STATUS_WATCHDOG_TRIPPED,
 };
-use super::realtime::TimingRow;
 
 /// How many consecutive answers a rise of `recv − t_robot` must last to be
 /// taken as a move of the robot's clock rather than as latency: 5, the

@@ -10,6 +10,7 @@
 //! | `session.rs` | the robot's side of a session, clock- and socket-free |
 //! | `arm_plant.rs` | the PUMA 560 (any `Arm`) as the virtual robot's plant |
 //! | `plant.rs` | what the virtual robot needs of a plant |
+//! | `period.rs` | `TimingRow`: what one answered period leaves, below the loop and its judge |
 //! | `realtime.rs` | the `run-hw` loop over the `Robot` trait |
 //! | `deadline.rs` | which answers were late: the clock-offset estimate and the robot's STATUS bits |
 //! | `run_hw.rs` | the `run-hw` driver: config, reference, ControlLoop, outputs |
@@ -22,6 +23,7 @@
 pub mod arm_plant;
 pub mod deadline;
 pub mod link;
+pub mod period;
 pub mod plant;
 pub mod protocol;
 pub mod realtime;

@@ -17,6 +17,7 @@ use serde::Serialize;
 
 use super::deadline::{self, LateCounts};
 use super::link::{LinkCounters, LinkError, Robot, Wait};
+use super::period::TimingRow;
 use super::protocol::{Command, State, FLAG_ENABLE};
 use super::safety::{SafetyLimits, SafetyMonitor, TripReason};
 use super::sys;
@@ -69,32 +70,6 @@ pub struct LoopSettings {
     /// `--rt`: lock memory, pin to a core, SCHED_FIFO, once the hold phase
     /// is over (so the preparation does not compete with the loop's core).
     pub realtime: bool,
-}
-
-/// One period as the controller saw it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct TimingRow {
-    /// The State's seq.
-    pub seq: u64,
-    /// Robot time of the State, s.
-    pub t_robot: f64,
-    /// When the State was handed to the loop, s since the first State.
-    pub recv_s: f64,
-    /// When the Command left, s since the first State.
-    pub send_s: f64,
-    /// Controller step (State received → Command sent), µs.
-    pub compute_us: f64,
-    /// Estimated time left to the robot's deadline when the Command left, µs
-    /// (see [`super::deadline`]).
-    pub slack_us: f64,
-    /// The STATUS bits of the State.
-    pub status: u32,
-    /// Whether the answer was judged late (see [`super::deadline`]).
-    pub late: bool,
-    /// Of `compute_us`, the controller's step ([`PeriodController::step`]), µs.
-    pub control_us: f64,
-    /// Of `compute_us`, sending the Command ([`Robot::send`]), µs.
-    pub send_us: f64,
 }
 
 /// How the loop ended.

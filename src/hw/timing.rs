@@ -8,10 +8,11 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::link::LinkCounters;
+use super::period::TimingRow;
 use super::protocol::{
     State, STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED, STATUS_WATCHDOG_TRIPPED,
 };
-use super::realtime::{LoopOutcome, TimingRow};
+use super::realtime::LoopOutcome;
 use crate::sim::record::TimeStats;
 
 /// What the robot's STATUS bits said during the enabled loop (docs/protocol.md:
