@@ -38,6 +38,9 @@ pub struct LinkCounters {
     pub superseded: u64,
     /// Seqs never received before a newer State was answered (lost States).
     pub missing: u64,
+    /// Well-formed States whose seq jumped more than [`MAX_SEQ_JUMP`] past
+    /// the last one answered: malformed, not taken as States lost between.
+    pub seq_jumps: u64,
 }
 
 impl LinkCounters {
@@ -50,7 +53,29 @@ impl LinkCounters {
             + self.foreign
             + self.stale
             + self.superseded
+            + self.seq_jumps
     }
+}
+
+/// How far past the last answered State a new State's seq may be and still
+/// count as the next one, the seqs between as lost: 10 periods, twice the
+/// protocol's default watchdog (a robot that really lost more of its States
+/// in a row than that has tripped its watchdog and says so in its STATUS).
+/// Beyond, the seq is not believed: k (and with it the reference) moves
+/// with the seq, and one bogus seq of 10¹² would end the run at once as
+/// "completed".
+pub const MAX_SEQ_JUMP: u64 = 10;
+
+/// How many States in a row with a seq past [`MAX_SEQ_JUMP`] end the
+/// session ([`LinkError::SeqJumps`]): as many as the protocol's default
+/// watchdog allows missed answers, since none of them is answered.
+pub const SEQ_JUMPS_TO_STOP: u32 = 5;
+
+/// Whether a State with `seq` may follow the last answered one, `last`
+/// (0 before the first State: the first may have any seq). A seq not above
+/// `last` is stale, which the caller tells apart first.
+pub fn seq_within_jump(last: u64, seq: u64) -> bool {
+    last == 0 || seq.saturating_sub(last) <= MAX_SEQ_JUMP
 }
 
 /// The outcome of waiting for the next State.
@@ -100,6 +125,16 @@ pub enum LinkError {
         version: super::protocol::Version,
         /// The arm's n.
         joints: usize,
+    },
+    /// States kept coming with a seq too far past the last one.
+    #[error("{in_a_row} States in a row with a seq more than {MAX_SEQ_JUMP} past the last answered one ({last_seq}; the last had {seq}): not believed, none answered")]
+    SeqJumps {
+        /// The last seq answered.
+        last_seq: u64,
+        /// The last seq that jumped.
+        seq: u64,
+        /// How many in a row.
+        in_a_row: u32,
     },
     /// The session has already ended.
     #[error("the robot session has ended")]

@@ -43,8 +43,9 @@ pub struct StepOutput {
     pub tau: JointVector,
     /// The reference q_d at this sample, rad (for the tracking-error check).
     pub q_ref: JointVector,
-    /// The controller's velocity estimate, rad/s (NaN if it has none); used
-    /// for the velocity check when the robot reports no velocity.
+    /// The controller's velocity estimate, rad/s (NaN if it has none); the
+    /// velocity check uses it for each joint whose q̇ the robot does not
+    /// report (NaN).
     pub qd_estimate: JointVector,
 }
 
@@ -186,6 +187,27 @@ fn hold(seq: u64, n: usize) -> Command {
     }
 }
 
+/// The trip reason of a link error in the enabled loop (`during` says what
+/// the loop was doing); nothing is allocated.
+fn link_trip(e: &LinkError, during: &'static str) -> TripReason {
+    match *e {
+        LinkError::SeqJumps {
+            last_seq,
+            seq,
+            in_a_row,
+        } => TripReason::SeqJumps {
+            last_seq,
+            seq,
+            in_a_row,
+        },
+        LinkError::Io(ref io) => TripReason::LinkFailed {
+            during,
+            errno: io.raw_os_error().unwrap_or(0),
+        },
+        _ => TripReason::LinkFailed { during, errno: 0 },
+    }
+}
+
 fn stop_wait(h: f64) -> Duration {
     Duration::from_secs_f64((20.0 * h).max(0.1))
 }
@@ -317,11 +339,6 @@ where
             break LoopEnd::Tripped { reason };
         }
         let meas = measurement(&state);
-        if let Some(qd) = &meas.qd {
-            if let Err(reason) = monitor.check_velocity(qd) {
-                break LoopEnd::Tripped { reason };
-            }
-        }
         let step_ns = robot.now_ns();
         let out = match controller.step(k, &meas) {
             Ok(out) => out,
@@ -331,13 +348,12 @@ where
                 }
             }
         };
-        let checks = (if meas.qd.is_none() {
-            monitor.check_velocity(&out.qd_estimate)
-        } else {
-            Ok(())
-        })
-        .and_then(|_| monitor.check_tracking(&out.q_ref, &state.q))
-        .and_then(|_| monitor.check_torque(&out.tau));
+        // Measured q̇ where the robot reports it, the estimate per joint
+        // where it does not (NaN), before the Command can leave.
+        let checks = monitor
+            .check_velocity_or_estimate(meas.qd.as_deref(), &out.qd_estimate)
+            .and_then(|_| monitor.check_tracking(&out.q_ref, &state.q))
+            .and_then(|_| monitor.check_torque(&out.tau));
         if let Err(reason) = checks {
             break LoopEnd::Tripped { reason };
         }
@@ -349,13 +365,8 @@ where
         };
         let sending_ns = robot.now_ns();
         if let Err(e) = robot.send(&cmd) {
-            // A send failure is a lost link: stop as for a silent robot.
-            let _ = e;
             break LoopEnd::Tripped {
-                reason: TripReason::NoState {
-                    periods: 0,
-                    last_seq: state.seq,
-                },
+                reason: link_trip(&e, "sending a Command"),
             };
         }
         enable_sent = true;
@@ -389,7 +400,12 @@ where
                         break 'run LoopEnd::Signal { signal };
                     }
                 }
-                Ok(Wait::Timeout) | Err(_) => {
+                Err(e) => {
+                    break 'run LoopEnd::Tripped {
+                        reason: link_trip(&e, "waiting for a State"),
+                    }
+                }
+                Ok(Wait::Timeout) => {
                     break 'run LoopEnd::Tripped {
                         reason: TripReason::NoState {
                             periods: settings.limits.state_timeout_periods,

@@ -131,6 +131,23 @@ pub enum TripReason {
         /// Joint, 1-based.
         joint: usize,
     },
+    /// States kept coming with a seq too far past the last answered one
+    /// (see `hw::link::MAX_SEQ_JUMP`).
+    SeqJumps {
+        /// The last seq answered.
+        last_seq: u64,
+        /// The last seq that jumped.
+        seq: u64,
+        /// How many in a row.
+        in_a_row: u32,
+    },
+    /// Sending to or receiving from the robot failed.
+    LinkFailed {
+        /// What the loop was doing: `"sending a Command"` or `"waiting for a State"`.
+        during: &'static str,
+        /// The OS error number (0 when the failure had none).
+        errno: i32,
+    },
     /// The controller refused the sample.
     Controller {
         /// What it said.
@@ -170,6 +187,16 @@ impl fmt::Display for TripReason {
             TripReason::DeadlineBudget { in_a_row, step_us, budget_us } => write!(
                 f,
                 "{in_a_row} controller steps in a row over the deadline budget (last {step_us:.0} µs, budget {budget_us:.0} µs)"
+            ),
+            TripReason::SeqJumps { last_seq, seq, in_a_row } => write!(
+                f,
+                "{in_a_row} States in a row with a seq too far past the last answered one ({last_seq}; the last had {seq}): not this session's count"
+            ),
+            TripReason::LinkFailed { during, errno: 0 } => write!(f, "the robot link failed while {during}"),
+            TripReason::LinkFailed { during, errno } => write!(
+                f,
+                "the robot link failed while {during}: {}",
+                std::io::Error::from_raw_os_error(errno)
             ),
             TripReason::Controller { what } => write!(f, "the controller failed: {what}"),
             TripReason::NonFiniteTorque { joint } => write!(f, "the controller produced a non-finite torque for joint {joint}"),
@@ -262,10 +289,36 @@ impl SafetyMonitor {
         Ok(())
     }
 
-    /// Checks joint velocities (NaN entries, unknown velocities, pass).
+    /// Checks joint velocities against their limits. A NaN never passes: a
+    /// velocity not known is not a velocity within the limit.
     pub fn check_velocity(&self, qd: &[f64]) -> Result<(), TripReason> {
         for (j, (&v, &limit)) in qd.iter().zip(self.limits.velocity_limit.iter()).enumerate() {
-            if v.abs() > limit {
+            if !(v.abs() <= limit) {
+                return Err(TripReason::Velocity {
+                    joint: j + 1,
+                    qd: v,
+                    limit,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks each joint's velocity: the robot's measured q̇ where it
+    /// reports one (not NaN), the controller's `estimate` elsewhere, joint
+    /// by joint, so one joint reported NaN still has its check. A NaN that
+    /// remains trips ([`Self::check_velocity`]).
+    pub fn check_velocity_or_estimate(
+        &self,
+        measured: Option<&[f64]>,
+        estimate: &[f64],
+    ) -> Result<(), TripReason> {
+        for (j, &limit) in self.limits.velocity_limit.iter().enumerate() {
+            let v = match measured {
+                Some(qd) if !qd[j].is_nan() => qd[j],
+                _ => estimate[j],
+            };
+            if !(v.abs() <= limit) {
                 return Err(TripReason::Velocity {
                     joint: j + 1,
                     qd: v,

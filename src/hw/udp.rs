@@ -8,7 +8,7 @@ use std::io;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
-use super::link::{LinkCounters, LinkError, Robot, Wait};
+use super::link::{seq_within_jump, LinkCounters, LinkError, Robot, Wait, SEQ_JUMPS_TO_STOP};
 use super::protocol::{Command, DecodeError, State, Version};
 use super::sys;
 
@@ -56,6 +56,10 @@ pub struct UdpRobot {
     joints: usize,
     version: Version,
     last_seq: u64,
+    /// States in a row whose seq jumped too far (see [`seq_within_jump`]),
+    /// and the last such seq.
+    jumps_in_a_row: u32,
+    last_jump: u64,
     counters: LinkCounters,
     buf: [u8; 2048],
 }
@@ -84,6 +88,8 @@ impl UdpRobot {
             joints,
             version,
             last_seq: 0,
+            jumps_in_a_row: 0,
+            last_jump: 0,
             counters: LinkCounters::default(),
             buf: [0u8; 2048],
         })
@@ -124,6 +130,12 @@ impl UdpRobot {
         match State::decode(buf) {
             Ok(s) if s.q.len() != self.joints || Version::of_state(buf) != Some(self.version) => {
                 self.counters.wrong_joints += 1;
+                None
+            }
+            Ok(s) if s.seq > self.last_seq && !seq_within_jump(self.last_seq, s.seq) => {
+                self.counters.seq_jumps += 1;
+                self.jumps_in_a_row += 1;
+                self.last_jump = s.seq;
                 None
             }
             Ok(s) if s.seq > self.last_seq => Some(s),
@@ -181,6 +193,7 @@ impl UdpRobot {
         self.counters.missing += (s.seq - self.last_seq - 1).saturating_sub(superseded);
         self.counters.states_accepted += 1;
         self.last_seq = s.seq;
+        self.jumps_in_a_row = 0;
         Wait::State(s)
     }
 }
@@ -232,6 +245,14 @@ impl Robot for UdpRobot {
             self.drain(&mut best, &mut superseded)?;
             if let Some(s) = best {
                 return Ok(self.accept(s, superseded));
+            }
+            if self.jumps_in_a_row >= SEQ_JUMPS_TO_STOP {
+                self.counters.superseded += superseded;
+                return Err(LinkError::SeqJumps {
+                    last_seq: self.last_seq,
+                    seq: self.last_jump,
+                    in_a_row: self.jumps_in_a_row,
+                });
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {

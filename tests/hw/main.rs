@@ -9,4 +9,5 @@ mod hw_protocol;
 mod hw_realtime;
 mod hw_reference_start;
 mod hw_session;
+mod hw_session_safety;
 mod hw_udp;

@@ -1,0 +1,268 @@
+//! The session layer's defences (issue 30), each against the robot that
+//! showed the defect: a hand-written fake robot speaking protocol v1 on
+//! loopback, whose States follow a script (so a bogus seq or a NaN velocity
+//! is exactly where the test puts it), or the in-process robot.
+
+use std::net::UdpSocket;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use puma_mpc::hw::link::{MAX_SEQ_JUMP, SEQ_JUMPS_TO_STOP};
+use puma_mpc::hw::protocol::*;
+use puma_mpc::hw::realtime::*;
+use puma_mpc::hw::safety::*;
+use puma_mpc::hw::*;
+use puma_mpc::robot::JointVector;
+
+const H: f64 = 0.01;
+
+fn limits() -> SafetyLimits {
+    SafetyLimits {
+        joint_limits: vec![(-3.0, 3.0); 6],
+        joint_limit_margin: 0.05,
+        velocity_limit: JointVector::repeat(6, 2.0),
+        torque_limit: JointVector::repeat(6, 500.0),
+        tracking_error_limit: JointVector::repeat(6, 5.0),
+        // Generous: a busy machine must not look like a silent robot.
+        state_timeout_periods: 50,
+        not_enabled_periods: 10,
+        deadline_budget: 0.8,
+        budget_policy: BudgetPolicy::Count,
+    }
+}
+
+fn settings(samples: u64) -> LoopSettings {
+    LoopSettings {
+        period: H,
+        samples,
+        handshake_timeout: Duration::from_secs(2),
+        realtime: false,
+        limits: limits(),
+    }
+}
+
+/// The State a well-behaved robot sends at tick `seq`: ENABLED from the
+/// fourth on, still at 0.1 rad.
+fn state(seq: u64) -> State {
+    State {
+        status: if seq > 3 { STATUS_ENABLED } else { 0 },
+        seq,
+        t: (seq - 1) as f64 * H,
+        q: JointVector::repeat(6, 0.1),
+        qd: JointVector::zeros(6),
+    }
+}
+
+/// What the fake robot saw.
+struct FakeReport {
+    /// Whether a STOP came.
+    stopped: bool,
+}
+
+/// A fake robot on a free loopback port: after the hello, at tick k = 1, 2,
+/// … `ticks` it sends the States `script(k)`, one period apart, then waits
+/// up to 2 s for STOP. Its URL and its report.
+fn fake_robot(
+    ticks: u64,
+    script: impl Fn(u64) -> Vec<State> + Send + 'static,
+) -> (String, JoinHandle<FakeReport>) {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let url = format!("udp://{}", socket.local_addr().unwrap());
+    let handle = std::thread::spawn(move || {
+        let mut buf = [0u8; 256];
+        let (_, ctrl) = socket.recv_from(&mut buf).unwrap();
+        socket.set_nonblocking(true).unwrap();
+        let mut stopped = false;
+        let mut drain = |socket: &UdpSocket, stopped: &mut bool| {
+            while let Ok((n, _)) = socket.recv_from(&mut buf) {
+                if Command::decode_frame(&buf[..n]).is_ok_and(|c| c.stop_requested()) {
+                    *stopped = true;
+                }
+            }
+        };
+        let t0 = Instant::now();
+        for k in 1..=ticks {
+            let due = Duration::from_secs_f64((k - 1) as f64 * H);
+            std::thread::sleep(due.saturating_sub(t0.elapsed()));
+            drain(&socket, &mut stopped);
+            if stopped {
+                return FakeReport { stopped };
+            }
+            for s in script(k) {
+                socket.send_to(&s.encode(Version::V1), ctrl).unwrap();
+            }
+        }
+        let until = Instant::now() + Duration::from_secs(2);
+        while !stopped && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(1));
+            drain(&socket, &mut stopped);
+        }
+        FakeReport { stopped }
+    });
+    (url, handle)
+}
+
+/// Holds every joint at 0.1 rad (what the fake robot reports), its velocity
+/// estimate a finite difference of the measured angles.
+#[derive(Default)]
+struct Hold {
+    last_q: Option<JointVector>,
+    ks: Vec<u64>,
+}
+
+impl PeriodController for Hold {
+    fn step(&mut self, k: u64, m: &Measurement) -> Result<StepOutput, &'static str> {
+        self.ks.push(k);
+        let est = match self.last_q {
+            Some(q0) => JointVector::from_fn(6, |j| (m.q[j] - q0[j]) / H),
+            None => JointVector::zeros(6),
+        };
+        self.last_q = Some(m.q);
+        Ok(StepOutput {
+            tau: JointVector::zeros(6),
+            q_ref: JointVector::repeat(6, 0.1),
+            qd_estimate: est,
+        })
+    }
+}
+
+fn run_hold(url: &str, samples: u64) -> (LoopOutcome, Hold) {
+    let mut robot = UdpRobot::open(url, 6, Version::V1).unwrap();
+    let mut c = Hold::default();
+    let out = run_session(
+        &mut robot,
+        &settings(samples),
+        &mut c,
+        |_| Ok(()),
+        |_, ()| {},
+    )
+    .unwrap();
+    (out, c)
+}
+
+/// Issue 30, item 1: one State with seq 10¹² at seq 50 (and one 30 ahead at
+/// seq 60) ended a 20 s run after 48 periods as "completed". Now each is
+/// counted as a seq jump and ignored; the run completes every sample, k
+/// advancing one per State.
+#[test]
+fn a_state_with_a_bogus_seq_is_ignored_and_the_run_completes() {
+    let (url, fake) = fake_robot(400, |k| {
+        let mut v = vec![state(k)];
+        if k == 50 {
+            v.push(state(1_000_000_000_000));
+        }
+        if k == 60 {
+            v.push(state(60 + 3 * MAX_SEQ_JUMP));
+        }
+        v
+    });
+    let (out, c) = run_hold(&url, 150);
+    assert!(fake.join().unwrap().stopped, "STOP reached the robot");
+    assert_eq!(out.end, LoopEnd::Completed, "{}", out.end.describe());
+    assert_eq!(out.timing.len(), 150);
+    assert!(out.timing.windows(2).all(|w| w[1].seq == w[0].seq + 1));
+    assert!(c.ks.windows(2).all(|w| w[1] == w[0] + 1), "k never jumped");
+    assert_eq!(out.link.seq_jumps, 2);
+    assert_eq!(out.link.missing, 0);
+}
+
+/// A jump of up to MAX_SEQ_JUMP is States lost: k moves with the seq.
+#[test]
+fn a_jump_within_the_bound_counts_the_states_between_as_lost() {
+    let jump = MAX_SEQ_JUMP;
+    // States 41 ..= 40 + jump − 1 never sent.
+    let (url, fake) = fake_robot(400, move |k| {
+        if k <= 40 || k >= 40 + jump {
+            vec![state(k)]
+        } else {
+            vec![]
+        }
+    });
+    let (out, c) = run_hold(&url, 150);
+    assert!(fake.join().unwrap().stopped);
+    assert_eq!(out.end, LoopEnd::Completed, "{}", out.end.describe());
+    assert_eq!(out.link.seq_jumps, 0);
+    assert_eq!(out.link.missing, jump - 1);
+    assert!(c.ks.windows(2).any(|w| w[1] == w[0] + jump));
+}
+
+/// Past the bound, persistently: the run stops with the reason, STOP sent.
+#[test]
+fn states_that_keep_jumping_stop_the_run_with_the_reason() {
+    let (url, fake) = fake_robot(400, |k| {
+        if k < 50 {
+            vec![state(k)]
+        } else {
+            vec![state(k + 1_000_000)]
+        }
+    });
+    let (out, c) = run_hold(&url, 300);
+    assert!(fake.join().unwrap().stopped, "STOP reached the robot");
+    match out.end {
+        LoopEnd::Tripped {
+            reason: TripReason::SeqJumps {
+                last_seq, in_a_row, ..
+            },
+        } => {
+            assert_eq!(last_seq, 49);
+            assert_eq!(in_a_row, SEQ_JUMPS_TO_STOP);
+        }
+        e => panic!("expected a seq-jump trip, got {}", e.describe()),
+    }
+    assert!(out.end.describe().contains("seq too far past"));
+    assert!(c.ks.iter().all(|&k| k < 50));
+}
+
+/// Issue 30, item 5: a robot moved q3 at −5 rad/s while reporting
+/// q̇ = [0, 0, NaN, 0, 0, 0]; the NaN passed the velocity check and the
+/// estimate was used only when every q̇ was NaN, so it stopped only at the
+/// joint-limit margin, 137 periods later. Now joint 3's check takes the
+/// controller's estimate, and trips within two periods of the move.
+#[test]
+fn a_nan_velocity_on_one_joint_is_checked_with_the_estimate() {
+    const MOVE_FROM: u64 = 30;
+    let (url, fake) = fake_robot(400, |k| {
+        let mut s = state(k);
+        s.qd[2] = f64::NAN;
+        if k > MOVE_FROM {
+            s.q[2] = 0.1 - 5.0 * (k - MOVE_FROM) as f64 * H;
+        }
+        vec![s]
+    });
+    let (out, _) = run_hold(&url, 300);
+    assert!(fake.join().unwrap().stopped, "STOP reached the robot");
+    match out.end {
+        LoopEnd::Tripped {
+            reason: TripReason::Velocity { joint: 3, qd, .. },
+        } => assert!((qd + 5.0).abs() < 1e-9, "the estimate, -5 rad/s: {qd}"),
+        e => panic!("expected joint 3's velocity trip, got {}", e.describe()),
+    }
+    assert!(
+        out.last_received.seq <= MOVE_FROM + 2,
+        "tripped at seq {}",
+        out.last_received.seq
+    );
+}
+
+/// A NaN never passes a limit: with no estimate either, it trips.
+#[test]
+fn a_nan_velocity_with_no_estimate_trips() {
+    let m = SafetyMonitor::new(limits());
+    let nan = JointVector::from([0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0]);
+    assert!(matches!(
+        m.check_velocity(&nan),
+        Err(TripReason::Velocity { joint: 3, .. })
+    ));
+    let est = JointVector::from([9.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    // Measured joint 1 is 0 and wins over the estimate; joint 3 takes it.
+    assert_eq!(m.check_velocity_or_estimate(Some(&nan[..]), &est), Ok(()));
+    let est = JointVector::from([0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0]);
+    assert!(matches!(
+        m.check_velocity_or_estimate(Some(&nan[..]), &est),
+        Err(TripReason::Velocity { joint: 3, .. })
+    ));
+    assert!(matches!(
+        m.check_velocity_or_estimate(None, &est),
+        Err(TripReason::Velocity { joint: 3, .. })
+    ));
+}
