@@ -17,4 +17,5 @@ pub mod plot;
 pub mod qp;
 pub mod reference;
 pub mod robot;
+pub mod signals;
 pub mod sim;

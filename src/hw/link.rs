@@ -136,6 +136,9 @@ pub enum LinkError {
         /// How many in a row.
         in_a_row: u32,
     },
+    /// A stop signal came before the robot answered.
+    #[error("interrupted by {} before the robot answered", crate::signals::signal_name(*.0))]
+    Interrupted(i32),
     /// The session has already ended.
     #[error("the robot session has ended")]
     SessionEnded,

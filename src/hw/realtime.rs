@@ -11,6 +11,7 @@
 //! whole run, and is written out after STOP. Which answers were late is
 //! judged after STOP too, by [`super::deadline`].
 
+use std::panic::{self, AssertUnwindSafe};
 use std::time::Duration;
 
 use serde::Serialize;
@@ -22,6 +23,7 @@ use super::protocol::{Command, State, FLAG_ENABLE};
 use super::safety::{SafetyLimits, SafetyMonitor, TripReason};
 use super::sys;
 use crate::robot::JointVector;
+use crate::signals;
 
 /// What a controller sees of one State.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -84,7 +86,7 @@ pub enum LoopEnd {
         /// Why.
         reason: TripReason,
     },
-    /// SIGINT or SIGTERM.
+    /// A stop signal (`crate::signals::STOP_SIGNALS`).
     Signal {
         /// The signal number.
         signal: i32,
@@ -97,7 +99,7 @@ impl LoopEnd {
         match self {
             LoopEnd::Completed => 0,
             LoopEnd::Tripped { .. } => 1,
-            LoopEnd::Signal { signal } => sys::signal_exit_code(*signal),
+            LoopEnd::Signal { signal } => signals::signal_exit_code(*signal),
         }
     }
 
@@ -106,7 +108,7 @@ impl LoopEnd {
         match self {
             LoopEnd::Completed => "completed".into(),
             LoopEnd::Tripped { reason } => format!("stopped: {reason}"),
-            LoopEnd::Signal { signal } => format!("stopped by {}", sys::signal_name(*signal)),
+            LoopEnd::Signal { signal } => format!("stopped by {}", signals::signal_name(*signal)),
         }
     }
 }
@@ -131,8 +133,9 @@ pub enum LoopError {
     /// The controller could not be prepared for the robot's start pose.
     #[error("{0}; STOP sent, nothing was enabled")]
     Controller(String),
-    /// A signal came during the handshake.
-    #[error("interrupted by {} during the handshake; STOP sent", sys::signal_name(*.0))]
+    /// A stop signal came during the handshake or the hold phase (exit
+    /// code 128 + the signal, as for one during the run).
+    #[error("interrupted by {} before anything was enabled; STOP sent", signals::signal_name(*.0))]
     Interrupted(i32),
 }
 
@@ -208,6 +211,58 @@ fn link_trip(e: &LinkError, during: &'static str) -> TripReason {
     }
 }
 
+/// The robot of a session, which is sent STOP when this is dropped unless
+/// [`Self::stop`] has sent it already (or the robot ended the session): on
+/// every way out of [`run_session`], an early return, an error, a panic
+/// unwinding through it.
+struct StopOnExit<'r, R: Robot> {
+    robot: &'r mut R,
+    wait: Duration,
+    done: bool,
+}
+
+impl<'r, R: Robot> StopOnExit<'r, R> {
+    fn new(robot: &'r mut R, wait: Duration) -> Self {
+        StopOnExit {
+            robot,
+            wait,
+            done: false,
+        }
+    }
+
+    /// Sends STOP (once) and waits for the robot's last State.
+    fn stop(&mut self) -> Option<State> {
+        if std::mem::replace(&mut self.done, true) {
+            return None;
+        }
+        self.robot.stop(self.wait).ok().flatten()
+    }
+
+    /// No STOP needed (the robot has ended the session).
+    fn disarm(&mut self) {
+        self.done = true;
+    }
+}
+
+impl<R: Robot> std::ops::Deref for StopOnExit<'_, R> {
+    type Target = R;
+    fn deref(&self) -> &R {
+        self.robot
+    }
+}
+
+impl<R: Robot> std::ops::DerefMut for StopOnExit<'_, R> {
+    fn deref_mut(&mut self) -> &mut R {
+        self.robot
+    }
+}
+
+impl<R: Robot> Drop for StopOnExit<'_, R> {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
 fn stop_wait(h: f64) -> Duration {
     Duration::from_secs_f64((20.0 * h).max(0.1))
 }
@@ -237,11 +292,22 @@ where
         sys::lock_memory(&mut rt);
         rt
     });
-    let first = robot.connect(settings.handshake_timeout)?;
+    let first = match robot.connect(settings.handshake_timeout) {
+        Ok(first) => first,
+        Err(LinkError::Interrupted(sig)) => {
+            // Nothing was enabled; STOP anyway, should the robot have heard
+            // a hello.
+            let _ = robot.stop(stop_wait(h));
+            return Err(LoopError::Interrupted(sig));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    // From here on STOP goes out on every way out, a panic included.
+    let robot = &mut StopOnExit::new(robot, stop_wait(h));
     let t_origin = robot.now_ns();
     let mut monitor = SafetyMonitor::new(settings.limits.clone());
-    let fail = |robot: &mut R, e: LoopError| -> LoopError {
-        let _ = robot.stop(stop_wait(h));
+    let fail = |robot: &mut StopOnExit<'_, R>, e: LoopError| -> LoopError {
+        robot.stop();
         e
     };
 
@@ -280,7 +346,7 @@ where
                 .map_err(|e| fail(robot, e.into()))?;
             holds += 1;
             loop {
-                if let Some(sig) = sys::pending_signal() {
+                if let Some(sig) = signals::pending_signal() {
                     return Err(fail(robot, LoopError::Interrupted(sig)));
                 }
                 match robot
@@ -325,7 +391,7 @@ where
     let mut enable_sent = false;
     let end = 'run: loop {
         let recv_ns = robot.now_ns();
-        if let Some(signal) = sys::pending_signal() {
+        if let Some(signal) = signals::pending_signal() {
             break LoopEnd::Signal { signal };
         }
         if let Err(reason) = monitor.check_status(state.seq, state.status, enable_sent) {
@@ -340,11 +406,21 @@ where
         }
         let meas = measurement(&state);
         let step_ns = robot.now_ns();
-        let out = match controller.step(k, &meas) {
-            Ok(out) => out,
-            Err(what) => {
+        // A panic in the step is a trip like any other (STOP, logs kept);
+        // the controller is not stepped again.
+        let stepped = panic::catch_unwind(AssertUnwindSafe(|| controller.step(k, &meas)));
+        let out = match stepped {
+            Ok(Ok(out)) => out,
+            Ok(Err(what)) => {
                 break LoopEnd::Tripped {
                     reason: TripReason::Controller { what },
+                }
+            }
+            Err(_) => {
+                break LoopEnd::Tripped {
+                    reason: TripReason::Controller {
+                        what: "its step panicked",
+                    },
                 }
             }
         };
@@ -396,7 +472,7 @@ where
                     break;
                 }
                 Ok(Wait::Interrupted) => {
-                    if let Some(signal) = sys::pending_signal() {
+                    if let Some(signal) = signals::pending_signal() {
                         break 'run LoopEnd::Signal { signal };
                     }
                 }
@@ -417,10 +493,15 @@ where
         }
     };
     let last_state = if state.stopped() {
+        // The robot ended the session itself: nothing to STOP.
+        robot.disarm();
         Some(state)
     } else {
-        robot.stop(stop_wait(h)).ok().flatten()
+        robot.stop()
     };
+    if let Some(rt) = &mut realtime {
+        sys::release_realtime(rt);
+    }
     let mut outcome = LoopOutcome {
         end,
         first_state: first,

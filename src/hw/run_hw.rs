@@ -116,6 +116,19 @@ impl RunHwError {
             RunHwError::Output { .. } | RunHwError::Plot(_) => false,
         }
     }
+
+    /// The process exit code: 128 + the signal for a stop signal before
+    /// anything was enabled (as for one during the run), 2 for what the
+    /// user can fix, 1 otherwise.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            RunHwError::Session(LoopError::Interrupted(sig)) => {
+                crate::signals::signal_exit_code(*sig)
+            }
+            e if e.is_user_error() => 2,
+            _ => 1,
+        }
+    }
 }
 
 /// What a finished `run-hw` produced.

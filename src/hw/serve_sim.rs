@@ -45,6 +45,7 @@ use super::protocol::StateFrame;
 use super::session::{CommandOutcome, RobotCounters, RobotSession, SessionSettings};
 use super::sys;
 use crate::robot::JointVector;
+use crate::signals;
 
 /// The seed of the fault-injection generator.
 pub const FAULT_SEED: u64 = 0x5EED_0008;
@@ -247,7 +248,7 @@ fn validate(s: &ServeSimSettings) -> Result<(), ServeSimError> {
 }
 
 /// Serves one session on `socket` (already bound) with `plant`, until STOP,
-/// the time limit or a signal (if [`sys::install_stop_signals`] was called).
+/// the time limit or a signal (if [`signals::install_stop_signals`] was called).
 pub fn serve_sim<P: VirtualPlant>(
     socket: UdpSocket,
     plant: P,
@@ -288,7 +289,7 @@ pub fn serve_sim<P: VirtualPlant>(
     let mut warned = false;
     let start = sys::now_ns();
     let (controller, first_stop) = loop {
-        if let Some(sig) = sys::pending_signal() {
+        if let Some(sig) = signals::pending_signal() {
             report.end = SessionEnd::Signal;
             report.signal = Some(sig);
             return finish_log(report, log);
@@ -465,7 +466,7 @@ pub fn serve_sim<P: VirtualPlant>(
             if end.is_some() {
                 break;
             }
-            if let Some(sig) = sys::pending_signal() {
+            if let Some(sig) = signals::pending_signal() {
                 report.signal = Some(sig);
                 end = Some(SessionEnd::Signal);
                 break;

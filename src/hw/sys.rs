@@ -1,21 +1,13 @@
 //! The operating-system side of real time, through `libc` (Linux): a
 //! monotonic nanosecond clock, waiting for a socket until a deadline,
-//! datagrams with the kernel's arrival stamp,
-//! SIGINT/SIGTERM as a flag, and the `--rt` set-up (lock memory, pin to a
-//! core, SCHED_FIFO). Everything here is a thin, documented wrapper; nothing
-//! allocates after set-up.
-//!
-//! `libc` rather than `signal-hook`: the loop needs `libc` anyway (mlockall,
-//! sched_setaffinity, sched_setscheduler, ppoll, prctl), it is already in the
-//! dependency tree, and the handler we need is a few lines that store the
-//! signal number in an atomic (async-signal-safe). It is installed without
-//! `SA_RESTART`, so a blocking wait returns `EINTR` and the loop reacts
-//! within the period rather than at its next timeout.
+//! datagrams with the kernel's arrival stamp, and the `--rt` set-up (lock
+//! memory, pin to a core, SCHED_FIFO, and back after the session).
+//! Everything here is a thin, documented wrapper; nothing allocates after
+//! set-up. The stop signals are [`crate::signals`]'.
 
 use std::io;
 use std::net::SocketAddr;
 use std::os::fd::AsRawFd;
-use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::Duration;
 
 /// Nanoseconds on CLOCK_MONOTONIC (the clock `std::time::Instant` uses on Linux).
@@ -156,55 +148,6 @@ pub fn tighten_timer_slack() {
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong, 0, 0, 0) };
 }
 
-static PENDING_SIGNAL: AtomicI32 = AtomicI32::new(0);
-
-extern "C" fn on_signal(sig: libc::c_int) {
-    // Only an atomic store: async-signal-safe.
-    PENDING_SIGNAL.store(sig, Ordering::SeqCst);
-}
-
-/// Installs handlers for SIGINT and SIGTERM that record the signal (see
-/// [`pending_signal`]) instead of killing the process.
-pub fn install_stop_signals() -> io::Result<()> {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: a zeroed sigaction is valid; the handler has the C ABI and
-        // only stores into an atomic. No SA_RESTART: waits return EINTR.
-        unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as usize;
-            libc::sigemptyset(&mut sa.sa_mask);
-            sa.sa_flags = 0;
-            if libc::sigaction(sig, &sa, std::ptr::null_mut()) != 0 {
-                return Err(io::Error::last_os_error());
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The signal received since [`install_stop_signals`], if any.
-pub fn pending_signal() -> Option<i32> {
-    match PENDING_SIGNAL.load(Ordering::SeqCst) {
-        0 => None,
-        s => Some(s),
-    }
-}
-
-/// The conventional exit code for a process ended by `sig` (130 for SIGINT,
-/// 143 for SIGTERM).
-pub fn signal_exit_code(sig: i32) -> i32 {
-    128 + sig
-}
-
-/// The name of a stop signal.
-pub fn signal_name(sig: i32) -> &'static str {
-    match sig {
-        libc::SIGINT => "SIGINT",
-        libc::SIGTERM => "SIGTERM",
-        _ => "signal",
-    }
-}
-
 /// What `--rt` managed to set up; each failure is a warning, not an error.
 #[derive(Clone, Debug, Default)]
 pub struct RtSetup {
@@ -216,6 +159,9 @@ pub struct RtSetup {
     pub fifo_priority: Option<i32>,
     /// One line per step that was not permitted.
     pub warnings: Vec<String>,
+    /// The cores the thread could run on before it was pinned (restored by
+    /// [`release_realtime`]).
+    pub previous_cores: Vec<usize>,
 }
 
 /// Locks the process's memory, current and future (`--rt`, first step). It
@@ -242,6 +188,12 @@ pub fn pin_and_prioritise(out: &mut RtSetup, priority: i32) {
     // SAFETY: plain syscalls with valid arguments.
     unsafe {
         let ncpu = libc::sysconf(libc::_SC_NPROCESSORS_ONLN);
+        let mut before: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut before) == 0 {
+            out.previous_cores = (0..libc::CPU_SETSIZE as usize)
+                .filter(|&c| libc::CPU_ISSET(c, &before))
+                .collect();
+        }
         if ncpu >= 1 {
             let core = (ncpu - 1) as usize;
             let mut set: libc::cpu_set_t = std::mem::zeroed();
@@ -265,6 +217,27 @@ pub fn pin_and_prioritise(out: &mut RtSetup, priority: i32) {
                 "--rt: cannot use SCHED_FIFO priority {priority} (sched_setscheduler: {}); continuing with the normal scheduler",
                 io::Error::last_os_error()
             ));
+        }
+    }
+}
+
+/// Undoes [`pin_and_prioritise`] once the session is over: the normal
+/// scheduler again and the cores the thread had before, so that writing the
+/// logs and drawing the figures after STOP does not hold a core at
+/// SCHED_FIFO. Best effort: there is nothing left to protect if it fails.
+pub fn release_realtime(rt: &RtSetup) {
+    // SAFETY: plain syscalls with valid arguments.
+    unsafe {
+        if rt.fifo_priority.is_some() {
+            let param = libc::sched_param { sched_priority: 0 };
+            libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        }
+        if rt.pinned_core.is_some() && !rt.previous_cores.is_empty() {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for &c in &rt.previous_cores {
+                libc::CPU_SET(c, &mut set);
+            }
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
         }
     }
 }

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use super::link::{seq_within_jump, LinkCounters, LinkError, Robot, Wait, SEQ_JUMPS_TO_STOP};
 use super::protocol::{Command, DecodeError, State, Version};
 use super::sys;
+use crate::signals;
 
 /// How often the hello is resent until the first State comes.
 pub const HELLO_INTERVAL: Duration = Duration::from_millis(100);
@@ -208,8 +209,8 @@ impl Robot for UdpRobot {
             match self.next_state(left.min(HELLO_INTERVAL))? {
                 Wait::State(s) => return Ok(s),
                 Wait::Interrupted => {
-                    if sys::pending_signal().is_some() {
-                        return Err(LinkError::Io(io::ErrorKind::Interrupted.into()));
+                    if let Some(sig) = signals::pending_signal() {
+                        return Err(LinkError::Interrupted(sig));
                     }
                 }
                 Wait::Timeout => {}

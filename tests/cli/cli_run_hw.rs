@@ -391,6 +391,66 @@ fn sigterm_mid_run_sends_stop_and_leaves_complete_logs() {
     assert!(u(&s["deadline"], "periods") > 50);
 }
 
+/// Issue 30, item 3: SIGHUP (an ssh terminal closed) killed run-hw with
+/// exit 129 and no STOP; serve-sim held the last torque until its watchdog
+/// tripped. Now it is caught like SIGTERM: STOP, complete logs, exit 129.
+#[test]
+fn sighup_mid_run_sends_stop_and_leaves_complete_logs() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "experiments/paper.toml", "");
+    let (robot, addr) = serve(&["--period", "0.01", "--q0", "qz", "--watchdog", "100000"]);
+    let out = dir.path().join("hw");
+    let child = run_hw_cmd(&addr, &cfg, &data("data/steps.csv"), "20", &out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2000));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGHUP) };
+    let hw = child.wait_with_output().unwrap();
+    let (_, robot) = robot.finish();
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(129), "{stderr}");
+    assert!(stderr.contains("stopped by SIGHUP"), "{stderr}");
+    let s = check_logs(&out);
+    check_books(&robot, &s);
+    assert_eq!(s["hw"]["exit_code"], 129);
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "hidden leftovers: {left:?}");
+}
+
+/// Issue 30, item 7: SIGINT before anything was enabled exited 1 ("during
+/// the handshake"); it is 130, as during the run, in one line.
+#[test]
+fn sigint_during_the_handshake_exits_130() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(
+        dir.path(),
+        "experiments/paper.toml",
+        "handshake_timeout = 20\n",
+    );
+    // A robot that never answers.
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = silent.local_addr().unwrap().to_string();
+    let out = dir.path().join("hw");
+    let child = run_hw_cmd(&addr, &cfg, &data("data/steps.csv"), "5", &out)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let hw = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(130), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("interrupted by SIGINT"), "{stderr}");
+}
+
 #[test]
 fn a_robot_that_never_answers_is_an_error_after_the_handshake_timeout() {
     let dir = tempfile::tempdir().unwrap();

@@ -266,3 +266,71 @@ fn a_nan_velocity_with_no_estimate_trips() {
         Err(TripReason::Velocity { joint: 3, .. })
     ));
 }
+
+fn sim_robot() -> SimRobot<DoubleIntegratorPlant> {
+    SimRobot::new(
+        DoubleIntegratorPlant::new(JointVector::repeat(6, 0.1), &[(-3.0, 3.0); 6]),
+        SessionSettings {
+            period: H,
+            watchdog_periods: 5,
+            encoder_only: false,
+            noise_std: 0.0,
+            seed: 0,
+        },
+    )
+}
+
+/// Holds still; panics at sample `at`.
+struct PanicAt(u64);
+
+impl PeriodController for PanicAt {
+    fn step(&mut self, k: u64, m: &Measurement) -> Result<StepOutput, &'static str> {
+        if k == self.0 {
+            panic!("injected panic at sample {k}");
+        }
+        Ok(StepOutput {
+            tau: JointVector::zeros(6),
+            q_ref: m.q,
+            qd_estimate: JointVector::zeros(6),
+        })
+    }
+}
+
+/// Issue 30, item 3: a panic in the controller step unwound past
+/// `robot.stop`. Now it is a trip with its reason, and STOP goes out.
+#[test]
+fn a_panic_in_the_controller_step_is_a_trip_and_stop_goes_out() {
+    let mut robot = sim_robot();
+    let mut c = PanicAt(40);
+    let out = run_session(&mut robot, &settings(100), &mut c, |_| Ok(()), |_, ()| {}).unwrap();
+    assert_eq!(
+        out.end,
+        LoopEnd::Tripped {
+            reason: TripReason::Controller {
+                what: "its step panicked"
+            }
+        }
+    );
+    assert_eq!(out.timing.len(), 40, "every sample before the panic logged");
+    assert!(robot.session().is_stopped(), "STOP reached the robot");
+    assert!(out.last_state.is_some_and(|s| s.stopped()));
+}
+
+/// A panic the session does not catch (here in `install`, after the hold
+/// phase) unwinds through the STOP guard: the robot is stopped all the same.
+#[test]
+fn a_panic_escaping_the_session_still_sends_stop() {
+    let mut robot = sim_robot();
+    let mut c = PanicAt(u64::MAX);
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_session(
+            &mut robot,
+            &settings(100),
+            &mut c,
+            |_| Ok(()),
+            |_, ()| panic!("injected panic in install"),
+        )
+    }));
+    assert!(unwound.is_err(), "the panic came through");
+    assert!(robot.session().is_stopped(), "STOP reached the robot");
+}

@@ -10,6 +10,7 @@ use puma_mpc::hw::realtime::LoopEnd;
 use puma_mpc::hw::run_hw::{run_hw, RunHwRequest};
 use puma_mpc::hw::sys;
 use puma_mpc::plot::animate::{animate_run, AnimateOptions};
+use puma_mpc::signals;
 
 use crate::CliError;
 
@@ -69,16 +70,20 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
         rt: args.rt,
         protocol: args.protocol,
     };
-    sys::install_stop_signals()
+    signals::install_stop_signals()
         .map_err(|e| CliError::Internal(anyhow!("installing signal handlers: {e}")))?;
     sys::tighten_timer_slack();
-    let outcome = run_hw(&request).map_err(|e| {
-        if e.is_user_error() {
-            CliError::User(anyhow!(e))
-        } else {
-            CliError::Internal(anyhow!(e))
-        }
-    })?;
+    let outcome = match run_hw(&request) {
+        Ok(outcome) => outcome,
+        Err(e) => match e.exit_code() {
+            2 => return Err(CliError::User(anyhow!(e))),
+            1 => return Err(CliError::Internal(anyhow!(e))),
+            code => {
+                eprintln!("error: {e}");
+                std::process::exit(code);
+            }
+        },
+    };
     let mut err = std::io::stderr();
     if let Some(rt) = &outcome.rt {
         for w in &rt.warnings {

@@ -9,7 +9,8 @@ use clap::Args;
 use puma_mpc::hw::serve_sim::{
     parse_pose, puma_plant, serve_sim, FaultSettings, ServeSimSettings, SessionEnd,
 };
-use puma_mpc::hw::{sys, SessionSettings};
+use puma_mpc::hw::SessionSettings;
+use puma_mpc::signals;
 
 use crate::CliError;
 
@@ -119,7 +120,7 @@ pub fn run(args: ServeSimArgs) -> Result<(), CliError> {
         log: args.log,
     };
     settings.validate().map_err(user)?;
-    sys::install_stop_signals()
+    signals::install_stop_signals()
         .map_err(|e| CliError::Internal(anyhow!("installing signal handlers: {e}")))?;
     let socket = UdpSocket::bind(args.bind)
         .map_err(|e| CliError::User(anyhow!("--bind {}: {e}", args.bind)))?;
@@ -142,9 +143,9 @@ pub fn run(args: ServeSimArgs) -> Result<(), CliError> {
         let _ = writeln!(
             io::stderr(),
             "serve-sim: stopped by {}",
-            sys::signal_name(sig)
+            signals::signal_name(sig)
         );
-        std::process::exit(sys::signal_exit_code(sig));
+        std::process::exit(signals::signal_exit_code(sig));
     }
     Ok(())
 }
