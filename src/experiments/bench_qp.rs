@@ -200,6 +200,10 @@ pub fn default_out_dir(root: &Path) -> PathBuf {
 fn run_dir_error(e: RunDirError) -> BenchError {
     match e {
         RunDirError::Exists(p) => BenchError::Exists(p),
+        RunDirError::NotADirectory(path) => BenchError::Output {
+            path,
+            reason: "exists and is not a directory".into(),
+        },
         RunDirError::Io { path, reason } => BenchError::Output { path, reason },
     }
 }

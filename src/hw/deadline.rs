@@ -107,57 +107,138 @@ fn robot_says(row_status: u32, next: Option<(u64, u32)>, seq: u64) -> RobotSays 
 /// The opening of `d` over windows of `w` consecutive values, into `out`
 /// (`out[k]` = the largest minimum of a window of `w` containing k). `d`
 /// must hold at least `w ≥ 1` values.
+#[cfg(test)]
 fn opening(d: &[f64], w: usize, out: &mut Vec<f64>) {
-    let n = d.len();
-    let erosion: Vec<f64> = (0..=n - w)
-        .map(|i| d[i..i + w].iter().copied().fold(f64::INFINITY, f64::min))
-        .collect();
     out.clear();
-    out.extend((0..n).map(|k| {
-        let first = k.saturating_sub(w - 1);
-        let last = k.min(n - w);
-        erosion[first..=last]
-            .iter()
-            .copied()
-            .fold(f64::NEG_INFINITY, f64::max)
-    }));
+    out.extend((0..d.len()).map(|k| opening_at(|i| d[i], k, d.len(), w)));
 }
 
-/// Judges every answer of a run with period `h` (s): fills in each row's
-/// `slack_us` (to the estimated deadline) and `late`, and returns the
-/// counts. `next` is the seq and status of the first State received after
-/// the last row, if one came (the robot's verdict on the last answer).
-pub fn judge(rows: &mut [TimingRow], next: Option<(u64, u32)>, h: f64) -> LateCounts {
-    let n = rows.len();
-    let d: Vec<f64> = rows.iter().map(|r| r.recv_s - r.t_robot).collect();
-    let mut offset = Vec::with_capacity(n);
-    let supported = n >= CLOCK_SHIFT_ANSWERS;
-    if supported {
-        opening(&d, CLOCK_SHIFT_ANSWERS, &mut offset);
-    } else {
-        // No estimate: the tick at the State's arrival, the latest it can be.
-        offset.extend_from_slice(&d);
+/// The opening of `d` at k over windows of `w` among the first `n` values
+/// (`n ≥ w`), `d(i)` reading value i: the largest of the minima of the
+/// windows of `w` that contain k and lie within those `n`. It reads values
+/// k − w + 1 ..= k + w − 1 only, so it can be taken as soon as k + w − 1
+/// is known.
+fn opening_at(d: impl Fn(usize) -> f64, k: usize, n: usize, w: usize) -> f64 {
+    let first = k.saturating_sub(w - 1);
+    let last = k.min(n - w);
+    (first..=last)
+        .map(|i| (i..i + w).map(&d).fold(f64::INFINITY, f64::min))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The judge of a run's answers one row at a time, in memory that does not
+/// grow with the run: a row is judged once the [`CLOCK_SHIFT_ANSWERS`] − 1
+/// rows after it are known (all the opening reads, and the next row's
+/// STATUS, which gives the robot's verdict), and the rows still needed are
+/// all it keeps. Rows come out in order, judged exactly as [`judge`] judges
+/// the whole run at once ([`judge`] is this over a slice).
+#[derive(Clone, Debug)]
+pub struct Judge {
+    h: f64,
+    /// Rows from index `base` on, not yet judged or still read by the opening.
+    rows: std::collections::VecDeque<TimingRow>,
+    base: usize,
+    /// Rows pushed, and rows judged.
+    pushed: usize,
+    judged: usize,
+    counts: LateCounts,
+    lo: f64,
+    hi: f64,
+}
+
+impl Judge {
+    /// A judge for a run of period `h` (s).
+    pub fn new(h: f64) -> Self {
+        Judge {
+            h,
+            rows: std::collections::VecDeque::with_capacity(2 * CLOCK_SHIFT_ANSWERS + 1),
+            base: 0,
+            pushed: 0,
+            judged: 0,
+            counts: LateCounts::default(),
+            lo: f64::INFINITY,
+            hi: f64::NEG_INFINITY,
+        }
     }
-    let mut counts = LateCounts {
-        estimate_supported: supported,
-        ..LateCounts::default()
-    };
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for k in 0..n {
+
+    fn d(&self, i: usize) -> f64 {
+        let r = &self.rows[i - self.base];
+        r.recv_s - r.t_robot
+    }
+
+    /// Takes the next row of the run; `out` gets every row that can now be
+    /// judged, in order, with `slack_us` and `late` filled in.
+    pub fn push(&mut self, row: &TimingRow, out: &mut impl FnMut(&TimingRow)) {
+        self.rows.push_back(*row);
+        self.pushed += 1;
+        let w = CLOCK_SHIFT_ANSWERS;
+        let delay = (w - 1).max(1);
+        while self.judged + delay < self.pushed {
+            let k = self.judged;
+            let off = opening_at(|i| self.d(i), k, self.pushed, w);
+            let after = self.rows[k + 1 - self.base];
+            self.judge_row(k, off, Some((after.seq, after.status)), out);
+            // Keep what the opening of the rows after k still reads.
+            while self.base + (w - 1) < self.judged {
+                self.rows.pop_front();
+                self.base += 1;
+            }
+        }
+    }
+
+    /// Judges the rows still held: the run has ended, `next` being the seq
+    /// and status of the first State received after its last row, if one
+    /// came. Returns the run's counts.
+    pub fn finish(
+        mut self,
+        next: Option<(u64, u32)>,
+        out: &mut impl FnMut(&TimingRow),
+    ) -> LateCounts {
+        let n = self.pushed;
+        let w = CLOCK_SHIFT_ANSWERS;
+        let supported = n >= w;
+        while self.judged < n {
+            let k = self.judged;
+            let off = if supported {
+                opening_at(|i| self.d(i), k, n, w)
+            } else {
+                // No estimate: the tick at the State's arrival, the latest it can be.
+                self.d(k)
+            };
+            let after = if k + 1 < n {
+                let r = self.rows[k + 1 - self.base];
+                Some((r.seq, r.status))
+            } else {
+                next
+            };
+            self.judge_row(k, off, after, out);
+        }
+        self.counts.estimate_supported = supported;
+        if n > 0 && supported {
+            self.counts.clock_offset_span_us = (self.hi - self.lo) * 1e6;
+        }
+        self.counts
+    }
+
+    fn judge_row(
+        &mut self,
+        k: usize,
+        offset: f64,
+        after: Option<(u64, u32)>,
+        out: &mut impl FnMut(&TimingRow),
+    ) {
         // Never a tick after the State's own arrival.
-        let off = offset[k].min(d[k]);
-        lo = lo.min(off);
-        hi = hi.max(off);
-        let after = if k + 1 < n {
-            Some((rows[k + 1].seq, rows[k + 1].status))
-        } else {
-            next
-        };
-        let r = &mut rows[k];
+        let d = self.d(k);
+        let off = offset.min(d);
+        self.lo = self.lo.min(off);
+        self.hi = self.hi.max(off);
+        let h = self.h;
+        let r = &mut self.rows[k - self.base];
         let deadline = r.t_robot + off + 0.9 * h;
         r.slack_us = (deadline - r.send_s) * 1e6;
         let certain = r.send_s - r.recv_s > 0.9 * h;
         let estimated = r.slack_us < 0.0;
+        let counts = &mut self.counts;
         r.late = match robot_says(r.status, after, r.seq) {
             RobotSays::OnTime => {
                 counts.robot_on_time += 1;
@@ -178,10 +259,24 @@ pub fn judge(rows: &mut [TimingRow], next: Option<(u64, u32)>, h: f64) -> LateCo
                 counts.certain += 1;
             }
         }
+        out(r);
+        self.judged += 1;
     }
-    if n > 0 && supported {
-        counts.clock_offset_span_us = (hi - lo) * 1e6;
+}
+
+/// Judges every answer of a run with period `h` (s): fills in each row's
+/// `slack_us` (to the estimated deadline) and `late`, and returns the
+/// counts. `next` is the seq and status of the first State received after
+/// the last row, if one came (the robot's verdict on the last answer).
+/// The whole run at once through a [`Judge`].
+pub fn judge(rows: &mut [TimingRow], next: Option<(u64, u32)>, h: f64) -> LateCounts {
+    let mut judge = Judge::new(h);
+    let mut judged = Vec::with_capacity(rows.len());
+    for r in rows.iter() {
+        judge.push(r, &mut |r| judged.push(*r));
     }
+    let counts = judge.finish(next, &mut |r| judged.push(*r));
+    rows.copy_from_slice(&judged);
     counts
 }
 

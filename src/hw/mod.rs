@@ -13,6 +13,7 @@
 //! | `period.rs` | `TimingRow`: what one answered period leaves, below the loop and its judge |
 //! | `realtime.rs` | the `run-hw` loop over the `Robot` trait |
 //! | `deadline.rs` | which answers were late: the clock-offset estimate and the robot's STATUS bits |
+//! | `run_log.rs` | `run-hw`'s records streamed to their files by a writer thread |
 //! | `run_hw.rs` | the `run-hw` driver: config, reference, ControlLoop, outputs |
 //! | `safety.rs` | the controller's limits and trip reasons |
 //! | `serve_sim.rs` | `serve-sim`: the session on the wall clock and a socket, fault injection |
@@ -28,6 +29,7 @@ pub mod plant;
 pub mod protocol;
 pub mod realtime;
 pub mod run_hw;
+pub mod run_log;
 pub mod safety;
 pub mod serve_sim;
 pub mod session;

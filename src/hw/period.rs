@@ -1,5 +1,5 @@
 //! What one answered period leaves behind: [`TimingRow`], written by the
-//! real-time loop ([`super::realtime`]) and judged afterwards by
+//! real-time loop ([`super::realtime`]) into a [`TimingSink`] and judged by
 //! [`super::deadline`]. It sits below both so that neither needs the other's
 //! module for it.
 
@@ -29,4 +29,22 @@ pub struct TimingRow {
     pub control_us: f64,
     /// Of `compute_us`, sending the Command (`Robot::send` (`super::link`)), µs.
     pub send_us: f64,
+}
+
+/// Where the loop puts each [`TimingRow`] as it is made. `record` runs in
+/// the real-time loop: it must neither allocate nor block. An error (a
+/// static description) means the row could not be kept, and the loop stops
+/// the robot: a session whose records are being lost is not run on.
+pub trait TimingSink {
+    /// Takes one row.
+    fn record(&mut self, row: &TimingRow) -> Result<(), &'static str>;
+}
+
+/// Every row kept in memory (`run_session`; tests). Pushing past the
+/// capacity reserved beforehand allocates.
+impl TimingSink for Vec<TimingRow> {
+    fn record(&mut self, row: &TimingRow) -> Result<(), &'static str> {
+        self.push(*row);
+        Ok(())
+    }
 }

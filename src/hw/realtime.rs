@@ -7,9 +7,11 @@
 //! binary; simple laws in tests).
 //!
 //! Inside the loop nothing allocates and the only I/O is the robot link:
-//! per-period timing goes into a [`TimingRow`] buffer preallocated for the
-//! whole run, and is written out after STOP. Which answers were late is
-//! judged after STOP too, by [`super::deadline`].
+//! per-period timing goes as a [`TimingRow`] into a [`TimingSink`] (a
+//! buffer reserved for the whole run in [`run_session`]; the bounded queue
+//! to `run-hw`'s log writer in [`run_session_into`]). Which answers were
+//! late is judged from the rows by [`super::deadline`], after STOP or, as
+//! `run-hw` streams them, a few rows behind.
 
 use std::panic::{self, AssertUnwindSafe};
 use std::time::Duration;
@@ -18,7 +20,7 @@ use serde::Serialize;
 
 use super::deadline::{self, LateCounts};
 use super::link::{LinkCounters, LinkError, Robot, Wait};
-use super::period::TimingRow;
+use super::period::{TimingRow, TimingSink};
 use super::protocol::{Command, State, FLAG_ENABLE};
 use super::safety::{SafetyLimits, SafetyMonitor, TripReason};
 use super::sys;
@@ -148,8 +150,12 @@ pub struct LoopOutcome {
     pub first_state: State,
     /// The robot's period read from its States, s.
     pub robot_period: f64,
-    /// One row per answered State.
+    /// One row per answered State ([`run_session`]; empty from
+    /// [`run_session_into`], whose sink got them).
     pub timing: Vec<TimingRow>,
+    /// Whether the robot waited for every answer (lock-step): then no
+    /// answer is judged late.
+    pub lock_step: bool,
     /// The robot's last State after STOP, if it came.
     pub last_state: Option<State>,
     /// The last State the loop received before it ended (the one that ended
@@ -273,12 +279,45 @@ fn stop_wait(h: f64) -> Duration {
 /// first State (the reference moved to its pose), and the robot's period is checked
 /// against `settings.period`; `install` hands the prepared data to the
 /// controller; then `settings.samples` enabled samples, and STOP.
+/// Every timing row is kept in [`LoopOutcome::timing`] (reserved for the
+/// whole run beforehand), and judged after STOP
+/// ([`LoopOutcome::finish_timing`]); `run-hw` streams them instead
+/// ([`run_session_into`]).
 pub fn run_session<R, C, D>(
     robot: &mut R,
     settings: &LoopSettings,
     controller: &mut C,
     prepare: impl FnOnce(&State) -> Result<D, String> + Send,
     install: impl FnOnce(&mut C, D),
+) -> Result<LoopOutcome, LoopError>
+where
+    R: Robot,
+    C: PeriodController,
+    D: Send,
+{
+    let mut rows: Vec<TimingRow> = Vec::with_capacity(settings.samples as usize + 1);
+    let mut outcome = run_session_into(robot, settings, controller, prepare, install, &mut rows)?;
+    outcome.timing = rows;
+    // A lock-step robot waits for each answer and its time is not the wall
+    // clock's: no answer can be late, and an offset estimate would only
+    // measure how much faster than real time it ran.
+    if !outcome.lock_step {
+        outcome.finish_timing(settings.period);
+    }
+    Ok(outcome)
+}
+
+/// [`run_session`] with each timing row handed to `timing` as it is made,
+/// unjudged, and nothing kept of it: memory does not grow with the
+/// session. A row the sink refuses stops the session
+/// ([`TripReason::LogWriter`]).
+pub fn run_session_into<R, C, D>(
+    robot: &mut R,
+    settings: &LoopSettings,
+    controller: &mut C,
+    prepare: impl FnOnce(&State) -> Result<D, String> + Send,
+    install: impl FnOnce(&mut C, D),
+    timing: &mut impl TimingSink,
 ) -> Result<LoopOutcome, LoopError>
 where
     R: Robot,
@@ -386,7 +425,6 @@ where
     }
 
     // The enabled loop.
-    let mut timing: Vec<TimingRow> = Vec::with_capacity(settings.samples as usize + 1);
     let seq0 = state.seq;
     let mut enable_sent = false;
     let end = 'run: loop {
@@ -448,19 +486,22 @@ where
         enable_sent = true;
         let send_ns = robot.now_ns();
         let compute_us = (send_ns - recv_ns) as f64 / 1e3;
-        if timing.len() < timing.capacity() {
-            timing.push(TimingRow {
-                seq: state.seq,
-                t_robot: state.t,
-                recv_s: (recv_ns - t_origin) as f64 / 1e9,
-                send_s: (send_ns - t_origin) as f64 / 1e9,
-                compute_us,
-                slack_us: 0.0,
-                status: state.status,
-                late: false,
-                control_us: (stepped_ns - step_ns) as f64 / 1e3,
-                send_us: (send_ns - sending_ns) as f64 / 1e3,
-            });
+        let row = TimingRow {
+            seq: state.seq,
+            t_robot: state.t,
+            recv_s: (recv_ns - t_origin) as f64 / 1e9,
+            send_s: (send_ns - t_origin) as f64 / 1e9,
+            compute_us,
+            slack_us: 0.0,
+            status: state.status,
+            late: false,
+            control_us: (stepped_ns - step_ns) as f64 / 1e3,
+            send_us: (send_ns - sending_ns) as f64 / 1e3,
+        };
+        if let Err(what) = timing.record(&row) {
+            break LoopEnd::Tripped {
+                reason: TripReason::LogWriter { what },
+            };
         }
         if let Err(reason) = monitor.check_budget(compute_us, h) {
             break LoopEnd::Tripped { reason };
@@ -502,11 +543,12 @@ where
     if let Some(rt) = &mut realtime {
         sys::release_realtime(rt);
     }
-    let mut outcome = LoopOutcome {
+    Ok(LoopOutcome {
         end,
         first_state: first,
         robot_period,
-        timing,
+        timing: Vec::new(),
+        lock_step: robot.lock_step(),
         last_state,
         last_received: state,
         late: LateCounts::default(),
@@ -514,14 +556,7 @@ where
         budget_overruns: monitor.overruns(),
         hold_periods,
         realtime,
-    };
-    // A lock-step robot waits for each answer and its time is not the wall
-    // clock's: no answer can be late, and an offset estimate would only
-    // measure how much faster than real time it ran.
-    if !robot.lock_step() {
-        outcome.finish_timing(h);
-    }
-    Ok(outcome)
+    })
 }
 
 impl LoopOutcome {

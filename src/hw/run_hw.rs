@@ -7,9 +7,15 @@
 //! writers) plus `timing.csv` and, in `summary.json`, `deadline` and `hw`.
 //!
 //! Everything the user gives is checked, and the controller built, before
-//! the robot is contacted. The run directory is written (atomically) after
-//! the session has ended, however it ended: a tripped or interrupted run
-//! still leaves complete logs; a run that never started leaves nothing.
+//! the robot is contacted. The run directory is created under its final
+//! name, with the free space checked, before the session; `config.toml` is
+//! written then, and `trajectory.csv` and `timing.csv` are streamed into it
+//! while the session runs ([`super::run_log`]), so that memory does not grow
+//! with the duration and the records are in their place whatever happens
+//! next. After the session, however it ended, come `summary.json` and the
+//! figures; a failure there keeps everything written and says what is
+//! missing. A run that never started (no answer, wrong period, bad start
+//! pose) leaves nothing.
 //!
 //! The start pose is the robot's first State. A setpoint reference is moved
 //! to it through the reference filter (the filter starts at rest there and
@@ -26,27 +32,28 @@ use super::arm_plant::ArmPlant;
 use super::link::LinkError;
 use super::protocol::State;
 use super::realtime::{
-    run_session, LoopEnd, LoopError, LoopOutcome, LoopSettings, Measurement, PeriodController,
+    run_session_into, LoopEnd, LoopError, LoopOutcome, LoopSettings, Measurement, PeriodController,
     StepOutput,
 };
+use super::run_log::{self, LogSender, SessionRecords};
 use super::safety::{BudgetPolicy, SafetyLimits};
 use super::session::SessionSettings;
 use super::sim_robot::SimRobot;
 use super::sys::RtSetup;
-use super::timing::{write_timing_csv, DeadlineStats};
+use super::timing::DeadlineStats;
+use super::timing::TIMING_ROW_BYTES;
 use super::udp::UdpRobot;
 use crate::config::{Config, EffectiveConfig, EstimatorKind, Overrides};
 use crate::control::{ControlError, ControlInput, ControlLoop};
 use crate::experiments::simulate::{effective_config, SimulateError};
-use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
-use crate::io::run_files::{summary_json, write_trajectory_csv};
+use crate::io::run_dir::{NewRunDir, RunDirError};
+use crate::io::run_files::{free_space, human_bytes, summary_json, TRAJECTORY_ROW_BYTES};
 use crate::plot::{write_run_plots, PlotError};
-use crate::reference::{Reference, SampledReference};
+use crate::reference::Reference;
 use crate::robot::JointVector;
 use crate::sim::closed_loop::{build_control_loop, build_plant, plant_arm, record_bounds};
 use crate::sim::plant::saturate;
-use crate::sim::record::TimeStats;
-use crate::sim::{summarise, RunRecord, SampleRecord, Summary};
+use crate::sim::{RunRecord, SampleRecord, Summary};
 
 /// How far a trajectory reference may start from the robot's pose [rad].
 pub const TRAJECTORY_START_TOLERANCE: f64 = 0.02;
@@ -99,6 +106,25 @@ pub enum RunHwError {
     /// Drawing a figure.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// The run directory's disk has not the room for the session's records
+    /// (checked before the robot is contacted).
+    #[error("{0}")]
+    Space(String),
+    /// The session ran, but writing its results failed: what was written
+    /// is kept, and the message says what is missing.
+    #[error("{dir}: the session {end}, but {failed}; kept {kept}; missing {missing}")]
+    AfterSession {
+        /// The run directory.
+        dir: String,
+        /// How the session ended.
+        end: String,
+        /// What failed, with the file.
+        failed: String,
+        /// The files kept.
+        kept: String,
+        /// The files missing.
+        missing: String,
+    },
 }
 
 impl RunHwError {
@@ -113,7 +139,10 @@ impl RunHwError {
                 e,
                 LoopError::PeriodMismatch { .. } | LoopError::Controller(_)
             ),
-            RunHwError::Output { .. } | RunHwError::Plot(_) => false,
+            RunHwError::Space(_) => true,
+            RunHwError::Output { .. } | RunHwError::Plot(_) | RunHwError::AfterSession { .. } => {
+                false
+            }
         }
     }
 
@@ -138,8 +167,12 @@ pub struct RunHwOutcome {
     pub dir: PathBuf,
     /// How the session ended (its exit code and one-line reason).
     pub end: LoopEnd,
-    /// The per-sample record (as in `trajectory.csv`).
-    pub record: RunRecord,
+    /// The bounded copy of the samples the figures were drawn from (every
+    /// sample up to `PLOT_SAMPLES`, decimated beyond; `trajectory.csv` has
+    /// them all).
+    pub figures: RunRecord,
+    /// Samples in `trajectory.csv`.
+    pub samples: usize,
     /// Its metrics.
     pub summary: Summary,
     /// The deadline statistics.
@@ -169,13 +202,17 @@ pub fn safety_limits(c: &Config) -> SafetyLimits {
     }
 }
 
-/// The `ControlLoop` driven by the real-time loop, recording each sample as
-/// `simulate` does (q is the measured angle: there is no other).
+/// The `ControlLoop` driven by the real-time loop, handing each sample's
+/// record to the log writer as `simulate` records it (q is the measured
+/// angle: there is no other).
 struct HwController {
     control: ControlLoop,
-    reference: Option<SampledReference>,
-    record: RunRecord,
+    /// The reference moved to the robot's start pose, evaluated at each
+    /// sample (nothing per sample is kept).
+    reference: Option<Reference>,
+    log: LogSender,
     h: f64,
+    samples: usize,
     perfect: bool,
     saturation: Option<JointVector>,
 }
@@ -183,8 +220,8 @@ struct HwController {
 impl PeriodController for HwController {
     fn step(&mut self, k: u64, m: &Measurement) -> Result<StepOutput, &'static str> {
         let reference = self.reference.as_ref().ok_or("no reference")?;
-        let k = (k as usize).min(reference.len() - 1);
-        let r = reference.at(k);
+        let k = (k as usize).min(self.samples.saturating_sub(1));
+        let r = &reference.eval(k as f64 * self.h);
         let q = m.q;
         let qd = m.qd;
         let input = ControlInput {
@@ -202,8 +239,8 @@ impl PeriodController for HwController {
             None => (out.tau, 0),
         };
         let qp = out.qp;
-        if self.record.samples.len() < self.record.samples.capacity() {
-            self.record.samples.push(SampleRecord {
+        self.log
+            .sample(&SampleRecord {
                 t: k as f64 * self.h,
                 q_ref: r.q,
                 q: m.q,
@@ -218,8 +255,15 @@ impl PeriodController for HwController {
                 step_us: out.step_time.as_secs_f64() * 1e6,
                 saturated,
                 torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
-            });
-        }
+            })
+            .map_err(|e| match e {
+                run_log::LogRefused::Behind => {
+                    "its record could not be kept: the log writer fell behind (the disk is too slow)"
+                }
+                run_log::LogRefused::WriterStopped => {
+                    "its record could not be kept: writing trajectory.csv failed"
+                }
+            })?;
         Ok(StepOutput {
             tau,
             q_ref: r.q,
@@ -279,30 +323,118 @@ fn open_robot(
         .map_err(RunHwError::Address)
 }
 
-/// Runs `run-hw`.
-pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
+/// The files of a complete run directory, in the order they are written.
+const RUN_FILES: [&str; 10] = [
+    "config.toml",
+    "trajectory.csv",
+    "timing.csv",
+    "summary.json",
+    "tracking.png",
+    "tracking.svg",
+    "errors.png",
+    "errors.svg",
+    "effort.png",
+    "effort.svg",
+];
+
+/// Room left for `summary.json` and the figures beyond the two CSV files'
+/// estimate when the free space is checked: 20 MB.
+const FIGURES_BYTES: f64 = 20e6;
+
+/// Refuses, before the session, a run whose records would not fit in the
+/// free space at `dir`: `rows` samples of `trajectory.csv` and `timing.csv`
+/// and the figures.
+fn check_space(dir: &Path, rows: usize, what: &str) -> Result<(), RunHwError> {
+    let need = rows as f64 * (TRAJECTORY_ROW_BYTES + TIMING_ROW_BYTES) as f64 + FIGURES_BYTES;
+    match free_space(dir) {
+        Some(free) if need > free as f64 => Err(RunHwError::Space(format!(
+            "{what}: its records would need about {} (trajectory.csv and timing.csv, {rows} rows each, and the figures), \
+             more than the {} free at {}; shorten the duration or write elsewhere with --out",
+            human_bytes(need),
+            human_bytes(free as f64),
+            dir.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// What a session needs before the robot is contacted: checked
+/// configuration and reference, the robot's link opened, the controller
+/// built.
+struct Prepared {
+    config: EffectiveConfig,
+    reference: Reference,
+    robot: AnyRobot,
+    control: ControlLoop,
+}
+
+fn prepare_session(request: &RunHwRequest) -> Result<Prepared, RunHwError> {
     let (config, reference) = effective_config(request.config_file.as_deref(), &request.overrides)?;
     let c = config.config();
-    let h = c.run.h;
-    let n = config.n_samples();
-    let target = match &request.out {
-        Some(dir) => dir.clone(),
-        None => default_run_dir(Path::new("runs")),
-    };
-    let mut robot = open_robot(&request.robot, c, &reference, request.protocol)?;
+    let robot = open_robot(&request.robot, c, &reference, request.protocol)?;
     let control = build_control_loop(c).map_err(SimulateError::Sim)?;
-    let dir = RunDir::create(&target, false)?;
-    let mut hw = HwController {
+    Ok(Prepared {
+        config,
+        reference,
+        robot,
         control,
+    })
+}
+
+/// A session's outcome and records ([`run_hw_session_into`]).
+#[derive(Debug)]
+pub struct StreamedSession<T, U> {
+    /// How the loop ended, and what it saw (no timing rows: they were
+    /// streamed).
+    pub outcome: LoopOutcome,
+    /// The records: metrics, figures' copy, deadline statistics, the
+    /// writers.
+    pub records: SessionRecords<T, U>,
+}
+
+/// Runs the session of `request` with `trajectory.csv` streamed into
+/// `trajectory` and `timing.csv` into `timing`, exactly as [`run_hw`]
+/// streams them into the run directory, but without one (its `out` is not
+/// used): what `run-hw`'s memory is made of, whatever the writers are
+/// (`tests/cli/long_runs.rs` measures it into writers that keep nothing).
+pub fn run_hw_session_into<T, U>(
+    request: &RunHwRequest,
+    trajectory: T,
+    timing: U,
+) -> Result<StreamedSession<T, U>, RunHwError>
+where
+    T: std::io::Write + Send + 'static,
+    U: std::io::Write + Send + 'static,
+{
+    stream_session(prepare_session(request)?, request, trajectory, timing)
+}
+
+fn stream_session<T, U>(
+    mut p: Prepared,
+    request: &RunHwRequest,
+    trajectory: T,
+    timing: U,
+) -> Result<StreamedSession<T, U>, RunHwError>
+where
+    T: std::io::Write + Send + 'static,
+    U: std::io::Write + Send + 'static,
+{
+    let c = p.config.config();
+    let h = c.run.h;
+    let n = p.config.n_samples();
+    let joints = c.constraints.u_min.len();
+    let lock_step = matches!(p.robot, AnyRobot::Sim(_));
+    let (log, writer) = run_log::start(trajectory, timing, h, joints, record_bounds(c), lock_step)
+        .map_err(|e| RunHwError::Output {
+            path: "trajectory.csv".into(),
+            reason: e.to_string(),
+        })?;
+    let mut hw = HwController {
+        control: p.control,
         reference: None,
-        record: RunRecord {
-            h,
-            bounds: record_bounds(c),
-            u_initial: JointVector::zeros(c.constraints.u_min.len()),
-            samples: Vec::with_capacity(n),
-            diverged_at: None,
-        },
+        log: log.clone(),
         h,
+        samples: n,
         perfect: c.controller.estimator == EstimatorKind::Perfect,
         saturation: c.saturation.enabled.then_some(c.saturation.tau_max),
     };
@@ -315,70 +447,170 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
     };
     let file = c.reference.file.clone();
     let perfect = hw.perfect;
-    let prepare = |first: &State| -> Result<SampledReference, String> {
+    let reference = &p.reference;
+    let prepare = |first: &State| -> Result<Reference, String> {
         if perfect && first.encoder_only() {
             return Err("controller.estimator = \"perfect\" needs measured velocities, and the robot reports none (encoder-only)".into());
         }
         let moved = reference
             .starting_at(&first.q, TRAJECTORY_START_TOLERANCE)
             .map_err(|e| format!("{file}: {e}"))?;
-        let sampled = moved.sample(h, n);
-        sampled
-            .check_limits(
+        moved
+            .check_sampled_limits(
+                h,
+                n,
                 &crate::sim::closed_loop::configured_arm(c).joint_limits(),
                 &file,
             )
             .map_err(|e| e.to_string())?;
-        Ok(sampled)
+        Ok(moved)
     };
-    let install = |hw: &mut HwController, sampled: SampledReference| hw.reference = Some(sampled);
-    let outcome = match &mut robot {
-        AnyRobot::Udp(r) => run_session(r.as_mut(), &settings, &mut hw, prepare, install)?,
-        AnyRobot::Sim(r) => run_session(r.as_mut(), &settings, &mut hw, prepare, install)?,
+    let install = |hw: &mut HwController, moved: Reference| hw.reference = Some(moved);
+    let mut timing = log;
+    let session = match &mut p.robot {
+        AnyRobot::Udp(r) => run_session_into(
+            r.as_mut(),
+            &settings,
+            &mut hw,
+            prepare,
+            install,
+            &mut timing,
+        ),
+        AnyRobot::Sim(r) => run_session_into(
+            r.as_mut(),
+            &settings,
+            &mut hw,
+            prepare,
+            install,
+            &mut timing,
+        ),
     };
-    let record = hw.record;
-    let summary = summarise(&record);
-    let mut deadline = DeadlineStats::of(&outcome, h);
-    let steps: Vec<f64> = record.samples.iter().map(|r| r.step_us).collect();
-    deadline.controller_step_us = TimeStats::of(&steps);
-    write_outputs(
-        dir.path(),
-        request,
-        &config,
-        &record,
-        &summary,
-        &deadline,
-        &outcome,
-    )
-    .map_err(|e| RunHwError::Output {
-        path: dir.target().display().to_string(),
-        reason: e.to_string(),
-    })?;
-    if record.samples.len() >= 2 {
-        write_run_plots(dir.path(), &record)?;
+    // The writer ends when the last sender is gone.
+    drop((hw, timing));
+    match session {
+        Ok(mut outcome) => {
+            let records = writer.finish(&mut outcome);
+            Ok(StreamedSession { outcome, records })
+        }
+        Err(e) => {
+            writer.abandon();
+            Err(e.into())
+        }
     }
-    let dir = dir.commit()?;
+}
+
+/// Runs `run-hw`.
+pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
+    let prepared = prepare_session(request)?;
+    let config = prepared.config.clone();
+    let c = config.config();
+    let what = format!("a session of {} s at h = {} s", config.duration(), c.run.h);
+    let space_at = match &request.out {
+        Some(dir) => dir
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new(".")),
+        None => Path::new("runs"),
+    };
+    check_space(space_at, config.n_samples(), &what)?;
+    // The directory is claimed under its final name before the session.
+    let dir = match &request.out {
+        Some(dir) => NewRunDir::create(dir)?,
+        None => NewRunDir::create_default(Path::new("runs"))?,
+    };
+    let path = dir.path().to_path_buf();
+    let output = |file: &str, e: &dyn std::fmt::Display| RunHwError::Output {
+        path: path.join(file).display().to_string(),
+        reason: e.to_string(),
+    };
+    let open = |f: &str| std::fs::File::create(path.join(f)).map_err(|e| output(f, &e));
+    let session = std::fs::write(path.join("config.toml"), config.to_toml())
+        .map_err(|e| output("config.toml", &e))
+        .and_then(|()| {
+            stream_session(
+                prepared,
+                request,
+                open("trajectory.csv")?,
+                open("timing.csv")?,
+            )
+        });
+    let StreamedSession { outcome, records } = match session {
+        Ok(s) => s,
+        Err(e) => {
+            // Nothing was enabled: nothing worth keeping.
+            dir.discard();
+            return Err(e);
+        }
+    };
+    let mut failed: Option<String> = records.failure.as_ref().map(|f| {
+        format!(
+            "writing {} failed after {} rows: {}",
+            f.file, records.samples, f.error
+        )
+    });
+    if failed.is_none() {
+        if let Err(e) = write_summary(
+            &path,
+            request,
+            &config,
+            &records.summary,
+            &records.deadline,
+            &outcome,
+        ) {
+            failed = Some(format!("writing summary.json failed: {e}"));
+        }
+    }
+    if failed.is_none() && records.samples >= 2 {
+        if let Err(e) = write_run_plots(&path, &records.figures) {
+            failed = Some(format!("drawing the figures failed: {e}"));
+        }
+    }
+    // fsync, so that what was written survives a crash after the exit.
+    if let Err(e) = dir.sync() {
+        failed.get_or_insert(format!("flushing the files to the disk failed: {e}"));
+    }
+    if let Some(failed) = failed {
+        // After a failed figure, which ones are whole is not known: none is
+        // counted as kept.
+        let figures_failed = failed.starts_with("drawing");
+        let (kept, missing): (Vec<&str>, Vec<&str>) = RUN_FILES.iter().partition(|f| {
+            path.join(f).is_file()
+                && !(figures_failed && (f.ends_with(".png") || f.ends_with(".svg")))
+        });
+        let list = |v: &[&str]| {
+            if v.is_empty() {
+                "nothing".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
+        return Err(RunHwError::AfterSession {
+            dir: path.display().to_string(),
+            end: outcome.end.describe(),
+            failed,
+            kept: list(&kept),
+            missing: list(&missing),
+        });
+    }
     Ok(RunHwOutcome {
-        dir,
+        dir: path,
         end: outcome.end,
-        record,
-        summary,
-        deadline,
+        figures: records.figures,
+        samples: records.samples,
+        summary: records.summary,
+        deadline: records.deadline,
         rt: outcome.realtime,
     })
 }
 
-fn write_outputs(
+fn write_summary(
     dir: &Path,
     request: &RunHwRequest,
     config: &EffectiveConfig,
-    record: &RunRecord,
     summary: &Summary,
     deadline: &DeadlineStats,
     outcome: &LoopOutcome,
 ) -> std::io::Result<()> {
-    write_trajectory_csv(std::fs::File::create(dir.join("trajectory.csv"))?, record)?;
-    write_timing_csv(&dir.join("timing.csv"), &outcome.timing)?;
     let mut json = summary_json(summary, config);
     let hw = HwSummary {
         robot: &request.robot,
@@ -407,7 +639,5 @@ fn write_outputs(
         );
     }
     let text = serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?;
-    std::fs::write(dir.join("summary.json"), text + "\n")?;
-    std::fs::write(dir.join("config.toml"), config.to_toml())?;
-    Ok(())
+    std::fs::write(dir.join("summary.json"), text + "\n")
 }

@@ -148,6 +148,12 @@ pub enum TripReason {
         /// The OS error number (0 when the failure had none).
         errno: i32,
     },
+    /// The session's records could not be kept (`run-hw`'s log writer
+    /// fell behind or failed).
+    LogWriter {
+        /// What happened.
+        what: &'static str,
+    },
     /// The controller refused the sample.
     Controller {
         /// What it said.
@@ -197,6 +203,10 @@ impl fmt::Display for TripReason {
                 f,
                 "the robot link failed while {during}: {}",
                 std::io::Error::from_raw_os_error(errno)
+            ),
+            TripReason::LogWriter { what } => write!(
+                f,
+                "the session's records could not be kept ({what}): stopped rather than run on unrecorded"
             ),
             TripReason::Controller { what } => write!(f, "the controller failed: {what}"),
             TripReason::NonFiniteTorque { joint } => write!(f, "the controller produced a non-finite torque for joint {joint}"),

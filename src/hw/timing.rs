@@ -2,7 +2,7 @@
 //! State) and the deadline statistics that go into `summary.json`, with the
 //! robot's own verdict (its STATUS bits) beside the controller's estimate.
 
-use std::io;
+use std::io::{self, Write};
 use std::path::Path;
 
 use serde::Serialize;
@@ -10,10 +10,10 @@ use serde::Serialize;
 use super::link::LinkCounters;
 use super::period::TimingRow;
 use super::protocol::{
-    State, STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED, STATUS_WATCHDOG_TRIPPED,
+    STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED, STATUS_WATCHDOG_TRIPPED,
 };
 use super::realtime::LoopOutcome;
-use crate::sim::record::TimeStats;
+use crate::sim::record::{QpTimes, TimeStats};
 
 /// What the robot's STATUS bits said during the enabled loop (docs/protocol.md:
 /// `ENABLED` while it applies the controller's torques, a watchdog trip after
@@ -40,36 +40,14 @@ pub struct RobotVerdict {
 }
 
 impl RobotVerdict {
-    /// The verdict of a finished loop.
+    /// The verdict of a finished loop whose rows are in
+    /// [`LoopOutcome::timing`].
     pub fn of(outcome: &LoopOutcome) -> Self {
-        let mut v = RobotVerdict {
-            missed: outcome.late.robot_missed,
-            on_time: outcome.late.robot_on_time,
-            ..RobotVerdict::default()
-        };
-        let last_row = outcome.timing.last().map_or(0, |r| r.seq);
-        let after_first = outcome.timing.iter().skip(1).map(|r| r.status);
-        let later: Option<&State> = Some(&outcome.last_received).filter(|s| s.seq > last_row);
-        let ended = later
-            .into_iter()
-            .chain(&outcome.last_state)
-            .map(|s| s.status);
-        let trip = STATUS_WATCHDOG_TRIPPED | STATUS_LIMIT_TRIPPED | STATUS_STOPPED;
-        for status in after_first.clone().chain(later.map(|s| s.status)) {
-            if status & trip == 0 {
-                if status & STATUS_ENABLED != 0 {
-                    v.enabled_states += 1;
-                } else {
-                    v.not_enabled_states += 1;
-                }
-            }
+        let mut acc = DeadlineAccumulator::new();
+        for r in &outcome.timing {
+            acc.add(r);
         }
-        for status in after_first.chain(ended) {
-            v.watchdog_tripped |= status & STATUS_WATCHDOG_TRIPPED != 0;
-            v.limit_tripped |= status & STATUS_LIMIT_TRIPPED != 0;
-            v.stopped |= status & STATUS_STOPPED != 0;
-        }
-        v
+        acc.verdict(outcome)
     }
 
     /// One phrase for the run's report line.
@@ -142,30 +120,123 @@ pub struct DeadlineStats {
 }
 
 impl DeadlineStats {
-    /// The statistics of a finished loop.
+    /// The statistics of a finished loop whose rows are in
+    /// [`LoopOutcome::timing`] (judged: see [`LoopOutcome::finish_timing`]).
     pub fn of(outcome: &LoopOutcome, h: f64) -> Self {
-        let stats = |f: fn(&TimingRow) -> f64| {
-            TimeStats::of(&outcome.timing.iter().map(f).collect::<Vec<f64>>())
-        };
+        let mut acc = DeadlineAccumulator::new();
+        for r in &outcome.timing {
+            acc.add(r);
+        }
+        acc.finish(outcome, h)
+    }
+}
+
+/// Times of each kind kept exactly up to this many rows, then binned
+/// ([`QpTimes`]: median and p99 within 0.12 %): 16 384 rows, 128 kB a kind,
+/// so that a long session's statistics take no more memory than a short
+/// one's.
+pub const EXACT_TIMES: usize = 1 << 14;
+
+/// [`DeadlineStats`] accumulated one judged row at a time, in memory that
+/// does not grow with the run (what `run-hw` keeps while it streams
+/// `timing.csv`); [`DeadlineStats::of`] is this over a run's rows.
+#[derive(Clone, Debug)]
+pub struct DeadlineAccumulator {
+    periods: u64,
+    compute: QpTimes,
+    control: QpTimes,
+    send: QpTimes,
+    min_slack_us: f64,
+    last_seq: u64,
+    verdict: RobotVerdict,
+}
+
+const TRIP_BITS: u32 = STATUS_WATCHDOG_TRIPPED | STATUS_LIMIT_TRIPPED | STATUS_STOPPED;
+
+impl RobotVerdict {
+    /// Counts one State's STATUS bits (`counted`: whether its ENABLED bit
+    /// counts, as it does for every State after the first answered one).
+    fn add_status(&mut self, status: u32, counted: bool) {
+        if counted && status & TRIP_BITS == 0 {
+            if status & STATUS_ENABLED != 0 {
+                self.enabled_states += 1;
+            } else {
+                self.not_enabled_states += 1;
+            }
+        }
+        self.watchdog_tripped |= status & STATUS_WATCHDOG_TRIPPED != 0;
+        self.limit_tripped |= status & STATUS_LIMIT_TRIPPED != 0;
+        self.stopped |= status & STATUS_STOPPED != 0;
+    }
+}
+
+impl Default for DeadlineAccumulator {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl DeadlineAccumulator {
+    /// Nothing seen yet.
+    pub fn new() -> Self {
+        DeadlineAccumulator {
+            periods: 0,
+            compute: QpTimes::with_exact_limit(EXACT_TIMES),
+            control: QpTimes::with_exact_limit(EXACT_TIMES),
+            send: QpTimes::with_exact_limit(EXACT_TIMES),
+            min_slack_us: f64::INFINITY,
+            last_seq: 0,
+            verdict: RobotVerdict::default(),
+        }
+    }
+
+    /// Takes the next judged row.
+    pub fn add(&mut self, r: &TimingRow) {
+        if self.periods > 0 {
+            self.verdict.add_status(r.status, true);
+        }
+        self.periods += 1;
+        self.compute.push(r.compute_us);
+        self.control.push(r.control_us);
+        self.send.push(r.send_us);
+        self.min_slack_us = self.min_slack_us.min(r.slack_us);
+        self.last_seq = r.seq;
+    }
+
+    /// The robot's verdict, its STATUS bits after the rows added included:
+    /// the State that ended the loop (if not answered) and the last one,
+    /// after STOP.
+    fn verdict(&self, outcome: &LoopOutcome) -> RobotVerdict {
+        let mut v = self.verdict.clone();
+        v.missed = outcome.late.robot_missed;
+        v.on_time = outcome.late.robot_on_time;
+        let later = Some(&outcome.last_received).filter(|s| s.seq > self.last_seq);
+        if let Some(s) = later {
+            v.add_status(s.status, true);
+        }
+        if let Some(s) = &outcome.last_state {
+            v.add_status(s.status, false);
+        }
+        v
+    }
+
+    /// The statistics of the run whose rows were added, `outcome` (with its
+    /// `late` counts filled in) giving what came after them.
+    pub fn finish(&self, outcome: &LoopOutcome, h: f64) -> DeadlineStats {
         DeadlineStats {
             period: h,
-            periods: outcome.timing.len() as u64,
-            compute_us: stats(|r| r.compute_us),
-            control_us: stats(|r| r.control_us),
-            send_us: stats(|r| r.send_us),
+            periods: self.periods,
+            compute_us: self.compute.stats(),
+            control_us: self.control.stats(),
+            send_us: self.send.stats(),
             controller_step_us: TimeStats::default(),
-            min_slack_us: outcome
-                .timing
-                .iter()
-                .map(|r| r.slack_us)
-                .fold(f64::INFINITY, f64::min)
-                .min(f64::MAX),
+            min_slack_us: self.min_slack_us.min(f64::MAX),
             late_answers: outcome.late_answers(),
             late_answers_certain: outcome.late.certain,
             late_estimates_contradicted: outcome.late.contradicted,
             clock_estimate_supported: outcome.late.estimate_supported,
             clock_offset_span_us: outcome.late.clock_offset_span_us,
-            robot_verdict: RobotVerdict::of(outcome),
+            robot_verdict: self.verdict(outcome),
             budget_overruns: outcome.budget_overruns,
             states_missing: outcome.link.missing,
             ignored: outcome.link.clone(),
@@ -173,36 +244,78 @@ impl DeadlineStats {
     }
 }
 
-/// Writes `timing.csv`: `seq,t_robot,recv_s,compute_us,send_s,slack_us`,
+/// The column names of `timing.csv`: `seq,t_robot,recv_s,compute_us,send_s,slack_us`,
 /// then `late` (0/1, as judged), `robot_status` (the State's STATUS bits),
 /// `control_us` and `send_us` (the parts of `compute_us`).
-pub fn write_timing_csv(path: &Path, rows: &[TimingRow]) -> io::Result<()> {
-    let mut w = csv::Writer::from_path(path)?;
-    w.write_record([
-        "seq",
-        "t_robot",
-        "recv_s",
-        "compute_us",
-        "send_s",
-        "slack_us",
-        "late",
-        "robot_status",
-        "control_us",
-        "send_us",
-    ])?;
-    for r in rows {
-        w.write_record([
-            r.seq.to_string(),
-            format!("{}", r.t_robot),
-            format!("{:.9}", r.recv_s),
-            format!("{:.3}", r.compute_us),
-            format!("{:.9}", r.send_s),
-            format!("{:.3}", r.slack_us),
-            u8::from(r.late).to_string(),
-            r.status.to_string(),
-            format!("{:.3}", r.control_us),
-            format!("{:.3}", r.send_us),
-        ])?;
+pub const TIMING_COLUMNS: [&str; 10] = [
+    "seq",
+    "t_robot",
+    "recv_s",
+    "compute_us",
+    "send_s",
+    "slack_us",
+    "late",
+    "robot_status",
+    "control_us",
+    "send_us",
+];
+
+/// Bytes per `timing.csv` row assumed when checking the free space before a
+/// session: ten numbers at fixed decimals, about 90 bytes for a run of
+/// hours, rounded up.
+pub const TIMING_ROW_BYTES: u64 = 160;
+
+/// `timing.csv` written as a run goes: the header at once, then one row per
+/// [`Self::push`] through a buffer, as [`write_timing_csv`] writes it.
+#[derive(Debug)]
+pub struct TimingCsv<W: Write> {
+    out: io::BufWriter<W>,
+    rows: u64,
+}
+
+impl<W: Write> TimingCsv<W> {
+    /// Starts the file: writes the header.
+    pub fn new(out: W) -> io::Result<Self> {
+        let mut out = io::BufWriter::with_capacity(1 << 16, out);
+        writeln!(out, "{}", TIMING_COLUMNS.join(","))?;
+        Ok(TimingCsv { out, rows: 0 })
     }
-    w.flush()
+
+    /// Writes one row.
+    pub fn push(&mut self, r: &TimingRow) -> io::Result<()> {
+        self.rows += 1;
+        writeln!(
+            self.out,
+            "{},{},{:.9},{:.3},{:.9},{:.3},{},{},{:.3},{:.3}",
+            r.seq,
+            r.t_robot,
+            r.recv_s,
+            r.compute_us,
+            r.send_s,
+            r.slack_us,
+            u8::from(r.late),
+            r.status,
+            r.control_us,
+            r.send_us
+        )
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Flushes the buffer; gives the writer back.
+    pub fn finish(self) -> io::Result<W> {
+        self.out.into_inner().map_err(|e| e.into_error())
+    }
+}
+
+/// Writes `timing.csv` (columns [`TIMING_COLUMNS`]) of a run's rows.
+pub fn write_timing_csv(path: &Path, rows: &[TimingRow]) -> io::Result<()> {
+    let mut w = TimingCsv::new(std::fs::File::create(path)?)?;
+    for r in rows {
+        w.push(r)?;
+    }
+    w.finish()?.sync_all()
 }

@@ -18,6 +18,10 @@ pub enum RunDirError {
     /// The target exists and `force` was not given.
     #[error("{0}: already exists (use --force to replace it)")]
     Exists(String),
+    /// The target exists and is not a directory: `force` replaces only a
+    /// run directory.
+    #[error("{0}: exists and is not a directory (--force replaces only a run directory); remove it or choose another --out")]
+    NotADirectory(String),
     /// A file-system operation failed.
     #[error("{path}: {reason}")]
     Io {
@@ -26,6 +30,13 @@ pub enum RunDirError {
         /// What went wrong.
         reason: String,
     },
+}
+
+impl RunDirError {
+    /// Whether the user can fix it (exit code 2): an existing target.
+    pub fn is_user_error(&self) -> bool {
+        matches!(self, RunDirError::Exists(_) | RunDirError::NotADirectory(_))
+    }
 }
 
 fn io_err(path: &Path, e: std::io::Error) -> RunDirError {
@@ -52,8 +63,14 @@ impl RunDir {
     /// Starts a run directory for `target`. Fails at once if the target
     /// exists and `force` is false, so no work is done for nothing.
     pub fn create(target: &Path, force: bool) -> Result<Self, RunDirError> {
-        if target.exists() && !force {
-            return Err(RunDirError::Exists(target.display().to_string()));
+        // symlink_metadata: a dangling link or a file is not a run directory.
+        if let Ok(meta) = std::fs::symlink_metadata(target) {
+            if !force {
+                return Err(RunDirError::Exists(target.display().to_string()));
+            }
+            if !meta.is_dir() {
+                return Err(RunDirError::NotADirectory(target.display().to_string()));
+            }
         }
         let name = target
             .file_name()
@@ -109,13 +126,28 @@ impl RunDir {
         &self.target
     }
 
-    /// Publishes the directory under its target name.
+    /// Publishes the directory under its target name, its files flushed
+    /// to the disk (fsync) first, so that the rename never publishes files
+    /// a crash could still lose.
     pub fn commit(mut self) -> Result<PathBuf, RunDirError> {
-        if self.target.exists() {
+        sync_tree(&self.temp).map_err(|e| io_err(&self.temp, e))?;
+        if let Ok(meta) = std::fs::symlink_metadata(&self.target) {
             if !self.force {
                 return Err(RunDirError::Exists(self.target.display().to_string()));
             }
-            let aside = self.temp.with_extension("old");
+            if !meta.is_dir() {
+                return Err(RunDirError::NotADirectory(
+                    self.target.display().to_string(),
+                ));
+            }
+            // Unique, like the temporary: a leftover aside of an earlier
+            // run can never block this one.
+            let aside = self.temp.with_file_name(
+                self.temp
+                    .file_name()
+                    .map(|n| n.to_string_lossy().replacen(".tmp-", ".old-", 1))
+                    .unwrap_or_else(|| ".old".into()),
+            );
             std::fs::rename(&self.target, &aside).map_err(|e| io_err(&self.target, e))?;
             if let Err(e) = std::fs::rename(&self.temp, &self.target) {
                 // Put the old directory back; the new one is dropped below.
@@ -146,6 +178,135 @@ impl Drop for RunDir {
             remove_created(&self.created_parents);
         }
     }
+}
+
+/// A run directory written in place: created (exclusively) under its final
+/// name before the work starts, files streamed into it as they are made,
+/// and never deleted once the work has begun. What `run-hw` needs: a
+/// hardware run's records are the one thing that must survive, an error
+/// after the session included, and no other command can take the name
+/// meanwhile (creating it is the claim). [`Self::discard`] removes it only
+/// when nothing worth keeping was written (the session never started).
+#[derive(Debug)]
+pub struct NewRunDir {
+    path: PathBuf,
+    created_parents: Vec<PathBuf>,
+}
+
+impl NewRunDir {
+    /// Creates `target`, which must not exist (any kind of file), and the
+    /// parents it needs.
+    pub fn create(target: &Path) -> Result<Self, RunDirError> {
+        let created_parents = create_parents(target)?;
+        match std::fs::create_dir(target) {
+            Ok(()) => Ok(NewRunDir {
+                path: target.to_path_buf(),
+                created_parents,
+            }),
+            Err(e) => {
+                remove_created(&created_parents);
+                if e.kind() == std::io::ErrorKind::AlreadyExists {
+                    Err(RunDirError::Exists(target.display().to_string()))
+                } else {
+                    Err(io_err(target, e))
+                }
+            }
+        }
+    }
+
+    /// Creates `root/<UTC timestamp>`, or with `-2`, `-3`, … appended when
+    /// that is taken, as [`default_run_dir`] names it, but claiming the name
+    /// by creating it, so that two commands started in the same second
+    /// never share one.
+    pub fn create_default(root: &Path) -> Result<Self, RunDirError> {
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let stamp = utc_timestamp(secs);
+        let created_parents = create_parents(&root.join(&stamp))?;
+        for i in 1u32.. {
+            let path = if i == 1 {
+                root.join(&stamp)
+            } else {
+                root.join(format!("{stamp}-{i}"))
+            };
+            match std::fs::create_dir(&path) {
+                Ok(()) => {
+                    return Ok(NewRunDir {
+                        path,
+                        created_parents,
+                    })
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => {
+                    remove_created(&created_parents);
+                    return Err(io_err(&path, e));
+                }
+            }
+        }
+        unreachable!("some suffix is free")
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Removes the directory and what it holds, and the parents created
+    /// for it: only for work that never started, whose files hold nothing
+    /// worth keeping.
+    pub fn discard(self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+        remove_created(&self.created_parents);
+    }
+
+    /// Flushes every file in the directory, and the directory itself, to
+    /// the disk (fsync), so that a crash or a power cut after this keeps
+    /// them; returns the first failure.
+    pub fn sync(&self) -> std::io::Result<()> {
+        sync_tree(&self.path)
+    }
+}
+
+/// fsyncs every regular file in `dir` and its subdirectories, then the
+/// directories themselves.
+fn sync_tree(dir: &Path) -> std::io::Result<()> {
+    for entry in std::fs::read_dir(dir)? {
+        let entry = entry?;
+        let kind = entry.file_type()?;
+        if kind.is_file() {
+            std::fs::File::open(entry.path())?.sync_all()?;
+        } else if kind.is_dir() {
+            sync_tree(&entry.path())?;
+        }
+    }
+    std::fs::File::open(dir)?.sync_all()
+}
+
+/// Creates the missing parents of `target`, outermost first; returns them.
+fn create_parents(target: &Path) -> Result<Vec<PathBuf>, RunDirError> {
+    let parent = match target.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let mut missing = Vec::new();
+    let mut p = parent.as_path();
+    while !p.exists() {
+        missing.push(p.to_path_buf());
+        match p.parent() {
+            Some(q) if !q.as_os_str().is_empty() => p = q,
+            _ => break,
+        }
+    }
+    let mut created = Vec::new();
+    for dir in missing.iter().rev() {
+        if let Err(e) = std::fs::create_dir(dir) {
+            remove_created(&created);
+            return Err(io_err(dir, e));
+        }
+        created.push(dir.clone());
+    }
+    Ok(created)
 }
 
 /// `runs/<UTC timestamp>` (YYYYMMDD-HHMMSS), with `-2`, `-3`, … appended if
@@ -255,6 +416,66 @@ mod tests {
         std::fs::create_dir(&target).unwrap();
         assert!(matches!(dir.commit(), Err(RunDirError::Exists(_))));
         assert_eq!(std::fs::read_dir(root.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn force_replaces_only_a_directory_and_no_leftover_aside_blocks_it() {
+        let root = tempfile::tempdir().unwrap();
+        let file = root.path().join("file");
+        std::fs::write(&file, "x").unwrap();
+        let e = RunDir::create(&file, true).unwrap_err();
+        assert!(matches!(e, RunDirError::NotADirectory(_)), "{e}");
+        assert!(e.is_user_error());
+        // The aside of an earlier, interrupted --force (the old fixed name).
+        let target = root.path().join("run");
+        std::fs::create_dir(&target).unwrap();
+        let stale = root.path().join(".run.old");
+        std::fs::create_dir(&stale).unwrap();
+        std::fs::write(stale.join("keep.txt"), "stale").unwrap();
+        for round in 0..2 {
+            let dir = RunDir::create(&target, true).unwrap();
+            std::fs::write(dir.path().join("new.txt"), round.to_string()).unwrap();
+            dir.commit().unwrap();
+            assert_eq!(
+                std::fs::read_to_string(target.join("new.txt")).unwrap(),
+                round.to_string()
+            );
+        }
+        let mut names: Vec<String> = std::fs::read_dir(root.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, [".run.old", "file", "run"]);
+    }
+
+    #[test]
+    fn a_new_run_dir_claims_its_name_and_the_default_takes_the_next_suffix() {
+        let root = tempfile::tempdir().unwrap();
+        let target = root.path().join("a/run");
+        let d = NewRunDir::create(&target).unwrap();
+        assert!(target.is_dir());
+        assert!(matches!(
+            NewRunDir::create(&target),
+            Err(RunDirError::Exists(_))
+        ));
+        std::fs::write(d.path().join("x"), "1").unwrap();
+        d.sync().unwrap();
+        d.discard();
+        assert!(!root.path().join("a").exists(), "created parents removed");
+        let runs = root.path().join("runs");
+        let first = NewRunDir::create_default(&runs).unwrap();
+        let second = NewRunDir::create_default(&runs).unwrap();
+        assert_ne!(first.path(), second.path());
+        assert!(first.path().is_dir() && second.path().is_dir());
+        // (Two calls may straddle a second: then both are bare timestamps.)
+        let name = second
+            .path()
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        assert!(name.len() == 15 || name.ends_with("-2"), "{name}");
     }
 
     #[test]

@@ -505,9 +505,29 @@ impl Ranged for Ticked {
 /// The chart type of every figure.
 pub(crate) type Coord = Cartesian2d<Ticked, Ticked>;
 
-/// Maps a plotters error into a [`PlotError`] naming the figure.
-pub(crate) fn err<E: std::fmt::Debug>(what: &str) -> impl Fn(E) -> PlotError + '_ {
-    move |e| PlotError(format!("{what}: {e:?}"))
+/// Maps a plotters error into a [`PlotError`] naming the figure, in words
+/// (its `Display`: a full disk is "No space left on device", not a Debug
+/// dump of the error's nesting).
+pub(crate) fn err<E: std::fmt::Display>(what: &str) -> impl Fn(E) -> PlotError + '_ {
+    move |e| PlotError(format!("{what}: {}", in_words(&e.to_string())))
+}
+
+/// A plotters error's text, with the operating-system error inside it in
+/// words: plotters' bitmap backend shows its I/O error as a Debug dump
+/// (`ImageError(IoError(Custom { … "No space left on device (os error 28)" }))`),
+/// of which only the last part says anything to a person.
+fn in_words(text: &str) -> String {
+    let errno = text.rfind("(os error ").and_then(|i| {
+        let digits: String = text[i + 10..]
+            .chars()
+            .take_while(char::is_ascii_digit)
+            .collect();
+        digits.parse::<i32>().ok()
+    });
+    match errno {
+        Some(n) => std::io::Error::from_raw_os_error(n).to_string(),
+        None => text.to_string(),
+    }
 }
 
 /// The pixel sizes around a chart.
@@ -1289,6 +1309,13 @@ pub(crate) fn svg_texts(svg: &str) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_os_error_inside_a_plotters_error_is_said_in_words() {
+        let dump = r#"Drawing backend error: ImageError(IoError(Custom { kind: Other, error: "No space left on device (os error 28)" }))"#;
+        assert_eq!(in_words(dump), "No space left on device (os error 28)");
+        assert_eq!(in_words("the font is missing"), "the font is missing");
+    }
 
     fn close(a: &[f64], b: &[f64]) -> bool {
         a.len() == b.len()

@@ -237,15 +237,35 @@ const HIST_DECADES: f64 = 12.0;
 /// median and p99 are then the geometric centre of the bin holding the
 /// nearest-rank value, within 0.12 % of the exact value; the max stays
 /// exact). These are wall-clock times, which differ between runs anyway.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct QpTimes {
     exact: Vec<f64>,
+    exact_limit: usize,
     histogram: Vec<u64>,
     count: usize,
     max: f64,
 }
 
+impl Default for QpTimes {
+    fn default() -> Self {
+        QpTimes::with_exact_limit(EXACT_QP_TIMES)
+    }
+}
+
 impl QpTimes {
+    /// Times kept exactly up to `limit` of them, then binned (the default
+    /// is [`EXACT_QP_TIMES`]; `run-hw`, which keeps several such series,
+    /// bins sooner so that its memory stays small).
+    pub fn with_exact_limit(limit: usize) -> Self {
+        QpTimes {
+            exact: Vec::new(),
+            exact_limit: limit,
+            histogram: Vec::new(),
+            count: 0,
+            max: 0.0,
+        }
+    }
+
     fn bin(v: f64) -> usize {
         let n = (HIST_BINS_PER_DECADE * HIST_DECADES) as usize;
         let x = (v.max(f64::MIN_POSITIVE).log10() - HIST_LOG_MIN) * HIST_BINS_PER_DECADE;
@@ -266,7 +286,7 @@ impl QpTimes {
         self.count += 1;
         self.max = if self.count == 1 { v } else { self.max.max(v) };
         if self.histogram.is_empty() {
-            if self.exact.len() < EXACT_QP_TIMES {
+            if self.exact.len() < self.exact_limit {
                 self.exact.push(v);
                 return;
             }
@@ -278,8 +298,8 @@ impl QpTimes {
         self.histogram[Self::bin(v)] += 1;
     }
 
-    /// Whether the times went into the histogram (more than
-    /// [`EXACT_QP_TIMES`]).
+    /// Whether the times went into the histogram (more than the exact
+    /// limit, [`EXACT_QP_TIMES`] by default).
     pub fn is_binned(&self) -> bool {
         !self.histogram.is_empty()
     }

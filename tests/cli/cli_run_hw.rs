@@ -451,6 +451,132 @@ fn sigint_during_the_handshake_exits_130() {
     assert!(stderr.contains("interrupted by SIGINT"), "{stderr}");
 }
 
+/// Issue 30, item 2, reproduction 1: an error after the session (there, the
+/// plot on a full disk) dropped the run directory with everything in it.
+/// Here the disk is "full" past 30 kB a file (RLIMIT_FSIZE, SIGXFSZ
+/// ignored: a write past it fails with EFBIG): the CSVs of a 0.5 s session
+/// fit, the first figure does not. Every record is kept, and the one-line
+/// error says what failed, in words, and what is missing.
+#[test]
+fn a_failure_after_the_session_keeps_the_records_and_says_what_is_missing() {
+    use std::os::unix::process::CommandExt;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("hw");
+    let mut cmd = Command::new(EXE);
+    cmd.args([
+        "run-hw",
+        "--robot",
+        "sim://",
+        "--ref",
+        &data("data/steps.csv"),
+        "--config",
+        &data("experiments/paper.toml"),
+        "--duration",
+        "0.5",
+        "--out",
+    ])
+    .arg(&out);
+    // SAFETY: only async-signal-safe calls (signal, setrlimit) between fork
+    // and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            let lim = libc::rlimit {
+                rlim_cur: 30_000,
+                rlim_max: 30_000,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let hw = cmd.output().unwrap();
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    for needle in [
+        "the session completed",
+        "File too large",
+        "kept config.toml, trajectory.csv, timing.csv, summary.json",
+        "missing ",
+    ] {
+        assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
+    }
+    assert!(
+        !stderr.contains("Os {") && !stderr.contains("kind:"),
+        "a Debug dump: {stderr}"
+    );
+    let s = json(&out.join("summary.json"));
+    let periods = u(&s["deadline"], "periods") as usize;
+    assert_eq!(periods, 51);
+    assert_eq!(csv_rows(&out.join("trajectory.csv")), periods);
+    assert_eq!(csv_rows(&out.join("timing.csv")), periods);
+}
+
+/// Issue 30, item 2, reproduction 2: run-hw without --out and a simulate in
+/// the same second were given the same runs/<timestamp>; after the session
+/// run-hw refused the name and deleted its logs. Now the directory is
+/// claimed, under its final name, before the session, and the records grow
+/// in it while the session runs: another command cannot take the name.
+#[test]
+fn the_run_directory_is_claimed_before_the_session_and_fills_while_it_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "experiments/paper.toml", "");
+    let (robot, addr) = serve(&["--period", "0.01", "--q0", "qz", "--watchdog", "100000"]);
+    let mut child = Command::new(EXE)
+        .args([
+            "run-hw",
+            "--robot",
+            &format!("udp://{addr}"),
+            "--ref",
+            &data("data/steps.csv"),
+            "--config",
+        ])
+        .arg(&cfg)
+        .args(["--duration", "4"])
+        .current_dir(dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2000));
+    let runs: Vec<PathBuf> = std::fs::read_dir(dir.path().join("runs"))
+        .expect("runs/ exists during the session")
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    let run = &runs[0];
+    assert!(!run.file_name().unwrap().to_string_lossy().starts_with('.'));
+    let rows = csv_rows(&run.join("trajectory.csv"));
+    assert!(rows > 20, "trajectory.csv has {rows} rows after 2 s");
+    // A simulate aimed at the same name is refused; run-hw's run goes on.
+    let sim = Command::new(EXE)
+        .args([
+            "simulate",
+            "--ref",
+            &data("data/steps.csv"),
+            "--duration",
+            "0.1",
+            "--out",
+        ])
+        .arg(run)
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(
+        sim.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let status = child.wait().unwrap();
+    let (_, robot) = robot.finish();
+    assert!(status.success());
+    let s = check_logs(run);
+    check_books(&robot, &s);
+}
+
 #[test]
 fn a_robot_that_never_answers_is_an_error_after_the_handshake_timeout() {
     let dir = tempfile::tempdir().unwrap();

@@ -3,7 +3,10 @@
 //! h = 1 ms, streamed into nothing, differ by less than 5 MB; the 1-hour run
 //! through the binary, which writes 3.4 GB, is an ignored test), refuses a run whose output would not fit on the disk before
 //! it starts, and the streamed run writes what the in-memory engine
-//! records, bit for bit (wall-clock columns aside).
+//! records, bit for bit (wall-clock columns aside). `run-hw` the same:
+//! a 60 s and a 600 s lock-step session at 1 kHz, streamed into nothing,
+//! peak within 5 MB of each other; the 1-hour session under 100 MB is an
+//! ignored test.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -11,6 +14,8 @@ use std::process::Command;
 
 use puma_mpc::config::{Config, EffectiveConfig, Overrides};
 use puma_mpc::experiments::simulate::{simulate, stream_run_into, SimulateRequest};
+use puma_mpc::hw::realtime::LoopEnd;
+use puma_mpc::hw::run_hw::{run_hw_session_into, RunHwRequest};
 use puma_mpc::io::run_files::write_trajectory_csv;
 use puma_mpc::sim::{load_reference, run_closed_loop, summarise};
 
@@ -66,7 +71,7 @@ fn long_run_toml(duration: f64) -> String {
 }
 
 /// Counts the bytes written to it and keeps none.
-#[derive(Default)]
+#[derive(Debug, Default)]
 struct CountingSink(u64);
 
 impl std::io::Write for CountingSink {
@@ -199,6 +204,109 @@ fn a_one_hour_run_at_1_ms_stays_within_200_mb() {
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
+}
+
+/// The environment variable that makes [`run_hw_memory_probe`] the child
+/// of [`run_hw_memory_does_not_grow_with_the_duration`], with its duration.
+const HW_PROBE_SECONDS: &str = "PUMA_MPC_HW_MEMORY_PROBE_SECONDS";
+
+/// One `run-hw` session on the in-process robot (lock-step, so it runs as
+/// fast as it can) at h = 1 ms with the PD outer loop, its records streamed
+/// exactly as into a run directory (both CSVs formatted row by row, the
+/// lateness judged, the metrics and the figures' copy accumulated) into
+/// writers that keep nothing; prints the process's peak RSS. Run by itself
+/// in a child process of this test binary; alone (`--ignored`) it runs 60 s.
+#[test]
+#[ignore = "the child process of run_hw_memory_does_not_grow_with_the_duration"]
+fn run_hw_memory_probe() {
+    let seconds: f64 = std::env::var(HW_PROBE_SECONDS)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(60.0);
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("pd.toml");
+    std::fs::write(&config, long_run_toml(seconds)).unwrap();
+    let request = RunHwRequest {
+        robot: "sim://".into(),
+        config_file: Some(config),
+        overrides: Overrides {
+            reference_file: Some(repo().join("data/steps.csv").display().to_string()),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let s =
+        run_hw_session_into(&request, CountingSink::default(), CountingSink::default()).unwrap();
+    assert_eq!(
+        s.outcome.end,
+        LoopEnd::Completed,
+        "{}",
+        s.outcome.end.describe()
+    );
+    let samples = (seconds * 1000.0).round() as usize + 1;
+    assert_eq!(s.records.samples, samples);
+    assert_eq!(s.records.deadline.periods, samples as u64);
+    let (trajectory, timing) = s.records.files.unwrap();
+    // Every row went through the formatters.
+    assert!(trajectory.0 > 20 * samples as u64, "{} bytes", trajectory.0);
+    assert!(timing.0 > 20 * samples as u64, "{} bytes", timing.0);
+    println!("peak_rss_kb={}", self_max_rss_kb());
+}
+
+/// The peak RSS of the run-hw probe for `seconds` in a child process [kB].
+fn hw_probe_peak_rss_kb(seconds: f64) -> i64 {
+    let o = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "long_runs::run_hw_memory_probe",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(HW_PROBE_SECONDS, seconds.to_string())
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let line = out
+        .lines()
+        .find_map(|l| l.split_once("peak_rss_kb=").map(|(_, v)| v))
+        .unwrap_or_else(|| panic!("no peak_rss_kb in: {out}"));
+    line.trim().parse().unwrap()
+}
+
+/// Issue 30, item 4: the record, the reference and the timing buffer were
+/// reserved per sample (about 950 B a sample: 1.1 GB resident for 10 h at
+/// h = 10 ms). Now a 600 s session at 1 kHz (600 001 periods; 570 MB of
+/// records if they were kept) peaks within 5 MB of a 60 s one, streamed
+/// into nothing, so the test writes no file.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "600 s at 1 kHz: release only")]
+fn run_hw_memory_does_not_grow_with_the_duration() {
+    let short = hw_probe_peak_rss_kb(60.0);
+    let long = hw_probe_peak_rss_kb(600.0);
+    eprintln!("run-hw peak RSS: 60 s {short} kB, 600 s {long} kB");
+    assert!(
+        long - short < 5 * 1024,
+        "peak RSS grew by {} kB from 60 s to 600 s",
+        long - short
+    );
+}
+
+/// One hour at 1 kHz against the lock-step robot (3 600 001 periods) stays
+/// under 100 MB resident. Ignored: it takes about two minutes
+/// (`cargo test --release --test cli -- --ignored a_one_hour_session`);
+/// [`run_hw_memory_does_not_grow_with_the_duration`] is the check CI runs.
+#[test]
+#[ignore = "takes about two minutes: run with --ignored"]
+fn a_one_hour_session_at_1_khz_stays_under_100_mb() {
+    let rss_kb = hw_probe_peak_rss_kb(3600.0);
+    eprintln!("run-hw 1-hour session at 1 kHz: peak RSS {rss_kb} kB");
+    assert!(rss_kb < 100 * 1024, "peak RSS {rss_kb} kB ≥ 100 MB");
 }
 
 #[test]
