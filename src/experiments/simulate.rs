@@ -80,6 +80,10 @@ struct Streamed<W: std::io::Write> {
 
 impl<W: std::io::Write> SampleSink for Streamed<W> {
     fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
+        if crate::signals::pending_signal().is_some() {
+            // Ends the run; the run directory's temporary is removed.
+            return Err(std::io::ErrorKind::Interrupted.into());
+        }
         self.csv.push(sample)?;
         self.summary.add(sample);
         self.figures.add(sample);
@@ -139,7 +143,13 @@ pub fn stream_run_into<W: std::io::Write>(
         settled: f64::NAN,
     };
     let end = match run_closed_loop_into(config, reference, &mut sinks, progress) {
-        Err(SimError::Output(e)) => return Err(output(&e)),
+        Err(SimError::Output(e)) => {
+            return Err(match crate::signals::pending_signal() {
+                // The sink refused the sample because of the signal.
+                Some(sig) => SimulateError::Interrupted(sig),
+                _ => output(&e),
+            });
+        }
         other => other?,
     };
     let Streamed {
@@ -183,6 +193,7 @@ fn stream_run(
         })?;
     write_summary_files(dir, &run.summary, config).map_err(|e| output(&e))?;
     write_run_plots(dir, &run.figures)?;
+    interrupted()?;
     Ok(run)
 }
 
@@ -260,6 +271,17 @@ pub enum SimulateError {
     /// The output would not fit on the disk (checked before the run).
     #[error("{0}")]
     Space(String),
+    /// A stop signal (`crate::signals`) ended the run; nothing was written.
+    #[error("interrupted by {}; nothing written", crate::signals::signal_name(*.0))]
+    Interrupted(i32),
+}
+
+/// [`SimulateError::Interrupted`] if a stop signal has come.
+fn interrupted() -> Result<(), SimulateError> {
+    match crate::signals::pending_signal() {
+        Some(sig) => Err(SimulateError::Interrupted(sig)),
+        None => Ok(()),
+    }
 }
 
 impl SimulateError {
@@ -272,8 +294,10 @@ impl SimulateError {
             | SimulateError::Scenario(_)
             | SimulateError::Jobs(_)
             | SimulateError::Space(_) => true,
-            SimulateError::RunDir(e) => matches!(e, RunDirError::Exists(_)),
-            SimulateError::Output { .. } | SimulateError::Plot(_) => false,
+            SimulateError::RunDir(e) => e.is_user_error(),
+            SimulateError::Output { .. }
+            | SimulateError::Plot(_)
+            | SimulateError::Interrupted(_) => false,
         }
     }
 }
@@ -398,6 +422,7 @@ pub fn simulate_scenarios(
         &curves,
         nominal,
     )?;
+    interrupted()?;
     let dir = dir.commit()?;
     Ok(ScenariosOutcome { dir, runs, nominal })
 }

@@ -601,3 +601,70 @@ fn the_fast_tuning_runs_at_1_ms_with_the_full_horizon() {
         s["rms_error"]
     );
 }
+
+/// Issue 30, item 6: SIGINT or SIGTERM left `.NAME.tmp-PID-N` behind (22 MB
+/// after 1 s). Now the signal ends the run, the temporary is removed, and
+/// the exit code is 128 + the signal.
+#[test]
+fn a_stop_signal_mid_run_leaves_nothing_behind() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    for (sig, code) in [(libc::SIGTERM, 143), (libc::SIGINT, 130)] {
+        let child = Command::new(BIN)
+            .args([
+                "simulate",
+                "--ref",
+                "data/steps.csv",
+                "--h",
+                "0.001",
+                "--outer",
+                "pd",
+            ])
+            .args(["--duration", "3000", "--out"])
+            .arg(&out)
+            .current_dir(repo())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Until the temporary directory is there and growing.
+        let started = std::time::Instant::now();
+        while std::fs::read_dir(tmp.path()).unwrap().count() == 0 {
+            assert!(started.elapsed().as_secs() < 10, "no temporary directory");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(child.id() as i32, sig) };
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(code), "{}", stderr(&o));
+        assert!(stderr(&o).contains("interrupted by"), "{}", stderr(&o));
+        let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
+        assert!(left.is_empty(), "left behind: {left:?}");
+    }
+}
+
+/// Issue 30, item 6: `--force` over an existing file failed with "Not a
+/// directory" after the whole run, the new run already in place and
+/// `.NAME.old` left, and every later `--force` failed the same way. Now the
+/// target's kind is checked before the run: a one-line error, exit 2, the
+/// file untouched, nothing else written.
+#[test]
+fn force_over_a_file_is_refused_before_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    std::fs::write(&out, "mine").unwrap();
+    let o = simulate(&[
+        "--ref",
+        "data/steps.csv",
+        "--duration",
+        "0.5",
+        "--force",
+        "--out",
+        path_str(&out),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
+    assert!(stderr(&o).contains("is not a directory"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "mine");
+    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 1);
+}

@@ -14,6 +14,7 @@ use puma_mpc::plot::animate::{animate_run, AnimateOptions};
 use puma_mpc::qp::SolverKind;
 
 use crate::CliError;
+use puma_mpc::experiments::simulate::SimulateError;
 
 #[derive(Args)]
 pub struct SimulateArgs {
@@ -91,6 +92,10 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
         out: args.out,
         force: args.force,
     };
+    // A stop signal ends the run with its temporary directory removed
+    // (rather than killing the process and leaving it behind).
+    puma_mpc::signals::install_stop_signals()
+        .map_err(|e| CliError::Internal(anyhow!("installing signal handlers: {e}")))?;
     if let Some(file) = &args.scenarios {
         return match simulate_scenarios(&request, file, args.jobs.map(|j| j as usize)) {
             Ok(outcome) => {
@@ -102,8 +107,7 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
                 }
                 Ok(())
             }
-            Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
-            Err(e) => Err(CliError::Internal(anyhow!(e))),
+            Err(e) => Err(cli_error(e)),
         };
     }
     if args.jobs.is_some() {
@@ -137,8 +141,21 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
             }
             Ok(())
         }
-        Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
-        Err(e) => Err(CliError::Internal(anyhow!(e))),
+        Err(e) => Err(cli_error(e)),
+    }
+}
+
+/// The exit of a failed simulate: 128 + the signal for a stop signal
+/// (after the temporary directory is gone), else 2 or 1.
+fn cli_error(e: SimulateError) -> CliError {
+    if let SimulateError::Interrupted(sig) = e {
+        eprintln!("error: {e}");
+        std::process::exit(puma_mpc::signals::signal_exit_code(sig));
+    }
+    if e.is_user_error() {
+        CliError::User(anyhow!(e))
+    } else {
+        CliError::Internal(anyhow!(e))
     }
 }
 
