@@ -393,7 +393,41 @@ pub fn apply_robot_limits(c: &mut Config, origin: &str) -> Result<(), ConfigErro
     replace(&mut c.torque.torque_max, &peak, effort);
     replace(&mut c.torque.torque_min, &-peak, -effort);
     replace(&mut c.safety.torque_limit, &peak, effort);
+    // A prismatic joint moves in metres: the revolute defaults (0.2 rad of
+    // tracking error; a velocity filled in from the other joints' rad/s)
+    // would be read as metres, so it gets limits of its own.
+    let prismatic: Vec<bool> = arm
+        .chain()
+        .map(|ch| {
+            ch.joints
+                .iter()
+                .map(|j| j.kind == crate::robot::JointKind::Prismatic)
+                .collect()
+        })
+        .unwrap_or_default();
+    let velocity = JointVector::from_fn(n, |j| {
+        if prismatic[j] && !arm.velocity_limit(j).is_finite() {
+            schema::PRISMATIC_VELOCITY_LIMIT
+        } else {
+            velocity[j]
+        }
+    });
     replace(&mut c.safety.velocity_limit, &velocity_default, velocity);
+    if prismatic.iter().any(|&p| p) {
+        let tracking_default = SafetyConfig::default().tracking_error_limit;
+        let tracking = JointVector::from_fn(n, |j| {
+            if prismatic[j] {
+                schema::PRISMATIC_TRACKING_ERROR_LIMIT
+            } else {
+                tracking_default[0]
+            }
+        });
+        replace(
+            &mut c.safety.tracking_error_limit,
+            &tracking_default,
+            tracking,
+        );
+    }
     Ok(())
 }
 
@@ -714,6 +748,27 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 30, item 7: a prismatic joint got the revolute defaults (a
+    /// 0.2 rad tracking limit, taken as 0.2 m). The Panda to its left
+    /// finger: seven revolute joints, then the finger's prismatic one.
+    #[test]
+    fn a_prismatic_joint_gets_safety_limits_in_metres() {
+        let mut c = Config::default();
+        c.robot.urdf =
+            Some(concat!(env!("CARGO_MANIFEST_DIR"), "/data/robots/panda.urdf").to_string());
+        c.robot.tip = Some("panda_leftfinger".into());
+        let e = EffectiveConfig::new(c, 1.0, "t").unwrap();
+        let s = &e.config().safety;
+        assert_eq!(s.tracking_error_limit.len(), 8);
+        assert_eq!(
+            s.tracking_error_limit[7],
+            schema::PRISMATIC_TRACKING_ERROR_LIMIT
+        );
+        assert!(s.tracking_error_limit.iter().take(7).all(|&v| v == 0.2));
+        // The URDF's own finger velocity (m/s), not a revolute joint's.
+        assert_eq!(s.velocity_limit[7], 0.2);
+    }
 
     #[test]
     fn an_empty_file_gives_the_documented_defaults() {

@@ -832,7 +832,8 @@ pub struct SafetyConfig {
     /// |τ| commanded per joint [N·m] (the command is not sent). Default
     /// [`PUMA560_PEAK_TORQUE`].
     pub torque_limit: JointVector,
-    /// |q_ref − q| per joint [rad]. Default 0.2.
+    /// |q_ref − q| per joint [rad; m for a prismatic joint]. Default 0.2
+    /// rad ([`PRISMATIC_TRACKING_ERROR_LIMIT`] for a prismatic joint).
     pub tracking_error_limit: JointVector,
     /// Stop when no State came for this many periods. Default 5.
     pub state_timeout_periods: u32,
@@ -849,6 +850,14 @@ pub struct SafetyConfig {
     /// Default 2.
     pub handshake_timeout: f64,
 }
+
+/// The tracking-error limit of a prismatic joint [m]: 0.05, what the
+/// revolute default of 0.2 rad is at a quarter-metre lever.
+pub const PRISMATIC_TRACKING_ERROR_LIMIT: f64 = 0.05;
+
+/// The velocity limit of a prismatic joint whose URDF gives none [m/s]:
+/// 0.5, as 3 rad/s (the revolute default) is at a sixth of a metre.
+pub const PRISMATIC_VELOCITY_LIMIT: f64 = 0.5;
 
 impl Default for SafetyConfig {
     fn default() -> Self {
