@@ -258,7 +258,7 @@ impl PeriodController for HwController {
             })
             .map_err(|e| match e {
                 run_log::LogRefused::Behind => {
-                    "its record could not be kept: the log writer fell behind (the disk is too slow)"
+                    "its record could not be kept: the log writer fell behind, the disk too slow"
                 }
                 run_log::LogRefused::WriterStopped => {
                     "its record could not be kept: writing trajectory.csv failed"

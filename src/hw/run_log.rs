@@ -54,19 +54,27 @@ impl LogRefused {
     /// The reason as a static phrase (for a trip reason: nothing allocated).
     pub fn what(self) -> &'static str {
         match self {
-            LogRefused::Behind => "the log writer fell behind (the disk is too slow)",
+            LogRefused::Behind => "the log writer fell behind, the disk too slow",
             LogRefused::WriterStopped => "writing the logs failed",
         }
     }
 }
 
-/// The loop's end of the log: never blocks, never allocates.
+/// The loop's end of the log: never allocates, and never blocks but
+/// behind a lock-step robot, which waits for every answer: there the loop
+/// has no deadline and waits for the writer rather than stop.
 #[derive(Clone, Debug)]
-pub struct LogSender(SyncSender<Entry>);
+pub struct LogSender {
+    queue: SyncSender<Entry>,
+    wait_when_full: bool,
+}
 
 impl LogSender {
     fn send(&self, e: Entry) -> Result<(), LogRefused> {
-        self.0.try_send(e).map_err(|e| match e {
+        if self.wait_when_full {
+            return self.queue.send(e).map_err(|_| LogRefused::WriterStopped);
+        }
+        self.queue.try_send(e).map_err(|e| match e {
             TrySendError::Full(_) => LogRefused::Behind,
             TrySendError::Disconnected(_) => LogRefused::WriterStopped,
         })
@@ -176,7 +184,8 @@ pub struct LogWriter<T: Write, U: Write> {
 /// at once), `bounds` are the controller's for the summary's
 /// constraint-violation metric, and `lock_step` says the robot waits for
 /// every answer, so that no answer is judged late (see
-/// [`LoopOutcome::finish_timing`]). Returns the loop's end and the writer.
+/// [`LoopOutcome::finish_timing`]) and that the loop may wait for the
+/// writer when the queue is full. Returns the loop's end and the writer.
 pub fn start<T, U>(
     trajectory: T,
     timing: U,
@@ -191,7 +200,7 @@ where
 {
     let log = RunLog {
         trajectory: TrajectoryCsv::new(trajectory, joints)?,
-        summary: SummaryAccumulator::new(h, bounds.clone(), JointVector::zeros(joints)),
+        summary: SummaryAccumulator::new(h, bounds, JointVector::zeros(joints)),
         figures: DecimatedRecord::new(h, bounds, PLOT_SAMPLES),
         step_us: QpTimes::with_exact_limit(EXACT_TIMES),
         timing: TimingCsv::new(timing)?,
@@ -204,7 +213,11 @@ where
     let handle = std::thread::Builder::new()
         .name("run-hw log".into())
         .spawn(move || write_all(log, rx))?;
-    Ok((LogSender(tx), LogWriter { handle, h }))
+    let sender = LogSender {
+        queue: tx,
+        wait_when_full: lock_step,
+    };
+    Ok((sender, LogWriter { handle, h }))
 }
 
 fn write_all<T: Write, U: Write>(mut log: RunLog<T, U>, rx: Receiver<Entry>) -> RunLog<T, U> {

@@ -206,7 +206,7 @@ impl fmt::Display for TripReason {
             ),
             TripReason::LogWriter { what } => write!(
                 f,
-                "the session's records could not be kept ({what}): stopped rather than run on unrecorded"
+                "the session's records could not be kept: {what}; stopped rather than run on unrecorded"
             ),
             TripReason::Controller { what } => write!(f, "the controller failed: {what}"),
             TripReason::NonFiniteTorque { joint } => write!(f, "the controller produced a non-finite torque for joint {joint}"),
@@ -303,7 +303,7 @@ impl SafetyMonitor {
     /// velocity not known is not a velocity within the limit.
     pub fn check_velocity(&self, qd: &[f64]) -> Result<(), TripReason> {
         for (j, (&v, &limit)) in qd.iter().zip(self.limits.velocity_limit.iter()).enumerate() {
-            if !(v.abs() <= limit) {
+            if v.is_nan() || v.abs() > limit {
                 return Err(TripReason::Velocity {
                     joint: j + 1,
                     qd: v,
@@ -328,7 +328,7 @@ impl SafetyMonitor {
                 Some(qd) if !qd[j].is_nan() => qd[j],
                 _ => estimate[j],
             };
-            if !(v.abs() <= limit) {
+            if v.is_nan() || v.abs() > limit {
                 return Err(TripReason::Velocity {
                     joint: j + 1,
                     qd: v,

@@ -8,6 +8,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use puma_mpc::hw::link::{MAX_SEQ_JUMP, SEQ_JUMPS_TO_STOP};
+use puma_mpc::hw::period::{TimingRow, TimingSink};
 use puma_mpc::hw::protocol::*;
 use puma_mpc::hw::realtime::*;
 use puma_mpc::hw::safety::*;
@@ -332,5 +333,51 @@ fn a_panic_escaping_the_session_still_sends_stop() {
         )
     }));
     assert!(unwound.is_err(), "the panic came through");
+    assert!(robot.session().is_stopped(), "STOP reached the robot");
+}
+
+/// Keeps `room` rows, then refuses: a log writer that fell behind.
+struct Refusing {
+    room: usize,
+    rows: usize,
+}
+
+impl TimingSink for Refusing {
+    fn record(&mut self, _: &TimingRow) -> Result<(), &'static str> {
+        if self.rows == self.room {
+            return Err("the log writer fell behind");
+        }
+        self.rows += 1;
+        Ok(())
+    }
+}
+
+/// Issue 30, items 2 and 4: the records stream out during the session; if
+/// they cannot be kept, the session is not run on unrecorded: a trip, with
+/// STOP sent.
+#[test]
+fn records_that_cannot_be_kept_stop_the_session() {
+    let mut robot = sim_robot();
+    let mut c = PanicAt(u64::MAX);
+    let mut sink = Refusing { room: 30, rows: 0 };
+    let out = run_session_into(
+        &mut robot,
+        &settings(100),
+        &mut c,
+        |_| Ok(()),
+        |_, ()| {},
+        &mut sink,
+    )
+    .unwrap();
+    assert_eq!(
+        out.end,
+        LoopEnd::Tripped {
+            reason: TripReason::LogWriter {
+                what: "the log writer fell behind"
+            }
+        }
+    );
+    assert!(out.end.describe().contains("could not be kept"));
+    assert!(out.timing.is_empty(), "the sink had the rows");
     assert!(robot.session().is_stopped(), "STOP reached the robot");
 }
