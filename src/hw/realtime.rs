@@ -7,20 +7,25 @@
 //! binary; simple laws in tests).
 //!
 //! Inside the loop nothing allocates and the only I/O is the robot link:
-//! per-period timing goes into a [`TimingRow`] buffer preallocated for the
-//! whole run, and is written out after STOP. Which answers were late is
-//! judged after STOP too, by [`super::deadline`].
+//! per-period timing goes as a [`TimingRow`] into a [`TimingSink`] (a
+//! buffer reserved for the whole run in [`run_session`]; the bounded queue
+//! to `run-hw`'s log writer in [`run_session_into`]). Which answers were
+//! late is judged from the rows by [`super::deadline`], after STOP or, as
+//! `run-hw` streams them, a few rows behind.
 
+use std::panic::{self, AssertUnwindSafe};
 use std::time::Duration;
 
 use serde::Serialize;
 
 use super::deadline::{self, LateCounts};
 use super::link::{LinkCounters, LinkError, Robot, Wait};
+use super::period::{TimingRow, TimingSink};
 use super::protocol::{Command, State, FLAG_ENABLE};
 use super::safety::{SafetyLimits, SafetyMonitor, TripReason};
 use super::sys;
 use crate::robot::JointVector;
+use crate::signals;
 
 /// What a controller sees of one State.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,8 +47,9 @@ pub struct StepOutput {
     pub tau: JointVector,
     /// The reference q_d at this sample, rad (for the tracking-error check).
     pub q_ref: JointVector,
-    /// The controller's velocity estimate, rad/s (NaN if it has none); used
-    /// for the velocity check when the robot reports no velocity.
+    /// The controller's velocity estimate, rad/s (NaN if it has none); the
+    /// velocity check uses it for each joint whose q̇ the robot does not
+    /// report (NaN).
     pub qd_estimate: JointVector,
 }
 
@@ -71,32 +77,6 @@ pub struct LoopSettings {
     pub realtime: bool,
 }
 
-/// One period as the controller saw it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct TimingRow {
-    /// The State's seq.
-    pub seq: u64,
-    /// Robot time of the State, s.
-    pub t_robot: f64,
-    /// When the State was handed to the loop, s since the first State.
-    pub recv_s: f64,
-    /// When the Command left, s since the first State.
-    pub send_s: f64,
-    /// Controller step (State received → Command sent), µs.
-    pub compute_us: f64,
-    /// Estimated time left to the robot's deadline when the Command left, µs
-    /// (see [`super::deadline`]).
-    pub slack_us: f64,
-    /// The STATUS bits of the State.
-    pub status: u32,
-    /// Whether the answer was judged late (see [`super::deadline`]).
-    pub late: bool,
-    /// Of `compute_us`, the controller's step ([`PeriodController::step`]), µs.
-    pub control_us: f64,
-    /// Of `compute_us`, sending the Command ([`Robot::send`]), µs.
-    pub send_us: f64,
-}
-
 /// How the loop ended.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 #[serde(tag = "end", rename_all = "kebab-case")]
@@ -108,7 +88,7 @@ pub enum LoopEnd {
         /// Why.
         reason: TripReason,
     },
-    /// SIGINT or SIGTERM.
+    /// A stop signal (`crate::signals::STOP_SIGNALS`).
     Signal {
         /// The signal number.
         signal: i32,
@@ -121,7 +101,7 @@ impl LoopEnd {
         match self {
             LoopEnd::Completed => 0,
             LoopEnd::Tripped { .. } => 1,
-            LoopEnd::Signal { signal } => sys::signal_exit_code(*signal),
+            LoopEnd::Signal { signal } => signals::signal_exit_code(*signal),
         }
     }
 
@@ -130,7 +110,7 @@ impl LoopEnd {
         match self {
             LoopEnd::Completed => "completed".into(),
             LoopEnd::Tripped { reason } => format!("stopped: {reason}"),
-            LoopEnd::Signal { signal } => format!("stopped by {}", sys::signal_name(*signal)),
+            LoopEnd::Signal { signal } => format!("stopped by {}", signals::signal_name(*signal)),
         }
     }
 }
@@ -155,8 +135,9 @@ pub enum LoopError {
     /// The controller could not be prepared for the robot's start pose.
     #[error("{0}; STOP sent, nothing was enabled")]
     Controller(String),
-    /// A signal came during the handshake.
-    #[error("interrupted by {} during the handshake; STOP sent", sys::signal_name(*.0))]
+    /// A stop signal came during the handshake or the hold phase (exit
+    /// code 128 + the signal, as for one during the run).
+    #[error("interrupted by {} before anything was enabled; STOP sent", signals::signal_name(*.0))]
     Interrupted(i32),
 }
 
@@ -169,8 +150,12 @@ pub struct LoopOutcome {
     pub first_state: State,
     /// The robot's period read from its States, s.
     pub robot_period: f64,
-    /// One row per answered State.
+    /// One row per answered State ([`run_session`]; empty from
+    /// [`run_session_into`], whose sink got them).
     pub timing: Vec<TimingRow>,
+    /// Whether the robot waited for every answer (lock-step): then no
+    /// answer is judged late.
+    pub lock_step: bool,
     /// The robot's last State after STOP, if it came.
     pub last_state: Option<State>,
     /// The last State the loop received before it ended (the one that ended
@@ -211,6 +196,79 @@ fn hold(seq: u64, n: usize) -> Command {
     }
 }
 
+/// The trip reason of a link error in the enabled loop (`during` says what
+/// the loop was doing); nothing is allocated.
+fn link_trip(e: &LinkError, during: &'static str) -> TripReason {
+    match *e {
+        LinkError::SeqJumps {
+            last_seq,
+            seq,
+            in_a_row,
+        } => TripReason::SeqJumps {
+            last_seq,
+            seq,
+            in_a_row,
+        },
+        LinkError::Io(ref io) => TripReason::LinkFailed {
+            during,
+            errno: io.raw_os_error().unwrap_or(0),
+        },
+        _ => TripReason::LinkFailed { during, errno: 0 },
+    }
+}
+
+/// The robot of a session, which is sent STOP when this is dropped unless
+/// [`Self::stop`] has sent it already (or the robot ended the session): on
+/// every way out of [`run_session`], an early return, an error, a panic
+/// unwinding through it.
+struct StopOnExit<'r, R: Robot> {
+    robot: &'r mut R,
+    wait: Duration,
+    done: bool,
+}
+
+impl<'r, R: Robot> StopOnExit<'r, R> {
+    fn new(robot: &'r mut R, wait: Duration) -> Self {
+        StopOnExit {
+            robot,
+            wait,
+            done: false,
+        }
+    }
+
+    /// Sends STOP (once) and waits for the robot's last State.
+    fn stop(&mut self) -> Option<State> {
+        if std::mem::replace(&mut self.done, true) {
+            return None;
+        }
+        self.robot.stop(self.wait).ok().flatten()
+    }
+
+    /// No STOP needed (the robot has ended the session).
+    fn disarm(&mut self) {
+        self.done = true;
+    }
+}
+
+impl<R: Robot> std::ops::Deref for StopOnExit<'_, R> {
+    type Target = R;
+    fn deref(&self) -> &R {
+        self.robot
+    }
+}
+
+impl<R: Robot> std::ops::DerefMut for StopOnExit<'_, R> {
+    fn deref_mut(&mut self) -> &mut R {
+        self.robot
+    }
+}
+
+impl<R: Robot> Drop for StopOnExit<'_, R> {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
 fn stop_wait(h: f64) -> Duration {
     Duration::from_secs_f64((20.0 * h).max(0.1))
 }
@@ -221,12 +279,45 @@ fn stop_wait(h: f64) -> Duration {
 /// first State (the reference moved to its pose), and the robot's period is checked
 /// against `settings.period`; `install` hands the prepared data to the
 /// controller; then `settings.samples` enabled samples, and STOP.
+/// Every timing row is kept in [`LoopOutcome::timing`] (reserved for the
+/// whole run beforehand), and judged after STOP
+/// ([`LoopOutcome::finish_timing`]); `run-hw` streams them instead
+/// ([`run_session_into`]).
 pub fn run_session<R, C, D>(
     robot: &mut R,
     settings: &LoopSettings,
     controller: &mut C,
     prepare: impl FnOnce(&State) -> Result<D, String> + Send,
     install: impl FnOnce(&mut C, D),
+) -> Result<LoopOutcome, LoopError>
+where
+    R: Robot,
+    C: PeriodController,
+    D: Send,
+{
+    let mut rows: Vec<TimingRow> = Vec::with_capacity(settings.samples as usize + 1);
+    let mut outcome = run_session_into(robot, settings, controller, prepare, install, &mut rows)?;
+    outcome.timing = rows;
+    // A lock-step robot waits for each answer and its time is not the wall
+    // clock's: no answer can be late, and an offset estimate would only
+    // measure how much faster than real time it ran.
+    if !outcome.lock_step {
+        outcome.finish_timing(settings.period);
+    }
+    Ok(outcome)
+}
+
+/// [`run_session`] with each timing row handed to `timing` as it is made,
+/// unjudged, and nothing kept of it: memory does not grow with the
+/// session. A row the sink refuses stops the session
+/// ([`TripReason::LogWriter`]).
+pub fn run_session_into<R, C, D>(
+    robot: &mut R,
+    settings: &LoopSettings,
+    controller: &mut C,
+    prepare: impl FnOnce(&State) -> Result<D, String> + Send,
+    install: impl FnOnce(&mut C, D),
+    timing: &mut impl TimingSink,
 ) -> Result<LoopOutcome, LoopError>
 where
     R: Robot,
@@ -240,11 +331,22 @@ where
         sys::lock_memory(&mut rt);
         rt
     });
-    let first = robot.connect(settings.handshake_timeout)?;
+    let first = match robot.connect(settings.handshake_timeout) {
+        Ok(first) => first,
+        Err(LinkError::Interrupted(sig)) => {
+            // Nothing was enabled; STOP anyway, should the robot have heard
+            // a hello.
+            let _ = robot.stop(stop_wait(h));
+            return Err(LoopError::Interrupted(sig));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    // From here on STOP goes out on every way out, a panic included.
+    let robot = &mut StopOnExit::new(robot, stop_wait(h));
     let t_origin = robot.now_ns();
     let mut monitor = SafetyMonitor::new(settings.limits.clone());
-    let fail = |robot: &mut R, e: LoopError| -> LoopError {
-        let _ = robot.stop(stop_wait(h));
+    let fail = |robot: &mut StopOnExit<'_, R>, e: LoopError| -> LoopError {
+        robot.stop();
         e
     };
 
@@ -283,7 +385,7 @@ where
                 .map_err(|e| fail(robot, e.into()))?;
             holds += 1;
             loop {
-                if let Some(sig) = sys::pending_signal() {
+                if let Some(sig) = signals::pending_signal() {
                     return Err(fail(robot, LoopError::Interrupted(sig)));
                 }
                 match robot
@@ -323,12 +425,11 @@ where
     }
 
     // The enabled loop.
-    let mut timing: Vec<TimingRow> = Vec::with_capacity(settings.samples as usize + 1);
     let seq0 = state.seq;
     let mut enable_sent = false;
     let end = 'run: loop {
         let recv_ns = robot.now_ns();
-        if let Some(signal) = sys::pending_signal() {
+        if let Some(signal) = signals::pending_signal() {
             break LoopEnd::Signal { signal };
         }
         if let Err(reason) = monitor.check_status(state.seq, state.status, enable_sent) {
@@ -342,27 +443,31 @@ where
             break LoopEnd::Tripped { reason };
         }
         let meas = measurement(&state);
-        if let Some(qd) = &meas.qd {
-            if let Err(reason) = monitor.check_velocity(qd) {
-                break LoopEnd::Tripped { reason };
-            }
-        }
         let step_ns = robot.now_ns();
-        let out = match controller.step(k, &meas) {
-            Ok(out) => out,
-            Err(what) => {
+        // A panic in the step is a trip like any other (STOP, logs kept);
+        // the controller is not stepped again.
+        let stepped = panic::catch_unwind(AssertUnwindSafe(|| controller.step(k, &meas)));
+        let out = match stepped {
+            Ok(Ok(out)) => out,
+            Ok(Err(what)) => {
                 break LoopEnd::Tripped {
                     reason: TripReason::Controller { what },
                 }
             }
+            Err(_) => {
+                break LoopEnd::Tripped {
+                    reason: TripReason::Controller {
+                        what: "its step panicked",
+                    },
+                }
+            }
         };
-        let checks = (if meas.qd.is_none() {
-            monitor.check_velocity(&out.qd_estimate)
-        } else {
-            Ok(())
-        })
-        .and_then(|_| monitor.check_tracking(&out.q_ref, &state.q))
-        .and_then(|_| monitor.check_torque(&out.tau));
+        // Measured q̇ where the robot reports it, the estimate per joint
+        // where it does not (NaN), before the Command can leave.
+        let checks = monitor
+            .check_velocity_or_estimate(meas.qd.as_deref(), &out.qd_estimate)
+            .and_then(|_| monitor.check_tracking(&out.q_ref, &state.q))
+            .and_then(|_| monitor.check_torque(&out.tau));
         if let Err(reason) = checks {
             break LoopEnd::Tripped { reason };
         }
@@ -374,31 +479,29 @@ where
         };
         let sending_ns = robot.now_ns();
         if let Err(e) = robot.send(&cmd) {
-            // A send failure is a lost link: stop as for a silent robot.
-            let _ = e;
             break LoopEnd::Tripped {
-                reason: TripReason::NoState {
-                    periods: 0,
-                    last_seq: state.seq,
-                },
+                reason: link_trip(&e, "sending a Command"),
             };
         }
         enable_sent = true;
         let send_ns = robot.now_ns();
         let compute_us = (send_ns - recv_ns) as f64 / 1e3;
-        if timing.len() < timing.capacity() {
-            timing.push(TimingRow {
-                seq: state.seq,
-                t_robot: state.t,
-                recv_s: (recv_ns - t_origin) as f64 / 1e9,
-                send_s: (send_ns - t_origin) as f64 / 1e9,
-                compute_us,
-                slack_us: 0.0,
-                status: state.status,
-                late: false,
-                control_us: (stepped_ns - step_ns) as f64 / 1e3,
-                send_us: (send_ns - sending_ns) as f64 / 1e3,
-            });
+        let row = TimingRow {
+            seq: state.seq,
+            t_robot: state.t,
+            recv_s: (recv_ns - t_origin) as f64 / 1e9,
+            send_s: (send_ns - t_origin) as f64 / 1e9,
+            compute_us,
+            slack_us: 0.0,
+            status: state.status,
+            late: false,
+            control_us: (stepped_ns - step_ns) as f64 / 1e3,
+            send_us: (send_ns - sending_ns) as f64 / 1e3,
+        };
+        if let Err(what) = timing.record(&row) {
+            break LoopEnd::Tripped {
+                reason: TripReason::LogWriter { what },
+            };
         }
         if let Err(reason) = monitor.check_budget(compute_us, h) {
             break LoopEnd::Tripped { reason };
@@ -410,11 +513,16 @@ where
                     break;
                 }
                 Ok(Wait::Interrupted) => {
-                    if let Some(signal) = sys::pending_signal() {
+                    if let Some(signal) = signals::pending_signal() {
                         break 'run LoopEnd::Signal { signal };
                     }
                 }
-                Ok(Wait::Timeout) | Err(_) => {
+                Err(e) => {
+                    break 'run LoopEnd::Tripped {
+                        reason: link_trip(&e, "waiting for a State"),
+                    }
+                }
+                Ok(Wait::Timeout) => {
                     break 'run LoopEnd::Tripped {
                         reason: TripReason::NoState {
                             periods: settings.limits.state_timeout_periods,
@@ -426,15 +534,21 @@ where
         }
     };
     let last_state = if state.stopped() {
+        // The robot ended the session itself: nothing to STOP.
+        robot.disarm();
         Some(state)
     } else {
-        robot.stop(stop_wait(h)).ok().flatten()
+        robot.stop()
     };
-    let mut outcome = LoopOutcome {
+    if let Some(rt) = &mut realtime {
+        sys::release_realtime(rt);
+    }
+    Ok(LoopOutcome {
         end,
         first_state: first,
         robot_period,
-        timing,
+        timing: Vec::new(),
+        lock_step: robot.lock_step(),
         last_state,
         last_received: state,
         late: LateCounts::default(),
@@ -442,14 +556,7 @@ where
         budget_overruns: monitor.overruns(),
         hold_periods,
         realtime,
-    };
-    // A lock-step robot waits for each answer and its time is not the wall
-    // clock's: no answer can be late, and an offset estimate would only
-    // measure how much faster than real time it ran.
-    if !robot.lock_step() {
-        outcome.finish_timing(h);
-    }
-    Ok(outcome)
+    })
 }
 
 impl LoopOutcome {
