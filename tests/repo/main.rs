@@ -1,7 +1,9 @@
 //! Checks of the repository itself: the library's module graph has no
-//! import cycles.
+//! import cycles, and the documentation's shell blocks run and its links
+//! resolve.
 //!
 //! One test binary per area, so that CI links a few binaries rather than
 //! one per file.
 
+mod docs_check;
 mod module_graph;
