@@ -12,6 +12,7 @@ pub mod config;
 pub mod control;
 pub mod experiments;
 pub mod hw;
+pub mod identify;
 pub mod io;
 pub mod plot;
 pub mod qp;

@@ -1,0 +1,7 @@
+//! Identification (issue 25): the regressor against the chain kernels and
+//! Pinocchio, the base parameters, and the estimates from simulated data.
+//!
+//! One test binary for the area; each module is one concern.
+
+mod arms;
+mod regressor;
