@@ -8,6 +8,8 @@
 //! the base parameters; Khalil & Dombre (2002), ch. 12, for the weighted
 //! least squares.
 
+pub mod base;
 pub mod regressor;
 
+pub use base::{unexcited, BaseParameters};
 pub use regressor::{FrictionTerms, Regressor, INERTIAL_NAMES, INERTIAL_PER_LINK};

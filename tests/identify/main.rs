@@ -4,4 +4,5 @@
 //! One test binary for the area; each module is one concern.
 
 mod arms;
+mod base;
 mod regressor;
