@@ -17,9 +17,9 @@ use rand_chacha::ChaCha8Rng;
 use super::regressor::Regressor;
 use crate::robot::JointKind;
 
-/// A coefficient of β below this (relative to the largest of its row and
-/// 1) is rounding, not a combination: it is dropped from the names and set
-/// to zero.
+/// A coefficient of β below this, relative to the largest of its row (or
+/// to one), is rounding, not a combination: it is dropped from the names
+/// and set to zero.
 const BETA_ZERO: f64 = 1e-9;
 
 /// The pivot tolerance on the column-normalised regressor: a pivot below

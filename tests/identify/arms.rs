@@ -56,7 +56,9 @@ pub fn random_states(n: usize, count: usize, seed: u64) -> Vec<[Vec<f64>; 3]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|_| {
-            let q = (0..n).map(|_| rng.gen_range(-3.14..3.14)).collect();
+            let q = (0..n)
+                .map(|_| rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI))
+                .collect();
             let qd = (0..n).map(|_| rng.gen_range(-2.0..2.0)).collect();
             let qdd = (0..n).map(|_| rng.gen_range(-2.0..2.0)).collect();
             [q, qd, qdd]

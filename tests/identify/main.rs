@@ -5,4 +5,5 @@
 
 mod arms;
 mod base;
+mod estimate;
 mod regressor;
