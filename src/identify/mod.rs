@@ -2,7 +2,8 @@
 //! linear in the inertial and friction parameters ([`regressor`]), the base
 //! parameters it can identify ([`base`]), excitation trajectories
 //! ([`excite`]), the signal processing of measured angles ([`signal`]) and
-//! the weighted least-squares estimate ([`estimate`]).
+//! the weighted least-squares estimate ([`estimate`]), and the fit of run
+//! directories ([`fit`]).
 //!
 //! Method and sources: Atkeson, An & Hollerbach (1986); Gautier (1990) for
 //! the base parameters; Swevers et al. (1997) for the excitation; Khalil &
@@ -12,12 +13,16 @@
 pub mod base;
 pub mod estimate;
 pub mod excite;
+pub mod fit;
 pub mod regressor;
 pub mod signal;
 
 pub use base::{unexcited, BaseParameters};
 pub use estimate::{weighted_least_squares, Estimate, Observations, Processing};
 pub use excite::FourierTrajectory;
+pub use fit::{
+    fit, read_run, report_json, write_parameters_csv, Fit, FitOptions, RunData, Validation,
+};
 pub use regressor::{FrictionTerms, Regressor, INERTIAL_NAMES, INERTIAL_PER_LINK};
 pub use signal::{central_differences, Butterworth};
 

@@ -17,7 +17,7 @@ use super::arms::puma_dh;
 /// The arm identification must find: the nominal PUMA with a 2 kg payload
 /// 5 cm beyond the last joint frame's origin along z, Coulomb × 1.5,
 /// viscous × 0.7, armature × 1.3.
-fn perturbed(nominal: &KinematicChain, reg: &Regressor) -> KinematicChain {
+pub fn perturbed(nominal: &KinematicChain, reg: &Regressor) -> KinematicChain {
     let mut pi = reg.standard_parameters(nominal);
     let n = nominal.dof();
     let (m, c) = (2.0, [0.01, -0.02, 0.05]);
@@ -55,7 +55,7 @@ fn perturbed(nominal: &KinematicChain, reg: &Regressor) -> KinematicChain {
 /// seeded coefficients of up to 0.25 rad/s per harmonic: about ±1 rad and
 /// ±1.5 rad/s per joint. Not optimised; random coefficients excite a
 /// six-joint arm well enough for these tests.
-fn trajectory(seed: u64) -> FourierTrajectory {
+pub fn trajectory(seed: u64) -> FourierTrajectory {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let free: Vec<Vec<f64>> = (0..6)
         .map(|_| (0..8).map(|_| rng.gen_range(-0.25..0.25)).collect())
@@ -65,7 +65,7 @@ fn trajectory(seed: u64) -> FourierTrajectory {
 
 /// Samples of a trajectory at `rate` for `duration`: q, q̇, q̈ and the
 /// plant's torque (every term), each samples × 6 row-major.
-fn record(
+pub fn record(
     plant: &KinematicChain,
     tr: &FourierTrajectory,
     rate: f64,
@@ -142,7 +142,7 @@ fn noise_free_data_recover_the_base_parameters() {
 /// The measured angles, through the lab scenario's sensors (σ = 1e-5 rad,
 /// 2.5e-5 rad counts: `experiments/scenarios/lab.toml`), each joint's own
 /// stream.
-fn measured(q: &[f64], seed: u64) -> Vec<f64> {
+pub fn measured(q: &[f64], seed: u64) -> Vec<f64> {
     let noise = NoiseConfig {
         seed,
         position_std: JointVector::repeat(6, 1e-5),

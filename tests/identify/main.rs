@@ -6,4 +6,5 @@
 mod arms;
 mod base;
 mod estimate;
+mod fit;
 mod regressor;
