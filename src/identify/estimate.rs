@@ -153,13 +153,27 @@ impl Observations {
                 qdd[k * n + j] = dd[k];
             }
         }
-        let mut obs = Observations::from_states(reg, base, &qf, &qd, &qdd, tau)?;
-        let r = obs.rank;
-        for col in 0..n * r {
-            filter.filtfilt_strided(&mut obs.yb, col, n * r, samples);
+        // Each regressor entry (joint row j, column c) as its own contiguous
+        // time series, so that filtering streams through memory.
+        let (p, r) = (reg.columns(), base.rank());
+        let mut y = vec![0.0; n * p];
+        let mut row = vec![0.0; n * r];
+        let mut series = vec![0.0; n * r * samples];
+        for s in 0..samples {
+            let at = s * n..(s + 1) * n;
+            reg.rows_into(&qf[at.clone()], &qd[at.clone()], &qdd[at], &mut y);
+            base.select_columns(&y, n, &mut row);
+            for (e, v) in row.iter().enumerate() {
+                series[e * samples + s] = *v;
+            }
         }
+        for chunk in series.chunks_exact_mut(samples) {
+            let f = filter.filtfilt(chunk);
+            chunk.copy_from_slice(&f);
+        }
+        let mut tau_f = tau.to_vec();
         for j in 0..n {
-            filter.filtfilt_strided(&mut obs.tau, j, n, samples);
+            filter.filtfilt_strided(&mut tau_f, j, n, samples);
         }
         let keep: Vec<usize> = (edge..samples - edge)
             .step_by(processing.decimation.max(1))
@@ -167,12 +181,15 @@ impl Observations {
         let mut yb = Vec::with_capacity(keep.len() * n * r);
         let mut t = Vec::with_capacity(keep.len() * n);
         for &k in &keep {
-            yb.extend_from_slice(&obs.yb[k * n * r..(k + 1) * n * r]);
-            t.extend_from_slice(&obs.tau[k * n..(k + 1) * n]);
+            yb.extend((0..n * r).map(|e| series[e * samples + k]));
+            t.extend_from_slice(&tau_f[k * n..(k + 1) * n]);
         }
-        obs.yb = yb;
-        obs.tau = t;
-        Ok(obs)
+        Ok(Observations {
+            n,
+            rank: r,
+            yb,
+            tau: t,
+        })
     }
 
     /// Appends another run's observations (same arm and base set).
