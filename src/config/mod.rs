@@ -194,7 +194,7 @@ impl Overrides {
 /// the built-in PUMA 560): the same file by its canonical path (so
 /// `./data/robots/x.urdf` is `data/robots/x.urdf`), as text when either
 /// cannot be resolved.
-fn same_arm(arg: &str, urdf: Option<&str>) -> bool {
+pub fn same_arm(arg: &str, urdf: Option<&str>) -> bool {
     match (arg == "puma560", urdf) {
         (true, None) => true,
         (true, Some(_)) | (false, None) => false,

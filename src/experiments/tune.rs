@@ -402,11 +402,11 @@ fn csv_line(fields: &[String]) -> Vec<u8> {
 }
 
 /// Reads `results.csv` (or `skipped.csv`) rows. Only a torn last line (one
-/// without its newline, or the last line with the wrong number of fields:
-/// what a kill mid-write leaves) is cut off, so that a resumed run appends
-/// cleanly; a malformed line anywhere before it, the header included, is an
-/// error naming the line, and nothing is cut: finished results are never
-/// deleted.
+/// without its newline: each row is written whole with its newline, so that
+/// is what a kill mid-write leaves) is cut off, so that a resumed run
+/// appends cleanly; a whole line of the wrong width anywhere, the header
+/// included, is an error naming the line, and nothing is cut: finished
+/// results are never deleted.
 fn read_rows(path: &Path, n_fields: usize) -> Result<Vec<Vec<String>>, TuneError> {
     let mut file = match OpenOptions::new().read(true).write(true).open(path) {
         Ok(f) => f,
@@ -437,7 +437,7 @@ fn read_rows(path: &Path, n_fields: usize) -> Result<Vec<Vec<String>>, TuneError
                 rows.push(rec.iter().map(str::to_string).collect());
             }
             good_len += line.len();
-        } else if last {
+        } else if last && !whole {
             break;
         } else {
             return Err(TuneError::Usage(format!(
@@ -1118,15 +1118,24 @@ mod tests {
         std::fs::write(&path, "a,b\n1,2,3\n").unwrap();
         assert!(read_rows(&path, 3).is_err());
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b\n1,2,3\n");
-        // A torn last line (no newline, or cut mid-row) is cut off.
+        // A torn last line (no newline: cut mid-row) is cut off.
         for torn in ["9,9", "9,9,9"] {
             std::fs::write(&path, format!("a,b,c\n1,2,3\n{torn}")).unwrap();
             assert_eq!(read_rows(&path, 3).unwrap(), vec![vec!["1", "2", "3"]]);
             assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b,c\n1,2,3\n");
         }
+        // A whole last line of the wrong width was written so: an error,
+        // kept.
         std::fs::write(&path, "a,b,c\n1,2,3\n9,9\n").unwrap();
-        assert_eq!(read_rows(&path, 3).unwrap().len(), 1);
-        assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b,c\n1,2,3\n");
+        assert!(read_rows(&path, 3).unwrap_err().to_string().contains(":3:"));
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "a,b,c\n1,2,3\n9,9\n"
+        );
+        // Another grid's header alone is refused too, not rewritten.
+        std::fs::write(&path, "a,b\n").unwrap();
+        assert!(read_rows(&path, 3).is_err());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "a,b\n");
     }
 
     #[test]

@@ -26,15 +26,32 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The peak resident set of the waited-for children of this process [kB]
-/// (`getrusage(RUSAGE_CHILDREN)`, `ru_maxrss`: the largest of them).
-fn children_max_rss_kb() -> i64 {
+/// Runs `cmd` to its end and gives its exit status and its own peak
+/// resident set [kB]: `wait4` on that one child, whose `ru_maxrss` is its
+/// own (`RUSAGE_CHILDREN` would be the largest of every child this test
+/// binary ever waited for).
+// wait4 reaps the child, so std's wait would find nothing to wait for.
+#[allow(clippy::zombie_processes)]
+fn run_measuring_peak_rss(cmd: &mut Command) -> (std::process::ExitStatus, String, i64) {
+    use std::os::unix::process::ExitStatusExt;
+    let child = cmd
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id() as libc::pid_t;
+    // stderr is small (one line a run); read it to its end before waiting.
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.unwrap(), &mut stderr).unwrap();
+    let mut status = 0;
     let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
-    // SAFETY: `u` is a writable rusage.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, u.as_mut_ptr()) };
-    assert_eq!(rc, 0);
-    // SAFETY: getrusage returned 0, so it filled `u`.
-    unsafe { u.assume_init() }.ru_maxrss
+    // SAFETY: `pid` is our child, not yet waited for; `status` and `u` are
+    // writable.
+    let rc = unsafe { libc::wait4(pid, &mut status, 0, u.as_mut_ptr()) };
+    assert_eq!(rc, pid);
+    // SAFETY: wait4 returned the child, so it filled `u`.
+    let rss = unsafe { u.assume_init() }.ru_maxrss;
+    (std::process::ExitStatus::from_raw(status), stderr, rss)
 }
 
 /// This process's own peak resident set [kB]: `VmHWM` of its address space
@@ -182,17 +199,16 @@ fn a_one_hour_run_at_1_ms_stays_within_200_mb() {
     std::fs::write(&config, long_run_toml(3600.0)).unwrap();
     let out = tmp.path().join("run");
     let started = std::time::Instant::now();
-    let o = Command::new(BIN)
-        .args(["simulate", "--ref", "data/steps.csv", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&out)
-        .current_dir(repo())
-        .output()
-        .unwrap();
+    let (status, stderr, rss_kb) = run_measuring_peak_rss(
+        Command::new(BIN)
+            .args(["simulate", "--ref", "data/steps.csv", "--config"])
+            .arg(&config)
+            .arg("--out")
+            .arg(&out)
+            .current_dir(repo()),
+    );
     let elapsed = started.elapsed().as_secs_f64();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rss_kb = children_max_rss_kb();
+    assert!(status.success(), "{stderr}");
     eprintln!("1-hour run at 1 ms: {elapsed:.1} s wall, peak RSS {rss_kb} kB");
     assert!(rss_kb < 200 * 1024, "peak RSS {rss_kb} kB ≥ 200 MB");
     assert_eq!(data_rows(&out.join("trajectory.csv")), 3_600_001);

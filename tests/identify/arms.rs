@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use puma_mpc::robot::{load_urdf, puma560, KinematicChain, UrdfOptions};
+use puma_mpc::robot::{load_urdf, KinematicChain, SerialArm, UrdfOptions};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -13,7 +13,7 @@ pub fn root(rel: &str) -> PathBuf {
 
 /// The PUMA 560 from its built-in DH table, with armature and friction.
 pub fn puma_dh() -> KinematicChain {
-    KinematicChain::from_serial_arm(&puma560(), "puma560")
+    KinematicChain::from_serial_arm(&SerialArm::puma560(), "puma560")
 }
 
 /// A shipped URDF reduced to its chain (`tip` as the fixtures use).

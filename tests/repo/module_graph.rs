@@ -11,6 +11,19 @@
 //! parent do not make a false cycle. What only tests or docs see is left
 //! out: `#[cfg(test)]` items and `#[cfg(doc)]` imports, and comments and
 //! string literals. The binary (`src/bin/`) is outside the library's graph.
+//!
+//! What it does not see, by choice or as a known limit:
+//! - a module's use of its own descendants (a `mod.rs` dispatching to its
+//!   children, `self::child::f()`): a parent and its children are one unit,
+//!   so a child using its parent's helpers is not a cycle (the definition
+//!   the five cycles were found with);
+//! - paths through an imported module name (`use crate::b; b::y::Y` counts
+//!   as a use of `b`, not `b/y.rs`) and names brought in by a glob (charged
+//!   to the glob's module);
+//! - `#[macro_export]` macros (`crate::m!` resolves to the crate root),
+//!   inline `mod m { }` scopes, `#[path]`, and raw byte strings.
+//!
+//! None of the last three occurs in `src/` today.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};

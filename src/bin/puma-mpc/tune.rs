@@ -237,9 +237,14 @@ fn apply_robot(base: &mut toml::Table, args: &crate::RobotArgs) {
         .get("robot")
         .and_then(|t| t.get("urdf"))
         .and_then(|u| u.as_str())
-        .unwrap_or("puma560")
-        .to_string();
-    if let Some(r) = args.robot.as_ref().filter(|r| **r != current) {
+        .map(str::to_string);
+    // The same file by another spelling is the same arm (as for every
+    // other subcommand, `config::same_arm`).
+    if let Some(r) = args
+        .robot
+        .as_ref()
+        .filter(|r| !puma_mpc::config::same_arm(r, current.as_deref()))
+    {
         let mut table = toml::Table::new();
         if r != "puma560" {
             table.insert("urdf".into(), toml::Value::String(r.clone()));

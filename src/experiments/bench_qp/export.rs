@@ -170,10 +170,11 @@ fn bounds_json(cons: &MpcConstraints) -> serde_json::Value {
 
 fn slack_note(cons: &MpcConstraints) -> String {
     let n_moves = cons.n_moves();
+    let n = n_moves / cons.m().max(1);
     if cons.penalty().is_some() {
         format!(
             "soft output constraints: this is the QP the solver actually solves, with one \
-             slack per joint and direction after the 6m = {n_moves} moves, so the leading \
+             slack per joint and direction after the {n}m = {n_moves} moves, so the leading \
              {n_moves} × {n_moves} block of P is 2H (H = ΘᵀQΘ + R), the slack block is \
              2ρ₂ I and q's slack part is ρ₁"
         )
