@@ -140,17 +140,19 @@ fn streamed_run_memory_probe() {
     println!("peak_rss_kb={}", own_peak_rss_kb());
 }
 
-/// The peak RSS of the probe run for `seconds` in a child process [kB].
-fn probe_peak_rss_kb(seconds: f64) -> i64 {
+/// The peak RSS [kB] that the probe test `probe` (a test of this binary)
+/// prints when run alone in a child process, given `seconds` through the
+/// environment variable `env`.
+fn child_probe_peak_rss_kb(probe: &str, env: &str, seconds: f64) -> i64 {
     let o = Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            "long_runs::streamed_run_memory_probe",
+            probe,
             "--ignored",
             "--nocapture",
             "--test-threads=1",
         ])
-        .env(PROBE_SECONDS, seconds.to_string())
+        .env(env, seconds.to_string())
         .current_dir(repo())
         .output()
         .unwrap();
@@ -165,6 +167,15 @@ fn probe_peak_rss_kb(seconds: f64) -> i64 {
         .find_map(|l| l.split_once("peak_rss_kb=").map(|(_, v)| v))
         .unwrap_or_else(|| panic!("no peak_rss_kb in: {out}"));
     line.trim().parse().unwrap()
+}
+
+/// The peak RSS of the simulate probe run for `seconds` [kB].
+fn probe_peak_rss_kb(seconds: f64) -> i64 {
+    child_probe_peak_rss_kb(
+        "long_runs::streamed_run_memory_probe",
+        PROBE_SECONDS,
+        seconds,
+    )
 }
 
 /// Memory bounded whatever the duration: a 600 s run at h = 1 ms (600 001
@@ -272,31 +283,9 @@ fn run_hw_memory_probe() {
     println!("peak_rss_kb={}", own_peak_rss_kb());
 }
 
-/// The peak RSS of the run-hw probe for `seconds` in a child process [kB].
+/// The peak RSS of the run-hw probe for `seconds` [kB].
 fn hw_probe_peak_rss_kb(seconds: f64) -> i64 {
-    let o = Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "long_runs::run_hw_memory_probe",
-            "--ignored",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env(HW_PROBE_SECONDS, seconds.to_string())
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{out}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let line = out
-        .lines()
-        .find_map(|l| l.split_once("peak_rss_kb=").map(|(_, v)| v))
-        .unwrap_or_else(|| panic!("no peak_rss_kb in: {out}"));
-    line.trim().parse().unwrap()
+    child_probe_peak_rss_kb("long_runs::run_hw_memory_probe", HW_PROBE_SECONDS, seconds)
 }
 
 /// Issue 30, item 4: the record, the reference and the timing buffer were
