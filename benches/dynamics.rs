@@ -17,12 +17,27 @@ use puma_mpc::robot::{
     UrdfOptions, QN,
 };
 
+/// One state of `n` joints (spread-out values), the same for the `Arm`
+/// benches and the chain kernels on slices, so that on the PUMA the two
+/// differ only by the `Arm`'s joint-vector wrapping, not by the trigonometry
+/// of different angles.
+fn bench_state(n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    (
+        (0..n).map(|j| 0.3 - 0.17 * j as f64).collect(),
+        (0..n).map(|j| 0.5 - 0.21 * j as f64).collect(),
+        (0..n).map(|j| 1.0 - 0.6 * j as f64).collect(),
+    )
+}
+
 fn dynamics(c: &mut Criterion) {
     let arm = puma560();
     let opts = DynamicsOptions::full();
-    let q = JointVector::from([0.3, 0.9, -2.2, 0.4, 0.7, -1.1]);
-    let qd = JointVector::from([0.5, -0.3, 0.8, -1.2, 0.9, 1.5]);
-    let qdd = JointVector::from([1.0, -2.0, 3.0, -4.0, 5.0, -6.0]);
+    let (q, qd, qdd) = bench_state(arm.dof());
+    let (q, qd, qdd) = (
+        JointVector::from_slice(&q),
+        JointVector::from_slice(&qd),
+        JointVector::from_slice(&qdd),
+    );
     let tau = arm.rne(&q, &qd, &qdd, &opts);
 
     c.bench_function("fkine", |b| b.iter(|| arm.fkine(black_box(&q))));
@@ -55,14 +70,11 @@ fn dynamics(c: &mut Criterion) {
     });
 }
 
-/// The chain kernels on slices at one state of `n` joints (spread-out
-/// values), with every term (as the `Arm` benches above, so that on the PUMA
-/// the two differ only by the `Arm`'s joint-vector wrapping).
+/// The chain kernels on slices at [`bench_state`], with every term (as the
+/// `Arm` benches above).
 fn bench_chain(c: &mut Criterion, label: &str, chain: &KinematicChain) {
     let n = chain.dof();
-    let q: Vec<f64> = (0..n).map(|j| 0.3 - 0.17 * j as f64).collect();
-    let qd: Vec<f64> = (0..n).map(|j| 0.5 - 0.21 * j as f64).collect();
-    let qdd: Vec<f64> = (0..n).map(|j| 1.0 - 0.6 * j as f64).collect();
+    let (q, qd, qdd) = bench_state(n);
     let opts = DynamicsOptions::full();
     let mut tau = vec![0.0; n];
     chain.rne_into(&q, &qd, &qdd, &opts, &mut tau);
