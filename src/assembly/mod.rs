@@ -36,10 +36,12 @@ use crate::control::torque::{TorqueConstraintKind, TorqueLimits};
 use crate::qp::QpSettings;
 use crate::reference::{Reference, ReferenceError};
 use crate::robot::{Arm, CoulombModel, Friction, JointVector};
-use crate::sim::closed_loop::{run_loop, ClosedLoop, RunEnd, SimError};
+use crate::sim::closed_loop::{run_loop, ClosedLoop, SimError};
 use crate::sim::friction::{LuGre, PlantFriction};
 use crate::sim::plant::{Disturbance, JointSensor, Plant};
-use crate::sim::record::{RecordBounds, RunRecord, SampleSink, Summary, SummaryAccumulator};
+use crate::sim::record::{
+    JudgedLimits, RecordBounds, RunEnd, RunRecord, SampleSink, Summary, SummaryAccumulator,
+};
 
 /// A reference given as CSV bytes rather than a file (e.g. built from an
 /// array): `label` stands for the file in errors and becomes
@@ -356,10 +358,11 @@ impl Assembly {
             u_initial: JointVector::zeros(self.arm.dof()),
             samples: Vec::with_capacity(config.n_samples()),
             diverged_at: None,
+            divergence: None,
         };
-        record.diverged_at = self
-            .run_into(config, reference, &mut record, progress)?
-            .diverged_at;
+        let end = self.run_into(config, reference, &mut record, progress)?;
+        record.diverged_at = end.diverged_at;
+        record.divergence = end.cause;
         Ok(record)
     }
 
@@ -456,12 +459,23 @@ fn torque_limits(c: &Config) -> Option<TorqueLimits> {
     })
 }
 
-/// The bounds a run's record is judged against: the u box, Δu, and the
-/// z bounds when they are hard.
+/// The bounds a run's record is judged against: for the predictive
+/// controller the u box, Δu, and the z bounds when they are hard; for any
+/// other outer loop none ([`JudgedLimits`]).
 pub fn record_bounds(c: &Config) -> RecordBounds {
     let k = &c.constraints;
+    // Only the predictive controller applies [constraints]: a PD, PID, LQR
+    // or feed-forward loop is judged by no input or output bound.
+    if c.controller.outer != OuterKind::Mpc {
+        return RecordBounds::none(k.u_min.len());
+    }
     let hard_z = k.z_hardness == ConstraintHardness::Hard;
     RecordBounds {
+        judged: JudgedLimits {
+            u: true,
+            du: true,
+            z: hard_z,
+        },
         u_min: k.u_min,
         u_max: k.u_max,
         du_max: k.du_max,

@@ -22,7 +22,7 @@ use crate::plot::write_run_plots;
 use crate::reference::Reference;
 use crate::robot::JointVector;
 use crate::sim::record::{
-    DecimatedRecord, RunRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
+    DecimatedRecord, RunEnd, RunRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
 };
 use crate::sim::SimError;
 use crate::sim::Summary;
@@ -88,12 +88,14 @@ pub fn run_in_memory(
             u_initial: JointVector::zeros(n),
             samples: Vec::with_capacity(config.n_samples().min(1 << 16)),
             diverged_at: None,
+            divergence: None,
         },
         summary: SummaryAccumulator::new(c.run.h, record_bounds(c), JointVector::zeros(n)),
         hook,
     };
     let end = run_closed_loop_into(config, reference, &mut kept, &mut |_, _| {})?;
     kept.record.diverged_at = end.diverged_at;
+    kept.record.divergence = end.cause;
     Ok(RunInMemory {
         config: config.clone(),
         saturated_samples: kept.summary.saturated_samples(),
@@ -124,7 +126,7 @@ pub fn save_run(run: &RunInMemory, target: &Path, force: bool) -> Result<PathBuf
     for s in &run.record.samples {
         figures.add(s);
     }
-    write_run_plots(dir.path(), &figures.finish(run.record.diverged_at))?;
+    write_run_plots(dir.path(), &figures.finish(&RunEnd::of_record(&run.record)))?;
     Ok(dir.commit()?)
 }
 

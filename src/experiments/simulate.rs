@@ -22,7 +22,7 @@ use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, ReferenceError};
 use crate::robot::JointVector;
 use crate::sim::record::{
-    DecimatedRecord, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
+    DecimatedRecord, RunEnd, SampleRecord, SampleSink, SummaryAccumulator, PLOT_SAMPLES,
 };
 use crate::sim::SimError;
 use crate::sim::{RunRecord, Summary};
@@ -65,6 +65,9 @@ pub struct SimulateOutcome {
     pub saturated_samples: usize,
     /// Its metrics (as written to `summary.json`).
     pub summary: Summary,
+    /// How it ended (`summary.json`'s `end`): a diverged run's files are
+    /// kept, and the CLI exits 1 after writing them.
+    pub end: RunEnd,
 }
 
 /// The sinks of a streamed run: `trajectory.csv` row by row, the metrics,
@@ -113,6 +116,8 @@ pub struct StreamedRun {
     pub summary: Summary,
     /// The largest |e| from `settle_from` on (NaN when no sample is that late).
     pub settled_max_abs_error: f64,
+    /// How the run ended.
+    pub end: RunEnd,
 }
 
 /// Runs `config` on `reference` with every sample streamed as a
@@ -162,11 +167,12 @@ pub fn stream_run_into<W: std::io::Write>(
     } = sinks;
     let csv = csv.finish().map_err(|e| output(&e))?;
     let run = StreamedRun {
-        figures: figures.finish(end.diverged_at),
+        figures: figures.finish(&end),
         samples: end.samples,
         saturated_samples: summary.saturated_samples(),
         summary: summary.summary(),
         settled_max_abs_error: settled,
+        end,
     };
     Ok((run, csv))
 }
@@ -192,7 +198,7 @@ fn stream_run(
             SimulateError::Output { reason, .. } => output(&reason),
             other => other,
         })?;
-    write_summary_files(dir, &run.summary, config).map_err(|e| output(&e))?;
+    write_summary_files(dir, &run.summary, &run.end, config).map_err(|e| output(&e))?;
     write_run_plots(dir, &run.figures)?;
     interrupted()?;
     Ok(run)
@@ -355,6 +361,7 @@ pub fn simulate(
         samples: run.samples,
         saturated_samples: run.saturated_samples,
         summary: run.summary,
+        end: run.end,
     })
 }
 
@@ -501,11 +508,6 @@ pub fn summary_table(outcome: &SimulateOutcome) -> String {
     let saturated = outcome.saturated_samples;
     if saturated > 0 {
         out.push_str(&format!("torque saturated on {saturated} samples\n"));
-    }
-    if let Some(t) = outcome.figures.diverged_at {
-        out.push_str(&format!(
-            "warning: the loop diverged at t = {t} s; the run was stopped there\n"
-        ));
     }
     out.push_str(&format!("results in {}\n", outcome.dir.display()));
     out

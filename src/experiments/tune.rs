@@ -134,6 +134,10 @@ impl PointMetrics {
         summary.constraint_violation_max.u = worst(&|s| s.constraint_violation_max.u);
         summary.constraint_violation_max.du = worst(&|s| s.constraint_violation_max.du);
         summary.constraint_violation_max.z = worst(&|s| s.constraint_violation_max.z);
+        summary.constraint_violation_samples = runs
+            .iter()
+            .map(|r| r.summary.constraint_violation_samples)
+            .sum();
         summary.qp_time_us.median = worst(&|s| s.qp_time_us.median);
         summary.qp_time_us.p99 = worst(&|s| s.qp_time_us.p99);
         summary.qp_time_us.max = worst(&|s| s.qp_time_us.max);
@@ -155,12 +159,14 @@ impl PointMetrics {
     }
 
     /// `ok`, or why the point is ranked last: deterministic (from the
-    /// simulation alone, never from wall-clock time).
+    /// simulation alone, never from wall-clock time). A violation is a
+    /// sample past a limit the loop applies by more than
+    /// [`VIOLATION_TOLERANCE`](crate::sim::record::VIOLATION_TOLERANCE) of
+    /// its scale, so the solver's rounding does not rank a point last.
     pub fn status(&self) -> &'static str {
-        let v = &self.summary.constraint_violation_max;
         if self.diverged {
             "diverged"
-        } else if v.u.max(v.du).max(v.z) > 0.0 {
+        } else if self.summary.constraint_violation_samples > 0 {
             "violation"
         } else {
             "ok"

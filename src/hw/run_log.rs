@@ -288,7 +288,9 @@ impl<T: Write, U: Write> LogWriter<T, U> {
         };
         SessionRecords {
             summary: log.summary.summary(),
-            figures: log.figures.finish(None),
+            figures: log
+                .figures
+                .finish(&crate::sim::record::RunEnd::completed(0)),
             samples,
             deadline,
             files,

@@ -10,7 +10,7 @@ use std::io::Write;
 use std::path::Path;
 
 use crate::config::EffectiveConfig;
-use crate::sim::record::{RunRecord, SampleRecord, SampleSink, Summary};
+use crate::sim::record::{RunEnd, RunRecord, SampleRecord, SampleSink, Summary};
 
 /// The column names of `trajectory.csv` of an arm of `n` joints, in order.
 pub fn trajectory_columns(n: usize) -> Vec<String> {
@@ -178,6 +178,22 @@ pub fn summary_json(summary: &Summary, config: &EffectiveConfig) -> serde_json::
     v
 }
 
+/// `summary.json`'s `end`: how the run ended, against the samples its
+/// configuration asked for: `status` (`completed` or `diverged`),
+/// `samples`, `samples_planned`, and for a diverged run `diverged_at` (s)
+/// and `reason` (one line; `cause` holds the same as data).
+pub fn end_json(end: &RunEnd, samples_planned: usize) -> serde_json::Value {
+    let diverged = end.diverged_at.is_some();
+    serde_json::json!({
+        "status": if diverged { "diverged" } else { "completed" },
+        "samples": end.samples,
+        "samples_planned": samples_planned,
+        "diverged_at": end.diverged_at,
+        "reason": end.cause.map(|c| c.to_string()),
+        "cause": end.cause,
+    })
+}
+
 /// Writes `trajectory.csv`, `summary.json` and `config.toml` into `dir`.
 pub fn write_run_files(
     dir: &Path,
@@ -186,18 +202,23 @@ pub fn write_run_files(
     config: &EffectiveConfig,
 ) -> std::io::Result<()> {
     write_trajectory_csv(std::fs::File::create(dir.join("trajectory.csv"))?, record)?;
-    write_summary_files(dir, summary, config)
+    write_summary_files(dir, summary, &RunEnd::of_record(record), config)
 }
 
-/// Writes `summary.json` and `config.toml` into `dir` (a streamed run's
-/// `trajectory.csv` is already there).
+/// Writes `summary.json` (with how the run ended, [`end_json`]) and
+/// `config.toml` into `dir` (a streamed run's `trajectory.csv` is already
+/// there).
 pub fn write_summary_files(
     dir: &Path,
     summary: &Summary,
+    end: &RunEnd,
     config: &EffectiveConfig,
 ) -> std::io::Result<()> {
-    let json = serde_json::to_string_pretty(&summary_json(summary, config))
-        .map_err(std::io::Error::other)?;
+    let mut v = summary_json(summary, config);
+    if let serde_json::Value::Object(map) = &mut v {
+        map.insert("end".to_string(), end_json(end, config.n_samples()));
+    }
+    let json = serde_json::to_string_pretty(&v).map_err(std::io::Error::other)?;
     std::fs::write(dir.join("summary.json"), json + "\n")?;
     std::fs::write(dir.join("config.toml"), config.to_toml())?;
     Ok(())
@@ -217,6 +238,7 @@ mod tests {
             bounds: RecordBounds::none(6),
             u_initial: JointVector::from([0.0; 6]),
             diverged_at: None,
+            divergence: None,
             samples: (0..3)
                 .map(|k| SampleRecord {
                     t: k as f64 * 0.01,
@@ -276,8 +298,10 @@ mod tests {
             [
                 "config",
                 "constraint_violation_max",
+                "constraint_violation_samples",
                 "deadline_misses",
                 "iae",
+                "judged_limits",
                 "max_abs_error",
                 "max_abs_tau",
                 "max_abs_u",

@@ -234,6 +234,7 @@ mod tests {
             bounds: RecordBounds::none(6),
             u_initial: JointVector::from([0.0; 6]),
             diverged_at: None,
+            divergence: None,
             samples: (0..500)
                 .map(|k| {
                     let t = k as f64 * 0.01;

@@ -19,17 +19,14 @@
 //!
 //! A run stops early, with [`RunRecord::diverged_at`] set, when the plant's
 //! state is no longer finite or a tracking error exceeds
-//! [`DIVERGENCE_ERROR`]: the loop has lost the arm, and continuing would
+//! [`DIVERGENCE_ERROR`](super::record::DIVERGENCE_ERROR): the loop has lost the arm, and continuing would
 //! only integrate nonsense.
 
 use super::plant::{saturate, Disturbance, JointSensor, Plant};
-use super::record::{SampleRecord, SampleSink};
+use super::record::{DivergenceCause, RunEnd, SampleRecord, SampleSink, DIVERGENCE_ERROR};
 use crate::control::control_loop::{ControlError, ControlInput, ControlLoop};
 use crate::reference::{Reference, ReferenceError};
 use crate::robot::JointVector;
-
-/// A tracking error beyond this (rad) on any joint ends a run as diverged.
-pub const DIVERGENCE_ERROR: f64 = std::f64::consts::PI;
 
 /// Errors of a closed-loop run (all at set-up: a run that goes wrong
 /// numerically ends as diverged instead).
@@ -72,16 +69,6 @@ pub struct ClosedLoop<'r> {
     pub preview: usize,
 }
 
-/// How a run fed to a [`SampleSink`] ended.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RunEnd {
-    /// Samples given to the sink.
-    pub samples: usize,
-    /// The time at which the run was stopped because the loop had lost the
-    /// arm, if it was (as [`RunRecord::diverged_at`]).
-    pub diverged_at: Option<f64>,
-}
-
 /// Samples of the reference evaluated at a time, beyond the look-ahead the
 /// controller reads (a window of the run's reference, refilled as the run
 /// goes, so memory does not grow with the duration).
@@ -112,10 +99,7 @@ pub fn run_loop(
     } = parts;
     let mut sampled = reference.window(h, n, REFERENCE_CHUNK, preview);
 
-    let mut end = RunEnd {
-        samples: 0,
-        diverged_at: None,
-    };
+    let mut end = RunEnd::completed(0);
     for k in 0..n {
         let t = k as f64 * h;
         let state = *plant.state();
@@ -123,10 +107,19 @@ pub fn run_loop(
         let ahead = sampled.ahead(k);
         let r = &ahead[0];
         let e = r.q - state.q;
-        if !(state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite()))
-            || e.amax() > DIVERGENCE_ERROR
-        {
+        let cause = if !(state.q.iter().chain(state.qd.iter()).all(|v| v.is_finite())) {
+            Some(DivergenceCause::NonFiniteState)
+        } else {
+            (0..e.len())
+                .find(|&j| e[j].abs() > DIVERGENCE_ERROR)
+                .map(|j| DivergenceCause::ErrorBeyondLimit {
+                    joint: j + 1,
+                    error: e[j],
+                })
+        };
+        if cause.is_some() {
             end.diverged_at = Some(t);
+            end.cause = cause;
             break;
         }
         let q_meas = sensor.measure(&state.q);
@@ -139,6 +132,7 @@ pub fn run_loop(
             Ok(out) => *out,
             Err(ControlError::NonFinite(_)) => {
                 end.diverged_at = Some(t);
+                end.cause = Some(DivergenceCause::NonFiniteControl);
                 break;
             }
             Err(other) => return Err(other.into()),

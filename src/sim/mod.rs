@@ -12,5 +12,8 @@ pub mod friction;
 pub mod plant;
 pub mod record;
 
-pub use closed_loop::{run_loop, ClosedLoop, RunEnd, SimError};
-pub use record::{summarise, RunRecord, SampleRecord, SampleSink, Summary, SummaryAccumulator};
+pub use closed_loop::{run_loop, ClosedLoop, SimError};
+pub use record::{
+    summarise, DivergenceCause, RunEnd, RunRecord, SampleRecord, SampleSink, Summary,
+    SummaryAccumulator,
+};

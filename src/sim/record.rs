@@ -62,8 +62,51 @@ impl SampleRecord {
     }
 }
 
+/// How far past a bound a sample may be and still count as meeting it,
+/// relative to the bound's scale: a bound b is exceeded when the excess is
+/// more than `VIOLATION_TOLERANCE · max(1, |b|)`.
+///
+/// Why 1e-6: the QP solvers meet their rows to their tolerance (1e-9 by
+/// default, [`crate::qp::QpSettings`]) on a problem whose rows are sums
+/// of up to p·m terms, so rounding alone leaves excesses of 1e-13 to 1e-9
+/// (a grid on the paper's tuning showed 9.1e-13); 1e-6 is a thousand times
+/// the solver's tolerance, and a millionth of a bound, far below anything
+/// the arm could feel (u is in rad/s², its bounds ~1–10).
+pub const VIOLATION_TOLERANCE: f64 = 1e-6;
+
+/// Which limits a run is judged by: the ones its outer loop applies (the
+/// predictive controller's u, Δu and, when hard, output bounds; a PD, PID,
+/// LQR or feed-forward loop applies none of them). The plant's own limit,
+/// the torque saturation, clips τ itself and so is never exceeded; its
+/// count is the run's saturated samples.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct JudgedLimits {
+    /// u against [u_min, u_max].
+    pub u: bool,
+    /// |Δu| against du_max.
+    pub du: bool,
+    /// e against [z_min, z_max].
+    pub z: bool,
+}
+
+impl JudgedLimits {
+    /// The judged groups' names (`u`, `du`, `z`), as `summary.json` lists them.
+    pub fn names(&self) -> Vec<&'static str> {
+        [(self.u, "u"), (self.du, "du"), (self.z, "z")]
+            .into_iter()
+            .filter_map(|(on, name)| on.then_some(name))
+            .collect()
+    }
+}
+
+impl Serialize for JudgedLimits {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.names().serialize(s)
+    }
+}
+
 /// The hard bounds a run's record is checked against (per joint; ±inf when
-/// absent).
+/// absent or not judged).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct RecordBounds {
     /// Lower bound on u.
@@ -76,6 +119,8 @@ pub struct RecordBounds {
     pub z_min: JointVector,
     /// Upper bound on e, if the output constraints are hard.
     pub z_max: JointVector,
+    /// Which of the groups are judged (the others are ±inf).
+    pub judged: JudgedLimits,
 }
 
 impl RecordBounds {
@@ -88,12 +133,80 @@ impl RecordBounds {
             du_max: inf,
             z_min: -inf,
             z_max: inf,
+            judged: JudgedLimits::default(),
         }
     }
 
     /// Number of joints n.
     pub fn joints(&self) -> usize {
         self.u_min.len()
+    }
+}
+
+/// A tracking error beyond this (rad) on any joint ends a run as diverged.
+pub const DIVERGENCE_ERROR: f64 = std::f64::consts::PI;
+
+/// Why the loop was judged to have lost the arm.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum DivergenceCause {
+    /// The plant's q or q̇ is no longer finite.
+    NonFiniteState,
+    /// A tracking error exceeds [`DIVERGENCE_ERROR`].
+    ErrorBeyondLimit {
+        /// The joint (1-based).
+        joint: usize,
+        /// Its error e = q_d − q (rad).
+        error: f64,
+    },
+    /// The controller's output is no longer finite.
+    NonFiniteControl,
+}
+
+impl std::fmt::Display for DivergenceCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DivergenceCause::NonFiniteState => write!(f, "the arm's state is no longer finite"),
+            DivergenceCause::ErrorBeyondLimit { joint, error } => write!(
+                f,
+                "joint {joint}'s tracking error {error:.3} rad exceeds {DIVERGENCE_ERROR:.3} rad"
+            ),
+            DivergenceCause::NonFiniteControl => {
+                write!(f, "the controller's output is no longer finite")
+            }
+        }
+    }
+}
+
+/// How a run fed to a [`SampleSink`] ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunEnd {
+    /// Samples given to the sink.
+    pub samples: usize,
+    /// The time at which the run was stopped because the loop had lost the
+    /// arm, if it was (as [`RunRecord::diverged_at`]).
+    pub diverged_at: Option<f64>,
+    /// Why it was stopped then.
+    pub cause: Option<DivergenceCause>,
+}
+
+impl RunEnd {
+    /// A run that ran all its `samples`.
+    pub fn completed(samples: usize) -> Self {
+        RunEnd {
+            samples,
+            diverged_at: None,
+            cause: None,
+        }
+    }
+
+    /// How the run of `record` ended (its samples and its divergence).
+    pub fn of_record(record: &RunRecord) -> Self {
+        RunEnd {
+            samples: record.samples.len(),
+            diverged_at: record.diverged_at,
+            cause: record.divergence,
+        }
     }
 }
 
@@ -111,6 +224,8 @@ pub struct RunRecord {
     /// The time at which the run was stopped because the loop had lost the
     /// arm (non-finite state or a huge error), if it was.
     pub diverged_at: Option<f64>,
+    /// Why, if it was.
+    pub divergence: Option<DivergenceCause>,
 }
 
 /// Wall-time statistics (µs).
@@ -175,8 +290,15 @@ pub struct Summary {
     pub max_abs_u: JointVector,
     /// max |τ| per joint (N·m).
     pub max_abs_tau: JointVector,
-    /// Largest hard-constraint violation per group.
+    /// Largest hard-constraint violation per group (the raw excess, however
+    /// small).
     pub constraint_violation_max: ViolationMax,
+    /// Samples on which some judged bound is exceeded by more than
+    /// [`VIOLATION_TOLERANCE`] of its scale: the run's verdict (0: the run
+    /// met its limits).
+    pub constraint_violation_samples: usize,
+    /// The limits the run was judged by.
+    pub judged_limits: JudgedLimits,
     /// QP solve times (µs) (all 0 without a QP).
     pub qp_time_us: TimeStats,
     /// Samples whose controller step took longer than h.
@@ -370,6 +492,7 @@ impl SummaryAccumulator {
                 iae: z,
                 max_abs_u: z,
                 max_abs_tau: z,
+                judged_limits: bounds.judged,
                 ..Summary::default()
             },
             viol: ViolationMax::default(),
@@ -384,7 +507,16 @@ impl SummaryAccumulator {
         let b = &self.bounds;
         let s = &mut self.s;
         let viol = &mut self.viol;
+        // An infinite bound gets an infinite tolerance: never exceeded.
+        let tol = |bound: f64| VIOLATION_TOLERANCE * bound.abs().max(1.0);
+        let mut violated = false;
         for j in 0..self.u_prev.len() {
+            let du = (r.u[j] - self.u_prev[j]).abs();
+            violated |= b.u_min[j] - r.u[j] > tol(b.u_min[j])
+                || r.u[j] - b.u_max[j] > tol(b.u_max[j])
+                || du - b.du_max[j] > tol(b.du_max[j])
+                || b.z_min[j] - r.e[j] > tol(b.z_min[j])
+                || r.e[j] - b.z_max[j] > tol(b.z_max[j]);
             let e = r.e[j];
             self.sum_sq[j] += e * e;
             s.max_abs_error[j] = s.max_abs_error[j].max(e.abs());
@@ -395,6 +527,7 @@ impl SummaryAccumulator {
             viol.du = viol.du.max((r.u[j] - self.u_prev[j]).abs() - b.du_max[j]);
             viol.z = viol.z.max(b.z_min[j] - e).max(e - b.z_max[j]);
         }
+        s.constraint_violation_samples += usize::from(violated);
         self.u_prev = r.u;
         if let Some(status) = r.qp_status {
             self.has_qp = true;
@@ -476,6 +609,7 @@ impl DecimatedRecord {
                 u_initial: JointVector::zeros(bounds.joints()),
                 samples: Vec::with_capacity(capacity + 1),
                 diverged_at: None,
+                divergence: None,
             },
             capacity,
             stride: 1,
@@ -505,14 +639,15 @@ impl DecimatedRecord {
     }
 
     /// The kept samples as a record (the last sample appended when it was
-    /// decimated away), with `diverged_at` set.
-    pub fn finish(mut self, diverged_at: Option<f64>) -> RunRecord {
+    /// decimated away), with how the run ended.
+    pub fn finish(mut self, end: &RunEnd) -> RunRecord {
         if let Some(last) = self.last {
             if (self.seen - 1) % self.stride != 0 {
                 self.record.samples.push(last);
             }
         }
-        self.record.diverged_at = diverged_at;
+        self.record.diverged_at = end.diverged_at;
+        self.record.divergence = end.cause;
         self.record
     }
 }
@@ -546,9 +681,15 @@ mod tests {
                 du_max: JointVector::from([0.5; 6]),
                 z_min: JointVector::from([f64::NEG_INFINITY; 6]),
                 z_max: JointVector::from([f64::INFINITY; 6]),
+                judged: JudgedLimits {
+                    u: true,
+                    du: true,
+                    z: false,
+                },
             },
             u_initial: JointVector::from([0.0; 6]),
             diverged_at: None,
+            divergence: None,
             samples: errors
                 .iter()
                 .zip(us)
@@ -585,6 +726,9 @@ mod tests {
         assert!((s.constraint_violation_max.u - 0.25).abs() < 1e-15);
         assert!((s.constraint_violation_max.du - 0.75).abs() < 1e-15);
         assert_eq!(s.constraint_violation_max.z, 0.0);
+        // Samples 1 (Δu 0.7), 2 (u 1.25) and 3 (Δu 1.25) exceed a bound.
+        assert_eq!(s.constraint_violation_samples, 3);
+        assert_eq!(s.judged_limits.names(), ["u", "du"]);
         assert_eq!(s.non_optimal_steps, 1);
         assert_eq!(s.deadline_misses, 1);
         assert_eq!(s.qp_time_us.max, 3.0);
@@ -596,6 +740,28 @@ mod tests {
         let r = record(&[0.0, 0.0], &[0.1, 0.2]);
         let s = summarise(&r);
         assert_eq!(s.constraint_violation_max, ViolationMax::default());
+    }
+
+    /// An excess of the solver's rounding is measured but is no violation;
+    /// one just past the tolerance is, on the bound's scale (a bound of 50
+    /// allows 50 times more than a bound of 1).
+    #[test]
+    fn a_violation_is_an_excess_beyond_the_tolerance_of_the_bound() {
+        let count = |u: f64, u_max: f64| {
+            let mut r = record(&[0.0], &[u]);
+            r.bounds.u_max = JointVector::from([u_max; 6]);
+            r.bounds.du_max = JointVector::from([f64::INFINITY; 6]);
+            let s = summarise(&r);
+            (s.constraint_violation_max.u, s.constraint_violation_samples)
+        };
+        let (v, n) = count(1.0 + 2.2e-16, 1.0);
+        assert!(v > 0.0 && n == 0, "{v} {n}");
+        assert_eq!(count(1.0 + 0.9e-6, 1.0).1, 0);
+        assert_eq!(count(1.0 + 1.1e-6, 1.0).1, 1);
+        assert_eq!(count(50.0 + 40e-6, 50.0).1, 0);
+        assert_eq!(count(50.0 + 60e-6, 50.0).1, 1);
+        // Unjudged (infinite) bounds are never exceeded.
+        assert_eq!(count(1e300, f64::INFINITY), (0.0, 0));
     }
 
     #[test]
@@ -669,12 +835,16 @@ mod tests {
         };
         let mut d = DecimatedRecord::new(0.001, RecordBounds::none(6), 8);
         (0..8).for_each(|k| d.add(&sample(k)));
-        let whole = d.finish(None);
+        let whole = d.finish(&RunEnd::completed(0));
         assert_eq!(whole.samples, (0..8).map(sample).collect::<Vec<_>>());
         // 1001 samples into 8: stride 128 (0, 128, …, 896), then the last.
         let mut d = DecimatedRecord::new(0.001, RecordBounds::none(6), 8);
         (0..1001).for_each(|k| d.add(&sample(k)));
-        let r = d.finish(Some(1.0));
+        let r = d.finish(&RunEnd {
+            samples: 0,
+            diverged_at: Some(1.0),
+            cause: Some(DivergenceCause::NonFiniteState),
+        });
         let ks: Vec<usize> = r
             .samples
             .iter()

@@ -11,3 +11,4 @@ mod cli_tune;
 mod long_runs;
 mod shipped_data;
 mod simulate_cli;
+mod verdicts;

@@ -139,7 +139,18 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
             if args.animate {
                 animate(&outcome.dir)?;
             }
-            Ok(())
+            match (outcome.end.diverged_at, outcome.end.cause) {
+                // The files are written (summary.json's `end` says so); the
+                // exit says the run did not do what was asked.
+                (Some(t), cause) => Err(CliError::Internal(anyhow!(
+                    "the run did not complete: the loop diverged at t = {t} s ({}), after {} of {} samples; its files are in {}",
+                    cause.map_or_else(|| "no cause recorded".to_string(), |c| c.to_string()),
+                    outcome.end.samples,
+                    outcome.config.n_samples(),
+                    outcome.dir.display()
+                ))),
+                (None, _) => Ok(()),
+            }
         }
         Err(e) => Err(cli_error(e)),
     }

@@ -1,0 +1,219 @@
+//! What a run is judged by, through the binary: a bound met to the solver's
+//! rounding is met (`tune` ranks by the objective, not by 1e-16 "violations"),
+//! a PD loop is not judged by the predictive controller's limits, and a
+//! diverged `simulate` says so in `summary.json` and in its exit code.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn bin(dir: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_puma-mpc"));
+    c.current_dir(dir);
+    c
+}
+
+fn repo(file: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(file)
+        .display()
+        .to_string()
+}
+
+fn ok(out: Output, what: &str) -> Output {
+    assert!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// (index, status, objective) of `best.csv`, in rank order.
+fn ranking(dir: &Path) -> Vec<(usize, String, f64)> {
+    let mut r = csv::Reader::from_path(dir.join("best.csv")).unwrap();
+    let h = r.headers().unwrap().clone();
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let (i, s, o) = (col("index"), col("status"), col("objective"));
+    r.records()
+        .map(|rec| {
+            let rec = rec.unwrap();
+            (
+                rec[i].parse().unwrap(),
+                rec[s].to_string(),
+                rec[o].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn results_column(dir: &Path, name: &str) -> Vec<f64> {
+    let mut r = csv::Reader::from_path(dir.join("results.csv")).unwrap();
+    let c = r.headers().unwrap().iter().position(|c| c == name).unwrap();
+    r.records()
+        .map(|rec| rec.unwrap()[c].parse().unwrap())
+        .collect()
+}
+
+/// Issue 31.1: the paper's tuning with the u box at ±2.9 and Δu ≤ 1 meets
+/// its bounds to rounding (the ywt = 500 point exceeds one by 2.2e-16). That
+/// point has the lower objective and must rank first, both `ok`; before the
+/// tolerance it was a `violation` ranked after the other.
+#[test]
+fn rounding_past_a_bound_is_not_a_violation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let grid = tmp.path().join("grid.toml");
+    std::fs::write(
+        &grid,
+        format!(
+            "base = {:?}\n[objective]\nmetric = \"rms_error\"\n\
+             [[axis]]\nfield = \"constraints.du_max\"\nvalues = [1.0]\n\
+             [[axis]]\nfield = \"constraints.u_max\"\nvalues = [2.9]\n\
+             [[axis]]\nfield = \"constraints.u_min\"\nvalues = [-2.9]\n\
+             [[axis]]\nfield = \"mpc.ywt\"\nvalues = [50.0, 500.0]\n",
+            repo("experiments/paper.toml")
+        ),
+    )
+    .unwrap();
+    let steps = repo("data/steps.csv");
+    ok(
+        bin(tmp.path())
+            .args(["tune", "--grid", "grid.toml", "--ref", &steps, "--out", "t"])
+            .args(["--jobs", "1"])
+            .output()
+            .unwrap(),
+        "tune",
+    );
+    let out = tmp.path().join("t");
+    // The raw excess is still reported as measured, however small …
+    let viol = results_column(&out, "constraint_violation_max");
+    assert!(
+        viol.iter().any(|&v| v > 0.0 && v < 1e-12),
+        "the grid no longer reproduces a rounding-sized excess: {viol:?}"
+    );
+    // … but it is no verdict: the ranking is by the objective.
+    let ranked = ranking(&out);
+    assert_eq!(ranked.len(), 2);
+    assert!(ranked.iter().all(|(_, s, _)| s == "ok"), "{ranked:?}");
+    assert!(ranked[0].2 < ranked[1].2, "{ranked:?}");
+    assert_eq!(ranked[0].0, 1, "ywt = 500 has the lower objective");
+}
+
+/// Issue 32.2: a PD loop applies none of `[constraints]`, so its grid ranks
+/// by the objective alone. Before, the stiffest point (kp 1e4, kd 200),
+/// the best by objective, was a "violation" of du_max = 10 ranked last.
+#[test]
+fn a_pd_grid_is_not_judged_by_the_mpc_limits() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("grid.toml"),
+        "[base.controller]\nouter = \"pd\"\n[base.run]\nduration = 3.0\n\
+         [base.constraints]\ndu_max = [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]\n\
+         [objective]\nmetric = \"rms_error\"\n\
+         [[axis]]\nfield = \"pd.kp\"\nvalues = [100.0, 10000.0]\n\
+         [[axis]]\nfield = \"pd.kd\"\nvalues = [20.0, 200.0]\n",
+    )
+    .unwrap();
+    let steps = repo("data/steps.csv");
+    ok(
+        bin(tmp.path())
+            .args(["tune", "--grid", "grid.toml", "--ref", &steps, "--out", "t"])
+            .args(["--jobs", "1"])
+            .output()
+            .unwrap(),
+        "tune",
+    );
+    let out = tmp.path().join("t");
+    let ranked = ranking(&out);
+    assert!(ranked[..3].iter().all(|(_, s, _)| s == "ok"), "{ranked:?}");
+    assert_eq!(ranked[0].0, 3, "kp 1e4, kd 200 is the best: {ranked:?}");
+    assert_eq!(
+        ranked[3].1, "diverged",
+        "kp 1e4, kd 20 loses the arm: {ranked:?}"
+    );
+    // No limit is judged, so no excess is reported (the old reading put the
+    // stiff points' Δu against du_max = 10).
+    let viol = results_column(&out, "constraint_violation_max");
+    assert!(viol.iter().all(|&v| v == 0.0), "{viol:?}");
+
+    // And simulate says which limits it judged: none for PD; u and Δu for
+    // the paper's MPC (its output bounds are soft, so not judged).
+    let sim = |args: &[&str], dir: &str| {
+        ok(
+            bin(tmp.path())
+                .args(["simulate", "--ref", &steps, "--duration", "1", "--out", dir])
+                .args(args)
+                .output()
+                .unwrap(),
+            "simulate",
+        );
+        let text = std::fs::read_to_string(tmp.path().join(dir).join("summary.json")).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+    };
+    let pd = sim(&["--outer", "pd"], "pd");
+    assert_eq!(pd["judged_limits"], serde_json::json!([]));
+    assert_eq!(pd["constraint_violation_samples"], 0);
+    let mpc = sim(&["--config", &repo("experiments/paper.toml")], "mpc");
+    assert_eq!(mpc["judged_limits"], serde_json::json!(["u", "du"]));
+}
+
+/// Issue 32.5: a PD loop with kp 4e4 at h = 10 ms loses the arm in under a
+/// second. `summary.json` says so (`end.status`, the time, the reason and
+/// the samples run of those planned), the files are kept, and the exit is 1.
+#[test]
+fn a_diverged_simulate_says_so_and_exits_non_zero() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("stiff.toml"),
+        "[controller]\nouter = \"pd\"\n[pd]\nkp = [4e4, 4e4, 4e4, 4e4, 4e4, 4e4]\n\
+         kd = [20.0, 20.0, 20.0, 20.0, 20.0, 20.0]\n",
+    )
+    .unwrap();
+    let out = bin(tmp.path())
+        .args(["simulate", "--ref", &repo("data/steps.csv"), "--config"])
+        .args(["stiff.toml", "--out", "run"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("did not complete") && stderr.contains("diverged at t ="));
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    let dir = tmp.path().join("run");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let end = &v["end"];
+    assert_eq!(end["status"], "diverged", "{end}");
+    let t = end["diverged_at"].as_f64().unwrap();
+    assert!(t > 0.0 && t < 10.0, "{end}");
+    let samples = end["samples"].as_u64().unwrap();
+    assert_eq!(end["samples_planned"], 1001);
+    assert!(
+        samples < 1001 && samples == (t / 0.01).round() as u64,
+        "{end}"
+    );
+    assert!(!end["reason"].as_str().unwrap().is_empty());
+    let rows = std::fs::read_to_string(dir.join("trajectory.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows as u64, samples + 1, "header + one row per sample");
+
+    // A completed run says so too.
+    let out = bin(tmp.path())
+        .args([
+            "simulate",
+            "--ref",
+            &repo("data/steps.csv"),
+            "--duration",
+            "0.5",
+        ])
+        .args(["--out", "fine"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("fine/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(v["end"]["status"], "completed");
+    assert_eq!(v["end"]["samples"], v["end"]["samples_planned"]);
+}
