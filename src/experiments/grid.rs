@@ -232,15 +232,29 @@ pub struct GridPoint {
 }
 
 impl Grid {
-    /// The number of joints of the base configuration's arm (6 when the
-    /// base does not name a loadable arm: its points then fail with that
-    /// error themselves).
-    pub fn joints(&self) -> usize {
-        toml::to_string(&self.base)
-            .ok()
-            .and_then(|text| crate::config::parse(&text, "grid").ok())
-            .and_then(|c| crate::config::robot(&c, "grid").ok())
-            .map_or(6, |arm| arm.dof())
+    /// The base configuration, parsed (not yet validated: an axis may be
+    /// what makes it valid).
+    pub fn base_config(&self) -> Result<crate::config::Config, String> {
+        let text = toml::to_string(&self.base).map_err(|e| format!("grid base: {e}"))?;
+        crate::config::parse(&text, "grid base").map_err(|e| e.to_string())
+    }
+
+    /// The number of joints of the base configuration's arm, which every
+    /// point's columns are sized by. An arm that cannot be loaded (a URDF
+    /// path that does not resolve from the working directory, where
+    /// configuration paths are read from) is an error for the whole run,
+    /// never a fallback: a header sized for another arm would not match the
+    /// results of a run being resumed.
+    pub fn joints(&self) -> Result<usize, String> {
+        let c = self.base_config()?;
+        crate::config::robot(&c, "grid base")
+            .map(|arm| arm.dof())
+            .map_err(|e| {
+                format!(
+                    "{e} (the grid's arm; configuration paths are relative to the working directory {})",
+                    std::env::current_dir().map_or_else(|_| "?".into(), |d| d.display().to_string())
+                )
+            })
     }
 
     /// Reads a grid file; a `base` path is resolved relative to the file.

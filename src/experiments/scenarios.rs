@@ -174,12 +174,11 @@ impl ScenarioSet {
                 description: entry.description,
                 overlay,
             };
-            // Checked against the schema and the ranges now, on the
-            // defaults, so that a bad key fails before any run.
-            let checked = scenario
-                .apply(&Config::default())
-                .and_then(|c| config::validate(&c, "scenario").map(|_| c));
-            if let Err(e) = checked {
+            // Checked against the schema now, so that a bad key or type
+            // fails before any run. The ranges and per-joint lengths depend
+            // on the arm, which the file does not know: they are checked
+            // against the configuration it runs on ([`Self::check_against`]).
+            if let Err(e) = scenario.apply(&Config::default()) {
                 return Err(bad(&scenario.name, scenario_reason(e)));
             }
             scenarios.push(scenario);
@@ -204,6 +203,25 @@ impl ScenarioSet {
             .unwrap_or(0)
     }
 
+    /// Checks every scenario on `base`, the configuration it will run on
+    /// (its arm's joints, its ranges): what [`Self::effective_configs`]
+    /// checks, for callers that learn the reference later (a grid).
+    pub fn check_against(&self, base: &Config) -> Result<(), ScenarioError> {
+        for s in &self.scenarios {
+            let c = s.apply(base).map_err(|e| self.bad(s, e))?;
+            config::validate(&c, "scenario").map_err(|e| self.bad(s, e))?;
+        }
+        Ok(())
+    }
+
+    fn bad(&self, s: &Scenario, e: ConfigError) -> ScenarioError {
+        ScenarioError::Scenario {
+            file: self.file.clone(),
+            scenario: s.name.clone(),
+            reason: scenario_reason(e),
+        }
+    }
+
     /// `base` on every scenario, each validated and resolved against
     /// `reference` (as `simulate` resolves a run).
     pub fn effective_configs(
@@ -214,11 +232,7 @@ impl ScenarioSet {
         self.scenarios
             .iter()
             .map(|s| {
-                let bad = |e: ConfigError| ScenarioError::Scenario {
-                    file: self.file.clone(),
-                    scenario: s.name.clone(),
-                    reason: scenario_reason(e),
-                };
+                let bad = |e: ConfigError| self.bad(s, e);
                 let c = s.apply(base.config()).map_err(bad)?;
                 config::validate(&c, "scenario").map_err(bad)?;
                 EffectiveConfig::new(c, reference.end_time(), "scenario").map_err(bad)
@@ -456,7 +470,9 @@ noise = { position_std = [1e-5, 1e-5, 1e-5, 1e-5, 1e-5, 1e-5] }
             ("scenario = []\n", "bad.toml", "no entries"),
         ];
         for (text, place, word) in cases {
+            // Schema errors at parse, range errors on the arm it runs on.
             let e = ScenarioSet::parse(text, "bad.toml")
+                .and_then(|set| set.check_against(&Config::default()))
                 .unwrap_err()
                 .to_string();
             assert!(!e.contains('\n'), "{e}");

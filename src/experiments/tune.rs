@@ -212,6 +212,13 @@ pub trait PointEvaluator: Sync {
     /// Runs the closed loop of one point. An error is a run that could not
     /// be completed; it is recorded as `failed`, never stops the grid.
     fn evaluate(&self, config: &Self::Config) -> Result<PointMetrics, String>;
+
+    /// What the points read besides the grid (`tune --ref FILE`), one line:
+    /// kept in the output's `inputs.txt`, so that resuming with other
+    /// inputs is refused rather than mixed into the same results.
+    fn inputs(&self) -> String {
+        String::new()
+    }
 }
 
 /// Why a grid point cannot run.
@@ -326,10 +333,10 @@ const TAIL_COLUMNS: [&str; 9] = [
 
 /// The header of `results.csv` for a grid (per-joint columns for its
 /// base configuration's arm, [`Grid::joints`]).
-pub fn results_header(grid: &Grid) -> Vec<String> {
+pub fn results_header(grid: &Grid) -> Result<Vec<String>, TuneError> {
     let mut h = vec!["index".to_string(), "key".to_string()];
     h.extend(grid.axes.iter().map(|a| a.field.clone()));
-    let n = grid.joints();
+    let n = grid.joints().map_err(TuneError::Usage)?;
     for (g, _) in Summary::default().per_joint() {
         h.extend((1..=n).map(|j| format!("{g}{j}")));
     }
@@ -341,7 +348,7 @@ pub fn results_header(grid: &Grid) -> Vec<String> {
                 .map(|s| format!("objective_{}", s.name)),
         );
     }
-    h
+    Ok(h)
 }
 
 /// The position of column `name` in a `results.csv` header.
@@ -578,14 +585,54 @@ pub fn run_tune<E: PointEvaluator>(
             )));
         }
     }
-    fs::write(&grid_path, &grid_text).map_err(io_err(&grid_path))?;
+    // The shard and the inputs outside the grid must be the resumed run's
+    // too: another shard's points or another reference's results would be
+    // mixed into these rows.
     let shard = format!("{}/{}\n", opts.shard.index, opts.shard.count);
-    let shard_path = opts.out.join("shard.txt");
-    fs::write(&shard_path, shard).map_err(io_err(&shard_path))?;
+    let inputs = format!("{}\n", eval.inputs());
+    for (name, text, what) in [
+        ("shard.txt", &shard, "--shard"),
+        ("inputs.txt", &inputs, "--ref"),
+    ] {
+        let path = opts.out.join(name);
+        if opts.resume {
+            match fs::read_to_string(&path) {
+                Ok(old) if old != *text => {
+                    return Err(TuneError::Usage(format!(
+                        "{}: the run being resumed had {what} `{}`, this one `{}`; resume it with the same {what}",
+                        path.display(),
+                        old.trim(),
+                        text.trim()
+                    )))
+                }
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(io_err(&path)(e))
+                }
+                _ => {}
+            }
+        }
+    }
+    fs::write(&grid_path, &grid_text).map_err(io_err(&grid_path))?;
+    for (name, text) in [("shard.txt", &shard), ("inputs.txt", &inputs)] {
+        let path = opts.out.join(name);
+        fs::write(&path, text).map_err(io_err(&path))?;
+    }
 
-    let header = results_header(grid);
+    let header = results_header(grid)?;
+    if let Some(set) = &grid.scenarios {
+        // Per-joint scenario fields against the grid's arm, before any run.
+        let base = grid.base_config().map_err(TuneError::Usage)?;
+        set.check_against(&base)
+            .map_err(|e| TuneError::Usage(e.to_string()))?;
+    }
     let done_rows = read_rows(&results_path, header.len())?;
-    let done: HashSet<String> = done_rows.iter().map(|r| r[1].clone()).collect();
+    // A point is done when its row holds its index and its configuration's
+    // key: two points of one configuration (an axis value given twice, or
+    // a scalar and its per-joint list) each need their own row.
+    let done: HashSet<(String, String)> = done_rows
+        .iter()
+        .map(|r| (r[0].clone(), r[1].clone()))
+        .collect();
     let skipped_rows = read_rows(&skipped_path, 3)?;
     let already_skipped: HashSet<usize> = skipped_rows
         .iter()
@@ -607,7 +654,7 @@ pub fn run_tune<E: PointEvaluator>(
     let (results_existed, skipped_existed) = (results_path.exists(), skipped_path.exists());
     let skipped_sink = Mutex::new(RowSink::open(&skipped_path, &skipped_header())?);
     let n_scenarios = grid.scenarios.as_ref().map_or(0, |s| s.scenarios.len());
-    let n_joints = grid.joints();
+    let n_joints = grid.joints().map_err(TuneError::Usage)?;
     let sink = Mutex::new(RowSink::open(&results_path, &header)?);
     let bar = progress_bar(report.shard_points as u64, opts.progress);
     let pool = rayon::ThreadPoolBuilder::new()
@@ -653,7 +700,7 @@ pub fn run_tune<E: PointEvaluator>(
                 }
                 Ok((config, effective)) => {
                     let key = stable_key(&effective);
-                    if done.contains(&key) {
+                    if done.contains(&(index.to_string(), key.clone())) {
                         resumed += 1;
                         None
                     } else if opts.max_points.is_some_and(|k| ran >= k) {
@@ -786,7 +833,7 @@ pub fn merge<E: PointEvaluator>(
         .first()
         .ok_or_else(|| TuneError::Usage("tune merge: give at least one shard directory".into()))?;
     let grid = Grid::from_file(&first.join("grid.toml"))?;
-    let header = results_header(&grid);
+    let header = results_header(&grid)?;
     let mut by_index: BTreeMap<usize, (PathBuf, Vec<String>)> = BTreeMap::new();
     let mut skipped: BTreeMap<usize, PathBuf> = BTreeMap::new();
     for dir in dirs {
@@ -1103,7 +1150,7 @@ mod tests {
         // Six joints: the header's own count.
         let ok = Quadratic.evaluate(&(1.0, 2.0)).unwrap();
         let row = result_row(0, "k", &values, &Ok(ok), &g.objective, 6, 0);
-        assert_eq!(row.len(), results_header(&g).len());
+        assert_eq!(row.len(), results_header(&g).unwrap().len());
     }
 
     #[test]

@@ -57,7 +57,12 @@ impl PointEvaluator for SimulationPoints {
         if let Some(file) = &self.reference_file {
             config.reference.file = file.display().to_string();
         }
-        config::validate(&config, origin).map_err(|e| PointError::Invalid(e.to_string()))?;
+        config::validate(&config, origin).map_err(|e| match e {
+            // A file that cannot be read (a URDF) is no property of the
+            // point: it stops the run rather than skip every point.
+            ConfigError::Io { .. } => PointError::Fatal(e.to_string()),
+            other => PointError::Invalid(other.to_string()),
+        })?;
         let reference = load_reference(&config).map_err(|e| PointError::Fatal(e.to_string()))?;
         let effective = EffectiveConfig::new(config, reference.end_time(), origin)
             .map_err(|e| PointError::Invalid(e.to_string()))?;
@@ -69,6 +74,13 @@ impl PointEvaluator for SimulationPoints {
                 .map_err(|e| PointError::Invalid(e.to_string()))?,
         };
         Ok(((configs, reference), text))
+    }
+
+    fn inputs(&self) -> String {
+        match &self.reference_file {
+            Some(f) => format!("reference {}", f.display()),
+            None => "reference: the grid's".to_string(),
+        }
     }
 
     fn evaluate(&self, (configs, reference): &Self::Config) -> Result<PointMetrics, String> {

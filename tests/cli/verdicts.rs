@@ -217,3 +217,186 @@ fn a_diverged_simulate_says_so_and_exits_non_zero() {
     assert_eq!(v["end"]["status"], "completed");
     assert_eq!(v["end"]["samples"], v["end"]["samples_planned"]);
 }
+
+/// Issue 32.4: a scenario's per-joint list is checked against the arm it
+/// runs on. On the Panda (7 joints), `coulomb_scale` with 7 values runs and
+/// with 6 is refused naming the 7 joints; before, the 7 were refused at load
+/// against the default PUMA's 6.
+#[test]
+fn scenarios_are_checked_against_the_arm_they_run_on() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scen = |name: &str, values: &str| {
+        let f = tmp.path().join(format!("{name}.toml"));
+        std::fs::write(
+            &f,
+            format!(
+                "[[scenario]]\nname = \"nominal\"\n[[scenario]]\nname = \"{name}\"\n\
+                 plant = {{ coulomb = \"tanh\", coulomb_scale = [{values}] }}\n"
+            ),
+        )
+        .unwrap();
+        f
+    };
+    let seven = scen("seven", "0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1");
+    let six = scen("six", "0.5, 0.6, 0.7, 0.8, 0.9, 1.0");
+    // From the repository: panda.toml's robot.urdf is relative to it.
+    let run = |file: &Path, out: &str| {
+        bin(Path::new(env!("CARGO_MANIFEST_DIR")))
+            .args(["simulate", "--config", &repo("experiments/panda.toml")])
+            .args(["--duration", "0.2", "--jobs", "1", "--scenarios"])
+            .arg(file)
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .output()
+            .unwrap()
+    };
+    ok(run(&seven, "seven"), "7 values on the Panda");
+    let csv = std::fs::read_to_string(tmp.path().join("seven/scenarios.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    let out = run(&six, "six");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("six") && stderr.contains("coulomb_scale") && stderr.contains('7'),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(!tmp.path().join("six").exists());
+}
+
+fn tune_in(dir: &Path, args: &[&str]) -> Output {
+    bin(dir)
+        .arg("tune")
+        .args(args)
+        .args(["--jobs", "1"])
+        .output()
+        .unwrap()
+}
+
+/// Issue 31.3: a Panda grid (a relative `robot.urdf`) resumed from another
+/// working directory used to fall back to six joints, truncate
+/// `results.csv` to its header and call every point invalid. Now the
+/// unloadable arm stops the run with one line, and the finished rows stay.
+#[test]
+fn resuming_where_the_arm_cannot_be_read_keeps_the_results() {
+    let tmp = tempfile::tempdir().unwrap();
+    let work = tmp.path().join("work");
+    std::fs::create_dir_all(work.join("data/robots")).unwrap();
+    std::fs::copy(
+        repo("data/robots/panda.urdf"),
+        work.join("data/robots/panda.urdf"),
+    )
+    .unwrap();
+    std::fs::write(
+        work.join("grid.toml"),
+        "[base.robot]\nurdf = \"data/robots/panda.urdf\"\ntip = \"panda_hand\"\n\
+         [base.run]\nduration = 0.3\n[base.mpc]\np = 20\nm = 2\n\
+         [[axis]]\nfield = \"mpc.ywt\"\nvalues = [5.0, 50.0]\n",
+    )
+    .unwrap();
+    let steps = repo("data/panda_steps.csv");
+    ok(
+        tune_in(
+            &work,
+            &["--grid", "grid.toml", "--ref", &steps, "--out", "t"],
+        ),
+        "the first run",
+    );
+    let results = work.join("t/results.csv");
+    let before = std::fs::read(&results).unwrap();
+    assert_eq!(String::from_utf8_lossy(&before).lines().count(), 3);
+    // Resumed from elsewhere: data/robots/panda.urdf does not resolve there.
+    let elsewhere = tmp.path();
+    let grid = work.join("grid.toml").display().to_string();
+    let out_dir = work.join("t").display().to_string();
+    let out = tune_in(
+        elsewhere,
+        &[
+            "--grid", &grid, "--ref", &steps, "--out", &out_dir, "--resume",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("panda.urdf"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert_eq!(
+        std::fs::read(&results).unwrap(),
+        before,
+        "results untouched"
+    );
+    assert!(
+        !work.join("t/skipped.csv").exists() || {
+            let s = std::fs::read_to_string(work.join("t/skipped.csv")).unwrap();
+            s.lines().count() <= 1
+        }
+    );
+}
+
+/// Issue 31.4: with `mpc.ywt = [50, 50, 5]` and point 1's row lost (as a
+/// kill leaves it), resume used to say "already done" for it (point 0 has
+/// the same key) and never finish. Points are now done by index and key.
+/// A resume with another --ref or --shard is refused.
+#[test]
+fn a_resume_runs_a_repeated_point_and_refuses_other_inputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::write(
+        tmp.path().join("grid.toml"),
+        "[base.run]\nduration = 0.3\n[base.mpc]\np = 20\nm = 2\n\
+         [[axis]]\nfield = \"mpc.ywt\"\nvalues = [50.0, 50, 5.0]\n",
+    )
+    .unwrap();
+    let steps = repo("data/steps.csv");
+    let args = ["--grid", "grid.toml", "--ref", steps.as_str(), "--out", "t"];
+    ok(tune_in(tmp.path(), &args), "the first run");
+    let results = tmp.path().join("t/results.csv");
+    let text = std::fs::read_to_string(&results).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4, "{text}");
+    let key = |l: &str| l.split(',').nth(1).unwrap().to_string();
+    assert_eq!(key(lines[1]), key(lines[2]), "points 0 and 1 share a key");
+    // Lose point 1's row.
+    let kept = format!("{}\n{}\n{}\n", lines[0], lines[1], lines[3]);
+    std::fs::write(&results, &kept).unwrap();
+    let mut resumed = args.to_vec();
+    resumed.push("--resume");
+    ok(tune_in(tmp.path(), &resumed), "the resume");
+    // The resume ran point 1 again (rows in index order; the timing
+    // columns measure the machine, so only the rest must agree).
+    let deterministic = |text: &str| -> Vec<String> {
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        let h = r.headers().unwrap().clone();
+        r.records()
+            .map(|rec| {
+                let rec = rec.unwrap();
+                h.iter()
+                    .zip(rec.iter())
+                    .filter(|(c, _)| !c.contains("_us") && !c.starts_with("deadline"))
+                    .map(|(_, v)| v)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect()
+    };
+    let again = std::fs::read_to_string(&results).unwrap();
+    assert_eq!(deterministic(&again), deterministic(&text));
+    let text = again;
+
+    // Other inputs are refused, and nothing is changed.
+    let other = repo("data/quintic_qz_qn.csv");
+    let mut with_other_ref = resumed.clone();
+    with_other_ref[3] = other.as_str();
+    let out = tune_in(tmp.path(), &with_other_ref);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("inputs.txt") && stderr.contains("--ref"),
+        "{stderr}"
+    );
+    let mut with_shard = resumed.clone();
+    with_shard.extend(["--shard", "1/2"]);
+    let out = tune_in(tmp.path(), &with_shard);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("shard.txt"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&results).unwrap(), text);
+}

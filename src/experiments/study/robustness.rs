@@ -52,6 +52,11 @@ pub fn study(base: &Config, scenarios: &Path) -> Result<StudyResult, StudyError>
         origin: scenarios.display().to_string(),
         reason: e.to_string(),
     })?;
+    set.check_against(base)
+        .map_err(|e| StudyError::Unsuitable {
+            origin: scenarios.display().to_string(),
+            reason: e.to_string(),
+        })?;
     if base.controller.outer != OuterKind::Mpc {
         return Err(StudyError::Unsuitable {
             origin: "base configuration".into(),
