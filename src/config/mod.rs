@@ -119,6 +119,8 @@ pub struct Overrides {
     pub robot: Option<String>,
     /// `--tip LINK`: `robot.tip`.
     pub tip: Option<String>,
+    /// `--ref-extra-columns error|ignore`: `reference.extra_columns`.
+    pub ref_extra_columns: Option<crate::reference::ExtraColumns>,
 }
 
 impl Overrides {
@@ -137,6 +139,7 @@ impl Overrides {
             ("--outer", self.outer.is_some()),
             ("--robot", self.robot.is_some()),
             ("--tip", self.tip.is_some()),
+            ("--ref-extra-columns", self.ref_extra_columns.is_some()),
         ];
         let names: Vec<&str> = given.iter().filter(|(_, g)| *g).map(|(n, _)| *n).collect();
         if names.is_empty() {
@@ -186,6 +189,9 @@ impl Overrides {
         }
         if let Some(t) = &self.tip {
             config.robot.tip = Some(t.clone());
+        }
+        if let Some(x) = self.ref_extra_columns {
+            config.reference.extra_columns = x;
         }
     }
 }

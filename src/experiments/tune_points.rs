@@ -27,6 +27,8 @@ pub struct SimulationPoints {
     /// `--ref`: the reference file for every point (else the base
     /// configuration's `reference.file`).
     pub reference_file: Option<PathBuf>,
+    /// `--ref-extra-columns`: `reference.extra_columns` for every point.
+    pub ref_extra_columns: Option<crate::reference::ExtraColumns>,
     /// Where the grid came from, for error messages.
     pub origin: String,
     /// The grid's scenarios and how their objectives combine.
@@ -56,6 +58,9 @@ impl PointEvaluator for SimulationPoints {
         })?;
         if let Some(file) = &self.reference_file {
             config.reference.file = file.display().to_string();
+        }
+        if let Some(x) = self.ref_extra_columns {
+            config.reference.extra_columns = x;
         }
         config::validate(&config, origin).map_err(|e| match e {
             // A file that cannot be read (a URDF) is no property of the

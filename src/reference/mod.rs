@@ -28,7 +28,7 @@ use std::path::Path;
 use crate::io::{read_numeric_table_from, InputError, TableSpec};
 use crate::robot::JointVector;
 pub use filter::SetpointFilter;
-pub use settings::{Interpolation, ReferenceConfig};
+pub use settings::{ExtraColumns, Interpolation, ReferenceConfig};
 pub use trajectory::TrajectoryTable;
 
 /// Joint limits: (lower, upper) per joint (rad).
@@ -123,7 +123,7 @@ impl Reference {
         limits: &JointLimits,
         config: &ReferenceConfig,
     ) -> Result<Self, ReferenceError> {
-        let table = read_table(bytes, file, limits)?;
+        let table = read_table(bytes, file, limits, config.extra_columns)?;
         Ok(match table.form {
             ReferenceForm::Setpoints => Reference {
                 source: Source::Setpoints(SetpointFilter::new(
@@ -362,7 +362,12 @@ struct Table {
     points: Vec<RefPoint>,
 }
 
-fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, ReferenceError> {
+fn read_table(
+    bytes: &[u8],
+    file: &str,
+    limits: &JointLimits,
+    extra_columns: ExtraColumns,
+) -> Result<Table, ReferenceError> {
     let n = limits.0.len();
     let positions: Vec<String> = std::iter::once("t".to_string())
         .chain((1..=n).map(|j| format!("q{j}")))
@@ -389,6 +394,18 @@ fn read_table(bytes: &[u8], file: &str, limits: &JointLimits) -> Result<Table, R
             &extra,
             format!("the arm has {n} joints; this reference is for an arm with more"),
         ));
+    }
+    if extra_columns == ExtraColumns::Error {
+        if let Some(unknown) = table.passthrough_names().first() {
+            return Err(InputError::at(
+                file,
+                1,
+                unknown,
+                format!(
+                    "unknown column (a reference has t, q1..q{n} and optionally qd1..qd{n},                      qdd1..qdd{n}; --ref-extra-columns ignore or reference.extra_columns =                      \"ignore\" reads past it)"
+                ),
+            ));
+        }
     }
     // Any rate column makes it a trajectory, which then needs all of them.
     let form = if rates.iter().any(|c| table.has_column(c)) {
@@ -504,11 +521,64 @@ mod tests {
     }
 
     #[test]
-    fn columns_are_found_by_name_in_any_order_extra_columns_ignored() {
+    fn columns_are_found_by_name_in_any_order_extra_columns_only_when_asked() {
         let text = "note,q6,q5,q4,q3,q2,q1,t\na,6,5,4,3,2,1,0\nb,0,0,0,0,0,0,2\n";
         let lim = (JointVector::repeat(6, -10.0), JointVector::repeat(6, 10.0));
-        let r = Reference::from_csv_text(text, "r.csv", &lim, &ReferenceConfig::default()).unwrap();
+        let e = Reference::from_csv_text(text, "r.csv", &lim, &ReferenceConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("r.csv:1: column `note`: unknown column"),
+            "{e}"
+        );
+        let ignore = ReferenceConfig {
+            extra_columns: ExtraColumns::Ignore,
+            ..ReferenceConfig::default()
+        };
+        let r = Reference::from_csv_text(text, "r.csv", &lim, &ignore).unwrap();
         assert_eq!(r.start(), JointVector::from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+    }
+
+    /// Issue 32.6: the quintic trajectory with its rate columns renamed
+    /// `dq1…`, `ddq1…` was read as 200 setpoints and filtered; a six-joint
+    /// file with a stray `qd7` the same. Both are refused naming the
+    /// column; a file with some of the rate columns but not all is too.
+    #[test]
+    fn a_renamed_or_stray_rate_column_is_refused_not_read_as_setpoints() {
+        let lim = (JointVector::repeat(6, -10.0), JointVector::repeat(6, 10.0));
+        let read = |text: &str| {
+            Reference::from_csv_text(text, "r.csv", &lim, &ReferenceConfig::default())
+                .map(|r| r.form())
+                .map_err(|e| e.to_string())
+        };
+        let q = "t,q1,q2,q3,q4,q5,q6";
+        let zeros = |n: usize| vec!["0"; n].join(",");
+        let renamed = format!(
+            "{q},{},{}\n0,{}\n1,{}\n",
+            (1..=6)
+                .map(|j| format!("dq{j}"))
+                .collect::<Vec<_>>()
+                .join(","),
+            (1..=6)
+                .map(|j| format!("ddq{j}"))
+                .collect::<Vec<_>>()
+                .join(","),
+            zeros(18),
+            zeros(18)
+        );
+        let e = read(&renamed).unwrap_err();
+        assert!(
+            e.starts_with("r.csv:1: column `dq1`: unknown column"),
+            "{e}"
+        );
+        let stray = format!("{q},qd7\n0,{}\n1,{}\n", zeros(7), zeros(7));
+        let e = read(&stray).unwrap_err();
+        assert!(e.contains("`qd7`"), "{e}");
+        let partial = format!("{q},qd1\n0,{}\n1,{}\n", zeros(7), zeros(7));
+        let e = read(&partial).unwrap_err();
+        assert!(e.contains("missing column"), "{e}");
+        let plain = format!("{q}\n0,{}\n1,{}\n", zeros(6), zeros(6));
+        assert_eq!(read(&plain), Ok(ReferenceForm::Setpoints));
     }
 
     #[test]

@@ -18,6 +18,31 @@ pub enum Interpolation {
     Linear,
 }
 
+/// What to do with a reference column that is none of `t`, `q1..qn`,
+/// `qd1..qdn`, `qdd1..qdn`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExtraColumns {
+    /// Refuse the file, naming the column: a renamed rate column (`dq1`)
+    /// would otherwise turn a trajectory into setpoints without a word. The
+    /// default.
+    #[default]
+    Error,
+    /// Read past it (a file with notes or other data beside the reference).
+    Ignore,
+}
+
+impl std::str::FromStr for ExtraColumns {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "error" => Ok(ExtraColumns::Error),
+            "ignore" => Ok(ExtraColumns::Ignore),
+            other => Err(format!("`{other}`: expected `error` or `ignore`")),
+        }
+    }
+}
+
 /// The reference file and the reference filter.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -38,6 +63,9 @@ pub struct ReferenceConfig {
     pub settle_margin: f64,
     /// Interpolation of trajectory files. Default `cubic`.
     pub interpolation: Interpolation,
+    /// A column the reader does not know: `error` (the default) or
+    /// `ignore`. `--ref-extra-columns` overrides it.
+    pub extra_columns: ExtraColumns,
 }
 
 impl Default for ReferenceConfig {
@@ -47,6 +75,7 @@ impl Default for ReferenceConfig {
             time_constant: 0.2,
             settle_margin: 2.0,
             interpolation: Interpolation::Cubic,
+            extra_columns: ExtraColumns::Error,
         }
     }
 }

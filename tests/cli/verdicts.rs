@@ -400,3 +400,47 @@ fn a_resume_runs_a_repeated_point_and_refuses_other_inputs() {
     assert!(stderr.contains("shard.txt"), "{stderr}");
     assert_eq!(std::fs::read_to_string(&results).unwrap(), text);
 }
+
+/// Issue 32.6 through the CLI: the quintic trajectory with its rate columns
+/// renamed is refused with one line naming the first unknown column (it was
+/// read as setpoints: q3 at t = 1 s was −0.64 rad instead of −1.57), and
+/// `--ref-extra-columns ignore` reads it, as setpoints, on request.
+#[test]
+fn a_reference_with_unknown_columns_is_refused_unless_asked() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo("data/quintic_qz_qn.csv")).unwrap();
+    let (header, rest) = text.split_once('\n').unwrap();
+    let renamed = header
+        .split(',')
+        .map(|c| match c.strip_prefix("qdd") {
+            Some(j) => format!("ddq{j}"),
+            None => match c.strip_prefix("qd") {
+                Some(j) => format!("dq{j}"),
+                None => c.to_string(),
+            },
+        })
+        .collect::<Vec<_>>()
+        .join(",");
+    std::fs::write(tmp.path().join("renamed.csv"), format!("{renamed}\n{rest}")).unwrap();
+    let sim = |extra: &[&str], out: &str| {
+        bin(tmp.path())
+            .args(["simulate", "--ref", "renamed.csv", "--duration", "0.1"])
+            .args(["--out", out])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = sim(&[], "refused");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("renamed.csv:1: column `dq1`: unknown column"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(!tmp.path().join("refused").exists());
+    ok(sim(&["--ref-extra-columns", "ignore"], "ignored"), "ignore");
+    let out = sim(&["--ref-extra-columns", "maybe"], "bad");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("maybe"));
+}

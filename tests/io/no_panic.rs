@@ -313,6 +313,7 @@ proptest! {
                 // them (on the shipped reference, whatever the file says).
                 let eval = SimulationPoints {
                     reference_file: Some(repo("data/steps.csv")),
+                    ref_extra_columns: None,
                     origin: "g.toml".into(),
                     scenarios: None,
                 };

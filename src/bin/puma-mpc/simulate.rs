@@ -23,6 +23,11 @@ pub struct SimulateArgs {
     /// reference.file, data/steps.csv].
     #[arg(long = "ref", value_name = "FILE")]
     reference: Option<PathBuf>,
+    /// A reference column that is none of t, q1..qn, qd1..qdn, qdd1..qdn:
+    /// `error` (refuse the file, naming it) or `ignore` [default: the
+    /// config's reference.extra_columns, error].
+    #[arg(long, value_name = "error|ignore")]
+    ref_extra_columns: Option<puma_mpc::reference::ExtraColumns>,
     /// Configuration TOML (e.g. experiments/paper.toml or a run's
     /// config.toml) [default: the documented defaults].
     #[arg(long, value_name = "FILE")]
@@ -88,6 +93,7 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
             outer: args.outer,
             robot: args.robot.robot,
             tip: args.robot.tip,
+            ref_extra_columns: args.ref_extra_columns,
         },
         out: args.out,
         force: args.force,

@@ -27,6 +27,11 @@ pub struct TuneArgs {
     /// reference.file].
     #[arg(long = "ref", value_name = "FILE")]
     reference: Option<PathBuf>,
+    /// A reference column that is none of t, q1..qn, qd1..qdn, qdd1..qdn:
+    /// `error` (refuse the file, naming it) or `ignore` [default: the
+    /// base's reference.extra_columns, error].
+    #[arg(long, value_name = "error|ignore")]
+    ref_extra_columns: Option<puma_mpc::reference::ExtraColumns>,
     /// Output directory [default: runs/tune-<UTC timestamp>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -134,6 +139,7 @@ pub fn run(args: TuneArgs) -> Result<(), CliError> {
     let shard = args.shard.unwrap_or(Shard::ALL);
     let eval = SimulationPoints {
         reference_file: args.reference,
+        ref_extra_columns: args.ref_extra_columns,
         origin: grid_path.display().to_string(),
         scenarios: grid
             .scenarios
