@@ -128,7 +128,37 @@ impl Assembly {
                 &config.reference,
             )?,
         };
-        let effective = EffectiveConfig::new(config, reference.end_time(), &origin)?;
+        let mut warnings = Vec::new();
+        let hash = reference.sha256();
+        if !hash.is_empty() {
+            if let Some(want) = &config.reference.sha256 {
+                if !want.eq_ignore_ascii_case(hash) {
+                    warnings.push(format!(
+                        "{}: the reference changed since {origin} was written \
+                         (reference.sha256 {want}, the file now {hash}); the run reads it as it is now",
+                        config.reference.file
+                    ));
+                }
+            }
+            config.reference.sha256 = Some(hash.to_string());
+        }
+        match config.run.duration {
+            // A duration given on the command line is meant; one pinned in
+            // a file (a run's config.toml) may be older than the reference.
+            Some(d) if overrides.duration.is_none() && reference.end_time() > d => {
+                warnings.push(format!(
+                    "{}: the reference runs to t = {} s, past run.duration = {d} s of {origin}; \
+                     the run stops at {d} s (--duration sets another)",
+                    config.reference.file,
+                    reference.end_time()
+                ))
+            }
+            _ => {}
+        }
+        let mut effective = EffectiveConfig::new(config, reference.end_time(), &origin)?;
+        for w in warnings {
+            effective.warn(w);
+        }
         Ok((effective, reference))
     }
 

@@ -152,6 +152,10 @@ impl Overrides {
     /// Writes the given overrides into `config`.
     pub fn apply(&self, config: &mut Config) {
         if let Some(f) = &self.reference_file {
+            if *f != config.reference.file {
+                // Another file: the recorded hash was of the old one.
+                config.reference.sha256 = None;
+            }
             config.reference.file = f.clone();
         }
         if let Some(d) = self.duration {
@@ -306,6 +310,7 @@ pub fn fit_to_arm(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct EffectiveConfig {
     config: Config,
+    warnings: Vec<String>,
 }
 
 impl EffectiveConfig {
@@ -330,12 +335,27 @@ impl EffectiveConfig {
             check_samples(origin, "run.duration", d, config.run.h)?;
             config.run.duration = Some(d);
         }
-        Ok(EffectiveConfig { config })
+        Ok(EffectiveConfig {
+            config,
+            warnings: Vec::new(),
+        })
     }
 
     /// The configuration.
     pub fn config(&self) -> &Config {
         &self.config
+    }
+
+    /// What the inputs of the run make doubtful but not wrong (a reference
+    /// that changed since the configuration was written, a reference that
+    /// runs past the pinned duration): one line each, for the CLI to print.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// Adds a warning ([`Self::warnings`]).
+    pub fn warn(&mut self, warning: String) {
+        self.warnings.push(warning);
     }
 
     /// The simulated time (s).
@@ -608,6 +628,26 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
         Ok(())
     };
     bound_pair("constraints.u_min", "constraints.u_max", &k.u_min, &k.u_max)?;
+    // u is the outer loop's correction to the reference's acceleration: a
+    // box without u = 0 forbids tracking the reference itself and forces a
+    // constant push (u_min = 0.1 drifted the arm 1.2 rad in 0.5 s).
+    for j in 0..k.u_min.len() {
+        let (lo, hi) = (k.u_min[j], k.u_max[j]);
+        if lo > 0.0 || hi < 0.0 {
+            let (field, v) = if lo > 0.0 {
+                ("u_min", lo)
+            } else {
+                ("u_max", hi)
+            };
+            return err(
+                &format!("constraints.{field}[{}]", j + 1),
+                format!(
+                    "({v}) leaves u = 0 outside the u box: u corrects the reference's \
+                     acceleration, and a box without 0 forces a constant push"
+                ),
+            );
+        }
+    }
     for (j, &v) in k.du_max.iter().enumerate() {
         if v.is_nan() || v <= 0.0 {
             return err(
@@ -928,6 +968,14 @@ mod tests {
             (
                 Box::new(|c| c.constraints.du_max = JointVector::from([0.0; 6])),
                 "constraints.du_max[1]",
+            ),
+            (
+                Box::new(|c| c.constraints.u_min[2] = 0.1),
+                "constraints.u_min[3]",
+            ),
+            (
+                Box::new(|c| c.constraints.u_max[5] = -0.1),
+                "constraints.u_max[6]",
             ),
             (
                 Box::new(|c| c.constraints.z_max[2] = f64::NEG_INFINITY),

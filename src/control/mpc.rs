@@ -9,11 +9,15 @@
 //! If the solver reports anything but [`QpStatus::Optimal`] (an infeasible
 //! hard problem, the iteration limit, a numerical failure) or returns a
 //! non-finite move, the step still returns a safe u and flags it in the
-//! [`StepRecord`] (`fallback = true`, the solver's status kept). The policy
-//! ([`FallbackPolicy`]) is by default the unconstrained optimal first move
-//! (precomputed gain) clipped to the Δu bounds and then to the u bounds
-//! (the Δu bound wins if both cannot hold); alternatively hold u(k−1). The
-//! output bounds and torque limits are not enforced by a fallback.
+//! [`StepRecord`] (`fallback = true`, the solver's status kept; a
+//! non-finite move from an "optimal" solve is recorded as
+//! [`QpStatus::Numerical`], so a non-optimal status is exactly a fallback).
+//! The policy ([`FallbackPolicy`]) is by default the unconstrained optimal
+//! first move (precomputed gain) clipped to the Δu bounds and then to the u
+//! bounds; when u(k−1) is outside the u bounds by more than one Δu step,
+//! the move is that whole step toward them, so u reaches its box.
+//! Alternatively hold u(k−1). The output bounds and torque limits are not
+//! enforced by a fallback.
 //!
 //! # Torque limits
 //! With [`MpcSettings::torque`] the QP also bounds the torque of the
@@ -626,6 +630,14 @@ impl MpcController {
             (0.0, 0.0)
         };
 
+        // A finite status with a non-finite move is a numerical failure:
+        // the record's status then says that the fallback ran.
+        let status = if !optimal && info.status == QpStatus::Optimal {
+            QpStatus::Numerical
+        } else {
+            info.status
+        };
+
         // 5. Store; predict the next state.
         if let Estimator::Kalman(kf) = &mut self.estimator {
             kf.predict(&x_hat, &du);
@@ -636,7 +648,7 @@ impl MpcController {
         self.u_prev = u;
         self.record = StepRecord {
             k: self.k,
-            status: info.status,
+            status,
             fallback: !optimal,
             iterations: info.iterations,
             n_active: if optimal { info.n_active } else { 0 },
@@ -663,14 +675,20 @@ impl MpcController {
                 let spec = &self.settings.constraints;
                 let du = self.unconstrained.first_move(x, preview);
                 JointVector::from_fn(n, |j| {
-                    let d = du[j].clamp(-spec.du_max[j], spec.du_max[j]);
+                    let step = spec.du_max[j];
+                    let d = du[j].clamp(-step, step);
                     // Keep u inside its bounds as far as the Δu bound allows.
-                    let lo = (spec.u_min[j] - self.u_prev[j]).max(-spec.du_max[j]);
-                    let hi = (spec.u_max[j] - self.u_prev[j]).min(spec.du_max[j]);
+                    let lo = (spec.u_min[j] - self.u_prev[j]).max(-step);
+                    let hi = (spec.u_max[j] - self.u_prev[j]).min(step);
                     if lo <= hi {
                         d.clamp(lo, hi)
+                    } else if self.u_prev[j] < spec.u_min[j] {
+                        // u(k−1) is below the box by more than one Δu
+                        // step: the whole step toward it, so that u
+                        // reaches the box instead of staying out for good.
+                        step
                     } else {
-                        d
+                        -step
                     }
                 })
             }

@@ -10,6 +10,18 @@ pub mod run_files;
 
 use std::borrow::Cow;
 
+use sha2::{Digest, Sha256};
+
+/// The SHA-256 of `bytes`, as lower-case hex: what a run records of the
+/// files it read (the URDF, the reference) so that its `config.toml` can
+/// tell when one has changed.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
 pub use atomic::{write_atomically, OutputError};
 pub use csv_table::{
     format_f64, parse_finite, read_numeric_table, read_numeric_table_from, CsvTableWriter,

@@ -87,6 +87,7 @@ enum Source {
 #[derive(Clone, Debug)]
 pub struct Reference {
     source: Source,
+    sha256: String,
 }
 
 /// Fewest data rows a reference file may have: a start pose and one more.
@@ -124,21 +125,21 @@ impl Reference {
         config: &ReferenceConfig,
     ) -> Result<Self, ReferenceError> {
         let table = read_table(bytes, file, limits, config.extra_columns)?;
-        Ok(match table.form {
-            ReferenceForm::Setpoints => Reference {
-                source: Source::Setpoints(SetpointFilter::new(
-                    table.times,
-                    table.points.iter().map(|p| p.q).collect(),
-                    config.time_constant,
-                )),
-            },
-            ReferenceForm::Trajectory => Reference {
-                source: Source::Trajectory(TrajectoryTable::new(
-                    table.times,
-                    table.points,
-                    config.interpolation,
-                )),
-            },
+        let source = match table.form {
+            ReferenceForm::Setpoints => Source::Setpoints(SetpointFilter::new(
+                table.times,
+                table.points.iter().map(|p| p.q).collect(),
+                config.time_constant,
+            )),
+            ReferenceForm::Trajectory => Source::Trajectory(TrajectoryTable::new(
+                table.times,
+                table.points,
+                config.interpolation,
+            )),
+        };
+        Ok(Reference {
+            source,
+            sha256: crate::io::sha256_hex(bytes),
         })
     }
 
@@ -146,7 +147,14 @@ impl Reference {
     pub fn from_setpoints(times: Vec<f64>, targets: Vec<JointVector>, time_constant: f64) -> Self {
         Reference {
             source: Source::Setpoints(SetpointFilter::new(times, targets, time_constant)),
+            sha256: String::new(),
         }
+    }
+
+    /// The SHA-256 of the file's bytes, hex (empty for a reference built in
+    /// code).
+    pub fn sha256(&self) -> &str {
+        &self.sha256
     }
 
     /// The file form.
@@ -176,6 +184,7 @@ impl Reference {
         match &self.source {
             Source::Setpoints(f) => Ok(Reference {
                 source: Source::Setpoints(f.starting_at(q0)),
+                sha256: self.sha256.clone(),
             }),
             Source::Trajectory(_) => {
                 let d = self.start() - q0;

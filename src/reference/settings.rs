@@ -66,6 +66,11 @@ pub struct ReferenceConfig {
     /// A column the reader does not know: `error` (the default) or
     /// `ignore`. `--ref-extra-columns` overrides it.
     pub extra_columns: ExtraColumns,
+    /// SHA-256 of the file, hex. A run writes it; when given and the file
+    /// now has another, the run warns (the configuration was written for
+    /// other reference data) and records the new one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sha256: Option<String>,
 }
 
 impl Default for ReferenceConfig {
@@ -76,6 +81,7 @@ impl Default for ReferenceConfig {
             settle_margin: 2.0,
             interpolation: Interpolation::Cubic,
             extra_columns: ExtraColumns::Error,
+            sha256: None,
         }
     }
 }

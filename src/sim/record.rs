@@ -303,7 +303,9 @@ pub struct Summary {
     pub qp_time_us: TimeStats,
     /// Samples whose controller step took longer than h.
     pub deadline_misses: usize,
-    /// Samples whose QP did not end optimal.
+    /// Samples whose QP did not end optimal: the samples on which the
+    /// controller's fallback move ran instead of the QP's
+    /// ([`crate::control::mpc::FallbackPolicy`]).
     pub non_optimal_steps: usize,
 }
 

@@ -444,3 +444,95 @@ fn a_reference_with_unknown_columns_is_refused_unless_asked() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("maybe"));
 }
+
+/// Issue 32.7: a run's config.toml pins the duration it resolved and now the
+/// reference's SHA-256. Replayed after the reference grew a later row, the
+/// run warns twice (the file changed; it runs past the pinned duration)
+/// rather than stop silently at the old end. A u box without 0 is refused.
+#[test]
+fn a_replay_warns_when_the_reference_changed_or_outruns_the_duration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let steps = std::fs::read_to_string(repo("data/steps.csv")).unwrap();
+    std::fs::write(tmp.path().join("ref.csv"), &steps).unwrap();
+    let first = bin(tmp.path())
+        .args(["simulate", "--ref", "ref.csv", "--out", "first"])
+        .output()
+        .unwrap();
+    let first = ok(first, "the first run");
+    assert!(
+        !String::from_utf8_lossy(&first.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let pinned = std::fs::read_to_string(tmp.path().join("first/config.toml")).unwrap();
+    assert!(pinned.contains("sha256"), "{pinned}");
+    // The same file again: no warning.
+    let again = bin(tmp.path())
+        .args([
+            "simulate",
+            "--config",
+            "first/config.toml",
+            "--out",
+            "again",
+        ])
+        .output()
+        .unwrap();
+    assert!(!String::from_utf8_lossy(&ok(again, "replay").stderr).contains("warning"));
+    // One more row, later than the pinned duration.
+    let last = steps.trim_end().lines().last().unwrap().to_string();
+    let (_, pose) = last.split_once(',').unwrap();
+    std::fs::write(
+        tmp.path().join("ref.csv"),
+        format!("{}\n60,{pose}\n", steps.trim_end()),
+    )
+    .unwrap();
+    let out = bin(tmp.path())
+        .args([
+            "simulate",
+            "--config",
+            "first/config.toml",
+            "--out",
+            "grown",
+        ])
+        .output()
+        .unwrap();
+    let out = ok(out, "the replay");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let warnings: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("warning:"))
+        .collect();
+    assert_eq!(warnings.len(), 2, "{stderr}");
+    assert!(
+        warnings.iter().any(|w| w.contains("changed since")),
+        "{stderr}"
+    );
+    assert!(warnings.iter().any(|w| w.contains("t = 60 s")), "{stderr}");
+    // An explicit --duration is meant: no warning about it.
+    let out = bin(tmp.path())
+        .args([
+            "simulate",
+            "--config",
+            "first/config.toml",
+            "--out",
+            "short",
+        ])
+        .args(["--duration", "1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&ok(out, "short").stderr).to_string();
+    assert!(!stderr.contains("t = 60 s"), "{stderr}");
+
+    std::fs::write(
+        tmp.path().join("push.toml"),
+        "[constraints]\nu_min = [0.1, -50.0, -50.0, -50.0, -50.0, -50.0]\n",
+    )
+    .unwrap();
+    let out = bin(tmp.path())
+        .args(["simulate", "--config", "push.toml", "--out", "push"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("constraints.u_min[1]"), "{stderr}");
+}

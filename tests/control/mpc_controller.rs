@@ -192,6 +192,52 @@ fn an_infeasible_hard_problem_is_reported_and_answered_by_the_fallback_policy() 
     }
 }
 
+/// Issue 31.6: with u ∈ [1, 2] and |Δu| ≤ 0.1, u(−1) = 0 is outside the box
+/// by more than one step, and a hard z bound no move can meet keeps every
+/// step on the fallback. The fallback used to drop the u bounds then (u
+/// stayed between −0.36 and 0.45 for 301 steps); it now steps toward the
+/// box by Δu_max, reaching it after 10 steps (1.0 / 0.1), and stays in it.
+#[test]
+fn the_fallback_steps_u_into_its_box_when_it_starts_outside() {
+    let spec = ConstraintSpec {
+        u_min: JointVector::repeat(6, 1.0),
+        u_max: JointVector::repeat(6, 2.0),
+        du_max: JointVector::repeat(6, 0.1),
+        z_max: JointVector::repeat(6, 0.45),
+        ..ConstraintSpec::reference(OutputConstraints::Hard)
+    };
+    let s = MpcSettings {
+        constraints: spec,
+        solver: SolverKind::Clarabel,
+        fallback: FallbackPolicy::ClippedUnconstrained,
+        ..MpcSettings::default()
+    };
+    let mut c = MpcController::new(&s).unwrap();
+    let y = JointVector::repeat(6, 0.5);
+    let mut u_prev = JointVector::zeros(6);
+    for k in 0..301 {
+        let u = c.step(&y, ReferencePreview::Zero).unwrap();
+        let rec = *c.last_record();
+        assert!(rec.fallback && rec.status != QpStatus::Optimal, "k = {k}");
+        for j in 0..6 {
+            // Never more than one Δu step (rounding of the sum aside).
+            assert!((u[j] - u_prev[j]).abs() <= 0.1 + 1e-12, "k = {k}");
+            if k >= 10 {
+                assert!(
+                    (1.0 - 1e-9..=2.0 + 1e-9).contains(&u[j]),
+                    "k = {k}: u{} = {}",
+                    j + 1,
+                    u[j]
+                );
+            } else {
+                // Outside the box, the whole step toward it.
+                assert!((u[j] - 0.1 * (k + 1) as f64).abs() < 1e-9, "k = {k}");
+            }
+        }
+        u_prev = u;
+    }
+}
+
 #[test]
 fn held_and_previewed_targets_agree_and_are_tracked() {
     // z = e → T: a held target r and a constant horizon-long preview of r are

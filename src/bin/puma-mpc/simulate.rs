@@ -141,6 +141,9 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
     bar.finish_and_clear();
     match outcome {
         Ok(outcome) => {
+            for w in outcome.config.warnings() {
+                eprintln!("warning: {w}");
+            }
             print!("{}", summary_table(&outcome));
             if args.animate {
                 animate(&outcome.dir)?;

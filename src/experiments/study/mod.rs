@@ -322,8 +322,38 @@ pub fn run_study(request: &StudyRequest) -> Result<StudyOutcome, StudyError> {
         StudyKind::Robustness => robustness::study(&base, Path::new(robustness::LAB_SCENARIOS))?,
     };
     write_result(dir.path(), request, &origin, &result)?;
+    // `--force` replaces what the study writes, not the rest of the
+    // directory: files it does not rebuild (the committed
+    // `robustness/scenarios-*.csv`, which `simulate --scenarios` makes) are
+    // carried into the new directory before it replaces the old one.
+    keep_what_is_not_rebuilt(&target, dir.path())?;
     let dir = dir.commit()?;
     Ok(StudyOutcome { dir, result })
+}
+
+/// Copies every file and directory of `old` that `new` does not have into
+/// `new` (nothing when `old` does not exist).
+fn keep_what_is_not_rebuilt(old: &Path, new: &Path) -> Result<(), StudyError> {
+    let entries = match std::fs::read_dir(old) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(output_err(old)(e)),
+    };
+    for entry in entries {
+        let entry = entry.map_err(output_err(old))?;
+        let (from, to) = (entry.path(), new.join(entry.file_name()));
+        if std::fs::symlink_metadata(&to).is_ok() {
+            continue;
+        }
+        let kind = entry.file_type().map_err(output_err(&from))?;
+        if kind.is_dir() {
+            std::fs::create_dir(&to).map_err(output_err(&to))?;
+            keep_what_is_not_rebuilt(&from, &to)?;
+        } else if kind.is_file() {
+            std::fs::copy(&from, &to).map_err(output_err(&to))?;
+        }
+    }
+    Ok(())
 }
 
 fn output_err(path: &Path) -> impl FnOnce(std::io::Error) -> StudyError + '_ {
@@ -439,6 +469,26 @@ mod tests {
         assert!(msg.contains("200000002 samples in all"), "{msg}");
         assert!(!msg.contains('\n'));
         assert!(started.elapsed().as_secs_f64() < 5.0);
+    }
+
+    #[test]
+    fn forcing_a_study_keeps_what_it_does_not_rebuild() {
+        // Issue 32.7: `study all --force` deleted the committed
+        // robustness/scenarios-*.csv, which only simulate --scenarios writes.
+        let tmp = tempfile::tempdir().unwrap();
+        let (old, new) = (tmp.path().join("old"), tmp.path().join("new"));
+        std::fs::create_dir_all(old.join("runs/a")).unwrap();
+        std::fs::create_dir_all(&new).unwrap();
+        std::fs::write(old.join("scenarios-paper.csv"), "kept").unwrap();
+        std::fs::write(old.join("runs/a/x.csv"), "kept too").unwrap();
+        std::fs::write(old.join("table.md"), "old table").unwrap();
+        std::fs::write(new.join("table.md"), "new table").unwrap();
+        keep_what_is_not_rebuilt(&old, &new).unwrap();
+        let read = |p: &str| std::fs::read_to_string(new.join(p)).unwrap();
+        assert_eq!(read("scenarios-paper.csv"), "kept");
+        assert_eq!(read("runs/a/x.csv"), "kept too");
+        assert_eq!(read("table.md"), "new table", "what the study writes wins");
+        keep_what_is_not_rebuilt(&tmp.path().join("absent"), &new).unwrap();
     }
 
     #[test]
