@@ -140,8 +140,11 @@ fn paper_run_on_steps_writes_every_file_and_tracks_closely() {
         [
             "config",
             "constraint_violation_max",
+            "constraint_violation_samples",
             "deadline_misses",
+            "end",
             "iae",
+            "judged_limits",
             "max_abs_error",
             "max_abs_tau",
             "max_abs_u",
