@@ -931,6 +931,20 @@ mod tests {
         crate::qp::check_qp_data(data).unwrap();
     }
 
+    /// The measured fit of the output rows' quadratic tail (issue 31.7)
+    /// keeps the closed-form search on the controller's own model, at the
+    /// paper's rate and horizon and at 1 ms with a 1.5 s look-ahead.
+    #[test]
+    fn the_double_integrators_output_rows_keep_their_search_at_both_rates() {
+        for (h, p) in [(0.01, 150), (0.001, 1500)] {
+            let aug = AugmentedModel::from_discrete(&tracking_error_model(h, 6).unwrap());
+            let pred = CondensedPrediction::new(&aug, p, 6, &[50.0; 6], &[60.0; 6]).unwrap();
+            let spec = ConstraintSpec::reference(OutputConstraints::Hard);
+            let c = MpcConstraints::new(&pred, &spec).unwrap();
+            assert_eq!(c.searches.output_searches(), 6, "h = {h}, p = {p}");
+        }
+    }
+
     #[test]
     fn rows_are_the_constraints_they_stand_for_with_all_bounds() {
         check_rows_against_direct_evaluation(

@@ -38,6 +38,17 @@ use crate::robot::MAX_JOINTS;
 /// above it.
 const QUADRATIC_TAIL_TOL: f64 = 1e-9;
 
+/// Largest accepted deviation of the tail's rows from their fitted
+/// quadratic, relative to the rows' size (`max_t ‖row_t − Q_t‖₁` against
+/// `max_t ‖row_t‖₁`). The third-difference check bounds the rows' cubic
+/// part only locally; over a tail of 1500 steps a cubic term too small for
+/// it (5e-9 against a curvature of 1e-4) moves the maximum by 14 rows. The
+/// fit is measured instead, as the active-set solver's tail scan measures
+/// its own: with it at most 1e-10, the row the search picks is within
+/// 2e-10·‖row‖₁·‖(θ, x)‖∞ of the most violated one, far inside the QP's
+/// tolerance; a worse fit gets no search, and the solver scans.
+const QUADRATIC_TAIL_MAX_DEVIATION: f64 = 1e-10;
+
 /// The most columns of θ or x a searched joint's rows may touch (the gather
 /// buffer lives on the stack); a joint touching more gets no search. The
 /// MPC's output rows touch m columns of θ and 3 of x.
@@ -197,6 +208,21 @@ impl PredictedErrorSearch {
                 newton[width + k] = d1;
                 newton[2 * width + k] = d2;
             }
+            let (mut worst, mut size) = (0.0_f64, 0.0_f64);
+            for t in n.a..=n.c {
+                let (lin, quad) = ((t - n.a) as f64, (t - n.a) as f64 * (t as f64 - n.b as f64));
+                let (mut off, mut norm) = (0.0, 0.0);
+                for (k, &v) in row(t).iter().enumerate() {
+                    let fitted = newton[k] + newton[width + k] * lin + newton[2 * width + k] * quad;
+                    off += (v - fitted).abs();
+                    norm += v.abs();
+                }
+                worst = worst.max(off);
+                size = size.max(norm);
+            }
+            if worst.is_nan() || worst > QUADRATIC_TAIL_MAX_DEVIATION * size {
+                return None;
+            }
         }
         Some(Self {
             direct: if nodes.is_some() { tail_start } else { len },
@@ -293,6 +319,11 @@ impl JointSearches {
         }
     }
 
+    /// The joints whose output rows have a search (the others are scanned).
+    pub fn output_searches(&self) -> usize {
+        self.output.iter().filter(|s| s.is_some()).count()
+    }
+
     /// `pick` of the extremes of joint `joint`'s running sum of moves and of
     /// its moves (see [`input_extremes`]), found once per call.
     pub fn input_extremes<R>(
@@ -346,5 +377,37 @@ impl CallExtremes {
             inputs: [None; MAX_JOINTS],
             output: [None; MAX_JOINTS],
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 31.7: f(t) = −1e-4 (t − 700)² + 5e-9 (t − 700)³ over 1500
+    /// positions passes the third-difference check (its third difference
+    /// 3e-8 is under 1e-9 of the rows' size, 64), and the quadratic through
+    /// three nodes puts the maximum at t = 714, where it is at 700, 0.0196
+    /// below. The measured fit rejects it, so the solver scans those rows.
+    #[test]
+    fn a_tail_that_only_looks_quadratic_gets_no_search() {
+        let f = |t: usize| {
+            let s = t as f64 - 700.0;
+            -1e-4 * s * s + 5e-9 * s * s * s
+        };
+        let passes_the_old_check = is_quadratic_tail(1500, 5, 1, QUADRATIC_TAIL_TOL, |t, _| f(t));
+        assert!(passes_the_old_check);
+        let search = PredictedErrorSearch::new(1500, 6, 1, |t, _| f(t), 0, |_, _| 0.0);
+        assert!(
+            search.is_none(),
+            "the cubic tail must fall back to scanning"
+        );
+        // An exact quadratic of the same size keeps its search, and finds the
+        // maximum where a scan does.
+        let g = |t: usize| -1e-4 * (t as f64 - 700.0).powi(2);
+        let search = PredictedErrorSearch::new(1500, 6, 1, |t, _| g(t), 0, |_, _| 0.0)
+            .expect("an exact quadratic tail is searched");
+        let ext = search.extremes(&[1.0], &[]).unwrap();
+        assert_eq!(ext.max.0, 700);
     }
 }
