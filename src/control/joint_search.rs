@@ -320,6 +320,7 @@ impl JointSearches {
     }
 
     /// The joints whose output rows have a search (the others are scanned).
+    #[cfg(test)]
     pub fn output_searches(&self) -> usize {
         self.output.iter().filter(|s| s.is_some()).count()
     }
