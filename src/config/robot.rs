@@ -1,9 +1,14 @@
 //! The `[robot]` table made into an [`Arm`]: the built-in PUMA 560, or a
 //! URDF loaded, reduced to its chain and given the table's motor and
-//! friction parameters. A URDF is read once per process and per table (a
-//! `tune` grid builds hundreds of runs from one), and its SHA-256 is what a
-//! run records so that its `config.toml` reproduces the same arm.
+//! friction parameters. A URDF's bytes are read on every load and its
+//! SHA-256 taken (microseconds for an arm's file); what is cached, process
+//! wide, is the parsing and reduction, keyed on the file's canonical path,
+//! that hash and the table (a `tune` grid builds hundreds of runs from one
+//! arm). So a file edited in a running process (a notebook) is loaded anew,
+//! a relative path means the file it names in the current directory, and the
+//! SHA-256 a run records (`robot.urdf_sha256`) is always the file's own.
 
+use std::path::PathBuf;
 use std::sync::Mutex;
 
 use sha2::{Digest, Sha256};
@@ -11,8 +16,31 @@ use sha2::{Digest, Sha256};
 use super::{invalid, Config, ConfigError, JointValues, RobotConfig};
 use crate::robot::{urdf_from_str, Arm, UrdfOptions};
 
-/// Loaded arms, keyed by their table (without the hash): few per process.
-static LOADED: Mutex<Vec<(RobotConfig, Arm, String)>> = Mutex::new(Vec::new());
+/// A URDF arm as loaded: the arm, the file's SHA-256 and the joints off the
+/// chain with the values they are locked at (what `dynamics` and
+/// `simulate` print).
+#[derive(Clone, Debug)]
+pub struct LoadedArm {
+    /// The arm.
+    pub arm: Arm,
+    /// The URDF's SHA-256, lower-case hex (empty for the built-in arm).
+    pub sha256: String,
+    /// Movable joints off the chain and their values (a mimic joint's from
+    /// its master's: multiplier·q + offset).
+    pub locked: Vec<(String, f64)>,
+}
+
+/// What a loaded arm is cached under: the file (canonical path and
+/// contents) and the table that shaped it (without its hash).
+#[derive(Clone, Debug, PartialEq)]
+struct CacheKey {
+    file: PathBuf,
+    sha256: String,
+    table: RobotConfig,
+}
+
+/// Loaded arms: few per process.
+static LOADED: Mutex<Vec<(CacheKey, LoadedArm)>> = Mutex::new(Vec::new());
 const CACHE_LEN: usize = 16;
 
 /// The SHA-256 of `bytes`, as lower-case hex.
@@ -31,6 +59,13 @@ pub fn robot(c: &Config, origin: &str) -> Result<Arm, ConfigError> {
 
 /// The arm and the URDF's SHA-256 (empty for the built-in arm).
 pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Arm, String), ConfigError> {
+    load_arm(rc, origin).map(|l| (l.arm, l.sha256))
+}
+
+/// The arm, the URDF's SHA-256 and its locked joints (none for the built-in
+/// arm). The file is read and hashed on every call; its parsing is cached
+/// under its canonical path, its hash and the table.
+pub fn load_arm(rc: &RobotConfig, origin: &str) -> Result<LoadedArm, ConfigError> {
     let Some(path) = &rc.urdf else {
         let stray = [
             ("robot.tip", rc.tip.is_some()),
@@ -50,29 +85,17 @@ pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Arm, String), ConfigError
                     .into(),
             ));
         }
-        return Ok((Arm::puma560(), String::new()));
+        return Ok(LoadedArm {
+            arm: Arm::puma560(),
+            sha256: String::new(),
+            locked: Vec::new(),
+        });
     };
-    let key = RobotConfig {
-        urdf_sha256: None,
-        ..rc.clone()
-    };
-    let cached = LOADED
-        .lock()
-        .ok()
-        .and_then(|l| l.iter().find(|(k, _, _)| *k == key).cloned());
-    let (robot, hash) = match cached {
-        Some((_, r, h)) => (r, h),
-        None => {
-            let (r, h) = load_file(path, rc, origin)?;
-            if let Ok(mut l) = LOADED.lock() {
-                if l.len() >= CACHE_LEN {
-                    l.remove(0);
-                }
-                l.push((key, r.clone(), h.clone()));
-            }
-            (r, h)
-        }
-    };
+    let bytes = std::fs::read(path).map_err(|e| ConfigError::Io {
+        file: path.to_string(),
+        reason: format!("cannot read the URDF (robot.urdf in {origin}): {e}"),
+    })?;
+    let hash = sha256_hex(&bytes);
     if let Some(want) = &rc.urdf_sha256 {
         if !want.eq_ignore_ascii_case(&hash) {
             return Err(invalid(
@@ -85,15 +108,49 @@ pub fn load(rc: &RobotConfig, origin: &str) -> Result<(Arm, String), ConfigError
             ));
         }
     }
-    Ok((robot, hash))
+    let key = CacheKey {
+        // The file, wherever the path was given from (a relative path after
+        // a change of directory names another file, and has another key).
+        file: std::fs::canonicalize(path).unwrap_or_else(|_| PathBuf::from(path)),
+        sha256: hash.clone(),
+        table: RobotConfig {
+            urdf_sha256: None,
+            ..rc.clone()
+        },
+    };
+    let cached = LOADED
+        .lock()
+        .ok()
+        .and_then(|l| l.iter().find(|(k, _)| *k == key).map(|(_, a)| a.clone()));
+    if let Some(loaded) = cached {
+        return Ok(loaded);
+    }
+    let (arm, locked) = load_file(path, bytes, rc, origin)?;
+    let loaded = LoadedArm {
+        arm,
+        sha256: hash,
+        locked,
+    };
+    if let Ok(mut l) = LOADED.lock() {
+        if l.len() >= CACHE_LEN {
+            l.remove(0);
+        }
+        l.push((key, loaded.clone()));
+    }
+    Ok(loaded)
 }
 
-fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Arm, String), ConfigError> {
-    let bytes = std::fs::read(path).map_err(|e| ConfigError::Io {
-        file: path.to_string(),
-        reason: format!("cannot read the URDF (robot.urdf in {origin}): {e}"),
-    })?;
-    let hash = sha256_hex(&bytes);
+/// An arm and its locked joints.
+type Reduced = (Arm, Vec<(String, f64)>);
+
+/// Parses and reduces the URDF `bytes` read from `path`: the arm with the
+/// table's motor parameters, and the locked joints.
+fn load_file(
+    path: &str,
+    bytes: Vec<u8>,
+    rc: &RobotConfig,
+    origin: &str,
+) -> Result<Reduced, ConfigError> {
     let text = String::from_utf8(bytes).map_err(|_| ConfigError::Io {
         file: path.to_string(),
         reason: "the URDF is not UTF-8 text".into(),
@@ -162,7 +219,22 @@ fn load_file(path: &str, rc: &RobotConfig, origin: &str) -> Result<(Arm, String)
     chain
         .validate()
         .map_err(|e| invalid(origin, "robot", e.reason))?;
-    Ok((Arm::from(chain), hash))
+    Ok((Arm::from(chain), loaded.locked))
+}
+
+/// The joints locked off the chain as one line, `name = value, …`
+/// (`None` when there are none): what `dynamics` and `simulate` print.
+pub fn locked_line(locked: &[(String, f64)]) -> Option<String> {
+    if locked.is_empty() {
+        return None;
+    }
+    let mut sorted: Vec<&(String, f64)> = locked.iter().collect();
+    sorted.sort_by(|a, b| a.0.cmp(&b.0));
+    let list: Vec<String> = sorted
+        .iter()
+        .map(|(name, v)| format!("{} = {v}", crate::io::printable(name)))
+        .collect();
+    Some(format!("locked off the chain: {}", list.join(", ")))
 }
 
 /// Writes the URDF's SHA-256 into the configuration (what a run records).

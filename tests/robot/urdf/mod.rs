@@ -4,9 +4,11 @@
 //!   the toolbox reference rows;
 //! - `errors`: one-line errors for every URDF the suite cannot use;
 //! - `cli`: `dynamics --robot`, `simulate` on the UR5, errors through the
-//!   binary.
+//!   binary;
+//! - `reload`: a URDF edited in a running process is loaded anew.
 
 mod cli;
 mod errors;
 mod puma560;
 mod reference;
+mod reload;
