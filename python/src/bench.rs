@@ -87,11 +87,12 @@ pub fn _rust_qp_replay(
     passes: usize,
 ) -> PyResult<(Vec<f64>, Vec<String>)> {
     let p = floats(P, "P", Finite::All)?;
-    let (n, _) = matrix(&p, "P", None)?;
+    // Square (a (2, 3) P read as 2×2 of its 6 values was a panic).
+    let (n, hessian) = crate::qp::hessian(&p)?;
     let a = floats(A, "A", Finite::All)?;
     let (rows, _) = matrix(&a, "A", Some(n))?;
     let data = puma_mpc::qp::QpData {
-        hessian: faer_matrix(n, n, p.as_slice()),
+        hessian,
         constraints: faer_matrix(rows, n, a.as_slice()),
         row_groups: crate::qp::row_groups(groups)?,
     };

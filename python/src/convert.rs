@@ -5,8 +5,11 @@
 //! "library types" section below change.
 //!
 //! Inputs: any array-like of real numbers (NumPy arrays of any real dtype,
-//! lists, scalars) is read as float64; a float64 C-contiguous array is
-//! read in place, without a copy. Shapes are checked where they are
+//! lists, scalars) is read as float64; an aligned, C-contiguous float64
+//! array of the machine's byte order is read in place, without a copy, and
+//! anything else (unaligned, byte-swapped, strided, other dtypes) is copied
+//! first: never read through a misaligned pointer, never replaced by an
+//! empty slice. Shapes are checked where they are
 //! interpreted ([`joint_rows`], [`matrix`]) and every value is checked
 //! finite ([`Finite`]), each error a one-line `ValueError` naming the
 //! argument.
@@ -42,12 +45,26 @@ pub enum Finite {
     OrMinusInf,
 }
 
-/// A float64 array read from an array-like: in place when it already is a
-/// C-contiguous float64 array, else a converted copy.
+/// A float64 array read from an array-like: in place when it already is an
+/// aligned C-contiguous float64 array of the machine's byte order, else a
+/// converted copy.
 pub enum FloatArray<'py> {
-    /// The caller's array, borrowed read-only.
-    Borrowed(PyReadonlyArrayDyn<'py, f64>),
-    /// A copy (other dtype, list, non-contiguous array).
+    /// The caller's array, borrowed read-only (aligned and C-contiguous,
+    /// checked when it was read).
+    Borrowed {
+        /// The borrow, which keeps the array alive and registered.
+        _guard: PyReadonlyArrayDyn<'py, f64>,
+        /// Its values, taken when it was read (the shape and flags of a
+        /// NumPy array can be changed from Python afterwards; its buffer
+        /// stays while the borrow holds a reference).
+        data: *const f64,
+        /// Their count.
+        len: usize,
+        /// The shape when it was read.
+        shape: Vec<usize>,
+    },
+    /// A copy (other dtype or byte order, list, non-contiguous or
+    /// unaligned array).
     Owned {
         /// The values, C order.
         data: Vec<f64>,
@@ -57,11 +74,15 @@ pub enum FloatArray<'py> {
 }
 
 impl FloatArray<'_> {
-    /// The values, C order.
+    /// The values, C order: as many as the shape has.
     pub fn as_slice(&self) -> &[f64] {
         match self {
-            // Only C-contiguous arrays are kept borrowed.
-            FloatArray::Borrowed(a) => a.as_slice().unwrap_or(&[]),
+            // SAFETY: `data` and `len` came from `as_slice` on the array
+            // (aligned, contiguous, `len` values), whose buffer the borrow
+            // keeps alive; no Rust code writes to it while it is borrowed.
+            FloatArray::Borrowed { data, len, .. } => unsafe {
+                std::slice::from_raw_parts(*data, *len)
+            },
             FloatArray::Owned { data, .. } => data,
         }
     }
@@ -69,8 +90,9 @@ impl FloatArray<'_> {
     /// The shape.
     pub fn shape(&self) -> Cow<'_, [usize]> {
         match self {
-            FloatArray::Borrowed(a) => Cow::Borrowed(a.shape()),
-            FloatArray::Owned { shape, .. } => Cow::Borrowed(shape),
+            FloatArray::Borrowed { shape, .. } | FloatArray::Owned { shape, .. } => {
+                Cow::Borrowed(shape)
+            }
         }
     }
 }
@@ -108,17 +130,36 @@ pub fn floats<'py>(
     name: &str,
     finite: Finite,
 ) -> PyResult<FloatArray<'py>> {
-    let array = if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
+    // A native float64 array is read as it is when aligned (borrowed when
+    // also C-contiguous, else copied element by element); an unaligned one
+    // (`np.frombuffer(b, 'f8', offset=1)`) cannot be read through a Rust
+    // reference at all and is copied by NumPy below, as is every other
+    // dtype, byte order and array-like.
+    let typed = obj
+        .cast::<PyArrayDyn<f64>>()
+        .ok()
+        .filter(|a| a.is_aligned());
+    let array = if let Some(a) = typed {
         let ro = a
             .try_readonly()
             .map_err(|e| value_error(format!("{name}: {e}")))?;
-        if ro.is_c_contiguous() {
-            FloatArray::Borrowed(ro)
-        } else {
-            FloatArray::Owned {
+        let shape = ro.shape().to_vec();
+        // SAFETY: the slice is used only to take its pointer and length.
+        let whole = unsafe { a.as_slice() }
+            .ok()
+            .filter(|s| s.len() == shape.iter().product::<usize>())
+            .map(|s| (s.as_ptr(), s.len()));
+        match whole {
+            Some((data, len)) if ro.is_c_contiguous() => FloatArray::Borrowed {
+                _guard: ro,
+                data,
+                len,
+                shape,
+            },
+            _ => FloatArray::Owned {
                 data: ro.as_array().iter().copied().collect(),
-                shape: ro.shape().to_vec(),
-            }
+                shape,
+            },
         }
     } else {
         let py = obj.py();
@@ -157,7 +198,9 @@ pub fn floats<'py>(
         let a = converted
             .cast::<PyArrayDyn<f64>>()
             .map_err(|_| value_error(format!("{name}: not an array of numbers")))?;
-        let ro = a.readonly();
+        let ro = a
+            .try_readonly()
+            .map_err(|e| value_error(format!("{name}: {e}")))?;
         FloatArray::Owned {
             data: ro.as_array().iter().copied().collect(),
             shape: ro.shape().to_vec(),

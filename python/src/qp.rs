@@ -28,8 +28,8 @@ fn qp_error(e: QpError) -> PyErr {
     value_error(e.to_string())
 }
 
-/// P as an n×n matrix (argument `name`).
-fn hessian(p: &FloatArray<'_>) -> PyResult<(usize, faer::Mat<f64>)> {
+/// P as an n×n matrix (argument `P`), square and of at least one variable.
+pub fn hessian(p: &FloatArray<'_>) -> PyResult<(usize, faer::Mat<f64>)> {
     let (r, c) = matrix(p, "P", None)?;
     if r != c || r == 0 {
         return Err(value_error(format!(
