@@ -376,7 +376,7 @@ impl Assembly {
             JointVector::zeros(self.arm.dof()),
         );
         let end = self.run_into(config, reference, &mut acc, &mut |_, _| {})?;
-        Ok((acc.summary(), end.diverged_at))
+        Ok((acc.summary().with_plant_events(end.plant), end.diverged_at))
     }
 }
 

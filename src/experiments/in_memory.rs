@@ -97,7 +97,7 @@ pub fn run_in_memory(
     Ok(RunInMemory {
         config: config.clone(),
         saturated_samples: kept.summary.saturated_samples(),
-        summary: kept.summary.summary(),
+        summary: kept.summary.summary().with_plant_events(end.plant),
         record: kept.record,
     })
 }

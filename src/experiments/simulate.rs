@@ -165,7 +165,7 @@ pub fn stream_run_into<W: std::io::Write>(
         figures: figures.finish(end.diverged_at),
         samples: end.samples,
         saturated_samples: summary.saturated_samples(),
-        summary: summary.summary(),
+        summary: summary.summary().with_plant_events(end.plant),
         settled_max_abs_error: settled,
     };
     Ok((run, csv))
@@ -498,6 +498,21 @@ pub fn summary_table(outcome: &SimulateOutcome) -> String {
         ));
     }
     out.push_str(&format!("; {} deadline misses\n", s.deadline_misses));
+    // A URDF arm's joints held off the chain (the load is cached).
+    if let Some(line) = crate::config::robot::load_arm(&c.robot, "config.toml")
+        .ok()
+        .and_then(|l| crate::config::robot::locked_line(&l.locked))
+    {
+        out.push_str(&line);
+        out.push('\n');
+    }
+    if s.stick_slip_fallbacks > 0 || s.lugre_split_capped > 0 {
+        out.push_str(&format!(
+            "plant: {} stick-slip sub-steps finished with the friction frozen (too many \
+             reversals), {} LuGre sub-steps split at the cap (summary.json)\n",
+            s.stick_slip_fallbacks, s.lugre_split_capped
+        ));
+    }
     let saturated = outcome.saturated_samples;
     if saturated > 0 {
         out.push_str(&format!("torque saturated on {saturated} samples\n"));

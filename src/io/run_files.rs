@@ -278,12 +278,14 @@ mod tests {
                 "constraint_violation_max",
                 "deadline_misses",
                 "iae",
+                "lugre_split_capped",
                 "max_abs_error",
                 "max_abs_tau",
                 "max_abs_u",
                 "non_optimal_steps",
                 "qp_time_us",
                 "rms_error",
+                "stick_slip_fallbacks",
             ]
         );
         let qp: Vec<&str> = v["qp_time_us"]

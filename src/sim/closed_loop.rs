@@ -22,7 +22,7 @@
 //! [`DIVERGENCE_ERROR`]: the loop has lost the arm, and continuing would
 //! only integrate nonsense.
 
-use super::plant::{saturate, Disturbance, JointSensor, Plant};
+use super::plant::{saturate, Disturbance, JointSensor, Plant, PlantEvents};
 use super::record::{SampleRecord, SampleSink};
 use crate::control::control_loop::{ControlError, ControlInput, ControlLoop};
 use crate::reference::{Reference, ReferenceError};
@@ -80,6 +80,8 @@ pub struct RunEnd {
     /// The time at which the run was stopped because the loop had lost the
     /// arm, if it was (as [`RunRecord::diverged_at`]).
     pub diverged_at: Option<f64>,
+    /// What the plant's integration had to approximate.
+    pub plant: PlantEvents,
 }
 
 /// Samples of the reference evaluated at a time, beyond the look-ahead the
@@ -115,6 +117,7 @@ pub fn run_loop(
     let mut end = RunEnd {
         samples: 0,
         diverged_at: None,
+        plant: PlantEvents::default(),
     };
     for k in 0..n {
         let t = k as f64 * h;
@@ -169,6 +172,7 @@ pub fn run_loop(
         plant.advance(&tau, &disturbance.at(t), h);
         progress(k, n);
     }
+    end.plant = plant.events();
     Ok(end)
 }
 

@@ -33,6 +33,29 @@
 //! the PUMA, and the bristle relaxation stay within RK4's reach at 1 ms
 //! sub-steps), σ1 = 2ζ√(σ0·M_jj(q0)) with ζ = `plant.lugre_damping` (0.5,
 //! the paper's ratio), Fs = `stiction_ratio`·Tc, vs = `stribeck_velocity`.
+//!
+//! # Passivity
+//! With a constant σ1 the LuGre map q̇ ↦ F is not passive in general
+//! (Barabanov & Ortega, IEEE TAC 45(4), 2000): it can return more energy
+//! than its bristles stored. With the storage V = ½σ0z², per joint,
+//! `F·v − V̇ = (σ1+σ2)v² + g|v|a² − σ1|v|v·a` where a = σ0z/g(v), a
+//! quadratic in a that is ≥ 0 for every a exactly when
+//! `σ1²|v| ≤ 4g(v)(σ1+σ2)`. Since g ≥ Tc, that holds for every
+//! deflection at rates up to v_p = 4Tc(σ1+σ2)/σ1²
+//! ([`LuGre::passive_rate`]). Above v_p it still holds while the bristles
+//! are deflected no further than (1 + σ2/σ1) times their steady deflection
+//! g(v)/σ0 (as in a deceleration, or steady sliding, where it is g|v| +
+//! σ2v² ≥ 0); it fails where a rate rises through the Stribeck band faster
+//! than the bristles relax, deflected near Fs/σ0, and the joint can then
+//! gain energy for a moment. For the shipped parameters (z_c = 1e-4 rad,
+//! ζ = 0.5, Fs/Tc = 1.5, vs = 0.01 rad/s) on the PUMA at q = 0, v_p is
+//! 0.037–0.098 rad/s per joint (checked in `tests` below), below the rates
+//! of the step moves: the shipped `lugre` scenario is the constant-σ1
+//! model of the paper, passive at presliding and low rates, not at every
+//! breakaway. A velocity-dependent σ1(v) = σ1·e^(−(v/vd)²) with vd ≤
+//! 4Tc√(2e)/σ1 would make it passive at every rate (Canudas de Wit et al.
+//! 1995, §2; Barabanov & Ortega 2000); it would change the robustness
+//! study's `lugre` row and is not what the plant integrates.
 
 use crate::robot::{Arm, CoulombModel};
 use crate::robot::{JointVector, MAX_JOINTS};
@@ -147,6 +170,19 @@ impl LuGre {
         self.sigma0[j] * z + self.sigma1[j] * self.bristle_rate(j, v, z)
     }
 
+    /// The rate [rad/s] up to which joint j's friction is passive for every
+    /// bristle deflection (storage ½σ0z², viscous coefficient `sigma2` the
+    /// arm's): v_p = 4·Tc·(σ1 + σ2)/σ1², with Tc the smaller of the two
+    /// Coulomb levels (module docs, "Passivity"). Infinite without σ1.
+    pub fn passive_rate(&self, j: usize, sigma2: f64) -> f64 {
+        let s1 = self.sigma1[j];
+        if s1 <= 0.0 {
+            return f64::INFINITY;
+        }
+        let tc = self.levels[j].0.min(-self.levels[j].1);
+        4.0 * tc * (s1 + sigma2) / (s1 * s1)
+    }
+
     /// The steady-state deflection z at a constant rate v ≠ 0, where ż = 0.
     pub fn steady_deflection(&self, j: usize, v: f64) -> f64 {
         if v == 0.0 || self.sigma0[j] == 0.0 {
@@ -234,6 +270,65 @@ mod tests {
             assert!(g <= last);
             last = g;
         }
+    }
+
+    /// `F·v − d/dt(½σ0z²)` of joint j at rate v and deflection z, with
+    /// viscous coefficient σ2: the power the friction absorbs beyond what
+    /// its bristles store.
+    fn absorbed(l: &LuGre, j: usize, v: f64, z: f64, sigma2: f64) -> f64 {
+        let zd = l.bristle_rate(j, v, z);
+        (l.friction(j, v, z) + sigma2 * v) * v - l.sigma0[j] * z * zd
+    }
+
+    #[test]
+    fn lugre_is_passive_up_to_its_passive_rate_and_not_beyond() {
+        // Issue 29: the shipped parameters on the PUMA at q = 0. On a grid
+        // of rates up to v_p and of deflections over the invariant set
+        // |σ0 z| ≤ Fs, the friction absorbs power (≥ −1e-9 of its scale
+        // F_s·v, rounding); a little above v_p (1.05–3.05 v_p here) some
+        // deflection inside the set gives power back (constant σ1 is not
+        // passive: Barabanov & Ortega 2000); in steady sliding it absorbs at
+        // every rate.
+        let arm = crate::robot::Arm::puma560();
+        let l = lugre();
+        let mut rates = Vec::new();
+        for j in 0..6 {
+            let sigma2 = arm.chain().joints[j].viscous;
+            let vp = l.passive_rate(j, sigma2);
+            rates.push(vp);
+            let fs = 1.5 * l.levels[j].0.max(-l.levels[j].1);
+            let zmax = fs / l.sigma0[j];
+            for sign in [1.0, -1.0] {
+                for iv in 1..=40 {
+                    let v = sign * vp * iv as f64 / 40.0;
+                    for iz in -50..=50 {
+                        let z = zmax * iz as f64 / 50.0;
+                        let p = absorbed(&l, j, v, z, sigma2);
+                        assert!(p >= -1e-9 * fs * v.abs(), "joint {j} v {v} z {z}: {p}");
+                    }
+                }
+                // Above v_p (g falls to Tc within the Stribeck band, so the
+                // first rate that gives power back can be a few v_p out).
+                let gives_back = (1..=200).find(|k| {
+                    let v = sign * vp * (1.0 + 0.05 * *k as f64);
+                    (-50..=50).any(|iz| absorbed(&l, j, v, zmax * iz as f64 / 50.0, sigma2) < 0.0)
+                });
+                assert!(gives_back.is_some(), "joint {j}: passive up to 11 v_p");
+                for &v in &[0.01, 0.1, 1.0, 3.0] {
+                    let v = sign * v;
+                    let p = absorbed(&l, j, v, l.steady_deflection(j, v), sigma2);
+                    assert!(p >= 0.0, "joint {j} sliding at {v}: {p}");
+                }
+            }
+        }
+        // The module docs' range, 0.037–0.098 rad/s.
+        let (lo, hi) = rates
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        assert!(
+            lo >= 0.037 && hi <= 0.099,
+            "v_p from {lo} to {hi}: {rates:?}"
+        );
     }
 
     #[test]

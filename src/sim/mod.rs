@@ -13,4 +13,5 @@ pub mod plant;
 pub mod record;
 
 pub use closed_loop::{run_loop, ClosedLoop, RunEnd, SimError};
+pub use plant::PlantEvents;
 pub use record::{summarise, RunRecord, SampleRecord, SampleSink, Summary, SummaryAccumulator};

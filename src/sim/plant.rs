@@ -18,12 +18,27 @@ use crate::robot::{
 };
 
 /// Most velocity-reversal events located inside one RK4 sub-step of a
-/// stick-slip plant; past it the sub-step is accepted as integrated (a bound
-/// against Zeno sequences, never reached on the shipped runs).
+/// stick-slip plant; past it the rest of the sub-step is integrated with
+/// the friction modes frozen as they are (a bound against Zeno sequences),
+/// and counted ([`PlantEvents::stick_slip_fallbacks`]).
 const MAX_EVENTS_PER_SUBSTEP: usize = 16;
 
-/// Most LuGre sub-divisions of one RK4 sub-step.
+/// Most LuGre sub-divisions of one RK4 sub-step; a sub-step that would
+/// need more is integrated with this many, and counted
+/// ([`PlantEvents::lugre_split_capped`]).
 const MAX_LUGRE_SPLIT: usize = 256;
+
+/// What the plant's integration had to approximate over a run (all zero on
+/// the shipped runs; `summary.json` reports them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PlantEvents {
+    /// Stick-slip sub-steps that met more than [`MAX_EVENTS_PER_SUBSTEP`]
+    /// velocity reversals and finished with the friction modes frozen.
+    pub stick_slip_fallbacks: u64,
+    /// LuGre sub-steps whose stability split (h·λ ≤ 2) asked for more than
+    /// [`MAX_LUGRE_SPLIT`] divisions and got that many.
+    pub lugre_split_capped: u64,
+}
 
 /// The "true" arm of a simulation.
 #[derive(Clone, Debug)]
@@ -43,6 +58,10 @@ pub struct Plant {
     lugre_omega: f64,
     delay: Option<CommandDelay>,
     torque_noise: Option<TorqueNoise>,
+    /// The integration's approximations so far.
+    events: PlantEvents,
+    /// [`MAX_EVENTS_PER_SUBSTEP`] (a field so that tests can lower it).
+    max_events: usize,
 }
 
 /// Commands on their way to the actuators.
@@ -81,12 +100,7 @@ impl Plant {
     ) -> Self {
         let coulomb = coulomb.into();
         let lugre_omega = match &coulomb {
-            PlantFriction::LuGre(l) => {
-                let m = arm.inertia(&q0, true);
-                (0..q0.len())
-                    .map(|j| (l.sigma0[j] / m[(j, j)]).sqrt())
-                    .fold(0.0, f64::max)
-            }
+            PlantFriction::LuGre(l) => lugre_frequency(&arm, &q0, l),
             _ => 0.0,
         };
         Plant {
@@ -109,7 +123,14 @@ impl Plant {
             lugre_omega,
             delay: None,
             torque_noise: None,
+            events: PlantEvents::default(),
+            max_events: MAX_EVENTS_PER_SUBSTEP,
         }
+    }
+
+    /// What the integration had to approximate so far.
+    pub fn events(&self) -> PlantEvents {
+        self.events
     }
 
     /// The same plant with each command taking effect `delay` seconds after
@@ -244,7 +265,11 @@ impl Plant {
                     // mode. Split so that hλ ≤ 2, with a margin for the
                     // rate growing within the step.
                     let lambda = 1.5 * l.stiffness(&self.state.qd) + self.lugre_omega;
-                    let split = ((h * lambda / 2.0).ceil() as usize).clamp(1, MAX_LUGRE_SPLIT);
+                    let wanted = (h * lambda / 2.0).ceil();
+                    if wanted > MAX_LUGRE_SPLIT as f64 {
+                        self.events.lugre_split_capped += 1;
+                    }
+                    let split = (wanted as usize).clamp(1, MAX_LUGRE_SPLIT);
                     for _ in 0..split {
                         self.lugre_step(net, h / split as f64, &l);
                     }
@@ -461,7 +486,7 @@ impl Plant {
     fn stick_slip_step(&mut self, net: &JointVector, h: f64, stiction_ratio: f64) {
         let mut remaining = h;
         let mut held = [false; MAX_JOINTS];
-        for _ in 0..MAX_EVENTS_PER_SUBSTEP {
+        for _ in 0..self.max_events {
             let dir = self.stick_slip_modes(net, stiction_ratio, &held);
             let (q1, qd1) = self.stick_slip_rk4(net, &dir, remaining);
             let mut first: Option<(usize, f64)> = None;
@@ -494,11 +519,29 @@ impl Plant {
             remaining -= dt;
         }
         // Too many events: finish the sub-step with the modes as they are.
+        self.events.stick_slip_fallbacks += 1;
         let dir = self.stick_slip_modes(net, stiction_ratio, &held);
         let (q1, qd1) = self.stick_slip_rk4(net, &dir, remaining);
         self.state.q = q1;
         self.state.qd = qd1;
     }
+}
+
+/// The largest presliding frequency of a LuGre plant at `q0`, √(σ0_j
+/// (M⁻¹)_jj) over the joints j [rad/s]: joint j's bristle spring against
+/// the inertia it sees with the other joints free, (M⁻¹)_jj ≥ 1/M_jj (the
+/// frequency with the others held, which it bounds from above).
+fn lugre_frequency(arm: &Arm, q0: &JointVector, l: &LuGre) -> f64 {
+    let m = arm.inertia(q0, true);
+    let n = q0.len();
+    (0..n)
+        .map(|j| {
+            let mut e = JointVector::zeros(n);
+            e[j] = 1.0;
+            let minv_jj = m.solve_spd(&e)[j];
+            (l.sigma0[j] * minv_jj).sqrt()
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Number of equal RK4 sub-steps of at most `substep` for `period` (0 if
@@ -647,12 +690,39 @@ mod tests {
 
     #[test]
     fn the_plant_step_converges_at_fourth_order() {
-        // One second of a torque-driven motion with the default 1 ms step
-        // against 0.1 ms: RK4 with error ∝ step⁴ agrees to well under a
-        // microradian, which justifies the default plant step.
+        // Issue 29: measured, not assumed. A torque-driven motion from rest
+        // (0.2 s, smooth: viscous friction only) at steps h and h/2 against
+        // h/64: RK4's global error ∝ h⁴, so halving the step divides it by
+        // 2⁴ = 16, within 20 % (the h⁵ term and the reference's own error,
+        // 64⁴ times smaller, move it by a few %).
         let arm = crate::robot::Arm::puma560();
         let q0 = JointVector::from(QZ);
         let tau = arm.gravity_load(&q0) + JointVector::from([20.0, 30.0, 10.0, 2.0, 2.0, 1.0]);
+        let run = |step: f64| {
+            let mut p = Plant::new(
+                arm.clone(),
+                Friction::Viscous,
+                CoulombModel::DEFAULT,
+                step,
+                q0,
+            );
+            p.advance(&tau, &JointVector::zeros(6), 0.2);
+            p.state().q
+        };
+        let coarsest = 0.02;
+        let reference = run(coarsest / 64.0);
+        let error = |h: f64| (run(h) - reference).amax();
+        for h in [coarsest, coarsest / 2.0] {
+            let (e1, e2) = (error(h), error(h / 2.0));
+            let ratio = e1 / e2;
+            assert!(
+                (ratio - 16.0).abs() <= 0.2 * 16.0,
+                "h = {h}: errors {e1:.3e} and {e2:.3e}, ratio {ratio:.2}"
+            );
+            // Well above rounding, so the ratio is the method's.
+            assert!(e2 > 1e-11, "{e2}");
+        }
+        // The default 1 ms step is then within a microradian over 1 s.
         let mut fine = Plant::new(
             arm.clone(),
             Friction::Viscous,
@@ -723,8 +793,11 @@ mod tests {
     }
 
     fn laws() -> Vec<(&'static str, PlantFriction)> {
-        let arm = crate::robot::Arm::puma560();
-        let q0 = JointVector::from(QZ);
+        laws_for(&crate::robot::Arm::puma560(), &JointVector::from(QZ))
+    }
+
+    /// Every law, LuGre scaled to `arm` at `q0`.
+    fn laws_for(arm: &Arm, q0: &JointVector) -> Vec<(&'static str, PlantFriction)> {
         vec![
             ("ramp", CoulombModel::DEFAULT.into()),
             (
@@ -751,9 +824,170 @@ mod tests {
             ),
             (
                 "lugre",
-                PlantFriction::LuGre(LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01)),
+                PlantFriction::LuGre(LuGre::scaled(arm, q0, 1e-4, 0.5, 1.5, 0.01)),
             ),
         ]
+    }
+
+    /// A shipped URDF arm with Coulomb (2 N·m), viscous (0.5 N·m·s/rad)
+    /// friction and armature (0.1 kg·m²) on every joint: the files have
+    /// little or none, and every law needs a level to act on.
+    fn urdf_arm(file: &str, tip: Option<&str>) -> Arm {
+        let opts = crate::robot::UrdfOptions {
+            tip: tip.map(Into::into),
+            ..Default::default()
+        };
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data/robots")
+            .join(file);
+        let mut chain = crate::robot::load_urdf(&path, &opts).unwrap().chain;
+        for j in &mut chain.joints {
+            (j.coulomb_pos, j.coulomb_neg, j.viscous, j.armature) = (2.0, -2.0, 0.5, 0.1);
+        }
+        Arm::from(chain)
+    }
+
+    /// ½q̇ᵀM(q)q̇, plus the bristles' ½σ0z² under LuGre (its springs).
+    fn stored_energy(p: &Plant) -> f64 {
+        let qd = p.state().qd;
+        let mut e = 0.5 * qd.dot(&(p.arm().inertia(&p.state().q, true) * qd));
+        if let Some(PlantFriction::LuGre(l)) = &p.coulomb {
+            for j in 0..qd.len() {
+                e += 0.5 * l.sigma0[j] * p.bristle()[j].powi(2);
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn every_law_dissipates_a_moving_arm_under_exact_gravity_compensation() {
+        // Issue 29: from a moving start, gravity compensated exactly (the
+        // plant's gravity off: τ = g(q(t)) at every instant) and no other
+        // torque, the stored energy never rises from one 1 ms sub-step to
+        // the next, under each friction law and on three arms: kinetic
+        // energy, plus the bristles' under LuGre, whose springs hand back
+        // what they stored (the kinetic energy alone then rises, at the
+        // presliding oscillation). 1e-9 of the starting energy per step
+        // allows RK4's own error on the conservative part (the frictionless
+        // arm drifts by less; checked below), far below any friction power.
+        let arms = [
+            (
+                "puma560",
+                crate::robot::Arm::puma560(),
+                vec![0.1, 0.5, -0.7, 0.2, 0.3, 0.0],
+            ),
+            (
+                "ur5",
+                urdf_arm("ur5.urdf", None),
+                vec![0.0, -1.2, 1.5, -1.9, -1.57, 0.0],
+            ),
+            (
+                "panda",
+                urdf_arm("panda.urdf", Some("panda_hand")),
+                vec![0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
+            ),
+        ];
+        let rates = [1.0, -0.8, 0.6, -1.2, 0.9, -0.7, 0.5];
+        for (arm_name, arm, q0) in arms {
+            let n = arm.dof();
+            let q0 = JointVector::from_slice(&q0);
+            let z = JointVector::zeros(n);
+            let mut cases: Vec<(String, Friction, PlantFriction)> = laws_for(&arm, &q0)
+                .into_iter()
+                .map(|(name, law)| (name.to_string(), Friction::Full, law))
+                .collect();
+            cases.push((
+                "viscous".into(),
+                Friction::Viscous,
+                CoulombModel::DEFAULT.into(),
+            ));
+            cases.push(("none".into(), Friction::None, CoulombModel::DEFAULT.into()));
+            for (name, friction, law) in cases {
+                let mut plant = Plant::new(arm.clone(), friction, law, 1e-3, q0);
+                plant.smooth.gravity = false;
+                plant.state.qd = JointVector::from_slice(&rates[..n]);
+                let e0 = stored_energy(&plant);
+                let (mut last, mut rise) = (e0, 0.0f64);
+                for _ in 0..1500 {
+                    plant.advance(&z, &z, 1e-3);
+                    let e = stored_energy(&plant);
+                    rise = rise.max(e - last);
+                    last = e;
+                }
+                let what = format!("{arm_name}, {name}");
+                if friction == Friction::None {
+                    // Conservative: RK4 keeps the energy to 1e-6 over 1.5 s.
+                    assert!((last - e0).abs() <= 1e-6 * e0, "{what}: {e0} → {last}");
+                } else {
+                    assert!(rise <= 1e-9 * e0, "{what}: rose by {rise:.3e} of {e0:.3e}");
+                    assert!(last < 0.5 * e0, "{what}: dissipated only to {last} of {e0}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lugre_splits_at_the_coupled_frequency_and_counts_its_cap() {
+        // Issue 29: joint j's bristle spring sees (M⁻¹)_jj with the other
+        // joints free, ≥ 1/M_jj; the split used the smaller.
+        let arm = crate::robot::Arm::puma560();
+        let q0 = JointVector::from([0.1, 0.5, -0.7, 0.2, 0.3, 0.0]);
+        let l = LuGre::scaled(&arm, &q0, 1e-4, 0.5, 1.5, 0.01);
+        let plant = Plant::new(
+            arm.clone(),
+            Friction::Full,
+            PlantFriction::LuGre(l),
+            1e-3,
+            q0,
+        );
+        let m = arm.inertia(&q0, true);
+        let (mut coupled, mut diagonal) = (0.0f64, 0.0f64);
+        for j in 0..6 {
+            let mut e = JointVector::zeros(6);
+            e[j] = 1.0;
+            coupled = coupled.max((l.sigma0[j] * m.solve_spd(&e)[j]).sqrt());
+            diagonal = diagonal.max((l.sigma0[j] / m[(j, j)]).sqrt());
+        }
+        assert!((plant.lugre_omega - coupled).abs() <= 1e-12 * coupled);
+        assert!(coupled > 1.01 * diagonal, "{coupled} vs {diagonal}");
+        assert_eq!(plant.events(), PlantEvents::default());
+        // Bristles 10⁸ times stiffer: the split wants ~10⁴ divisions of a
+        // 1 ms sub-step, gets 256, and says so, once per sub-step.
+        let stiff = LuGre::scaled(&arm, &q0, 1e-12, 0.5, 1.5, 0.01);
+        let mut plant = Plant::new(
+            arm.clone(),
+            Friction::Full,
+            PlantFriction::LuGre(stiff),
+            1e-3,
+            q0,
+        );
+        plant.advance(&arm.gravity_load(&q0), &JointVector::zeros(6), 1e-3);
+        assert_eq!(plant.events().lugre_split_capped, 1);
+        assert_eq!(plant.events().stick_slip_fallbacks, 0);
+    }
+
+    #[test]
+    fn stick_slip_counts_the_sub_steps_it_finishes_with_frozen_friction() {
+        // Joint 4 braked to a stop by its friction (one velocity reversal
+        // located): within the event bound, nothing counted; with the bound
+        // lowered to that one event, the stopping sub-step is counted.
+        let arm = crate::robot::Arm::puma560();
+        let q0 = JointVector::from(QZ);
+        let law = PlantFriction::StickSlip {
+            stiction_ratio: 1.5,
+        };
+        let g = arm.gravity_load(&q0);
+        for (max_events, counted) in [(MAX_EVENTS_PER_SUBSTEP, false), (1, true)] {
+            let mut plant = Plant::new(arm.clone(), Friction::Full, law, 1e-3, q0);
+            plant.max_events = max_events;
+            plant.state.qd[3] = 0.5;
+            for _ in 0..200 {
+                plant.advance(&g, &JointVector::zeros(6), 0.01);
+            }
+            assert_eq!(plant.state().qd[3], 0.0, "stopped");
+            let n = plant.events().stick_slip_fallbacks;
+            assert_eq!(n > 0, counted, "bound {max_events}: {n}");
+        }
     }
 
     #[test]

@@ -183,9 +183,23 @@ pub struct Summary {
     pub deadline_misses: usize,
     /// Samples whose QP did not end optimal.
     pub non_optimal_steps: usize,
+    /// Stick-slip plant sub-steps that met more velocity reversals than
+    /// the plant locates and finished with the friction modes frozen
+    /// ([`crate::sim::PlantEvents`]; 0 for the other laws).
+    pub stick_slip_fallbacks: u64,
+    /// LuGre plant sub-steps whose stability split was capped (0 for the
+    /// other laws).
+    pub lugre_split_capped: u64,
 }
 
 impl Summary {
+    /// The same metrics with the plant's integration counts of a run.
+    pub fn with_plant_events(mut self, events: crate::sim::PlantEvents) -> Self {
+        self.stick_slip_fallbacks = events.stick_slip_fallbacks;
+        self.lugre_split_capped = events.lugre_split_capped;
+        self
+    }
+
     /// The per-joint metrics with their column-name stems, in the order of
     /// the per-joint columns of `results.csv` and `scenarios.csv`
     /// (`rms_error1..n`, `max_abs_error1..n`, …).
