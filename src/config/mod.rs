@@ -766,6 +766,9 @@ mod tests {
         c.robot.urdf =
             Some(concat!(env!("CARGO_MANIFEST_DIR"), "/data/robots/panda.urdf").to_string());
         c.robot.tip = Some("panda_leftfinger".into());
+        // The right finger mimics the left, which moves on this chain: it
+        // is locked by hand (issue 29).
+        c.robot.locked.insert("panda_finger_joint2".into(), 0.0);
         let e = EffectiveConfig::new(c, 1.0, "t").unwrap();
         let s = &e.config().safety;
         assert_eq!(s.tracking_error_limit.len(), 8);

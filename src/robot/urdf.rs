@@ -29,7 +29,8 @@ pub struct UrdfOptions {
     /// The link that ends the chain; `None` picks the end of the longest
     /// chain of movable joints.
     pub tip: Option<String>,
-    /// Values for movable joints off the chain (others are locked at 0).
+    /// Values for movable joints off the chain (others are locked at 0, a
+    /// mimic joint at multiplier·q + offset of its master's value).
     pub locked: BTreeMap<String, f64>,
 }
 
@@ -238,6 +239,7 @@ struct Reducer<'a> {
     robot: &'a urdf_rs::Robot,
     opts: &'a UrdfOptions,
     link_index: HashMap<&'a str, usize>,
+    joint_index: HashMap<&'a str, usize>,
     /// Parent joint of each link (None for the root).
     parent: Vec<Option<usize>>,
     /// Child joints of each link.
@@ -308,6 +310,7 @@ impl<'a> Reducer<'a> {
             robot,
             opts,
             link_index,
+            joint_index: joint_names,
             parent,
             children,
             root,
@@ -366,8 +369,81 @@ impl<'a> Reducer<'a> {
         }
     }
 
-    /// The value a joint off the chain is locked at, and its rigid motion.
-    fn locked_motion(&self, k: usize) -> Result<Rigid, String> {
+    /// The value movable joint `k`, off the chain (`chain`: the chain's
+    /// movable joints), is locked at: `robot.locked`'s, else 0; for a mimic
+    /// joint, multiplier·q + offset of its master's value (a master off the
+    /// chain is locked in turn; one that moves on the chain leaves the
+    /// mimic joint without a value unless `robot.locked` gives one, which
+    /// must then agree with a locked master's).
+    fn locked_value(&self, k: usize, chain: &[usize]) -> Result<f64, String> {
+        self.value_of(k, chain, &mut Vec::new())
+    }
+
+    /// [`Self::locked_value`], `seen` the mimic joints on the way here.
+    fn value_of(&self, k: usize, chain: &[usize], seen: &mut Vec<usize>) -> Result<f64, String> {
+        let j = &self.robot.joints[k];
+        let given = self.opts.locked.get(&j.name).copied();
+        let Some(m) = &j.mimic else {
+            return Ok(given.unwrap_or(0.0));
+        };
+        if seen.contains(&k) {
+            let names: Vec<String> = seen
+                .iter()
+                .map(|&p| format!("'{}'", self.robot.joints[p].name))
+                .collect();
+            return Err(format!(
+                "joints {} mimic each other in a cycle",
+                names.join(", ")
+            ));
+        }
+        seen.push(k);
+        let Some(&master) = self.joint_index.get(m.joint.as_str()) else {
+            return Err(format!(
+                "joint '{}' mimics '{}', which this URDF does not have",
+                j.name, m.joint
+            ));
+        };
+        let master_joint = &self.robot.joints[master];
+        if chain.contains(&master) {
+            // The master moves: only a value given by hand holds the mimic.
+            return given.ok_or_else(|| {
+                format!(
+                    "joint '{}' mimics '{}', which moves on the chain: lock '{}' explicitly \
+                     (robot.locked) or choose a tip that leaves '{}' off the chain",
+                    j.name, master_joint.name, j.name, master_joint.name
+                )
+            });
+        }
+        let multiplier = m.multiplier.unwrap_or(1.0);
+        let offset = m.offset.unwrap_or(0.0);
+        if !(multiplier.is_finite() && offset.is_finite()) {
+            return Err(format!(
+                "joint '{}': <mimic multiplier offset> must be finite",
+                j.name
+            ));
+        }
+        // A fixed master has q = 0.
+        let q = if is_movable(&master_joint.joint_type) {
+            self.value_of(master, chain, seen)?
+        } else {
+            0.0
+        };
+        let implied = multiplier * q + offset;
+        match given {
+            Some(v) if (v - implied).abs() > 1e-12 * implied.abs().max(1.0) => Err(format!(
+                "robot.locked sets joint '{}' to {v}, but it mimics '{}' (at {q}): \
+                 {multiplier}·q + {offset} is {implied} (give one of the two, or values that \
+                 agree)",
+                j.name, master_joint.name
+            )),
+            Some(v) => Ok(v),
+            None => Ok(implied),
+        }
+    }
+
+    /// The rigid motion of joint `k` locked off the chain (`chain`: the
+    /// chain's movable joints).
+    fn locked_motion(&self, k: usize, chain: &[usize]) -> Result<Rigid, String> {
         let j = &self.robot.joints[k];
         let origin = Rigid::from_pose(&j.origin);
         match j.joint_type {
@@ -375,7 +451,7 @@ impl<'a> Reducer<'a> {
             urdf_rs::JointType::Revolute
             | urdf_rs::JointType::Continuous
             | urdf_rs::JointType::Prismatic => {
-                let value = self.opts.locked.get(&j.name).copied().unwrap_or(0.0);
+                let value = self.locked_value(k, chain)?;
                 if value == 0.0 {
                     return Ok(origin);
                 }
@@ -426,6 +502,7 @@ impl<'a> Reducer<'a> {
         start: usize,
         next: Option<usize>,
         tip: usize,
+        chain: &[usize],
         body: &mut Body,
         locked: &mut Vec<(String, f64)>,
     ) -> Result<(Option<Rigid>, Option<Rigid>), String> {
@@ -445,12 +522,9 @@ impl<'a> Reducer<'a> {
                     continue;
                 }
                 let j = &self.robot.joints[k];
-                let motion = self.locked_motion(k)?;
+                let motion = self.locked_motion(k, chain)?;
                 if is_movable(&j.joint_type) {
-                    locked.push((
-                        j.name.clone(),
-                        self.opts.locked.get(&j.name).copied().unwrap_or(0.0),
-                    ));
+                    locked.push((j.name.clone(), self.locked_value(k, chain)?));
                 }
                 stack.push((self.link_index[j.child.link.as_str()], at.then(&motion)));
             }
@@ -489,7 +563,7 @@ impl<'a> Reducer<'a> {
                 }
                 movable.push(k);
             } else if j.joint_type != urdf_rs::JointType::Fixed {
-                self.locked_motion(k)?;
+                self.locked_motion(k, &[])?;
             }
         }
         if movable.is_empty() {
@@ -510,8 +584,14 @@ impl<'a> Reducer<'a> {
         let mut locked = Vec::new();
         // The fixed base: only the placement of the first joint matters.
         let mut base = Body::EMPTY;
-        let (first, _) =
-            self.merge_rigid(self.root, Some(movable[0]), tip, &mut base, &mut locked)?;
+        let (first, _) = self.merge_rigid(
+            self.root,
+            Some(movable[0]),
+            tip,
+            &movable,
+            &mut base,
+            &mut locked,
+        )?;
         let mut placement = first.expect("the first chain joint hangs off the base body");
         let mut prev_align = Matrix3::identity();
         let mut joints = Vec::with_capacity(movable.len());
@@ -531,6 +611,7 @@ impl<'a> Reducer<'a> {
                 child,
                 movable.get(b + 1).copied(),
                 tip,
+                &movable,
                 &mut body,
                 &mut locked,
             )?;

@@ -115,7 +115,12 @@ pub fn run(args: DynamicsArgs) -> Result<(), CliError> {
     }
     .apply(&mut config);
     let robot: RobotConfig = config.robot;
-    let (arm, _) = puma_mpc::config::robot::load(&robot, &origin).map_err(user)?;
+    let loaded = puma_mpc::config::robot::load_arm(&robot, &origin).map_err(user)?;
+    let arm = loaded.arm;
+    // Stdout is the CSV: what the URDF's reduction held fixed goes to stderr.
+    if let Some(line) = puma_mpc::config::robot::locked_line(&loaded.locked) {
+        eprintln!("{line}");
+    }
     let stdout = std::io::stdout().lock();
     run_dynamics(
         &arm,

@@ -254,3 +254,60 @@ fn a_seven_joint_arm_on_a_six_joint_reference_is_refused_in_one_line() {
     assert!(err.contains("q7") && err.contains("missing"), "{err}");
     assert!(!run.exists());
 }
+
+/// `dynamics` (on stderr, its stdout being the CSV) and `simulate` (in its
+/// summary) name the joints locked off the chain and their values, a mimic
+/// joint's from its master (issue 29).
+#[test]
+fn dynamics_and_simulate_show_the_locked_joints() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("open.toml");
+    let base = std::fs::read_to_string(root("experiments/panda.toml")).unwrap();
+    // The [robot] table is the file's last: lock the first finger open.
+    assert!(base.trim_end().ends_with("tip = \"panda_hand\""));
+    std::fs::write(&config, base + "locked = { panda_finger_joint1 = 0.04 }\n").unwrap();
+    let both = "panda_finger_joint1 = 0.04, panda_finger_joint2 = 0.04";
+    let out = puma(&[
+        "dynamics",
+        "--config",
+        config.to_str().unwrap(),
+        "--input",
+        "tests/fixtures/urdf/panda.csv",
+        "--quantity",
+        "gravity",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains(both), "stderr: {err}");
+    let run = dir.path().join("run");
+    let out = puma(&[
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--duration",
+        "0.05",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains(both), "stdout: {text}");
+    // The PUMA has none to show.
+    let out = puma(&[
+        "dynamics",
+        "--input",
+        "tests/fixtures/dynamics/gravity_reference.csv",
+        "--quantity",
+        "gravity",
+    ]);
+    assert!(out.status.success());
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

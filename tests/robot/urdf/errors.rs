@@ -1,5 +1,6 @@
 //! A URDF the suite cannot use gets one line naming the file and the
-//! element, never a panic: mimic and floating joints on the chain, a missing
+//! element, never a panic: mimic and floating joints on the chain, mimics of
+//! moving joints, unknown or cyclic mimics, a missing
 //! tip, a chain end without inertia, malformed XML, too many joints, tied
 //! chains, xacro, bad `robot.locked` names.
 
@@ -77,19 +78,157 @@ fn mimic_joint_on_the_chain_is_named() {
     assert!(msg.contains("'j4'") && msg.contains("mimic"), "{msg}");
 }
 
-#[test]
-fn mimic_joint_off_the_chain_is_locked() {
-    let more = link("finger", true)
-        + &joint("f1", "prismatic", "l3", "finger", r#"<mimic joint="j3"/>"#)
-        + &link("l4", true)
+/// l0..l3 by j1..j3, then l3 → l4 → l5 by j4, j5 (the chain to l5), and
+/// `more` hanging off it.
+fn five_joints(more: &str) -> String {
+    let rest = link("l4", true)
         + &joint("j4", "revolute", "l3", "l4", "")
         + &link("l5", true)
         + &joint("j5", "revolute", "l4", "l5", "");
-    let loaded = urdf_from_str(&chain_urdf(3, &more), "arm.urdf", &UrdfOptions::default()).unwrap();
+    chain_urdf(3, &(rest + more))
+}
+
+fn locked(pairs: &[(&str, f64)]) -> UrdfOptions {
+    UrdfOptions {
+        tip: Some("l5".into()),
+        locked: pairs.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+    }
+}
+
+#[test]
+fn a_mimic_of_a_moving_chain_joint_is_refused_unless_locked() {
+    // Issue 29: f1 was locked at its own default 0 while j3, which it
+    // mimics, moves on the chain; now one line names both joints.
+    let text = five_joints(
+        &(link("finger", true)
+            + &joint("f1", "prismatic", "l3", "finger", r#"<mimic joint="j3"/>"#)),
+    );
+    let msg = error(&text, &locked(&[]));
+    assert!(
+        msg.contains("'f1'") && msg.contains("'j3'") && msg.contains("mimic"),
+        "{msg}"
+    );
+    // Locked explicitly: held where the user says.
+    let loaded = urdf_from_str(&text, "arm.urdf", &locked(&[("f1", 0.02)])).unwrap();
     assert_eq!(loaded.chain.dof(), 5);
-    assert_eq!(loaded.locked, vec![("f1".to_string(), 0.0)]);
+    assert_eq!(loaded.locked, vec![("f1".to_string(), 0.02)]);
     // The locked finger's kilogram rides on l3's body.
     assert!((loaded.chain.joints[2].mass - 2.0).abs() < 1e-15);
+}
+
+#[test]
+fn a_locked_mimic_takes_the_value_its_masters_lock_implies() {
+    // f1 = 2·f0 + 0.1, and f2 (on f1's link) = −f1: a mimic of a mimic.
+    let text = five_joints(
+        &(link("a", true)
+            + &joint("f0", "prismatic", "l3", "a", "")
+            + &link("b", true)
+            + &joint(
+                "f1",
+                "prismatic",
+                "l3",
+                "b",
+                r#"<mimic joint="f0" multiplier="2" offset="0.1"/>"#,
+            )
+            + &link("c", true)
+            + &joint(
+                "f2",
+                "revolute",
+                "b",
+                "c",
+                r#"<mimic joint="f1" multiplier="-1"/>"#,
+            )),
+    );
+    let sorted = |mut v: Vec<(String, f64)>| {
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    };
+    for f0 in [0.0, 0.3] {
+        let f1 = 2.0 * f0 + 0.1;
+        let f2 = -f1;
+        let implied = urdf_from_str(&text, "arm.urdf", &locked(&[("f0", f0)])).unwrap();
+        assert_eq!(
+            sorted(implied.locked.clone()),
+            [("f0", f0), ("f1", f1), ("f2", f2)].map(|(k, v)| (k.to_string(), v)),
+            "f0 = {f0}"
+        );
+        // The same arm as every joint locked by hand at those values.
+        let explicit = urdf_from_str(
+            &text,
+            "arm.urdf",
+            &locked(&[("f0", f0), ("f1", f1), ("f2", f2)]),
+        )
+        .unwrap();
+        assert_eq!(implied.chain, explicit.chain, "f0 = {f0}");
+    }
+    // A hand-set value the mimic contradicts names both joints.
+    let msg = error(&text, &locked(&[("f0", 0.3), ("f1", 0.5)]));
+    assert!(
+        msg.contains("'f1'") && msg.contains("'f0'") && msg.contains("0.7"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_mimic_of_an_unknown_joint_or_a_mimic_cycle_is_named() {
+    let unknown = five_joints(
+        &(link("a", true) + &joint("f0", "prismatic", "l3", "a", r#"<mimic joint="ghost"/>"#)),
+    );
+    let msg = error(&unknown, &locked(&[]));
+    assert!(msg.contains("'f0'") && msg.contains("'ghost'"), "{msg}");
+    let cycle = five_joints(
+        &(link("a", true)
+            + &joint("f0", "prismatic", "l3", "a", r#"<mimic joint="f1"/>"#)
+            + &link("b", true)
+            + &joint("f1", "prismatic", "l3", "b", r#"<mimic joint="f0"/>"#)),
+    );
+    let msg = error(&cycle, &locked(&[]));
+    assert!(
+        msg.contains("'f0'") && msg.contains("'f1'") && msg.contains("cycle"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn the_pandas_second_finger_follows_the_first() {
+    // panda_finger_joint2 mimics panda_finger_joint1: opening the first
+    // to 0.04 m opens both (issue 29: the second stayed at 0).
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/robots/panda.urdf"
+    ))
+    .unwrap();
+    let opts = |pairs: &[(&str, f64)]| UrdfOptions {
+        tip: Some("panda_hand".into()),
+        locked: pairs.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+    };
+    let one = urdf_from_str(&text, "panda.urdf", &opts(&[("panda_finger_joint1", 0.04)])).unwrap();
+    assert!(
+        one.locked
+            .contains(&("panda_finger_joint2".to_string(), 0.04)),
+        "{:?}",
+        one.locked
+    );
+    let both = urdf_from_str(
+        &text,
+        "panda.urdf",
+        &opts(&[("panda_finger_joint1", 0.04), ("panda_finger_joint2", 0.04)]),
+    )
+    .unwrap();
+    assert_eq!(one.chain, both.chain);
+    // Closed (the default): both at 0, the fixtures' arm.
+    let closed = urdf_from_str(&text, "panda.urdf", &opts(&[])).unwrap();
+    let mut values = closed.locked.clone();
+    values.sort_by(|a, b| a.0.cmp(&b.0));
+    assert_eq!(
+        values,
+        [("panda_finger_joint1", 0.0), ("panda_finger_joint2", 0.0)]
+            .map(|(k, v)| (k.to_string(), v))
+    );
+    assert_ne!(
+        closed.chain, one.chain,
+        "open fingers move the hand's inertia"
+    );
 }
 
 #[test]
