@@ -570,10 +570,12 @@ pub struct PlantConfig {
     /// Factor on every link mass and inertia of the plant (the controller's
     /// is `model.inertia_scale`). Default 1.
     pub inertia_scale: f64,
-    /// Point-mass payload at the flange (kg), unknown to the controller unless
+    /// Point-mass payload at the tip (kg), unknown to the controller unless
     /// `model.payload_mass` says so. Default 0.
     pub payload_mass: f64,
-    /// Payload position in the flange (link 6) frame (m). Default [0, 0, 0].
+    /// Payload position in the tip frame (m), the frame `dynamics
+    /// --quantity pose` gives: the PUMA 560's flange (its link-6 DH frame),
+    /// a URDF arm's tip link (`robot.tip`). Default [0, 0, 0].
     pub payload_offset: [f64; 3],
 }
 
@@ -616,9 +618,10 @@ pub struct ModelConfig {
     /// Factor on every link mass and inertia of the controller's model.
     /// Default 1 (matched).
     pub inertia_scale: f64,
-    /// Payload the controller believes is at the flange (kg). Default 0.
+    /// Payload the controller believes is at the tip (kg). Default 0.
     pub payload_mass: f64,
-    /// Its position in the flange frame (m). Default [0, 0, 0].
+    /// Its position in the tip frame (m), as `plant.payload_offset`.
+    /// Default [0, 0, 0].
     pub payload_offset: [f64; 3],
 }
 

@@ -192,6 +192,56 @@ fn payload_adds_a_point_mass() {
 }
 
 #[test]
+fn a_urdf_arms_payload_sits_in_its_tip_frame() {
+    // Issue 29: `payload_offset` is in the tip frame, the frame `dynamics
+    // --quantity pose` gives: the PUMA's flange (above), a URDF arm's tip
+    // link. A point mass m at p(q) = T_tip(q)·offset adds m Jᵀ(−gravity) to
+    // g (J by central differences, h = 1e-6: 1e-7, as above).
+    let arms = [
+        ("ur5.urdf", None, vec![0.3, -1.2, 1.5, -1.9, -1.57, 0.4]),
+        (
+            "panda.urdf",
+            Some("panda_hand"),
+            vec![0.2, -0.785, 0.1, -2.356, 0.3, 1.571, 0.785],
+        ),
+    ];
+    for (file, tip, q) in arms {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data/robots")
+            .join(file);
+        let opts = puma_mpc::robot::UrdfOptions {
+            tip: tip.map(str::to_string),
+            ..Default::default()
+        };
+        let arm = Arm::from(puma_mpc::robot::load_urdf(&path, &opts).unwrap().chain);
+        let n = arm.dof();
+        let offset = Vector3::new(0.02, -0.03, 0.1);
+        let mass = 2.5;
+        let loaded = arm.with_payload(mass, offset);
+        let point = |q: &[f64]| (arm.fkine(q) * offset.push(1.0)).xyz();
+        let h = 1e-6;
+        let jacobian: Vec<Vector3<f64>> = (0..n)
+            .map(|j| {
+                let (mut a, mut b) = (q.clone(), q.clone());
+                a[j] += h;
+                b[j] -= h;
+                (point(&a) - point(&b)) / (2.0 * h)
+            })
+            .collect();
+        let qv = JointVector::from_slice(&q);
+        let dg = loaded.gravity_load(&qv) - arm.gravity_load(&qv);
+        for j in 0..n {
+            let want = jacobian[j].dot(&(-arm.chain().gravity)) * mass;
+            assert!(
+                (dg[j] - want).abs() < 1e-7,
+                "{file} joint {j}: {} vs {want}",
+                dg[j]
+            );
+        }
+    }
+}
+
+#[test]
 fn scaled_inertia_scales_rigid_body_torques() {
     let arm = puma560();
     let scaled = arm.with_scaled_inertia(1.3);

@@ -1,7 +1,9 @@
 //! URDF arms against Pinocchio: UR5 (`buildModelFromUrdf`) and the Panda to
 //! `panda_hand` with its fingers locked (`buildReducedModel`), from the
 //! fixtures that `tests/fixtures/urdf/generate.py` wrote (provenance in its
-//! README). Each fixture row is a random state within the joint limits.
+//! README), and a revolute–prismatic–revolute test arm
+//! (`tests/fixtures/urdf/rp_arm.urdf`, fixture by `generate_rp.py`). Each
+//! fixture row is a random state within the joint limits.
 //!
 //! Tolerances: `|x − ref| ≤ 1e-9 · max(1, |ref|)` for torques, inertias,
 //! gravity and accelerations (the fixtures carry 17 significant digits and
@@ -75,7 +77,6 @@ fn assert_close(what: &str, got: &[f64], want: &[f64], tol: f64, relative: bool)
 
 fn check(arm: &str, f: &Fixture) {
     let chain = &f.chain;
-    let n = chain.dof();
     let joint_names: Vec<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
     let want: Vec<&str> = f.meta["joint_names"]
         .as_array()
@@ -119,9 +120,15 @@ fn check(arm: &str, f: &Fixture) {
         list("urdf_friction"),
         "{arm}: friction"
     );
+    check_rows(arm, chain, &f.table);
+}
+
+/// Every row of `table` (the fixtures' columns) against `chain`.
+fn check_rows(arm: &str, chain: &KinematicChain, table: &NumericTable) {
+    let n = chain.dof();
     let opts = DynamicsOptions::rigid_body();
-    for r in 0..f.table.n_rows() {
-        let row = f.table.row(r);
+    for r in 0..table.n_rows() {
+        let row = table.row(r);
         let at = |k: usize| &row[k * n..(k + 1) * n];
         let (q, qd, qdd) = (at(0), at(1), at(2));
         let mut tau = vec![0.0; n];
@@ -187,4 +194,51 @@ fn panda_locking_the_fingers_by_name_at_zero_is_the_default() {
     let by_name = fixture("panda", Some("panda_hand"), &["panda_finger_joint1"]);
     let default = fixture("panda", Some("panda_hand"), &[]);
     assert_eq!(by_name.chain, default.chain);
+}
+
+#[test]
+fn a_revolute_prismatic_chain_matches_pinocchio() {
+    // Issue 29: the other prismatic test is a one-joint vertical slide, whose
+    // velocity terms vanish. Here the slide is radial to the turning base
+    // (2ω×ḋ on the slider, ω×(ω×d) back on the base) and tilted, under a
+    // wrist, with off-centre masses and full inertia tensors.
+    let loaded = load_urdf(
+        &root("tests/fixtures/urdf/rp_arm.urdf"),
+        &UrdfOptions::default(),
+    )
+    .unwrap();
+    let chain = loaded.chain;
+    assert_eq!(chain.dof(), 3);
+    assert_eq!(chain.joints[1].kind, puma_mpc::robot::JointKind::Prismatic);
+    let n = 3;
+    let columns = [
+        names("q", n),
+        names("qd", n),
+        names("qdd", n),
+        names("tau", n),
+        matrix_names("M", n),
+        names("g", n),
+        matrix_names("T", 4),
+        names("tau_fd", n),
+        names("qdd_fd", n),
+    ];
+    let spec = TableSpec::new().required(columns.iter().flatten().cloned());
+    let table = read_numeric_table(&root("tests/fixtures/urdf/rp_arm.csv"), &spec).unwrap();
+    assert_eq!(table.n_rows(), 40);
+    // The velocity terms are there to be checked: τ(q, q̇, 0) − g(q) is
+    // large on some row.
+    let opts = DynamicsOptions::rigid_body();
+    let mut velocity_terms = 0.0f64;
+    for r in 0..table.n_rows() {
+        let row = table.row(r);
+        let (mut h, mut g) = (vec![0.0; n], vec![0.0; n]);
+        chain.rne_into(&row[..n], &row[n..2 * n], &[0.0; 3], &opts, &mut h);
+        chain.gravity_into(&row[..n], &mut g);
+        velocity_terms = h
+            .iter()
+            .zip(&g)
+            .fold(velocity_terms, |m, (a, b)| m.max((a - b).abs()));
+    }
+    assert!(velocity_terms > 1.0, "{velocity_terms}");
+    check_rows("rp_arm", &chain, &table);
 }
