@@ -40,7 +40,7 @@ def test_an_edited_urdf_is_loaded_anew(tmp_path):
 
 
 def test_a_relative_path_is_the_file_in_the_current_directory(tmp_path):
-    for name, kg in (("a", 2.275), ("b", 6.0)):
+    for name, kg in (("a", 2.0), ("b", 6.0)):
         (tmp_path / name).mkdir()
         (tmp_path / name / "arm.urdf").write_text(heavier(kg))
     os.chdir(tmp_path / "a")
