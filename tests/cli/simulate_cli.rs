@@ -142,12 +142,14 @@ fn paper_run_on_steps_writes_every_file_and_tracks_closely() {
             "constraint_violation_max",
             "deadline_misses",
             "iae",
+            "lugre_split_capped",
             "max_abs_error",
             "max_abs_tau",
             "max_abs_u",
             "non_optimal_steps",
             "qp_time_us",
             "rms_error",
+            "stick_slip_fallbacks",
         ]
     );
     assert_eq!(s["config"]["mpc"]["p"], 150);
