@@ -27,6 +27,8 @@ pub struct SimulationPoints {
     /// `--ref`: the reference file for every point (else the base
     /// configuration's `reference.file`).
     pub reference_file: Option<PathBuf>,
+    /// `--ref-extra-columns`: `reference.extra_columns` for every point.
+    pub ref_extra_columns: Option<crate::reference::ExtraColumns>,
     /// Where the grid came from, for error messages.
     pub origin: String,
     /// The grid's scenarios and how their objectives combine.
@@ -57,7 +59,15 @@ impl PointEvaluator for SimulationPoints {
         if let Some(file) = &self.reference_file {
             config.reference.file = file.display().to_string();
         }
-        config::validate(&config, origin).map_err(|e| PointError::Invalid(e.to_string()))?;
+        if let Some(x) = self.ref_extra_columns {
+            config.reference.extra_columns = x;
+        }
+        config::validate(&config, origin).map_err(|e| match e {
+            // A file that cannot be read (a URDF) is no property of the
+            // point: it stops the run rather than skip every point.
+            ConfigError::Io { .. } => PointError::Fatal(e.to_string()),
+            other => PointError::Invalid(other.to_string()),
+        })?;
         let reference = load_reference(&config).map_err(|e| PointError::Fatal(e.to_string()))?;
         let effective = EffectiveConfig::new(config, reference.end_time(), origin)
             .map_err(|e| PointError::Invalid(e.to_string()))?;
@@ -69,6 +79,13 @@ impl PointEvaluator for SimulationPoints {
                 .map_err(|e| PointError::Invalid(e.to_string()))?,
         };
         Ok(((configs, reference), text))
+    }
+
+    fn inputs(&self) -> String {
+        match &self.reference_file {
+            Some(f) => format!("reference {}", f.display()),
+            None => "reference: the grid's".to_string(),
+        }
     }
 
     fn evaluate(&self, (configs, reference): &Self::Config) -> Result<PointMetrics, String> {
