@@ -163,6 +163,7 @@ pub fn run_loop(
         plant.advance(&tau, &disturbance.at(t), h);
         progress(k, n);
     }
+    end.plant = plant.events();
     Ok(end)
 }
 

@@ -13,6 +13,7 @@ pub mod plant;
 pub mod record;
 
 pub use closed_loop::{run_loop, ClosedLoop, SimError};
+pub use plant::PlantEvents;
 pub use record::{
     summarise, DivergenceCause, RunEnd, RunRecord, SampleRecord, SampleSink, Summary,
     SummaryAccumulator,

@@ -188,6 +188,8 @@ pub struct RunEnd {
     pub diverged_at: Option<f64>,
     /// Why it was stopped then.
     pub cause: Option<DivergenceCause>,
+    /// What the plant's integration had to approximate.
+    pub plant: crate::sim::PlantEvents,
 }
 
 impl RunEnd {
@@ -197,15 +199,18 @@ impl RunEnd {
             samples,
             diverged_at: None,
             cause: None,
+            plant: Default::default(),
         }
     }
 
-    /// How the run of `record` ended (its samples and its divergence).
+    /// How the run of `record` ended (its samples and its divergence; a
+    /// record keeps no plant events).
     pub fn of_record(record: &RunRecord) -> Self {
         RunEnd {
             samples: record.samples.len(),
             diverged_at: record.diverged_at,
             cause: record.divergence,
+            plant: Default::default(),
         }
     }
 }
@@ -307,9 +312,23 @@ pub struct Summary {
     /// controller's fallback move ran instead of the QP's
     /// ([`crate::control::mpc::FallbackPolicy`]).
     pub non_optimal_steps: usize,
+    /// Stick-slip plant sub-steps that met more velocity reversals than
+    /// the plant locates and finished with the friction modes frozen
+    /// ([`crate::sim::PlantEvents`]; 0 for the other laws).
+    pub stick_slip_fallbacks: u64,
+    /// LuGre plant sub-steps whose stability split was capped (0 for the
+    /// other laws).
+    pub lugre_split_capped: u64,
 }
 
 impl Summary {
+    /// The same metrics with the plant's integration counts of a run.
+    pub fn with_plant_events(mut self, events: crate::sim::PlantEvents) -> Self {
+        self.stick_slip_fallbacks = events.stick_slip_fallbacks;
+        self.lugre_split_capped = events.lugre_split_capped;
+        self
+    }
+
     /// The per-joint metrics with their column-name stems, in the order of
     /// the per-joint columns of `results.csv` and `scenarios.csv`
     /// (`rms_error1..n`, `max_abs_error1..n`, …).
@@ -846,6 +865,7 @@ mod tests {
             samples: 0,
             diverged_at: Some(1.0),
             cause: Some(DivergenceCause::NonFiniteState),
+            plant: Default::default(),
         });
         let ks: Vec<usize> = r
             .samples
