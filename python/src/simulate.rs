@@ -259,7 +259,16 @@ impl Run {
     /// values are None, as JSON has no infinity).
     #[getter]
     fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let v = puma_mpc::io::run_files::summary_json(&self.run.summary, &self.run.config);
+        use puma_mpc::io::run_files::{end_json, summary_json};
+        let mut v = summary_json(&self.run.summary, &self.run.config);
+        // How the run ended, as the CLI's summary.json has it.
+        let end = puma_mpc::sim::RunEnd::of_record(&self.run.record);
+        if let Some(map) = v.as_object_mut() {
+            map.insert(
+                "end".to_string(),
+                end_json(&end, self.run.config.n_samples()),
+            );
+        }
         json_to_py(py, &v)
     }
 

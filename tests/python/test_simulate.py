@@ -149,9 +149,12 @@ def test_a_dict_config_and_an_array_reference_equal_the_files(cli, case, tmp_pat
         assert_trajectory_equals_csv(run, out / "trajectory.csv")
         want = read_json(out / "summary.json")
         got = run.summary
-        # Only where the reference came from differs.
+        # Only where the reference came from differs (its name, and the
+        # SHA-256 a run pins of the file, or of the array's CSV text).
         assert got["config"]["reference"].pop("file") == "ref array"
         assert want["config"]["reference"].pop("file") == "data/steps.csv"
+        got["config"]["reference"].pop("sha256", None)
+        want["config"]["reference"].pop("sha256", None)
         assert without_wall_clock(got) == without_wall_clock(want)
 
 
