@@ -132,8 +132,11 @@ def test_qp_replay_refuses_a_non_square_hessian():
     from puma_mpc import _puma_mpc
 
     for P in (np.ones((3, 2)), np.ones((2, 3)), np.ones(4), np.zeros((0, 0))):
-        value_error_naming("P", _puma_mpc._rust_qp_replay, P, np.ones((1, 2)), None,
-                           np.zeros((1, 2)), np.zeros((1, 1)), 1)
+        # A, q fitted to P's row count: the (3, 2) P then reached the 3×3
+        # read of its 6 values (a panic), the (2, 3) one was read as 2×2.
+        n = P.shape[0] if P.ndim == 2 and P.shape[0] else 2
+        value_error_naming("P", _puma_mpc._rust_qp_replay, P, np.ones((1, n)), None,
+                           np.zeros((1, n)), np.zeros((1, 1)), 1)
     best, status = _puma_mpc._rust_qp_replay(np.eye(2), np.ones((1, 2)), None,
                                              np.zeros((3, 2)), np.ones((3, 1)), 2)
     assert status == ["optimal"] * 3 and len(best) == 3
