@@ -13,7 +13,8 @@ pub mod schema;
 
 use std::path::Path;
 
-pub use robot::{record_urdf_hash, robot, sha256_hex};
+pub use crate::io::sha256_hex;
+pub use robot::{record_urdf_hash, robot};
 pub use schema::*;
 
 use crate::io::printable;

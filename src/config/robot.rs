@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 use std::sync::Mutex;
 
-use sha2::{Digest, Sha256};
+use crate::io::sha256_hex;
 
 use super::{invalid, Config, ConfigError, JointValues, RobotConfig};
 use crate::robot::{urdf_from_str, Arm, UrdfOptions};
@@ -42,14 +42,6 @@ struct CacheKey {
 /// Loaded arms: few per process.
 static LOADED: Mutex<Vec<(CacheKey, LoadedArm)>> = Mutex::new(Vec::new());
 const CACHE_LEN: usize = 16;
-
-/// The SHA-256 of `bytes`, as lower-case hex.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
 
 /// The arm of a configuration. Errors are one line naming `origin` and the
 /// field, or the URDF file and its element.
