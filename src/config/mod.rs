@@ -750,6 +750,15 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
     }
     positive("safety.deadline_budget", s.deadline_budget)?;
     positive("safety.handshake_timeout", s.handshake_timeout)?;
+    if s.lost_periods_limit > 100 {
+        return err(
+            "safety.lost_periods_limit",
+            format!(
+                "{} is more than the 100 periods it counts over (100 never stops)",
+                s.lost_periods_limit
+            ),
+        );
+    }
     Ok(())
 }
 

@@ -804,6 +804,10 @@ pub struct SafetyConfig {
     /// How long the hello is resent before giving up on the robot [s].
     /// Default 2.
     pub handshake_timeout: f64,
+    /// Stop when more than this many of the last 100 periods went
+    /// unanswered (their States lost, or skipped for a newer one), however
+    /// spread. Default 20; at most 100 (100 never stops).
+    pub lost_periods_limit: u32,
 }
 
 /// The tracking-error limit of a prismatic joint [m]: 0.05, what the
@@ -826,6 +830,7 @@ impl Default for SafetyConfig {
             deadline_budget: 0.8,
             overruns_to_stop: 5,
             handshake_timeout: 2.0,
+            lost_periods_limit: 20,
         }
     }
 }

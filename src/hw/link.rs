@@ -41,6 +41,12 @@ pub struct LinkCounters {
     /// Well-formed States whose seq jumped more than [`MAX_SEQ_JUMP`] past
     /// the last one answered: malformed, not taken as States lost between.
     pub seq_jumps: u64,
+    /// Well-formed States whose robot time t disagrees with their seq by
+    /// more than half a period (t should be `(seq − 1)·h`, see
+    /// [`time_plausible`]): malformed, ignored, so that one wrong clock
+    /// reading cannot move the deadline estimate. Checked once the robot's
+    /// period is known ([`Robot::set_period`]).
+    pub bad_time: u64,
 }
 
 impl LinkCounters {
@@ -54,6 +60,7 @@ impl LinkCounters {
             + self.stale
             + self.superseded
             + self.seq_jumps
+            + self.bad_time
     }
 }
 
@@ -70,6 +77,20 @@ pub const MAX_SEQ_JUMP: u64 = 10;
 /// session ([`LinkError::SeqJumps`]): as many as the protocol's default
 /// watchdog allows missed answers, since none of them is answered.
 pub const SEQ_JUMPS_TO_STOP: u32 = 5;
+
+/// How many States in a row whose t disagrees with their seq
+/// ([`time_plausible`]) end the session ([`LinkError::BadTimes`]): as many
+/// as for seq jumps, for the same reason.
+pub const BAD_TIMES_TO_STOP: u32 = SEQ_JUMPS_TO_STOP;
+
+/// Whether a State's robot time `t` fits its `seq` on a robot of period `h`:
+/// the protocol has `t = (seq − 1)·h`, and a reading more than half a
+/// period off names another period than its seq does (a clock fault, a
+/// corrupted datagram, t = 10⁹ s). Within half a period a jittery servo
+/// clock still passes.
+pub fn time_plausible(seq: u64, t: f64, h: f64) -> bool {
+    (t - seq.saturating_sub(1) as f64 * h).abs() <= 0.5 * h
+}
 
 /// Whether a State with `seq` may follow the last answered one, `last`
 /// (0 before the first State: the first may have any seq). A seq not above
@@ -136,6 +157,18 @@ pub enum LinkError {
         /// How many in a row.
         in_a_row: u32,
     },
+    /// States kept coming with a time t that disagrees with their seq.
+    #[error("{in_a_row} States in a row with a time t that disagrees with their seq (the last: seq {seq}, t = {t} s, expected {expected} s): the robot's clock is not believed, none answered")]
+    BadTimes {
+        /// The last such State's seq.
+        seq: u64,
+        /// Its t, s.
+        t: f64,
+        /// `(seq − 1)·h`, s.
+        expected: f64,
+        /// How many in a row.
+        in_a_row: u32,
+    },
     /// A stop signal came before the robot answered.
     #[error("interrupted by {} before the robot answered", crate::signals::signal_name(*.0))]
     Interrupted(i32),
@@ -170,6 +203,13 @@ pub trait Robot {
     fn now_ns(&self) -> u64 {
         sys::now_ns()
     }
+    /// The robot's period h (s), read from its States and checked against
+    /// the configuration's by the loop: from now on a State whose t
+    /// disagrees with its seq ([`time_plausible`]) is ignored and counted
+    /// ([`LinkCounters::bad_time`]), and [`BAD_TIMES_TO_STOP`] in a row are
+    /// [`LinkError::BadTimes`]. A link whose robot cannot err (the
+    /// in-process one) may ignore it.
+    fn set_period(&mut self, _h: f64) {}
     /// Whether the robot waits for every answer (a lock-step virtual
     /// robot): then there is no wall-clock deadline to judge answers by.
     fn lock_step(&self) -> bool {

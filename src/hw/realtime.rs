@@ -55,10 +55,22 @@ pub struct StepOutput {
 
 /// A controller driven one sample at a time by the loop.
 pub trait PeriodController {
-    /// Sample `k` (0 for the first enabled State; it jumps when States were
-    /// lost, so k·h stays the time since the start). Must not allocate. An
-    /// error (a static description: nothing is allocated) stops the run.
+    /// Sample `k`: 0 for the first enabled State, then one more for each
+    /// State answered. A period whose State was lost (or skipped for a
+    /// newer one) is not a sample: the reference does not move with the
+    /// robot's seq, and a run of `samples` samples answers that many
+    /// States. Must not allocate. An error (a static description: nothing
+    /// is allocated) stops the run.
     fn step(&mut self, k: u64, meas: &Measurement) -> Result<StepOutput, &'static str>;
+
+    /// The Command of sample `k` (the output of the last [`Self::step`])
+    /// has left: what it carried was applied, and may be recorded as such.
+    /// Not called for an output the loop refused (a torque over its limit,
+    /// a velocity or tracking trip) or could not send. Must not allocate;
+    /// an error (the record could not be kept) stops the run.
+    fn sent(&mut self, _k: u64) -> Result<(), &'static str> {
+        Ok(())
+    }
 }
 
 /// The loop's settings.
@@ -158,6 +170,15 @@ pub struct LoopOutcome {
     pub lock_step: bool,
     /// The robot's last State after STOP, if it came.
     pub last_state: Option<State>,
+    /// Whether the loop sent STOP (false when the robot ended the session
+    /// itself, with a STOPPED State).
+    pub stop_sent: bool,
+    /// Samples run: States answered with ENABLE set (the run's `samples`
+    /// when it completed).
+    pub answered: u64,
+    /// Periods of the enabled loop that went unanswered: their States lost,
+    /// or skipped for a newer one (the seqs between two answered States).
+    pub unanswered: u64,
     /// The last State the loop received before it ended (the one that ended
     /// it, unless that one was answered).
     pub last_received: State,
@@ -209,6 +230,9 @@ fn link_trip(e: &LinkError, during: &'static str) -> TripReason {
             seq,
             in_a_row,
         },
+        LinkError::BadTimes {
+            seq, t, in_a_row, ..
+        } => TripReason::BadTimes { seq, t, in_a_row },
         LinkError::Io(ref io) => TripReason::LinkFailed {
             during,
             errno: io.raw_os_error().unwrap_or(0),
@@ -225,6 +249,8 @@ struct StopOnExit<'r, R: Robot> {
     robot: &'r mut R,
     wait: Duration,
     done: bool,
+    /// Whether STOP was sent.
+    sent: bool,
 }
 
 impl<'r, R: Robot> StopOnExit<'r, R> {
@@ -233,6 +259,7 @@ impl<'r, R: Robot> StopOnExit<'r, R> {
             robot,
             wait,
             done: false,
+            sent: false,
         }
     }
 
@@ -241,6 +268,7 @@ impl<'r, R: Robot> StopOnExit<'r, R> {
         if std::mem::replace(&mut self.done, true) {
             return None;
         }
+        self.sent = true;
         self.robot.stop(self.wait).ok().flatten()
     }
 
@@ -376,6 +404,9 @@ where
                     ));
                 }
                 period = Some(p);
+                // From now on the link can tell a State whose t disagrees
+                // with its seq.
+                robot.set_period(p);
             }
             if period.is_some() && worker.is_finished() {
                 break;
@@ -424,8 +455,11 @@ where
         sys::pin_and_prioritise(rt, RT_PRIORITY);
     }
 
-    // The enabled loop.
-    let seq0 = state.seq;
+    // The enabled loop. k counts the States answered, never the robot's
+    // seq: a lost period is not a sample run, and a bogus seq can move
+    // neither the reference nor the end of the run.
+    let mut k = 0u64;
+    let mut answered_seq: Option<u64> = None;
     let mut enable_sent = false;
     let end = 'run: loop {
         let recv_ns = robot.now_ns();
@@ -435,9 +469,16 @@ where
         if let Err(reason) = monitor.check_status(state.seq, state.status, enable_sent) {
             break LoopEnd::Tripped { reason };
         }
-        let k = state.seq - seq0;
         if k >= settings.samples {
             break LoopEnd::Completed;
+        }
+        if let Some(last) = answered_seq {
+            // The seqs between the last answered State and this one are
+            // periods the robot had no answer for.
+            let skipped = state.seq.saturating_sub(last + 1);
+            if let Err(reason) = monitor.check_unanswered(skipped) {
+                break LoopEnd::Tripped { reason };
+            }
         }
         if let Err(reason) = monitor.check_position(&state.q) {
             break LoopEnd::Tripped { reason };
@@ -484,6 +525,7 @@ where
             };
         }
         enable_sent = true;
+        answered_seq = Some(state.seq);
         let send_ns = robot.now_ns();
         let compute_us = (send_ns - recv_ns) as f64 / 1e3;
         let row = TimingRow {
@@ -498,7 +540,12 @@ where
             control_us: (stepped_ns - step_ns) as f64 / 1e3,
             send_us: (send_ns - sending_ns) as f64 / 1e3,
         };
-        if let Err(what) = timing.record(&row) {
+        // What was applied is recorded (the sample, then its timing), and
+        // only that: a refused output never reaches the records.
+        let recorded = controller.sent(k);
+        let timed = timing.record(&row);
+        k += 1;
+        if let Err(what) = recorded.and(timed) {
             break LoopEnd::Tripped {
                 reason: TripReason::LogWriter { what },
             };
@@ -540,6 +587,7 @@ where
     } else {
         robot.stop()
     };
+    let stop_sent = robot.sent;
     if let Some(rt) = &mut realtime {
         sys::release_realtime(rt);
     }
@@ -550,6 +598,9 @@ where
         timing: Vec::new(),
         lock_step: robot.lock_step(),
         last_state,
+        stop_sent,
+        answered: k,
+        unanswered: monitor.unanswered(),
         last_received: state,
         late: LateCounts::default(),
         link: robot.counters().clone(),

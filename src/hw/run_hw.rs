@@ -199,6 +199,7 @@ pub fn safety_limits(c: &Config) -> SafetyLimits {
             0 => BudgetPolicy::Count,
             k => BudgetPolicy::StopAfter(k),
         },
+        lost_periods_limit: s.lost_periods_limit,
     }
 }
 

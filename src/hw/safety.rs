@@ -46,7 +46,15 @@ pub struct SafetyLimits {
     pub deadline_budget: f64,
     /// What an overrun does.
     pub budget_policy: BudgetPolicy,
+    /// Stop when more than this many of the last [`LOST_PERIODS_WINDOW`]
+    /// periods of the enabled loop went unanswered (their States lost, or
+    /// skipped for a newer one).
+    pub lost_periods_limit: u32,
 }
+
+/// The window over which unanswered periods are bounded
+/// ([`SafetyLimits::lost_periods_limit`]): the last 100 periods.
+pub const LOST_PERIODS_WINDOW: u32 = 100;
 
 /// Why a session was stopped. `Display` is the one-line reason.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -141,6 +149,25 @@ pub enum TripReason {
         /// How many in a row.
         in_a_row: u32,
     },
+    /// States kept coming with a robot time t that disagrees with their
+    /// seq (see `hw::link::time_plausible`).
+    BadTimes {
+        /// The last such State's seq.
+        seq: u64,
+        /// Its t, s.
+        t: f64,
+        /// How many in a row.
+        in_a_row: u32,
+    },
+    /// Too many periods went unanswered (States lost or skipped).
+    LostPeriods {
+        /// Unanswered periods among the last `window`.
+        lost: u32,
+        /// The window, periods.
+        window: u32,
+        /// The limit.
+        limit: u32,
+    },
     /// Sending to or receiving from the robot failed.
     LinkFailed {
         /// What the loop was doing: `"sending a Command"` or `"waiting for a State"`.
@@ -198,6 +225,14 @@ impl fmt::Display for TripReason {
                 f,
                 "{in_a_row} States in a row with a seq too far past the last answered one ({last_seq}; the last had {seq}): not this session's count"
             ),
+            TripReason::BadTimes { seq, t, in_a_row } => write!(
+                f,
+                "{in_a_row} States in a row with a time t that disagrees with their seq (the last: seq {seq}, t = {t} s): the robot's clock is not believed"
+            ),
+            TripReason::LostPeriods { lost, window, limit } => write!(
+                f,
+                "{lost} of the last {window} periods went unanswered (their States lost or skipped), more than safety.lost_periods_limit = {limit}"
+            ),
             TripReason::LinkFailed { during, errno: 0 } => write!(f, "the robot link failed while {during}"),
             TripReason::LinkFailed { during, errno } => write!(
                 f,
@@ -221,6 +256,10 @@ pub struct SafetyMonitor {
     enable_sent_unconfirmed: u32,
     overruns_in_a_row: u32,
     overruns: u64,
+    /// The last [`LOST_PERIODS_WINDOW`] periods, newest in bit 0: 1 for
+    /// an unanswered one.
+    unanswered_window: u128,
+    unanswered: u64,
 }
 
 impl SafetyMonitor {
@@ -231,6 +270,8 @@ impl SafetyMonitor {
             enable_sent_unconfirmed: 0,
             overruns_in_a_row: 0,
             overruns: 0,
+            unanswered_window: 0,
+            unanswered: 0,
         }
     }
 
@@ -242,6 +283,38 @@ impl SafetyMonitor {
     /// Overruns of the deadline budget so far.
     pub fn overruns(&self) -> u64 {
         self.overruns
+    }
+
+    /// Periods of the enabled loop that went unanswered so far (see
+    /// [`Self::check_unanswered`]).
+    pub fn unanswered(&self) -> u64 {
+        self.unanswered
+    }
+
+    /// Accounts a State about to be answered that came `skipped` periods
+    /// after the last answered one (0: the next seq; each period skipped is
+    /// one the robot had no answer for: its State lost, or passed over for
+    /// a newer one). Trips when more than the limit of the last
+    /// [`LOST_PERIODS_WINDOW`] periods went unanswered, however they were
+    /// spread: a robot whose seq advances by two each period loses every
+    /// other one, though no single jump looks large.
+    pub fn check_unanswered(&mut self, skipped: u64) -> Result<(), TripReason> {
+        self.unanswered += skipped;
+        let w = LOST_PERIODS_WINDOW;
+        let g = skipped.min(u64::from(w)) as u32;
+        // g ones (the skipped periods), then a zero (this one, answered).
+        let ones = (1u128 << g) - 1;
+        let mask = (1u128 << w) - 1;
+        self.unanswered_window = ((self.unanswered_window << (g + 1)) | (ones << 1)) & mask;
+        let lost = self.unanswered_window.count_ones();
+        if lost > self.limits.lost_periods_limit {
+            return Err(TripReason::LostPeriods {
+                lost,
+                window: w,
+                limit: self.limits.lost_periods_limit,
+            });
+        }
+        Ok(())
     }
 
     /// Checks a State's status bits, given whether ENABLE was sent in answer
@@ -412,7 +485,50 @@ mod tests {
             not_enabled_periods: 3,
             deadline_budget: 0.8,
             budget_policy: BudgetPolicy::StopAfter(2),
+            lost_periods_limit: 20,
         }
+    }
+
+    #[test]
+    fn unanswered_periods_are_bounded_over_the_window_however_spread() {
+        // One period in two lost: the 21st loss within 100 periods trips.
+        let mut m = SafetyMonitor::new(limits());
+        let mut tripped = None;
+        for i in 0..100 {
+            if let Err(r) = m.check_unanswered(1) {
+                tripped = Some((i, r));
+                break;
+            }
+        }
+        assert_eq!(
+            tripped,
+            Some((
+                20,
+                TripReason::LostPeriods {
+                    lost: 21,
+                    window: 100,
+                    limit: 20
+                }
+            ))
+        );
+        assert_eq!(m.unanswered(), 21);
+        // Five lost every 100 periods (5 %) never trips, whatever the run's
+        // length; 20 at once passes, 21 at once does not.
+        let mut m = SafetyMonitor::new(limits());
+        for i in 0..10_000u64 {
+            let skipped = u64::from(i % 95 == 0) * 5;
+            assert_eq!(m.check_unanswered(skipped), Ok(()), "period {i}");
+        }
+        let mut m = SafetyMonitor::new(limits());
+        assert_eq!(m.check_unanswered(20), Ok(()));
+        let mut m = SafetyMonitor::new(limits());
+        assert!(m.check_unanswered(21).is_err());
+        // A jump beyond the window fills it, but for the period answered.
+        let mut m = SafetyMonitor::new(limits());
+        assert!(matches!(
+            m.check_unanswered(1_000_000),
+            Err(TripReason::LostPeriods { lost: 99, .. })
+        ));
     }
 
     #[test]

@@ -8,7 +8,10 @@ use std::io;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
-use super::link::{seq_within_jump, LinkCounters, LinkError, Robot, Wait, SEQ_JUMPS_TO_STOP};
+use super::link::{
+    seq_within_jump, time_plausible, LinkCounters, LinkError, Robot, Wait, BAD_TIMES_TO_STOP,
+    SEQ_JUMPS_TO_STOP,
+};
 use super::protocol::{Command, DecodeError, State, Version};
 use super::sys;
 use crate::signals;
@@ -61,6 +64,12 @@ pub struct UdpRobot {
     /// and the last such seq.
     jumps_in_a_row: u32,
     last_jump: u64,
+    /// The robot's period once the loop has checked it (see
+    /// [`Robot::set_period`]); States in a row whose t disagrees with their
+    /// seq, and the last such (seq, t).
+    period: Option<f64>,
+    bad_times_in_a_row: u32,
+    last_bad_time: (u64, f64),
     counters: LinkCounters,
     buf: [u8; 2048],
 }
@@ -91,6 +100,9 @@ impl UdpRobot {
             last_seq: 0,
             jumps_in_a_row: 0,
             last_jump: 0,
+            period: None,
+            bad_times_in_a_row: 0,
+            last_bad_time: (0, 0.0),
             counters: LinkCounters::default(),
             buf: [0u8; 2048],
         })
@@ -139,7 +151,15 @@ impl UdpRobot {
                 self.last_jump = s.seq;
                 None
             }
-            Ok(s) if s.seq > self.last_seq => Some(s),
+            Ok(s) if s.seq > self.last_seq => match self.period {
+                Some(h) if !time_plausible(s.seq, s.t, h) => {
+                    self.counters.bad_time += 1;
+                    self.bad_times_in_a_row += 1;
+                    self.last_bad_time = (s.seq, s.t);
+                    None
+                }
+                _ => Some(s),
+            },
             Ok(_) => {
                 self.counters.stale += 1;
                 None
@@ -195,6 +215,7 @@ impl UdpRobot {
         self.counters.states_accepted += 1;
         self.last_seq = s.seq;
         self.jumps_in_a_row = 0;
+        self.bad_times_in_a_row = 0;
         Wait::State(s)
     }
 }
@@ -255,6 +276,16 @@ impl Robot for UdpRobot {
                     in_a_row: self.jumps_in_a_row,
                 });
             }
+            if self.bad_times_in_a_row >= BAD_TIMES_TO_STOP {
+                self.counters.superseded += superseded;
+                let (seq, t) = self.last_bad_time;
+                return Err(LinkError::BadTimes {
+                    seq,
+                    t,
+                    expected: seq.saturating_sub(1) as f64 * self.period.unwrap_or(0.0),
+                    in_a_row: self.bad_times_in_a_row,
+                });
+            }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
                 self.counters.superseded += superseded;
@@ -301,5 +332,9 @@ impl Robot for UdpRobot {
 
     fn counters(&self) -> &LinkCounters {
         &self.counters
+    }
+
+    fn set_period(&mut self, h: f64) {
+        self.period = Some(h);
     }
 }

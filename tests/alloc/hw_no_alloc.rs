@@ -66,6 +66,7 @@ fn settings(samples: u64) -> LoopSettings {
             not_enabled_periods: 50,
             deadline_budget: 0.9,
             budget_policy: BudgetPolicy::Count,
+            lost_periods_limit: 20,
         },
     }
 }

@@ -226,6 +226,7 @@ fn settings(samples: u64) -> LoopSettings {
             not_enabled_periods: 10,
             deadline_budget: 0.99,
             budget_policy: BudgetPolicy::Count,
+            lost_periods_limit: 20,
         },
     }
 }

@@ -27,6 +27,7 @@ fn limits() -> SafetyLimits {
         not_enabled_periods: 10,
         deadline_budget: 0.8,
         budget_policy: BudgetPolicy::Count,
+        lost_periods_limit: 20,
     }
 }
 

@@ -29,6 +29,7 @@ fn limits() -> SafetyLimits {
         not_enabled_periods: 10,
         deadline_budget: 0.8,
         budget_policy: BudgetPolicy::Count,
+        lost_periods_limit: 20,
     }
 }
 
@@ -167,10 +168,13 @@ fn a_state_with_a_bogus_seq_is_ignored_and_the_run_completes() {
     assert_eq!(out.link.missing, 0);
 }
 
-/// A jump of up to MAX_SEQ_JUMP is States lost: k moves with the seq.
+/// A jump of up to MAX_SEQ_JUMP is States lost: they are counted, and k
+/// (with it the reference) does not move with the seq: a period the robot
+/// had no answer for is not a sample run. (It jumped by the seq: review of
+/// issue 30, a single +8 moved k and the reference forward by 8.)
 #[test]
 fn a_jump_within_the_bound_counts_the_states_between_as_lost() {
-    let jump = MAX_SEQ_JUMP;
+    let jump = MAX_SEQ_JUMP - 2;
     // States 41 ..= 40 + jump − 1 never sent.
     let (url, fake) = fake_robot(400, move |k| {
         if k <= 40 || k >= 40 + jump {
@@ -184,7 +188,97 @@ fn a_jump_within_the_bound_counts_the_states_between_as_lost() {
     assert_eq!(out.end, LoopEnd::Completed, "{}", out.end.describe());
     assert_eq!(out.link.seq_jumps, 0);
     assert_eq!(out.link.missing, jump - 1);
-    assert!(c.ks.windows(2).any(|w| w[1] == w[0] + jump));
+    assert_eq!(out.unanswered, jump - 1);
+    assert_eq!(out.answered, 150, "every sample run, none skipped");
+    assert_eq!(c.ks, (0..150).collect::<Vec<u64>>(), "k never jumped");
+}
+
+/// Review of issue 30: a robot whose seq advanced by two each period (each
+/// jump well inside MAX_SEQ_JUMP) made a 401-period run "complete" with
+/// exit 0 after 201 periods: k followed the seq. Now every other period is
+/// counted unanswered, and past `lost_periods_limit` of the last 100 the
+/// run stops with the reason; it never completes short.
+#[test]
+fn a_robot_whose_seq_advances_two_a_period_is_stopped_not_completed() {
+    let (url, fake) = fake_robot(400, |k| {
+        vec![if k <= 10 {
+            state(k)
+        } else {
+            state(10 + 2 * (k - 10))
+        }]
+    });
+    let (out, c) = run_hold(&url, 300);
+    assert!(fake.join().unwrap().stopped, "STOP reached the robot");
+    match out.end {
+        LoopEnd::Tripped {
+            reason:
+                TripReason::LostPeriods {
+                    lost,
+                    window,
+                    limit,
+                },
+        } => assert_eq!((lost, window, limit), (21, LOST_PERIODS_WINDOW, 20)),
+        e => panic!("expected a lost-periods trip, got {}", e.describe()),
+    }
+    assert!(out.end.describe().contains("periods went unanswered"));
+    assert!(out.answered < 300);
+    assert_eq!(out.unanswered, 21);
+    assert!(c.ks.windows(2).all(|w| w[1] == w[0] + 1), "k never jumped");
+    assert_eq!(out.timing.len() as u64, out.answered);
+}
+
+/// Review of issue 30: one State with a finite but wrong t (10⁹ s) put its
+/// `recv − t` into the clock-offset estimate, and
+/// `deadline.clock_offset_span_us` read 10¹⁵ µs. The State's t disagrees
+/// with its seq: the link counts it (`bad_time`) and ignores it, as a
+/// malformed State; the span stays that of the real clocks, which cannot
+/// exceed the session's length.
+#[test]
+fn one_state_with_a_wrong_time_is_ignored_and_does_not_poison_the_clock_offset() {
+    let (url, fake) = fake_robot(400, |k| {
+        let mut s = state(k);
+        if k == 50 {
+            s.t = 1e9;
+        }
+        vec![s]
+    });
+    let (out, c) = run_hold(&url, 150);
+    assert!(fake.join().unwrap().stopped);
+    assert_eq!(out.end, LoopEnd::Completed, "{}", out.end.describe());
+    assert_eq!(out.link.bad_time, 1);
+    assert_eq!(out.link.missing, 1, "its period went unanswered");
+    assert!(out.late.estimate_supported);
+    // The session lasted 1.6 s; a believed t of 10⁹ s moves it by 10¹⁵ µs.
+    let span = out.late.clock_offset_span_us;
+    assert!(span < 1.6e6, "clock offset span {span} µs");
+    assert_eq!(c.ks.len(), 150);
+}
+
+/// A robot whose every t disagrees with its seq (here a clock in ms where
+/// the protocol says s) is stopped with the reason after
+/// BAD_TIMES_TO_STOP States, none answered.
+#[test]
+fn states_whose_time_keeps_disagreeing_stop_the_run_with_the_reason() {
+    let (url, fake) = fake_robot(400, |k| {
+        let mut s = state(k);
+        if k >= 50 {
+            s.t *= 1e3;
+        }
+        vec![s]
+    });
+    let (out, c) = run_hold(&url, 300);
+    assert!(fake.join().unwrap().stopped, "STOP reached the robot");
+    match out.end {
+        LoopEnd::Tripped {
+            reason: TripReason::BadTimes { seq, in_a_row, .. },
+        } => {
+            assert_eq!(in_a_row, puma_mpc::hw::link::BAD_TIMES_TO_STOP);
+            assert_eq!(seq, 49 + u64::from(in_a_row));
+        }
+        e => panic!("expected a bad-time trip, got {}", e.describe()),
+    }
+    assert!(out.end.describe().contains("disagrees with their seq"));
+    assert!(c.ks.len() < 50);
 }
 
 /// Past the bound, persistently: the run stops with the reason, STOP sent.
@@ -380,4 +474,113 @@ fn records_that_cannot_be_kept_stop_the_session() {
     assert!(out.end.describe().contains("could not be kept"));
     assert!(out.timing.is_empty(), "the sink had the rows");
     assert!(robot.session().is_stopped(), "STOP reached the robot");
+}
+
+/// The in-process robot whose link fails on the `at`-th enabled Command.
+struct FailingSend {
+    robot: SimRobot<DoubleIntegratorPlant>,
+    sends: u64,
+    at: u64,
+}
+
+impl Robot for FailingSend {
+    fn connect(&mut self, timeout: Duration) -> Result<State, LinkError> {
+        self.robot.connect(timeout)
+    }
+    fn next_state(&mut self, timeout: Duration) -> Result<Wait, LinkError> {
+        self.robot.next_state(timeout)
+    }
+    fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
+        self.sends += u64::from(cmd.flags & FLAG_ENABLE != 0);
+        if self.sends == self.at {
+            return Err(std::io::Error::from_raw_os_error(libc::ENETUNREACH).into());
+        }
+        self.robot.send(cmd)
+    }
+    fn stop(&mut self, timeout: Duration) -> Result<Option<State>, LinkError> {
+        self.robot.stop(timeout)
+    }
+    fn counters(&self) -> &LinkCounters {
+        self.robot.counters()
+    }
+    fn lock_step(&self) -> bool {
+        true
+    }
+}
+
+/// Issue 30, item 7: a failed send was reported as "no State for 0
+/// periods". It is named as what it was, with the OS error, and STOP goes
+/// out.
+#[test]
+fn a_failed_send_is_named_as_such() {
+    let mut robot = FailingSend {
+        robot: sim_robot(),
+        sends: 0,
+        at: 30,
+    };
+    let mut c = PanicAt(u64::MAX);
+    let out = run_session(&mut robot, &settings(100), &mut c, |_| Ok(()), |_, ()| {}).unwrap();
+    assert_eq!(
+        out.end,
+        LoopEnd::Tripped {
+            reason: TripReason::LinkFailed {
+                during: "sending a Command",
+                errno: libc::ENETUNREACH
+            }
+        }
+    );
+    let said = out.end.describe();
+    assert!(
+        said.contains("the robot link failed while sending a Command: Network is unreachable"),
+        "{said}"
+    );
+    assert!(!said.contains("no State"), "{said}");
+    assert!(out.stop_sent && robot.robot.session().is_stopped());
+}
+
+/// Issue 30, item 7: `--rt` kept the loop's thread at SCHED_FIFO 80 while
+/// the logs and figures were written after the session. The session hands
+/// the thread back to the normal scheduler and its cores before it
+/// returns. (Where SCHED_FIFO is not permitted there is nothing to hand
+/// back, and the test says so.)
+#[test]
+fn rt_returns_the_thread_to_the_normal_scheduler_after_the_session() {
+    let mut robot = sim_robot();
+    let mut c = PanicAt(u64::MAX);
+    let mut s = settings(50);
+    s.realtime = true;
+    let cores = || {
+        // SAFETY: a zeroed cpu_set_t filled by the syscall for this thread.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set);
+            (0..libc::CPU_SETSIZE as usize)
+                .filter(|&i| libc::CPU_ISSET(i, &set))
+                .count()
+        }
+    };
+    let before = cores();
+    let out = run_session(&mut robot, &s, &mut c, |_| Ok(()), |_, ()| {}).unwrap();
+    // SAFETY: plain queries and the undoing of mlockall for this process.
+    let (policy, after) = unsafe {
+        let p = libc::sched_getscheduler(0);
+        libc::munlockall();
+        (p, cores())
+    };
+    assert_eq!(out.end, LoopEnd::Completed);
+    let rt = out.realtime.expect("--rt ran");
+    if rt.fifo_priority.is_none() {
+        eprintln!(
+            "SCHED_FIFO not permitted here ({:?}): nothing to hand back",
+            rt.warnings
+        );
+    } else {
+        assert_eq!(rt.fifo_priority, Some(RT_PRIORITY));
+    }
+    assert_eq!(
+        policy,
+        libc::SCHED_OTHER,
+        "the normal scheduler after the session"
+    );
+    assert_eq!(after, before, "the thread's cores given back");
 }
