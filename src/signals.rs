@@ -51,6 +51,16 @@ pub fn pending_signal() -> Option<i32> {
     }
 }
 
+/// The signal received since [`install_stop_signals`], if any, cleared:
+/// it has been answered (`run-hw`'s session ended by it), and only a
+/// later one is pending from now on.
+pub fn take_pending_signal() -> Option<i32> {
+    match PENDING_SIGNAL.swap(0, Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
 /// The conventional exit code for a process ended by `sig` (130 for SIGINT,
 /// 143 for SIGTERM, 129 for SIGHUP, 131 for SIGQUIT).
 pub fn signal_exit_code(sig: i32) -> i32 {

@@ -113,7 +113,9 @@ pub fn save_run(run: &RunInMemory, target: &Path, force: bool) -> Result<PathBuf
     };
     let c = run.config.config();
     let what = format!("a run of {} s at h = {} s", run.config.duration(), c.run.h);
-    check_free_space(parent, run.record.samples.len(), &what).map_err(SimulateError::Space)?;
+    let joints = c.constraints.u_min.len();
+    check_free_space(parent, run.record.samples.len(), joints, &what)
+        .map_err(SimulateError::Space)?;
     let dir = RunDir::create(target, force)?;
     let output = |e: &dyn std::fmt::Display| SimulateError::Output {
         path: dir.target().display().to_string(),

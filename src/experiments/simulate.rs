@@ -234,7 +234,8 @@ fn check_space(target: &Path, config: &EffectiveConfig, runs: usize) -> Result<(
             c.run.h
         )
     };
-    check_free_space(parent, rows, &what).map_err(SimulateError::Space)
+    let joints = c.constraints.u_min.len();
+    check_free_space(parent, rows, joints, &what).map_err(SimulateError::Space)
 }
 
 /// Why `simulate` failed.

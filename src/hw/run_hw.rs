@@ -40,18 +40,21 @@ use super::safety::{BudgetPolicy, SafetyLimits};
 use super::session::SessionSettings;
 use super::sim_robot::SimRobot;
 use super::sys::RtSetup;
-use super::timing::DeadlineStats;
-use super::timing::TIMING_ROW_BYTES;
+use super::timing::{timing_row_bytes, DeadlineStats};
 use super::udp::UdpRobot;
 use crate::assembly::Assembly;
 use crate::config::{Config, EffectiveConfig, EstimatorKind, Overrides};
 use crate::control::{ControlError, ControlInput, ControlLoop};
 use crate::experiments::simulate::{effective_config, SimulateError};
 use crate::io::run_dir::{NewRunDir, RunDirError};
-use crate::io::run_files::{free_space, human_bytes, summary_json, TRAJECTORY_ROW_BYTES};
+use crate::io::run_files::{
+    estimated_run_bytes, free_space, human_bytes, summary_json, trajectory_row_bytes,
+};
+use crate::plot::animate::{animate_run, AnimateOptions};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::Reference;
 use crate::robot::JointVector;
+use crate::signals;
 use crate::sim::plant::saturate;
 use crate::sim::{RunRecord, SampleRecord, Summary};
 
@@ -74,6 +77,9 @@ pub struct RunHwRequest {
     /// `--protocol`: the wire version (default: v1 for six joints, v2
     /// otherwise).
     pub protocol: Option<crate::hw::protocol::Version>,
+    /// `--animate`: also write `animation.gif` when the session completes
+    /// (before `summary.json`, which says whether it was).
+    pub animate: bool,
 }
 
 /// Why `run-hw` could not run (a trip is not an error: see [`RunHwOutcome::end`]).
@@ -112,19 +118,43 @@ pub enum RunHwError {
     Space(String),
     /// The session ran, but writing its results failed: what was written
     /// is kept, and the message says what is missing.
-    #[error("{dir}: the session {end}, but {failed}; kept {kept}; missing {missing}")]
-    AfterSession {
-        /// The run directory.
-        dir: String,
-        /// How the session ended.
-        end: String,
-        /// What failed, with the file.
-        failed: String,
-        /// The files kept.
-        kept: String,
-        /// The files missing.
-        missing: String,
-    },
+    #[error("{0}")]
+    AfterSession(Box<AfterSession>),
+}
+
+/// The session ran, but writing its results failed ([`RunHwError::AfterSession`]).
+#[derive(Debug)]
+pub struct AfterSession {
+    /// The run directory.
+    pub dir: String,
+    /// How the session ended.
+    pub end: String,
+    /// What failed, with the file.
+    pub failed: String,
+    /// The files kept whole.
+    pub kept: String,
+    /// The files cut short, with the rows they hold.
+    pub truncated: Option<String>,
+    /// The files missing.
+    pub missing: String,
+    /// The process exit code (as `summary.json` says): the session's own
+    /// when it did not complete, 128 + a stop signal that came after it, 1
+    /// otherwise.
+    pub exit_code: i32,
+}
+
+impl std::fmt::Display for AfterSession {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: the session {}, but {}; kept {}",
+            self.dir, self.end, self.failed, self.kept
+        )?;
+        if let Some(t) = &self.truncated {
+            write!(f, "; truncated {t}")?;
+        }
+        write!(f, "; missing {}", self.missing)
+    }
 }
 
 impl RunHwError {
@@ -140,9 +170,7 @@ impl RunHwError {
                 LoopError::PeriodMismatch { .. } | LoopError::Controller(_)
             ),
             RunHwError::Space(_) => true,
-            RunHwError::Output { .. } | RunHwError::Plot(_) | RunHwError::AfterSession { .. } => {
-                false
-            }
+            RunHwError::Output { .. } | RunHwError::Plot(_) | RunHwError::AfterSession(_) => false,
         }
     }
 
@@ -154,6 +182,7 @@ impl RunHwError {
             RunHwError::Session(LoopError::Interrupted(sig)) => {
                 crate::signals::signal_exit_code(*sig)
             }
+            RunHwError::AfterSession(a) => a.exit_code,
             e if e.is_user_error() => 2,
             _ => 1,
         }
@@ -167,6 +196,10 @@ pub struct RunHwOutcome {
     pub dir: PathBuf,
     /// How the session ended (its exit code and one-line reason).
     pub end: LoopEnd,
+    /// Whether STOP was sent (false when the robot ended the session).
+    pub stop_sent: bool,
+    /// Whether `animation.gif` was written.
+    pub animation: bool,
     /// The bounded copy of the samples the figures were drawn from (every
     /// sample up to `PLOT_SAMPLES`, decimated beyond; `trajectory.csv` has
     /// them all).
@@ -216,6 +249,8 @@ struct HwController {
     samples: usize,
     perfect: bool,
     saturation: Option<JointVector>,
+    /// The record of the last step, kept until its Command has left.
+    pending: Option<SampleRecord>,
 }
 
 impl PeriodController for HwController {
@@ -240,36 +275,36 @@ impl PeriodController for HwController {
             None => (out.tau, 0),
         };
         let qp = out.qp;
-        self.log
-            .sample(&SampleRecord {
-                t: k as f64 * self.h,
-                q_ref: r.q,
-                q: m.q,
-                e: r.q - q,
-                u: out.u,
-                tau,
-                qp_us: qp.map_or(0.0, |i| i.solve_time.as_secs_f64() * 1e6),
-                qp_iters: qp.map_or(0, |i| i.iterations as u32),
-                qp_active: qp.map_or(0, |i| i.n_active as u32),
-                qp_status: qp.map(|i| i.status),
-                slack: qp.map_or(0.0, |i| i.slack_max),
-                step_us: out.step_time.as_secs_f64() * 1e6,
-                saturated,
-                torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
-            })
-            .map_err(|e| match e {
-                run_log::LogRefused::Behind => {
-                    "its record could not be kept: the log writer fell behind, the disk too slow"
-                }
-                run_log::LogRefused::WriterStopped => {
-                    "its record could not be kept: writing trajectory.csv failed"
-                }
-            })?;
+        // Recorded once the Command has left ([`Self::sent`]): a torque the
+        // loop refuses is never logged as applied.
+        self.pending = Some(SampleRecord {
+            t: k as f64 * self.h,
+            q_ref: r.q,
+            q: m.q,
+            e: r.q - q,
+            u: out.u,
+            tau,
+            qp_us: qp.map_or(0.0, |i| i.solve_time.as_secs_f64() * 1e6),
+            qp_iters: qp.map_or(0, |i| i.iterations as u32),
+            qp_active: qp.map_or(0, |i| i.n_active as u32),
+            qp_status: qp.map(|i| i.status),
+            slack: qp.map_or(0.0, |i| i.slack_max),
+            step_us: out.step_time.as_secs_f64() * 1e6,
+            saturated,
+            torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
+        });
         Ok(StepOutput {
             tau,
             q_ref: r.q,
             qd_estimate: r.qd - out.error.e_dot,
         })
+    }
+
+    fn sent(&mut self, _k: u64) -> Result<(), &'static str> {
+        match self.pending.take() {
+            Some(s) => self.log.sample(&s).map_err(run_log::LogRefused::what),
+            None => Ok(()),
+        }
     }
 }
 
@@ -277,14 +312,29 @@ impl PeriodController for HwController {
 #[derive(Serialize)]
 struct HwSummary<'a> {
     robot: &'a str,
+    /// How the session ended.
     end: &'a LoopEnd,
+    /// One line: how the session ended and, if something after it failed,
+    /// what.
     reason: String,
+    /// The process's exit code.
     exit_code: i32,
+    /// Samples the run was to take, and States answered (equal when it
+    /// completed).
+    samples: u64,
+    answered: u64,
+    /// Periods of the enabled loop the robot had no answer for (States
+    /// lost or skipped).
+    unanswered_periods: u64,
     robot_period: f64,
     start_pose: JointVector,
     hold_periods: u64,
+    /// Whether STOP was sent (false when the robot ended the session).
+    stop_sent: bool,
     last_state_stopped: Option<bool>,
     rt: Option<RtSummary>,
+    /// What the run directory holds.
+    outputs: &'a OutputsSummary,
 }
 
 #[derive(Serialize)]
@@ -324,8 +374,9 @@ fn open_robot(
         .map_err(RunHwError::Address)
 }
 
-/// The files of a complete run directory, in the order they are written.
-const RUN_FILES: [&str; 10] = [
+/// The files of a complete run directory, in the order they are listed
+/// (`animation.gif` only with `--animate`).
+const RUN_FILES: [&str; 11] = [
     "config.toml",
     "trajectory.csv",
     "timing.csv",
@@ -336,22 +387,33 @@ const RUN_FILES: [&str; 10] = [
     "errors.svg",
     "effort.png",
     "effort.svg",
+    "animation.gif",
 ];
 
-/// Room left for `summary.json` and the figures beyond the two CSV files'
-/// estimate when the free space is checked: 20 MB.
-const FIGURES_BYTES: f64 = 20e6;
+/// The bytes a session of `rows` periods of `h` s on `joints` joints is
+/// assumed to write: `trajectory.csv` and the figures as for `simulate`
+/// ([`estimated_run_bytes`]), and `timing.csv` ([`timing_row_bytes`]).
+pub fn estimated_session_bytes(rows: usize, joints: usize, h: f64) -> f64 {
+    estimated_run_bytes(rows, joints) + rows as f64 * timing_row_bytes(rows as u64, h) as f64
+}
 
 /// Refuses, before the session, a run whose records would not fit in the
-/// free space at `dir`: `rows` samples of `trajectory.csv` and `timing.csv`
-/// and the figures.
-fn check_space(dir: &Path, rows: usize, what: &str) -> Result<(), RunHwError> {
-    let need = rows as f64 * (TRAJECTORY_ROW_BYTES + TIMING_ROW_BYTES) as f64 + FIGURES_BYTES;
+/// free space at `dir` ([`estimated_session_bytes`]).
+fn check_space(
+    dir: &Path,
+    rows: usize,
+    joints: usize,
+    h: f64,
+    what: &str,
+) -> Result<(), RunHwError> {
+    let need = estimated_session_bytes(rows, joints, h);
     match free_space(dir) {
         Some(free) if need > free as f64 => Err(RunHwError::Space(format!(
-            "{what}: its records would need about {} (trajectory.csv and timing.csv, {rows} rows each, and the figures), \
+            "{what}: its records would need about {} (trajectory.csv and timing.csv, {rows} rows each at about {} and {} bytes, and the figures), \
              more than the {} free at {}; shorten the duration or write elsewhere with --out",
             human_bytes(need),
+            trajectory_row_bytes(joints),
+            timing_row_bytes(rows as u64, h),
             human_bytes(free as f64),
             dir.display()
         ))),
@@ -447,6 +509,7 @@ where
         samples: n,
         perfect: c.controller.estimator == EstimatorKind::Perfect,
         saturation: c.saturation.enabled.then_some(c.saturation.tau_max),
+        pending: None,
     };
     let settings = LoopSettings {
         period: h,
@@ -518,7 +581,8 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
             .unwrap_or(Path::new(".")),
         None => Path::new("runs"),
     };
-    check_space(space_at, config.n_samples(), &what)?;
+    let joints = c.constraints.u_min.len();
+    check_space(space_at, config.n_samples(), joints, c.run.h, &what)?;
     // The directory is claimed under its final name before the session.
     let dir = match &request.out {
         Some(dir) => NewRunDir::create(dir)?,
@@ -548,84 +612,202 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
             return Err(e);
         }
     };
-    let mut failed: Option<String> = records.failure.as_ref().map(|f| {
-        format!(
-            "writing {} failed after {} rows: {}",
-            f.file, records.samples, f.error
-        )
-    });
-    if failed.is_none() {
-        if let Err(e) = write_summary(
-            &path,
-            request,
-            &config,
-            &records.summary,
-            &records.deadline,
-            &outcome,
-        ) {
-            failed = Some(format!("writing summary.json failed: {e}"));
-        }
+    if let LoopEnd::Signal { .. } = outcome.end {
+        // The signal that ended the session is answered; a later one skips
+        // what is left to write.
+        signals::take_pending_signal();
     }
-    if failed.is_none() && records.samples >= 2 {
-        if let Err(e) = write_run_plots(&path, &records.figures) {
-            failed = Some(format!("drawing the figures failed: {e}"));
-        }
-    }
-    // fsync, so that what was written survives a crash after the exit.
-    if let Err(e) = dir.sync() {
-        failed.get_or_insert(format!("flushing the files to the disk failed: {e}"));
-    }
-    if let Some(failed) = failed {
-        // After a failed figure, which ones are whole is not known: none is
-        // counted as kept.
-        let figures_failed = failed.starts_with("drawing");
-        let (kept, missing): (Vec<&str>, Vec<&str>) = RUN_FILES.iter().partition(|f| {
-            path.join(f).is_file()
-                && !(figures_failed && (f.ends_with(".png") || f.ends_with(".svg")))
-        });
-        let list = |v: &[&str]| {
-            if v.is_empty() {
-                "nothing".to_string()
-            } else {
-                v.join(", ")
-            }
-        };
-        return Err(RunHwError::AfterSession {
-            dir: path.display().to_string(),
-            end: outcome.end.describe(),
-            failed,
-            kept: list(&kept),
-            missing: list(&missing),
-        });
+    let after = write_after_session(&dir, request, &config, &outcome, &records);
+    if let Some(failed) = after {
+        return Err(failed);
     }
     Ok(RunHwOutcome {
         dir: path,
         end: outcome.end,
+        stop_sent: outcome.stop_sent,
         figures: records.figures,
         samples: records.samples,
         summary: records.summary,
         deadline: records.deadline,
         rt: outcome.realtime,
+        animation: request.animate && outcome.end == LoopEnd::Completed,
     })
 }
 
-fn write_summary(
+/// What the run directory holds after the session, file by file.
+#[derive(Serialize)]
+struct OutputsSummary {
+    /// Whether every file is there, whole.
+    complete: bool,
+    /// What failed, one phrase each.
+    failed: Vec<String>,
+    /// Files cut short, with the rows they hold.
+    truncated: Vec<String>,
+    /// Files not there.
+    missing: Vec<String>,
+}
+
+/// Writes what comes after the session: the figures (each atomically),
+/// the animation if asked for, then `summary.json` (atomically, last, so
+/// that it says what really happened: its `hw.exit_code` is the process's,
+/// and `hw.outputs` lists what failed), all flushed to the disk. A failure
+/// keeps everything written and is the [`RunHwError::AfterSession`]
+/// returned, naming what is truncated and missing; a stop signal (which
+/// the session no longer answers) skips what is left, and is said so.
+fn write_after_session<T, U>(
+    dir: &NewRunDir,
+    request: &RunHwRequest,
+    config: &EffectiveConfig,
+    outcome: &LoopOutcome,
+    records: &SessionRecords<T, U>,
+) -> Option<RunHwError> {
+    let path = dir.path();
+    let mut failed: Vec<String> = Vec::new();
+    let mut truncated: Vec<String> = Vec::new();
+    let rows = outcome.answered;
+    for f in [&records.trajectory, &records.timing] {
+        if let Some(e) = &f.error {
+            failed.push(format!(
+                "writing {} failed with {} of its {rows} rows on the disk: {e}",
+                f.file, f.rows_landed
+            ));
+        } else if f.rows_landed != rows {
+            // Records the loop could not hand over (the queue full).
+            failed.push(format!(
+                "{} holds {} of the {rows} periods answered",
+                f.file, f.rows_landed
+            ));
+        } else {
+            continue;
+        }
+        truncated.push(format!("{} ({} of {rows} rows)", f.file, f.rows_landed));
+    }
+    let mut interrupted = None;
+    let mut step = |what: &str, failed: &mut Vec<String>| -> bool {
+        if interrupted.is_none() {
+            interrupted = signals::pending_signal();
+            if let Some(sig) = interrupted {
+                failed.push(format!(
+                    "{} came after the session, before {what}: not done",
+                    signals::signal_name(sig)
+                ));
+            }
+        }
+        interrupted.is_none()
+    };
+    if records.samples >= 2 && step("the figures", &mut failed) {
+        if let Err(e) = write_run_plots(path, &records.figures) {
+            failed.push(format!("drawing the figures failed: {}", e.0));
+        }
+    }
+    let animate = request.animate && outcome.end == LoopEnd::Completed;
+    if animate && failed.is_empty() && step("the animation", &mut failed) {
+        if let Err(e) = animate_run(path, None, &AnimateOptions::default()) {
+            failed.push(format!("drawing the animation failed: {e}"));
+        }
+    }
+    // fsync the records and figures before the summary says they are there.
+    if let Err(e) = dir.sync() {
+        failed.push(format!("flushing the files to the disk failed: {e}"));
+    }
+    let expected = |f: &str| -> bool {
+        match f {
+            "animation.gif" => animate,
+            f if f.ends_with(".png") || f.ends_with(".svg") => records.samples >= 2,
+            _ => true,
+        }
+    };
+    let is_truncated = |f: &str| truncated.iter().any(|t| t.starts_with(f));
+    let whole = |f: &str| path.join(f).is_file() && !is_truncated(f);
+    let missing_now = |summary_written: bool| -> Vec<String> {
+        RUN_FILES
+            .iter()
+            .copied()
+            .filter(|&f| expected(f))
+            .filter(|&f| !(whole(f) || is_truncated(f) || (f == "summary.json" && summary_written)))
+            .map(String::from)
+            .collect()
+    };
+    let exit_code = if failed.is_empty() {
+        outcome.end.exit_code()
+    } else if let Some(sig) = interrupted {
+        signals::signal_exit_code(sig)
+    } else {
+        match outcome.end {
+            LoopEnd::Completed => 1,
+            end => end.exit_code(),
+        }
+    };
+    let outputs = OutputsSummary {
+        complete: failed.is_empty(),
+        failed: failed.clone(),
+        truncated: truncated.clone(),
+        missing: missing_now(true),
+    };
+    if let Err(e) = write_summary(path, request, config, records, outcome, exit_code, &outputs) {
+        failed.push(format!("writing summary.json failed: {e}"));
+    } else if let Err(e) = dir.sync() {
+        failed.push(format!("flushing summary.json to the disk failed: {e}"));
+    }
+    if failed.is_empty() {
+        return None;
+    }
+    let summary_written = path.join("summary.json").is_file();
+    let kept: Vec<String> = RUN_FILES
+        .iter()
+        .copied()
+        .filter(|&f| expected(f) && whole(f))
+        .map(String::from)
+        .collect();
+    let list = |v: &[String]| {
+        if v.is_empty() {
+            "nothing".to_string()
+        } else {
+            v.join(", ")
+        }
+    };
+    Some(RunHwError::AfterSession(Box::new(AfterSession {
+        dir: path.display().to_string(),
+        end: outcome.end.describe(),
+        failed: failed.join("; "),
+        kept: list(&kept),
+        truncated: (!truncated.is_empty()).then(|| list(&truncated)),
+        missing: list(&missing_now(summary_written)),
+        exit_code,
+    })))
+}
+
+fn write_summary<T, U>(
     dir: &Path,
     request: &RunHwRequest,
     config: &EffectiveConfig,
-    summary: &Summary,
-    deadline: &DeadlineStats,
+    records: &SessionRecords<T, U>,
     outcome: &LoopOutcome,
-) -> std::io::Result<()> {
-    let mut json = summary_json(summary, config);
+    exit_code: i32,
+    outputs: &OutputsSummary,
+) -> Result<(), String> {
+    let mut json = summary_json(&records.summary, config);
+    let reason = if outputs.complete {
+        outcome.end.describe()
+    } else {
+        format!(
+            "{}, but {}",
+            outcome.end.describe(),
+            outputs.failed.join("; ")
+        )
+    };
     let hw = HwSummary {
         robot: &request.robot,
         end: &outcome.end,
-        reason: outcome.end.describe(),
-        exit_code: outcome.end.exit_code(),
+        reason,
+        exit_code,
+        samples: config.n_samples() as u64,
+        answered: outcome.answered,
+        unanswered_periods: outcome.unanswered,
         robot_period: outcome.robot_period,
         start_pose: outcome.first_state.q,
         hold_periods: outcome.hold_periods,
+        stop_sent: outcome.stop_sent,
         last_state_stopped: outcome.last_state.map(|s| s.stopped()),
         rt: outcome.realtime.as_ref().map(|r| RtSummary {
             memory_locked: r.memory_locked,
@@ -633,17 +815,22 @@ fn write_summary(
             fifo_priority: r.fifo_priority,
             warnings: r.warnings.clone(),
         }),
+        outputs,
     };
     if let serde_json::Value::Object(map) = &mut json {
         map.insert(
             "deadline".into(),
-            serde_json::to_value(deadline).map_err(std::io::Error::other)?,
+            serde_json::to_value(&records.deadline).map_err(|e| e.to_string())?,
         );
         map.insert(
             "hw".into(),
-            serde_json::to_value(&hw).map_err(std::io::Error::other)?,
+            serde_json::to_value(&hw).map_err(|e| e.to_string())?,
         );
     }
-    let text = serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?;
-    std::fs::write(dir.join("summary.json"), text + "\n")
+    let text = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
+    crate::io::write_atomically(&dir.join("summary.json"), |w| {
+        std::io::Write::write_all(w, (text + "\n").as_bytes())
+    })
+    .map(|_| ())
+    .map_err(|e| e.reason)
 }

@@ -14,7 +14,9 @@
 //! reason: a session whose records are being lost is not run on.
 
 use std::io::{self, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use super::deadline::Judge;
@@ -67,17 +69,29 @@ impl LogRefused {
 pub struct LogSender {
     queue: SyncSender<Entry>,
     wait_when_full: bool,
+    /// Set by the writer when a file has failed.
+    failed: Arc<AtomicBool>,
 }
 
 impl LogSender {
+    /// Queues the record; refuses it when the queue is full, and, the
+    /// record queued all the same, once a file has failed: the writer goes
+    /// on writing the other file, so that it holds every record up to the
+    /// loop's stop.
     fn send(&self, e: Entry) -> Result<(), LogRefused> {
-        if self.wait_when_full {
-            return self.queue.send(e).map_err(|_| LogRefused::WriterStopped);
+        let queued = if self.wait_when_full {
+            self.queue.send(e).map_err(|_| LogRefused::WriterStopped)
+        } else {
+            self.queue.try_send(e).map_err(|e| match e {
+                TrySendError::Full(_) => LogRefused::Behind,
+                TrySendError::Disconnected(_) => LogRefused::WriterStopped,
+            })
+        };
+        queued?;
+        if self.failed.load(Ordering::Relaxed) {
+            return Err(LogRefused::WriterStopped);
         }
-        self.queue.try_send(e).map_err(|e| match e {
-            TrySendError::Full(_) => LogRefused::Behind,
-            TrySendError::Disconnected(_) => LogRefused::WriterStopped,
-        })
+        Ok(())
     }
 
     /// Hands one `trajectory.csv` sample to the writer.
@@ -92,15 +106,6 @@ impl TimingSink for LogSender {
     }
 }
 
-/// A file's writer failed: which file, and how.
-#[derive(Debug)]
-pub struct LogFailure {
-    /// `trajectory.csv` or `timing.csv`.
-    pub file: &'static str,
-    /// The error.
-    pub error: io::Error,
-}
-
 /// What the writer keeps while the session runs.
 struct RunLog<T: Write, U: Write> {
     trajectory: TrajectoryCsv<T>,
@@ -111,47 +116,77 @@ struct RunLog<T: Write, U: Write> {
     judge: Option<Judge>,
     deadline: DeadlineAccumulator,
     last_seq: u64,
-    failure: Option<LogFailure>,
+    /// The first failure of each file.
+    trajectory_error: Option<io::Error>,
+    timing_error: Option<io::Error>,
 }
 
 impl<T: Write, U: Write> RunLog<T, U> {
+    fn failed(&self) -> bool {
+        self.trajectory_error.is_some() || self.timing_error.is_some()
+    }
+
+    /// Takes one record: into the statistics always, into its file unless
+    /// that file has failed (the other goes on).
     fn take(&mut self, e: &Entry) {
-        if self.failure.is_some() {
-            return;
-        }
         match e {
             Entry::Sample(s) => {
                 self.summary.add(s);
                 self.figures.add(s);
                 self.step_us.push(s.step_us);
-                if let Err(error) = self.trajectory.push(s) {
-                    self.failure = Some(LogFailure {
-                        file: "trajectory.csv",
-                        error,
-                    });
+                if self.trajectory_error.is_none() {
+                    if let Err(error) = self.trajectory.push(s) {
+                        self.trajectory_error = Some(error);
+                    }
                 }
             }
             Entry::Timing(r) => {
                 self.last_seq = r.seq;
-                let (timing, deadline, failure) =
-                    (&mut self.timing, &mut self.deadline, &mut self.failure);
-                let mut write = |r: &TimingRow| {
-                    deadline.add(r);
-                    if failure.is_none() {
-                        if let Err(error) = timing.push(r) {
-                            *failure = Some(LogFailure {
-                                file: "timing.csv",
-                                error,
-                            });
-                        }
-                    }
-                };
+                let (timing, deadline, error) =
+                    (&mut self.timing, &mut self.deadline, &mut self.timing_error);
+                let mut write = |r: &TimingRow| write_timing(timing, deadline, error, r);
                 match &mut self.judge {
                     Some(j) => j.push(r, &mut write),
                     None => write(r),
                 }
             }
         }
+    }
+}
+
+/// Counts a judged row into the statistics and writes it, unless the file
+/// has failed already (its first error is kept).
+fn write_timing<U: Write>(
+    timing: &mut TimingCsv<U>,
+    deadline: &mut DeadlineAccumulator,
+    error: &mut Option<io::Error>,
+    r: &TimingRow,
+) {
+    deadline.add(r);
+    if error.is_none() {
+        if let Err(e) = timing.push(r) {
+            *error = Some(e);
+        }
+    }
+}
+
+/// What became of one of the session's files.
+#[derive(Debug)]
+pub struct FileRecord {
+    /// `trajectory.csv` or `timing.csv`.
+    pub file: &'static str,
+    /// Whole rows the file took (on a disk: the rows on it), the header
+    /// not counted. A failed write leaves the rows before it, and at most
+    /// a torn last line.
+    pub rows_landed: u64,
+    /// The first write or flush of this file that failed, if one did.
+    pub error: Option<io::Error>,
+}
+
+impl FileRecord {
+    /// Whether every row handed to it reached it.
+    pub fn whole(&self) -> bool {
+        self.error.is_none()
     }
 }
 
@@ -162,15 +197,26 @@ pub struct SessionRecords<T, U> {
     pub summary: Summary,
     /// The bounded copy of the samples the figures are drawn from.
     pub figures: RunRecord,
-    /// Samples written to `trajectory.csv`.
+    /// Samples handed to `trajectory.csv` (see [`Self::trajectory`] for
+    /// how many reached it).
     pub samples: usize,
     /// The deadline statistics (`summary.json`'s `deadline`).
     pub deadline: DeadlineStats,
+    /// What became of `trajectory.csv`.
+    pub trajectory: FileRecord,
+    /// What became of `timing.csv`.
+    pub timing: FileRecord,
     /// The writers, flushed (None after a failure).
     pub files: Option<(T, U)>,
-    /// The first write that failed, if one did: the records after it are
-    /// missing from its file.
-    pub failure: Option<LogFailure>,
+}
+
+impl<T, U> SessionRecords<T, U> {
+    /// The first failure of either file, if one failed.
+    pub fn failure(&self) -> Option<&FileRecord> {
+        [&self.trajectory, &self.timing]
+            .into_iter()
+            .find(|f| f.error.is_some())
+    }
 }
 
 /// The writer thread of a session's records.
@@ -207,26 +253,34 @@ where
         judge: (!lock_step).then(|| Judge::new(h)),
         deadline: DeadlineAccumulator::new(),
         last_seq: 0,
-        failure: None,
+        trajectory_error: None,
+        timing_error: None,
     };
     let (tx, rx) = sync_channel(LOG_QUEUE);
+    let failed = Arc::new(AtomicBool::new(false));
+    let flag = failed.clone();
     let handle = std::thread::Builder::new()
         .name("run-hw log".into())
-        .spawn(move || write_all(log, rx))?;
+        .spawn(move || write_all(log, rx, &flag))?;
     let sender = LogSender {
         queue: tx,
         wait_when_full: lock_step,
+        failed,
     };
     Ok((sender, LogWriter { handle, h }))
 }
 
-fn write_all<T: Write, U: Write>(mut log: RunLog<T, U>, rx: Receiver<Entry>) -> RunLog<T, U> {
+fn write_all<T: Write, U: Write>(
+    mut log: RunLog<T, U>,
+    rx: Receiver<Entry>,
+    failed: &AtomicBool,
+) -> RunLog<T, U> {
     for e in rx.iter() {
         log.take(&e);
-        if log.failure.is_some() {
-            // Dropping the receiver makes every later hand-over fail, and
-            // the loop stop.
-            break;
+        if log.failed() {
+            // Every later hand-over fails, and the loop stops; what is
+            // queued still goes into the file that works.
+            failed.store(true, Ordering::Relaxed);
         }
     }
     log
@@ -250,49 +304,49 @@ impl<T: Write, U: Write> LogWriter<T, U> {
         if let Some(judge) = log.judge.take() {
             let next = (outcome.last_received.seq > log.last_seq)
                 .then_some((outcome.last_received.seq, outcome.last_received.status));
-            let (timing, deadline, failure) =
-                (&mut log.timing, &mut log.deadline, &mut log.failure);
-            outcome.late = judge.finish(next, &mut |r| {
-                deadline.add(r);
-                if failure.is_none() {
-                    if let Err(error) = timing.push(r) {
-                        *failure = Some(LogFailure {
-                            file: "timing.csv",
-                            error,
-                        });
-                    }
-                }
-            });
+            let (timing, deadline, error) =
+                (&mut log.timing, &mut log.deadline, &mut log.timing_error);
+            outcome.late = judge.finish(next, &mut |r| write_timing(timing, deadline, error, r));
         }
         let mut deadline = log.deadline.finish(outcome, self.h);
         deadline.controller_step_us = log.step_us.stats();
         let samples = log.trajectory.rows();
-        let mut failure = log.failure;
-        let files = match (log.trajectory.finish(), log.timing.finish()) {
-            (Ok(t), Ok(u)) if failure.is_none() => Some((t, u)),
-            (Err(error), _) => {
-                failure.get_or_insert(LogFailure {
-                    file: "trajectory.csv",
-                    error,
-                });
-                None
+        // Each file flushed, its own error kept: what reached it is counted
+        // after the flush, whatever failed.
+        let mut trajectory_error = log.trajectory_error;
+        if let Err(e) = log.trajectory.flush() {
+            trajectory_error.get_or_insert(e);
+        }
+        let mut timing_error = log.timing_error;
+        if let Err(e) = log.timing.flush() {
+            timing_error.get_or_insert(e);
+        }
+        let trajectory = FileRecord {
+            file: "trajectory.csv",
+            rows_landed: log.trajectory.rows_landed(),
+            error: trajectory_error,
+        };
+        let timing = FileRecord {
+            file: "timing.csv",
+            rows_landed: log.timing.rows_landed(),
+            error: timing_error,
+        };
+        let files = if trajectory.whole() && timing.whole() {
+            match (log.trajectory.finish(), log.timing.finish()) {
+                (Ok(t), Ok(u)) => Some((t, u)),
+                _ => None,
             }
-            (_, Err(error)) => {
-                failure.get_or_insert(LogFailure {
-                    file: "timing.csv",
-                    error,
-                });
-                None
-            }
-            _ => None,
+        } else {
+            None
         };
         SessionRecords {
             summary: log.summary.summary(),
             figures: log.figures.finish(None),
             samples,
             deadline,
+            trajectory,
+            timing,
             files,
-            failure,
         }
     }
 }

@@ -13,6 +13,7 @@ use super::protocol::{
     STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED, STATUS_WATCHDOG_TRIPPED,
 };
 use super::realtime::LoopOutcome;
+use crate::io::run_files::Landed;
 use crate::sim::record::{QpTimes, TimeStats};
 
 /// What the robot's STATUS bits said during the enabled loop (docs/protocol.md:
@@ -260,23 +261,34 @@ pub const TIMING_COLUMNS: [&str; 10] = [
     "send_us",
 ];
 
-/// Bytes per `timing.csv` row assumed when checking the free space before a
-/// session: ten numbers at fixed decimals, about 90 bytes for a run of
-/// hours, rounded up.
-pub const TIMING_ROW_BYTES: u64 = 160;
+/// Bytes assumed per `timing.csv` row of a session of `samples` periods of
+/// `h` s, when checking the free space before it: each column at its
+/// widest for that length. seq: the digits of twice the periods (the hold
+/// phase and lost States included); t_robot in shortest round-trip form:
+/// 20; recv_s and send_s at 9 decimals: the digits of twice the duration
+/// in seconds, and 10; compute_us, control_us and send_us at 3 decimals:
+/// 10 each (up to 100 s); slack_us, signed: 12; late: 1; robot_status: 2;
+/// the 9 commas and the newline. 110 B for an hour at 1 kHz, where 68 B a
+/// row was measured.
+pub fn timing_row_bytes(samples: u64, h: f64) -> u64 {
+    let digits = |x: f64| (x.max(1.0).log10().floor() as u64) + 1;
+    let seq = digits(2.0 * samples as f64);
+    let secs = digits(2.0 * samples as f64 * h) + 10;
+    seq + 20 + 2 * secs + 3 * 10 + 12 + 1 + 2 + 10
+}
 
 /// `timing.csv` written as a run goes: the header at once, then one row per
 /// [`Self::push`] through a buffer, as [`write_timing_csv`] writes it.
 #[derive(Debug)]
 pub struct TimingCsv<W: Write> {
-    out: io::BufWriter<W>,
+    out: io::BufWriter<Landed<W>>,
     rows: u64,
 }
 
 impl<W: Write> TimingCsv<W> {
     /// Starts the file: writes the header.
     pub fn new(out: W) -> io::Result<Self> {
-        let mut out = io::BufWriter::with_capacity(1 << 16, out);
+        let mut out = io::BufWriter::with_capacity(1 << 16, Landed::new(out));
         writeln!(out, "{}", TIMING_COLUMNS.join(","))?;
         Ok(TimingCsv { out, rows: 0 })
     }
@@ -300,14 +312,28 @@ impl<W: Write> TimingCsv<W> {
         )
     }
 
-    /// Rows written so far.
+    /// Rows handed to the file so far (some may still be in its buffer).
     pub fn rows(&self) -> u64 {
         self.rows
     }
 
+    /// Whole rows the underlying writer has taken (the header not
+    /// counted): on a file, the rows on the disk, whatever failed after.
+    pub fn rows_landed(&self) -> u64 {
+        self.out.get_ref().lines().saturating_sub(1)
+    }
+
+    /// Flushes the buffer to the underlying writer.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
+
     /// Flushes the buffer; gives the writer back.
     pub fn finish(self) -> io::Result<W> {
-        self.out.into_inner().map_err(|e| e.into_error())
+        self.out
+            .into_inner()
+            .map(Landed::into_inner)
+            .map_err(|e| e.into_error())
     }
 }
 

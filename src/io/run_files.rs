@@ -10,7 +10,7 @@ use std::io::Write;
 use std::path::Path;
 
 use crate::config::EffectiveConfig;
-use crate::sim::record::{RunRecord, SampleRecord, SampleSink, Summary};
+use crate::sim::record::{RunRecord, SampleRecord, SampleSink, Summary, PLOT_SAMPLES};
 
 /// The column names of `trajectory.csv` of an arm of `n` joints, in order.
 pub fn trajectory_columns(n: usize) -> Vec<String> {
@@ -55,26 +55,90 @@ pub fn write_trajectory_csv<W: Write>(out: W, record: &RunRecord) -> std::io::Re
 /// [`write_trajectory_csv`] (byte for byte).
 #[derive(Debug)]
 pub struct TrajectoryCsv<W: Write> {
-    out: std::io::BufWriter<W>,
+    out: std::io::BufWriter<Landed<W>>,
     rows: usize,
 }
 
 impl<W: Write> TrajectoryCsv<W> {
     /// Starts the file of an arm of `n` joints: writes the header.
     pub fn new(out: W, n: usize) -> std::io::Result<Self> {
-        let mut out = std::io::BufWriter::with_capacity(1 << 16, out);
+        let mut out = std::io::BufWriter::with_capacity(1 << 16, Landed::new(out));
         writeln!(out, "{}", trajectory_columns(n).join(","))?;
         Ok(TrajectoryCsv { out, rows: 0 })
     }
 
-    /// Rows written so far.
+    /// Rows handed to the file so far (some may still be in its buffer).
     pub fn rows(&self) -> usize {
         self.rows
     }
 
+    /// Whole rows the underlying writer has taken (the header not
+    /// counted): on a file, the rows on the disk, whatever failed after.
+    pub fn rows_landed(&self) -> u64 {
+        self.out.get_ref().lines().saturating_sub(1)
+    }
+
+    /// Flushes the buffer to the underlying writer.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+
     /// Flushes the buffer; gives the writer back.
     pub fn finish(self) -> std::io::Result<W> {
-        self.out.into_inner().map_err(|e| e.into_error())
+        self.out
+            .into_inner()
+            .map(Landed::into_inner)
+            .map_err(|e| e.into_error())
+    }
+}
+
+/// A writer that counts the bytes and the lines (newlines) its inner
+/// writer has taken: behind a `BufWriter`, what has really reached the
+/// file, as opposed to what was handed to the buffer. A write that fails
+/// part-way (a full disk) counts exactly the part the file took.
+#[derive(Debug)]
+pub struct Landed<W> {
+    inner: W,
+    bytes: u64,
+    lines: u64,
+}
+
+impl<W> Landed<W> {
+    /// Counts what `inner` takes from now on.
+    pub fn new(inner: W) -> Self {
+        Landed {
+            inner,
+            bytes: 0,
+            lines: 0,
+        }
+    }
+
+    /// Bytes taken.
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    /// Newlines taken: whole lines.
+    pub fn lines(&self) -> u64 {
+        self.lines
+    }
+
+    /// The inner writer.
+    pub fn into_inner(self) -> W {
+        self.inner
+    }
+}
+
+impl<W: Write> Write for Landed<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes += n as u64;
+        self.lines += buf[..n].iter().filter(|&&b| b == b'\n').count() as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
     }
 }
 
@@ -86,13 +150,48 @@ impl<W: Write> SampleSink for TrajectoryCsv<W> {
     }
 }
 
-/// Bytes per `trajectory.csv` row assumed when checking the free space
-/// before a run (see [`check_free_space`]). Rows are 35 numbers in Rust's
-/// shortest round-trip decimal form, which writes small numbers in full
-/// (1e-20 is 22 characters): 624 bytes a row on average for
-/// `experiments/paper.toml` on `data/steps.csv`, 1.5 kB for a PD run
-/// settled to errors of 1e-20 rad and below.
-pub const TRAJECTORY_ROW_BYTES: u64 = 1000;
+/// Bytes per `trajectory.csv` column (its comma included) assumed when
+/// checking the free space before a run ([`trajectory_row_bytes`]): 40.
+/// Numbers are written in Rust's shortest round-trip decimal form, which
+/// writes small numbers in full (1e-20 is 22 characters), so the width
+/// follows the values. Measured means (six joints, 35 columns): 31.0 B
+/// (1084 B a row) for `experiments/paper.toml` on `data/steps.csv` over
+/// 60 s; 32.1 B (1124 B) over a 1-hour PD session on the lock-step robot;
+/// 38.7 B (1354 B) for the paper's tuning over 330 s, errors settled to
+/// 1e-22, the widest seen. 40 B is a full 17-digit value down to 1e-20
+/// with its sign and comma. A robot's measured angles carry noise far
+/// above that, so a hardware run writes narrower rows; a noise-free
+/// simulation that settles further writes wider ones (rows of 2.9 kB were
+/// seen at the end of the 330 s run).
+pub const TRAJECTORY_COLUMN_BYTES: u64 = 40;
+
+/// Bytes assumed per `trajectory.csv` row of an arm of `joints` joints:
+/// its `5·joints + 5` columns ([`trajectory_columns`]) at
+/// [`TRAJECTORY_COLUMN_BYTES`] each (1400 B for six joints).
+pub fn trajectory_row_bytes(joints: usize) -> u64 {
+    (5 * joints as u64 + 5) * TRAJECTORY_COLUMN_BYTES
+}
+
+/// Bytes assumed for a run directory's figures (`tracking`, `errors`,
+/// `effort`, PNG and SVG) of a run of `samples` samples on `joints`
+/// joints, with `summary.json` and `config.toml`. The SVGs carry one
+/// point per plotted sample (at most [`PLOT_SAMPLES`]) on each of the
+/// `3·joints + 4` curves: measured for six joints, 8.6 B a point over 60 s
+/// at h = 10 ms (6001 samples, 1.14 MB for the three) and 4.1 B over
+/// 330 s (32 768 plotted, 2.99 MB), taken as 12 B, beside 80 kB of axes
+/// and text each; a PNG is bounded by its pixels, at most 85 kB measured
+/// for six joints, taken as 300 kB per figure for each six joints. So
+/// 1.2 MB assumed for a 0.5 s run (0.24 MB measured), 2.8 MB for 60 s
+/// (1.35 MB) and 9.9 MB from 32 768 samples on (3.2 MB at 330 s), where a
+/// fixed 20 MB was assumed before.
+pub fn figures_bytes(samples: usize, joints: usize) -> u64 {
+    let curves = 3 * joints as u64 + 4;
+    let points = samples.min(PLOT_SAMPLES) as u64;
+    let png = 3 * 300_000 * (joints as u64).div_ceil(6).max(1);
+    let svg = 3 * 80_000 + 12 * curves * points;
+    let small = 64_000;
+    png + svg + small
+}
 
 /// Free space (bytes available to this user) on the file system holding
 /// `path` (or its nearest existing ancestor), from `statvfs`; `None` when
@@ -141,22 +240,25 @@ pub fn human_bytes(bytes: f64) -> String {
     }
 }
 
-/// The estimated size of `trajectory.csv` for `rows` samples (bytes,
-/// [`TRAJECTORY_ROW_BYTES`] a row).
-pub fn estimated_trajectory_bytes(rows: usize) -> f64 {
-    rows as f64 * TRAJECTORY_ROW_BYTES as f64
+/// The estimated size of a run directory of `rows` samples on `joints`
+/// joints: `trajectory.csv` ([`trajectory_row_bytes`]) and the figures
+/// ([`figures_bytes`]), bytes.
+pub fn estimated_run_bytes(rows: usize, joints: usize) -> f64 {
+    rows as f64 * trajectory_row_bytes(joints) as f64 + figures_bytes(rows, joints) as f64
 }
 
-/// Refuses, in one line, a run of `rows` samples (`what` names it, e.g.
-/// `--duration 1e9 s at h = 0.01 s`) whose `trajectory.csv` would not fit
-/// in the free space at `dir`; passes when the free space cannot be read.
-pub fn check_free_space(dir: &Path, rows: usize, what: &str) -> Result<(), String> {
-    let need = estimated_trajectory_bytes(rows);
+/// Refuses, in one line, a run of `rows` samples on `joints` joints
+/// (`what` names it, e.g. `--duration 1e9 s at h = 0.01 s`) whose files
+/// would not fit in the free space at `dir` ([`estimated_run_bytes`]);
+/// passes when the free space cannot be read.
+pub fn check_free_space(dir: &Path, rows: usize, joints: usize, what: &str) -> Result<(), String> {
+    let need = estimated_run_bytes(rows, joints);
     match free_space(dir) {
         Some(free) if need > free as f64 => Err(format!(
-            "{what}: trajectory.csv would need about {} ({rows} rows at about {TRAJECTORY_ROW_BYTES} bytes each), \
+            "{what}: its files would need about {} (trajectory.csv, {rows} rows at about {} bytes each, and the figures), \
              more than the {} free at {}; shorten the duration or write elsewhere with --out",
             human_bytes(need),
+            trajectory_row_bytes(joints),
             human_bytes(free as f64),
             dir.display()
         )),

@@ -407,8 +407,13 @@ impl Frame {
 
     /// Writes the frame as a PNG.
     pub fn write_png(&self, path: &Path) -> Result<(), AnimateError> {
-        let fail =
-            |e: &dyn std::fmt::Debug| AnimateError::Output(format!("{}: {e:?}", path.display()));
+        let fail = |e: &dyn std::fmt::Display| {
+            AnimateError::Output(format!(
+                "{}: {}",
+                path.display(),
+                super::style::in_words(&e.to_string())
+            ))
+        };
         let mut png = BitMapBackend::new(path, (self.width, self.height));
         png.blit_bitmap((0, 0), (self.width, self.height), &self.rgb)
             .map_err(|e| fail(&e))?;
@@ -837,8 +842,11 @@ impl Animation {
     }
 }
 
-fn plot_err<E: std::fmt::Debug>(e: E) -> AnimateError {
-    AnimateError::Plot(PlotError(format!("animation: {e:?}")))
+fn plot_err<E: std::fmt::Display>(e: E) -> AnimateError {
+    AnimateError::Plot(PlotError(format!(
+        "animation: {}",
+        super::style::in_words(&e.to_string())
+    )))
 }
 
 fn blend(c: [u8; 3], a: f64) -> [u8; 3] {

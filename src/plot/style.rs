@@ -18,6 +18,7 @@
 //! index. That keeps a single chart type for every kind of axis.
 
 use std::ops::Range;
+use std::path::{Path, PathBuf};
 
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::Shift;
@@ -516,7 +517,7 @@ pub(crate) fn err<E: std::fmt::Display>(what: &str) -> impl Fn(E) -> PlotError +
 /// words: plotters' bitmap backend shows its I/O error as a Debug dump
 /// (`ImageError(IoError(Custom { … "No space left on device (os error 28)" }))`),
 /// of which only the last part says anything to a person.
-fn in_words(text: &str) -> String {
+pub(crate) fn in_words(text: &str) -> String {
     let errno = text.rfind("(os error ").and_then(|i| {
         let digits: String = text[i + 10..]
             .chars()
@@ -1261,7 +1262,11 @@ where
 }
 
 /// Writes a figure as PNG at `$png` and as SVG beside it (same stem,
-/// `.svg`): `$draw` is called once per backend with `&DrawingArea`.
+/// `.svg`): `$draw` is called once per backend with `&DrawingArea`. Each
+/// is drawn into a temporary sibling (`.STEM.tmp-PID.png`, `.svg`) and
+/// renamed into place only when both are whole, so a failure (a full
+/// disk) leaves neither a truncated figure nor a stale temporary, and a
+/// figure present is a figure complete.
 #[macro_export]
 #[doc(hidden)]
 macro_rules! write_png_and_svg {
@@ -1269,20 +1274,48 @@ macro_rules! write_png_and_svg {
         let png: &std::path::Path = $png;
         let size: (u32, u32) = $size;
         let svg = png.with_extension("svg");
+        let (png_tmp, svg_tmp) = $crate::plot::style::figure_temporaries(png);
         let r: Result<(), $crate::plot::PlotError> = (|| {
             {
                 let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
-                    plotters::prelude::BitMapBackend::new(png, size),
+                    plotters::prelude::BitMapBackend::new(&png_tmp, size),
                 );
                 ($draw)(&root)?;
             }
-            let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
-                plotters::prelude::SVGBackend::new(&svg, size),
-            );
-            ($draw)(&root)
+            {
+                let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
+                    plotters::prelude::SVGBackend::new(&svg_tmp, size),
+                );
+                ($draw)(&root)?;
+            }
+            $crate::plot::style::rename_figure(&png_tmp, png)?;
+            $crate::plot::style::rename_figure(&svg_tmp, &svg)
         })();
+        if r.is_err() {
+            let _ = std::fs::remove_file(&png_tmp);
+            let _ = std::fs::remove_file(&svg_tmp);
+        }
         r
     }};
+}
+
+/// The temporary siblings a figure at `png` is drawn into before it is
+/// renamed into place ([`write_png_and_svg!`]): `.STEM.tmp-PID.png` and
+/// `.svg` (the extension tells the PNG backend its format).
+#[doc(hidden)]
+pub fn figure_temporaries(png: &Path) -> (PathBuf, PathBuf) {
+    let stem = png
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "figure".into());
+    let tmp = |ext: &str| png.with_file_name(format!(".{stem}.tmp-{}.{ext}", std::process::id()));
+    (tmp("png"), tmp("svg"))
+}
+
+/// Renames a drawn figure into place.
+#[doc(hidden)]
+pub fn rename_figure(from: &Path, to: &Path) -> Result<(), PlotError> {
+    std::fs::rename(from, to).map_err(|e| PlotError(format!("{}: {e}", to.display())))
 }
 
 /// The text elements of an SVG written by plotters, unescaped and trimmed

@@ -339,7 +339,7 @@ fn a_run_that_would_not_fit_on_the_disk_is_refused_before_it_starts() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    for needle in ["9000000 s", "trajectory.csv would need about", "free at"] {
+    for needle in ["9000000 s", "would need about", "trajectory.csv", "free at"] {
         assert!(err.contains(needle), "`{needle}` not in: {err}");
     }
     assert!(

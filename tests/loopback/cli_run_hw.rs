@@ -451,17 +451,22 @@ fn sigint_during_the_handshake_exits_130() {
     assert!(stderr.contains("interrupted by SIGINT"), "{stderr}");
 }
 
-/// Issue 30, item 2, reproduction 1: an error after the session (there, the
-/// plot on a full disk) dropped the run directory with everything in it.
-/// Here the disk is "full" past 30 kB a file (RLIMIT_FSIZE, SIGXFSZ
-/// ignored: a write past it fails with EFBIG): the CSVs of a 0.5 s session
-/// fit, the first figure does not. Every record is kept, and the one-line
-/// error says what failed, in words, and what is missing.
-#[test]
-fn a_failure_after_the_session_keeps_the_records_and_says_what_is_missing() {
+/// `run-hw --robot sim://` of `duration` s (paper tuning, `config` added
+/// to its file) into `DIR/hw` with every file limited to `limit` bytes
+/// (RLIMIT_FSIZE, SIGXFSZ ignored: a write past it fails with EFBIG, as on
+/// a full disk): the output, the run directory, and the scratch directory
+/// holding it.
+fn sim_run_limited(
+    limit: u64,
+    duration: &str,
+    config: &str,
+) -> (Output, PathBuf, tempfile::TempDir) {
     use std::os::unix::process::CommandExt;
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("hw");
+    let cfg = dir.path().join("paper.toml");
+    let text = std::fs::read_to_string(data("experiments/paper.toml")).unwrap();
+    std::fs::write(&cfg, text + "\n" + config).unwrap();
     let mut cmd = Command::new(EXE);
     cmd.args([
         "run-hw",
@@ -469,21 +474,21 @@ fn a_failure_after_the_session_keeps_the_records_and_says_what_is_missing() {
         "sim://",
         "--ref",
         &data("data/steps.csv"),
-        "--config",
-        &data("experiments/paper.toml"),
         "--duration",
-        "0.5",
-        "--out",
+        duration,
+        "--config",
     ])
+    .arg(&cfg)
+    .arg("--out")
     .arg(&out);
     // SAFETY: only async-signal-safe calls (signal, setrlimit) between fork
     // and exec.
     unsafe {
-        cmd.pre_exec(|| {
+        cmd.pre_exec(move || {
             libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
             let lim = libc::rlimit {
-                rlim_cur: 30_000,
-                rlim_max: 30_000,
+                rlim_cur: limit,
+                rlim_max: limit,
             };
             if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
                 return Err(std::io::Error::last_os_error());
@@ -491,15 +496,37 @@ fn a_failure_after_the_session_keeps_the_records_and_says_what_is_missing() {
             Ok(())
         });
     }
-    let hw = cmd.output().unwrap();
+    (cmd.output().unwrap(), out, dir)
+}
+
+/// The names in a directory, sorted.
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Issue 30, item 2, reproduction 1: an error after the session (there, the
+/// plot on a full disk) dropped the run directory with everything in it.
+/// Here every file may hold 30 kB: the CSVs of a 0.5 s session fit, the
+/// first figure does not. Every record is kept, and the one-line error says
+/// what failed, in words, and what is missing. And (review of issue 30)
+/// summary.json, written last, says so: exit code 1, not "0, completed";
+/// no truncated figure or temporary is left.
+#[test]
+fn a_failure_after_the_session_keeps_the_records_and_says_what_is_missing() {
+    let (hw, out, _dir) = sim_run_limited(30_000, "0.5", "");
     let stderr = String::from_utf8_lossy(&hw.stderr);
     assert_eq!(hw.status.code(), Some(1), "{stderr}");
     assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
     for needle in [
         "the session completed",
         "File too large",
-        "kept config.toml, trajectory.csv, timing.csv, summary.json",
-        "missing ",
+        "kept config.toml, trajectory.csv, timing.csv, summary.json;",
+        "missing tracking.png, tracking.svg, errors.png, errors.svg, effort.png, effort.svg",
     ] {
         assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
     }
@@ -512,6 +539,191 @@ fn a_failure_after_the_session_keeps_the_records_and_says_what_is_missing() {
     assert_eq!(periods, 51);
     assert_eq!(csv_rows(&out.join("trajectory.csv")), periods);
     assert_eq!(csv_rows(&out.join("timing.csv")), periods);
+    assert_eq!(s["hw"]["end"]["end"], "completed");
+    assert_eq!(s["hw"]["exit_code"], 1, "{}", s["hw"]);
+    assert_eq!(s["hw"]["outputs"]["complete"], false);
+    assert_eq!(s["hw"]["outputs"]["missing"].as_array().unwrap().len(), 6);
+    assert!(s["hw"]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("drawing the figures failed"));
+    assert_eq!(
+        names(&out),
+        [
+            "config.toml",
+            "summary.json",
+            "timing.csv",
+            "trajectory.csv"
+        ],
+        "no truncated figure, no temporary"
+    );
+}
+
+/// Review of issue 30: after a figure failed, every figure was listed as
+/// missing, whole ones included, and the one being drawn was left
+/// truncated. With 60 kB a file the tracking and error figures fit and the
+/// effort figure's PNG (67 kB) does not: exactly it and its SVG are
+/// missing; the figures written are whole (drawn aside, renamed in).
+#[test]
+fn a_figure_that_fails_is_the_only_one_listed_missing() {
+    let (hw, out, _dir) = sim_run_limited(60_000, "0.5", "");
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("; missing effort.png, effort.svg\n")
+            && stderr.contains("kept config.toml, trajectory.csv, timing.csv, summary.json, tracking.png, tracking.svg, errors.png, errors.svg;"),
+        "{stderr}"
+    );
+    assert!(
+        !names(&out)
+            .iter()
+            .any(|n| n.starts_with('.') || n.starts_with("effort")),
+        "{:?}",
+        names(&out)
+    );
+    let svg = std::fs::read_to_string(out.join("errors.svg")).unwrap();
+    assert!(svg.trim_end().ends_with("</svg>"), "a whole SVG");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["hw"]["exit_code"], 1);
+    assert_eq!(
+        s["hw"]["outputs"]["missing"],
+        serde_json::json!(["effort.png", "effort.svg"])
+    );
+}
+
+/// Review of issue 30: on a full disk the message counted the rows handed
+/// to the file's buffer, not the rows on the disk, and a timing.csv cut
+/// short was listed as kept. With 20 kB a file, a 2 s session's
+/// trajectory.csv fills mid-session: the session stops (its records are
+/// being lost), the message and summary.json give the whole rows the file
+/// really holds and list it as truncated, not kept; timing.csv, which the
+/// writer went on filling, holds every period answered and is kept.
+#[test]
+fn a_record_cut_short_by_a_full_disk_is_reported_with_the_rows_on_the_disk() {
+    let (hw, out, _dir) = sim_run_limited(20_000, "2", "");
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    let s = json(&out.join("summary.json"));
+    let answered = u(&s["hw"], "answered") as usize;
+    assert!(answered > 5 && answered < 201, "{answered}");
+    assert_eq!(s["hw"]["end"]["reason"]["kind"], "log-writer");
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert_eq!(text.len(), 20_000, "cut at the limit");
+    let whole = text.matches('\n').count() - 1;
+    assert!(whole > 5 && whole < answered, "{whole}");
+    for needle in [
+        format!(
+            "writing trajectory.csv failed with {whole} of its {answered} rows on the disk: File too large"
+        ),
+        format!("truncated trajectory.csv ({whole} of {answered} rows)"),
+        "kept config.toml, timing.csv, summary.json;".to_string(),
+    ] {
+        assert!(stderr.contains(&needle), "`{needle}` not in: {stderr}");
+    }
+    assert_eq!(csv_rows(&out.join("timing.csv")), answered);
+    assert_eq!(s["hw"]["exit_code"], 1);
+    assert_eq!(
+        s["hw"]["outputs"]["truncated"],
+        serde_json::json!([format!("trajectory.csv ({whole} of {answered} rows)")])
+    );
+}
+
+/// Review of issue 30 (older than the branch): a torque refused as over its
+/// limit was logged in trajectory.csv as if applied. Joint 1 (no gravity
+/// load) may have 1 N·m: the run trips when the first step starts, and
+/// trajectory.csv holds exactly the answered samples, as timing.csv does,
+/// every logged torque within the limit. STOP was sent, and said.
+#[test]
+fn a_refused_torque_is_not_logged_as_applied() {
+    let (hw, out, _dir) = sim_run_limited(
+        1 << 30,
+        "3",
+        "[safety]\ntorque_limit = [1.0, 200.0, 100.0, 30.0, 30.0, 30.0]\n",
+    );
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("joint 1 torque command")
+            && stderr.contains("(not sent)")
+            && stderr.contains("STOP sent"),
+        "{stderr}"
+    );
+    let s = check_logs(&out);
+    let periods = u(&s["deadline"], "periods") as usize;
+    assert!(periods > 5 && periods < 300, "{periods}");
+    assert_eq!(u(&s["hw"], "answered") as usize, periods);
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let tau1 = header.iter().position(|c| *c == "tau1").unwrap();
+    for line in text.lines().skip(1) {
+        let v: f64 = line.split(',').nth(tau1).unwrap().parse().unwrap();
+        assert!(v.abs() <= 1.0, "a logged torque over the limit: {v}");
+    }
+    assert_eq!(s["hw"]["stop_sent"], true);
+}
+
+/// Review of issue 30: the free space asked for before a session was the
+/// rows at a guessed size plus a fixed 20 MB for the figures, 77 times
+/// what a 0.5 s session writes. The estimate now follows the rows' real
+/// widths and the figures' size with the run's length: never below what
+/// a run writes, and within 8 times it for short and longer runs alike.
+#[test]
+fn the_free_space_asked_for_follows_what_a_session_writes() {
+    use puma_mpc::hw::run_hw::estimated_session_bytes;
+    for (duration, rows) in [("0.5", 51usize), ("20", 2001)] {
+        let (hw, out, _dir) = sim_run_limited(1 << 30, duration, "");
+        assert!(
+            hw.status.success(),
+            "{}",
+            String::from_utf8_lossy(&hw.stderr)
+        );
+        let written: u64 = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().metadata().unwrap().len())
+            .sum();
+        let estimate = estimated_session_bytes(rows, 6, 0.01);
+        eprintln!("{duration} s: wrote {written} B, estimated {estimate:.0} B");
+        assert!(
+            estimate >= written as f64,
+            "{duration} s: {estimate} < {written}"
+        );
+        assert!(
+            estimate <= 8.0 * written as f64,
+            "{duration} s: {estimate} vs {written}"
+        );
+    }
+    // The 1-hour session at 1 kHz: 3 600 001 rows of 1124 + 68 B measured.
+    let hour = estimated_session_bytes(3_600_001, 6, 0.001);
+    assert!(hour >= 3_600_001.0 * (1124.0 + 68.0), "{hour}");
+}
+
+/// Review of issue 30 (older than the branch): "STOP sent" was printed when
+/// the robot itself had ended the session. serve-sim ending after 1.5 s
+/// stops a 10 s run; the message says no STOP was needed.
+#[test]
+fn a_session_the_robot_ended_is_not_said_to_have_been_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), "experiments/paper.toml", "");
+    let robot = Served::start(
+        "1.5",
+        &["--period", "0.01", "--q0", "qz", "--watchdog", "100000"],
+    );
+    let out = dir.path().join("hw");
+    let hw = run_hw_cmd(&robot.addr, &cfg, &data("data/steps.csv"), "10", &out)
+        .output()
+        .unwrap();
+    let (_, served) = robot.finish();
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("the robot ended the session"), "{stderr}");
+    assert!(
+        stderr.contains("no STOP needed") && !stderr.contains("STOP sent"),
+        "{stderr}"
+    );
+    assert_eq!(served["end"], "max-seconds", "{served}");
+    let s = check_logs(&out);
+    assert_eq!(s["hw"]["stop_sent"], false);
 }
 
 /// Issue 30, item 2, reproduction 2: run-hw without --out and a simulate in
@@ -749,4 +961,39 @@ fn a_dry_run_on_the_in_process_robot_reproduces_simulate() {
             assert!((x - y).abs() < 1e-9, "t = {}: {x} vs {y}", ra[0]);
         }
     }
+}
+
+/// Issue 30, item 4: `--duration 1e7` aborted on a 568 GB allocation
+/// (exit 134) and left a temporary directory. Memory no longer grows with
+/// the duration, and a session whose records would not fit on the disk
+/// is refused in one line before the robot is contacted, nothing written.
+#[test]
+fn a_session_whose_records_would_not_fit_is_refused_before_it_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("hw");
+    let hw = Command::new(EXE)
+        .args([
+            "run-hw",
+            "--robot",
+            "sim://",
+            "--ref",
+            &data("data/steps.csv"),
+            "--duration",
+            "1e7",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    assert_eq!(hw.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    for needle in ["a session of 10000000 s", "would need about", "free at"] {
+        assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
+    }
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "nothing written"
+    );
 }

@@ -9,7 +9,6 @@ use puma_mpc::config::Overrides;
 use puma_mpc::hw::realtime::LoopEnd;
 use puma_mpc::hw::run_hw::{run_hw, RunHwRequest};
 use puma_mpc::hw::sys;
-use puma_mpc::plot::animate::{animate_run, AnimateOptions};
 use puma_mpc::signals;
 
 use crate::CliError;
@@ -69,6 +68,7 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
         out: args.out,
         rt: args.rt,
         protocol: args.protocol,
+        animate: args.animate,
     };
     signals::install_stop_signals()
         .map_err(|e| CliError::Internal(anyhow!("installing signal handlers: {e}")))?;
@@ -120,22 +120,36 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
         d.ignored.ignored()
     );
     let _ = writeln!(out, "results in {}", outcome.dir.display());
+    if outcome.animation {
+        let _ = writeln!(
+            out,
+            "animation in {}",
+            outcome.dir.join("animation.gif").display()
+        );
+    }
+    // A stop signal after everything was written: nothing left to stop,
+    // but it is not swallowed.
+    if let Some(sig) = signals::pending_signal() {
+        let _ = writeln!(
+            err,
+            "error: {} after the run ({}; everything written, in {})",
+            signals::signal_name(sig),
+            outcome.end.describe(),
+            outcome.dir.display()
+        );
+        std::process::exit(signals::signal_exit_code(sig));
+    }
     match outcome.end {
-        LoopEnd::Completed if args.animate => {
-            match animate_run(&outcome.dir, None, &AnimateOptions::default()) {
-                Ok(done) => {
-                    let _ = writeln!(out, "animation in {}", done.path.display());
-                    Ok(())
-                }
-                Err(e) if e.is_user_error() => Err(CliError::User(anyhow!(e))),
-                Err(e) => Err(CliError::Internal(anyhow!(e))),
-            }
-        }
         LoopEnd::Completed => Ok(()),
         end => {
+            let stop = if outcome.stop_sent {
+                "STOP sent"
+            } else {
+                "no STOP needed"
+            };
             let _ = writeln!(
                 err,
-                "error: run-hw {} (STOP sent; logs in {})",
+                "error: run-hw {} ({stop}; logs in {})",
                 end.describe(),
                 outcome.dir.display()
             );
