@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use crate::assembly::{record_bounds, run_closed_loop_into, Assembly, AssemblyError};
 use crate::config::{ConfigError, EffectiveConfig, Overrides};
-use crate::io::run_dir::{default_run_dir, RunDir, RunDirError};
+use crate::io::run_dir::{RunDir, RunDirError};
 use crate::io::run_files::{check_free_space, write_summary_files, TrajectoryCsv};
 use crate::plot::{write_run_plots, PlotError};
 use crate::reference::{Reference, ReferenceError};
@@ -334,12 +334,18 @@ pub fn simulate(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<SimulateOutcome, SimulateError> {
     let (config, reference) = effective_config(request.config_file.as_deref(), &request.overrides)?;
-    let target = match &request.out {
-        Some(dir) => dir.clone(),
-        None => default_run_dir(Path::new("runs")),
+    // The default name is claimed now, before the run (as run-hw claims
+    // its own), so that nothing started meanwhile can take it.
+    let dir = match &request.out {
+        Some(dir) => {
+            check_space(dir, &config, 1)?;
+            RunDir::create(dir, request.force)?
+        }
+        None => {
+            check_space(&Path::new("runs").join("run"), &config, 1)?;
+            RunDir::create_default(Path::new("runs"))?
+        }
     };
-    check_space(&target, &config, 1)?;
-    let dir = RunDir::create(&target, request.force)?;
     let run = stream_run(
         &config,
         &reference,
@@ -383,12 +389,16 @@ pub fn simulate_scenarios(
     let (config, reference) = effective_config(request.config_file.as_deref(), &request.overrides)?;
     let set = ScenarioSet::load(scenarios)?;
     let configs = set.effective_configs(&config, &reference)?;
-    let target = match &request.out {
-        Some(dir) => dir.clone(),
-        None => default_run_dir(Path::new("runs")),
+    let dir = match &request.out {
+        Some(dir) => {
+            check_space(dir, &config, configs.len())?;
+            RunDir::create(dir, request.force)?
+        }
+        None => {
+            check_space(&Path::new("runs").join("run"), &config, configs.len())?;
+            RunDir::create_default(Path::new("runs"))?
+        }
     };
-    check_space(&target, &config, configs.len())?;
-    let dir = RunDir::create(&target, request.force)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.unwrap_or(0))
         .build()

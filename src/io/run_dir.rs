@@ -57,6 +57,9 @@ pub struct RunDir {
     force: bool,
     created_parents: Vec<PathBuf>,
     committed: bool,
+    /// Whether the target is an empty directory this run created to claim
+    /// its name ([`Self::create_default`]): the commit renames over it.
+    claimed: bool,
 }
 
 impl RunDir {
@@ -113,6 +116,41 @@ impl RunDir {
             force,
             created_parents,
             committed: false,
+            claimed: false,
+        })
+    }
+
+    /// Starts a run directory for `root/<UTC timestamp>` (`-2`, `-3`, …
+    /// appended when that is taken), claiming the name at once by creating
+    /// it, empty, as [`NewRunDir::create_default`] does: two commands
+    /// started in the same second (a `simulate` and a `run-hw`, say) never
+    /// pick the same name. The files are written into a temporary sibling
+    /// as for [`Self::create`], and [`Self::commit`] renames it over the
+    /// empty claimed directory (so the run still appears whole or not at
+    /// all); dropped uncommitted, both are removed.
+    pub fn create_default(root: &Path) -> Result<Self, RunDirError> {
+        let (target, created_parents) = claim_default(root, "")?;
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let temp = root.join(format!(
+            ".{name}.tmp-{}-{}",
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        if let Err(e) = std::fs::create_dir(&temp) {
+            let _ = std::fs::remove_dir(&target);
+            remove_created(&created_parents);
+            return Err(io_err(&temp, e));
+        }
+        Ok(RunDir {
+            target,
+            temp,
+            force: false,
+            created_parents,
+            committed: false,
+            claimed: true,
         })
     }
 
@@ -131,7 +169,12 @@ impl RunDir {
     /// a crash could still lose.
     pub fn commit(mut self) -> Result<PathBuf, RunDirError> {
         sync_tree(&self.temp).map_err(|e| io_err(&self.temp, e))?;
-        if let Ok(meta) = std::fs::symlink_metadata(&self.target) {
+        if self.claimed {
+            // Over the empty directory that holds the name: rename(2)
+            // replaces an empty directory atomically, and refuses one that
+            // something has put files into meanwhile.
+            std::fs::rename(&self.temp, &self.target).map_err(|e| io_err(&self.target, e))?;
+        } else if let Ok(meta) = std::fs::symlink_metadata(&self.target) {
             if !self.force {
                 return Err(RunDirError::Exists(self.target.display().to_string()));
             }
@@ -175,6 +218,10 @@ impl Drop for RunDir {
     fn drop(&mut self) {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.temp);
+            if self.claimed {
+                // Only while empty: nothing of anyone else's is removed.
+                let _ = std::fs::remove_dir(&self.target);
+            }
             remove_created(&self.created_parents);
         }
     }
@@ -219,32 +266,11 @@ impl NewRunDir {
     /// by creating it, so that two commands started in the same second
     /// never share one.
     pub fn create_default(root: &Path) -> Result<Self, RunDirError> {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        let stamp = utc_timestamp(secs);
-        let created_parents = create_parents(&root.join(&stamp))?;
-        for i in 1u32.. {
-            let path = if i == 1 {
-                root.join(&stamp)
-            } else {
-                root.join(format!("{stamp}-{i}"))
-            };
-            match std::fs::create_dir(&path) {
-                Ok(()) => {
-                    return Ok(NewRunDir {
-                        path,
-                        created_parents,
-                    })
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-                Err(e) => {
-                    remove_created(&created_parents);
-                    return Err(io_err(&path, e));
-                }
-            }
-        }
-        unreachable!("some suffix is free")
+        let (path, created_parents) = claim_default(root, "")?;
+        Ok(NewRunDir {
+            path,
+            created_parents,
+        })
     }
 
     /// The directory.
@@ -266,6 +292,33 @@ impl NewRunDir {
     pub fn sync(&self) -> std::io::Result<()> {
         sync_tree(&self.path)
     }
+}
+
+/// Creates `root/<prefix><UTC timestamp>`, or with `-2`, `-3`, … appended
+/// when that is taken, claiming the name; returns it and the parents
+/// created for it.
+fn claim_default(root: &Path, prefix: &str) -> Result<(PathBuf, Vec<PathBuf>), RunDirError> {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let stamp = format!("{prefix}{}", utc_timestamp(secs));
+    let created_parents = create_parents(&root.join(&stamp))?;
+    for i in 1u32.. {
+        let path = if i == 1 {
+            root.join(&stamp)
+        } else {
+            root.join(format!("{stamp}-{i}"))
+        };
+        match std::fs::create_dir(&path) {
+            Ok(()) => return Ok((path, created_parents)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => {
+                remove_created(&created_parents);
+                return Err(io_err(&path, e));
+            }
+        }
+    }
+    unreachable!("some suffix is free")
 }
 
 /// fsyncs every regular file in `dir` and its subdirectories, then the
@@ -476,6 +529,43 @@ mod tests {
             .to_string_lossy()
             .into_owned();
         assert!(name.len() == 15 || name.ends_with("-2"), "{name}");
+    }
+
+    /// `simulate`'s default directory is claimed when the run starts, not
+    /// when it ends: a `run-hw` (or another `simulate`) starting meanwhile
+    /// in the same second takes the next suffix, and neither loses its run.
+    #[test]
+    fn a_default_run_dir_claims_its_name_before_the_run_and_commits_over_it() {
+        let root = tempfile::tempdir().unwrap();
+        let runs = root.path().join("runs");
+        let sim = RunDir::create_default(&runs).unwrap();
+        assert!(sim.target().is_dir(), "the name is claimed at once");
+        let hw = NewRunDir::create_default(&runs).unwrap();
+        assert_ne!(hw.path(), sim.target());
+        std::fs::write(hw.path().join("timing.csv"), "hw").unwrap();
+        std::fs::write(sim.path().join("trajectory.csv"), "sim").unwrap();
+        let target = sim.target().to_path_buf();
+        assert_eq!(sim.commit().unwrap(), target);
+        assert_eq!(
+            std::fs::read_to_string(target.join("trajectory.csv")).unwrap(),
+            "sim"
+        );
+        assert_eq!(
+            std::fs::read_to_string(hw.path().join("timing.csv")).unwrap(),
+            "hw"
+        );
+        // Dropped uncommitted: the claim and the temporary go, nothing else.
+        let dropped = RunDir::create_default(&runs).unwrap();
+        let claim = dropped.target().to_path_buf();
+        drop(dropped);
+        assert!(!claim.exists());
+        let mut names: Vec<String> = std::fs::read_dir(&runs)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names.len(), 2, "{names:?}");
+        assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
     }
 
     #[test]

@@ -668,3 +668,77 @@ fn force_over_a_file_is_refused_before_the_run() {
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "mine");
     assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 1);
 }
+
+/// Review of issue 30: `simulate` without `--out` picked `runs/<timestamp>`
+/// without claiming it, so a `run-hw` started in the same second could take
+/// the name and simulate lost its finished run. Now the name is claimed (an
+/// empty directory) as the run starts, its files appear in it whole at the
+/// end, and a `run-hw` started meanwhile gets the next name: both runs are
+/// kept.
+#[test]
+fn simulate_claims_its_default_directory_before_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let steps = repo().join("data/steps.csv");
+    let mut sim = Command::new(BIN)
+        .args(["simulate", "--ref"])
+        .arg(&steps)
+        .args(["--h", "0.001", "--outer", "pd", "--duration", "300"])
+        .current_dir(tmp.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let runs = tmp.path().join("runs");
+    let visible = || -> Vec<PathBuf> {
+        std::fs::read_dir(&runs)
+            .map(|d| {
+                d.map(|e| e.unwrap().path())
+                    .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let started = std::time::Instant::now();
+    let claimed = loop {
+        if let Some(dir) = visible().pop() {
+            break dir;
+        }
+        assert!(
+            sim.try_wait().unwrap().is_none(),
+            "simulate ended before its directory was seen"
+        );
+        assert!(started.elapsed().as_secs() < 20, "no run directory");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    assert!(sim.try_wait().unwrap().is_none(), "still running");
+    assert_eq!(
+        std::fs::read_dir(&claimed).unwrap().count(),
+        0,
+        "claimed, empty until the run is whole"
+    );
+    let hw = Command::new(BIN)
+        .args(["run-hw", "--robot", "sim://", "--ref"])
+        .arg(&steps)
+        .args(["--duration", "0.2"])
+        .current_dir(tmp.path())
+        .output()
+        .unwrap();
+    assert!(hw.status.success(), "{}", stderr(&hw));
+    let o = sim.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dirs = visible();
+    assert_eq!(dirs.len(), 2, "{dirs:?}");
+    assert!(claimed.join("trajectory.csv").is_file());
+    for d in &dirs {
+        assert!(d.join("summary.json").is_file(), "{}", d.display());
+    }
+    assert!(
+        dirs.iter().any(|d| d.join("timing.csv").is_file()),
+        "run-hw's run kept"
+    );
+    assert_eq!(
+        std::fs::read_dir(&runs).unwrap().count(),
+        2,
+        "nothing hidden left"
+    );
+}
