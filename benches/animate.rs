@@ -18,7 +18,7 @@ fn bench(c: &mut Criterion) {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path().join("run");
     let request = SimulateRequest {
-        config_file: Some(root.join("experiments/paper.toml")),
+        config_files: vec![root.join("experiments/paper.toml")],
         overrides: Overrides {
             reference_file: Some(root.join("data/steps.csv").display().to_string()),
             duration: Some(10.0),

@@ -1,4 +1,5 @@
-//! The `config=` argument: a path to a TOML file (read as `--config` reads
+//! The `config=` argument: a path to a TOML file, or a list of them layered
+//! (read as `--config` reads
 //! it), a dict of the same schema, or None for the documented defaults.
 
 use std::path::PathBuf;
@@ -43,6 +44,11 @@ pub fn config_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ConfigArg> {
             config,
             origin: DICT_ORIGIN.into(),
         });
+    }
+    // A list of paths: layered as repeated `--config` flags are.
+    if let Ok(paths) = obj.extract::<Vec<PathBuf>>() {
+        let (config, origin) = config::load_layered(&paths).map_err(config_error)?;
+        return Ok(ConfigArg { config, origin });
     }
     let path: PathBuf = obj.extract().map_err(|_| {
         value_error(format!(

@@ -35,7 +35,7 @@ use crate::control::outer_loops::OuterLoopSettings;
 use crate::control::torque::{TorqueConstraintKind, TorqueLimits};
 use crate::qp::QpSettings;
 use crate::reference::{Reference, ReferenceError};
-use crate::robot::{Arm, CoulombModel, Friction, JointVector};
+use crate::robot::{Arm, CoulombModel, Friction, JointTerms, JointVector};
 use crate::sim::closed_loop::{run_loop, ClosedLoop, RunEnd, SimError};
 use crate::sim::friction::{LuGre, PlantFriction};
 use crate::sim::plant::{Disturbance, JointSensor, Plant};
@@ -130,16 +130,15 @@ impl Assembly {
         Ok((effective, reference))
     }
 
-    /// [`Assembly::resolve`] of a configuration file (the defaults when
-    /// absent), as `simulate --config FILE` reads it.
+    /// [`Assembly::resolve`] of configuration files layered
+    /// ([`config::load_layered`]: later ones override earlier ones field by
+    /// field; none, the defaults), as `simulate --config A --config B`
+    /// reads them.
     pub fn load(
-        config_file: Option<&Path>,
+        config_files: &[impl AsRef<Path>],
         overrides: &Overrides,
     ) -> Result<(EffectiveConfig, Reference), AssemblyError> {
-        let (config, origin) = match config_file {
-            Some(path) => (config::load(path)?, path.display().to_string()),
-            None => (Config::default(), "defaults".to_string()),
-        };
+        let (config, origin) = config::load_layered(config_files)?;
         Assembly::resolve(config, origin, overrides, None)
     }
 
@@ -165,14 +164,28 @@ impl Assembly {
     }
 
     /// The simulated arm: the configured arm with the plant's inertia
-    /// scale, friction scales and payload.
+    /// scale, friction scales, payload, and the armature and friction it
+    /// has beyond the configured arm's (`plant.armature_scale`,
+    /// `extra_armature`, `extra_coulomb`, `extra_viscous`).
     pub fn plant_arm(&self) -> Arm {
         let p = &self.config.plant;
         let n = self.arm.dof();
+        let (scale, armature, coulomb, viscous) = (
+            p.armature_scale.values(n),
+            p.extra_armature.values(n),
+            p.extra_coulomb.values(n),
+            p.extra_viscous.values(n),
+        );
         self.arm
             .with_scaled_inertia(p.inertia_scale)
             .with_scaled_friction(&p.coulomb_scale.values(n), &p.viscous_scale.values(n))
             .with_payload(p.payload_mass, Vector3::from(p.payload_offset))
+            .with_joint_terms(&JointTerms {
+                armature_scale: &scale,
+                armature: &armature,
+                coulomb: &coulomb,
+                viscous: &viscous,
+            })
     }
 
     /// The plant's Coulomb law, scaled to `arm` at rest at `q0` (LuGre's
@@ -216,9 +229,11 @@ impl Assembly {
         let arm = self.plant_arm();
         let law = self.plant_friction(&arm, &q0);
         let noise = c.plant.torque_noise_std.values(q0.len());
+        let offset = c.plant.torque_offset.values(q0.len());
         Plant::new(arm, friction(c.plant.friction), law, c.run.plant_step, q0)
             .with_input_delay(c.plant.input_delay, c.run.h)
             .with_torque_noise(&noise, c.noise.seed)
+            .with_torque_offset(&offset)
     }
 
     /// The controller's model of the arm: the configured arm with the
@@ -257,6 +272,10 @@ impl Assembly {
                 r: c.lqr.r,
             },
             OuterKind::None => OuterLoopSettings::None,
+            OuterKind::JointPd => {
+                let (kp, kd, ki) = self.joint_pd_gains();
+                OuterLoopSettings::JointPd { kp, kd, ki }
+            }
         };
         ControlLoopSettings {
             h: c.run.h,
@@ -277,6 +296,40 @@ impl Assembly {
                 coulomb_gain: c.model.coulomb_gain,
             },
         }
+    }
+
+    /// The `joint-pd` gains (Kp, Kd, Ki) in torque units: the `[joint_pd]`
+    /// table's, and where it gives none, derived per joint from the effort
+    /// limit E (`saturation.tau_max`) and the reference's half-range A:
+    /// Kp = E / max(0.1 A, 0.05 rad), Kd = 0.05 s · Kp, Ki = 0. The
+    /// reference is the configured file; one that cannot be read counts as
+    /// A = 0 (the floor).
+    pub fn joint_pd_gains(&self) -> (JointVector, JointVector, JointVector) {
+        let c = &self.config;
+        let n = self.arm.dof();
+        let given = |v: &Option<JointVector>| {
+            v.map(|v| crate::control::constraints::resize_uniform(&v, n).unwrap_or(v))
+        };
+        let (kp, kd, ki) = (
+            given(&c.joint_pd.kp),
+            given(&c.joint_pd.kd),
+            given(&c.joint_pd.ki),
+        );
+        let kp = kp.unwrap_or_else(|| {
+            let half_range = self
+                .reference()
+                .map(|r| r.half_range())
+                .unwrap_or_else(|_| JointVector::zeros(n));
+            let effort = crate::control::constraints::resize_uniform(&c.saturation.tau_max, n)
+                .unwrap_or(c.saturation.tau_max);
+            JointVector::from_fn(n, |j| {
+                let a = half_range.get(j).copied().unwrap_or(0.0);
+                effort[j] / (0.1 * a).max(0.05)
+            })
+        });
+        let kd = kd.unwrap_or_else(|| kp * 0.05);
+        let ki = ki.unwrap_or_else(|| JointVector::zeros(n));
+        (kp, kd, ki)
     }
 
     /// The control loop (estimate → outer loop → computed torque), set up.

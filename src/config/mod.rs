@@ -69,6 +69,78 @@ pub fn load(path: &Path) -> Result<Config, ConfigError> {
     parse(&text, &file)
 }
 
+/// Reads configuration files in layers, as `--config A --config B` gives
+/// them: each file is parsed on its own first (so an error names its file,
+/// line and key), then later files override earlier ones field by field
+/// (tables merge key by key, any other value is replaced). A later
+/// `[robot]` table that names another arm (another `urdf`, or none where
+/// an earlier one had one) replaces the earlier table whole, as `--robot`
+/// does: what was said of one arm does not apply to another. The origin
+/// errors name is the files joined by ` + `. No file: the defaults.
+pub fn load_layered<P: AsRef<Path>>(paths: &[P]) -> Result<(Config, String), ConfigError> {
+    match paths {
+        [] => return Ok((Config::default(), "defaults".to_string())),
+        [one] => {
+            let path = one.as_ref();
+            return Ok((load(path)?, path.display().to_string()));
+        }
+        _ => {}
+    }
+    let mut merged = toml::Table::new();
+    let mut names = Vec::with_capacity(paths.len());
+    for path in paths {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            file: file.clone(),
+            reason: e.to_string(),
+        })?;
+        let parsed = parse(&text, &file)?;
+        // The file parsed as a Config, so it is a table.
+        let table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Io {
+            file: file.clone(),
+            reason: e.message().to_string(),
+        })?;
+        let earlier_urdf = merged
+            .get("robot")
+            .and_then(|r| r.get("urdf"))
+            .and_then(|u| u.as_str())
+            .map(str::to_string);
+        if table.contains_key("robot") && parsed.robot.urdf.is_some() {
+            let now = parsed.robot.urdf.as_deref().unwrap_or("puma560");
+            let same = match &earlier_urdf {
+                Some(u) => same_arm(now, Some(u)),
+                None => !merged.contains_key("robot"),
+            };
+            if !same {
+                merged.remove("robot");
+            }
+        }
+        merge_tables(&mut merged, table);
+        names.push(file);
+    }
+    let origin = names.join(" + ");
+    let config: Config = toml::Value::Table(merged)
+        .try_into()
+        .map_err(|e: toml::de::Error| ConfigError::Io {
+            file: origin.clone(),
+            reason: e.message().split_whitespace().collect::<Vec<_>>().join(" "),
+        })?;
+    Ok((config, origin))
+}
+
+/// `over` into `base`: tables key by key, anything else replaced.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(key, v);
+            }
+        }
+    }
+}
+
 /// Parses configuration text; `file` names it in errors.
 pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
     toml::from_str::<Config>(text).map_err(|e| {
@@ -286,8 +358,23 @@ pub fn fit_to_arm(c: &mut Config, origin: &str) -> Result<(), ConfigError> {
         ("plant.coulomb_scale", &mut c.plant.coulomb_scale),
         ("plant.viscous_scale", &mut c.plant.viscous_scale),
         ("plant.torque_noise_std", &mut c.plant.torque_noise_std),
+        ("plant.armature_scale", &mut c.plant.armature_scale),
+        ("plant.extra_armature", &mut c.plant.extra_armature),
+        ("plant.extra_coulomb", &mut c.plant.extra_coulomb),
+        ("plant.extra_viscous", &mut c.plant.extra_viscous),
+        ("plant.torque_offset", &mut c.plant.torque_offset),
     ] {
         if let PerJoint::Each(v) = field {
+            *v = crate::control::constraints::resize_uniform(v, n)
+                .map_err(|r| invalid(origin, name, r))?;
+        }
+    }
+    for (name, field) in [
+        ("joint_pd.kp", &mut c.joint_pd.kp),
+        ("joint_pd.kd", &mut c.joint_pd.kd),
+        ("joint_pd.ki", &mut c.joint_pd.ki),
+    ] {
+        if let Some(v) = field {
             *v = crate::control::constraints::resize_uniform(v, n)
                 .map_err(|r| invalid(origin, name, r))?;
         }
@@ -642,6 +729,15 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
     each("lqr.q_position", &c.lqr.q_position, &non_negative)?;
     each("lqr.q_velocity", &c.lqr.q_velocity, &non_negative)?;
     each("lqr.r", &c.lqr.r, &positive)?;
+    for (name, v) in [
+        ("joint_pd.kp", &c.joint_pd.kp),
+        ("joint_pd.kd", &c.joint_pd.kd),
+        ("joint_pd.ki", &c.joint_pd.ki),
+    ] {
+        if let Some(v) = v {
+            each(name, v, &non_negative)?;
+        }
+    }
 
     let pl = &c.plant;
     positive("plant.coulomb_band", pl.coulomb_band)?;
@@ -680,6 +776,15 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
         &non_negative,
     )?;
     positive("plant.inertia_scale", pl.inertia_scale)?;
+    for (name, v) in [
+        ("plant.armature_scale", &pl.armature_scale),
+        ("plant.extra_armature", &pl.extra_armature),
+        ("plant.extra_coulomb", &pl.extra_coulomb),
+        ("plant.extra_viscous", &pl.extra_viscous),
+    ] {
+        each(name, &v.values(n), &non_negative)?;
+    }
+    each("plant.torque_offset", &pl.torque_offset.values(n), &finite)?;
     non_negative("plant.payload_mass", pl.payload_mass)?;
     each("plant.payload_offset", &pl.payload_offset, &finite)?;
     positive("model.coulomb_band", c.model.coulomb_band)?;

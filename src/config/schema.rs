@@ -52,6 +52,8 @@ pub struct Config {
     pub pid: PidConfig,
     /// LQR outer loop weights (outer = "lqr").
     pub lqr: LqrConfig,
+    /// Joint-space PD gains in torque units (outer = "joint-pd").
+    pub joint_pd: JointPdConfig,
     /// The simulated arm (the "true" robot).
     pub plant: PlantConfig,
     /// The controller's model of the arm (mismatch settings).
@@ -175,16 +177,21 @@ pub enum OuterKind {
     Lqr,
     /// u = 0: pure feed-forward computed torque.
     None,
+    /// Decentralised PD(+I) in torque units that does not trust M:
+    /// τ = Kp e + Kd ė (+ Ki ∫e) + the nominal computed torque at u = 0
+    /// (ĝ(q) and the feed-forward M̂ q̈_d + N̂); the `[joint_pd]` table.
+    JointPd,
 }
 
 impl OuterKind {
     /// Every outer loop.
-    pub const ALL: [OuterKind; 5] = [
+    pub const ALL: [OuterKind; 6] = [
         OuterKind::Mpc,
         OuterKind::Pd,
         OuterKind::Pid,
         OuterKind::Lqr,
         OuterKind::None,
+        OuterKind::JointPd,
     ];
 
     /// The name users type.
@@ -195,6 +202,7 @@ impl OuterKind {
             OuterKind::Pid => "pid",
             OuterKind::Lqr => "lqr",
             OuterKind::None => "none",
+            OuterKind::JointPd => "joint-pd",
         }
     }
 }
@@ -212,7 +220,9 @@ impl std::str::FromStr for OuterKind {
         Self::ALL
             .into_iter()
             .find(|k| k.as_str() == s)
-            .ok_or_else(|| format!("unknown outer loop `{s}` (valid: mpc, pd, pid, lqr, none)"))
+            .ok_or_else(|| {
+                format!("unknown outer loop `{s}` (valid: mpc, pd, pid, lqr, none, joint-pd)")
+            })
     }
 }
 
@@ -236,7 +246,7 @@ pub enum EstimatorKind {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
-    /// Outer loop: `mpc` (default), `pd`, `pid`, `lqr`, `none`.
+    /// Outer loop: `mpc` (default), `pd`, `pid`, `lqr`, `none`, `joint-pd`.
     pub outer: OuterKind,
     /// QP solver of the MPC: `active-set`, `clarabel`, `osqp`. Default
     /// [`DEFAULT_SOLVER`].
@@ -395,6 +405,29 @@ impl Default for PdConfig {
             kd: JointVector::repeat(6, 20.0),
         }
     }
+}
+
+/// The `joint-pd` outer loop: τ = Kp e + Kd ė + Ki ∫e dt + the nominal
+/// computed torque at u = 0, gains in torque units per joint, so that a
+/// poor M(q) scales nothing (what runs the identification experiment).
+///
+/// A gain left out is derived per joint from its effort limit E_j
+/// (`saturation.tau_max`: the URDF's `<limit effort>`, or the PUMA 560's
+/// peak torques) and the reference's half-range A_j: Kp = E_j / max(0.1 A_j,
+/// 0.05 rad), full effort at an error of a tenth of the motion; Kd = 0.05 s
+/// · Kp; Ki = 0.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointPdConfig {
+    /// Kp [N·m/rad or N/m]: one value, or one per joint.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kp: Option<JointVector>,
+    /// Kd [N·m·s/rad or N·s/m].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kd: Option<JointVector>,
+    /// Ki [N·m/(rad·s) or N/(m·s)]. Default 0 (no integral action).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ki: Option<JointVector>,
 }
 
 /// PID outer loop: u = −Kp e − Ki ∫e dt − Kd ė.
@@ -575,6 +608,21 @@ pub struct PlantConfig {
     pub payload_mass: f64,
     /// Payload position in the flange (link 6) frame (m). Default [0, 0, 0].
     pub payload_offset: [f64; 3],
+    /// Factor on the plant's joint-side armature (scalar or per joint).
+    /// Default 1.
+    pub armature_scale: PerJoint,
+    /// Armature added to the plant's (after the scale), unknown to the
+    /// controller [kg·m² or kg; scalar or per joint]. Default 0.
+    pub extra_armature: PerJoint,
+    /// Coulomb level added to the plant's, both directions (Tc⁺ += c, Tc⁻
+    /// −= c), unknown to the controller [N·m or N]. Default 0.
+    pub extra_coulomb: PerJoint,
+    /// Viscous coefficient added to the plant's [N·m·s/rad or N·s/m].
+    /// Default 0.
+    pub extra_viscous: PerJoint,
+    /// A constant torque the plant's joints need beyond their dynamics
+    /// (M q̈ + N + offset = τ) [N·m or N]. Default 0.
+    pub torque_offset: PerJoint,
 }
 
 impl Default for PlantConfig {
@@ -594,6 +642,11 @@ impl Default for PlantConfig {
             inertia_scale: 1.0,
             payload_mass: 0.0,
             payload_offset: [0.0; 3],
+            armature_scale: PerJoint::All(1.0),
+            extra_armature: PerJoint::All(0.0),
+            extra_coulomb: PerJoint::All(0.0),
+            extra_viscous: PerJoint::All(0.0),
+            torque_offset: PerJoint::All(0.0),
         }
     }
 }

@@ -420,6 +420,7 @@ impl ControlLoop {
                     RateSource::MpcFilter => unreachable!("only the MPC uses its own filter"),
                 };
                 let u = match other {
+                    OuterLoop::JointPd(_) => JointVector::zeros(n),
                     OuterLoop::Pd(pd) => pd.output(&error),
                     OuterLoop::Pid(pid) => pid.output(&error),
                     OuterLoop::Lqr(lqr) => lqr.output(&error),
@@ -435,7 +436,10 @@ impl ControlLoop {
 
         // 4: computed torque at the measured angles and the estimated rate.
         let qd = r.qd - error.e_dot;
-        let tau = self.inner.torque(input.q, &qd, &r.qd, &r.qdd, &u);
+        let mut tau = self.inner.torque(input.q, &qd, &r.qd, &r.qdd, &u);
+        if let OuterLoop::JointPd(pd) = &mut self.outer {
+            tau += pd.torque(&error);
+        }
         self.u_prev = u;
         self.output = ControlOutput {
             tau,

@@ -9,7 +9,11 @@
 //! - LQR: u = −K [e; ė] with K from the discrete algebraic Riccati equation
 //!   of the same ZOH error model (24) the MPC uses
 //!   ([`tracking_error_model`], [`solve_dare`]);
-//! - none: u = 0 (pure feed-forward computed torque).
+//! - none: u = 0 (pure feed-forward computed torque);
+//! - joint-pd: u = 0 and a torque τ_pd = Kp e + Kd ė + Ki ∫e dt added to
+//!   the computed torque, gains in torque units per joint: the model's
+//!   M(q) scales nothing of the feedback, so a model that is wrong (an arm
+//!   not yet identified) cannot make it 50× too weak or too strong.
 
 use nalgebra::DMatrix;
 
@@ -81,6 +85,48 @@ impl PidLoop {
         JointVector::from_fn(x.e.len(), |j| {
             -(self.kp[j] * x.e[j] + self.ki[j] * self.integral[j] + self.kd[j] * x.e_dot[j])
         })
+    }
+
+    /// Clears the integral.
+    pub fn reset(&mut self) {
+        self.integral = JointVector::zeros(self.kp.len());
+    }
+}
+
+/// τ_pd = Kp e + Kd ė + Ki ∫e dt in torque units (N·m per rad, per
+/// rad/s, per rad·s), with ∫e dt ≈ h Σᵢ₌₀ᵏ e(i).
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointPdLoop {
+    kp: JointVector,
+    kd: JointVector,
+    ki: JointVector,
+    h: f64,
+    integral: JointVector,
+}
+
+impl JointPdLoop {
+    /// Per-joint gains in torque units and the sample period h.
+    pub fn new(kp: &[f64], kd: &[f64], ki: &[f64], h: f64) -> Self {
+        JointPdLoop {
+            kp: kp.into(),
+            kd: kd.into(),
+            ki: ki.into(),
+            h,
+            integral: JointVector::zeros(kp.len()),
+        }
+    }
+
+    /// Adds h·e(k) to the integral (when Ki is set) and returns τ_pd(k).
+    pub fn torque(&mut self, x: &ErrorState) -> JointVector {
+        self.integral += x.e * self.h;
+        JointVector::from_fn(x.e.len(), |j| {
+            self.kp[j] * x.e[j] + self.kd[j] * x.e_dot[j] + self.ki[j] * self.integral[j]
+        })
+    }
+
+    /// The gains (Kp, Kd, Ki).
+    pub fn gains(&self) -> (&JointVector, &JointVector, &JointVector) {
+        (&self.kp, &self.kd, &self.ki)
     }
 
     /// Clears the integral.
@@ -171,6 +217,15 @@ pub enum OuterLoopSettings {
     },
     /// u = 0.
     None,
+    /// Joint-space PD(+I) in torque units.
+    JointPd {
+        /// Kp [N·m/rad].
+        kp: JointVector,
+        /// Kd [N·m·s/rad].
+        kd: JointVector,
+        /// Ki [N·m/(rad·s)].
+        ki: JointVector,
+    },
 }
 
 /// An outer loop, ready to run: mpc | pd | pid | lqr | none.
@@ -188,6 +243,8 @@ pub enum OuterLoop {
     Lqr(LqrLoop),
     /// u = 0.
     None,
+    /// Joint-space PD(+I) in torque units, added to the computed torque.
+    JointPd(JointPdLoop),
 }
 
 impl OuterLoop {
@@ -203,6 +260,9 @@ impl OuterLoop {
                 r,
             } => OuterLoop::Lqr(LqrLoop::new(h, q_position, q_velocity, r)?),
             OuterLoopSettings::None => OuterLoop::None,
+            OuterLoopSettings::JointPd { kp, kd, ki } => {
+                OuterLoop::JointPd(JointPdLoop::new(kp, kd, ki, h))
+            }
         })
     }
 
@@ -229,6 +289,7 @@ impl OuterLoop {
             OuterLoop::Pid(_) => "pid",
             OuterLoop::Lqr(_) => "lqr",
             OuterLoop::None => "none",
+            OuterLoop::JointPd(_) => "joint-pd",
         }
     }
 
@@ -237,6 +298,7 @@ impl OuterLoop {
         match self {
             OuterLoop::Mpc(m) => m.reset(),
             OuterLoop::Pid(p) => p.reset(),
+            OuterLoop::JointPd(p) => p.reset(),
             OuterLoop::Pd(_) | OuterLoop::Lqr(_) | OuterLoop::None => {}
         }
     }

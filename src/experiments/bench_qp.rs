@@ -82,8 +82,9 @@ pub struct BenchRequest {
     /// `--ref`: the reference trajectory of the closed loop.
     pub reference: PathBuf,
     /// `--config`: the closed loop's configuration (its h, p, m are set per
-    /// case, its outer loop to `mpc`; its solver runs the recorded loop).
-    pub config: PathBuf,
+    /// case, its outer loop to `mpc`; its solver runs the recorded loop):
+    /// one file, or several layered ([`config::load_layered`]).
+    pub config: Vec<PathBuf>,
     /// `--out`: the results directory (default `runs/bench-qp-<UTC time>`).
     pub out: Option<PathBuf>,
     /// `--export`: where to write the QPs.
@@ -227,9 +228,18 @@ fn inside(a: &Path, b: &Path) -> bool {
 /// The closed loop's configuration for `config_file`, with `reference`
 /// as its reference file.
 pub fn load_config(config_file: &Path, reference: &Path) -> Result<Config, BenchError> {
-    let mut config = config::load(config_file)?;
+    load_layered_config(&[config_file], reference).map(|(c, _)| c)
+}
+
+/// As [`load_config`] for configuration files layered
+/// ([`config::load_layered`]), with the origin errors name.
+pub fn load_layered_config(
+    config_files: &[impl AsRef<Path>],
+    reference: &Path,
+) -> Result<(Config, String), BenchError> {
+    let (mut config, origin) = config::load_layered(config_files)?;
     config.reference.file = reference.display().to_string();
-    Ok(config)
+    Ok((config, origin))
 }
 
 /// The configuration of a case: h, p, m set, the outer loop the MPC.
@@ -253,8 +263,7 @@ pub fn run_bench_qp(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<BenchOutcome, BenchError> {
     let wall = Instant::now();
-    let config_origin = request.config.display().to_string();
-    let mut base = load_config(&request.config, &request.reference)?;
+    let (mut base, config_origin) = load_layered_config(&request.config, &request.reference)?;
     request.robot.apply(&mut base);
     let base = config::fitted(&base, &config_origin)?;
     let reference = load_reference(&base)?;

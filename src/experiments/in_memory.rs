@@ -151,7 +151,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let cli = dir.path().join("cli");
         let request = super::super::simulate::SimulateRequest {
-            config_file: None,
+            config_files: Vec::new(),
             overrides: Overrides {
                 reference_file: Some("data/steps.csv".into()),
                 duration: Some(3.0),

@@ -2,6 +2,7 @@
 
 pub mod bench_qp;
 pub mod grid;
+pub mod identify;
 pub mod in_memory;
 pub mod machine;
 pub mod scenarios;

@@ -38,8 +38,9 @@ use super::scenarios::{
 /// What `simulate` is asked to do.
 #[derive(Clone, Debug, Default)]
 pub struct SimulateRequest {
-    /// `--config`: the configuration file (defaults when absent).
-    pub config_file: Option<PathBuf>,
+    /// `--config`, repeatable: the configuration files, later ones
+    /// overriding earlier ones field by field (the defaults when none).
+    pub config_files: Vec<PathBuf>,
     /// The command-line overrides.
     pub overrides: Overrides,
     /// `--out`: the run directory (default `runs/<timestamp>`).
@@ -315,10 +316,10 @@ impl SimulateError {
 /// Reads the configuration (file or defaults), applies the overrides, checks
 /// it, reads the reference it names, and resolves the duration.
 pub fn effective_config(
-    config_file: Option<&Path>,
+    config_files: &[PathBuf],
     overrides: &Overrides,
 ) -> Result<(EffectiveConfig, crate::reference::Reference), SimulateError> {
-    Ok(Assembly::load(config_file, overrides)?)
+    Ok(Assembly::load(config_files, overrides)?)
 }
 
 /// Runs `simulate`; `progress(k, n)` is called after each sample.
@@ -332,7 +333,7 @@ pub fn simulate(
     request: &SimulateRequest,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<SimulateOutcome, SimulateError> {
-    let (config, reference) = effective_config(request.config_file.as_deref(), &request.overrides)?;
+    let (config, reference) = effective_config(&request.config_files, &request.overrides)?;
     let target = match &request.out {
         Some(dir) => dir.clone(),
         None => default_run_dir(Path::new("runs")),
@@ -379,7 +380,7 @@ pub fn simulate_scenarios(
     scenarios: &Path,
     jobs: Option<usize>,
 ) -> Result<ScenariosOutcome, SimulateError> {
-    let (config, reference) = effective_config(request.config_file.as_deref(), &request.overrides)?;
+    let (config, reference) = effective_config(&request.config_files, &request.overrides)?;
     let set = ScenarioSet::load(scenarios)?;
     let configs = set.effective_configs(&config, &reference)?;
     let target = match &request.out {

@@ -64,7 +64,7 @@ pub struct RunHwRequest {
     /// `--robot`: `udp://HOST:PORT`, or `sim://` for the in-process robot.
     pub robot: String,
     /// `--config`.
-    pub config_file: Option<PathBuf>,
+    pub config_files: Vec<PathBuf>,
     /// `--ref` and `--duration`.
     pub overrides: Overrides,
     /// `--out` (default `runs/<timestamp>`); never overwritten.
@@ -369,7 +369,7 @@ struct Prepared {
 }
 
 fn prepare_session(request: &RunHwRequest) -> Result<Prepared, RunHwError> {
-    let (config, reference) = effective_config(request.config_file.as_deref(), &request.overrides)?;
+    let (config, reference) = effective_config(&request.config_files, &request.overrides)?;
     let assembly = Assembly::of(&config);
     let robot = open_robot(&request.robot, &assembly, &reference, request.protocol)?;
     let control = assembly

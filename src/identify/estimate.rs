@@ -267,6 +267,10 @@ pub struct Estimate {
     pub condition: f64,
     /// Rows fitted.
     pub rows: usize,
+    /// The information matrix's factor R/σ_w (rank × rank, row-major,
+    /// upper triangular): ‖R/σ_w (b − values)‖² is the χ² of base
+    /// parameters b against this estimate.
+    pub sqrt_information: Vec<f64>,
 }
 
 impl Estimate {
@@ -378,6 +382,13 @@ pub fn weighted_least_squares(
         .into_iter()
         .map(|d| (sigma_w2 * d).sqrt())
         .collect();
+    let sigma_w = sigma_w2.sqrt().max(f64::MIN_POSITIVE);
+    let mut sqrt_information = vec![0.0; r * r];
+    for i in 0..r {
+        for c in i..r {
+            sqrt_information[i * r + c] = rf[(i, c)] / sigma_w;
+        }
+    }
     let (_, residual_rms) = obs.rms_torque_and_error(&x);
     // The condition number from R with unit-norm columns: R D⁻¹ has the
     // singular values of Y_w D⁻¹.
@@ -395,5 +406,6 @@ pub fn weighted_least_squares(
         residual_rms,
         condition,
         rows,
+        sqrt_information,
     })
 }

@@ -11,6 +11,7 @@
 //! `IDENTIFICATION.md` in the design notes.
 
 pub mod base;
+pub mod consistent;
 pub mod estimate;
 pub mod excite;
 pub mod fit;
@@ -18,8 +19,12 @@ pub mod regressor;
 pub mod signal;
 
 pub use base::{unexcited, BaseParameters};
+pub use consistent::{consistent_estimate, pseudo_inertia, Consistent};
 pub use estimate::{weighted_least_squares, Estimate, Observations, Processing};
-pub use excite::FourierTrajectory;
+pub use excite::{
+    design, write_trajectory_csv, Criterion, Excitation, ExcitationLimits, ExcitationRequest,
+    FourierTrajectory,
+};
 pub use fit::{
     fit, read_run, report_json, write_parameters_csv, Fit, FitOptions, RunData, Validation,
 };

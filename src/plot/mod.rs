@@ -6,6 +6,7 @@
 
 pub mod animate;
 pub mod feasibility;
+pub mod identify_plots;
 pub mod run_plots;
 pub mod scenario_plots;
 pub mod study_plots;

@@ -195,6 +195,23 @@ impl Reference {
         }
     }
 
+    /// Half of each joint's range of motion, (max q_d − min q_d) / 2, over
+    /// 2001 instants spread evenly from 0 to the last row (what the
+    /// `joint-pd` loop's default gains scale with).
+    pub fn half_range(&self) -> JointVector {
+        let start = self.start();
+        let (mut lo, mut hi) = (start, start);
+        let end = self.end_time();
+        for k in 1..=2000 {
+            let q = self.eval(end * k as f64 / 2000.0).q;
+            for j in 0..q.len() {
+                lo[j] = lo[j].min(q[j]);
+                hi[j] = hi[j].max(q[j]);
+            }
+        }
+        (hi - lo) * 0.5
+    }
+
     /// The start pose q_d(0).
     pub fn start(&self) -> JointVector {
         self.eval(0.0).q

@@ -284,6 +284,49 @@ impl Arm {
     }
 }
 
+/// What a plant adds to an arm's joints that its model may not know
+/// (issue 25): per joint, a factor on the armature, then armature, Coulomb
+/// (both directions) and viscous friction added. Slices shorter than n
+/// leave the joints past their ends as they are.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct JointTerms<'a> {
+    /// Factor on the armature.
+    pub armature_scale: &'a [f64],
+    /// Armature added [kg·m² or kg].
+    pub armature: &'a [f64],
+    /// Coulomb level added: Tc⁺ += c, Tc⁻ −= c [N·m or N].
+    pub coulomb: &'a [f64],
+    /// Viscous coefficient added.
+    pub viscous: &'a [f64],
+}
+
+impl Arm {
+    /// The arm with `terms` applied to its joints (none given: the same
+    /// arm, shared).
+    pub fn with_joint_terms(&self, terms: &JointTerms<'_>) -> Arm {
+        let scale = |j: usize| terms.armature_scale.get(j).copied().unwrap_or(1.0);
+        let add = |s: &[f64], j: usize| s.get(j).copied().unwrap_or(0.0);
+        let n = self.dof();
+        let unchanged = (0..n).all(|j| {
+            scale(j) == 1.0
+                && add(terms.armature, j) == 0.0
+                && add(terms.coulomb, j) == 0.0
+                && add(terms.viscous, j) == 0.0
+        });
+        if unchanged {
+            return self.clone();
+        }
+        let mut chain = (*self.chain).clone();
+        for (j, joint) in chain.joints.iter_mut().enumerate() {
+            joint.armature = joint.armature * scale(j) + add(terms.armature, j);
+            joint.coulomb_pos += add(terms.coulomb, j);
+            joint.coulomb_neg -= add(terms.coulomb, j);
+            joint.viscous += add(terms.viscous, j);
+        }
+        Arm::from(chain)
+    }
+}
+
 impl From<KinematicChain> for Arm {
     fn from(chain: KinematicChain) -> Arm {
         Arm {

@@ -34,10 +34,10 @@ pub mod trajectory;
 pub mod urdf;
 
 pub use arm::{ArmError, Link, SerialArm, QN, QR, QS, QZ};
-pub use arm_model::{puma560, Arm};
+pub use arm_model::{puma560, Arm, JointTerms};
 pub use chain::{ChainError, ChainJoint, JointKind, KinematicChain, MAX_JOINTS};
 pub use dynamics::{DynamicsOptions, Friction};
 pub use integrate::{CoulombModel, JointState, Rk4Integrator};
 pub use joint_vector::{BoundedVector, JointMatrix, JointVector};
 pub use trajectory::QuinticMove;
-pub use urdf::{load_urdf, urdf_from_str, LoadedUrdf, UrdfError, UrdfOptions};
+pub use urdf::{chain_to_urdf, load_urdf, urdf_from_str, LoadedUrdf, UrdfError, UrdfOptions};

@@ -43,6 +43,8 @@ pub struct Plant {
     lugre_omega: f64,
     delay: Option<CommandDelay>,
     torque_noise: Option<TorqueNoise>,
+    /// A constant torque the joints need beyond their dynamics.
+    torque_offset: Option<JointVector>,
 }
 
 /// Commands on their way to the actuators.
@@ -109,7 +111,18 @@ impl Plant {
             lugre_omega,
             delay: None,
             torque_noise: None,
+            torque_offset: None,
         }
+    }
+
+    /// The same plant needing a constant `offset` beyond its dynamics
+    /// (M q̈ + N + offset = τ: a motor's torque offset, which identification
+    /// finds as its `off` parameter). All zeros changes nothing.
+    pub fn with_torque_offset(mut self, offset: &[f64]) -> Self {
+        if offset.iter().any(|&o| o != 0.0) {
+            self.torque_offset = Some(offset.into());
+        }
+        self
     }
 
     /// The same plant with each command taking effect `delay` seconds after
@@ -187,6 +200,9 @@ impl Plant {
     /// and the torque noise when set). Allocation-free.
     pub fn advance(&mut self, tau: &JointVector, tau_d: &JointVector, period: f64) {
         let mut command = *tau;
+        if let Some(offset) = &self.torque_offset {
+            command -= *offset;
+        }
         if let Some(noise) = &mut self.torque_noise {
             for j in 0..command.len() {
                 let n: f64 = noise.rng.sample(StandardNormal);

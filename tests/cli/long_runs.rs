@@ -258,7 +258,7 @@ fn run_hw_memory_probe() {
     std::fs::write(&config, long_run_toml(seconds)).unwrap();
     let request = RunHwRequest {
         robot: "sim://".into(),
-        config_file: Some(config),
+        config_files: vec![config],
         overrides: Overrides {
             reference_file: Some(repo().join("data/steps.csv").display().to_string()),
             ..Default::default()
@@ -388,7 +388,7 @@ fn the_streamed_run_writes_what_the_engine_records() {
     let out = tmp.path().join("run");
     let config = repo().join("experiments/paper.toml");
     let request = SimulateRequest {
-        config_file: Some(config.clone()),
+        config_files: vec![config.clone()],
         overrides: Overrides {
             reference_file: Some(repo().join("data/steps.csv").display().to_string()),
             ..Default::default()

@@ -33,9 +33,11 @@ pub struct BenchQpArgs {
     /// Reference trajectory of the closed loop.
     #[arg(long = "ref", value_name = "FILE", default_value = "data/steps.csv")]
     reference: PathBuf,
-    /// Closed-loop configuration (TOML); h, p, m are set per case.
-    #[arg(long, value_name = "FILE", default_value = "experiments/paper.toml")]
-    config: PathBuf,
+    /// Closed-loop configuration (TOML); h, p, m are set per case
+    /// [default: experiments/paper.toml]. Repeatable: later files override
+    /// earlier ones field by field.
+    #[arg(long, value_name = "FILE")]
+    config: Vec<PathBuf>,
     /// At most this many replayed samples per case [default: 200].
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
     steps: Option<String>,
@@ -62,7 +64,11 @@ pub fn run(args: BenchQpArgs) -> Result<(), CliError> {
     let request = BenchRequest {
         plan,
         reference: args.reference,
-        config: args.config,
+        config: if args.config.is_empty() {
+            vec![PathBuf::from("experiments/paper.toml")]
+        } else {
+            args.config
+        },
         out: args.out,
         export: args.export,
         command_line: std::env::args().collect(),

@@ -7,6 +7,8 @@
 mod animate;
 mod bench_qp;
 mod dynamics;
+mod excite;
+mod identify;
 mod run_hw;
 mod serve_sim;
 mod simulate;
@@ -55,6 +57,14 @@ enum Command {
     /// An animated GIF of a run directory: the arm in 3D with its reference,
     /// the tool's trail, and a strip chart of the errors.
     Animate(animate::AnimateArgs),
+    /// An excitation trajectory for identification: periodic Fourier series
+    /// optimised for the base regressor's condition number within the
+    /// arm's limits, as a trajectory CSV for --ref, with its figure.
+    Excite(excite::ExciteArgs),
+    /// Identify the arm's base parameters, armature and friction from its
+    /// own runs (fit), or run the whole experiment on a robot (run); writes
+    /// identified.toml for every subcommand's --config.
+    Identify(identify::IdentifyArgs),
 }
 
 /// The arm, on every subcommand: `--robot puma560|FILE.urdf`, `--tip LINK`
@@ -90,6 +100,8 @@ fn main() -> ExitCode {
         Command::ServeSim(args) => serve_sim::run(args),
         Command::RunHw(args) => run_hw::run(args),
         Command::Animate(args) => animate::run(args),
+        Command::Excite(args) => excite::run(args),
+        Command::Identify(args) => identify::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -25,8 +25,9 @@ pub struct RunHwArgs {
     #[arg(long = "ref", value_name = "FILE")]
     reference: Option<PathBuf>,
     /// Configuration TOML (as for simulate, plus its [safety] table).
+    /// Repeatable: later files override earlier ones field by field.
     #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
+    config: Vec<PathBuf>,
     /// Run time [s] [default: the reference's last time + 2 s].
     #[arg(long, value_name = "S", allow_hyphen_values = true)]
     duration: Option<f64>,
@@ -58,7 +59,7 @@ pub struct RunHwArgs {
 pub fn run(args: RunHwArgs) -> Result<(), CliError> {
     let request = RunHwRequest {
         robot: args.robot,
-        config_file: args.config,
+        config_files: args.config,
         overrides: Overrides {
             reference_file: args.reference.map(|p| p.display().to_string()),
             duration: args.duration,

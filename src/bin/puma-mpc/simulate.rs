@@ -24,9 +24,11 @@ pub struct SimulateArgs {
     #[arg(long = "ref", value_name = "FILE")]
     reference: Option<PathBuf>,
     /// Configuration TOML (e.g. experiments/paper.toml or a run's
-    /// config.toml) [default: the documented defaults].
+    /// config.toml) [default: the documented defaults]. Repeatable: later
+    /// files override earlier ones field by field (`--config
+    /// experiments/robust.toml --config DIR/identified.toml`).
     #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
+    config: Vec<PathBuf>,
     /// Run directory [default: runs/<UTC timestamp>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -75,7 +77,7 @@ pub struct SimulateArgs {
 
 pub fn run(args: SimulateArgs) -> Result<(), CliError> {
     let request = SimulateRequest {
-        config_file: args.config,
+        config_files: args.config,
         overrides: Overrides {
             reference_file: args.reference.map(|p| p.display().to_string()),
             duration: args.duration,

@@ -16,9 +16,9 @@ pub struct StudyArgs {
     name: String,
     /// Base configuration [default: the study's, e.g.
     /// experiments/torque_limits.toml; see experiments/README.md]. Not with
-    /// `all`.
+    /// `all`. Repeatable: later files override earlier ones field by field.
     #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
+    config: Vec<PathBuf>,
     /// Parent directory: the study writes DIR/<study>/.
     #[arg(long, value_name = "DIR", default_value = "experiments/results")]
     out: PathBuf,
@@ -35,7 +35,7 @@ pub struct StudyArgs {
 
 pub fn run(args: StudyArgs) -> Result<(), CliError> {
     let kinds: Vec<StudyKind> = if args.name == "all" {
-        if args.config.is_some() {
+        if !args.config.is_empty() {
             return Err(CliError::User(anyhow!(
                 "--config names one study's base configuration; it cannot be used with `all`"
             )));
@@ -50,7 +50,7 @@ pub fn run(args: StudyArgs) -> Result<(), CliError> {
     for kind in kinds {
         let request = StudyRequest {
             kind,
-            config_file: args.config.clone(),
+            config_files: args.config.clone(),
             robot: puma_mpc::config::Overrides {
                 robot: args.robot.robot.clone(),
                 tip: args.robot.tip.clone(),

@@ -124,7 +124,7 @@ pub struct StudyRequest {
     /// The study.
     pub kind: StudyKind,
     /// The base configuration (default: [`StudyKind::default_config`]).
-    pub config_file: Option<PathBuf>,
+    pub config_files: Vec<PathBuf>,
     /// `--robot`, `--tip`: the arm (over the base configuration's `[robot]`).
     pub robot: config::Overrides,
     /// The parent directory; the study writes `<out>/<study>/`.
@@ -243,12 +243,12 @@ pub struct StudyOutcome {
 
 /// A study's base configuration: the file, read and checked.
 pub fn base_config(request: &StudyRequest) -> Result<(Config, String), StudyError> {
-    let path = request
-        .config_file
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(request.kind.default_config()));
-    let origin = path.display().to_string();
-    let mut c = config::load(&path)?;
+    let files = if request.config_files.is_empty() {
+        vec![PathBuf::from(request.kind.default_config())]
+    } else {
+        request.config_files.clone()
+    };
+    let (mut c, origin) = config::load_layered(&files)?;
     request.robot.apply(&mut c);
     config::validate(&c, &origin)?;
     // Sized to the arm, so variants that edit a per-joint field edit n.
