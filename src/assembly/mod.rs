@@ -301,7 +301,9 @@ impl Assembly {
     /// The `joint-pd` gains (Kp, Kd, Ki) in torque units: the `[joint_pd]`
     /// table's, and where it gives none, derived per joint from the effort
     /// limit E (`saturation.tau_max`) and the reference's half-range A:
-    /// Kp = E / max(0.1 A, 0.05 rad), Kd = 0.05 s · Kp, Ki = 0. The
+    /// Kp = E / max(0.1 A, 0.05 rad), Kd = min(0.05 s, 2 h) · Kp (a
+    /// shorter derivative time at a longer period, which the rate's
+    /// backward difference lags by h/2), Ki = 0. The
     /// reference is the configured file; one that cannot be read counts as
     /// A = 0 (the floor).
     pub fn joint_pd_gains(&self) -> (JointVector, JointVector, JointVector) {
@@ -327,7 +329,7 @@ impl Assembly {
                 effort[j] / (0.1 * a).max(0.05)
             })
         });
-        let kd = kd.unwrap_or_else(|| kp * 0.05);
+        let kd = kd.unwrap_or_else(|| kp * (2.0 * c.run.h).min(0.05));
         let ki = ki.unwrap_or_else(|| JointVector::zeros(n));
         (kp, kd, ki)
     }

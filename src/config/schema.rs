@@ -414,8 +414,10 @@ impl Default for PdConfig {
 /// A gain left out is derived per joint from its effort limit E_j
 /// (`saturation.tau_max`: the URDF's `<limit effort>`, or the PUMA 560's
 /// peak torques) and the reference's half-range A_j: Kp = E_j / max(0.1 A_j,
-/// 0.05 rad), full effort at an error of a tenth of the motion; Kd = 0.05 s
-/// · Kp; Ki = 0.
+/// 0.05 rad), full effort at an error of a tenth of the motion; Kd =
+/// min(0.05 s, 2 h) · Kp; Ki = 0. Its rate is the backward difference of
+/// the measured error unless `controller.estimator` is `perfect` (the
+/// robot's own q̇): the Kalman filter's model ë = u does not hold for it.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct JointPdConfig {

@@ -228,6 +228,13 @@ impl ControlLoop {
         let rate = match (&outer, &settings.estimation) {
             (_, Estimation::Perfect) => RateSource::Perfect,
             (_, Estimation::FiniteDifference) => RateSource::FiniteDifference { prev: None },
+            // The filter's model is ë = u, which joint-pd (u = 0, its
+            // torque added after) does not make true: its estimate would
+            // lag the motion, and Kd on a lagging rate destabilises a light
+            // joint. Backward differences of the measured error instead.
+            (OuterLoop::JointPd(_), Estimation::Kalman(_)) => {
+                RateSource::FiniteDifference { prev: None }
+            }
             (OuterLoop::Mpc(_), Estimation::Kalman(_)) => RateSource::MpcFilter,
             (_, Estimation::Kalman(k)) => {
                 let model = AugmentedModel::from_discrete(

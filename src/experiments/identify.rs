@@ -377,6 +377,7 @@ pub fn identify_fit(request: &FitRequest) -> Result<FitOutcome, IdentifyRunError
     let opts = FitOptions {
         friction: request.friction.unwrap_or_default(),
         cutoff: request.cutoff.unwrap_or(FitOptions::default().cutoff),
+        ..FitOptions::default()
     };
     if !(opts.cutoff.is_finite() && opts.cutoff > 0.0) {
         return Err(IdentifyError::Input(format!(

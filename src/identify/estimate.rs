@@ -41,6 +41,12 @@ pub struct Processing {
     pub order: usize,
     /// Keep every `decimation`-th filtered sample.
     pub decimation: usize,
+    /// Leave out (zero) joint j's row of a sample where its filtered |q̇_j|
+    /// is below this fraction of its largest: near a reversal a joint
+    /// dwells where friction is anything between its two levels (stiction,
+    /// or a Coulomb law's band), which no sign(q̇) column describes. 0
+    /// keeps every row (what a validation uses: it judges every sample).
+    pub slow_fraction: f64,
 }
 
 impl Processing {
@@ -53,6 +59,7 @@ impl Processing {
             cutoff,
             order: 4,
             decimation: ((rate / (2.5 * cutoff)).floor() as usize).max(1),
+            slow_fraction: 0.0,
         }
     }
 }
@@ -180,9 +187,22 @@ impl Observations {
             .collect();
         let mut yb = Vec::with_capacity(keep.len() * n * r);
         let mut t = Vec::with_capacity(keep.len() * n);
+        let fastest: Vec<f64> = (0..n)
+            .map(|j| (0..samples).fold(0.0f64, |m, k| m.max(qd[k * n + j].abs())))
+            .collect();
         for &k in &keep {
             yb.extend((0..n * r).map(|e| series[e * samples + k]));
             t.extend_from_slice(&tau_f[k * n..(k + 1) * n]);
+            if processing.slow_fraction > 0.0 {
+                let row0 = yb.len() / r - n;
+                for j in 0..n {
+                    if qd[k * n + j].abs() < processing.slow_fraction * fastest[j] {
+                        yb[(row0 + j) * r..(row0 + j + 1) * r].fill(0.0);
+                        let tl = t.len();
+                        t[tl - n + j] = 0.0;
+                    }
+                }
+            }
         }
         Ok(Observations {
             n,

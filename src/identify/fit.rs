@@ -134,14 +134,19 @@ pub struct FitOptions {
     pub friction: FrictionTerms,
     /// Low-pass cut-off of the angles and of the parallel filter [Hz].
     pub cutoff: f64,
+    /// The fitted runs' rows of a joint slower than this fraction of its
+    /// fastest are left out ([`Processing::slow_fraction`]).
+    pub slow_fraction: f64,
 }
 
 impl Default for FitOptions {
-    /// Viscous and Coulomb friction, 5 Hz.
+    /// Viscous and Coulomb friction, 5 Hz, rows slower than 10 % of a
+    /// joint's fastest left out of the fit.
     fn default() -> Self {
         FitOptions {
             friction: FrictionTerms::default(),
             cutoff: 5.0,
+            slow_fraction: 0.1,
         }
     }
 }
@@ -194,7 +199,11 @@ pub fn fit(
     let reg = Regressor::new(chain, opts.friction);
     let base = BaseParameters::of_regressor(&reg, 40 * reg.columns() / reg.dof() + 20, 25);
     let processing = Processing::new(opts.cutoff, first.rate);
-    let observe = |run: &RunData| {
+    let training = Processing {
+        slow_fraction: opts.slow_fraction,
+        ..processing
+    };
+    let observe_with = |run: &RunData, processing: &Processing| {
         if run.n != chain.dof() {
             return Err(IdentifyError::Input(format!(
                 "{}: a run of {} joints, the arm has {}",
@@ -209,15 +218,16 @@ pub fn fit(
                 run.source, run.rate, first.rate
             )));
         }
-        Observations::from_measurements(&reg, &base, run.rate, &run.q, &run.tau, &processing)
+        Observations::from_measurements(&reg, &base, run.rate, &run.q, &run.tau, processing)
             .map_err(|e| match e {
                 IdentifyError::Input(m) => IdentifyError::Input(format!("{}: {m}", run.source)),
                 other => other,
             })
     };
+    let observe = |run: &RunData| observe_with(run, &processing);
     let mut obs = Observations::empty(chain.dof(), base.rank());
     for run in runs {
-        obs.append(&observe(run)?);
+        obs.append(&observe_with(run, &training)?);
     }
     let estimate = weighted_least_squares(&obs, base.names())?;
     let mut validation = None;
