@@ -175,12 +175,18 @@ impl ScenarioSet {
                 overlay,
             };
             // Checked against the schema and the ranges now, on the
-            // defaults, so that a bad key fails before any run.
+            // defaults, so that a bad key fails before any run. A list of
+            // per-joint values is checked against the run's arm when the
+            // scenarios are applied to it (`effective_configs`), not the
+            // defaults' six joints: a set may be written for another arm.
             let checked = scenario
                 .apply(&Config::default())
                 .and_then(|c| config::validate(&c, "scenario").map(|_| c));
-            if let Err(e) = checked {
-                return Err(bad(&scenario.name, scenario_reason(e)));
+            match checked {
+                Err(ConfigError::Invalid { reason, .. })
+                    if reason.contains("per-joint values; the arm has") => {}
+                Err(e) => return Err(bad(&scenario.name, scenario_reason(e))),
+                Ok(_) => {}
             }
             scenarios.push(scenario);
         }

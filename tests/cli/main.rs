@@ -8,6 +8,7 @@ mod cli_bench_qp;
 mod cli_dynamics;
 mod cli_study;
 mod cli_tune;
+mod identify_cli;
 mod long_runs;
 mod shipped_data;
 mod simulate_cli;

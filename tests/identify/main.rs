@@ -5,6 +5,7 @@
 
 mod arms;
 mod base;
+mod closed_loop;
 mod estimate;
 mod fit;
 mod regressor;
