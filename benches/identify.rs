@@ -1,7 +1,8 @@
 //! Identification: the whole fit of 20 s at 1 kHz of the 7-joint Panda
 //! (angles filtered and differentiated, the regressor formed at every
 //! sample and parallel filtered, decimated, weighted least squares), and
-//! its parts: the regressor at one state and the base parameters.
+//! its parts: the regressor at one state and the base parameters; and the
+//! excitation optimisation of `puma-mpc excite` on the Panda.
 //!
 //! `cargo bench --bench identify -- --warm-up-time 1 --measurement-time 5`
 //! Target (issue 25): the fit ≤ 2 s. Measured on this shared 2-core machine
@@ -12,8 +13,8 @@ use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use puma_mpc::identify::{
-    weighted_least_squares, BaseParameters, FourierTrajectory, FrictionTerms, Observations,
-    Processing, Regressor,
+    design, weighted_least_squares, BaseParameters, Criterion as Objective, ExcitationRequest,
+    FourierTrajectory, FrictionTerms, Observations, Processing, Regressor,
 };
 use puma_mpc::robot::{load_urdf, DynamicsOptions, UrdfOptions};
 
@@ -75,6 +76,28 @@ fn identify(c: &mut Criterion) {
     });
     c.bench_function("identify/base_parameters_panda", |bch| {
         bch.iter(|| BaseParameters::of_regressor(black_box(&reg), 600, 25))
+    });
+    // The excitation optimisation as `puma-mpc excite` runs it on the
+    // Panda: 300 trajectories, each at its largest feasible amplitude
+    // (limits as experiments::identify::excitation_limits gives them).
+    let (config, arm, _) = puma_mpc::experiments::identify::arm_config(
+        &[Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/panda-light-wrist.toml")],
+        &puma_mpc::config::Overrides::default(),
+    )
+    .unwrap();
+    let start = puma_mpc::experiments::identify::middle_pose(&arm);
+    let request = ExcitationRequest {
+        base_frequency: 0.1,
+        harmonics: 5,
+        limits: puma_mpc::experiments::identify::excitation_limits(&config, &arm, &start),
+        start,
+        seed: 0,
+        evaluations: 300,
+        criterion: Objective::Condition,
+        friction: FrictionTerms::default(),
+    };
+    c.bench_function("identify/excite_panda_300", |bch| {
+        bch.iter(|| design(arm.chain(), black_box(&request)).unwrap())
     });
 }
 

@@ -504,6 +504,9 @@ pub fn identify_fit(request: &FitRequest) -> Result<FitOutcome, IdentifyRunError
     })
 }
 
+/// RMS torque and RMS error per joint.
+type RmsPair = (Vec<f64>, Vec<f64>);
+
 /// Pooled (RMS torque, RMS error) per joint of base parameters `base` on
 /// the validation runs, or None without any.
 fn validation_of(
@@ -511,7 +514,7 @@ fn validation_of(
     base: &[f64],
     validate: &[RunData],
     opts: &FitOptions,
-) -> Result<Option<(Vec<f64>, Vec<f64>)>, IdentifyRunError> {
+) -> Result<Option<RmsPair>, IdentifyRunError> {
     if validate.is_empty() {
         return Ok(None);
     }

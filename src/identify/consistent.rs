@@ -210,8 +210,8 @@ pub fn consistent_estimate(
         let top = &a * &v - &target;
         let mut res = DVector::zeros(r + p);
         res.rows_mut(0, r).copy_from(&top);
-        for c in 0..p {
-            res[r + c] = pull[c] * (pi[c] - nominal[c]);
+        for (c, w) in pull.iter().enumerate() {
+            res[r + c] = w * (pi[c] - nominal[c]);
         }
         res
     };
@@ -244,8 +244,8 @@ pub fn consistent_estimate(
         }
         let mut jac = DMatrix::zeros(r + p, p);
         jac.rows_mut(0, r).copy_from(&(&a * &dpi));
-        for c in 0..p {
-            let row = dpi.row(c) * pull[c];
+        for (c, w) in pull.iter().enumerate() {
+            let row = dpi.row(c) * *w;
             jac.row_mut(r + c).copy_from(&row);
         }
         let res = residual(&pi);

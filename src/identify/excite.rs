@@ -116,10 +116,10 @@ impl FourierTrajectory {
     /// q − start, q̇ and q̈ scale by `s`; the start pose stays).
     pub fn scaled(&self, s: f64, start: &[f64]) -> Self {
         let mut t = self.clone();
-        for j in 0..t.dof() {
+        for (j, &origin) in start.iter().enumerate().take(t.dof()) {
             t.a[j].iter_mut().for_each(|v| *v *= s);
             t.b[j].iter_mut().for_each(|v| *v *= s);
-            t.q0[j] = start[j] + s * (self.q0[j] - start[j]);
+            t.q0[j] = origin + s * (self.q0[j] - origin);
         }
         t
     }
@@ -208,7 +208,10 @@ fn conditioning(y: &[f64], rows: usize, r: usize) -> (f64, f64) {
     let norms: Vec<f64> = (0..r)
         .map(|c| (0..rows).map(|k| y[k * r + c].powi(2)).sum::<f64>().sqrt())
         .collect();
-    if norms.iter().any(|v| !(*v > 0.0) || !v.is_finite()) {
+    if norms
+        .iter()
+        .any(|v| v.is_nan() || *v <= 0.0 || !v.is_finite())
+    {
         return (f64::INFINITY, f64::NEG_INFINITY);
     }
     let a = faer::Mat::<f64>::from_fn(rows, r, |k, c| y[k * r + c] / norms[c]);
@@ -324,7 +327,7 @@ impl Designer<'_> {
         let shape = FourierTrajectory::at_rest(req.base_frequency, req.harmonics, &req.start, free);
         let (s, binding) = self.largest_scale(&shape);
         let tr = shape.scaled(s, &req.start);
-        if !(s > 0.0) || !s.is_finite() {
+        if s.is_nan() || s <= 0.0 || !s.is_finite() {
             return (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, tr, binding);
         }
         let [q, qd, qdd] = self.sample(&tr);
@@ -381,7 +384,7 @@ fn check_request(chain: &KinematicChain, req: &ExcitationRequest) -> Result<(), 
             ));
         }
         for (what, v) in [("velocity", l.qd_max[j]), ("acceleration", l.qdd_max[j])] {
-            if !(v > 0.0) {
+            if v.is_nan() || v <= 0.0 {
                 return bad(format!(
                     "infeasible excitation: joint {}'s {what} limit is {v}: it must be > 0",
                     j + 1

@@ -1,6 +1,7 @@
 //! The per-sample path (sensor → ControlLoop::step → plant advance) does not
 //! allocate: a counting global allocator sees zero allocations over many
-//! samples once the loop is set up. Covers every outer loop without a QP,
+//! samples once the loop is set up (the plant with a torque offset). Covers
+//! every outer loop without a QP (joint-pd included),
 //! and the MPC with the active-set solver (Clarabel allocates inside its
 //! solve by design and is excluded).
 
@@ -38,7 +39,8 @@ fn allocations_per_run(config: &Config, warmup: usize, samples: usize) -> (usize
         puma_mpc::robot::CoulombModel::DEFAULT,
         c.run.plant_step,
         JointVector::zeros(6),
-    );
+    )
+    .with_torque_offset(&[0.5, -0.5, 0.2, 0.0, 0.1, 0.0]);
     let mut sensor = JointSensor::new(&c.noise);
     let mut count_from = 0;
     let mut most_active = 0;
@@ -67,6 +69,7 @@ fn classical_outer_loops_and_the_plant_do_not_allocate_per_sample() {
         OuterKind::Pid,
         OuterKind::Lqr,
         OuterKind::None,
+        OuterKind::JointPd,
     ] {
         let mut c = Config::default();
         c.controller.outer = outer;

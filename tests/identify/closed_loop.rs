@@ -86,7 +86,7 @@ fn the_light_wrist_panda_tracks_once_identified() {
         "joint-pd.toml",
         "[controller]\nouter = \"joint-pd\"\n[run]\nh = 0.001\n",
     );
-    let (c, arm, _) = arm_config(&[arm_file.clone()], &Overrides::default()).unwrap();
+    let (c, arm, _) = arm_config(std::slice::from_ref(&arm_file), &Overrides::default()).unwrap();
     let mut runs = Vec::new();
     for seed in [0, 1] {
         let csv = dir.join(format!("excite-{seed}.csv"));
@@ -163,4 +163,38 @@ fn the_light_wrist_panda_tracks_once_identified() {
     let at_10ms = tracking(&[robust, arm_file, plant, identified]);
     eprintln!("identified, 10 ms: {at_10ms:?}");
     assert!(at_10ms.iter().all(|e| *e <= 2e-3), "10 ms: {at_10ms:?}");
+}
+
+/// The plant perturbations reach the simulated arm, not the controller's:
+/// armature scaled then added, Coulomb added to both levels, viscous
+/// added; and a torque offset is what the arm needs beyond its dynamics
+/// (held still at its gravity load plus the offset, it stays, to 1e-9 rad
+/// over 0.5 s: only rounding moves it).
+#[test]
+fn plant_perturbations_reach_the_plant_only() {
+    use puma_mpc::config::{Config, PerJoint};
+    use puma_mpc::robot::JointVector;
+    let mut c = Config::default();
+    c.plant.armature_scale = PerJoint::All(2.0);
+    c.plant.extra_armature = PerJoint::All(0.05);
+    c.plant.extra_coulomb = PerJoint::All(0.3);
+    c.plant.extra_viscous = PerJoint::All(0.2);
+    c.plant.torque_offset = PerJoint::Each(JointVector::from([1.0, -2.0, 0.5, 0.0, 0.0, 0.1]));
+    let a = Assembly::new(&c, "test").unwrap();
+    let (nominal, plant) = (a.model_arm(), a.plant_arm());
+    for j in 0..6 {
+        let (n, p) = (&nominal.chain().joints[j], &plant.chain().joints[j]);
+        assert!((p.armature - (2.0 * n.armature + 0.05)).abs() < 1e-15);
+        assert!((p.coulomb_pos - (n.coulomb_pos + 0.3)).abs() < 1e-15);
+        assert!((p.coulomb_neg - (n.coulomb_neg - 0.3)).abs() < 1e-15);
+        assert!((p.viscous - (n.viscous + 0.2)).abs() < 1e-15);
+    }
+    let q0 = JointVector::from([0.0, 0.5, -0.5, 0.0, 0.3, 0.0]);
+    let mut sim = a.plant(q0);
+    let hold = plant.gravity_load(&q0) + JointVector::from([1.0, -2.0, 0.5, 0.0, 0.0, 0.1]);
+    for _ in 0..50 {
+        sim.advance(&hold, &JointVector::zeros(6), 0.01);
+    }
+    let moved = (sim.state().q - q0).amax();
+    assert!(moved < 1e-9, "moved {moved} rad");
 }

@@ -6,6 +6,7 @@
 mod arms;
 mod base;
 mod closed_loop;
+mod consistent;
 mod estimate;
 mod fit;
 mod regressor;
