@@ -22,6 +22,9 @@ use nalgebra::{DMatrix, DVector, Matrix4};
 use super::base::BaseParameters;
 use super::regressor::{Regressor, INERTIAL_PER_LINK};
 
+/// Levenberg–Marquardt iterations at most (each ~1 ms for 7 joints).
+const MAX_ITERATIONS: usize = 2000;
+
 /// The consistent estimate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Consistent {
@@ -185,16 +188,23 @@ pub fn consistent_estimate(
         .collect();
     let bounds = joint_bounds(reg);
     // Variables: θ per link (10 n), then the joint terms as they are.
-    let mut x: Vec<f64> = Vec::with_capacity(p);
-    for l in 0..n {
-        x.extend(to_log_cholesky(
-            &nominal[l * INERTIAL_PER_LINK..(l + 1) * INERTIAL_PER_LINK],
-            1e-6,
-        ));
-    }
-    for (k, &(lo, hi)) in bounds.iter().enumerate() {
-        x.push(nominal[links + k].clamp(lo, hi));
-    }
+    // Started from the nominal, each link projected onto the bodies and
+    // each joint term onto its bounds. (Starting from the estimate
+    // realised with the nominal's dependent parameters starts at a lower
+    // cost but ended in a worse minimum on the PUMA 560.)
+    let start_from = |pi0: &[f64]| -> Vec<f64> {
+        let mut x: Vec<f64> = Vec::with_capacity(p);
+        for l in 0..n {
+            x.extend(to_log_cholesky(
+                &pi0[l * INERTIAL_PER_LINK..(l + 1) * INERTIAL_PER_LINK],
+                1e-6,
+            ));
+        }
+        for (k, &(lo, hi)) in bounds.iter().enumerate() {
+            x.push(pi0[links + k].clamp(lo, hi));
+        }
+        x
+    };
     let standard = |x: &[f64]| -> Vec<f64> {
         let mut pi = Vec::with_capacity(p);
         for l in 0..n {
@@ -216,11 +226,12 @@ pub fn consistent_estimate(
         res
     };
     let cost = |pi: &[f64]| residual(pi).norm_squared();
+    let mut x = start_from(nominal);
     let mut pi = standard(&x);
     let mut f = cost(&pi);
     let mut mu = 1e-3;
     let mut iterations = 0;
-    for it in 0..300 {
+    for it in 0..MAX_ITERATIONS {
         iterations = it + 1;
         // dπ/dx: 10 × 10 blocks per link by central differences, identity
         // for the joint terms.
