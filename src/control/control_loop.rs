@@ -228,6 +228,13 @@ impl ControlLoop {
         let rate = match (&outer, &settings.estimation) {
             (_, Estimation::Perfect) => RateSource::Perfect,
             (_, Estimation::FiniteDifference) => RateSource::FiniteDifference { prev: None },
+            // The filter's model is ë = u, which joint-pd (u = 0, its
+            // torque added after) does not make true: its estimate would
+            // lag the motion, and Kd on a lagging rate destabilises a light
+            // joint. Backward differences of the measured error instead.
+            (OuterLoop::JointPd(_), Estimation::Kalman(_)) => {
+                RateSource::FiniteDifference { prev: None }
+            }
             (OuterLoop::Mpc(_), Estimation::Kalman(_)) => RateSource::MpcFilter,
             (_, Estimation::Kalman(k)) => {
                 let model = AugmentedModel::from_discrete(
@@ -420,6 +427,7 @@ impl ControlLoop {
                     RateSource::MpcFilter => unreachable!("only the MPC uses its own filter"),
                 };
                 let u = match other {
+                    OuterLoop::JointPd(_) => JointVector::zeros(n),
                     OuterLoop::Pd(pd) => pd.output(&error),
                     OuterLoop::Pid(pid) => pid.output(&error),
                     OuterLoop::Lqr(lqr) => lqr.output(&error),
@@ -435,7 +443,10 @@ impl ControlLoop {
 
         // 4: computed torque at the measured angles and the estimated rate.
         let qd = r.qd - error.e_dot;
-        let tau = self.inner.torque(input.q, &qd, &r.qd, &r.qdd, &u);
+        let mut tau = self.inner.torque(input.q, &qd, &r.qd, &r.qdd, &u);
+        if let OuterLoop::JointPd(pd) = &mut self.outer {
+            tau += pd.torque(&error);
+        }
         self.u_prev = u;
         self.output = ControlOutput {
             tau,

@@ -5,6 +5,8 @@
 
 mod arms;
 mod base;
+mod closed_loop;
+mod consistent;
 mod estimate;
 mod fit;
 mod regressor;
