@@ -6,7 +6,8 @@
 //!
 //! Writes into OUT_DIR (default: the run directory). A solver whose verdict
 //! is neither `ok` nor `reference` on some case is labelled "(wrong)", as
-//! bench-qp labels it; skipped cases are left out.
+//! bench-qp labels it; skipped cases are left out. The worst step drawn is
+//! `loop_max_us` (a `bench.csv` from before that column: `max_us`).
 
 use std::path::PathBuf;
 
@@ -36,7 +37,7 @@ fn main() -> anyhow::Result<()> {
         col("p")?,
         col("m")?,
         col("median_us")?,
-        col("max_us")?,
+        col("loop_max_us").or_else(|_| col("max_us"))?,
         col("skipped")?,
         col("verdict")?,
     );

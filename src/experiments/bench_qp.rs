@@ -11,15 +11,23 @@
 //!    consecutive samples is kept, starting where the reference first
 //!    moves; the run stops at the window's end.
 //! 2. That sequence is replayed through the reference solver
-//!    ([`REFERENCE_SOLVER`] at [`REFERENCE_TOLERANCE`]) first, then through
-//!    each solver in order ([`replay::replay`]): the one-time set-up timed
-//!    apart, a warm-up of a few untimed steps, then every sample timed with
-//!    a monotonic clock from a cold start, warm-started after each optimal
-//!    solve as in the real loop. The timed step is the controller's whole
-//!    per-sample QP work: form q and ω, solve, form u(k). Fast solvers replay
-//!    the sequence several times (at most 5 passes within 1 s) and a step's
-//!    time is its minimum over the passes, which removes interference from
-//!    other processes, not work of the solver.
+//!    ([`REFERENCE_SOLVER`] at [`REFERENCE_TOLERANCE`]) first, a run of its
+//!    own that is not reported as a timing, then through each solver in
+//!    order at its configured settings (the reference solver included, at
+//!    the configuration's tolerance; [`replay::replay`]): the one-time
+//!    set-up timed apart, a warm-up of a few untimed steps, then every
+//!    sample timed with a monotonic clock from a cold start, warm-started
+//!    after each optimal solve as in the real loop. The timed step is the
+//!    controller's per-sample QP work: form q and the constraint bounds,
+//!    solve, form u(k). Every solver replays the sequence the same number
+//!    of times back to back ([`ReplaySettings::max_passes`], no time cap)
+//!    and a step's *intrinsic* time is its minimum over the passes, which
+//!    removes interference from other processes, not work of the solver.
+//!    Then one *loop-like* pass times each sample once after 32 MiB of
+//!    other memory is touched and a sleep of h ([`replay::LoopConditions`]),
+//!    as a real loop finds the caches; a solver meets h when its verdict is
+//!    right and that pass's worst step is under h minus the budget left for
+//!    the rest of the loop (`--budget-us`).
 //! 3. Every solution is compared with the reference's. A solver not optimal
 //!    on some step has failed. A step more than [`DEVIATION_TOLERANCE`] off
 //!    is judged on its QP ([`judge`]): the solver is wrong there if its
@@ -286,12 +294,11 @@ pub fn run_bench_qp(
     let plan = &request.plan;
     let cases = plan.cases();
     let loop_cost = |c: &BenchCase| 30 + unit_cost(base.controller.solver, c);
-    let solvers_run = |kinds: &[SolverKind]| -> Vec<SolverKind> {
-        let mut v = vec![REFERENCE_SOLVER];
-        v.extend(kinds.iter().copied().filter(|k| *k != REFERENCE_SOLVER));
-        v
-    };
-    let order = solvers_run(&plan.solvers);
+    // The reference run first (untimed for the report), then every solver
+    // timed at its configured settings, the reference solver included.
+    let order: Vec<(SolverKind, bool)> = std::iter::once((REFERENCE_SOLVER, true))
+        .chain(plan.solvers.iter().map(|&k| (k, false)))
+        .collect();
     let per_solver_steps = (plan.steps + request.replay.warmup_steps.min(plan.steps)) as u64;
     let total: u64 = cases
         .iter()
@@ -300,7 +307,7 @@ pub fn run_bench_qp(
             2 * plan.steps as u64 * loop_cost(c)
                 + order
                     .iter()
-                    .map(|&k| per_solver_steps * unit_cost(k, c))
+                    .map(|&(k, _)| per_solver_steps * unit_cost(k, c))
                     .sum::<u64>()
         })
         .sum();
@@ -358,9 +365,13 @@ pub fn run_bench_qp(
         };
         done = before + 2 * plan.steps as u64 * cost;
         let mut runs: Vec<SolverRun> = Vec::with_capacity(order.len());
-        for &kind in &order {
+        for &(kind, is_reference) in &order {
             let cost = unit_cost(kind, case);
-            let msg = format!("{label}: {kind}");
+            let msg = if is_reference {
+                format!("{label}: reference ({kind} at its reference tolerance)")
+            } else {
+                format!("{label}: {kind}")
+            };
             let mut step_progress = |k: usize| {
                 done += k as u64 * cost;
                 progress(&Progress {
@@ -369,7 +380,6 @@ pub fn run_bench_qp(
                     message: msg.clone(),
                 });
             };
-            let is_reference = kind == REFERENCE_SOLVER;
             let run = match &recorded {
                 Recorded::Plain(seq) => {
                     replay::replay(seq, kind, is_reference, &request.replay, &mut step_progress)
@@ -397,12 +407,9 @@ pub fn run_bench_qp(
         // each run's own.
         let mut own_qps: Vec<Option<Box<RecordedQps>>> =
             runs.iter_mut().map(|r| r.recorded.take()).collect();
+        // runs[0] is the reference run, runs[1..] the plan's solvers.
         let reference = &runs[0];
-        for &kind in &plan.solvers {
-            let i = runs
-                .iter()
-                .position(|r| r.solver == kind)
-                .ok_or_else(|| BenchError::Internal(format!("solver {kind} did not run")))?;
+        for i in 1..runs.len() {
             let mut plain;
             let mut none = NoQps;
             let qps: &mut dyn StepQps = match (&recorded, own_qps[i].as_deref_mut()) {
@@ -419,8 +426,9 @@ pub fn run_bench_qp(
                 n_rows,
                 &runs[i],
                 reference,
-                kind == REFERENCE_SOLVER,
+                false,
                 qps,
+                plan.budget_us,
             ));
         }
         let (run_samples, first_sample, steps, loop_theta, loop_non_optimal) = match &recorded {
@@ -465,11 +473,7 @@ pub fn run_bench_qp(
         if let Some(ex) = &export {
             let dir = ex.path().join(case.dir_name());
             std::fs::create_dir(&dir).map_err(|e| output_error(&dir, e))?;
-            let listed: Vec<&SolverRun> = plan
-                .solvers
-                .iter()
-                .filter_map(|k| runs.iter().find(|r| r.solver == *k))
-                .collect();
+            let listed: Vec<&SolverRun> = runs[1..].iter().collect();
             match &recorded {
                 Recorded::Plain(seq) => export::write_case(&dir, case, seq, reference, &listed),
                 Recorded::Torque(seq) => {
@@ -500,7 +504,8 @@ pub fn run_bench_qp(
         warmup_steps: request.replay.warmup_steps,
         skip_factor: request.replay.skip_factor,
         max_passes: request.replay.max_passes,
-        pass_budget_s: request.replay.pass_budget.as_secs_f64(),
+        loop_disturb_bytes: request.replay.disturb_bytes,
+        budget_us: plan.budget_us,
         max_steps: plan.steps,
         wall_time_s: wall.elapsed().as_secs_f64(),
         cases: infos,
@@ -514,7 +519,7 @@ pub fn run_bench_qp(
     let text = serde_json::to_string_pretty(&report).map_err(|e| output_error(&json_path, e))?;
     std::fs::write(&json_path, text + "\n").map_err(|e| output_error(&json_path, e))?;
 
-    let table = report::table(&report.rows);
+    let table = report::table(&report.rows) + &report::legend(&report);
     plot::feasibility::write_feasibility_plots(out.path(), &feasibility_lines(&report.rows))
         .map_err(|e| output_error(&target, e))?;
     let export = export
@@ -553,7 +558,7 @@ pub fn feasibility_lines(rows: &[BenchRow]) -> Vec<FeasibilityLine> {
         let point = FeasibilityPoint {
             p: r.p,
             median_us: r.median_us,
-            max_us: r.max_us,
+            max_us: r.loop_max_us,
         };
         match lines
             .iter_mut()

@@ -1,8 +1,8 @@
 //! `bench-qp`'s figure, `feasibility.png` / `.svg`: one panel per sample
 //! period h, the controller step time against the prediction horizon p on
-//! log–log axes with decade ticks, the median (solid, circles) and the
-//! worst step (dashed, triangles) of each solver, and the deadline h drawn
-//! across and named on the line.
+//! log–log axes with decade ticks, the intrinsic median (solid, circles)
+//! and the loop-like worst step (dashed, triangles) of each solver, and the
+//! deadline h drawn across and named on the line.
 
 use std::path::Path;
 
@@ -20,9 +20,9 @@ use super::{register_bundled_font, PlotError, FONT};
 pub struct FeasibilityPoint {
     /// Prediction horizon [samples].
     pub p: usize,
-    /// Median step [µs].
+    /// Median step (intrinsic: each sample's minimum over passes) [µs].
     pub median_us: f64,
-    /// Worst step [µs].
+    /// Worst step under loop-like conditions (`loop_max_us`) [µs].
     pub max_us: f64,
 }
 
@@ -91,7 +91,7 @@ where
     for (i, label) in labels.iter().enumerate() {
         let (med, max) = styles(i);
         legend.push(format!("{label} median"), med);
-        legend.push(format!("{label} max"), max);
+        legend.push(format!("{label} loop max"), max);
     }
     let (w, _) = root.dim_in_pixel();
     let column = legend.size(root).0 as u32 + 16;

@@ -39,6 +39,11 @@ pub struct BenchQpArgs {
     /// At most this many replayed samples per case [default: 200].
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
     steps: Option<String>,
+    /// Time left for the rest of the loop (estimator, computed torque, I/O)
+    /// [µs]: a solver meets h when its loop-like worst case is under
+    /// h minus this [default: 200, run-hw's p99 compute time here].
+    #[arg(long = "budget-us", value_name = "US", allow_hyphen_values = true)]
+    budget_us: Option<String>,
     /// Results directory (never overwritten) [default: runs/bench-qp-<UTC time>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -57,6 +62,7 @@ pub fn run(args: BenchQpArgs) -> Result<(), CliError> {
         lookahead: args.lookahead,
         solver: args.solver,
         steps: args.steps,
+        budget_us: args.budget_us,
     };
     let plan = BenchPlan::from_flags(&flags).map_err(|e| CliError::User(e.into()))?;
     let request = BenchRequest {

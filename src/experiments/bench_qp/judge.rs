@@ -286,6 +286,7 @@ mod tests {
             theta,
             passes: 1,
             max_single: Duration::from_micros(1),
+            loop_times: vec![Duration::from_micros(1); steps],
             skipped: None,
             recorded: None,
         }

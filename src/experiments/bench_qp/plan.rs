@@ -36,6 +36,8 @@ pub struct BenchFlags {
     pub solver: Option<String>,
     /// `--steps`: the cap on the replayed samples per case.
     pub steps: Option<String>,
+    /// `--budget-us`: the time left for the rest of the loop [µs].
+    pub budget_us: Option<String>,
 }
 
 /// How the prediction horizons are given.
@@ -75,6 +77,14 @@ pub const DEFAULT_MOVES: usize = 6;
 /// (2 periods × 5 horizons, every solver of a default build) takes a few
 /// minutes on 2 cores, the reference solver at p = 1500 being most of it.
 pub const DEFAULT_STEPS: usize = 200;
+/// Default time left for the rest of the loop (state estimate, computed
+/// torque, I/O) when judging "meets h" [µs]: `run-hw`'s whole per-period
+/// compute time (State received → Command sent, the QP included) had a p99
+/// of 101–208 µs in the 2026-12-17 runs of `docs/timing.md` on this shared
+/// 2-vCPU machine, its median 30–78 µs; 200 µs covers that p99 with the QP
+/// in it, so it is generous for the rest alone, and still only 2 % of
+/// 10 ms (20 % of 1 ms).
+pub const DEFAULT_BUDGET_US: f64 = 200.0;
 
 /// The validated cases, solvers and step cap.
 #[derive(Clone, Debug, PartialEq)]
@@ -89,6 +99,9 @@ pub struct BenchPlan {
     pub solvers: Vec<SolverKind>,
     /// Cap on the replayed samples per case.
     pub steps: usize,
+    /// Time left for the rest of the loop [µs]: a solver meets h when its
+    /// loop-like worst case is under h minus this.
+    pub budget_us: f64,
 }
 
 /// Most samples `--steps` may ask for: a case's replay holds each
@@ -107,6 +120,7 @@ impl Default for BenchPlan {
             moves: vec![DEFAULT_MOVES],
             solvers: SolverKind::built_in(),
             steps: DEFAULT_STEPS,
+            budget_us: DEFAULT_BUDGET_US,
         }
     }
 }
@@ -239,6 +253,18 @@ impl BenchPlan {
                 ));
             }
         }
+        if let Some(text) = &flags.budget_us {
+            let item = text.trim();
+            plan.budget_us = match item.parse::<f64>() {
+                Ok(v) if v.is_finite() && v >= 0.0 => v,
+                _ => {
+                    return Err(flag_error(
+                        "budget-us",
+                        format!("`{item}` must be a number of microseconds, at least 0"),
+                    ))
+                }
+            };
+        }
         plan.check_horizons()?;
         Ok(plan)
     }
@@ -334,6 +360,13 @@ mod tests {
     #[test]
     fn every_bad_value_names_its_flag_in_one_line() {
         let cases: Vec<(BenchFlags, &str)> = vec![
+            (
+                BenchFlags {
+                    budget_us: Some("-1".into()),
+                    ..Default::default()
+                },
+                "--budget-us: `-1` must be a number of microseconds, at least 0",
+            ),
             (
                 BenchFlags {
                     h: Some("0.01,0".into()),

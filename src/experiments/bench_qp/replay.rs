@@ -214,23 +214,60 @@ pub struct ReplaySettings {
     /// A solver whose mean warm-up step exceeds `skip_factor · h` is not
     /// run further (the reference solver always is).
     pub skip_factor: f64,
-    /// At most this many timed passes over the sequence, each from a cold
-    /// start; a step's time is its minimum over the passes.
+    /// Timed passes over the sequence, back to back, each from a cold
+    /// start: the same number for every solver, with no time cap (a cap
+    /// gave a slow solver one pass and a fast one five, so their figures
+    /// were not alike). A step's intrinsic time is its minimum over them.
     pub max_passes: usize,
-    /// No further pass starts once the timed passes of a solver have taken
-    /// this long (so a slow solver gets one pass).
-    pub pass_budget: Duration,
+    /// Bytes of other memory written before each step of the loop-like
+    /// pass (one pass after the timed ones: each step after this much
+    /// other memory is touched and a sleep of h, as in a real loop, where
+    /// the period's idle time and other processes leave the caches cold).
+    pub disturb_bytes: usize,
 }
 
+/// Other memory the loop-like pass touches between samples: 32 MiB, more
+/// than the last-level cache of the machines this runs on.
+pub const DISTURB_BYTES: usize = 32 << 20;
+
 impl Default for ReplaySettings {
-    /// 10 warm-up steps, skip beyond 100·h, up to 5 passes within 1 s.
+    /// 10 warm-up steps, skip beyond 100·h, 3 timed passes, 32 MiB of
+    /// other memory touched before each loop-like step.
     fn default() -> Self {
         ReplaySettings {
             warmup_steps: 10,
             skip_factor: 100.0,
-            max_passes: 5,
-            pass_budget: Duration::from_secs(1),
+            max_passes: 3,
+            disturb_bytes: DISTURB_BYTES,
         }
+    }
+}
+
+/// What the loop-like pass does between samples: writes one byte of every
+/// 64-byte line of a buffer of other memory (evicting the solver's data
+/// from the caches), then sleeps the period h.
+pub struct LoopConditions {
+    other: Vec<u8>,
+    period: Duration,
+}
+
+impl LoopConditions {
+    /// `bytes` of other memory, a sleep of `h` seconds.
+    pub fn new(bytes: usize, h: f64) -> Self {
+        LoopConditions {
+            other: vec![1; bytes],
+            period: Duration::from_secs_f64(h.max(0.0)),
+        }
+    }
+
+    /// Disturbs the caches, then sleeps h (untimed: call it before the
+    /// timed step).
+    pub fn before_sample(&mut self) {
+        for b in self.other.iter_mut().step_by(64) {
+            *b = b.wrapping_add(1);
+        }
+        std::hint::black_box(&mut self.other);
+        std::thread::sleep(self.period);
     }
 }
 
@@ -246,9 +283,12 @@ pub struct SolverRun {
     pub step_times: Vec<Duration>,
     /// Timed passes over the sequence.
     pub passes: usize,
-    /// The longest single step seen in any pass (what a single pass would
-    /// report as the worst case, interference included).
+    /// The longest single step seen in any timed pass (back to back, hot
+    /// caches), interference included.
     pub max_single: Duration,
+    /// Every step of the loop-like pass ([`LoopConditions`]), in order;
+    /// empty when it did not run (the reference run, a skipped solver).
+    pub loop_times: Vec<Duration>,
     /// Iterations per timed step.
     pub iterations: Vec<usize>,
     /// Active u, Δu and z rows per timed step (slack rows not counted).
@@ -272,11 +312,13 @@ impl SolverRun {
     }
 }
 
-/// Replays `seq` through `kind`: set-up (timed), warm-up, then every
-/// sample timed from a cold start. With `is_reference` the solver is the
-/// reference ([`reference_solver`], `kind` must be [`REFERENCE_SOLVER`]) and
-/// never skipped. `progress` is called after every step with the step
-/// count.
+/// Replays `seq` through `kind` at its configured settings: set-up
+/// (timed), warm-up, then [`ReplaySettings::max_passes`] passes with every
+/// sample timed from a cold start, then the loop-like pass. With
+/// `is_reference` the solver is the reference ([`reference_solver`], `kind`
+/// must be [`REFERENCE_SOLVER`]): one pass, never skipped, no loop-like
+/// pass; its times are not reported. `progress` is called after every step
+/// of the first pass with the step count.
 pub fn replay(
     seq: &QpSequence,
     kind: SolverKind,
@@ -305,6 +347,7 @@ pub fn replay(
         theta: Vec::with_capacity(n * n_var),
         passes: 0,
         max_single: Duration::ZERO,
+        loop_times: Vec::new(),
         skipped: None,
         recorded: None,
     };
@@ -354,10 +397,12 @@ pub fn replay(
     // solver is deterministic, so every pass solves the same QPs the same
     // way; the minimum over passes removes what other processes on a shared
     // machine add (preemption, cache eviction), not the solver's own work.
-    let timed = Instant::now();
-    while run.passes < settings.max_passes.max(1)
-        && (run.passes == 0 || timed.elapsed() < settings.pass_budget)
-    {
+    let passes = if is_reference {
+        1
+    } else {
+        settings.max_passes.max(1)
+    };
+    while run.passes < passes {
         ctl.reset();
         for (k, s) in seq.samples.iter().enumerate() {
             let t = Instant::now();
@@ -372,6 +417,16 @@ pub fn replay(
             }
         }
         run.passes += 1;
+    }
+    if !is_reference {
+        let mut conditions = LoopConditions::new(settings.disturb_bytes, h);
+        ctl.reset();
+        for s in &seq.samples {
+            conditions.before_sample();
+            let t = Instant::now();
+            std::hint::black_box(ctl.step(s));
+            run.loop_times.push(t.elapsed());
+        }
     }
     Ok(run)
 }
@@ -475,6 +530,26 @@ mod tests {
         assert!(reference.skipped.is_none());
         assert_eq!(reference.steps(), 12);
         assert!(reference.status.iter().all(|s| *s == QpStatus::Optimal));
-        assert!(reference.passes >= 1 && reference.max_single >= reference.step_times[0]);
+        assert!(reference.passes == 1 && reference.max_single >= reference.step_times[0]);
+        assert!(reference.loop_times.is_empty());
+    }
+
+    #[test]
+    fn every_solver_gets_the_same_passes_and_one_loop_like_pass() {
+        // Clarabel (slow) and active-set (fast) alike: max_passes timed
+        // passes, no time cap, then one loop-like pass over every sample.
+        let seq = record_linear_loop(&settings(), 6).unwrap();
+        let few = ReplaySettings {
+            warmup_steps: 2,
+            max_passes: 2,
+            disturb_bytes: 1 << 16,
+            ..ReplaySettings::default()
+        };
+        for kind in [SolverKind::Clarabel, SolverKind::ActiveSet] {
+            let run = replay(&seq, kind, false, &few, &mut |_| {}).unwrap();
+            assert!(run.skipped.is_none());
+            assert_eq!((run.passes, run.steps()), (2, 6), "{kind}");
+            assert_eq!(run.loop_times.len(), 6, "{kind}");
+        }
     }
 }

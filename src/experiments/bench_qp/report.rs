@@ -19,8 +19,13 @@ use crate::qp::QpStatus;
 /// `feasibility`, `objective+feasibility`, or empty), `judged_steps` (steps
 /// more than [`DEVIATION_TOLERANCE`] from the reference, judged on their
 /// QP), `objective_excess` and `row_violation` (the worst of those steps,
-/// empty when none was judged).
-pub const CSV_COLUMNS: [&str; 20] = [
+/// empty when none was judged). The last three, added after them (the
+/// columns are only ever added, never renamed or reordered), are the
+/// loop-like worst case `loop_max_us`, the `budget_us` left for the rest
+/// of the loop, and `margin_us` = h − budget − loop_max_us; `feasible` is
+/// judged on them. `median_us`, `p99_us` and `max_us` are the solver's
+/// intrinsic time: each sample's minimum over the timed passes.
+pub const CSV_COLUMNS: [&str; 23] = [
     "solver",
     "h",
     "p",
@@ -41,6 +46,9 @@ pub const CSV_COLUMNS: [&str; 20] = [
     "judged_steps",
     "objective_excess",
     "row_violation",
+    "loop_max_us",
+    "budget_us",
+    "margin_us",
 ];
 
 /// One row of the results.
@@ -62,11 +70,12 @@ pub struct BenchRow {
     pub steps: usize,
     /// One-time set-up [µs].
     pub setup_us: f64,
-    /// Median step [µs].
+    /// Median of the intrinsic step times (each sample's minimum over the
+    /// timed passes) [µs].
     pub median_us: f64,
-    /// 99th percentile step [µs].
+    /// 99th percentile of the intrinsic step times [µs].
     pub p99_us: f64,
-    /// Worst step [µs].
+    /// Worst intrinsic step time [µs].
     pub max_us: f64,
     /// Mean solver iterations per step.
     pub mean_iters: f64,
@@ -74,7 +83,9 @@ pub struct BenchRow {
     /// `inf` in the CSV and `null` in the JSON, when a solution is not
     /// finite).
     pub max_dev: f64,
-    /// `max_us < h`: the worst step meets the deadline.
+    /// Meets h: the verdict is `ok` or `reference` and the loop-like worst
+    /// case fits what the rest of the loop leaves,
+    /// `loop_max_us < h − budget_us` (a positive `margin_us`).
     pub feasible: bool,
     /// Why the solver was not run over the whole sequence, or empty.
     pub skipped: String,
@@ -101,8 +112,18 @@ pub struct BenchRow {
     pub max_active: usize,
     /// Timed passes over the sequence (a step's time is its minimum).
     pub passes: usize,
-    /// The longest single step of any pass [µs], interference included.
+    /// The longest single step of any timed pass [µs], interference
+    /// included.
     pub max_single_us: f64,
+    /// The worst step of the loop-like pass [µs]: one pass, each sample
+    /// after other memory is touched and a sleep of h (NaN, `null` in the
+    /// JSON, when it did not run: a skipped solver).
+    pub loop_max_us: f64,
+    /// The time left for the rest of the loop (estimator, computed torque,
+    /// I/O) [µs], `--budget-us`.
+    pub budget_us: f64,
+    /// h − `budget_us` − `loop_max_us` [µs]: negative when it does not fit.
+    pub margin_us: f64,
 }
 
 /// A duration in µs, exact for whole nanoseconds (n / 1000 is correctly
@@ -127,6 +148,8 @@ impl BenchRow {
     /// The row of `run` on `case`, compared with the reference run (the
     /// reference's own row has `is_reference`); steps off the reference by
     /// more than [`DEVIATION_TOLERANCE`] are judged on their QPs from `qps`.
+    /// `budget_us` is left for the rest of the loop.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         case: &BenchCase,
         n_var: usize,
@@ -135,6 +158,7 @@ impl BenchRow {
         reference: &SolverRun,
         is_reference: bool,
         qps: &mut dyn StepQps,
+        budget_us: f64,
     ) -> BenchRow {
         let mut times: Vec<f64> = run.step_times.iter().map(micros).collect();
         times.sort_by(f64::total_cmp);
@@ -168,6 +192,15 @@ impl BenchRow {
         } else {
             "ok".to_string()
         };
+        let correct = matches!(verdict_class(&verdict), "ok" | "reference");
+        let loop_max_us = run
+            .loop_times
+            .iter()
+            .map(micros)
+            .max_by(f64::total_cmp)
+            .unwrap_or(f64::NAN);
+        // Both sides in µs: h [s] · 1e6.
+        let margin_us = case.h * 1e6 - budget_us - loop_max_us;
         let mean = |v: &[usize]| {
             if v.is_empty() {
                 0.0
@@ -189,8 +222,9 @@ impl BenchRow {
             max_us,
             mean_iters: mean(&run.iterations),
             max_dev,
-            // Both sides in µs: h [s] · 1e6.
-            feasible: max_us < case.h * 1e6,
+            // A wrong or failed answer is never in time, however fast; NaN
+            // (no loop-like pass) never fits.
+            feasible: correct && margin_us > 0.0,
             skipped: run.skipped.clone().unwrap_or_default(),
             verdict,
             wrong_by: judgement.wrong_by().to_string(),
@@ -202,6 +236,9 @@ impl BenchRow {
             max_active: run.active.iter().copied().max().unwrap_or(0),
             passes: run.passes,
             max_single_us: micros(&run.max_single),
+            loop_max_us,
+            budget_us,
+            margin_us,
         }
     }
 
@@ -214,8 +251,13 @@ impl BenchRow {
     /// The verdict's first word: `reference`, `ok`, `wrong`, `failed` or
     /// `skipped` (the CSV's `verdict` column).
     pub fn verdict_class(&self) -> &str {
-        self.verdict.split(':').next().unwrap_or("")
+        verdict_class(&self.verdict)
     }
+}
+
+/// A verdict's first word.
+fn verdict_class(verdict: &str) -> &str {
+    verdict.split(':').next().unwrap_or("")
 }
 
 /// The verdict of a run off the reference by `max_dev`, from its
@@ -291,6 +333,9 @@ pub fn write_csv<W: Write>(out: W, rows: &[BenchRow]) -> std::io::Result<()> {
             r.judged_steps.to_string(),
             r.objective_excess.map(csv_number).unwrap_or_default(),
             r.row_violation.map(csv_number).unwrap_or_default(),
+            csv_number(r.loop_max_us),
+            csv_number(r.budget_us),
+            csv_number(r.margin_us),
         ])
         .map_err(io)?;
     }
@@ -353,10 +398,13 @@ pub struct BenchReport {
     pub skip_factor: f64,
     /// The cap on replayed samples per case.
     pub max_steps: usize,
-    /// Most timed passes per solver and case.
+    /// Timed passes per solver and case, the same for every solver.
     pub max_passes: usize,
-    /// No pass starts after this much time per solver and case [s].
-    pub pass_budget_s: f64,
+    /// Bytes of other memory touched before each step of the loop-like
+    /// pass.
+    pub loop_disturb_bytes: usize,
+    /// The time left for the rest of the loop [µs] (`--budget-us`).
+    pub budget_us: f64,
     /// Wall time of the whole benchmark [s].
     pub wall_time_s: f64,
     /// The recorded sequences.
@@ -384,6 +432,27 @@ fn us(x: f64) -> String {
     }
 }
 
+fn margin(x: f64) -> String {
+    if !x.is_finite() {
+        "-".to_string()
+    } else {
+        format!("{x:.0}")
+    }
+}
+
+/// What the table's time columns mean, for the lines under it.
+pub fn legend(report: &BenchReport) -> String {
+    format!(
+        "intrinsic: each sample's minimum over {passes} back-to-back passes (hot caches); \
+         loop max: the worst sample of one pass, each sample after {mb} MiB of other memory \
+         is touched and a sleep of h; meets h: verdict ok and loop max < h − {budget} µs \
+         (--budget-us, the rest of the loop); margin = h − {budget} µs − loop max\n",
+        passes = report.max_passes,
+        mb = report.loop_disturb_bytes >> 20,
+        budget = report.budget_us,
+    )
+}
+
 /// The results as an aligned text table (one line per row).
 pub fn table(rows: &[BenchRow]) -> String {
     let header = [
@@ -395,9 +464,11 @@ pub fn table(rows: &[BenchRow]) -> String {
         "n_rows",
         "steps",
         "setup [ms]",
-        "median [µs]",
-        "p99 [µs]",
-        "max [µs]",
+        "intrinsic median [µs]",
+        "intrinsic p99 [µs]",
+        "intrinsic max [µs]",
+        "loop max [µs]",
+        "margin [µs]",
         "iters",
         "max_dev",
         "meets h",
@@ -422,6 +493,8 @@ pub fn table(rows: &[BenchRow]) -> String {
             us(r.median_us),
             us(r.p99_us),
             us(r.max_us),
+            us(r.loop_max_us),
+            margin(r.margin_us),
             format!("{:.1}", r.mean_iters),
             if r.max_dev.is_finite() {
                 format!("{:.1e}", r.max_dev)
@@ -486,6 +559,7 @@ mod tests {
             theta,
             passes: 1,
             max_single: Duration::from_micros(times_us.iter().copied().max().unwrap_or(0)),
+            loop_times: times_us.iter().map(|&t| Duration::from_micros(t)).collect(),
             skipped: None,
             recorded: None,
         }
@@ -524,7 +598,7 @@ mod tests {
         let ok = vec![QpStatus::Optimal; 2];
         let run_ = run(&[1, 1], ok.clone(), twice(theta));
         let reference = run(&[1, 1], ok, twice(reference));
-        let row = BenchRow::new(&case, 2, 1, &run_, &reference, false, &mut qps(2));
+        let row = BenchRow::new(&case, 2, 1, &run_, &reference, false, &mut qps(2), 0.0);
         let mut csv = Vec::new();
         write_csv(&mut csv, std::slice::from_ref(&row)).unwrap();
         let mut reader = csv::Reader::from_reader(csv.as_slice());
@@ -613,12 +687,56 @@ mod tests {
         };
         let ok = run(&[10, 999], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
         let reference = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
-        let row = BenchRow::new(&case, 2, 1, &ok, &reference, false, &mut qps(2));
+        let row = BenchRow::new(&case, 2, 1, &ok, &reference, false, &mut qps(2), 0.0);
         assert_eq!(row.max_us, 999.0);
         assert!(row.feasible);
         assert_eq!(row.verdict, "ok");
         let late = run(&[10, 1000], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
-        assert!(!BenchRow::new(&case, 2, 1, &late, &reference, false, &mut qps(2)).feasible);
+        assert!(!BenchRow::new(&case, 2, 1, &late, &reference, false, &mut qps(2), 0.0).feasible);
+    }
+
+    #[test]
+    fn meets_h_is_judged_on_the_loop_like_worst_case_less_the_budget() {
+        let case = BenchCase {
+            h: 0.001,
+            p: 10,
+            m: 2,
+        };
+        let reference = run(&[1, 1], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
+        // Intrinsic 10 µs, but 950 µs once in the loop-like pass.
+        let mut cold = run(&[10, 10], vec![QpStatus::Optimal; 2], vec![0.0; 4]);
+        cold.loop_times = vec![Duration::from_micros(20), Duration::from_micros(950)];
+        let row = BenchRow::new(&case, 2, 1, &cold, &reference, false, &mut qps(2), 0.0);
+        assert_eq!((row.max_us, row.loop_max_us), (10.0, 950.0));
+        assert!(row.feasible);
+        assert_eq!(row.margin_us, 50.0);
+        // With 100 µs for the rest of the loop it does not fit.
+        let row = BenchRow::new(&case, 2, 1, &cold, &reference, false, &mut qps(2), 100.0);
+        assert!(!row.feasible);
+        assert_eq!((row.budget_us, row.margin_us), (100.0, -50.0));
+        // The CSV carries them after the existing columns.
+        let mut csv = Vec::new();
+        write_csv(&mut csv, std::slice::from_ref(&row)).unwrap();
+        let text = String::from_utf8(csv).unwrap();
+        let mut lines = text.lines();
+        assert!(lines
+            .next()
+            .unwrap()
+            .ends_with(",row_violation,loop_max_us,budget_us,margin_us"));
+        assert!(lines.next().unwrap().ends_with(",950,100,-50"), "{text}");
+        // No loop-like pass (a skipped solver): never meets h.
+        cold.loop_times.clear();
+        let row = BenchRow::new(&case, 2, 1, &cold, &reference, false, &mut qps(2), 0.0);
+        assert!(row.loop_max_us.is_nan() && !row.feasible);
+        let table = table(std::slice::from_ref(&row));
+        for column in [
+            "intrinsic max [µs]",
+            "loop max [µs]",
+            "margin [µs]",
+            "meets h",
+        ] {
+            assert!(table.contains(column), "{table}");
+        }
     }
 
     #[test]
@@ -638,17 +756,20 @@ mod tests {
             vec![QpStatus::Optimal; 2],
             vec![0.5, 0.0, 0.5 + 2e-6, 0.0],
         );
-        let row = BenchRow::new(&case, 2, 1, &wrong, &reference, false, &mut qps(2));
+        let row = BenchRow::new(&case, 2, 1, &wrong, &reference, false, &mut qps(2), 0.0);
         assert!(row.verdict.starts_with("wrong"), "{}", row.verdict);
         assert!(!row.is_correct());
+        // 1 µs against 10 ms, but a wrong answer never meets h.
+        assert!(!row.feasible, "a wrong solver meets h");
         let failed = run(
             &[1, 1],
             vec![QpStatus::Optimal, QpStatus::IterationLimit],
             vec![0.5, 0.0, f64::NAN, 0.0],
         );
-        let row = BenchRow::new(&case, 2, 1, &failed, &reference, false, &mut qps(2));
+        let row = BenchRow::new(&case, 2, 1, &failed, &reference, false, &mut qps(2), 0.0);
         assert!(row.verdict.starts_with("failed: 1 of 2"), "{}", row.verdict);
         assert_eq!(row.max_dev, f64::INFINITY);
+        assert!(!row.feasible, "a failed solver meets h");
         let mut csv = Vec::new();
         write_csv(&mut csv, &[row]).unwrap();
         let text = String::from_utf8(csv).unwrap();

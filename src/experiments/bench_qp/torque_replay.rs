@@ -16,7 +16,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::replay::{ReplaySettings, SolverRun, REFERENCE_SOLVER};
+use super::replay::{LoopConditions, ReplaySettings, SolverRun, REFERENCE_SOLVER};
 use super::sequence::RecordedQps;
 use super::sequence::{run_window, RecordedWindow};
 use super::BenchError;
@@ -204,7 +204,8 @@ pub fn record_torque_loop(
 /// never skipped): set-up timed, a warm-up pass over the first
 /// `warmup_steps` window samples decides the skip rule, then timed passes
 /// (each from the run's first sample; a step's time is its minimum over the
-/// passes) as [`super::replay::replay`]. `active` counts the u, Δu, z and
+/// passes) and the loop-like pass as [`super::replay::replay`] (the
+/// reference: one pass, no loop-like pass). `active` counts the u, Δu, z and
 /// torque rows active at each solution (not the slack rows). The first
 /// timed pass records the QPs this controller posed
 /// ([`SolverRun::recorded`]): they are this solver's own, since its
@@ -234,6 +235,7 @@ pub fn replay_torque(
         theta: Vec::with_capacity(n * seq.n_var),
         passes: 0,
         max_single: Duration::ZERO,
+        loop_times: Vec::new(),
         skipped: None,
         recorded: None,
     };
@@ -281,10 +283,12 @@ pub fn replay_torque(
         RecordedQps::new(data.hessian.clone(), data.constraints.clone(), rows)
     };
     let mut omega = vec![0.0; recorded.n_rows()];
-    let timed = Instant::now();
-    while run.passes < settings.max_passes.max(1)
-        && (run.passes == 0 || timed.elapsed() < settings.pass_budget)
-    {
+    let passes = if is_reference {
+        1
+    } else {
+        settings.max_passes.max(1)
+    };
+    while run.passes < passes {
         control.reset();
         for k in 0..n_run {
             // u(k−1) as the step will use it, for the record (untimed).
@@ -318,6 +322,24 @@ pub fn replay_torque(
             }
         }
         run.passes += 1;
+    }
+    if !is_reference {
+        // The loop-like pass: the samples before the window untimed and
+        // undisturbed, each window sample after other memory is touched
+        // and a sleep of h.
+        let mut conditions = LoopConditions::new(settings.disturb_bytes, h);
+        control.reset();
+        for k in 0..n_run {
+            if k >= k0 {
+                conditions.before_sample();
+            }
+            let t = Instant::now();
+            step(&mut control, seq, k)?;
+            let dt = t.elapsed();
+            if k >= k0 {
+                run.loop_times.push(dt);
+            }
+        }
     }
     if recorded.steps() > 0 {
         recorded.load_rows(0);
