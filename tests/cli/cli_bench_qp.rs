@@ -1,7 +1,8 @@
 //! `puma-mpc bench-qp` through the binary: a small case (h = 10 ms,
 //! p ∈ {10, 50}, m = 2) writes `bench.csv` with exactly the issue's
-//! columns, every solver matches the reference to 1e-6, `feasible` is
-//! `max_us < h`; the export reads back bit for bit and its θ is the
+//! columns (the loop-like `loop_max_us`, `budget_us`, `margin_us` after the
+//! earlier ones), every solver matches the reference to 1e-6, `feasible` is
+//! a right answer with `loop_max_us < h − budget_us`; the export reads back bit for bit and its θ is the
 //! optimum of its (P, q, Ω, ω) by the KKT conditions; a torque-aware
 //! export reads back and re-solves to its recorded θ; bad flags exit 2 with
 //! one line.
@@ -123,11 +124,27 @@ fn a_small_case_is_measured_checked_and_exported() {
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(result.status.success(), "bench-qp failed: {stderr}");
     let stdout = String::from_utf8_lossy(&result.stdout);
-    assert!(stdout.contains("median [µs]"), "{stdout}");
+    for column in [
+        "intrinsic median [µs]",
+        "intrinsic max [µs]",
+        "loop max [µs]",
+        "margin [µs]",
+        "meets h",
+        "loop max < h − 200 µs",
+    ] {
+        assert!(stdout.contains(column), "{column}: {stdout}");
+    }
 
-    // bench.csv: the columns exactly, one row per (case, solver).
+    // bench.csv: the columns exactly, one row per (case, solver); the
+    // columns of earlier versions first, in their order.
     let (header, rows) = read_csv(&out.join("bench.csv"));
     assert_eq!(header, CSV_COLUMNS);
+    assert_eq!(
+        header[..20].join(","),
+        "solver,h,p,m,n_var,n_rows,steps,setup_us,median_us,p99_us,max_us,mean_iters,max_dev,\
+         feasible,skipped,verdict,wrong_by,judged_steps,objective_excess,row_violation"
+    );
+    assert_eq!(header[20..], ["loop_max_us", "budget_us", "margin_us"]);
     let solvers = SolverKind::built_in();
     assert_eq!(rows.len(), 2 * solvers.len());
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
@@ -153,7 +170,17 @@ fn a_small_case_is_measured_checked_and_exported() {
         let (median, p99, max) = (num("median_us"), num("p99_us"), num("max_us"));
         assert!(0.0 < median && median <= p99 && p99 <= max);
         let feasible: bool = row[col("feasible")].parse().unwrap();
-        assert_eq!(feasible, max < h * 1e6, "feasible must be max_us < h");
+        let (loop_max, budget) = (num("loop_max_us"), num("budget_us"));
+        assert!(loop_max > 0.0);
+        assert_eq!(budget, 200.0, "the default budget");
+        assert_eq!(num("margin_us"), h * 1e6 - budget - loop_max);
+        assert_eq!(
+            feasible,
+            row[col("verdict")] == "ok" && loop_max < h * 1e6 - budget,
+            "feasible must be a right answer with loop_max_us < h − budget_us"
+        );
+        // The reference run is apart: every row is a timed solver.
+        assert_ne!(row[col("verdict")], "reference");
         assert!(num("setup_us") > 0.0 && num("mean_iters") >= 0.0);
     }
     let names: Vec<&str> = rows.iter().map(|r| r[col("solver")].as_str()).collect();
@@ -342,6 +369,10 @@ fn bad_flag_values_are_one_line_errors_with_exit_code_2() {
         "--lookahead: sets p from h",
     );
     assert_user_error(&["--lookahead", "0"], "--lookahead: `0` must be a positive");
+    assert_user_error(
+        &["--budget-us", "-5"],
+        "--budget-us: `-5` must be a number of microseconds",
+    );
 }
 
 #[test]
@@ -411,6 +442,8 @@ fn a_torque_aware_configuration_is_benchmarked_on_its_coupled_qp() {
             "active-set,clarabel",
             "--steps",
             &steps.to_string(),
+            "--budget-us",
+            "10000",
         ])
         .arg("--out")
         .arg(&out)
@@ -431,6 +464,10 @@ fn a_torque_aware_configuration_is_benchmarked_on_its_coupled_qp() {
         assert_eq!(row[col("skipped")], "");
         let (median, max) = (num("median_us"), num("max_us"));
         assert!(0.0 < median && median <= max);
+        // The whole 10 ms given to the rest of the loop: nothing fits.
+        assert_eq!(num("budget_us"), 10000.0);
+        assert_eq!(num("margin_us"), -num("loop_max_us"));
+        assert_eq!(row[col("feasible")], "false");
     }
     // The active-set solver's controller retraces the reference's (Clarabel
     // at 1e-13, see TORQUE_REFERENCE_TOLERANCE): its moves agree to the
