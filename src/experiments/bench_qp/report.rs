@@ -13,8 +13,8 @@ use super::replay::{deviation_from_reference, SolverRun};
 use crate::experiments::machine::MachineInfo;
 use crate::qp::QpStatus;
 
-/// The columns of `bench.csv`, exactly. The last five say how a row was
-/// judged: `verdict` (`reference`, `ok`, `wrong`, `failed` or `skipped`),
+/// The columns of `bench.csv`, exactly. `verdict` to `row_violation` say
+/// how a row was judged: `verdict` (`reference`, `ok`, `wrong`, `failed` or `skipped`),
 /// `wrong_by` (which check of [`super::judge`] failed: `objective`,
 /// `feasibility`, `objective+feasibility`, or empty), `judged_steps` (steps
 /// more than [`DEVIATION_TOLERANCE`] from the reference, judged on their
