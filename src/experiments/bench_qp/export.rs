@@ -139,7 +139,12 @@ fn write_step_times(
                 "{} steps only (the warm-up): skipped, {why}",
                 run.step_times.len()
             ),
-            None => format!("{} steps", run.step_times.len()),
+            None => format!(
+                "{} steps, each the intrinsic time: its minimum over {} back-to-back passes \
+                 (bench.csv's loop_max_us is the worst step of the loop-like pass)",
+                run.step_times.len(),
+                run.passes
+            ),
         };
         timing_files.insert(name, json!(what));
     }
