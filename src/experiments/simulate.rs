@@ -383,6 +383,9 @@ pub struct ScenariosOutcome {
     pub runs: Vec<ScenarioRun>,
     /// The nominal scenario's index.
     pub nominal: usize,
+    /// The base configuration's warnings
+    /// ([`EffectiveConfig::warnings`]), which every scenario shares.
+    pub warnings: Vec<String>,
 }
 
 /// Runs `simulate --scenarios FILE`: the request's configuration on every
@@ -449,7 +452,12 @@ pub fn simulate_scenarios(
     )?;
     interrupted()?;
     let dir = dir.commit()?;
-    Ok(ScenariosOutcome { dir, runs, nominal })
+    Ok(ScenariosOutcome {
+        dir,
+        runs,
+        nominal,
+        warnings: config.warnings().to_vec(),
+    })
 }
 
 /// The table `simulate --scenarios` prints: per scenario the worst joint's

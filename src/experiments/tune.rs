@@ -633,6 +633,14 @@ pub fn run_tune<E: PointEvaluator>(
         .iter()
         .map(|r| (r[0].clone(), r[1].clone()))
         .collect();
+    // A row for a point whose configuration now has another key was run
+    // on other inputs (an edited URDF or reference, another
+    // --ref-extra-columns): mixing it with this run's rows would rank two
+    // experiments together and leave the shard over-full for good.
+    let done_key: std::collections::HashMap<String, String> = done_rows
+        .iter()
+        .map(|r| (r[0].clone(), r[1].clone()))
+        .collect();
     let skipped_rows = read_rows(&skipped_path, 3)?;
     let already_skipped: HashSet<usize> = skipped_rows
         .iter()
@@ -700,6 +708,17 @@ pub fn run_tune<E: PointEvaluator>(
                 }
                 Ok((config, effective)) => {
                     let key = stable_key(&effective);
+                    if let Some(old) = done_key.get(&index.to_string()) {
+                        if *old != key && !done.contains(&(index.to_string(), key.clone())) {
+                            fatal = Some(format!(
+                                "{}: point {index}'s row has key {old}, but its configuration now has key {key}: \
+                                 the inputs changed since it ran (a URDF, the reference or its options); \
+                                 resume with the same inputs, or use a new --out",
+                                results_path.display()
+                            ));
+                            return None;
+                        }
+                    }
                     if done.contains(&(index.to_string(), key.clone())) {
                         resumed += 1;
                         None
@@ -836,6 +855,9 @@ pub fn merge<E: PointEvaluator>(
     let header = results_header(&grid)?;
     let mut by_index: BTreeMap<usize, (PathBuf, Vec<String>)> = BTreeMap::new();
     let mut skipped: BTreeMap<usize, PathBuf> = BTreeMap::new();
+    // Shards run on other inputs (another --ref) are other experiments.
+    let inputs_of = |dir: &Path| fs::read_to_string(dir.join("inputs.txt")).ok();
+    let first_inputs = inputs_of(first);
     for dir in dirs {
         let g = dir.join("grid.toml");
         let text = fs::read_to_string(&g).map_err(io_err(&g))?;
@@ -844,6 +866,16 @@ pub fn merge<E: PointEvaluator>(
                 "{}: a different grid than {}",
                 g.display(),
                 first.join("grid.toml").display()
+            )));
+        }
+        let inputs = inputs_of(dir);
+        if inputs != first_inputs {
+            return Err(TuneError::Usage(format!(
+                "{}: ran on `{}`, {} on `{}`; shards on other inputs do not merge",
+                dir.join("inputs.txt").display(),
+                inputs.as_deref().unwrap_or("(no inputs.txt)").trim(),
+                first.display(),
+                first_inputs.as_deref().unwrap_or("(no inputs.txt)").trim()
             )));
         }
         for row in read_existing(&dir.join("results.csv"), header.len())? {

@@ -69,6 +69,9 @@ impl PointEvaluator for SimulationPoints {
             other => PointError::Invalid(other.to_string()),
         })?;
         let reference = load_reference(&config).map_err(|e| PointError::Fatal(e.to_string()))?;
+        // The reference's contents are part of the point (its key and
+        // best.toml), as the URDF's are.
+        config.reference.sha256 = Some(reference.sha256().to_string());
         let effective = EffectiveConfig::new(config, reference.end_time(), origin)
             .map_err(|e| PointError::Invalid(e.to_string()))?;
         let text = effective.to_toml();
@@ -82,9 +85,13 @@ impl PointEvaluator for SimulationPoints {
     }
 
     fn inputs(&self) -> String {
-        match &self.reference_file {
+        let reference = match &self.reference_file {
             Some(f) => format!("reference {}", f.display()),
             None => "reference: the grid's".to_string(),
+        };
+        match self.ref_extra_columns {
+            Some(x) => format!("{reference}, extra columns {x:?}"),
+            None => reference,
         }
     }
 

@@ -428,7 +428,8 @@ fn read_table(
                 1,
                 unknown,
                 format!(
-                    "unknown column (a reference has t, q1..q{n} and optionally qd1..qd{n},                      qdd1..qdd{n}; --ref-extra-columns ignore or reference.extra_columns =                      \"ignore\" reads past it)"
+                    "unknown column (a reference has t, q1..q{n} and optionally qd1..qd{n}, qdd1..qdd{n}; --ref-extra-columns ignore or \
+                     reference.extra_columns = \"ignore\" reads past it)"
                 ),
             ));
         }

@@ -536,3 +536,65 @@ fn a_replay_warns_when_the_reference_changed_or_outruns_the_duration() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("constraints.u_min[1]"), "{stderr}");
 }
+
+/// Review of issue 31: a resume whose points now have other keys (here the
+/// reference's contents changed under the same name) is refused with
+/// nothing changed, rather than appending rows that leave the shard
+/// over-full for good; `--ref-extra-columns` is one of the inputs; and
+/// shards run on different references do not merge.
+#[test]
+fn a_resume_or_merge_on_other_inputs_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let steps = std::fs::read_to_string(repo("data/steps.csv")).unwrap();
+    std::fs::write(tmp.path().join("ref.csv"), &steps).unwrap();
+    std::fs::write(
+        tmp.path().join("grid.toml"),
+        "[base.run]\nduration = 0.3\n[base.mpc]\np = 20\nm = 2\n\
+         [[axis]]\nfield = \"mpc.ywt\"\nvalues = [50.0, 5.0]\n",
+    )
+    .unwrap();
+    let args = ["--grid", "grid.toml", "--ref", "ref.csv", "--out", "t"];
+    ok(tune_in(tmp.path(), &args), "the first run");
+    let results = tmp.path().join("t/results.csv");
+    let text = std::fs::read_to_string(&results).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    std::fs::write(&results, format!("{}\n{}\n", lines[0], lines[1])).unwrap();
+    let kept = std::fs::read_to_string(&results).unwrap();
+    // The same file name, other contents.
+    std::fs::write(tmp.path().join("ref.csv"), steps.replacen("0.5", "0.4", 1)).unwrap();
+    let mut resumed = args.to_vec();
+    resumed.push("--resume");
+    let out = tune_in(tmp.path(), &resumed);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("inputs changed"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&results).unwrap(), kept);
+    let mut with_ignore = resumed.clone();
+    with_ignore.extend(["--ref-extra-columns", "ignore"]);
+    let out = tune_in(tmp.path(), &with_ignore);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("inputs.txt"));
+
+    let steps_path = repo("data/steps.csv");
+    let aggressive = repo("data/steps_aggressive.csv");
+    for (shard, reference, out) in [("0/2", &steps_path, "s0"), ("1/2", &aggressive, "s1")] {
+        let a = [
+            "--grid",
+            "grid.toml",
+            "--ref",
+            reference,
+            "--shard",
+            shard,
+            "--out",
+            out,
+        ];
+        ok(tune_in(tmp.path(), &a), "a shard");
+    }
+    let out = bin(tmp.path())
+        .args(["tune", "merge", "s0", "s1", "--out", "m"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("do not merge"), "{stderr}");
+}

@@ -107,6 +107,9 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
     if let Some(file) = &args.scenarios {
         return match simulate_scenarios(&request, file, args.jobs.map(|j| j as usize)) {
             Ok(outcome) => {
+                for w in &outcome.warnings {
+                    eprintln!("warning: {w}");
+                }
                 print!("{}", scenarios_table(&outcome));
                 if args.animate {
                     for run in &outcome.runs {

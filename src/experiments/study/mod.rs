@@ -342,7 +342,8 @@ fn keep_what_is_not_rebuilt(old: &Path, new: &Path) -> Result<(), StudyError> {
     for entry in entries {
         let entry = entry.map_err(output_err(old))?;
         let (from, to) = (entry.path(), new.join(entry.file_name()));
-        if std::fs::symlink_metadata(&to).is_ok() {
+        // `runs/` is the study's own (with --runs): never carried over stale.
+        if std::fs::symlink_metadata(&to).is_ok() || entry.file_name() == "runs" {
             continue;
         }
         let kind = entry.file_type().map_err(output_err(&from))?;
