@@ -213,7 +213,7 @@ mod tests {
             "controller step [µs] (log)",
             "100",
             "1000",
-            "clarabel max",
+            "clarabel loop max",
             "deadline h",
         ] {
             assert!(

@@ -478,16 +478,20 @@ mod tests {
         // robustness/scenarios-*.csv, which only simulate --scenarios writes.
         let tmp = tempfile::tempdir().unwrap();
         let (old, new) = (tmp.path().join("old"), tmp.path().join("new"));
+        std::fs::create_dir_all(old.join("extra/a")).unwrap();
         std::fs::create_dir_all(old.join("runs/a")).unwrap();
+        std::fs::write(old.join("runs/a/stale.csv"), "the study's own").unwrap();
         std::fs::create_dir_all(&new).unwrap();
         std::fs::write(old.join("scenarios-paper.csv"), "kept").unwrap();
-        std::fs::write(old.join("runs/a/x.csv"), "kept too").unwrap();
+        std::fs::write(old.join("extra/a/x.csv"), "kept too").unwrap();
         std::fs::write(old.join("table.md"), "old table").unwrap();
         std::fs::write(new.join("table.md"), "new table").unwrap();
         keep_what_is_not_rebuilt(&old, &new).unwrap();
         let read = |p: &str| std::fs::read_to_string(new.join(p)).unwrap();
         assert_eq!(read("scenarios-paper.csv"), "kept");
-        assert_eq!(read("runs/a/x.csv"), "kept too");
+        assert_eq!(read("extra/a/x.csv"), "kept too");
+        // runs/ is the study's own output (--runs): never carried over stale.
+        assert!(!new.join("runs").exists());
         assert_eq!(read("table.md"), "new table", "what the study writes wins");
         keep_what_is_not_rebuilt(&tmp.path().join("absent"), &new).unwrap();
     }
