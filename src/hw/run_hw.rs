@@ -274,25 +274,16 @@ impl PeriodController for HwController {
             Some(max) => saturate(&out.tau, max),
             None => (out.tau, 0),
         };
-        let qp = out.qp;
         // Recorded once the Command has left ([`Self::sent`]): a torque the
         // loop refuses is never logged as applied.
-        self.pending = Some(SampleRecord {
-            t: k as f64 * self.h,
-            q_ref: r.q,
-            q: m.q,
-            e: r.q - q,
-            u: out.u,
+        self.pending = Some(SampleRecord::of_step(
+            k as f64 * self.h,
+            r.q,
+            q,
+            &out,
             tau,
-            qp_us: qp.map_or(0.0, |i| i.solve_time.as_secs_f64() * 1e6),
-            qp_iters: qp.map_or(0, |i| i.iterations as u32),
-            qp_active: qp.map_or(0, |i| i.n_active as u32),
-            qp_status: qp.map(|i| i.status),
-            slack: qp.map_or(0.0, |i| i.slack_max),
-            step_us: out.step_time.as_secs_f64() * 1e6,
             saturated,
-            torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
-        });
+        ));
         Ok(StepOutput {
             tau,
             q_ref: r.q,

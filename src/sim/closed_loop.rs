@@ -141,23 +141,9 @@ pub fn run_loop(
             Some(tau_max) => saturate(&out.tau, tau_max),
             None => (out.tau, 0),
         };
-        let qp = out.qp;
-        sink.push(&SampleRecord {
-            t,
-            q_ref: r.q,
-            q: state.q,
-            e,
-            u: out.u,
-            tau,
-            qp_us: qp.map_or(0.0, |i| i.solve_time.as_secs_f64() * 1e6),
-            qp_iters: qp.map_or(0, |i| i.iterations as u32),
-            qp_active: qp.map_or(0, |i| i.n_active as u32),
-            qp_status: qp.map(|i| i.status),
-            slack: qp.map_or(0.0, |i| i.slack_max),
-            step_us: out.step_time.as_secs_f64() * 1e6,
-            saturated,
-            torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
-        })
+        sink.push(&SampleRecord::of_step(
+            t, r.q, state.q, &out, tau, saturated,
+        ))
         .map_err(|e| SimError::Output(e.to_string()))?;
         end.samples += 1;
         plant.advance(&tau, &disturbance.at(t), h);

@@ -9,6 +9,7 @@
 
 use serde::Serialize;
 
+use crate::control::control_loop::ControlOutput;
 use crate::qp::QpStatus;
 use crate::robot::JointVector;
 
@@ -58,6 +59,37 @@ impl SampleRecord {
             u: z,
             tau: z,
             ..SampleRecord::default()
+        }
+    }
+
+    /// The record of one control step at time `t`: the reference and the
+    /// true (or measured) angles, the error e = q_d − q, the step's u and
+    /// QP report, and the torque `tau` as applied (after any saturation,
+    /// which clipped `saturated` joints).
+    pub fn of_step(
+        t: f64,
+        q_ref: JointVector,
+        q: JointVector,
+        out: &ControlOutput,
+        tau: JointVector,
+        saturated: u16,
+    ) -> Self {
+        let qp = out.qp;
+        SampleRecord {
+            t,
+            q_ref,
+            q,
+            e: q_ref - q,
+            u: out.u,
+            tau,
+            qp_us: qp.map_or(0.0, |i| i.solve_time.as_secs_f64() * 1e6),
+            qp_iters: qp.map_or(0, |i| i.iterations as u32),
+            qp_active: qp.map_or(0, |i| i.n_active as u32),
+            qp_status: qp.map(|i| i.status),
+            slack: qp.map_or(0.0, |i| i.slack_max),
+            step_us: out.step_time.as_secs_f64() * 1e6,
+            saturated,
+            torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
         }
     }
 }
