@@ -1,6 +1,6 @@
 //! `OsqpSolver`: the OSQP operator-splitting solver (C library, `osqp` crate)
-//! behind [`QpSolver`], for comparison. Cargo feature `osqp` (builds OSQP's C
-//! sources with CMake).
+//! behind [`QpSolver`], for comparison. Cargo feature `osqp`, on by default
+//! (OSQP's C sources built with `cc` by the vendored `third_party/osqp-sys`).
 //!
 //! OSQP takes `l ≤ Aθ ≤ u`; here `A = Ω`, `u = ω` and `l = −∞` (OSQP's
 //! `OSQP_INFTY`). It is a first-order method: with its defaults it is accurate

@@ -200,7 +200,7 @@ pub fn parse_solvers(text: &str) -> Result<Vec<SolverKind>, FlagError> {
             if !kind.is_built() {
                 return Err(flag_error(
                     "solver",
-                    format!("`{s}` is not built in (rebuild with `--features {s}`)"),
+                    format!("`{s}` is not built in (rebuild with its cargo feature `{s}`, on by default)"),
                 ));
             }
             Ok(kind)
