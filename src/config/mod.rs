@@ -691,18 +691,21 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
     let k = &c.constraints;
     let bound_pair = |lo_name: &str, hi_name: &str, lo: &JointVector, hi: &JointVector| {
         for j in 0..lo.len().min(hi.len()) {
-            if lo[j].is_nan()
-                || hi[j].is_nan()
-                || lo[j] == f64::INFINITY
-                || hi[j] == f64::NEG_INFINITY
-            {
+            // Name the field that holds the bad value: a NaN or a wrong-signed
+            // infinity in the upper bound is the upper bound's fault.
+            let lo_bad = lo[j].is_nan() || lo[j] == f64::INFINITY;
+            let hi_bad = hi[j].is_nan() || hi[j] == f64::NEG_INFINITY;
+            if lo_bad || hi_bad {
+                let (name, v) = if lo_bad {
+                    (lo_name, lo[j])
+                } else {
+                    (hi_name, hi[j])
+                };
+                let allowed = if lo_bad { "-inf" } else { "inf" };
                 return Err(invalid(
                     origin,
-                    &format!("{lo_name}[{}]", j + 1),
-                    format!(
-                        "must be a number or -inf / inf, got {} and {}",
-                        lo[j], hi[j]
-                    ),
+                    &format!("{name}[{}]", j + 1),
+                    format!("must be a number or {allowed} for no bound, got {v}"),
                 ));
             }
             if lo[j] >= hi[j] {
@@ -745,6 +748,29 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
         }
     }
     bound_pair("constraints.z_min", "constraints.z_max", &k.z_min, &k.z_max)?;
+    // z is the tracking error: a hard box without z = 0 is infeasible at
+    // perfect tracking, so every sample would fall back. (Soft output
+    // bounds only cost: allowed, the slack carries them.)
+    if k.z_hardness == ConstraintHardness::Hard {
+        for j in 0..k.z_min.len().min(k.z_max.len()) {
+            let (lo, hi) = (k.z_min[j], k.z_max[j]);
+            if lo > 0.0 || hi < 0.0 {
+                let (field, v) = if lo > 0.0 {
+                    ("z_min", lo)
+                } else {
+                    ("z_max", hi)
+                };
+                return err(
+                    &format!("constraints.{field}[{}]", j + 1),
+                    format!(
+                        "({v}) leaves z = 0 outside the hard output box: z is the \
+                         tracking error, so the QP would be infeasible when tracking \
+                         is perfect (use soft output constraints, or a box around 0)"
+                    ),
+                );
+            }
+        }
+    }
     match (k.slack_linear, k.slack_quadratic) {
         (Some(l), Some(q)) => {
             positive("constraints.slack_linear", l)?;
@@ -1097,7 +1123,31 @@ mod tests {
             ),
             (
                 Box::new(|c| c.constraints.z_max[2] = f64::NEG_INFINITY),
-                "constraints.z_min[3]",
+                "constraints.z_max[3]",
+            ),
+            // The field holding the NaN is the one named, upper or lower.
+            (
+                Box::new(|c| c.constraints.z_max[1] = f64::NAN),
+                "constraints.z_max[2]",
+            ),
+            (
+                Box::new(|c| c.constraints.u_min[0] = f64::NAN),
+                "constraints.u_min[1]",
+            ),
+            // A hard output box that excludes perfect tracking.
+            (
+                Box::new(|c| {
+                    c.constraints.z_hardness = ConstraintHardness::Hard;
+                    c.constraints.z_min[3] = 0.01;
+                }),
+                "constraints.z_min[4]",
+            ),
+            (
+                Box::new(|c| {
+                    c.constraints.z_hardness = ConstraintHardness::Hard;
+                    c.constraints.z_max[0] = -0.01;
+                }),
+                "constraints.z_max[1]",
             ),
             (
                 Box::new(|c| c.kalman.measurement_std = 0.0),

@@ -338,6 +338,15 @@ impl Grid {
                 values,
             });
         }
+        // No axis would be a one-point "search" of the base configuration,
+        // which `simulate` runs; almost always a misspelt `[[axis]]`.
+        if axes.is_empty() {
+            return Err(parse_err(
+                "no [[axis]] table: a grid searches at least one field \
+                 (run the base configuration alone with `simulate`)"
+                    .into(),
+            ));
+        }
         if axes
             .iter()
             .try_fold(1usize, |n, a| n.checked_mul(a.values.len()))
@@ -591,6 +600,17 @@ mod tests {
         let mpc = p.config["mpc"].as_table().unwrap();
         assert_eq!(mpc["uwt"], Value::Array(vec![Value::Float(20.0); 6]));
         assert_eq!(mpc["p"], Value::Integer(150));
+    }
+
+    #[test]
+    fn a_grid_without_an_axis_is_refused() {
+        // It would otherwise run the base configuration once and call it a
+        // search.
+        for text in ["[base.mpc]\np = 150\n", ""] {
+            let e = grid(text).unwrap_err().to_string();
+            assert!(e.contains("no [[axis]] table"), "{e}");
+            assert!(!e.contains('\n'), "{e}");
+        }
     }
 
     #[test]

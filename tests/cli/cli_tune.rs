@@ -219,6 +219,35 @@ fn the_paper_point_reports_what_simulate_reports() {
     }
 }
 
+/// A grid whose every point is invalid ranks nothing, so it writes no
+/// best.toml and must not say it did.
+#[test]
+fn a_grid_with_no_valid_point_writes_and_claims_no_best_toml() {
+    let tmp = tempfile::tempdir().unwrap();
+    let g = tmp.path().join("grid.toml");
+    std::fs::write(
+        &g,
+        "[base.run]\nh = 0.01\nduration = 0.5\n[base.mpc]\np = 20\nm = 2\n\
+         [[axis]]\nfield = \"mpc.m\"\nvalues = [30, 40]\n",
+    )
+    .unwrap();
+    let out_dir = tmp.path().join("out");
+    let out = run(&[
+        "tune",
+        "--grid",
+        g.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("0 finished, 2 invalid"), "{stdout}");
+    assert!(
+        stdout.contains("no point finished, so no best.toml"),
+        "{stdout}"
+    );
+    assert!(!out_dir.join("best.toml").exists());
+}
+
 #[test]
 fn grid_errors_are_one_line_and_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
@@ -229,9 +258,10 @@ fn grid_errors_are_one_line_and_exit_2() {
             "n ≥ 1",
         ),
         (
-            "[objective]\nmetric = \"speed\"\n",
+            "[objective]\nmetric = \"speed\"\n[[axis]]\nfield = \"mpc.p\"\nvalues = [150]\n",
             "unknown metric `speed`",
         ),
+        ("[base.mpc]\np = 150\n", "no [[axis]] table"),
         (
             "[[axis]]\nfield = \"mpc.p\"\nvalues = [1]\ncolour = 2\n",
             "colour",

@@ -185,6 +185,10 @@ fn print_ranking(report: &MergeReport, top: usize, out: &std::path::Path) {
     let h = &report.header;
     let first_metric = column(h, "rms_error1").unwrap_or(2);
     let axes = &h[2..first_metric];
+    let joints = h[first_metric..]
+        .iter()
+        .take_while(|c| c.starts_with("rms_error"))
+        .count();
     println!(
         "{} points: {} finished, {} invalid; best {} of them:",
         report.grid_points,
@@ -212,19 +216,26 @@ fn print_ranking(report: &MergeReport, top: usize, out: &std::path::Path) {
             };
             line.push_str(&format!(" {shown:>16}"));
         }
-        let rms: f64 = p.row[first_metric..first_metric + 6]
+        // The mean over the arm's joints (one rms_error column each).
+        let rms: f64 = p.row[first_metric..first_metric + joints]
             .iter()
             .filter_map(|s| s.parse::<f64>().ok())
             .sum::<f64>()
-            / 6.0;
+            / joints.max(1) as f64;
         line.push_str(&format!(
             " {:>14.6e} {:>14.6e} {}",
             p.objective, rms, p.status
         ));
         println!("{line}");
     }
+    // best.toml is the winner's configuration: none when no point finished.
+    let best_toml = if report.ranked.is_empty() {
+        " (no point finished, so no best.toml)"
+    } else {
+        ", best.toml"
+    };
     println!(
-        "wrote {}/results.csv, best.csv, best.toml{}",
+        "wrote {}/results.csv, best.csv{best_toml}{}",
         out.display(),
         report
             .figure
