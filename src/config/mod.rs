@@ -664,6 +664,19 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
         return err("reference.file", "is empty".to_string());
     }
     positive("reference.time_constant", c.reference.time_constant)?;
+    // A pinned hash is compared with the file's: one that is not a SHA-256
+    // would only ever say "the reference changed".
+    if let Some(h) = &c.reference.sha256 {
+        if h.len() != 64 || !h.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return err(
+                "reference.sha256",
+                format!(
+                    "must be 64 hexadecimal digits (a SHA-256, as a run writes it), got `{}`",
+                    printable(h)
+                ),
+            );
+        }
+    }
     non_negative("reference.settle_margin", c.reference.settle_margin)?;
 
     if !c.controller.solver.is_built() {
@@ -1170,6 +1183,14 @@ mod tests {
             (
                 Box::new(|c| c.reference.time_constant = -1.0),
                 "reference.time_constant",
+            ),
+            (
+                Box::new(|c| c.reference.sha256 = Some("not-a-hash".into())),
+                "reference.sha256",
+            ),
+            (
+                Box::new(|c| c.reference.sha256 = Some("ab".repeat(31) + "zz")),
+                "reference.sha256",
             ),
         ];
         for (mutate, field) in cases {
