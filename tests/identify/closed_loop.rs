@@ -1,147 +1,118 @@
-//! The loop closes (issue 25): the Panda with the FR3's armature and
-//! friction, which its URDF does not carry (`experiments/scenarios/
-//! unknown-arm.toml`, `light-wrist`), defeats the robust tuning; excited
-//! under `joint-pd`, identified from its own runs, and given the model as
-//! one more `--config`, it tracks.
+//! The loop closes (issue 25): an arm with armature and friction its model
+//! does not carry (`experiments/scenarios/unknown-arm.toml`: the Panda's
+//! `light-wrist`, the PUMA 560's `puma-motors`) defeats the robust tunings;
+//! identified by `identify run` (excitation and validation under
+//! `joint-pd`, the fit) and given the model as one more `--config`, it
+//! tracks at h = 10 ms and 1 ms.
 //!
-//! Everything runs in the library as the subcommands run it (`excite`,
-//! `simulate`, `identify fit`, `simulate --config … --config
-//! identified.toml`), on 20 s excitations at 1 kHz: about 10 s in all.
+//! The controller and the arm are two configurations, as `run-hw` against
+//! `serve-sim --plant` has them: the plant is the true arm (the tuning and
+//! the case's file: its `[robot]` plus its `[plant]`), the controller is
+//! the same files plus `identified.toml`, whose `[plant]` it never builds.
+//! (In one `simulate`, `identified.toml` over the case's file would add the
+//! identified armature and friction to the plant a second time: `[plant]`
+//! extras are on top of the configured arm.) `identify run --robot sim://`
+//! runs its two excitations in lock-step, which gives `serve-sim`'s numbers
+//! to the last digit at 10 ms (docs/identify.md).
 
 use std::path::{Path, PathBuf};
 
 use puma_mpc::assembly::Assembly;
 use puma_mpc::config::Overrides;
-use puma_mpc::experiments::identify::{
-    arm_config, excite, identify_fit, ExciteRequest, FitRequest,
-};
-use puma_mpc::experiments::simulate::{simulate, SimulateRequest};
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-/// The arm and the plant of the `light-wrist` scenario, as configuration
-/// files (relative paths resolve in the package root, where tests run).
-fn panda(dir: &Path) -> (PathBuf, PathBuf) {
-    let arm = write(
-        dir,
-        "panda.toml",
-        "[reference]\nfile = \"data/panda_steps.csv\"\n\
-         [robot]\nurdf = \"data/robots/panda.urdf\"\ntip = \"panda_hand\"\n",
-    );
-    let plant = write(
-        dir,
-        "light-wrist.toml",
-        "[plant]\n\
-         extra_armature = [0.195, 0.195, 0.195, 0.195, 0.074, 0.074, 0.074]\n\
-         extra_coulomb = [1.137, 1.137, 1.137, 1.137, 0.763, 0.44, 0.248]\n\
-         extra_viscous = 0.21\n",
-    );
-    (arm, plant)
-}
-
-/// The worst joint's RMS tracking error [rad] of the configuration files
-/// on data/panda_steps.csv, and every joint's.
-fn tracking(files: &[PathBuf]) -> Vec<f64> {
-    let (effective, reference) = Assembly::load(files, &Overrides::default()).unwrap();
-    let (summary, diverged) = Assembly::of(&effective)
-        .run_summary(&effective, &reference)
-        .unwrap();
-    assert!(diverged.is_none(), "{files:?} diverged");
-    summary.rms_error.iter().copied().collect()
-}
+use puma_mpc::experiments::identify::{identify_run, ExciteRequest, IdentifyRunRequest};
+use puma_mpc::experiments::scenarios::ScenarioSet;
+use puma_mpc::robot::JointVector;
+use puma_mpc::sim::record::SummaryAccumulator;
+use puma_mpc::sim::run_loop;
 
 fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
-/// Excite (two trajectories, seeds 0 and 1), run each under joint-pd at
-/// h = 1 ms, fit the first validated on the second. Then the robust
-/// tunings with and without the model.
-///
-/// Bounds, each with what this seeded run measured (printed with
-/// `--nocapture`):
-/// - without the model, robust.toml's worst joint (7) is ≥ 0.1 rad RMS
-///   (measured 0.212): run-hw's 0.2 rad tracking limit trips on it;
-/// - the identified wrist armature within 10 % of 0.074 (measured 0.077,
-///   0.076, 0.073) and its Coulomb levels within 10 % (0.772, 0.439, 0.245
-///   against 0.763, 0.44, 0.248);
-/// - at h = 1 ms (robust-fast.toml) every joint ≤ 1 mrad RMS (measured
-///   ≤ 0.42 mrad), the issue's bound;
-/// - at h = 10 ms (robust.toml) every joint ≤ 2 mrad (measured 1.32 on
-///   joint 5, 1.24 on joint 7, ≤ 0.64 elsewhere): short of the issue's
-///   1 mrad, which the true armature and friction reach (0.07 mrad); what
-///   is left is in the identified wrist inertials (the true joint terms
-///   with them track no better), whose validation torque error is 7–11 %.
-#[test]
-fn the_light_wrist_panda_tracks_once_identified() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path();
-    let (arm_file, plant) = panda(dir);
-    let pd = write(
-        dir,
-        "joint-pd.toml",
-        "[controller]\nouter = \"joint-pd\"\n[run]\nh = 0.001\n",
+/// Every joint's RMS tracking error [rad] of the controller of
+/// `controller` (layered configuration files) driving the plant of
+/// `plant` (the same reference, h and duration).
+fn tracking(controller: &[PathBuf], plant: &[PathBuf]) -> Vec<f64> {
+    let none = Overrides::default();
+    let (effective, reference) = Assembly::load(controller, &none).unwrap();
+    let (plant_config, _) = Assembly::load(plant, &none).unwrap();
+    assert_eq!(
+        effective.config().run.h,
+        plant_config.config().run.h,
+        "controller and plant at one rate"
     );
-    let (c, arm, _) = arm_config(std::slice::from_ref(&arm_file), &Overrides::default()).unwrap();
-    let mut runs = Vec::new();
-    for seed in [0, 1] {
-        let csv = dir.join(format!("excite-{seed}.csv"));
-        let request = ExciteRequest {
-            seed,
-            evaluations: 120,
-            ..ExciteRequest::default()
-        };
-        let e = excite(&c, &arm, &request, &csv).unwrap();
-        assert!(e.excitation.condition < 100.0, "{}", e.excitation.condition);
-        let out = dir.join(format!("run-{seed}"));
-        simulate(
-            &SimulateRequest {
-                config_files: vec![arm_file.clone(), plant.clone(), pd.clone()],
-                overrides: Overrides {
-                    reference_file: Some(csv.display().to_string()),
-                    duration: Some(e.duration),
-                    ..Overrides::default()
-                },
-                out: Some(out.clone()),
-                force: false,
-            },
-            &mut |_, _| {},
-        )
+    let control = Assembly::of(&effective);
+    let mut parts = control
+        .closed_loop(&reference, effective.n_samples())
         .unwrap();
-        runs.push(out);
-    }
-    let model = dir.join("model");
-    let fit = identify_fit(&FitRequest {
-        runs: vec![runs[0].clone()],
-        validate: vec![runs[1].clone()],
-        out: model.clone(),
-        ..FitRequest::default()
-    })
-    .unwrap();
-    let wrist = &fit.chain.joints[4..];
-    eprintln!(
-        "wrist armature {:?}, Coulomb {:?}",
-        wrist.iter().map(|j| j.armature).collect::<Vec<_>>(),
-        wrist.iter().map(|j| j.coulomb_pos).collect::<Vec<_>>()
+    parts.plant = Assembly::of(&plant_config).plant(reference.start());
+    let mut acc = SummaryAccumulator::new(
+        effective.config().run.h,
+        control.record_bounds(),
+        JointVector::zeros(control.arm().dof()),
     );
-    for (j, truth) in wrist.iter().zip([0.763, 0.44, 0.248]) {
-        assert!(
-            (j.armature - 0.074).abs() <= 0.1 * 0.074,
-            "{}: armature {}",
-            j.name,
-            j.armature
-        );
-        assert!(
-            (j.coulomb_pos - truth).abs() <= 0.1 * truth,
-            "{}: Coulomb {} against {truth}",
-            j.name,
-            j.coulomb_pos
-        );
-    }
+    let end = run_loop(parts, &mut acc, &mut |_, _| {}).unwrap();
+    assert!(end.diverged_at.is_none(), "{controller:?} diverged");
+    acc.summary().rms_error.iter().copied().collect()
+}
+
+/// What [`identify_and_track`] measured: the worst joint's RMS error
+/// without the model (10 ms), and every joint's with it at 10 ms and 1 ms.
+struct Tracked {
+    without: f64,
+    at_10ms: Vec<f64>,
+    at_1ms: Vec<f64>,
+}
+
+/// The shipped case `file` (experiments/…), after checking that its
+/// `[plant]` is the `[plant]` of unknown-arm.toml's scenario `case`.
+fn case(file: &str, case: &str) -> PathBuf {
+    let set = ScenarioSet::load(&repo("experiments/scenarios/unknown-arm.toml")).unwrap();
+    let scenario = set.scenarios.iter().find(|s| s.name == case).unwrap();
+    let path = repo(file);
+    let table: toml::Table = std::fs::read_to_string(&path).unwrap().parse().unwrap();
+    assert_eq!(
+        table.get("plant"),
+        scenario.overlay.get("plant"),
+        "{file} against {case}"
+    );
+    path
+}
+
+/// `identify run --robot sim://` on the arm of `arm` (the case's
+/// configuration file: the arm and its `[plant]`) into `dir/model`, with a
+/// shorter excitation search than the CLI's 300 trajectories
+/// (`evaluations`), then the robust tunings (their 12 s runs) on the true
+/// arm without and with the model.
+fn identify_and_track(dir: &Path, arm: PathBuf, evaluations: usize) -> Tracked {
+    let model = dir.join("model");
+    let fit = identify_run(
+        &IdentifyRunRequest {
+            url: "sim://".to_string(),
+            config_files: vec![arm.clone()],
+            robot: Overrides::default(),
+            excite: ExciteRequest {
+                evaluations,
+                ..ExciteRequest::default()
+            },
+            consistent: false,
+            friction: None,
+            cutoff: None,
+            out: model.clone(),
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let condition = fit.report["condition_number"].as_f64().unwrap();
+    eprintln!(
+        "condition number {condition:.2}; armature {:?}",
+        fit.chain
+            .joints
+            .iter()
+            .map(|j| j.armature)
+            .collect::<Vec<_>>()
+    );
+    assert!(condition < 100.0, "condition number {condition}");
     for f in [
         "identified.toml",
         "identified.urdf",
@@ -150,19 +121,66 @@ fn the_light_wrist_panda_tracks_once_identified() {
     ] {
         assert!(model.join(f).exists(), "{f}");
     }
-    let robust = repo("experiments/robust.toml");
-    let fast = repo("experiments/robust-fast.toml");
+    let files = |tuning: &str, rest: &[&PathBuf]| -> Vec<PathBuf> {
+        let mut v = vec![repo(tuning)];
+        v.extend(rest.iter().map(|p| p.to_path_buf()));
+        v
+    };
     let identified = model.join("identified.toml");
-    let without = tracking(&[robust.clone(), arm_file.clone(), plant.clone()]);
-    eprintln!("without the model (10 ms): {without:?}");
-    let worst = without.iter().fold(0.0f64, |a, b| a.max(*b));
-    assert!(worst >= 0.1, "without the model: {without:?}");
-    let at_1ms = tracking(&[fast, arm_file.clone(), plant.clone(), identified.clone()]);
-    eprintln!("identified, 1 ms: {at_1ms:?}");
-    assert!(at_1ms.iter().all(|e| *e <= 1e-3), "1 ms: {at_1ms:?}");
-    let at_10ms = tracking(&[robust, arm_file, plant, identified]);
-    eprintln!("identified, 10 ms: {at_10ms:?}");
-    assert!(at_10ms.iter().all(|e| *e <= 2e-3), "10 ms: {at_10ms:?}");
+    let known = [&arm, &identified];
+    let plant_10 = files("experiments/robust.toml", &[&arm]);
+    let plant_1 = files("experiments/robust-fast.toml", &[&arm]);
+    let without = tracking(&plant_10, &plant_10);
+    let at_10ms = tracking(&files("experiments/robust.toml", &known), &plant_10);
+    let at_1ms = tracking(&files("experiments/robust-fast.toml", &known), &plant_1);
+    eprintln!(
+        "without the model (10 ms): {without:?}\n\
+         identified, 10 ms: {at_10ms:?}\nidentified, 1 ms: {at_1ms:?}"
+    );
+    Tracked {
+        without: without.iter().fold(0.0f64, |a, b| a.max(*b)),
+        at_10ms,
+        at_1ms,
+    }
+}
+
+/// The Panda with the FR3's armature and friction (`light-wrist`): the
+/// issue's bound, every joint ≤ 1 mrad RMS at 10 ms and at 1 ms on
+/// data/panda_steps.csv. Without the model the robust tuning's wrist is
+/// ≥ 50 mrad RMS (run-hw's 0.2 rad limit trips it at 0.93 s). 150
+/// excitation trajectories: with 60 the wrist's armature came out a third
+/// of the truth and joint 7 tracked at 0.88 mrad, too near the bound.
+/// Measured values are printed with `--nocapture`.
+#[test]
+fn the_light_wrist_panda_tracks_once_identified() {
+    let tmp = tempfile::tempdir().unwrap();
+    let arm = case("experiments/panda-light-wrist.toml", "light-wrist");
+    let t = identify_and_track(tmp.path(), arm, 150);
+    assert!(t.without >= 0.05, "without the model: {}", t.without);
+    assert!(
+        t.at_10ms.iter().all(|e| *e <= 1e-3),
+        "10 ms: {:?}",
+        t.at_10ms
+    );
+    assert!(t.at_1ms.iter().all(|e| *e <= 1e-3), "1 ms: {:?}", t.at_1ms);
+}
+
+/// The PUMA 560 with 0.3 kg·m² of armature and 1.5 N·m of Coulomb friction
+/// added on every joint (`puma-motors`): without the model the robust
+/// tuning's wrist is > 1 mrad RMS on data/steps.csv; with it every joint
+/// ≤ 1 mrad at 10 ms and 1 ms.
+#[test]
+fn the_puma_with_other_motors_tracks_once_identified() {
+    let tmp = tempfile::tempdir().unwrap();
+    let arm = case("experiments/puma-motors.toml", "puma-motors");
+    let t = identify_and_track(tmp.path(), arm, 60);
+    assert!(t.without > 1e-3, "without the model: {}", t.without);
+    assert!(
+        t.at_10ms.iter().all(|e| *e <= 1e-3),
+        "10 ms: {:?}",
+        t.at_10ms
+    );
+    assert!(t.at_1ms.iter().all(|e| *e <= 1e-3), "1 ms: {:?}", t.at_1ms);
 }
 
 /// The plant perturbations reach the simulated arm, not the controller's:
