@@ -3,27 +3,37 @@
 //! m c) positive semidefinite (Wensing, Kim & Slotine 2017), and armature,
 //! viscous and Coulomb friction of the right sign.
 //!
-//! Each link is parametrised by the log-Cholesky factor of its
-//! pseudo-inertia (Rucker & Wensing 2022, "Smooth parameterization of
-//! rigid-body inertia"), `J = U Uᵀ` with U upper triangular of positive
-//! diagonal, so every parameter vector is a physical body; the joint terms
-//! are kept within their bounds by projection. Levenberg–Marquardt then
-//! minimises the estimate's own χ², `‖R (B π − π̂_b)‖²` with `RᵀR` the
-//! information matrix of the weighted least squares (so this is the
-//! consistent least-squares fit of the same data), plus a small pull
-//! towards the nominal standard parameters that settles what the data
-//! cannot see. The issue asked for an SDP on Clarabel's PSD cone: Clarabel
-//! builds its PSD cones only with its `sdp` feature, which links a system
-//! BLAS and LAPACK, and the crate builds with the Rust toolchain alone; the
-//! parametrisation gives the same constraint set's interior without them.
+//! It is the semidefinite program of that paper: the estimate's own χ²,
+//! `‖R (B π − π̂_b)‖²` with `RᵀR` the information matrix of the weighted
+//! least squares (so this is the consistent least-squares fit of the same
+//! data), plus a small pull towards the nominal standard parameters that
+//! settles what the data cannot see, over the PSD pseudo-inertias and the
+//! bounds. It is solved by a primal log-det barrier method (Boyd &
+//! Vandenberghe 2004, §11.3; the path an SDP interior-point solver
+//! follows): Newton steps on `t·χ²(π) − Σ log det J_l(π) − Σ log(bound
+//! slack)` for a rising t, each a dense solve of the p standard
+//! parameters. The problem is convex, so the path leads to its global
+//! minimum; the gap left is (4 · links + bounds) / t in χ² units. The issue
+//! asked for Clarabel's PSD cone: Clarabel builds its PSD cones only with
+//! its `sdp` feature, which links a system BLAS and LAPACK (its backends
+//! are Accelerate, MKL, netlib, OpenBLAS or R's), and the crate builds
+//! with the Rust toolchain alone.
 
 use nalgebra::{DMatrix, DVector, Matrix4};
 
 use super::base::BaseParameters;
 use super::regressor::{Regressor, INERTIAL_PER_LINK};
 
-/// Levenberg–Marquardt iterations at most (each ~1 ms for 7 joints).
-const MAX_ITERATIONS: usize = 2000;
+/// Newton steps at most over the whole barrier path (each ~0.1 ms for 7
+/// joints; the path takes ~100).
+const MAX_NEWTON_STEPS: usize = 2000;
+
+/// Factor on t from one centring to the next.
+const T_FACTOR: f64 = 10.0;
+
+/// The path ends when the gap (barrier terms / t) is below this fraction of
+/// the χ² (or of 1, when the χ² is below 1).
+const GAP_TOLERANCE: f64 = 1e-9;
 
 /// The consistent estimate.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,7 +47,7 @@ pub struct Consistent {
     pub chi2: f64,
     /// Smallest eigenvalue of each link's pseudo-inertia.
     pub min_eigenvalues: Vec<f64>,
-    /// Levenberg–Marquardt iterations taken.
+    /// Newton steps taken along the barrier path.
     pub iterations: usize,
 }
 
@@ -74,60 +84,15 @@ fn link_parameters(j: &Matrix4<f64>) -> [f64; 10] {
     ]
 }
 
-/// θ (α, d1, d2, d3, s12, s23, s13, t1, t2, t3) → the ten parameters.
-fn from_log_cholesky(t: &[f64]) -> [f64; 10] {
-    let e = t[0].exp();
-    let u = Matrix4::new(
-        t[1].exp(),
-        t[4],
-        t[6],
-        t[7],
-        0.0,
-        t[2].exp(),
-        t[5],
-        t[8],
-        0.0,
-        0.0,
-        t[3].exp(),
-        t[9],
-        0.0,
-        0.0,
-        0.0,
-        1.0,
-    ) * e;
-    link_parameters(&(u * u.transpose()))
-}
-
-/// The log-Cholesky θ of the nearest positive definite pseudo-inertia to
-/// `p`'s (eigenvalues floored at `floor` of the largest).
-fn to_log_cholesky(p: &[f64], floor: f64) -> [f64; 10] {
-    let j = pseudo_inertia(p);
-    let eig = j.symmetric_eigen();
+/// The ten parameters of the nearest pseudo-inertia to `p`'s with every
+/// eigenvalue at least `floor` of its largest: a strictly feasible start.
+fn projected(p: &[f64], floor: f64) -> [f64; 10] {
+    let eig = pseudo_inertia(p).symmetric_eigen();
     let top = eig.eigenvalues.max().max(1e-9);
     let clamped = eig.eigenvalues.map(|v| v.max(floor * top));
-    let j = eig.eigenvectors * Matrix4::from_diagonal(&clamped) * eig.eigenvectors.transpose();
-    // J = U Uᵀ, U upper: the Cholesky factor of J with rows and columns
-    // reversed.
-    let rev = Matrix4::from_fn(|r, c| j[(3 - r, 3 - c)]);
-    let l = match rev.cholesky() {
-        Some(c) => c.l(),
-        None => Matrix4::identity() * top.sqrt(),
-    };
-    let u = Matrix4::from_fn(|r, c| l[(3 - r, 3 - c)]);
-    let e = u[(3, 3)];
-    let un = u / e;
-    [
-        e.ln(),
-        un[(0, 0)].ln(),
-        un[(1, 1)].ln(),
-        un[(2, 2)].ln(),
-        un[(0, 1)],
-        un[(1, 2)],
-        un[(0, 2)],
-        un[(0, 3)],
-        un[(1, 3)],
-        un[(2, 3)],
-    ]
+    link_parameters(
+        &(eig.eigenvectors * Matrix4::from_diagonal(&clamped) * eig.eigenvectors.transpose()),
+    )
 }
 
 /// The bounds of a per-joint term: armature, viscous and `Fc+` ≥ 0, `Fc-`
@@ -187,134 +152,180 @@ pub fn consistent_estimate(
         .map(|d| (1e-8 * d.max(1e-3 * mean)).sqrt())
         .collect();
     let bounds = joint_bounds(reg);
-    // Variables: θ per link (10 n), then the joint terms as they are.
-    // Started from the nominal, each link projected onto the bodies and
-    // each joint term onto its bounds. (Starting from the estimate
-    // realised with the nominal's dependent parameters starts at a lower
-    // cost but ended in a worse minimum on the PUMA 560.)
-    let start_from = |pi0: &[f64]| -> Vec<f64> {
-        let mut x: Vec<f64> = Vec::with_capacity(p);
+    // The quadratic: f(π) = ‖A π − target‖² + Σ pull² (π − nominal)², its
+    // Hessian 2 Q. Its gradient is formed from the residual, not as
+    // 2 (Q π − Aᵀ target): near the minimum those two cancel to many
+    // digits, and the Newton decrement then never falls below rounding.
+    let mut q = a.transpose() * &a;
+    for (k, w) in pull.iter().enumerate() {
+        q[(k, k)] += w * w;
+    }
+    let f = |pi: &DVector<f64>| -> f64 {
+        let top = &a * pi - &target;
+        top.norm_squared()
+            + pull
+                .iter()
+                .enumerate()
+                .map(|(k, w)| (w * (pi[k] - nominal[k])).powi(2))
+                .sum::<f64>()
+    };
+    // ∂J/∂π of a link's ten parameters (J is linear in them).
+    let units: Vec<Matrix4<f64>> = (0..INERTIAL_PER_LINK)
+        .map(|k| {
+            let mut e = [0.0; INERTIAL_PER_LINK];
+            e[k] = 1.0;
+            pseudo_inertia(&e)
+        })
+        .collect();
+    // The barrier φ(π) and whether π is strictly inside.
+    let barrier = |pi: &DVector<f64>| -> Option<f64> {
+        let mut phi = 0.0;
         for l in 0..n {
-            x.extend(to_log_cholesky(
-                &pi0[l * INERTIAL_PER_LINK..(l + 1) * INERTIAL_PER_LINK],
-                1e-6,
-            ));
+            let at = l * INERTIAL_PER_LINK;
+            let j = pseudo_inertia(&pi.as_slice()[at..at + INERTIAL_PER_LINK]);
+            let chol = j.cholesky()?;
+            phi -= 2.0 * chol.l().diagonal().map(f64::ln).sum();
         }
         for (k, &(lo, hi)) in bounds.iter().enumerate() {
-            x.push(pi0[links + k].clamp(lo, hi));
+            let v = pi[links + k];
+            for slack in [v - lo, hi - v] {
+                if slack.is_finite() {
+                    if slack <= 0.0 {
+                        return None;
+                    }
+                    phi -= slack.ln();
+                }
+            }
+        }
+        phi.is_finite().then_some(phi)
+    };
+    let barrier_terms = (4 * n
+        + bounds
+            .iter()
+            .map(|(lo, hi)| usize::from(lo.is_finite()) + usize::from(hi.is_finite()))
+            .sum::<usize>()) as f64;
+    // A strictly feasible start: the nominal, or the estimate realised on
+    // the nominal (its least change in the standard parameters), whichever
+    // fits better, each link's pseudo-inertia moved inside the cone and each
+    // joint term inside its bounds.
+    let inside = |pi0: &DVector<f64>| -> DVector<f64> {
+        let mut x = pi0.clone();
+        for l in 0..n {
+            let at = l * INERTIAL_PER_LINK;
+            let link = projected(&pi0.as_slice()[at..at + INERTIAL_PER_LINK], 1e-6);
+            x.rows_mut(at, INERTIAL_PER_LINK).copy_from_slice(&link);
+        }
+        for (k, &(lo, hi)) in bounds.iter().enumerate() {
+            let v = &mut x[links + k];
+            let margin = 1e-3 * v.abs().max(1e-2);
+            if lo.is_finite() && *v < lo + margin {
+                *v = lo + margin;
+            }
+            if hi.is_finite() && *v > hi - margin {
+                *v = hi - margin;
+            }
         }
         x
     };
-    let standard = |x: &[f64]| -> Vec<f64> {
-        let mut pi = Vec::with_capacity(p);
-        for l in 0..n {
-            pi.extend(from_log_cholesky(
-                &x[l * INERTIAL_PER_LINK..(l + 1) * INERTIAL_PER_LINK],
-            ));
+    let nominal_v = DVector::from_column_slice(nominal);
+    let realised = {
+        // π = nominal + Bᵀ (B Bᵀ)⁻¹ (π̂ − B nominal).
+        let miss = DVector::from_column_slice(estimate) - &bmat * &nominal_v;
+        let bbt = &bmat * bmat.transpose();
+        match bbt.cholesky() {
+            Some(ch) => &nominal_v + bmat.transpose() * ch.solve(&miss),
+            None => nominal_v.clone(),
         }
-        pi.extend_from_slice(&x[links..]);
-        pi
     };
-    let residual = |pi: &[f64]| -> DVector<f64> {
-        let v = DVector::from_column_slice(pi);
-        let top = &a * &v - &target;
-        let mut res = DVector::zeros(r + p);
-        res.rows_mut(0, r).copy_from(&top);
-        for (c, w) in pull.iter().enumerate() {
-            res[r + c] = w * (pi[c] - nominal[c]);
-        }
-        res
-    };
-    let cost = |pi: &[f64]| residual(pi).norm_squared();
-    let mut x = start_from(nominal);
-    let mut pi = standard(&x);
-    let mut f = cost(&pi);
-    let mut mu = 1e-3;
+    let mut pi = [inside(&nominal_v), inside(&realised)]
+        .into_iter()
+        .filter(|x| barrier(x).is_some())
+        .min_by(|x, y| f(x).total_cmp(&f(y)))
+        .unwrap_or_else(|| inside(&nominal_v));
+    // t balances the barrier's pull with the χ²'s at the start.
+    let mut t = barrier_terms / f(&pi).max(1e-12);
     let mut iterations = 0;
-    for it in 0..MAX_ITERATIONS {
-        iterations = it + 1;
-        // dπ/dx: 10 × 10 blocks per link by central differences, identity
-        // for the joint terms.
-        let mut dpi = DMatrix::zeros(p, p);
-        for l in 0..n {
-            let at = l * INERTIAL_PER_LINK;
-            for k in 0..INERTIAL_PER_LINK {
-                let step = 1e-6 * x[at + k].abs().max(1.0);
-                let mut t = x[at..at + INERTIAL_PER_LINK].to_vec();
-                t[k] += step;
-                let plus = from_log_cholesky(&t);
-                t[k] -= 2.0 * step;
-                let minus = from_log_cholesky(&t);
-                for c in 0..INERTIAL_PER_LINK {
-                    dpi[(at + c, at + k)] = (plus[c] - minus[c]) / (2.0 * step);
+    'path: while iterations < MAX_NEWTON_STEPS {
+        // Centring: Newton on t f + φ.
+        loop {
+            if iterations >= MAX_NEWTON_STEPS {
+                break 'path;
+            }
+            iterations += 1;
+            let mut grad = a.transpose() * (&a * &pi - &target) * (2.0 * t);
+            for (k, w) in pull.iter().enumerate() {
+                grad[k] += 2.0 * t * w * w * (pi[k] - nominal[k]);
+            }
+            let mut hess = &q * (2.0 * t);
+            for l in 0..n {
+                let at = l * INERTIAL_PER_LINK;
+                let j = pseudo_inertia(&pi.as_slice()[at..at + INERTIAL_PER_LINK]);
+                let Some(jinv) = j.try_inverse() else {
+                    break 'path;
+                };
+                let m: Vec<Matrix4<f64>> = units.iter().map(|e| jinv * e).collect();
+                for a_ in 0..INERTIAL_PER_LINK {
+                    grad[at + a_] -= m[a_].trace();
+                    for b_ in 0..=a_ {
+                        let h = (m[a_] * m[b_]).trace();
+                        hess[(at + a_, at + b_)] += h;
+                        if a_ != b_ {
+                            hess[(at + b_, at + a_)] += h;
+                        }
+                    }
                 }
             }
-        }
-        for k in links..p {
-            dpi[(k, k)] = 1.0;
-        }
-        let mut jac = DMatrix::zeros(r + p, p);
-        jac.rows_mut(0, r).copy_from(&(&a * &dpi));
-        for (c, w) in pull.iter().enumerate() {
-            let row = dpi.row(c) * *w;
-            jac.row_mut(r + c).copy_from(&row);
-        }
-        let res = residual(&pi);
-        let grad = jac.transpose() * &res;
-        // Joint terms held at a bound the gradient pushes against.
-        let free: Vec<bool> = (0..p)
-            .map(|k| {
-                if k < links {
-                    return true;
-                }
-                let (lo, hi) = bounds[k - links];
-                !((x[k] <= lo && grad[k] > 0.0) || (x[k] >= hi && grad[k] < 0.0))
-            })
-            .collect();
-        let jtj = jac.transpose() * &jac;
-        let mut improved = false;
-        for _ in 0..20 {
-            let mut h = jtj.clone();
-            let mut g = grad.clone();
-            for k in 0..p {
-                if free[k] {
-                    h[(k, k)] += mu * jtj[(k, k)].max(1e-12);
-                } else {
-                    h.row_mut(k).fill(0.0);
-                    h.column_mut(k).fill(0.0);
-                    h[(k, k)] = 1.0;
-                    g[k] = 0.0;
+            for (k, &(lo, hi)) in bounds.iter().enumerate() {
+                let v = pi[links + k];
+                for (slack, sign) in [(v - lo, 1.0), (hi - v, -1.0)] {
+                    if slack.is_finite() {
+                        grad[links + k] -= sign / slack;
+                        hess[(links + k, links + k)] += 1.0 / (slack * slack);
+                    }
                 }
             }
-            let Some(step) = h.cholesky().map(|c| c.solve(&(-&g))) else {
-                mu *= 10.0;
-                continue;
+            // Equilibrated solve: the χ² part spans many decades.
+            let d = hess.diagonal().map(|v| 1.0 / v.abs().max(1e-300).sqrt());
+            let scaled = DMatrix::from_fn(p, p, |i, k| d[i] * hess[(i, k)] * d[k]);
+            let rhs = -grad.component_mul(&d);
+            let y = match scaled.clone().cholesky() {
+                Some(ch) => ch.solve(&rhs),
+                None => match scaled.lu().solve(&rhs) {
+                    Some(y) => y,
+                    None => break 'path,
+                },
             };
-            let mut trial = x.clone();
-            for k in 0..p {
-                trial[k] += step[k];
-                if k >= links {
-                    let (lo, hi) = bounds[k - links];
-                    trial[k] = trial[k].clamp(lo, hi);
-                }
-            }
-            let tpi = standard(&trial);
-            let tf = cost(&tpi);
-            if tf.is_finite() && tf < f {
-                let gain = f - tf;
-                x = trial;
-                pi = tpi;
-                f = tf;
-                mu = (mu * 0.3).max(1e-12);
-                improved = gain > 1e-12 * f.max(1e-300);
+            let step = y.component_mul(&d);
+            let decrement = -grad.dot(&step);
+            if !(decrement.is_finite() && decrement > 0.0) || decrement < 1e-9 {
                 break;
             }
-            mu *= 10.0;
+            // Backtracking inside the feasible set (Armijo, α = 0.25).
+            let phi0 = barrier(&pi).unwrap_or(f64::INFINITY);
+            let value = t * f(&pi) + phi0;
+            let mut s_ = 1.0;
+            let mut moved = false;
+            for _ in 0..60 {
+                let trial = &pi + &step * s_;
+                if let Some(phi) = barrier(&trial) {
+                    if t * f(&trial) + phi <= value - 0.25 * s_ * decrement {
+                        pi = trial;
+                        moved = true;
+                        break;
+                    }
+                }
+                s_ *= 0.5;
+            }
+            if !moved || decrement < 1e-9 {
+                break;
+            }
         }
-        if !improved {
+        if barrier_terms / t <= GAP_TOLERANCE * f(&pi).max(1.0) {
             break;
         }
+        t *= T_FACTOR;
     }
+    let pi: Vec<f64> = pi.iter().copied().collect();
     let base_values = base.from_standard(&pi);
     let d: Vec<f64> = base_values
         .iter()
@@ -342,16 +353,19 @@ pub fn consistent_estimate(
 mod tests {
     use super::*;
 
-    /// θ → J → θ round-trips, and every θ is a body (J ≻ 0).
+    /// The projection moves an indefinite pseudo-inertia inside the cone
+    /// and leaves a body's as it is (to rounding).
     #[test]
-    fn log_cholesky_round_trips() {
+    fn projection_gives_a_body() {
         let p = [2.0, 0.1, -0.05, 0.3, 0.2, 0.01, 0.25, -0.02, 0.03, 0.1];
-        let t = to_log_cholesky(&p, 1e-9);
-        let back = from_log_cholesky(&t);
+        let back = projected(&p, 1e-9);
         for (a, b) in p.iter().zip(&back) {
             assert!((a - b).abs() < 1e-12, "{a} vs {b}");
         }
-        let q = from_log_cholesky(&[-3.0, 1.0, -2.0, 0.5, 4.0, -1.0, 2.0, 0.3, 0.2, -0.1]);
-        assert!(pseudo_inertia(&q).symmetric_eigenvalues().min() > 0.0);
+        // Iyy > Ixx + Izz: no body.
+        let q = [1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.5, 0.0, 0.0, 0.1];
+        assert!(pseudo_inertia(&q).symmetric_eigenvalues().min() < 0.0);
+        let e = pseudo_inertia(&projected(&q, 1e-6)).symmetric_eigenvalues();
+        assert!(e.min() > 0.0, "{e:?}");
     }
 }

@@ -4,13 +4,14 @@
 //! armature and friction its nominal model lacks, through encoder noise.
 //!
 //! The issue asks for the validation error within 10 % of the
-//! unconstrained fit's; this estimate does not reach that yet (measured:
-//! 0.16–2.77 % of each joint's RMS torque against 0.005–1.7 %
-//! unconstrained, χ² 1.4e6 from the unconstrained estimate after 578
-//! Levenberg–Marquardt iterations: a local minimum of the log-Cholesky
-//! parametrisation, or URDF inertials that are no bodies). What is
-//! asserted is the issue's accuracy bound for noisy data, ≤ 3 % of each
-//! joint's RMS torque.
+//! unconstrained fit's. The truth (the URDF's inertials with the joint
+//! terms) is a body, so the consistent fit of these data lands on the
+//! unconstrained one: measured, the same validation error to four digits
+//! on every joint, χ² 1.8e-4 from the unconstrained estimate after 87
+//! Newton steps of the barrier path. (The Levenberg–Marquardt solve on a
+//! log-Cholesky parametrisation that this replaced stopped at χ² 1.4e6,
+//! 0.16–2.8 % against 0.005–1.7 %: ill-conditioned steps, not a local
+//! minimum, as the problem is convex.)
 //!
 //! Not on the PUMA 560: its published inertias are no bodies (link 1 has
 //! only Izz, link 3's Iyy exceeds Ixx + Izz; `SerialArm::validate` says
@@ -61,10 +62,12 @@ fn data(plant: &KinematicChain, seed: u64) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// Tolerances: a pseudo-inertia eigenvalue ≥ −1e-12 of the link's largest
-/// (the parametrisation is positive definite; the 4×4 eigen-solver's
-/// rounding is ~1e-16 relative), a friction term of the wrong sign by at
-/// most 1e-12, and the validation error per joint ≤ 3 % of its RMS
-/// torque (measured values printed with `--nocapture`).
+/// (the barrier keeps every iterate strictly positive definite; the 4×4
+/// eigen-solver's rounding is ~1e-16 relative), a friction term of the
+/// wrong sign by at most 1e-12, the validation error per joint ≤ 3 % of its
+/// RMS torque (the issue's noisy-data bound) and ≤ 1.1 × the unconstrained
+/// fit's (the issue's 10 %). Measured values are printed with
+/// `--nocapture`.
 #[test]
 fn the_consistent_estimate_is_a_body_and_predicts_as_well() {
     let nominal = panda();
@@ -111,6 +114,13 @@ fn the_consistent_estimate_is_a_body_and_predicts_as_well() {
             j + 1,
             100.0 * consistent[j] / rms[j],
             100.0 * unconstrained[j] / rms[j]
+        );
+        assert!(
+            consistent[j] <= 1.1 * unconstrained[j],
+            "joint {}: {} against the unconstrained {}",
+            j + 1,
+            consistent[j],
+            unconstrained[j]
         );
         assert!(
             consistent[j] <= 0.03 * rms[j],
