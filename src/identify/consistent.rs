@@ -32,8 +32,18 @@ const MAX_NEWTON_STEPS: usize = 2000;
 const T_FACTOR: f64 = 10.0;
 
 /// The path ends when the gap (barrier terms / t) is below this fraction of
-/// the χ² (or of 1, when the χ² is below 1).
-const GAP_TOLERANCE: f64 = 1e-9;
+/// the χ² (or of 1, when the χ² is below 1): far below what separates two
+/// estimates statistically (a χ² difference of 1).
+const GAP_TOLERANCE: f64 = 1e-7;
+
+/// A centring ends when half the Newton decrement λ² is below this (the
+/// centring objective is self-concordant, so λ² is scale-free; Boyd &
+/// Vandenberghe's usual 1e-5 … 1e-8), or when a step's predicted decrease
+/// is below the rounding of the objective's value.
+const CENTRING_TOLERANCE: f64 = 1e-8;
+
+/// Newton steps at most in one centring.
+const CENTRING_STEPS: usize = 50;
 
 /// The consistent estimate.
 #[derive(Clone, Debug, PartialEq)]
@@ -247,7 +257,7 @@ pub fn consistent_estimate(
     let mut iterations = 0;
     'path: while iterations < MAX_NEWTON_STEPS {
         // Centring: Newton on t f + φ.
-        loop {
+        for _ in 0..CENTRING_STEPS {
             if iterations >= MAX_NEWTON_STEPS {
                 break 'path;
             }
@@ -297,12 +307,15 @@ pub fn consistent_estimate(
             };
             let step = y.component_mul(&d);
             let decrement = -grad.dot(&step);
-            if !(decrement.is_finite() && decrement > 0.0) || decrement < 1e-9 {
+            let phi0 = barrier(&pi).unwrap_or(f64::INFINITY);
+            let value = t * f(&pi) + phi0;
+            if !(decrement.is_finite() && decrement > 0.0)
+                || decrement < 2.0 * CENTRING_TOLERANCE
+                || decrement < 1e-13 * value.abs()
+            {
                 break;
             }
             // Backtracking inside the feasible set (Armijo, α = 0.25).
-            let phi0 = barrier(&pi).unwrap_or(f64::INFINITY);
-            let value = t * f(&pi) + phi0;
             let mut s_ = 1.0;
             let mut moved = false;
             for _ in 0..60 {
@@ -316,7 +329,7 @@ pub fn consistent_estimate(
                 }
                 s_ *= 0.5;
             }
-            if !moved || decrement < 1e-9 {
+            if !moved {
                 break;
             }
         }

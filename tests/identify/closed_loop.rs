@@ -57,9 +57,9 @@ fn tracking(controller: &[PathBuf], plant: &[PathBuf]) -> Vec<f64> {
 }
 
 /// What [`identify_and_track`] measured: the worst joint's RMS error
-/// without the model (10 ms), and every joint's with it at 10 ms and 1 ms.
+/// without the model at 10 ms and 1 ms, and every joint's with it.
 struct Tracked {
-    without: f64,
+    without: [f64; 2],
     at_10ms: Vec<f64>,
     at_1ms: Vec<f64>,
 }
@@ -130,7 +130,7 @@ fn identify_and_track(dir: &Path, arm: PathBuf, evaluations: usize) -> Tracked {
     let known = [&arm, &identified];
     let plant_10 = files("experiments/robust.toml", &[&arm]);
     let plant_1 = files("experiments/robust-fast.toml", &[&arm]);
-    let without = tracking(&plant_10, &plant_10);
+    let without = [tracking(&plant_10, &plant_10), tracking(&plant_1, &plant_1)];
     let at_10ms = tracking(&files("experiments/robust.toml", &known), &plant_10);
     let at_1ms = tracking(&files("experiments/robust-fast.toml", &known), &plant_1);
     eprintln!(
@@ -138,7 +138,7 @@ fn identify_and_track(dir: &Path, arm: PathBuf, evaluations: usize) -> Tracked {
          identified, 10 ms: {at_10ms:?}\nidentified, 1 ms: {at_1ms:?}"
     );
     Tracked {
-        without: without.iter().fold(0.0f64, |a, b| a.max(*b)),
+        without: without.map(|e| e.iter().fold(0.0f64, |a, b| a.max(*b))),
         at_10ms,
         at_1ms,
     }
@@ -146,7 +146,7 @@ fn identify_and_track(dir: &Path, arm: PathBuf, evaluations: usize) -> Tracked {
 
 /// The Panda with the FR3's armature and friction (`light-wrist`): the
 /// issue's bound, every joint ≤ 1 mrad RMS at 10 ms and at 1 ms on
-/// data/panda_steps.csv. Without the model the robust tuning's wrist is
+/// data/panda_steps.csv. Without the model the robust tunings' wrist is
 /// ≥ 50 mrad RMS (run-hw's 0.2 rad limit trips it at 0.93 s). 150
 /// excitation trajectories: with 60 the wrist's armature came out a third
 /// of the truth and joint 7 tracked at 0.88 mrad, too near the bound.
@@ -156,7 +156,11 @@ fn the_light_wrist_panda_tracks_once_identified() {
     let tmp = tempfile::tempdir().unwrap();
     let arm = case("experiments/panda-light-wrist.toml", "light-wrist");
     let t = identify_and_track(tmp.path(), arm, 150);
-    assert!(t.without >= 0.05, "without the model: {}", t.without);
+    assert!(
+        t.without.iter().all(|e| *e >= 0.05),
+        "without: {:?}",
+        t.without
+    );
     assert!(
         t.at_10ms.iter().all(|e| *e <= 1e-3),
         "10 ms: {:?}",
@@ -167,14 +171,19 @@ fn the_light_wrist_panda_tracks_once_identified() {
 
 /// The PUMA 560 with 0.3 kg·m² of armature and 1.5 N·m of Coulomb friction
 /// added on every joint (`puma-motors`): without the model the robust
-/// tuning's wrist is > 1 mrad RMS on data/steps.csv; with it every joint
-/// ≤ 1 mrad at 10 ms and 1 ms.
+/// tuning's wrist is > 1 mrad RMS on data/steps.csv at 10 ms, and the fast
+/// one's > 0.1 mrad at 1 ms (30× its 0.003 mrad on the arm it models;
+/// measured 0.80); with it every joint ≤ 1 mrad at 10 ms and 1 ms.
 #[test]
 fn the_puma_with_other_motors_tracks_once_identified() {
     let tmp = tempfile::tempdir().unwrap();
     let arm = case("experiments/puma-motors.toml", "puma-motors");
     let t = identify_and_track(tmp.path(), arm, 60);
-    assert!(t.without > 1e-3, "without the model: {}", t.without);
+    assert!(
+        t.without[0] > 1e-3 && t.without[1] > 1e-4,
+        "without: {:?}",
+        t.without
+    );
     assert!(
         t.at_10ms.iter().all(|e| *e <= 1e-3),
         "10 ms: {:?}",
