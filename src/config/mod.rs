@@ -90,35 +90,8 @@ pub fn load_layered<P: AsRef<Path>>(paths: &[P]) -> Result<(Config, String), Con
     let mut merged = toml::Table::new();
     let mut names = Vec::with_capacity(paths.len());
     for path in paths {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-            file: file.clone(),
-            reason: e.to_string(),
-        })?;
-        let parsed = parse(&text, &file)?;
-        // The file parsed as a Config, so it is a table.
-        let table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Io {
-            file: file.clone(),
-            reason: e.message().to_string(),
-        })?;
-        let earlier_urdf = merged
-            .get("robot")
-            .and_then(|r| r.get("urdf"))
-            .and_then(|u| u.as_str())
-            .map(str::to_string);
-        if table.contains_key("robot") && parsed.robot.urdf.is_some() {
-            let now = parsed.robot.urdf.as_deref().unwrap_or("puma560");
-            let same = match &earlier_urdf {
-                Some(u) => same_arm(now, Some(u)),
-                None => !merged.contains_key("robot"),
-            };
-            if !same {
-                merged.remove("robot");
-            }
-        }
-        merge_tables(&mut merged, table);
-        names.push(file);
+        layer_file(&mut merged, path.as_ref())?;
+        names.push(path.as_ref().display().to_string());
     }
     let origin = names.join(" + ");
     let config: Config = toml::Value::Table(merged)
@@ -128,6 +101,43 @@ pub fn load_layered<P: AsRef<Path>>(paths: &[P]) -> Result<(Config, String), Con
             reason: e.message().split_whitespace().collect::<Vec<_>>().join(" "),
         })?;
     Ok((config, origin))
+}
+
+/// The configuration file `path` layered over `merged` (a configuration
+/// as a TOML table) as [`load_layered`] layers its files: the file must
+/// parse as a configuration by itself (its errors name it, with line and
+/// key), then it overrides `merged` field by field, and a `[robot]` naming
+/// another arm replaces the earlier table whole. What `tune --config` does
+/// to a grid's base.
+pub fn layer_file(merged: &mut toml::Table, path: &Path) -> Result<(), ConfigError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+        file: file.clone(),
+        reason: e.to_string(),
+    })?;
+    let parsed = parse(&text, &file)?;
+    // The file parsed as a Config, so it is a table.
+    let table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Io {
+        file: file.clone(),
+        reason: e.message().to_string(),
+    })?;
+    let earlier_urdf = merged
+        .get("robot")
+        .and_then(|r| r.get("urdf"))
+        .and_then(|u| u.as_str())
+        .map(str::to_string);
+    if table.contains_key("robot") && parsed.robot.urdf.is_some() {
+        let now = parsed.robot.urdf.as_deref().unwrap_or("puma560");
+        let same = match &earlier_urdf {
+            Some(u) => same_arm(now, Some(u)),
+            None => !merged.contains_key("robot"),
+        };
+        if !same {
+            merged.remove("robot");
+        }
+    }
+    merge_tables(merged, table);
+    Ok(())
 }
 
 /// `over` into `base`: tables key by key, anything else replaced.

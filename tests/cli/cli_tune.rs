@@ -256,3 +256,77 @@ fn grid_errors_are_one_line_and_exit_2() {
         .unwrap();
     assert_eq!(bad_shard.status.code(), Some(2));
 }
+
+/// `tune --config A --config B` layers the files over the grid's base as
+/// `simulate --config A --config B` layers them (later files field by
+/// field, the grid's axes still varying theirs): its results equal those
+/// of a grid whose base holds the layered values, bit for bit outside the
+/// timing columns. A resume with other files is refused (they are part of
+/// the grid.toml it checks), and a missing file is one line, exit 2.
+#[test]
+fn config_files_layer_over_the_grid_base() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let grid = |name: &str, base: &str| {
+        let g = dir.join(name);
+        std::fs::write(
+            &g,
+            format!(
+                "{base}\n[objective]\nweights = {{ rms_error = 1.0 }}\n\
+                 [[axis]]\nfield = \"mpc.ywt\"\nvalues = [5.0, 50.0]\n"
+            ),
+        )
+        .unwrap();
+        g.to_str().unwrap().to_string()
+    };
+    let layered = grid(
+        "layered.toml",
+        "[base.run]\nh = 0.01\nduration = 3.0\n[base.mpc]\np = 20\nm = 2\n",
+    );
+    let flat = grid(
+        "flat.toml",
+        "[base.run]\nh = 0.01\nduration = 0.5\n[base.mpc]\np = 25\nm = 2\nuwt = [30.0, 30.0, 30.0, 30.0, 30.0, 30.0]\n",
+    );
+    std::fs::write(
+        dir.join("a.toml"),
+        "[mpc]\np = 30\nuwt = [30.0, 30.0, 30.0, 30.0, 30.0, 30.0]\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("b.toml"), "[run]\nduration = 0.5\n[mpc]\np = 25\n").unwrap();
+    let (a, b) = (path("a.toml"), path("b.toml"));
+    let (one, two) = (path("one"), path("two"));
+    run(&[
+        "tune", "--grid", &layered, "--config", &a, "--config", &b, "--out", &one, "--jobs", "1",
+    ]);
+    run(&["tune", "--grid", &flat, "--out", &two, "--jobs", "1"]);
+    assert_eq!(
+        deterministic_rows(&dir.join("one/results.csv")),
+        deterministic_rows(&dir.join("two/results.csv"))
+    );
+    let resumed = bin()
+        .args([
+            "tune", "--grid", &layered, "--config", &a, "--out", &one, "--resume",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(resumed.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&resumed.stderr);
+    assert!(err.contains("different grid"), "{err}");
+    let missing = bin()
+        .args([
+            "tune",
+            "--grid",
+            &layered,
+            "--config",
+            &path("none.toml"),
+            "--out",
+            &path("three"),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(missing.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("none.toml"), "{err}");
+}

@@ -23,6 +23,13 @@ pub struct TuneArgs {
     /// Grid file (TOML): a base configuration and axes.
     #[arg(long, value_name = "FILE", required = true)]
     grid: Option<PathBuf>,
+    /// Configuration TOML layered over the grid's base (the axes still vary
+    /// what they name). Repeatable: later files override earlier ones field
+    /// by field, as for simulate (`--config DIR/identified.toml` tunes on
+    /// the identified arm). A resume must be given the same files with the
+    /// same content: they are part of the grid.toml it checks.
+    #[arg(long = "config", value_name = "FILE")]
+    config: Vec<PathBuf>,
     /// Reference CSV for every point [default: the base configuration's
     /// reference.file].
     #[arg(long = "ref", value_name = "FILE")]
@@ -120,6 +127,10 @@ pub fn run(args: TuneArgs) -> Result<(), CliError> {
         .grid
         .ok_or_else(|| CliError::User(anyhow!("--grid is required")))?;
     let mut grid = Grid::from_file(&grid_path).map_err(|e| classify(e.into()))?;
+    for file in &args.config {
+        puma_mpc::config::layer_file(&mut grid.base, file)
+            .map_err(|e| CliError::User(anyhow!(e)))?;
+    }
     apply_robot(&mut grid.base, &args.robot);
     if let Some(file) = &args.scenarios {
         let set = ScenarioSet::load(file).map_err(|e| CliError::User(anyhow!(e)))?;
