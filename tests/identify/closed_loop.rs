@@ -134,7 +134,7 @@ fn identify_and_track(dir: &Path, arm: PathBuf, evaluations: usize) -> Tracked {
     let at_10ms = tracking(&files("experiments/robust.toml", &known), &plant_10);
     let at_1ms = tracking(&files("experiments/robust-fast.toml", &known), &plant_1);
     eprintln!(
-        "without the model (10 ms): {without:?}\n\
+        "without the model (10 ms, 1 ms): {without:?}\n\
          identified, 10 ms: {at_10ms:?}\nidentified, 1 ms: {at_1ms:?}"
     );
     Tracked {

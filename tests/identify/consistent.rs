@@ -7,7 +7,7 @@
 //! unconstrained fit's. The truth (the URDF's inertials with the joint
 //! terms) is a body, so the consistent fit of these data lands on the
 //! unconstrained one: measured, the same validation error to four digits
-//! on every joint, χ² 1.8e-4 from the unconstrained estimate after 87
+//! on every joint, χ² 1.8e-4 from the unconstrained estimate after 65
 //! Newton steps of the barrier path. (The Levenberg–Marquardt solve on a
 //! log-Cholesky parametrisation that this replaced stopped at χ² 1.4e6,
 //! 0.16–2.8 % against 0.005–1.7 %: ill-conditioned steps, not a local
