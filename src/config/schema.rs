@@ -866,6 +866,12 @@ pub struct SafetyConfig {
     /// unanswered (their States lost, or skipped for a newer one), however
     /// spread. Default 20; at most 100 (100 never stops).
     pub lost_periods_limit: u32,
+    /// The largest change of the commanded torque the Franka link lets
+    /// leave, N·m/s (libfranka's `limitRate`); 0 lets any step through
+    /// (libfranka's `limit_rate = false`). Absent: 1000, the robot's own
+    /// limit. Only the Franka link uses it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque_rate_limit: Option<f64>,
 }
 
 /// The tracking-error limit of a prismatic joint [m]: 0.05, what the
@@ -889,6 +895,7 @@ impl Default for SafetyConfig {
             overruns_to_stop: 5,
             handshake_timeout: 2.0,
             lost_periods_limit: 20,
+            torque_rate_limit: None,
         }
     }
 }

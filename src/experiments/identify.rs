@@ -701,6 +701,7 @@ pub fn identify_run(
             rt: false,
             protocol: None,
             animate: false,
+            stop_button_held: false,
         };
         let outcome = run_hw(&run).map_err(|e| IdentifyRunError::Run(e.to_string()))?;
         if outcome.end != crate::hw::realtime::LoopEnd::Completed {

@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use super::protocol::{Command, State};
 use super::sys;
+use crate::robot::JointVector;
 
 /// The counters a controller keeps of its link.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
@@ -112,6 +113,19 @@ pub enum Wait {
     Interrupted,
 }
 
+/// A robot's own reason for ending a session (a Franka's error, reflex or
+/// user stop), named as the robot names it; `Copy` and allocation-free, so
+/// that the real-time loop can carry it into its trip reason.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct RobotFault {
+    /// The robot's name for it (libfranka's error name, or a phrase).
+    pub what: &'static str,
+    /// The robot mode it reported then.
+    pub mode: &'static str,
+    /// The seq of the State that said so.
+    pub seq: u64,
+}
+
 /// Errors of a robot link a user can hit.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
@@ -122,6 +136,56 @@ pub enum LinkError {
         url: String,
         /// What is wrong with it.
         reason: String,
+    },
+    /// The robot address is not `franka://HOST[:PORT]`.
+    #[error("robot address `{url}`: {reason} (expected franka://HOST or franka://HOST:PORT)")]
+    BadFrankaAddress {
+        /// What was given.
+        url: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A Franka outside the loopback range without `--stop-button-held`.
+    #[error("refusing to drive the Franka at {robot}: it is not on this machine, and nobody said a person holds its stop button (pass --stop-button-held once someone does, within reach, for the whole run)")]
+    RemoteRobot {
+        /// The robot's address.
+        robot: String,
+    },
+    /// The robot could not be reached.
+    #[error("cannot connect to the robot at {robot}: {reason}")]
+    Connect {
+        /// The robot's address as given.
+        robot: String,
+        /// Why.
+        reason: String,
+    },
+    /// The robot speaks another protocol version.
+    #[error("the robot at {robot} speaks FCI protocol version {theirs}, this client version {ours} (libfranka >= 0.18): the robot's system image and the client must match")]
+    Version {
+        /// The robot's address.
+        robot: String,
+        /// This client's version.
+        ours: u16,
+        /// The robot's.
+        theirs: u16,
+    },
+    /// The robot refused a command, or its command channel failed.
+    #[error("the robot at {robot}: {what}")]
+    Franka {
+        /// The robot's address.
+        robot: String,
+        /// What happened.
+        what: String,
+    },
+    /// The robot reported an error, a reflex or its user stop.
+    #[error("the robot reported {} (robot mode {}, State {})", .0.what, .0.mode, .0.seq)]
+    RobotError(RobotFault),
+    /// Too many cycles in a row went unanswered (a Franka's communication
+    /// constraint).
+    #[error("{in_a_row} cycles in a row without a command (the robot's communication constraint allows fewer than 20)")]
+    LostCycles {
+        /// How many in a row.
+        in_a_row: u64,
     },
     /// The robot never sent a State.
     #[error("no State from the robot at {robot} within {waited:?} ({hellos} hellos sent, protocol {version}, {joints} joints{hint})")]
@@ -214,5 +278,24 @@ pub trait Robot {
     /// robot): then there is no wall-clock deadline to judge answers by.
     fn lock_step(&self) -> bool {
         false
+    }
+    /// Starts the robot's motion once the hold phase is over, before the
+    /// first enabled Command, and returns the State to answer first if it
+    /// is another than the last one (a Franka: Move into external torque
+    /// control, then the first State that says it runs). Most robots need
+    /// nothing: ENABLE in the Command is their start.
+    fn begin(&mut self, _timeout: Duration) -> Result<Option<State>, LinkError> {
+        Ok(None)
+    }
+    /// The joint torques the robot measured at the last State, N·m, if it
+    /// measures them (a Franka's τ_J): `trajectory.csv` gets them beside
+    /// the commanded ones. Must not allocate.
+    fn measured_torque(&self) -> Option<JointVector> {
+        None
+    }
+    /// What the link has to say of the session for `summary.json`
+    /// (`hw.link`), after it.
+    fn report(&self) -> Option<serde_json::Value> {
+        None
     }
 }

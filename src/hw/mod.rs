@@ -1,12 +1,14 @@
-//! The robot link: the UDP v1 wire protocol, the `Robot` trait and its
-//! implementations, the virtual robot behind the protocol, and the real-time
-//! control loop with its safety monitor.
+//! The robot link: the UDP wire protocol, the `Robot` trait and its
+//! implementations (the UDP link, the Franka Control Interface), the
+//! virtual robot behind the protocol, and the real-time control loop with
+//! its safety monitor.
 //!
 //! | file | owns |
 //! |---|---|
 //! | `protocol.rs` | the wire format: encode/decode, validation, no I/O |
 //! | `link.rs` | the `Robot` trait, link errors, the controller's counters |
 //! | `udp.rs` | `UdpRobot`: the protocol over a UDP socket |
+//! | `franka/` | `FrankaRobot`: a Franka over the Franka Control Interface (docs/franka.md) |
 //! | `session.rs` | the robot's side of a session, clock- and socket-free |
 //! | `arm_plant.rs` | the PUMA 560 (any `Arm`) as the virtual robot's plant |
 //! | `plant.rs` | what the virtual robot needs of a plant |
@@ -23,6 +25,7 @@
 
 pub mod arm_plant;
 pub mod deadline;
+pub mod franka;
 pub mod link;
 pub mod period;
 pub mod plant;

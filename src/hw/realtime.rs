@@ -38,6 +38,9 @@ pub struct Measurement {
     pub q: JointVector,
     /// Joint velocities, rad/s, if the robot measures them.
     pub qd: Option<JointVector>,
+    /// Joint torques the robot measured, N·m, if it does
+    /// ([`Robot::measured_torque`]).
+    pub tau_measured: Option<JointVector>,
 }
 
 /// What a controller returns for one sample.
@@ -193,6 +196,8 @@ pub struct LoopOutcome {
     pub hold_periods: u64,
     /// What `--rt` obtained (None without `--rt`).
     pub realtime: Option<sys::RtSetup>,
+    /// What the link said of the session ([`Robot::report`]).
+    pub link_report: Option<serde_json::Value>,
 }
 
 /// The SCHED_FIFO priority `--rt` asks for: 80, as real-time control loops
@@ -200,12 +205,13 @@ pub struct LoopOutcome {
 /// because the loop thread blocks in `ppoll` for most of each period.
 pub const RT_PRIORITY: i32 = 80;
 
-fn measurement(s: &State) -> Measurement {
+fn measurement(s: &State, tau_measured: Option<JointVector>) -> Measurement {
     Measurement {
         seq: s.seq,
         t: s.t,
         q: s.q,
         qd: (!s.encoder_only()).then_some(s.qd),
+        tau_measured,
     }
 }
 
@@ -233,6 +239,12 @@ fn link_trip(e: &LinkError, during: &'static str) -> TripReason {
         LinkError::BadTimes {
             seq, t, in_a_row, ..
         } => TripReason::BadTimes { seq, t, in_a_row },
+        LinkError::RobotError(f) => TripReason::RobotError {
+            what: f.what,
+            mode: f.mode,
+            seq: f.seq,
+        },
+        LinkError::LostCycles { in_a_row } => TripReason::LostCycles { in_a_row },
         LinkError::Io(ref io) => TripReason::LinkFailed {
             during,
             errno: io.raw_os_error().unwrap_or(0),
@@ -451,6 +463,14 @@ where
         Ok((prepared, state, holds, period.unwrap_or(h)))
     })?;
     install(controller, prepared);
+    // The robot's own start of the motion (a Franka's Move), after the
+    // preparation and before the first enabled Command.
+    match robot.begin(settings.handshake_timeout) {
+        Ok(Some(s)) => state = s,
+        Ok(None) => {}
+        Err(LinkError::Interrupted(sig)) => return Err(fail(robot, LoopError::Interrupted(sig))),
+        Err(e) => return Err(fail(robot, e.into())),
+    }
     if let Some(rt) = &mut realtime {
         sys::pin_and_prioritise(rt, RT_PRIORITY);
     }
@@ -483,7 +503,7 @@ where
         if let Err(reason) = monitor.check_position(&state.q) {
             break LoopEnd::Tripped { reason };
         }
-        let meas = measurement(&state);
+        let meas = measurement(&state, robot.measured_torque());
         let step_ns = robot.now_ns();
         // A panic in the step is a trip like any other (STOP, logs kept);
         // the controller is not stepped again.
@@ -607,6 +627,7 @@ where
         budget_overruns: monitor.overruns(),
         hold_periods,
         realtime,
+        link_report: robot.report(),
     })
 }
 

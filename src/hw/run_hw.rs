@@ -1,5 +1,6 @@
 //! The driver behind `puma-mpc run-hw`: the configuration and reference of
-//! `simulate`, a robot (`udp://HOST:PORT`, or `sim://` for the in-process
+//! `simulate`, a robot (`udp://HOST:PORT`, `franka://HOST` for a Franka
+//! over the Franka Control Interface, or `sim://` for the in-process
 //! virtual robot in lock-step), the real-time loop of [`super::realtime`]
 //! around the same [`ControlLoop`] `simulate` runs (built by the same
 //! `assembly::Assembly::control_loop`), and the outputs of `simulate`
@@ -7,7 +8,9 @@
 //! writers) plus `timing.csv` and, in `summary.json`, `deadline` and `hw`.
 //!
 //! Everything the user gives is checked, and the controller built, before
-//! the robot is contacted. The run directory is created under its final
+//! the robot is contacted, except for a Franka, which serves the URDF the
+//! controller's arm is built from: its command channel is opened first
+//! (version check, `GetRobotModel`), nothing moving. The run directory is created under its final
 //! name, with the free space checked, before the session; `config.toml` is
 //! written then, and `trajectory.csv` and `timing.csv` are streamed into it
 //! while the session runs ([`super::run_log`]), so that memory does not grow
@@ -29,6 +32,7 @@ use std::time::Duration;
 use serde::Serialize;
 
 use super::arm_plant::ArmPlant;
+use super::franka::{FrankaRobot, FrankaSettings};
 use super::link::LinkError;
 use super::protocol::State;
 use super::realtime::{
@@ -80,6 +84,9 @@ pub struct RunHwRequest {
     /// `--animate`: also write `animation.gif` when the session completes
     /// (before `summary.json`, which says whether it was).
     pub animate: bool,
+    /// `--stop-button-held`: a person holds the robot's stop button, so a
+    /// Franka outside the loopback range may be driven.
+    pub stop_button_held: bool,
 }
 
 /// Why `run-hw` could not run (a trip is not an error: see [`RunHwOutcome::end`]).
@@ -212,6 +219,8 @@ pub struct RunHwOutcome {
     pub deadline: DeadlineStats,
     /// What `--rt` obtained.
     pub rt: Option<RtSetup>,
+    /// What the link said of the session (`summary.json`'s `hw.link`).
+    pub link: Option<serde_json::Value>,
 }
 
 /// The loop's safety limits from the configuration and the PUMA 560's
@@ -276,14 +285,9 @@ impl PeriodController for HwController {
         };
         // Recorded once the Command has left ([`Self::sent`]): a torque the
         // loop refuses is never logged as applied.
-        self.pending = Some(SampleRecord::of_step(
-            k as f64 * self.h,
-            r.q,
-            q,
-            &out,
-            tau,
-            saturated,
-        ));
+        let mut record = SampleRecord::of_step(k as f64 * self.h, r.q, q, &out, tau, saturated);
+        record.tau_measured = m.tau_measured;
+        self.pending = Some(record);
         Ok(StepOutput {
             tau,
             q_ref: r.q,
@@ -326,6 +330,10 @@ struct HwSummary<'a> {
     rt: Option<RtSummary>,
     /// What the run directory holds.
     outputs: &'a OutputsSummary,
+    /// What the link said of the session (a Franka's success rate, lost
+    /// cycles, rate limiting).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    link: Option<&'a serde_json::Value>,
 }
 
 #[derive(Serialize)]
@@ -339,6 +347,39 @@ struct RtSummary {
 enum AnyRobot {
     Udp(Box<UdpRobot>),
     Sim(Box<SimRobot<ArmPlant>>),
+    Franka(Box<FrankaRobot>),
+}
+
+/// Whether `url` names a Franka.
+fn is_franka(url: &str) -> bool {
+    url.starts_with("franka://")
+}
+
+/// The libfranka torque-rate limit, N·m/s (`franka::kMaxTorqueRate`), the
+/// default of `safety.torque_rate_limit`.
+pub const FRANKA_TORQUE_RATE_LIMIT: f64 = 1000.0;
+
+/// Opens a Franka's command channel and writes the URDF it serves to a
+/// file named by the text's hash in the temporary directory, which the
+/// configuration's `robot.urdf` then names (the run's `config.toml`
+/// records it with its hash, and `robot.urdf` in the run directory is a
+/// copy). The link's settings are completed once the configuration is.
+fn open_franka(request: &RunHwRequest) -> Result<(FrankaRobot, PathBuf), RunHwError> {
+    let settings = FrankaSettings {
+        torque_rate_limit: FRANKA_TORQUE_RATE_LIMIT,
+        effort_limit: [f64::INFINITY; 7],
+    };
+    let (robot, urdf) = FrankaRobot::open(&request.robot, request.stop_button_held, settings)
+        .map_err(RunHwError::Address)?;
+    use sha2::Digest;
+    let hash = sha2::Sha256::digest(urdf.as_bytes());
+    let name: String = hash[..8].iter().map(|b| format!("{b:02x}")).collect();
+    let path = std::env::temp_dir().join(format!("puma-mpc-franka-{name}.urdf"));
+    std::fs::write(&path, urdf.as_bytes()).map_err(|e| RunHwError::Output {
+        path: path.display().to_string(),
+        reason: format!("writing the robot's URDF: {e}"),
+    })?;
+    Ok((robot, path))
 }
 
 fn open_robot(
@@ -423,6 +464,9 @@ struct Prepared {
 }
 
 fn prepare_session(request: &RunHwRequest) -> Result<Prepared, RunHwError> {
+    if is_franka(&request.robot) {
+        return prepare_franka(request);
+    }
     let (config, reference) = effective_config(&request.config_files, &request.overrides)?;
     let assembly = Assembly::of(&config);
     let robot = open_robot(&request.robot, &assembly, &reference, request.protocol)?;
@@ -433,6 +477,70 @@ fn prepare_session(request: &RunHwRequest) -> Result<Prepared, RunHwError> {
         config,
         reference,
         robot,
+        control,
+    })
+}
+
+/// [`prepare_session`] for a Franka: the command channel first, for the
+/// URDF (unless `--arm` names one), then the configuration on that arm,
+/// and the link told the controller's gravity model, the torque-rate
+/// limit and the effort limits.
+fn prepare_franka(request: &RunHwRequest) -> Result<Prepared, RunHwError> {
+    if request.protocol.is_some() {
+        return Err(RunHwError::Address(LinkError::BadFrankaAddress {
+            url: request.robot.clone(),
+            reason: "--protocol is the UDP link's; a Franka speaks the FCI".into(),
+        }));
+    }
+    let (mut robot, urdf) = open_franka(request)?;
+    // The served URDF as the first configuration layer, so that the
+    // user's files complete its [robot] table (tip, armature, friction)
+    // field by field, and a robot.urdf or --arm of theirs still wins.
+    // (--arm's override would reset the table: it names another arm.)
+    let mut config_files = request.config_files.clone();
+    if request.overrides.robot.is_none() {
+        let layer = urdf.with_extension("toml");
+        let text = format!(
+            "[robot]\nurdf = {}\n",
+            toml::Value::String(urdf.display().to_string())
+        );
+        std::fs::write(&layer, text).map_err(|e| RunHwError::Output {
+            path: layer.display().to_string(),
+            reason: format!("writing the robot's configuration layer: {e}"),
+        })?;
+        config_files.insert(0, layer);
+    }
+    let (config, reference) = effective_config(&config_files, &request.overrides)?;
+    let assembly = Assembly::of(&config);
+    let arm = assembly.arm();
+    if arm.dof() != super::franka::link::JOINTS {
+        return Err(RunHwError::Address(LinkError::Franka {
+            robot: request.robot.clone(),
+            what: format!("the arm has {} joints; a Franka has 7", arm.dof()),
+        }));
+    }
+    let c = config.config();
+    if (c.run.h - super::franka::link::FRANKA_PERIOD).abs() > 1e-9 {
+        return Err(RunHwError::Session(LoopError::PeriodMismatch {
+            robot: super::franka::link::FRANKA_PERIOD,
+            config: c.run.h,
+        }));
+    }
+    robot.set_settings(FrankaSettings {
+        torque_rate_limit: c
+            .safety
+            .torque_rate_limit
+            .unwrap_or(FRANKA_TORQUE_RATE_LIMIT),
+        effort_limit: std::array::from_fn(|j| arm.effort(j)),
+    });
+    robot.set_model(assembly.model_arm());
+    let control = assembly
+        .control_loop()
+        .map_err(|e| SimulateError::Sim(e.into()))?;
+    Ok(Prepared {
+        config,
+        reference,
+        robot: AnyRobot::Franka(Box::new(robot)),
         control,
     })
 }
@@ -480,6 +588,7 @@ where
     let n = p.config.n_samples();
     let joints = c.constraints.u_min.len();
     let lock_step = matches!(p.robot, AnyRobot::Sim(_));
+    let measured_torque = matches!(p.robot, AnyRobot::Franka(_));
     let (log, writer) = run_log::start(
         trajectory,
         timing,
@@ -487,6 +596,7 @@ where
         joints,
         Assembly::of(&p.config).record_bounds(),
         lock_step,
+        measured_torque,
     )
     .map_err(|e| RunHwError::Output {
         path: "trajectory.csv".into(),
@@ -544,6 +654,14 @@ where
             install,
             &mut timing,
         ),
+        AnyRobot::Franka(r) => run_session_into(
+            r.as_mut(),
+            &settings,
+            &mut hw,
+            prepare,
+            install,
+            &mut timing,
+        ),
     };
     // The writer ends when the last sender is gone.
     drop((hw, timing));
@@ -580,6 +698,13 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
         None => NewRunDir::create_default(Path::new("runs"))?,
     };
     let path = dir.path().to_path_buf();
+    if is_franka(&request.robot) {
+        // The URDF the robot served, beside the run (config.toml names its
+        // copy in the temporary directory, with its hash).
+        if let Some(urdf) = &c.robot.urdf {
+            let _ = std::fs::copy(urdf, path.join("robot.urdf"));
+        }
+    }
     let output = |file: &str, e: &dyn std::fmt::Display| RunHwError::Output {
         path: path.join(file).display().to_string(),
         reason: e.to_string(),
@@ -621,6 +746,7 @@ pub fn run_hw(request: &RunHwRequest) -> Result<RunHwOutcome, RunHwError> {
         summary: records.summary,
         deadline: records.deadline,
         rt: outcome.realtime,
+        link: outcome.link_report,
         animation: request.animate && outcome.end == LoopEnd::Completed,
     })
 }
@@ -807,6 +933,7 @@ fn write_summary<T, U>(
             warnings: r.warnings.clone(),
         }),
         outputs,
+        link: outcome.link_report.as_ref(),
     };
     if let serde_json::Value::Object(map) = &mut json {
         map.insert(

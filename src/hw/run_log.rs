@@ -231,7 +231,8 @@ pub struct LogWriter<T: Write, U: Write> {
 /// constraint-violation metric, and `lock_step` says the robot waits for
 /// every answer, so that no answer is judged late (see
 /// [`LoopOutcome::finish_timing`]) and that the loop may wait for the
-/// writer when the queue is full. Returns the loop's end and the writer.
+/// writer when the queue is full; `measured_torque` adds the robot's
+/// measured torques to `trajectory.csv`. Returns the loop's end and the writer.
 pub fn start<T, U>(
     trajectory: T,
     timing: U,
@@ -239,13 +240,14 @@ pub fn start<T, U>(
     joints: usize,
     bounds: RecordBounds,
     lock_step: bool,
+    measured_torque: bool,
 ) -> io::Result<(LogSender, LogWriter<T, U>)>
 where
     T: Write + Send + 'static,
     U: Write + Send + 'static,
 {
     let log = RunLog {
-        trajectory: TrajectoryCsv::new(trajectory, joints)?,
+        trajectory: TrajectoryCsv::with_columns(trajectory, joints, measured_torque)?,
         summary: SummaryAccumulator::new(h, bounds, JointVector::zeros(joints)),
         figures: DecimatedRecord::new(h, bounds, PLOT_SAMPLES),
         step_us: QpTimes::with_exact_limit(EXACT_TIMES),

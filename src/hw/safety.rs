@@ -181,6 +181,22 @@ pub enum TripReason {
         /// What happened.
         what: &'static str,
     },
+    /// The robot reported an error, a reflex or its user stop (a Franka),
+    /// by its own name.
+    RobotError {
+        /// The robot's name for it.
+        what: &'static str,
+        /// Its robot mode then.
+        mode: &'static str,
+        /// The State's seq.
+        seq: u64,
+    },
+    /// Cycles in a row without a command: a Franka's communication
+    /// constraint.
+    LostCycles {
+        /// How many in a row.
+        in_a_row: u64,
+    },
     /// The controller refused the sample.
     Controller {
         /// What it said.
@@ -244,6 +260,8 @@ impl fmt::Display for TripReason {
                 "the session's records could not be kept: {what}; stopped rather than run on unrecorded"
             ),
             TripReason::Controller { what } => write!(f, "the controller failed: {what}"),
+            TripReason::RobotError { what, mode, seq } => write!(f, "the robot reported {what} (robot mode {mode}, State {seq})"),
+            TripReason::LostCycles { in_a_row } => write!(f, "{in_a_row} cycles in a row without a command (the robot's communication constraint allows fewer than 20)"),
             TripReason::NonFiniteTorque { joint } => write!(f, "the controller produced a non-finite torque for joint {joint}"),
         }
     }

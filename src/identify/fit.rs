@@ -52,6 +52,7 @@ pub fn read_run(dir: &Path, n: usize) -> Result<RunData, IdentifyError> {
     let tau_names: Vec<String> = (1..=n).map(|j| format!("tau{j}")).collect();
     let known: Vec<String> = trajectory_columns(n)
         .into_iter()
+        .chain(crate::io::run_files::measured_torque_columns(n))
         .filter(|c| c != "t" && !q_names.contains(c) && !tau_names.contains(c))
         .collect();
     // The header alone first: a missing τ or another arm's columns are said

@@ -22,22 +22,39 @@ pub fn trajectory_columns(n: usize) -> Vec<String> {
     c
 }
 
-/// Writes one `trajectory.csv` row (columns [`trajectory_columns`]).
-fn write_row<W: Write>(w: &mut W, s: &SampleRecord) -> std::io::Result<()> {
+/// The columns `run-hw` appends to `trajectory.csv` for a robot that
+/// measures its joint torques (a Franka's τ_J): `tau_J1..tau_Jn`, after
+/// [`trajectory_columns`], which keep their places.
+pub fn measured_torque_columns(n: usize) -> Vec<String> {
+    (1..=n).map(|j| format!("tau_J{j}")).collect()
+}
+
+/// Writes one `trajectory.csv` row (columns [`trajectory_columns`], then
+/// [`measured_torque_columns`] when `measured`: NaN where the sample has
+/// none).
+fn write_row<W: Write>(w: &mut W, s: &SampleRecord, measured: bool) -> std::io::Result<()> {
     write!(w, "{}", s.t)?;
     for block in [&s.q_ref, &s.q, &s.e, &s.u, &s.tau] {
         for v in block {
             write!(w, ",{v}")?;
         }
     }
-    writeln!(
+    write!(
         w,
         ",{},{},{},{}",
         s.qp_us,
         s.qp_iters,
         s.qp_active,
         s.qp_status.map_or("none", |st| st.as_str())
-    )
+    )?;
+    if measured {
+        let n = s.tau.len();
+        for j in 0..n {
+            let v = s.tau_measured.map_or(f64::NAN, |t| t[j]);
+            write!(w, ",{v}")?;
+        }
+    }
+    writeln!(w)
 }
 
 /// Writes the per-sample record as CSV (columns [`trajectory_columns`];
@@ -57,14 +74,30 @@ pub fn write_trajectory_csv<W: Write>(out: W, record: &RunRecord) -> std::io::Re
 pub struct TrajectoryCsv<W: Write> {
     out: std::io::BufWriter<Landed<W>>,
     rows: usize,
+    /// Whether the measured-torque columns follow.
+    measured: bool,
 }
 
 impl<W: Write> TrajectoryCsv<W> {
     /// Starts the file of an arm of `n` joints: writes the header.
     pub fn new(out: W, n: usize) -> std::io::Result<Self> {
+        Self::with_columns(out, n, false)
+    }
+
+    /// Starts the file of an arm of `n` joints with, when `measured`, the
+    /// [`measured_torque_columns`] after the others.
+    pub fn with_columns(out: W, n: usize, measured: bool) -> std::io::Result<Self> {
         let mut out = std::io::BufWriter::with_capacity(1 << 16, Landed::new(out));
-        writeln!(out, "{}", trajectory_columns(n).join(","))?;
-        Ok(TrajectoryCsv { out, rows: 0 })
+        let mut columns = trajectory_columns(n);
+        if measured {
+            columns.extend(measured_torque_columns(n));
+        }
+        writeln!(out, "{}", columns.join(","))?;
+        Ok(TrajectoryCsv {
+            out,
+            rows: 0,
+            measured,
+        })
     }
 
     /// Rows handed to the file so far (some may still be in its buffer).
@@ -144,7 +177,7 @@ impl<W: Write> Write for Landed<W> {
 
 impl<W: Write> SampleSink for TrajectoryCsv<W> {
     fn push(&mut self, sample: &SampleRecord) -> std::io::Result<()> {
-        write_row(&mut self.out, sample)?;
+        write_row(&mut self.out, sample, self.measured)?;
         self.rows += 1;
         Ok(())
     }

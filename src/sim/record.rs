@@ -46,6 +46,9 @@ pub struct SampleRecord {
     /// Active torque-limit rows of the MPC's QP (`[torque]`): > 0 when the
     /// torque limit, not a bound on u, binds.
     pub torque_active: u32,
+    /// The joint torques the robot measured at t (N·m), for a robot that
+    /// reports them (`run-hw` on a Franka: τ_J); `None` in simulation.
+    pub tau_measured: Option<JointVector>,
 }
 
 impl SampleRecord {
@@ -90,6 +93,7 @@ impl SampleRecord {
             step_us: out.step_time.as_secs_f64() * 1e6,
             saturated,
             torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
+            tau_measured: None,
         }
     }
 }

@@ -15,8 +15,9 @@ use crate::CliError;
 
 #[derive(Args)]
 pub struct RunHwArgs {
-    /// The robot: udp://HOST:PORT (docs/protocol.md), or sim:// for the
-    /// in-process virtual robot in lock-step (a dry run without a network).
+    /// The robot: udp://HOST:PORT (docs/protocol.md), franka://HOST for a
+    /// Franka over the FCI (docs/franka.md), or sim:// for the in-process
+    /// virtual robot in lock-step (a dry run without a network).
     #[arg(long, value_name = "URL")]
     robot: String,
     /// Reference CSV (as for simulate); a setpoint reference is moved to the
@@ -53,6 +54,11 @@ pub struct RunHwArgs {
     /// any number [default: v1 for a six-joint arm, v2 otherwise].
     #[arg(long, value_name = "v1|v2")]
     protocol: Option<puma_mpc::hw::protocol::Version>,
+    /// A person holds the robot's stop button, within reach, for the whole
+    /// run: without it, a Franka (franka://HOST) is driven only on this
+    /// machine's loopback addresses (a simulator). docs/franka.md.
+    #[arg(long)]
+    stop_button_held: bool,
 }
 
 pub fn run(args: RunHwArgs) -> Result<(), CliError> {
@@ -70,6 +76,7 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
         rt: args.rt,
         protocol: args.protocol,
         animate: args.animate,
+        stop_button_held: args.stop_button_held,
     };
     signals::install_stop_signals()
         .map_err(|e| CliError::Internal(anyhow!("installing signal handlers: {e}")))?;
@@ -106,7 +113,7 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
     }
     let _ = writeln!(
         out,
-        "{} periods; compute median {:.1} µs (controller {:.1}, send {:.1}), p99 {:.1} µs, max {:.1} µs; late answers {} ({} certain; robot clock offset moved {:.0} µs); robot's STATUS: {}; lost States {}, ignored datagrams {}",
+        "{} periods; compute median {:.1} µs (controller {:.1}, send {:.1}), p99 {:.1} µs, max {:.1} µs; late answers {} ({:.2} % of periods, {} certain; robot clock offset moved {:.0} µs); robot's STATUS: {}; lost States {}, ignored datagrams {}",
         d.periods,
         d.compute_us.median,
         d.control_us.median,
@@ -114,12 +121,28 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
         d.compute_us.p99,
         d.compute_us.max,
         d.late_answers,
+        100.0 * d.late_answers as f64 / d.periods.max(1) as f64,
         d.late_answers_certain,
         d.clock_offset_span_us,
         d.robot_verdict.describe(),
         d.states_missing,
         d.ignored.ignored()
     );
+    if let Some(link) = &outcome.link {
+        if link.get("kind").and_then(|k| k.as_str()) == Some("franka") {
+            let num = |k: &str| link.get(k).map_or("-".to_string(), |v| v.to_string());
+            let _ = writeln!(
+                out,
+                "franka: control success rate min {} last {} (the robot's); lost cycles {} (most in a row {}); rate-limited commands {}, effort-clamped {}",
+                num("success_rate_min"),
+                num("success_rate_last"),
+                num("lost_cycles"),
+                num("lost_in_a_row_max"),
+                num("rate_limited"),
+                num("effort_clamped"),
+            );
+        }
+    }
     let _ = writeln!(out, "results in {}", outcome.dir.display());
     if outcome.animation {
         let _ = writeln!(
