@@ -316,7 +316,7 @@ fn fr3_steps_against_franka_sim() {
 
 /// The same tracking within 10 % in three runs: per joint, the spread
 /// (max − min) against the mean. NOT MET against franka-sim on this
-/// two-core machine (spreads of 10-40 % measured): franka-sim's State rate
+/// two-core machine (spreads of 40-80 % measured): franka-sim's State rate
 /// varies from run to run with the machine's load (600-1000 Hz) while its
 /// physics keeps real time, and the error scales with it. Ignored so that
 /// CI stays green on what is met; run it with `--ignored`.
