@@ -959,6 +959,13 @@ pub fn merge<E: PointEvaluator>(
         })?;
         let best_toml = out.join("best.toml");
         fs::write(&best_toml, effective).map_err(io_err(&best_toml))?;
+    } else {
+        // No winner: a best.toml left from an earlier merge into this
+        // directory would be taken for this grid's.
+        let best_toml = out.join("best.toml");
+        if best_toml.exists() {
+            fs::remove_file(&best_toml).map_err(io_err(&best_toml))?;
+        }
     }
     let axes: Vec<TuneAxis> = grid
         .axes

@@ -418,6 +418,29 @@ pub fn weighted_least_squares(
     let scaled = nalgebra::DMatrix::from_fn(r, r, |i, c| rf[(i, c)] / col_norms[c]);
     let sv = scaled.singular_values();
     let condition = sv.max() / sv.min();
+    // A joint whose few rows its own terms fit exactly gets the rounding
+    // floor as its σ, a weight of 1e14 that swamps the others: the weighted
+    // solve is then singular, and NaN must not go out as a model.
+    if x.iter().any(|v| !v.is_finite()) || !condition.is_finite() {
+        let exact: Vec<String> = joint_sigma
+            .iter()
+            .zip(&rms_tau)
+            .enumerate()
+            .filter(|(_, (s, t))| **s <= 1e-14 * t.max(1.0))
+            .map(|(k, _)| format!("joint {}", k + 1))
+            .collect();
+        return Err(IdentifyError::Input(format!(
+            "too little excitation: the weighted fit is singular ({} fitted exactly by \
+             its own terms, residual at rounding); move every joint, in both directions, \
+             with varied accelerations (`puma-mpc excite`), or fit fewer friction terms \
+             (--friction)",
+            if exact.is_empty() {
+                "a joint".to_string()
+            } else {
+                exact.join(", ")
+            }
+        )));
+    }
     Ok(Estimate {
         names: names.to_vec(),
         values: x,

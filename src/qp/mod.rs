@@ -391,6 +391,15 @@ impl SolverKind {
     pub fn built_in() -> Vec<SolverKind> {
         Self::ALL.into_iter().filter(|k| k.is_built()).collect()
     }
+
+    /// The solvers `bench-qp` times unless `--solver` names others:
+    /// active-set and Clarabel. OSQP, a first-order method asked for 1e-9,
+    /// needs thousands of iterations a step (its p = 1500 warm-up alone
+    /// takes minutes) and takes no per-sample rows (the torque-aware
+    /// step), so it is timed only when named.
+    pub fn bench_defaults() -> Vec<SolverKind> {
+        vec![SolverKind::ActiveSet, SolverKind::Clarabel]
+    }
 }
 
 impl fmt::Display for SolverKind {

@@ -27,7 +27,7 @@ pub struct BenchQpArgs {
     /// Set p = SECONDS / h for each h instead of a p list.
     #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     lookahead: Option<String>,
-    /// QP solvers, comma-separated [default: every solver of this build].
+    /// QP solvers, comma-separated [default: active-set,clarabel; osqp when named].
     #[arg(long, value_name = "LIST")]
     solver: Option<String>,
     /// Reference trajectory of the closed loop.

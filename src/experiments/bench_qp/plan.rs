@@ -112,13 +112,13 @@ pub const MAX_STEPS: usize = 10_000;
 
 impl Default for BenchPlan {
     /// The paper's question: h ∈ {10 ms, 1 ms} × p ∈ {10, 50, 150, 500,
-    /// 1500} × m = 6 × every solver of this build.
+    /// 1500} × m = 6 × the default solvers ([`SolverKind::bench_defaults`]).
     fn default() -> Self {
         BenchPlan {
             periods: DEFAULT_PERIODS.to_vec(),
             horizons: Horizons::Steps(DEFAULT_HORIZONS.to_vec()),
             moves: vec![DEFAULT_MOVES],
-            solvers: SolverKind::built_in(),
+            solvers: SolverKind::bench_defaults(),
             steps: DEFAULT_STEPS,
             budget_us: DEFAULT_BUDGET_US,
         }
@@ -346,7 +346,7 @@ mod tests {
                 m: 6
             }
         );
-        assert_eq!(plan.solvers, SolverKind::built_in());
+        assert_eq!(plan.solvers, SolverKind::bench_defaults());
         assert_eq!(cases[9].dir_name(), "h0.001_p1500_m6");
     }
 
