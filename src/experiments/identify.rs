@@ -656,6 +656,18 @@ pub fn identify_run(
         ))
         .into());
     }
+    // The runs' directories are refused later; checked here too, so that
+    // nothing (excite.csv, validate.csv) is rewritten beside old runs first.
+    for name in ["excite-run", "validate-run"] {
+        let dir = request.out.join(name);
+        if dir.exists() {
+            return Err(IdentifyError::Input(format!(
+                "{}: already exists: --out holds an earlier identify run (choose another directory)",
+                dir.display()
+            ))
+            .into());
+        }
+    }
     std::fs::create_dir_all(&request.out)
         .map_err(|e| output(format!("{}: cannot create: {e}", request.out.display())))?;
     progress(
@@ -736,13 +748,34 @@ pub fn fit_summary(o: &FitOutcome) -> String {
         o.fit.estimate.condition,
         o.dir.join("identified.toml").display()
     );
-    if let Some(v) = &o.fit.validation {
-        s.push_str("validation torque error, % of each joint's RMS torque:");
-        for (e, t) in v.rms_error.iter().zip(&v.rms_torque) {
-            s.push_str(&format!(
-                " {:.3}",
-                if *t > 0.0 { 100.0 * e / t } else { 0.0 }
-            ));
+    // The estimate the model carries (`--consistent` picks the other one):
+    // its validation is the one to print.
+    let consistent = o.report["estimate"] == "consistent";
+    let consistent_errors: Option<Vec<f64>> = o.report["consistent"]["validation"]
+        ["relative_error"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_f64()).collect());
+    let relative: Option<Vec<f64>> = match (consistent, consistent_errors) {
+        (true, Some(e)) => Some(e),
+        _ => o.fit.validation.as_ref().map(|v| {
+            v.rms_error
+                .iter()
+                .zip(&v.rms_torque)
+                .map(|(e, t)| if *t > 0.0 { e / t } else { 0.0 })
+                .collect()
+        }),
+    };
+    if let Some(rel) = relative {
+        s.push_str(&format!(
+            "validation torque error ({} estimate), % of each joint's RMS torque:",
+            if consistent {
+                "consistent"
+            } else {
+                "unconstrained"
+            }
+        ));
+        for r in rel {
+            s.push_str(&format!(" {:.3}", 100.0 * r));
         }
         s.push('\n');
     }
@@ -751,7 +784,8 @@ pub fn fit_summary(o: &FitOutcome) -> String {
         .map_or(0, |a| a.len());
     if poorly > 0 {
         s.push_str(&format!(
-            "{poorly} base parameters have σ > 10 % of their value (report.json names them)\n"
+            "{poorly} base parameters have σ > 10 % of their value in the unconstrained \
+             estimate (report.json names them)\n"
         ));
     }
     s

@@ -145,7 +145,8 @@ fn a_small_case_is_measured_checked_and_exported() {
          feasible,skipped,verdict,wrong_by,judged_steps,objective_excess,row_violation"
     );
     assert_eq!(header[20..], ["loop_max_us", "budget_us", "margin_us"]);
-    let solvers = SolverKind::built_in();
+    // The default solver set, not every solver built: OSQP only when named.
+    let solvers = SolverKind::bench_defaults();
     assert_eq!(rows.len(), 2 * solvers.len());
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
     for row in &rows {
