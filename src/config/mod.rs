@@ -169,6 +169,14 @@ pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
     })
 }
 
+/// `c` as TOML, every field written out: what [`parse`] reads back. One
+/// instance of the serialiser, here, for every caller (tests included), not
+/// one per crate that calls `toml::to_string`.
+pub fn to_toml(c: &Config) -> String {
+    // Serialising plain structs of numbers, strings and enums cannot fail.
+    toml::to_string(c).unwrap_or_default()
+}
+
 pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
@@ -474,8 +482,7 @@ impl EffectiveConfig {
 
     /// The configuration as TOML, every field written out.
     pub fn to_toml(&self) -> String {
-        // Serialising plain structs of numbers, strings and enums cannot fail.
-        toml::to_string(&self.config).unwrap_or_default()
+        to_toml(&self.config)
     }
 }
 

@@ -394,6 +394,22 @@ pub fn identify_fit(request: &FitRequest) -> Result<FitOutcome, IdentifyRunError
         ))
         .into());
     }
+    // Validating on a fitted run measures the fit, not the model: the
+    // report would call in-sample residuals a validation.
+    for v in &request.validate {
+        let same = |d: &PathBuf| match (d.canonicalize(), v.canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => d == v,
+        };
+        if request.runs.iter().any(same) {
+            return Err(IdentifyError::Input(format!(
+                "--validate {}: is also a run fitted: validate on a run the fit has not seen \
+                 (a second `puma-mpc excite --seed N`)",
+                v.display()
+            ))
+            .into());
+        }
+    }
     let runs = request
         .runs
         .iter()

@@ -90,7 +90,11 @@ pub fn read_run(dir: &Path, n: usize) -> Result<RunData, IdentifyError> {
         )));
     }
     let t: Vec<f64> = table.column("t").map(|c| c.collect()).unwrap_or_default();
-    let h = (t[rows - 1] - t[0]) / (rows - 1) as f64;
+    // The median step, not the mean: one gap or duplicate moves the mean
+    // off every step, and the first row would be blamed instead of the bad one.
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let h = steps[steps.len() / 2];
     if h.is_nan() || h <= 0.0 {
         return Err(IdentifyError::Input(format!(
             "{file}: the time column does not increase"
@@ -98,7 +102,7 @@ pub fn read_run(dir: &Path, n: usize) -> Result<RunData, IdentifyError> {
     }
     if let Some(k) = (1..rows).find(|&k| ((t[k] - t[k - 1]) - h).abs() > 1e-6 * h) {
         return Err(IdentifyError::Input(format!(
-            "{file}:{}: column `t`: not uniformly sampled (step {} s, the run's mean is {h} s)",
+            "{file}:{}: column `t`: not uniformly sampled (step {} s, the run's usual step is {h} s)",
             table.line(k),
             t[k] - t[k - 1]
         )));

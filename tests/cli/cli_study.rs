@@ -150,7 +150,7 @@ fn wide_torque_limits_reproduce_the_plain_controller() {
     let tmp = tempfile::tempdir().unwrap();
     let write = |name: &str, c: &Config| {
         let p = tmp.path().join(name);
-        std::fs::write(&p, toml::to_string(c).unwrap()).unwrap();
+        std::fs::write(&p, puma_mpc::config::to_toml(c)).unwrap();
         p
     };
     let mut plain = base();

@@ -174,6 +174,18 @@ fn bad_runs_are_refused_in_one_line() {
     std::fs::write(still.join("trajectory.csv"), text).unwrap();
     let o = run(&["identify", "fit", p(&still), "--out", p(&out)]);
     refused(&o, &["too little excitation", "not identifiable"]);
+    // Validating on the run fitted, named another way.
+    let again = tmp.path().join(".").join("still");
+    let o = run(&[
+        "identify",
+        "fit",
+        p(&still),
+        "--validate",
+        p(&again),
+        "--out",
+        p(&out),
+    ]);
+    refused(&o, &["--validate", "is also a run fitted"]);
     // A run of another arm (its config.toml names the UR5).
     std::fs::write(
         still.join("config.toml"),

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use puma_mpc::assembly::{load_reference, run_closed_loop};
-use puma_mpc::config::{Config, EffectiveConfig, Overrides};
+use puma_mpc::config::{EffectiveConfig, Overrides};
 use puma_mpc::experiments::simulate::{simulate, stream_run_into, SimulateRequest};
 use puma_mpc::hw::realtime::LoopEnd;
 use puma_mpc::hw::run_hw::{run_hw_session_into, RunHwRequest};
@@ -120,7 +120,7 @@ fn streamed_run_memory_probe() {
     let seconds: f64 = std::env::var(PROBE_SECONDS)
         .map(|s| s.parse().unwrap())
         .unwrap_or(60.0);
-    let mut c: Config = toml::from_str(&long_run_toml(seconds)).unwrap();
+    let mut c = puma_mpc::config::parse(&long_run_toml(seconds), "long run").unwrap();
     c.reference.file = repo().join("data/steps.csv").display().to_string();
     let reference = load_reference(&c).unwrap();
     let effective = EffectiveConfig::new(c, reference.end_time(), "probe").unwrap();
@@ -397,8 +397,11 @@ fn the_streamed_run_writes_what_the_engine_records() {
         force: false,
     };
     let outcome = simulate(&request, &mut |_, _| {}).unwrap();
-    let c: Config =
-        toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+    let c = puma_mpc::config::parse(
+        &std::fs::read_to_string(out.join("config.toml")).unwrap(),
+        "config.toml",
+    )
+    .unwrap();
     let reference = load_reference(&c).unwrap();
     let effective = EffectiveConfig::new(c, reference.end_time(), "t").unwrap();
     assert_eq!(&effective, &outcome.config);

@@ -225,7 +225,7 @@ fn run_hw_on_the_virtual_robot_meets_the_bounds_with_every_coulomb_law() {
         c.plant.coulomb = law;
         c.run.duration = Some(6.0);
         let cfg = dir.path().join(format!("{}.toml", law.as_str()));
-        std::fs::write(&cfg, toml::to_string(&c).unwrap()).unwrap();
+        std::fs::write(&cfg, puma_mpc::config::to_toml(&c)).unwrap();
         let out = dir.path().join(law.as_str());
         let run = std::process::Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
             .args([

@@ -78,7 +78,7 @@ fn fit_of_run_directories_predicts_the_validation_run() {
 }
 
 /// Bad runs get one line naming the file: no torques, another arm's run, a
-/// NaN, too little excitation.
+/// NaN, a late sample, too little excitation.
 #[test]
 fn bad_runs_are_refused_in_one_line() {
     let tmp = tempfile::tempdir().unwrap();
@@ -125,6 +125,25 @@ fn bad_runs_are_refused_in_one_line() {
     let msg = read_run(&dir, 6).unwrap_err().to_string();
     assert!(
         msg.ends_with("trajectory.csv:6: column `tau3`: not a finite number"),
+        "{msg}"
+    );
+
+    // One late sample: the line of that sample is named, not the first
+    // (whose step is right), and the step the run otherwise keeps is said.
+    let dir = tmp.path().join("gap");
+    let mut text = trajectory_columns(6).join(",") + "\n";
+    for k in 0..10 {
+        let t = k as f64 * 1e-3 + if k >= 7 { 5e-4 } else { 0.0 };
+        text += &format!(
+            "{t},0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,0,1,1,1,1,1,1,0,0,0,none\n"
+        );
+    }
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("trajectory.csv"), text).unwrap();
+    let msg = read_run(&dir, 6).unwrap_err().to_string();
+    assert!(
+        msg.contains("trajectory.csv:9: column `t`: not uniformly sampled")
+            && msg.contains("(step 0.00149999"),
         "{msg}"
     );
 

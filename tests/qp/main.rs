@@ -10,4 +10,7 @@ mod common;
 
 mod qp_active_set;
 mod qp_closed_loop;
+// The OSQP back end (cargo feature `osqp`, on by default).
+#[cfg(feature = "osqp")]
+mod qp_osqp;
 mod qp_update_rows;

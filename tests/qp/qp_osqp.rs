@@ -3,11 +3,7 @@
 //! tolerances 1e-9 it is compared at 1e-5 in θ (what it reliably reaches on
 //! the paper's QP, whose H has cond ≈ 180 but whose z rows are nearly
 //! parallel).
-#![cfg(feature = "osqp")]
-
-mod common;
-
-use common::*;
+use super::common::*;
 use puma_mpc::qp::osqp::{OsqpSettings, OsqpSolver};
 use puma_mpc::qp::{DenseRhs, QpData, QpSolver, QpStatus};
 use rand::{Rng, SeedableRng};
