@@ -48,6 +48,19 @@ impl IdentifyRunError {
     }
 }
 
+/// `--out` names a directory to write into: an existing file there is the
+/// user's mistake (exit 2), said before any work, not an OS error after it.
+fn refuse_file_as_out(out: &Path) -> Result<(), IdentifyRunError> {
+    if out.exists() && !out.is_dir() {
+        return Err(IdentifyError::Input(format!(
+            "--out {}: is a file; name a directory to write the model into",
+            out.display()
+        ))
+        .into());
+    }
+    Ok(())
+}
+
 fn output(e: impl std::fmt::Display) -> IdentifyRunError {
     IdentifyRunError::Output(e.to_string())
 }
@@ -199,8 +212,38 @@ pub fn excite(
         .into());
     }
     let period = 1.0 / request.base_frequency;
+    // Whole periods are written; rounding may move the length by half a
+    // period, but never stretch a short request to one huge period (1e-9 Hz
+    // would be 1e9 s of rows).
+    if period > request.duration {
+        return Err(IdentifyError::Input(format!(
+            "--base-frequency {} Hz: one period ({period} s) is longer than --duration {} s: \
+             give --base-frequency ≥ {} Hz or a longer --duration",
+            request.base_frequency,
+            request.duration,
+            1.0 / request.duration
+        ))
+        .into());
+    }
+    if out.is_dir() {
+        return Err(IdentifyError::Input(format!(
+            "--out {}: is a directory; name the CSV file to write",
+            out.display()
+        ))
+        .into());
+    }
     let periods = (request.duration / period).round().max(1.0);
     let duration = periods * period;
+    if !(request.step.is_finite() && request.step > 0.0)
+        || duration / request.step > crate::config::MAX_SAMPLES
+    {
+        return Err(IdentifyError::Input(format!(
+            "--duration {duration} s at a step of {} s: more than the {:e} rows a reference may have",
+            request.step,
+            crate::config::MAX_SAMPLES
+        ))
+        .into());
+    }
     let limits = excitation_limits(c, arm, &start);
     let req = ExcitationRequest {
         base_frequency: request.base_frequency,
@@ -386,6 +429,7 @@ pub fn identify_fit(request: &FitRequest) -> Result<FitOutcome, IdentifyRunError
         ))
         .into());
     }
+    refuse_file_as_out(&request.out)?;
     let target = request.out.join("identified.toml");
     if target.exists() {
         return Err(IdentifyError::Input(format!(
@@ -665,6 +709,7 @@ pub fn identify_run(
     progress: &mut dyn FnMut(Step, &str),
 ) -> Result<FitOutcome, IdentifyRunError> {
     let (c, arm, _) = arm_config(&request.config_files, &request.robot)?;
+    refuse_file_as_out(&request.out)?;
     if request.out.join("identified.toml").exists() {
         return Err(IdentifyError::Input(format!(
             "{} exists: --out already holds an identified model (choose another directory)",

@@ -503,6 +503,10 @@ pub fn write_trajectory_csv(
     write_atomically(path, |w| {
         writeln!(w, "{}", header.join(","))?;
         for k in 0..rows {
+            if crate::signals::pending_signal().is_some() {
+                // Ends the writing; write_atomically removes the temporary.
+                return Err(std::io::ErrorKind::Interrupted.into());
+            }
             let t = k as f64 * step;
             tr.eval(t, &mut q, &mut qd, &mut qdd);
             write!(w, "{t}")?;

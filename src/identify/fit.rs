@@ -30,6 +30,9 @@ pub struct RunData {
     pub q: Vec<f64>,
     /// Applied torques, samples × n row-major.
     pub tau: Vec<f64>,
+    /// The columns `tau` was read from: `tau` (what the controller
+    /// commanded) or `tau_J` (what the robot measured, where it reports it).
+    pub torque: &'static str,
 }
 
 impl RunData {
@@ -40,21 +43,19 @@ impl RunData {
 }
 
 /// Reads `DIR/trajectory.csv` of a run of an arm of `n` joints: columns
-/// `t`, `q1..qn`, `tau1..taun` (the others are not used). Refuses, in one
-/// line naming the file, a run without torques, a run of an arm with
-/// another joint count, a non-finite value, and a time column that is not
-/// uniformly sampled.
+/// `t`, `q1..qn`, and the torques: `tau_J1..tau_Jn`, the robot's measured
+/// joint torques, where the run has them (a Franka's), else `tau1..taun`,
+/// the commanded ones (the others are not used). Refuses, in one line
+/// naming the file, a run without torques, a run of an arm with another
+/// joint count, a non-finite value, a time column that is not uniformly
+/// sampled, and a `run-hw` run whose `timing.csv` shows lost States.
 pub fn read_run(dir: &Path, n: usize) -> Result<RunData, IdentifyError> {
     let path = dir.join("trajectory.csv");
     let file = path.display().to_string();
     let input = |e: crate::io::InputError| IdentifyError::Input(e.to_string());
     let q_names: Vec<String> = (1..=n).map(|j| format!("q{j}")).collect();
-    let tau_names: Vec<String> = (1..=n).map(|j| format!("tau{j}")).collect();
-    let known: Vec<String> = trajectory_columns(n)
-        .into_iter()
-        .chain(crate::io::run_files::measured_torque_columns(n))
-        .filter(|c| c != "t" && !q_names.contains(c) && !tau_names.contains(c))
-        .collect();
+    let commanded: Vec<String> = (1..=n).map(|j| format!("tau{j}")).collect();
+    let measured = crate::io::run_files::measured_torque_columns(n);
     // The header alone first: a missing τ or another arm's columns are said
     // as such, not as a missing column.
     let header = std::fs::read_to_string(&path)
@@ -75,6 +76,19 @@ pub fn read_run(dir: &Path, n: usize) -> Result<RunData, IdentifyError> {
              `simulate` or `run-hw`"
         )));
     }
+    // The controller's τ is what it asked for, before the robot's own rate
+    // limiter and clamp; a robot that measures its joint torques says what
+    // it applied, and that is what moved the arm.
+    let (torque, tau_names) = if measured.iter().all(|c| cols.contains(&c.as_str())) {
+        ("tau_J", measured.clone())
+    } else {
+        ("tau", commanded.clone())
+    };
+    let known: Vec<String> = trajectory_columns(n)
+        .into_iter()
+        .chain(measured)
+        .filter(|c| c != "t" && !q_names.contains(c) && !tau_names.contains(c))
+        .collect();
     let spec = TableSpec::new()
         .required(
             std::iter::once("t".to_string())
@@ -107,6 +121,7 @@ pub fn read_run(dir: &Path, n: usize) -> Result<RunData, IdentifyError> {
             t[k] - t[k - 1]
         )));
     }
+    check_no_lost_states(dir, rows)?;
     let qi: Vec<usize> = q_names
         .iter()
         .map(|c| table.column_index(c).unwrap())
@@ -129,7 +144,43 @@ pub fn read_run(dir: &Path, n: usize) -> Result<RunData, IdentifyError> {
         t0: t[0],
         q,
         tau,
+        torque,
     })
+}
+
+/// A `run-hw` run numbers its rows by the States answered, not by the
+/// robot's clock (a lost State is not a sample: the reference waits), so
+/// trajectory.csv's `t` is even where the motion was not. Its `timing.csv`
+/// has the robot's `seq` per row: over the rows identified it must rise by
+/// one a row. A run without `timing.csv` (`simulate`'s) is even by
+/// construction.
+fn check_no_lost_states(dir: &Path, rows: usize) -> Result<(), IdentifyError> {
+    let path = dir.join("timing.csv");
+    if !path.is_file() {
+        return Ok(());
+    }
+    let file = path.display().to_string();
+    let spec = TableSpec::new().required(["seq".to_string()]).ignored(
+        crate::hw::timing::TIMING_COLUMNS
+            .iter()
+            .filter(|&&c| c != "seq")
+            .map(|c| c.to_string()),
+    );
+    let table =
+        read_numeric_table(&path, &spec).map_err(|e| IdentifyError::Input(e.to_string()))?;
+    let seq: Vec<f64> = table.column("seq").map(|c| c.collect()).unwrap_or_default();
+    let used = rows.min(seq.len());
+    if let Some(k) = (1..used).find(|&k| seq[k] != seq[k - 1] + 1.0) {
+        return Err(IdentifyError::Input(format!(
+            "{file}:{}: seq {} follows {}: the robot's States between were lost, so the run is \
+             not evenly sampled in the robot's time; identify from a run without lost States \
+             (summary.json: hw.unanswered_periods = 0)",
+            table.line(k),
+            seq[k],
+            seq[k - 1]
+        )));
+    }
+    Ok(())
 }
 
 /// What a fit uses beyond the data.
@@ -303,6 +354,7 @@ pub fn report_json(f: &Fit, runs: &[RunData], validate: &[RunData]) -> serde_jso
         "condition_number": e.condition,
         "rows": e.rows,
         "runs": runs.iter().map(|r| r.source.clone()).collect::<Vec<_>>(),
+        "torques": runs.iter().map(|r| r.torque).collect::<Vec<_>>(),
         "residual_rms": e.residual_rms,
         "joint_sigma": e.joint_sigma,
         "poorly_identified": poorly,

@@ -122,7 +122,17 @@ fn an_infeasible_excitation_is_refused_in_one_line() {
     refused(&o, &["infeasible excitation", "joint 2"]);
     let o = run(&["excite", "--out", p(&csv), "--harmonics", "1"]);
     refused(&o, &["--harmonics 1"]);
+    // One period of 1e9 s is not stretched into a 1e9 s run (it filled
+    // the disk), and a directory as --out is said before the design.
+    let o = run(&["excite", "--out", p(&csv), "--base-frequency", "1e-9"]);
+    refused(
+        &o,
+        &["--base-frequency 0.000000001 Hz", "longer than --duration"],
+    );
+    let o = run(&["excite", "--out", p(tmp.path())]);
+    refused(&o, &["--out", "is a directory"]);
     assert!(!csv.exists());
+    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0);
 }
 
 /// simulate's trajectory.csv header (`io::run_files::trajectory_columns`).
@@ -186,6 +196,11 @@ fn bad_runs_are_refused_in_one_line() {
         p(&out),
     ]);
     refused(&o, &["--validate", "is also a run fitted"]);
+    // A file as --out.
+    let file = tmp.path().join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let o = run(&["identify", "fit", p(&still), "--out", p(&file)]);
+    refused(&o, &["--out", "is a file"]);
     // A run of another arm (its config.toml names the UR5).
     std::fs::write(
         still.join("config.toml"),

@@ -147,7 +147,7 @@ fn a_pd_grid_is_not_judged_by_the_mpc_limits() {
             "simulate",
         );
         let text = std::fs::read_to_string(tmp.path().join(dir).join("summary.json")).unwrap();
-        &text.parse::<serde_json::Value>().unwrap()
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
     };
     let pd = sim(&["--outer", "pd"], "pd");
     assert_eq!(pd["judged_limits"], serde_json::json!([]));

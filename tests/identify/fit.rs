@@ -147,6 +147,23 @@ fn bad_runs_are_refused_in_one_line() {
         "{msg}"
     );
 
+    // A run-hw run that lost States: trajectory.csv's t is even (a lost
+    // State is not a sample), timing.csv's seq shows the gap.
+    let dir = tmp.path().join("lost");
+    let n = 10;
+    write_run(&dir, &vec![0.0; 6 * n], &vec![1.0; 6 * n], 1000.0);
+    let mut timing = puma_mpc::hw::timing::TIMING_COLUMNS.join(",") + "\n";
+    for k in 0..n {
+        let seq = k + 2 + usize::from(k >= 6);
+        timing += &format!("{seq},{},0,1,0,900,0,1,1,1\n", seq as f64 * 1e-3);
+    }
+    std::fs::write(dir.join("timing.csv"), timing).unwrap();
+    let msg = read_run(&dir, 6).unwrap_err().to_string();
+    assert!(
+        msg.contains("timing.csv:8: seq 9 follows 7") && msg.contains("lost"),
+        "{msg}"
+    );
+
     // A run standing still (holding QZ's gravity torque) excites nothing
     // but the gravity parameters.
     let dir = tmp.path().join("still");
@@ -156,4 +173,32 @@ fn bad_runs_are_refused_in_one_line() {
     let err = fit(&puma_dh(), &[run], &[], &FitOptions::default()).unwrap_err();
     assert!(matches!(err, IdentifyError::Unexcited { .. }), "{err}");
     assert!(!err.to_string().contains('\n'));
+}
+
+/// A run whose robot measured its joint torques (a Franka's `tau_J`
+/// columns) is identified from those, not from the controller's τ, which
+/// the robot's rate limiter and clamp may have changed.
+#[test]
+fn measured_joint_torques_are_fitted_where_the_run_has_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("franka");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cols = trajectory_columns(6);
+    cols.extend(puma_mpc::io::run_files::measured_torque_columns(6));
+    let mut text = cols.join(",") + "\n";
+    for k in 0..10 {
+        text += &format!("{}", k as f64 * 1e-3);
+        text += &",0".repeat(24);
+        text += &(1..=6).map(|j| format!(",{j}")).collect::<String>();
+        text += ",0,0,0,none";
+        text += &(1..=6)
+            .map(|j| format!(",{}", 10 * j + k))
+            .collect::<String>();
+        text += "\n";
+    }
+    std::fs::write(dir.join("trajectory.csv"), text).unwrap();
+    let run = read_run(&dir, 6).unwrap();
+    assert_eq!(run.torque, "tau_J");
+    assert_eq!(&run.tau[..6], &[10.0, 20.0, 30.0, 40.0, 50.0, 60.0]);
+    assert_eq!(run.tau[6 * 9 + 5], 69.0);
 }

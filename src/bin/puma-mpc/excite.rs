@@ -96,7 +96,23 @@ pub fn run(args: ExciteArgs) -> Result<(), CliError> {
         },
         ..ExciteRequest::default()
     };
-    let o = excite(&c, &arm, &request, &args.out).map_err(identify_error)?;
+    // A stop signal ends the CSV's writing; its temporary is removed.
+    puma_mpc::signals::install_stop_signals()
+        .map_err(|e| CliError::Internal(anyhow!("installing signal handlers: {e}")))?;
+    let o = match excite(&c, &arm, &request, &args.out) {
+        Ok(o) => o,
+        Err(e) => {
+            if let Some(sig) = puma_mpc::signals::pending_signal() {
+                eprintln!(
+                    "error: {}: interrupted by {}; nothing written",
+                    args.out.display(),
+                    puma_mpc::signals::signal_name(sig)
+                );
+                std::process::exit(puma_mpc::signals::signal_exit_code(sig));
+            }
+            return Err(identify_error(e));
+        }
+    };
     let e = &o.excitation;
     println!(
         "excitation of {} ({} joints, {} base parameters): condition number {:.4} (the first \
