@@ -341,8 +341,12 @@ pub struct ConstraintsConfig {
     /// `soft` (default) or `hard` output constraints.
     pub z_hardness: ConstraintHardness,
     /// ℓ1 weight ρ₁ of the soft-constraint penalty ρ₁Σs + ρ₂Σs². Default:
-    /// absent, meaning 1000·max(ywt)·p (large enough to be exact: the slack
-    /// is zero whenever the hard problem is feasible).
+    /// absent, meaning max(1000·max(ywt)·p, 4·max_j uwt_j·du_max_j/(h²/2))
+    /// (5.2e7 at the paper's tuning, 5.2e9 at h = 1 ms): twice a bound on
+    /// the hard problem's output multipliers that holds while the first move
+    /// is inside its own bounds, so the slack is zero whenever the hard
+    /// problem is feasible short of its edge (src/control/constraints.rs
+    /// derives the bound).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slack_linear: Option<f64>,
     /// ℓ2 weight ρ₂. Default: absent, meaning max(ywt)·p. Give both or
@@ -792,7 +796,8 @@ pub struct TorqueConfig {
     /// problem is feasible) or `hard`.
     pub hardness: ConstraintHardness,
     /// ℓ1 weight ρ₁ of the soft penalty. Default: absent, meaning
-    /// 1000·max(ywt)·p (as for the output constraints). Give both or neither.
+    /// 1000·max(ywt)·p (the output constraints' floor; the torque rows'
+    /// multipliers stay well below it). Give both or neither.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slack_linear: Option<f64>,
     /// ℓ2 weight ρ₂. Default: absent, meaning max(ywt)·p.

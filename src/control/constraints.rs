@@ -32,11 +32,32 @@
 //! (μ_g ≥ 0 the multiplier of `−s_g ≤ 0`), so whenever the hard problem is
 //! feasible and `ρ₁` exceeds the sum of the hard problem's multipliers of the
 //! rows sharing the slack, the soft problem has the same solution with s = 0.
-//! The default `ρ₁ = 1000 · max(ywt) · p`: the multipliers are derivatives of
-//! the cost with respect to a bound, of the order of `2 · ywt · p · |ε|`; the
-//! reference QPs at the paper's tuning have per-slack sums of at most
-//! 5.5e4 against the default 7.5e6. ρ₂ (default `max(ywt) · p`) only keeps P
-//! positive definite and spreads an unavoidable violation smoothly.
+//! No finite ρ₁ is exact for every feasible state (the multipliers grow
+//! without bound as the hard problem approaches infeasibility), so the
+//! default is sized from the problem data, [`SoftPenalty::default_for_outputs`]:
+//! the multipliers are set by the first move, not by the output weight.
+//! Stationarity in the first move Δu_j(k) of the joint whose upper bound is
+//! active reads `Σ_i λ_i Θ_i = −∂J/∂Δu_j(k)` − (multipliers of that move's
+//! own Δu and u rows), with Θ_i ≥ Θ₁ > 0 its gain on the predicted error
+//! `i` steps ahead (Θ₁ = h²/2 for ë = u). Of the cost gradient, the tracking
+//! part pulls the same way as the active bound (it too wants the error
+//! smaller), so what the bound must balance is the move penalty
+//! `2·uwt_j·|Δu_j(k)| ≤ 2·uwt_j·Δu_max,j`: `Σλ ≲ 2·uwt_j·Δu_max,j / Θ₁`
+//! while the first move is inside its own bounds. That is 2.6e7 at the
+//! paper's tuning and 2.6e9 at 1 ms — h⁻², whereas the former default
+//! `1000·max(ywt)·p` (7.5e6 at p = 150) does not grow as h shrinks; from
+//! feasible fast approaches to the bound the hard multipliers reach 8.0e6
+//! (10 ms) and 1.6e7 (1 ms), and it bought slacks of 1.1e-4 and 7.4e-4 rad
+//! (tests/control/soft_exactness.rs).
+//! The default takes twice that bound (a margin for the tracking term where
+//! the predicted error changes sign and for coupled joints), and never less
+//! than the former `1000·max(ywt)·p`, which covers the tunings whose
+//! tracking term dominates (ywt/uwt ≫ 1) and keeps every configuration that
+//! was exact exact. Where the first move is pinned at a Δu or u bound as
+//! well, the hard problem is at the edge of feasibility and a slack of the
+//! order of the solver tolerance times Σλ/ρ₁ may remain. ρ₂ (default
+//! `max(ywt) · p`) only keeps P positive definite and spreads an
+//! unavoidable violation smoothly.
 
 use std::ops::Range;
 
@@ -97,13 +118,57 @@ pub struct SoftPenalty {
 }
 
 impl SoftPenalty {
-    /// The default for output weights `ywt` and horizon p: ρ₁ = 1000·max(ywt)·p,
-    /// ρ₂ = max(ywt)·p (module doc).
+    /// The weight-only rule for output weights `ywt` and horizon p:
+    /// ρ₁ = 1000·max(ywt)·p, ρ₂ = max(ywt)·p. The torque rows' default; for
+    /// the output rows it is only the floor of [`Self::default_for_outputs`].
     pub fn default_for(ywt: &[f64], p: usize) -> Self {
         let w = ywt.iter().copied().fold(0.0, f64::max) * p as f64;
         Self {
             linear: 1000.0 * w,
             quadratic: w,
+        }
+    }
+
+    /// The default of the soft output constraints of `pred` under `spec`
+    /// (module doc): ρ₁ = max(1000·max(ywt)·p, 2 · max_j 2·uwt_j·Δ_j/Θ₁,j)
+    /// over the joints with an output bound, where Θ₁,j is the first move's
+    /// gain on the first predicted error of joint j and Δ_j its largest
+    /// first move (Δu_max, else the width of the u bounds; a joint with
+    /// neither has moves bounded by the cost alone and adds nothing).
+    /// ρ₂ = max(ywt)·p. Computed once, when the QP is built.
+    pub fn default_for_outputs(pred: &CondensedPrediction, spec: &ConstraintSpec) -> Self {
+        /// Over the bound: covers the tracking term where the predicted
+        /// error changes sign, and cross-coupling. (The bound alone is 3.2×
+        /// the largest multiplier sum of tests/control/soft_exactness.rs at
+        /// 10 ms and 160× at 1 ms, where the active rows lie further out and
+        /// reach the first move through Θ_i ≫ Θ₁; 2 more keeps Clarabel and
+        /// the active-set solver at 1e-10 agreement with the hard QP there.)
+        const MARGIN: f64 = 2.0;
+        let floor = Self::default_for(pred.ywt(), pred.p());
+        let (n, theta) = (pred.joints(), pred.theta());
+        let mut bound = 0.0f64;
+        for j in 0..n {
+            if !(spec.z_max[j].is_finite() || spec.z_min[j].is_finite()) {
+                continue;
+            }
+            let reach = if spec.du_max[j].is_finite() {
+                spec.du_max[j]
+            } else {
+                spec.u_max[j] - spec.u_min[j]
+            };
+            // The first step on which joint j's first move shows (one for
+            // ë = u; later for a model with delay): the smallest gain of a
+            // monotone step response, so the one that bounds Σλ.
+            let gain = (0..pred.p())
+                .map(|i| theta[(n * i + j, j)].abs())
+                .find(|&g| g > 0.0);
+            if let (true, Some(gain)) = (reach.is_finite(), gain) {
+                bound = bound.max(2.0 * pred.uwt()[j] * reach / gain);
+            }
+        }
+        Self {
+            linear: floor.linear.max(MARGIN * bound),
+            quadratic: floor.quadratic,
         }
     }
 }
@@ -355,7 +420,7 @@ impl MpcConstraints {
         let nu = n * m;
         let penalty = match spec.output {
             OutputConstraints::Soft(pen) => {
-                Some(pen.unwrap_or_else(|| SoftPenalty::default_for(pred.ywt(), p)))
+                Some(pen.unwrap_or_else(|| SoftPenalty::default_for_outputs(pred, spec)))
             }
             OutputConstraints::Hard => None,
         };

@@ -43,8 +43,12 @@
 //! [`SoftPenalty`] (Maciejowski 2002, §3.4), so the QP stays feasible even
 //! when hard u or Δu bounds leave no admissible torque; the slack is zero
 //! whenever the hard problem is feasible and ρ₁ exceeds the multipliers.
-//! The default ρ₁ (the output constraints' `1000·max(ywt)·p`) is checked to be
-//! exact on the shipped aggressive reference in the tests. `hard` is an
+//! The default ρ₁ is the weight-only `1000·max(ywt)·p`
+//! ([`SoftPenalty::default_for`]), checked to be exact on the shipped
+//! aggressive reference in the tests. (The output constraints need more at
+//! small h because the first move reaches the predicted error only through
+//! h²/2; it reaches the torque through M, O(1) kg·m², so the torque rows'
+//! multipliers stay near `2·uwt·Δu_max/M_jj`, far below this default.) `hard` is an
 //! option: an infeasible QP is then reported, never silently relaxed.
 //!
 //! # Decision vector and rows

@@ -86,6 +86,13 @@ fn soft_output_slack_appears_only_when_needed() {
     c.plant.payload_mass = 2.0;
     c.run.duration = Some(3.0);
     c.controller.solver = SolverKind::Clarabel;
+    // The former default ρ₁ = 1000·max(ywt)·p, below this run's multipliers
+    // at times: the slack then appears although the hard QP is feasible,
+    // which exercises the `Σλ ≥ ρ₁` branch below. With today's default the
+    // run never needs slack (the hard QP stays feasible throughout); the
+    // infeasible branch is tested from 0.5 rad in mpc_closed_loop.rs.
+    c.constraints.slack_linear = Some(1000.0 * 50.0 * 30.0);
+    c.constraints.slack_quadratic = Some(50.0 * 30.0);
     let (e, r) = effective(c.clone());
     let cfg = e.config();
     let sampled = r.sample(cfg.run.h, e.n_samples());

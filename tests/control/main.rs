@@ -10,5 +10,6 @@ mod mpc_output_search;
 mod mpc_reference_qp;
 mod raw_estimator;
 mod robustness;
+mod soft_exactness;
 mod studies;
 mod torque_limits;
