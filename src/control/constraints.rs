@@ -37,13 +37,14 @@
 //! default is sized from the problem data, [`SoftPenalty::default_for_outputs`]:
 //! the multipliers are set by the first move, not by the output weight.
 //! Stationarity in the first move Δu_j(k) of the joint whose upper bound is
-//! active reads `Σ_i λ_i Θ_i = −∂J/∂Δu_j(k)` − (multipliers of that move's
-//! own Δu and u rows), with Θ_i ≥ Θ₁ > 0 its gain on the predicted error
+//! active reads `Σ_i λ_i Θ_i = −∂J/∂Δu_j(k)` ± (multipliers of that move's
+//! Δu rows and of joint j's u rows, all of which contain it), with
+//! Θ_i ≥ Θ₁ > 0 its gain on the predicted error
 //! `i` steps ahead (Θ₁ = h²/2 for ë = u). Of the cost gradient, the tracking
 //! part pulls the same way as the active bound (it too wants the error
 //! smaller), so what the bound must balance is the move penalty
 //! `2·uwt_j·|Δu_j(k)| ≤ 2·uwt_j·Δu_max,j`: `Σλ ≲ 2·uwt_j·Δu_max,j / Θ₁`
-//! while the first move is inside its own bounds. That is 2.6e7 at the
+//! while those Δu and u rows are inactive. That is 2.6e7 at the
 //! paper's tuning and 2.6e9 at 1 ms — h⁻², whereas the former default
 //! `1000·max(ywt)·p` (7.5e6 at p = 150) does not grow as h shrinks; from
 //! feasible fast approaches to the bound the hard multipliers reach 8.0e6
@@ -53,9 +54,10 @@
 //! the predicted error changes sign and for coupled joints), and never less
 //! than the former `1000·max(ywt)·p`, which covers the tunings whose
 //! tracking term dominates (ywt/uwt ≫ 1) and keeps every configuration that
-//! was exact exact. Where the first move is pinned at a Δu or u bound as
-//! well, the hard problem is at the edge of feasibility and a slack of the
-//! order of the solver tolerance times Σλ/ρ₁ may remain. ρ₂ (default
+//! was exact exact. Where a Δu or u row of joint j is active as well, its
+//! multiplier adds to what the output rows must carry, without limit as the
+//! hard problem nears infeasibility: there a slack can still appear, at the
+//! edge of feasibility only. ρ₂ (default
 //! `max(ywt) · p`) only keeps P positive definite and spreads an
 //! unavoidable violation smoothly.
 

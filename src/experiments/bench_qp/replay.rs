@@ -190,9 +190,12 @@ pub const REFERENCE_SOLVER: SolverKind = SolverKind::Clarabel;
 
 /// The reference solver's tolerance (duality gap, absolute and relative,
 /// and feasibility), tighter than the controller's 1e-9: the soft-constraint
-/// penalty ρ₁ (7.5e6 at p = 150) makes a relative 1e-9 worth up to ~1e-6 in
-/// θ, while 1e-11 keeps the reference within ~4e-8 of the exact optimum on
-/// the recorded sequences (checked against KKT-exact active-set solutions).
+/// penalty ρ₁ (7.5e6 at p = 150 when this was measured; 5.2e7 at the
+/// paper's tuning since the default became exact, issue 31) makes a
+/// relative 1e-9 worth up to ~1e-6 in θ, while 1e-11 keeps the reference
+/// within ~4e-8 of the exact optimum on the recorded sequences (checked
+/// against KKT-exact active-set solutions; with the larger ρ₁, `bench-qp
+/// --h 0.01,0.001 --p 150 --steps 300` still agrees to 2.3e-8).
 /// The same tolerance the active-set solver's tests use for Clarabel.
 pub const REFERENCE_TOLERANCE: f64 = 1e-11;
 
