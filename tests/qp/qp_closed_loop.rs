@@ -109,7 +109,14 @@ fn check_sequence(h: f64, p: usize, m: usize) -> (usize, usize, f64, f64, usize)
         .unwrap();
     let cond = eig.iter().fold(0.0_f64, |a, v| a.max(*v))
         / eig.iter().fold(f64::INFINITY, |a, v| a.min(*v));
-    let oracle_tol = (100.0 * f64::EPSILON * cond).max(1e-10);
+    // Plus the rounding of the slack's unconstrained value −ρ₁/(2ρ₂), which
+    // the active `−s ≤ 0` rows cancel through the same factor as the moves
+    // (3.5e5 at h = 1 ms, p = 150 with the default ρ₁ sized from h²/2).
+    let pen = cons.penalty().expect("soft output bounds");
+    let slack_rounding = f64::EPSILON * pen.linear / (2.0 * pen.quadratic);
+    let oracle_tol = (100.0 * f64::EPSILON * cond)
+        .max(1e-10)
+        .max(1e3 * slack_rounding);
     let mut q = vec![0.0; n];
     cons.fill_slack_linear_term(&mut q);
     let mut vartheta = vec![0.0; nu];
@@ -153,9 +160,14 @@ fn check_sequence(h: f64, p: usize, m: usize) -> (usize, usize, f64, f64, usize)
                 d <= oracle_tol * scale,
                 "h {h} p {p} m {m} sample {k}: oracle {d:e} (tolerance {oracle_tol:e})"
             );
+            // The slack starts at its unconstrained value −ρ₁/(2ρ₂) and the
+            // active `−s ≤ 0` row cancels that: zero to the rounding of that
+            // magnitude (5e4 at p = 10 with the default ρ₁), 64 ε of it.
+            let slack_tol = (64.0 * slack_rounding).max(64.0 * f64::EPSILON);
             assert!(
-                theta[nu..].iter().all(|s| s.abs() <= 1e-12),
-                "slack of an inactive bound"
+                theta[nu..].iter().all(|s| s.abs() <= slack_tol),
+                "slack of an inactive bound: {:?} (tolerance {slack_tol:e})",
+                &theta[nu..]
             );
         }
         per_sample.push((k, n_out, only_slacks, q.clone()));
@@ -217,9 +229,13 @@ fn check_sequence(h: f64, p: usize, m: usize) -> (usize, usize, f64, f64, usize)
             panic!("h {h} p {p} m {m} sample {k}: active set fails the KKT check")
         });
         let dc = max_abs_diff(&solutions[k], &certified);
+        // 1e-8 of |θ|∞, or the rounding of the slack's unconstrained value
+        // −ρ₁/(2ρ₂) that the active `−s ≤ 0` rows cancel (1e6 at h = 1 ms,
+        // p = 50 with the default ρ₁ sized from h²/2), 1e3 ε of it.
+        let kkt_tol = (1e-8 * scale).max(1e3 * slack_rounding);
         assert!(
-            dc < 1e-8 * scale,
-            "h {h} p {p} m {m} sample {k}: |θ − θ_KKT|∞ = {dc:e}"
+            dc < kkt_tol,
+            "h {h} p {p} m {m} sample {k}: |θ − θ_KKT|∞ = {dc:e} (tolerance {kkt_tol:e})"
         );
         // Clarabel, polished on its own active set when that gives a KKT
         // point (an interior point's θ is only as exact as its tolerance).
