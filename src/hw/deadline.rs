@@ -6,24 +6,23 @@
 //! State k arrives `d_k = recv_k − t_k` after its robot time, which is the
 //! offset between the two clocks plus that State's latency (the robot's own
 //! delay in sending it, the network, the controller's wake-up). Latency is
-//! never negative, so the offset near k is bounded by the smallest `d` near
-//! k. The two clocks do not keep one offset for a whole run: a robot whose
-//! clock drifts (runs 0.1 % slow, say) moves `d` by 1 µs every millisecond,
-//! and a robot that stalls and re-bases its schedule moves it by the stall,
-//! for good. The offset is therefore estimated locally, as the
-//! morphological *opening* of `d` over windows of [`CLOCK_SHIFT_ANSWERS`]
-//! consecutive answers: the largest of the minima of the windows that
-//! contain k. A rise of `d` shorter than the window is latency (the State
-//! came late, and its answer may well be late); a rise that lasts the whole
-//! window or longer, and every slow drift, is a move of the robot's clock,
-//! and the deadline moves with it. Near a State that came late the estimate
-//! rests on its neighbours; it never puts a tick after its own State's
-//! arrival. It errs, as any one-sided estimate must, by the smallest
-//! latency (µs on loopback) on the side of calling an answer on time; the
-//! only error the other way is at the two ends of the run, where fewer
-//! windows cover an answer: a drift moves the estimate of the last (or
-//! first) `CLOCK_SHIFT_ANSWERS − 1` answers by up to that many periods of
-//! drift (4 µs for a 0.1 % drift at h = 1 ms).
+//! never negative, so the offset at k is at most `d_k`. The two clocks need
+//! not keep one offset for a whole run: a robot whose clock drifts (runs
+//! 0.1 % slow, say) moves `d` by 1 µs every millisecond. But only so fast:
+//! the offset may move by at most [`MAX_CLOCK_DRIFT`] of the time between
+//! two States, so it is at most `d_j + MAX_CLOCK_DRIFT·|t_k − t_j|` for
+//! every j near k, and the estimate is the least of those bounds (over the
+//! rows before k and the [`LOOK_AHEAD`] after it). A rise of `d`
+//! faster than that drift, however long it lasts, is latency: States that
+//! come late, whose answers may well be late, are counted so (a loaded host
+//! or a slow network is not taken for the robot's clock). The offset may
+//! jump only where the robot's own time shows it moved on without us:
+//! across lost States (a seq gap; the link checks that t agrees with seq),
+//! where a robot that stalled and re-based its schedule resumes. A robot
+//! that re-bases without skipping its seqs is, from this side, a sustained
+//! delay, and its answers are counted late. The estimate errs, as any
+//! one-sided estimate must, by the smallest latency (µs on loopback) on the
+//! side of calling an answer on time.
 //!
 //! Answer k is then judged, in this order:
 //! 1. by the robot, where its STATUS bits tell: the answer to a State that
@@ -36,8 +35,8 @@
 //!    arrived (a certainty: no State arrives before its tick), or after the
 //!    estimated deadline `t_k + offset_k + 0.9·h`.
 //!
-//! A run shorter than the window has no supported estimate: only the
-//! certain lateness of step 2 and the robot's verdicts count.
+//! A run shorter than [`CLOCK_WINDOW`] answers has no supported estimate:
+//! only the certain lateness of step 2 and the robot's verdicts count.
 
 use serde::Serialize;
 
@@ -46,12 +45,23 @@ use super::protocol::{
     STATUS_ENABLED, STATUS_LIMIT_TRIPPED, STATUS_STOPPED, STATUS_WATCHDOG_TRIPPED,
 };
 
-/// How many consecutive answers a rise of `recv − t_robot` must last to be
-/// taken as a move of the robot's clock rather than as latency: 5, the
-/// protocol's default watchdog. Lateness lasting that many answers would
-/// have tripped such a robot's watchdog (and stopped the run), so a rise
-/// that long with the robot still applying torques is its clock moving.
-pub const CLOCK_SHIFT_ANSWERS: usize = 5;
+/// The fastest the clock offset may move: 1.5e-3 s a second. Quartz clocks
+/// keep to 1e-4 and less; a robot's clock that runs 0.1 % slow or fast
+/// moves `recv − t_robot` by 1e-3, which this keeps with a margin. A faster
+/// rise is latency, and the answers behind it are judged against the
+/// offset before it.
+pub const MAX_CLOCK_DRIFT: f64 = 1.5e-3;
+
+/// The answers a run needs for an estimate of the clock offset.
+pub const CLOCK_WINDOW: usize = 5;
+
+/// The answers the estimate reads after each one, which it is judged that
+/// many rows behind the session: a later, smaller `recv − t_robot` lowers
+/// the offset over the rows before it, so a delay is bounded from both
+/// sides. 100 (0.1 s at 1 kHz): a burst of late answers shorter than twice
+/// that gains at most half its length of drift allowance (50 periods ×
+/// 1.5 µs = 75 µs for 100 answers at 1 kHz), not its whole length.
+pub const LOOK_AHEAD: usize = 100;
 
 /// The lateness counts of a run (see the module documentation for how each
 /// answer is judged).
@@ -70,7 +80,7 @@ pub struct LateCounts {
     /// STATUS bits show were on time (not counted as late).
     pub contradicted: u64,
     /// Whether the run was long enough for the clock-offset estimate
-    /// (at least [`CLOCK_SHIFT_ANSWERS`] answers).
+    /// (at least [`CLOCK_WINDOW`] answers).
     pub estimate_supported: bool,
     /// How far the estimated clock offset moved over the run (drift and
     /// re-bases together), µs: what a single offset for the whole run would
@@ -104,40 +114,17 @@ fn robot_says(row_status: u32, next: Option<(u64, u32)>, seq: u64) -> RobotSays 
     }
 }
 
-/// The opening of `d` over windows of `w` consecutive values, into `out`
-/// (`out[k]` = the largest minimum of a window of `w` containing k). `d`
-/// must hold at least `w ≥ 1` values.
-#[cfg(test)]
-fn opening(d: &[f64], w: usize, out: &mut Vec<f64>) {
-    out.clear();
-    out.extend((0..d.len()).map(|k| opening_at(|i| d[i], k, d.len(), w)));
-}
-
-/// The opening of `d` at k over windows of `w` among the first `n` values
-/// (`n ≥ w`), `d(i)` reading value i: the largest of the minima of the
-/// windows of `w` that contain k and lie within those `n`. It reads values
-/// k − w + 1 ..= k + w − 1 only, so it can be taken as soon as k + w − 1
-/// is known.
-fn opening_at(d: impl Fn(usize) -> f64, k: usize, n: usize, w: usize) -> f64 {
-    let first = k.saturating_sub(w - 1);
-    let last = k.min(n - w);
-    (first..=last)
-        .map(|i| (i..i + w).map(&d).fold(f64::INFINITY, f64::min))
-        .fold(f64::NEG_INFINITY, f64::max)
-}
-
 /// The judge of a run's answers one row at a time, in memory that does not
-/// grow with the run: a row is judged once the [`CLOCK_SHIFT_ANSWERS`] − 1
-/// rows after it are known (all the opening reads, and the next row's
-/// STATUS, which gives the robot's verdict), and the rows still needed are
-/// all it keeps. Rows come out in order, judged exactly as [`judge`] judges
-/// the whole run at once ([`judge`] is this over a slice).
+/// grow with the run: a row is judged once the [`LOOK_AHEAD`] rows after it
+/// are known (what the estimate reads ahead, and the next row's STATUS,
+/// which gives the robot's verdict), and those rows are all it keeps. Rows come out in order, judged exactly as [`judge`] judges the
+/// whole run at once ([`judge`] is this over a slice).
 #[derive(Clone, Debug)]
 pub struct Judge {
     h: f64,
-    /// Rows from index `base` on, not yet judged or still read by the opening.
-    rows: std::collections::VecDeque<TimingRow>,
-    base: usize,
+    /// Rows from index `judged` on, not yet judged, each with the bound on
+    /// the offset that the rows before it give (itself included).
+    rows: std::collections::VecDeque<(TimingRow, f64)>,
     /// Rows pushed, and rows judged.
     pushed: usize,
     judged: usize,
@@ -146,13 +133,22 @@ pub struct Judge {
     hi: f64,
 }
 
+/// Whether the robot's time moved on without us between two answered
+/// States: States were lost between them. Only there may the offset jump.
+fn robot_moved_on(before: &TimingRow, row: &TimingRow) -> bool {
+    row.seq > before.seq + 1
+}
+
+fn d(r: &TimingRow) -> f64 {
+    r.recv_s - r.t_robot
+}
+
 impl Judge {
     /// A judge for a run of period `h` (s).
     pub fn new(h: f64) -> Self {
         Judge {
             h,
-            rows: std::collections::VecDeque::with_capacity(2 * CLOCK_SHIFT_ANSWERS + 1),
-            base: 0,
+            rows: std::collections::VecDeque::with_capacity(LOOK_AHEAD + 2),
             pushed: 0,
             judged: 0,
             counts: LateCounts::default(),
@@ -161,28 +157,38 @@ impl Judge {
         }
     }
 
-    fn d(&self, i: usize) -> f64 {
-        let r = &self.rows[i - self.base];
-        r.recv_s - r.t_robot
+    /// The least bound on the offset at the oldest row held: the rows before
+    /// it (carried in its own bound) and those after it, up to a jump.
+    fn offset_of_oldest(&self) -> f64 {
+        let (first, mut bound) = self.rows[0];
+        let mut before = first;
+        for (row, _) in self.rows.iter().skip(1) {
+            if robot_moved_on(&before, row) {
+                break;
+            }
+            bound = bound.min(d(row) + MAX_CLOCK_DRIFT * (row.t_robot - first.t_robot).abs());
+            before = *row;
+        }
+        bound
     }
 
     /// Takes the next row of the run; `out` gets every row that can now be
     /// judged, in order, with `slack_us` and `late` filled in.
     pub fn push(&mut self, row: &TimingRow, out: &mut impl FnMut(&TimingRow)) {
-        self.rows.push_back(*row);
-        self.pushed += 1;
-        let w = CLOCK_SHIFT_ANSWERS;
-        let delay = (w - 1).max(1);
-        while self.judged + delay < self.pushed {
-            let k = self.judged;
-            let off = opening_at(|i| self.d(i), k, self.pushed, w);
-            let after = self.rows[k + 1 - self.base];
-            self.judge_row(k, off, Some((after.seq, after.status)), out);
-            // Keep what the opening of the rows after k still reads.
-            while self.base + (w - 1) < self.judged {
-                self.rows.pop_front();
-                self.base += 1;
+        // The rows before this one bound its offset through the last of
+        // them (held: an answer is judged only LOOK_AHEAD rows later).
+        let bound = match self.rows.back().copied() {
+            Some((before, b)) if !robot_moved_on(&before, row) => {
+                d(row).min(b + MAX_CLOCK_DRIFT * (row.t_robot - before.t_robot).abs())
             }
+            _ => d(row),
+        };
+        self.rows.push_back((*row, bound));
+        self.pushed += 1;
+        while self.judged + LOOK_AHEAD < self.pushed {
+            let off = self.offset_of_oldest();
+            let after = self.rows[1].0;
+            self.judge_oldest(off, Some((after.seq, after.status)), out);
         }
     }
 
@@ -194,46 +200,39 @@ impl Judge {
         next: Option<(u64, u32)>,
         out: &mut impl FnMut(&TimingRow),
     ) -> LateCounts {
-        let n = self.pushed;
-        let w = CLOCK_SHIFT_ANSWERS;
-        let supported = n >= w;
-        while self.judged < n {
-            let k = self.judged;
+        let supported = self.pushed >= CLOCK_WINDOW;
+        while !self.rows.is_empty() {
             let off = if supported {
-                opening_at(|i| self.d(i), k, n, w)
+                self.offset_of_oldest()
             } else {
                 // No estimate: the tick at the State's arrival, the latest it can be.
-                self.d(k)
+                d(&self.rows[0].0)
             };
-            let after = if k + 1 < n {
-                let r = self.rows[k + 1 - self.base];
-                Some((r.seq, r.status))
-            } else {
-                next
+            let after = match self.rows.get(1) {
+                Some((r, _)) => Some((r.seq, r.status)),
+                None => next,
             };
-            self.judge_row(k, off, after, out);
+            self.judge_oldest(off, after, out);
         }
         self.counts.estimate_supported = supported;
-        if n > 0 && supported {
+        if self.pushed > 0 && supported {
             self.counts.clock_offset_span_us = (self.hi - self.lo) * 1e6;
         }
         self.counts
     }
 
-    fn judge_row(
+    fn judge_oldest(
         &mut self,
-        k: usize,
         offset: f64,
         after: Option<(u64, u32)>,
         out: &mut impl FnMut(&TimingRow),
     ) {
+        let (mut r, _) = self.rows.pop_front().expect("a row to judge");
         // Never a tick after the State's own arrival.
-        let d = self.d(k);
-        let off = offset.min(d);
+        let off = offset.min(d(&r));
         self.lo = self.lo.min(off);
         self.hi = self.hi.max(off);
         let h = self.h;
-        let r = &mut self.rows[k - self.base];
         let deadline = r.t_robot + off + 0.9 * h;
         r.slack_us = (deadline - r.send_s) * 1e6;
         let certain = r.send_s - r.recv_s > 0.9 * h;
@@ -259,7 +258,7 @@ impl Judge {
                 counts.certain += 1;
             }
         }
-        out(r);
+        out(&r);
         self.judged += 1;
     }
 }
@@ -310,20 +309,23 @@ mod tests {
         rows.iter().filter(|r| r.late).map(|r| r.seq).collect()
     }
 
+    /// Issue 29: a rise of `recv − t_robot` that lasted five answers or
+    /// more was taken for the robot's clock, at any slope, and the answers
+    /// behind it were counted on time. 50 answers in a row, each leaving
+    /// 0.95·h after its tick (a loaded host: the States came 0.9·h late),
+    /// are 50 late answers, however long the robot's watchdog.
     #[test]
-    fn the_opening_keeps_steps_and_ramps_and_removes_short_peaks() {
-        let mut out = Vec::new();
-        let d = [0.0, 0.0, 5.0, 5.0, 0.0, 0.0, 0.0, 9.0, 9.0, 9.0, 9.0];
-        opening(&d, 3, &mut out);
-        assert_eq!(out, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 9.0, 9.0, 9.0, 9.0]);
-        // A ramp is kept but for its last w − 1 values (only one window
-        // covers them).
-        let ramp: Vec<f64> = (0..10).map(|k| k as f64).collect();
-        opening(&ramp, 3, &mut out);
-        assert_eq!(out, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 7.0, 7.0]);
-        let down: Vec<f64> = ramp.iter().rev().copied().collect();
-        opening(&down, 3, &mut out);
-        assert_eq!(out, [7.0, 7.0, 7.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.0, 0.0]);
+    fn a_rise_faster_than_any_drift_is_latency_however_long_it_lasts() {
+        let mut r = rows(400, |k| 0.3 + k as f64 * H, 100e-6);
+        for row in &mut r[100..150] {
+            row.recv_s += 0.9 * H;
+            row.send_s = row.recv_s + 0.05 * H;
+        }
+        let c = judge(&mut r, None, H);
+        assert_eq!(late_seqs(&r), (110..160).collect::<Vec<u64>>());
+        assert_eq!((c.late, c.certain), (50, 0));
+        // The rows around keep their slack: the offset did not move.
+        assert!(r[99].slack_us > 700.0 && r[150].slack_us > 700.0);
     }
 
     #[test]
@@ -350,25 +352,43 @@ mod tests {
         assert!(old > 4000, "{old}");
     }
 
+    /// A robot that stalls 20.4 ms and re-bases: its seq (and t, which
+    /// the link holds to seq) skip the 20 periods it did not send, and its
+    /// schedule moves 0.4 ms more. The offset may jump there, and only
+    /// there.
     #[test]
     fn a_stall_that_re_bases_the_robot_gives_no_late_answer_and_a_slow_step_is_late() {
-        let mut r = rows(
-            3000,
-            |k| 0.3 + k as f64 * H + if k >= 1000 { 20e-3 } else { 0.0 },
-            200e-6,
-        );
+        let stall = |k: usize| if k >= 1000 { 20.4e-3 } else { 0.0 };
+        let mut r = rows(3000, |k| 0.3 + k as f64 * H + stall(k), 200e-6);
+        for row in &mut r[1000..] {
+            row.seq += 20;
+            row.t_robot += 20.0 * H;
+        }
         // After the stall, one answer took 0.95·h itself.
         r[1500].send_s = r[1500].recv_s + 0.95 * H;
-        // Three States in a row came 0.8·h late: shorter than the window, latency.
+        // Three States in a row came 0.8·h late: latency.
         for row in &mut r[2000..2003] {
             row.recv_s += 0.8 * H;
             row.send_s += 0.8 * H;
         }
         let c = judge(&mut r, None, H);
-        assert_eq!(late_seqs(&r), [1510, 2010, 2011, 2012]);
+        assert_eq!(late_seqs(&r), [1530, 2030, 2031, 2032]);
         assert_eq!((c.late, c.certain), (4, 1));
         // The first answers after the stall have their full slack.
         assert!(r[1000].slack_us > 650.0, "{}", r[1000].slack_us);
+
+        // The same move of 1 ms without a skip in seq is a delay the robot's
+        // time does not show: its answers are late until the drift bound
+        // (1.5 µs a period) has absorbed it, 200 periods on.
+        let mut r = rows(
+            3000,
+            |k| 0.3 + k as f64 * H + if k >= 1000 { 1e-3 } else { 0.0 },
+            200e-6,
+        );
+        let c = judge(&mut r, None, H);
+        let late = late_seqs(&r);
+        assert!(late.iter().all(|&s| (1010..1300).contains(&s)), "{late:?}");
+        assert!(c.late >= 150, "{c:?}");
     }
 
     #[test]

@@ -2,8 +2,8 @@
 //! robots on a virtual clock (deterministic: no wall-clock time is measured
 //! or asserted). Each robot judges every Command against its own deadline,
 //! so the controller's verdicts can be checked answer by answer: a robot
-//! whose clock runs 0.1 % slow, one that stalls for 20 ms and then re-bases
-//! its schedule, and one whose clock runs fast; in each, one State leaves
+//! whose clock runs 0.1 % slow, one that stalls for 15.8 ms and then
+//! re-bases its schedule, and one whose clock runs fast; in each, one State leaves
 //! the robot late and one controller step overruns, and exactly those two
 //! answers must be called late.
 
@@ -31,8 +31,9 @@ struct Schedule {
     /// Controller ns per robot ns (1.001: the robot's clock runs 0.1 % slow).
     rate: f64,
     /// After the answer to this State (counted from the first enabled
-    /// one), the robot stalls this long and re-bases: its later ticks, and
-    /// deadlines, come that much later.
+    /// one), the robot stalls this long and re-bases: it sends no State for
+    /// the ticks of the stall (its seq skips them), and its later ticks,
+    /// and deadlines, come the rest of a period later.
     stall: Option<(u64, u64)>,
     /// This State (counted from the first enabled one) leaves the robot
     /// 0.8·h after its tick.
@@ -110,7 +111,10 @@ impl VirtualRobot {
         }
         if let (Some(e), Some((after, ns))) = (self.enabled_from, self.schedule.stall) {
             if self.seq == e + after {
-                self.shift_ns += ns;
+                // The ticks of the stall pass without States (its seq, and
+                // t with it, skip them); the schedule moves by the rest.
+                self.seq += ns / H_NS as u64;
+                self.shift_ns += ns % H_NS as u64;
             }
         }
     }
@@ -261,7 +265,13 @@ fn check_verdicts(out: &LoopOutcome, robot: &VirtualRobot, schedule: Schedule) {
         .filter(|r| r.late)
         .map(|r| r.seq)
         .collect();
-    let mut expected = [e + 1500, e + schedule.late_state];
+    // The overrun is the 1500th sample: later in seq by the ticks a stall
+    // before it skipped.
+    let skipped = match schedule.stall {
+        Some((after, ns)) if after < 1500 => ns / H_NS as u64,
+        _ => 0,
+    };
+    let mut expected = [e + 1500 + skipped, e + schedule.late_state];
     expected.sort();
     assert_eq!(missed, expected, "the robot's misses");
     assert_eq!(called_late, missed, "the controller's late answers");
@@ -314,19 +324,26 @@ fn a_robot_clock_0_1_percent_slow_gives_no_false_late_answers() {
 }
 
 #[test]
-fn a_robot_that_stalls_20_ms_and_re_bases_gives_no_false_late_answers() {
+fn a_robot_that_stalls_15_ms_and_re_bases_gives_no_false_late_answers() {
     let schedule = Schedule {
         rate: 1.0,
-        stall: Some((1000, 20_000_000)),
+        stall: Some((1000, 15_800_000)),
         late_state: 2500,
     };
     let (out, robot) = session(schedule);
     check_verdicts(&out, &robot, schedule);
     let e = robot.enabled_from.unwrap();
-    // No State was lost: the robot sent none while it stalled.
-    assert!(out.timing.windows(2).all(|w| w[1].seq == w[0].seq + 1));
+    // The 15 ticks of the stall had no State; no other was lost.
+    let gaps: Vec<u64> = out
+        .timing
+        .windows(2)
+        .map(|w| w[1].seq - w[0].seq)
+        .filter(|&g| g != 1)
+        .collect();
+    assert_eq!(gaps, [16]);
+    assert_eq!(out.unanswered, 15);
     // The answer after the stall kept its slack (≈ 0.9·h − 150 µs).
-    let after = out.timing.iter().find(|r| r.seq == e + 1001).unwrap();
+    let after = out.timing.iter().find(|r| r.seq == e + 1016).unwrap();
     assert!(after.slack_us > 700.0, "{}", after.slack_us);
     assert!(
         constant_offset_late(&out) > 2500,
