@@ -51,7 +51,8 @@ pub struct RobotCounters {
     pub states_sent: u64,
     /// Commands that answered their State before the deadline.
     pub commands_on_time: u64,
-    /// Periods closed without an on-time command.
+    /// Periods closed without an on-time command (not the one a STOP
+    /// answered: that one ends the session rather than missing it).
     pub deadline_misses: u64,
     /// Datagrams from any sender other than the controller.
     pub foreign: u64,
@@ -290,6 +291,12 @@ impl<P: VirtualPlant> RobotSession<P> {
             }
         };
         if frame.stop_requested() {
+            // The STOP ends the open period as well as the session: it is
+            // the controller's answer to that State, so the period is not a
+            // miss (else every clean run would report one), and closing it
+            // here keeps a deadline that passes before stop_state from
+            // counting it as one.
+            self.closed = true;
             return CommandOutcome::Stop;
         }
         let cmd = match Command::decode(bytes) {

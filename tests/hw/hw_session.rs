@@ -282,3 +282,28 @@ fn encoder_only_reports_nan_velocity_and_noise_is_seeded_gaussian() {
     let last = a.stop_state();
     assert!(last.stopped() && last.qd.iter().all(|v| v.is_nan()));
 }
+
+/// The period a STOP answers ends the session; it is not a deadline miss.
+/// serve-sim closes the open period at its deadline before sending its
+/// last State, and counted that period as missed: one miss on every clean
+/// run, in the count docs/run-hw.md calls the final word.
+#[test]
+fn the_period_a_stop_answers_is_not_a_deadline_miss() {
+    let q0 = JointVector::from([0.1, -0.2, 0.3, -0.4, 0.5, -0.6]);
+    let mut s = RobotSession::new(DoubleIntegratorPlant::new(q0, &limits()), settings());
+    s.register(&Command::hello(6).encode(Version::V1)).unwrap();
+    let st = s.begin_period();
+    let answer = enable(st.seq, [0.0; 6]).encode(Version::V1);
+    assert_eq!(s.on_controller_datagram(&answer), CommandOutcome::OnTime);
+    s.integrate();
+    let st = s.begin_period();
+    let stop = Command::stop(st.seq, 6).encode(Version::V1);
+    assert_eq!(s.on_controller_datagram(&stop), CommandOutcome::Stop);
+    // What serve-sim does when the deadline passes after the STOP came.
+    s.close_period();
+    s.integrate();
+    assert!(s.stop_state().stopped());
+    let c = s.counters();
+    assert_eq!(c.deadline_misses, 0, "{c:?}");
+    assert_eq!(c.periods, c.commands_on_time, "{c:?}");
+}
