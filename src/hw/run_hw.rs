@@ -55,7 +55,7 @@ use crate::io::run_files::{
     estimated_run_bytes, free_space, human_bytes, summary_json, trajectory_row_bytes,
 };
 use crate::plot::animate::{animate_run, AnimateOptions};
-use crate::plot::{write_run_plots, PlotError};
+use crate::plot::{write_run_plots_while, PlotError};
 use crate::reference::Reference;
 use crate::robot::JointVector;
 use crate::signals;
@@ -805,15 +805,20 @@ fn write_after_session<T, U>(
             interrupted = signals::pending_signal();
             if let Some(sig) = interrupted {
                 failed.push(format!(
-                    "{} came after the session, before {what}: not done",
+                    "{} came after the session, before {what}: it and what follows not written",
                     signals::signal_name(sig)
                 ));
             }
         }
         interrupted.is_none()
     };
-    if records.samples >= 2 && step("the figures", &mut failed) {
-        if let Err(e) = write_run_plots(path, &records.figures) {
+    if records.samples >= 2 {
+        // Checked before each figure, not once before all: a long run's
+        // figures take seconds each, and a signal among them must skip
+        // the rest rather than wait for them.
+        let drawn =
+            write_run_plots_while(path, &records.figures, |figure| step(figure, &mut failed));
+        if let Err(e) = drawn {
             failed.push(format!("drawing the figures failed: {}", e.0));
         }
     }
@@ -826,6 +831,20 @@ fn write_after_session<T, U>(
     // fsync the records and figures before the summary says they are there.
     if let Err(e) = dir.sync() {
         failed.push(format!("flushing the files to the disk failed: {e}"));
+    }
+    // Once more right before the summary, which is still written (it is
+    // the record of what happened) but then names the signal and carries
+    // its exit code: the one the process exits with. A signal after the
+    // summary is written changes neither (the binary says so and exits
+    // with the summary's code).
+    if interrupted.is_none() {
+        interrupted = signals::pending_signal();
+        if let Some(sig) = interrupted {
+            failed.push(format!(
+                "{} came after the session, before summary.json (written, naming it)",
+                signals::signal_name(sig)
+            ));
+        }
     }
     let expected = |f: &str| -> bool {
         match f {

@@ -13,7 +13,7 @@ pub mod study_plots;
 pub mod style;
 pub mod tune_plots;
 
-pub use run_plots::write_run_plots;
+pub use run_plots::{write_run_plots, write_run_plots_while};
 
 use std::sync::OnceLock;
 

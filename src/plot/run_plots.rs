@@ -215,9 +215,33 @@ pub fn effort(png: &Path, record: &RunRecord) -> Result<(), PlotError> {
 
 /// Writes every figure of a run into `dir`.
 pub fn write_run_plots(dir: &Path, record: &RunRecord) -> Result<(), PlotError> {
-    tracking(&dir.join("tracking.png"), record)?;
-    errors(&dir.join("errors.png"), record)?;
-    effort(&dir.join("effort.png"), record)
+    write_run_plots_while(dir, record, |_| true).map(|_| ())
+}
+
+/// Writes the figures of a run into `dir` as [`write_run_plots`] does,
+/// asking `go_on` with each figure's name (`tracking.png`, …) before
+/// drawing it: a figure of a long run takes seconds, and `run-hw` must stop
+/// between them when a stop signal comes rather than after all of them.
+/// Returns whether every figure was drawn (false: `go_on` said no, and
+/// that figure and the ones after it were not drawn).
+pub fn write_run_plots_while(
+    dir: &Path,
+    record: &RunRecord,
+    mut go_on: impl FnMut(&str) -> bool,
+) -> Result<bool, PlotError> {
+    type Draw = fn(&Path, &RunRecord) -> Result<(), PlotError>;
+    let figures: [(&str, Draw); 3] = [
+        ("tracking.png", tracking),
+        ("errors.png", errors),
+        ("effort.png", effort),
+    ];
+    for (name, draw) in figures {
+        if !go_on(name) {
+            return Ok(false);
+        }
+        draw(&dir.join(name), record)?;
+    }
+    Ok(true)
 }
 
 #[cfg(test)]

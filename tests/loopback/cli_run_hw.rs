@@ -997,3 +997,61 @@ fn a_session_whose_records_would_not_fit_is_refused_before_it_starts() {
         "nothing written"
     );
 }
+
+/// Review: a stop signal among the figures was looked for only once,
+/// before all of them, and the summary's exit code fixed before it: the
+/// process exited 129 while summary.json said `exit_code: 0`, complete,
+/// and every figure was drawn. Now the figures after the signal are
+/// skipped, and summary.json states the code the process exits with.
+#[test]
+fn a_signal_among_the_figures_skips_the_rest_and_the_summary_has_the_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("hw");
+    // In lock-step with the in-process robot: the session takes seconds,
+    // each figure of its 10 000 samples a good part of one.
+    let mut child = Command::new(EXE)
+        .args([
+            "run-hw",
+            "--robot",
+            "sim://",
+            "--ref",
+            &data("data/steps.csv"),
+            "--duration",
+            "100",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while !out.join("tracking.png").exists() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("run-hw ended ({status}) before tracking.png");
+        }
+        assert!(t.elapsed() < Duration::from_secs(300), "no tracking.png");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGHUP) };
+    let hw = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&hw.stderr);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(hw.status.code(), Some(129), "{stderr}");
+    assert_eq!(s["hw"]["exit_code"], 129, "{stderr}");
+    assert_eq!(s["hw"]["outputs"]["complete"], false);
+    let failed = s["hw"]["outputs"]["failed"].to_string();
+    assert!(failed.contains("SIGHUP came after the session"), "{failed}");
+    // tracking.png was there before the signal; effort.png, the last, is
+    // drawn only after a check that sees it.
+    assert!(out.join("tracking.png").is_file());
+    assert!(!out.join("effort.png").exists());
+    let missing = s["hw"]["outputs"]["missing"].to_string();
+    assert!(missing.contains("effort.png"), "{missing}");
+    assert_eq!(
+        stderr.lines().filter(|l| !l.trim().is_empty()).count(),
+        1,
+        "{stderr}"
+    );
+}

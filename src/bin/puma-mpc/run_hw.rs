@@ -151,17 +151,18 @@ pub fn run(args: RunHwArgs) -> Result<(), CliError> {
             outcome.dir.join("animation.gif").display()
         );
     }
-    // A stop signal after everything was written: nothing left to stop,
-    // but it is not swallowed.
+    // A stop signal after summary.json was written (one before it is in
+    // the summary, and run_hw returned it as an error): nothing was left
+    // to stop or skip, so it is said, not swallowed, but the process exits
+    // with the code summary.json states, which a script reads as the
+    // process's own.
     if let Some(sig) = signals::pending_signal() {
         let _ = writeln!(
             err,
-            "error: {} after the run ({}; everything written, in {})",
+            "warning: {} came after everything was written (in {}); the run's own exit code stands",
             signals::signal_name(sig),
-            outcome.end.describe(),
             outcome.dir.display()
         );
-        std::process::exit(signals::signal_exit_code(sig));
     }
     match outcome.end {
         LoopEnd::Completed => Ok(()),
