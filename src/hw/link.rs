@@ -93,6 +93,59 @@ pub fn time_plausible(seq: u64, t: f64, h: f64) -> bool {
     (t - seq.saturating_sub(1) as f64 * h).abs() <= 0.5 * h
 }
 
+/// The robots `run-hw --robot URL` drives, by the URL's scheme.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RobotScheme {
+    /// `udp://HOST:PORT`: the protocol of docs/protocol.md.
+    Udp,
+    /// `franka://HOST[:PORT]`: a Franka over the FCI.
+    Franka,
+    /// `sim://`: the in-process robot in lock-step.
+    Sim,
+}
+
+/// Which robot `url` names, by its scheme alone (the link's own parser
+/// checks the rest). One place for the choice, so that a URL of no kind
+/// is told the kinds there are, not the first parser's ("the scheme must
+/// be udp://" for a mistyped franka://).
+pub fn robot_scheme(url: &str) -> Result<RobotScheme, LinkError> {
+    let bad = |reason: String| LinkError::BadRobotUrl {
+        url: url.to_string(),
+        reason,
+    };
+    if url == "sim://" || url == "sim" {
+        return Ok(RobotScheme::Sim);
+    }
+    if url.starts_with("sim://") {
+        return Err(bad(
+            "sim:// takes nothing after it (the in-process robot has no address)".into(),
+        ));
+    }
+    if url.starts_with("udp://") {
+        return Ok(RobotScheme::Udp);
+    }
+    if url.starts_with("franka://") {
+        return Ok(RobotScheme::Franka);
+    }
+    let known = ["udp", "franka", "sim"];
+    let scheme = url.split_once(':').map(|(s, _)| s);
+    let reason = match scheme {
+        Some(s) if known.contains(&s.to_ascii_lowercase().as_str()) => {
+            let lower = s.to_ascii_lowercase();
+            if url[s.len()..].starts_with("://") {
+                format!("the scheme is written in lower case, {lower}://")
+            } else {
+                format!("`{s}:` needs `//` after it: {lower}://")
+            }
+        }
+        Some(s) if !s.is_empty() && url[s.len()..].starts_with("://") => {
+            format!("`{s}://` is not a robot's scheme")
+        }
+        _ => "no scheme".into(),
+    };
+    Err(bad(reason))
+}
+
 /// Whether a State with `seq` may follow the last answered one, `last`
 /// (0 before the first State: the first may have any seq). A seq not above
 /// `last` is stale, which the caller tells apart first.
@@ -132,6 +185,14 @@ pub enum LinkError {
     /// The robot address is not `udp://HOST:PORT`.
     #[error("robot address `{url}`: {reason} (expected udp://HOST:PORT)")]
     BadAddress {
+        /// What was given.
+        url: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The robot address names none of the robots `run-hw` drives.
+    #[error("robot address `{url}`: {reason} (expected udp://HOST:PORT, franka://HOST[:PORT] or sim://)")]
+    BadRobotUrl {
         /// What was given.
         url: String,
         /// What is wrong with it.

@@ -33,7 +33,7 @@ use serde::Serialize;
 
 use super::arm_plant::ArmPlant;
 use super::franka::{FrankaRobot, FrankaSettings};
-use super::link::LinkError;
+use super::link::{robot_scheme, LinkError, RobotScheme};
 use super::protocol::State;
 use super::realtime::{
     run_session_into, LoopEnd, LoopError, LoopOutcome, LoopSettings, Measurement, PeriodController,
@@ -45,7 +45,7 @@ use super::session::SessionSettings;
 use super::sim_robot::SimRobot;
 use super::sys::RtSetup;
 use super::timing::{timing_row_bytes, DeadlineStats};
-use super::udp::UdpRobot;
+use super::udp::{parse_robot_url, UdpRobot};
 use crate::assembly::Assembly;
 use crate::config::{Config, EffectiveConfig, EstimatorKind, Overrides};
 use crate::control::{ControlError, ControlInput, ControlLoop};
@@ -352,7 +352,7 @@ enum AnyRobot {
 
 /// Whether `url` names a Franka.
 fn is_franka(url: &str) -> bool {
-    url.starts_with("franka://")
+    matches!(robot_scheme(url), Ok(RobotScheme::Franka))
 }
 
 /// The libfranka torque-rate limit, N·m/s (`franka::kMaxTorqueRate`), the
@@ -388,7 +388,7 @@ fn open_robot(
     reference: &Reference,
     protocol: Option<crate::hw::protocol::Version>,
 ) -> Result<AnyRobot, RunHwError> {
-    if url == "sim://" || url == "sim" {
+    if robot_scheme(url).map_err(RunHwError::Address)? == RobotScheme::Sim {
         let plant = ArmPlant::from_plant(assembly.plant(reference.start()));
         let session = SessionSettings {
             period: assembly.config().run.h,
@@ -464,8 +464,15 @@ struct Prepared {
 }
 
 fn prepare_session(request: &RunHwRequest) -> Result<Prepared, RunHwError> {
-    if is_franka(&request.robot) {
-        return prepare_franka(request);
+    // The URL before the configuration: a mistyped robot is named as such,
+    // not as the configuration error its mistaken kind leads to (fr3.toml
+    // completes the URDF a Franka serves, and reads as incomplete without).
+    match robot_scheme(&request.robot).map_err(RunHwError::Address)? {
+        RobotScheme::Franka => return prepare_franka(request),
+        RobotScheme::Udp => {
+            parse_robot_url(&request.robot).map_err(RunHwError::Address)?;
+        }
+        RobotScheme::Sim => {}
     }
     let (config, reference) = effective_config(&request.config_files, &request.overrides)?;
     let assembly = Assembly::of(&config);

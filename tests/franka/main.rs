@@ -470,3 +470,31 @@ fn a_torque_step_provokes_the_robots_reflex_named_in_one_line() {
         "{lines:?}"
     );
 }
+
+/// Review: a URL of no robot kind was told "the scheme must be udp://"
+/// (franka:// and sim:// are as valid), or, with fr3.toml, a
+/// configuration error about robot.tip instead of the URL; and
+/// `franka://[::1]` read `1]` as its port. The URL is checked first and
+/// the error lists the kinds; bracketed IPv6 hosts parse.
+#[test]
+fn a_robot_url_of_no_kind_is_named_before_the_configuration() {
+    for url in ["FRANKA://127.0.0.1", "sim://x", "franka:127.0.0.1"] {
+        let out = run_hw(&["--robot", url, "--config", "experiments/fr3.toml"]);
+        assert_eq!(out.status.code(), Some(2), "{url}");
+        let lines = stderr_lines(&out);
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        for needle in [url, "udp://", "franka://", "sim://"] {
+            assert!(lines[0].contains(needle), "{needle}: {lines:?}");
+        }
+        assert!(!lines[0].contains("robot.tip"), "{lines:?}");
+    }
+    // Nothing listens there: a connection error naming the address, not a
+    // parse error.
+    let url = format!("franka://[::1]:{}", free_port());
+    let out = run_hw(&["--robot", &url, "--config", "experiments/fr3.toml"]);
+    assert!(!out.status.success());
+    let lines = stderr_lines(&out);
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    assert!(lines[0].contains("::1"), "{lines:?}");
+    assert!(!lines[0].contains("not a number"), "{lines:?}");
+}

@@ -21,7 +21,7 @@
 //! the TCP channel and may.
 
 use std::io::{self, Read, Write};
-use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -120,8 +120,10 @@ pub struct FrankaAddress {
     pub addr: SocketAddr,
 }
 
-/// Parses `franka://HOST` (port 1337) or `franka://HOST:PORT`, resolving
-/// HOST to an IPv4 address.
+/// Parses `franka://HOST` (port 1337) or `franka://HOST:PORT`, HOST a
+/// name, an IPv4 address or a bracketed IPv6 one (`franka://[::1]:1337`:
+/// the brackets tell the address's colons from the port's), resolving a
+/// name to an IPv4 address where it has one.
 pub fn parse_franka_url(url: &str) -> Result<FrankaAddress, LinkError> {
     let bad = |reason: String| LinkError::BadFrankaAddress {
         url: url.to_string(),
@@ -131,30 +133,56 @@ pub fn parse_franka_url(url: &str) -> Result<FrankaAddress, LinkError> {
         .strip_prefix("franka://")
         .ok_or_else(|| bad("the scheme must be franka://".into()))?;
     let rest = rest.trim_end_matches('/');
-    let (host, port) = match rest.rsplit_once(':') {
-        Some((h, p)) => {
-            let port: u16 = p
-                .parse()
-                .ok()
-                .filter(|&p| p != 0)
-                .ok_or_else(|| bad(format!("the port `{p}` is not a number in 1..65535")))?;
-            (h, port)
+    let brackets = "more than one `:` (an IPv6 address goes in brackets: franka://[ADDRESS]:PORT)";
+    let (host, port) = if let Some(inner) = rest.strip_prefix('[') {
+        let (h, tail) = inner
+            .split_once(']')
+            .ok_or_else(|| bad("`[` without its `]` around the IPv6 address".into()))?;
+        if h.parse::<Ipv6Addr>().is_err() {
+            return Err(bad(format!("`[{h}]` is not an IPv6 address")));
         }
-        None => (rest, wire::COMMAND_PORT),
+        match tail {
+            "" => (h, None),
+            t => match t.strip_prefix(':') {
+                Some(p) => (h, Some(p)),
+                None => return Err(bad(format!("`{t}` after `[{h}]` (expected :PORT)"))),
+            },
+        }
+    } else {
+        match rest.split_once(':') {
+            Some((_, p)) if p.contains(':') => return Err(bad(brackets.into())),
+            Some((h, p)) => (h, Some(p)),
+            None => (rest, None),
+        }
+    };
+    let port = match port {
+        Some(p) => p
+            .parse::<u16>()
+            .ok()
+            .filter(|&p| p != 0)
+            .ok_or_else(|| bad(format!("the port `{p}` is not a number in 1..65535")))?,
+        None => wire::COMMAND_PORT,
     };
     if host.is_empty() {
         return Err(bad("no host".into()));
     }
-    let addr = (host, port)
+    let addrs: Vec<SocketAddr> = (host, port)
         .to_socket_addrs()
         .map_err(|e| LinkError::Connect {
             robot: host.to_string(),
             reason: format!("cannot resolve the host: {e}"),
         })?
-        .find(SocketAddr::is_ipv4)
+        .collect();
+    // IPv4 first: the robot's own network is, and a name that resolves
+    // to both is reached there.
+    let addr = addrs
+        .iter()
+        .find(|a| a.is_ipv4())
+        .or_else(|| addrs.first())
+        .copied()
         .ok_or_else(|| LinkError::Connect {
             robot: host.to_string(),
-            reason: "the host has no IPv4 address".into(),
+            reason: "the host has no address".into(),
         })?;
     Ok(FrankaAddress {
         host: host.to_string(),
@@ -245,10 +273,13 @@ impl FrankaRobot {
             }
         })?;
         tcp.set_nodelay(true).map_err(connect_error)?;
-        let local: IpAddr = if address.addr.ip().is_loopback() {
-            Ipv4Addr::LOCALHOST.into()
-        } else {
-            Ipv4Addr::UNSPECIFIED.into()
+        // The States come to this socket from the robot's address, so it
+        // is of the robot's address family.
+        let local: IpAddr = match (address.addr.ip(), address.addr.ip().is_loopback()) {
+            (IpAddr::V4(_), true) => Ipv4Addr::LOCALHOST.into(),
+            (IpAddr::V4(_), false) => Ipv4Addr::UNSPECIFIED.into(),
+            (IpAddr::V6(_), true) => Ipv6Addr::LOCALHOST.into(),
+            (IpAddr::V6(_), false) => Ipv6Addr::UNSPECIFIED.into(),
         };
         let udp = UdpSocket::bind(SocketAddr::new(local, 0)).map_err(connect_error)?;
         udp.set_nonblocking(true).map_err(connect_error)?;
