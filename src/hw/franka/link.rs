@@ -190,6 +190,15 @@ pub fn parse_franka_url(url: &str) -> Result<FrankaAddress, LinkError> {
     })
 }
 
+/// A wait as a message says it: milliseconds below a second.
+fn describe_wait(d: Duration) -> String {
+    if d < Duration::from_secs(1) {
+        format!("{} ms", d.as_millis())
+    } else {
+        format!("{:.1} s", d.as_secs_f64())
+    }
+}
+
 /// Whether the link may drive a robot at `ip`: one on this machine
 /// (loopback, a simulator) always; any other only when a person holds the
 /// stop button (`--stop-button-held`).
@@ -399,28 +408,39 @@ impl FrankaRobot {
     ) -> Result<Response, LinkError> {
         let deadline = Instant::now() + timeout;
         loop {
-            let (header, response) = self.read_message(kind, deadline)?;
+            let (header, response) = self.read_message(kind, deadline, timeout)?;
             if header.command == kind && header.command_id == id {
                 return Ok(response);
             }
+            // The Move's end comes whenever the motion ends, so it may come
+            // in passing; any other response is not one this link waits
+            // for (each request waits for its own), and waiting on would
+            // only end in a timeout that names the wrong fault.
             if header.command == CommandKind::Move {
                 self.report.move_status = Some(wire::move_status_name(response.status()));
+                continue;
             }
+            return Err(self.failed(format!(
+                "{kind} (request {id}) answered by a {} response to request {}",
+                header.command, header.command_id
+            )));
         }
     }
 
     /// Reads one whole message of the command channel by `deadline`.
+    /// `waited` is the whole wait `deadline` ends, for the message.
     fn read_message(
         &mut self,
         waiting_for: CommandKind,
         deadline: Instant,
+        waited: Duration,
     ) -> Result<(Header, Response), LinkError> {
         let mut head = [0u8; HEADER_LEN];
-        self.read_exact_by(&mut head, waiting_for, deadline)?;
+        self.read_exact_by(&mut head, waiting_for, deadline, waited)?;
         let header = Header::decode(&head)
             .map_err(|e| self.failed(format!("waiting for the {waiting_for} response: {e}")))?;
         let mut payload = vec![0u8; header.payload_len()];
-        self.read_exact_by(&mut payload, waiting_for, deadline)?;
+        self.read_exact_by(&mut payload, waiting_for, deadline, waited)?;
         let response = Response::decode(&header, &payload)
             .map_err(|e| self.failed(format!("the {waiting_for} response: {e}")))?;
         Ok((header, response))
@@ -431,14 +451,17 @@ impl FrankaRobot {
         buf: &mut [u8],
         waiting_for: CommandKind,
         deadline: Instant,
+        waited: Duration,
     ) -> Result<(), LinkError> {
         let mut got = 0;
         while got < buf.len() {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
+                // The wait this read had (100 ms for the StopMove of a
+                // link dropped, 3 s for a request), not always the longest.
                 return Err(self.failed(format!(
-                    "no {waiting_for} response within {:.1} s",
-                    RESPONSE_TIMEOUT.as_secs_f64()
+                    "no {waiting_for} response within {}",
+                    describe_wait(waited)
                 )));
             }
             let _ = self.tcp.set_read_timeout(Some(left));
@@ -630,8 +653,10 @@ impl FrankaRobot {
             Response::Status { status: 0, .. } => {
                 // The Move's own end (preempted) follows StopMove's answer.
                 if self.report.move_status.is_none() {
-                    let soon = Instant::now() + Duration::from_millis(20);
-                    if let Ok((h, r)) = self.read_message(CommandKind::Move, soon) {
+                    let wait = Duration::from_millis(20);
+                    if let Ok((h, r)) =
+                        self.read_message(CommandKind::Move, Instant::now() + wait, wait)
+                    {
                         if h.command == CommandKind::Move {
                             self.report.move_status = Some(wire::move_status_name(r.status()));
                         }
