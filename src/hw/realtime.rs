@@ -261,7 +261,7 @@ struct StopOnExit<'r, R: Robot> {
     robot: &'r mut R,
     wait: Duration,
     done: bool,
-    /// Whether STOP was sent.
+    /// Whether STOP was sent (the link's count of them grew).
     sent: bool,
 }
 
@@ -280,8 +280,13 @@ impl<'r, R: Robot> StopOnExit<'r, R> {
         if std::mem::replace(&mut self.done, true) {
             return None;
         }
-        self.sent = true;
-        self.robot.stop(self.wait).ok().flatten()
+        // Sent only if the link says it sent something: a Franka with no
+        // motion accepted has nothing to stop, and "STOP sent" would be
+        // said of nothing.
+        let before = self.robot.counters().stops_sent;
+        let last = self.robot.stop(self.wait).ok().flatten();
+        self.sent = self.robot.counters().stops_sent > before;
+        last
     }
 
     /// No STOP needed (the robot has ended the session).

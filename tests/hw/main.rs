@@ -5,6 +5,7 @@
 
 mod hw_arm_plant;
 mod hw_deadline;
+mod hw_franka_link;
 mod hw_franka_wire;
 mod hw_protocol;
 mod hw_realtime;

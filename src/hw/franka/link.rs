@@ -30,7 +30,9 @@ use super::wire::{
     self, CommandKind, Header, Request, Response, RobotCommand, RobotMode, RobotState, COMMAND_LEN,
     CONTROLLER_EXTERNAL, DEFAULT_DEVIATION, HEADER_LEN, MOTION_GENERATOR_NONE, VERSION,
 };
-use crate::hw::link::{LinkCounters, LinkError, Robot, RobotFault, Wait};
+use crate::hw::link::{
+    seq_within_jump, LinkCounters, LinkError, Robot, RobotFault, Wait, SEQ_JUMPS_TO_STOP,
+};
 use crate::hw::protocol::{Command, State, STATUS_ENABLED, STATUS_STOPPED};
 use crate::hw::sys;
 use crate::robot::{Arm, JointVector};
@@ -232,12 +234,21 @@ pub struct FrankaRobot {
     last_sent: Option<[f64; JOINTS]>,
     /// Whether external torque control runs (Move accepted, modes seen).
     moving: bool,
+    /// Whether the robot accepted Move: from then on a motion may run on
+    /// its side (it starts before its States say so), and StopMove is
+    /// owed on every way out, whether or not `moving` was ever reached.
+    move_accepted: bool,
     /// The message_id of the last State answered during the motion.
     answered_id: u64,
     lost_in_a_row: u64,
     motion_cycles: u64,
     /// Whether StopMove has been sent.
     stopped: bool,
+    /// The last State whose message_id jumped implausibly far (see
+    /// [`Self::plausible`]): believed only if the next one goes on from it.
+    jumped: Option<RobotState>,
+    /// States in a row whose message_id jumped so.
+    jumps_in_a_row: u32,
     /// A robot error seen once, answered with the same error afterwards.
     fault: Option<RobotFault>,
     counters: LinkCounters,
@@ -307,10 +318,13 @@ impl FrankaRobot {
             last: None,
             last_sent: None,
             moving: false,
+            move_accepted: false,
             answered_id: 0,
             lost_in_a_row: 0,
             motion_cycles: 0,
             stopped: false,
+            jumped: None,
+            jumps_in_a_row: 0,
             fault: None,
             counters: LinkCounters::default(),
             report: FrankaReport {
@@ -527,6 +541,9 @@ impl FrankaRobot {
                         self.counters.stale += 1;
                         continue;
                     }
+                    if !self.plausible(&s, best.as_ref(), superseded) {
+                        continue;
+                    }
                     self.robot_udp = Some(from);
                     match best {
                         Some(b) if s.message_id <= b.message_id => self.counters.stale += 1,
@@ -541,6 +558,52 @@ impl FrankaRobot {
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
                 Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => continue,
                 Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// Whether a RobotState newer than the last accepted one is believed,
+    /// by the rule of the UDP link ([`seq_within_jump`]: at most
+    /// [`MAX_SEQ_JUMP`](crate::hw::link::MAX_SEQ_JUMP) past the newest
+    /// believed State, `best` of this drain or else the last accepted): a
+    /// bogus message_id moves seq and t, and mid-motion ends the run as
+    /// lost cycles, the wrong reason. Unlike the UDP robot's, a Franka's
+    /// States do not wait for answers: one the socket buffer could not
+    /// hold, or the network lost, is a real jump. So a State that jumps is held, counted as a seq jump,
+    /// and believed (recounted as superseded) only when the next one goes
+    /// on from it; one that the old stream follows instead stays ignored.
+    /// [`SEQ_JUMPS_TO_STOP`] jumps in a row end the session
+    /// ([`Robot::next_state`]).
+    fn plausible(
+        &mut self,
+        s: &RobotState,
+        best: Option<&RobotState>,
+        superseded: &mut u64,
+    ) -> bool {
+        let newest = best.map_or(self.last_id, |b| b.message_id);
+        if seq_within_jump(newest, s.message_id) {
+            // The stream goes on where it was: a State held is bogus.
+            self.jumped = None;
+            self.jumps_in_a_row = 0;
+            return true;
+        }
+        match self.jumped {
+            Some(j)
+                if s.message_id > j.message_id && seq_within_jump(j.message_id, s.message_id) =>
+            {
+                // The stream goes on from the jump: it was real, and the
+                // State held was a newer one than `best`, then superseded.
+                self.counters.seq_jumps -= 1;
+                *superseded += 1;
+                self.jumped = None;
+                self.jumps_in_a_row = 0;
+                true
+            }
+            _ => {
+                self.counters.seq_jumps += 1;
+                self.jumps_in_a_row += 1;
+                self.jumped = Some(*s);
+                false
             }
         }
     }
@@ -749,7 +812,10 @@ impl Robot for FrankaRobot {
             }
             other => return Err(self.unexpected(CommandKind::Move, &other)),
         }
-        // From here on StopMove ends the motion, whatever happens.
+        // From here on StopMove ends the motion, whatever happens: the
+        // robot may run it before its States say so, and a wait that times
+        // out or a fault below still owes it (stop() and Drop send it).
+        self.move_accepted = true;
         self.stopped = false;
         let s = self.wait_for(timeout, "external torque control to start", |s| {
             s.torque_controlled()
@@ -769,6 +835,19 @@ impl Robot for FrankaRobot {
             self.drain(&mut best, &mut superseded)?;
             if let Some(s) = best {
                 return self.accept(s, superseded);
+            }
+            if self.jumps_in_a_row >= SEQ_JUMPS_TO_STOP {
+                self.counters.superseded += superseded;
+                let last_seq = if self.last_id == 0 {
+                    0
+                } else {
+                    self.seq_of(self.last_id)
+                };
+                return Err(LinkError::SeqJumps {
+                    last_seq,
+                    seq: self.jumped.map_or(0, |j| self.seq_of(j.message_id)),
+                    in_a_row: self.jumps_in_a_row,
+                });
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
@@ -836,13 +915,14 @@ impl Robot for FrankaRobot {
     /// Ends the motion with StopMove (if one runs) and returns the robot's
     /// last State, marked STOPPED, once StopMove is acknowledged.
     fn stop(&mut self, timeout: Duration) -> Result<Option<State>, LinkError> {
-        if !self.moving || self.stopped {
+        if !self.move_accepted || self.stopped {
+            // No motion to end: the robot holds the arm itself, and nothing
+            // is sent, so nothing is counted as sent.
             self.stopped = true;
-            self.counters.stops_sent += 1;
             return Ok(None);
         }
-        self.send_stop_move(timeout)?;
         self.moving = false;
+        self.send_stop_move(timeout)?;
         // The States already sent, and the idle one after StopMove.
         let mut best = None;
         let mut superseded = 0;
@@ -870,7 +950,7 @@ impl Robot for FrankaRobot {
 
 impl Drop for FrankaRobot {
     fn drop(&mut self) {
-        if self.moving && !self.stopped {
+        if self.move_accepted && !self.stopped {
             let _ = self.send_stop_move(Duration::from_millis(100));
         }
     }
