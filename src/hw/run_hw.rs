@@ -33,7 +33,7 @@ use serde::Serialize;
 
 use super::arm_plant::ArmPlant;
 use super::franka::{FrankaRobot, FrankaSettings};
-use super::link::LinkError;
+use super::link::{robot_scheme, LinkError, RobotScheme};
 use super::protocol::State;
 use super::realtime::{
     run_session_into, LoopEnd, LoopError, LoopOutcome, LoopSettings, Measurement, PeriodController,
@@ -45,7 +45,7 @@ use super::session::SessionSettings;
 use super::sim_robot::SimRobot;
 use super::sys::RtSetup;
 use super::timing::{timing_row_bytes, DeadlineStats};
-use super::udp::UdpRobot;
+use super::udp::{parse_robot_url, UdpRobot};
 use crate::assembly::Assembly;
 use crate::config::{Config, EffectiveConfig, EstimatorKind, Overrides};
 use crate::control::{ControlError, ControlInput, ControlLoop};
@@ -55,7 +55,7 @@ use crate::io::run_files::{
     estimated_run_bytes, free_space, human_bytes, summary_json, trajectory_row_bytes,
 };
 use crate::plot::animate::{animate_run, AnimateOptions};
-use crate::plot::{write_run_plots, PlotError};
+use crate::plot::{write_run_plots_while, PlotError};
 use crate::reference::Reference;
 use crate::robot::JointVector;
 use crate::signals;
@@ -352,7 +352,7 @@ enum AnyRobot {
 
 /// Whether `url` names a Franka.
 fn is_franka(url: &str) -> bool {
-    url.starts_with("franka://")
+    matches!(robot_scheme(url), Ok(RobotScheme::Franka))
 }
 
 /// The libfranka torque-rate limit, N·m/s (`franka::kMaxTorqueRate`), the
@@ -388,7 +388,7 @@ fn open_robot(
     reference: &Reference,
     protocol: Option<crate::hw::protocol::Version>,
 ) -> Result<AnyRobot, RunHwError> {
-    if url == "sim://" || url == "sim" {
+    if robot_scheme(url).map_err(RunHwError::Address)? == RobotScheme::Sim {
         let plant = ArmPlant::from_plant(assembly.plant(reference.start()));
         let session = SessionSettings {
             period: assembly.config().run.h,
@@ -464,8 +464,15 @@ struct Prepared {
 }
 
 fn prepare_session(request: &RunHwRequest) -> Result<Prepared, RunHwError> {
-    if is_franka(&request.robot) {
-        return prepare_franka(request);
+    // The URL before the configuration: a mistyped robot is named as such,
+    // not as the configuration error its mistaken kind leads to (fr3.toml
+    // completes the URDF a Franka serves, and reads as incomplete without).
+    match robot_scheme(&request.robot).map_err(RunHwError::Address)? {
+        RobotScheme::Franka => return prepare_franka(request),
+        RobotScheme::Udp => {
+            parse_robot_url(&request.robot).map_err(RunHwError::Address)?;
+        }
+        RobotScheme::Sim => {}
     }
     let (config, reference) = effective_config(&request.config_files, &request.overrides)?;
     let assembly = Assembly::of(&config);
@@ -805,15 +812,20 @@ fn write_after_session<T, U>(
             interrupted = signals::pending_signal();
             if let Some(sig) = interrupted {
                 failed.push(format!(
-                    "{} came after the session, before {what}: not done",
+                    "{} came after the session, before {what}: it and what follows not written",
                     signals::signal_name(sig)
                 ));
             }
         }
         interrupted.is_none()
     };
-    if records.samples >= 2 && step("the figures", &mut failed) {
-        if let Err(e) = write_run_plots(path, &records.figures) {
+    if records.samples >= 2 {
+        // Checked before each figure, not once before all: a long run's
+        // figures take seconds each, and a signal among them must skip
+        // the rest rather than wait for them.
+        let drawn =
+            write_run_plots_while(path, &records.figures, |figure| step(figure, &mut failed));
+        if let Err(e) = drawn {
             failed.push(format!("drawing the figures failed: {}", e.0));
         }
     }
@@ -826,6 +838,20 @@ fn write_after_session<T, U>(
     // fsync the records and figures before the summary says they are there.
     if let Err(e) = dir.sync() {
         failed.push(format!("flushing the files to the disk failed: {e}"));
+    }
+    // Once more right before the summary, which is still written (it is
+    // the record of what happened) but then names the signal and carries
+    // its exit code: the one the process exits with. A signal after the
+    // summary is written changes neither (the binary says so and exits
+    // with the summary's code).
+    if interrupted.is_none() {
+        interrupted = signals::pending_signal();
+        if let Some(sig) = interrupted {
+            failed.push(format!(
+                "{} came after the session, before summary.json (written, naming it)",
+                signals::signal_name(sig)
+            ));
+        }
     }
     let expected = |f: &str| -> bool {
         match f {

@@ -21,7 +21,7 @@
 //! the TCP channel and may.
 
 use std::io::{self, Read, Write};
-use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -30,7 +30,9 @@ use super::wire::{
     self, CommandKind, Header, Request, Response, RobotCommand, RobotMode, RobotState, COMMAND_LEN,
     CONTROLLER_EXTERNAL, DEFAULT_DEVIATION, HEADER_LEN, MOTION_GENERATOR_NONE, VERSION,
 };
-use crate::hw::link::{LinkCounters, LinkError, Robot, RobotFault, Wait};
+use crate::hw::link::{
+    seq_within_jump, LinkCounters, LinkError, Robot, RobotFault, Wait, SEQ_JUMPS_TO_STOP,
+};
 use crate::hw::protocol::{Command, State, STATUS_ENABLED, STATUS_STOPPED};
 use crate::hw::sys;
 use crate::robot::{Arm, JointVector};
@@ -120,8 +122,10 @@ pub struct FrankaAddress {
     pub addr: SocketAddr,
 }
 
-/// Parses `franka://HOST` (port 1337) or `franka://HOST:PORT`, resolving
-/// HOST to an IPv4 address.
+/// Parses `franka://HOST` (port 1337) or `franka://HOST:PORT`, HOST a
+/// name, an IPv4 address or a bracketed IPv6 one (`franka://[::1]:1337`:
+/// the brackets tell the address's colons from the port's), resolving a
+/// name to an IPv4 address where it has one.
 pub fn parse_franka_url(url: &str) -> Result<FrankaAddress, LinkError> {
     let bad = |reason: String| LinkError::BadFrankaAddress {
         url: url.to_string(),
@@ -131,35 +135,70 @@ pub fn parse_franka_url(url: &str) -> Result<FrankaAddress, LinkError> {
         .strip_prefix("franka://")
         .ok_or_else(|| bad("the scheme must be franka://".into()))?;
     let rest = rest.trim_end_matches('/');
-    let (host, port) = match rest.rsplit_once(':') {
-        Some((h, p)) => {
-            let port: u16 = p
-                .parse()
-                .ok()
-                .filter(|&p| p != 0)
-                .ok_or_else(|| bad(format!("the port `{p}` is not a number in 1..65535")))?;
-            (h, port)
+    let brackets = "more than one `:` (an IPv6 address goes in brackets: franka://[ADDRESS]:PORT)";
+    let (host, port) = if let Some(inner) = rest.strip_prefix('[') {
+        let (h, tail) = inner
+            .split_once(']')
+            .ok_or_else(|| bad("`[` without its `]` around the IPv6 address".into()))?;
+        if h.parse::<Ipv6Addr>().is_err() {
+            return Err(bad(format!("`[{h}]` is not an IPv6 address")));
         }
-        None => (rest, wire::COMMAND_PORT),
+        match tail {
+            "" => (h, None),
+            t => match t.strip_prefix(':') {
+                Some(p) => (h, Some(p)),
+                None => return Err(bad(format!("`{t}` after `[{h}]` (expected :PORT)"))),
+            },
+        }
+    } else {
+        match rest.split_once(':') {
+            Some((_, p)) if p.contains(':') => return Err(bad(brackets.into())),
+            Some((h, p)) => (h, Some(p)),
+            None => (rest, None),
+        }
+    };
+    let port = match port {
+        Some(p) => p
+            .parse::<u16>()
+            .ok()
+            .filter(|&p| p != 0)
+            .ok_or_else(|| bad(format!("the port `{p}` is not a number in 1..65535")))?,
+        None => wire::COMMAND_PORT,
     };
     if host.is_empty() {
         return Err(bad("no host".into()));
     }
-    let addr = (host, port)
+    let addrs: Vec<SocketAddr> = (host, port)
         .to_socket_addrs()
         .map_err(|e| LinkError::Connect {
             robot: host.to_string(),
             reason: format!("cannot resolve the host: {e}"),
         })?
-        .find(SocketAddr::is_ipv4)
+        .collect();
+    // IPv4 first: the robot's own network is, and a name that resolves
+    // to both is reached there.
+    let addr = addrs
+        .iter()
+        .find(|a| a.is_ipv4())
+        .or_else(|| addrs.first())
+        .copied()
         .ok_or_else(|| LinkError::Connect {
             robot: host.to_string(),
-            reason: "the host has no IPv4 address".into(),
+            reason: "the host has no address".into(),
         })?;
     Ok(FrankaAddress {
         host: host.to_string(),
         addr,
     })
+}
+
+/// A wait as a message says it: milliseconds below a second.
+fn describe_wait(d: Duration) -> String {
+    if d < Duration::from_secs(1) {
+        format!("{} ms", d.as_millis())
+    } else {
+        format!("{:.1} s", d.as_secs_f64())
+    }
 }
 
 /// Whether the link may drive a robot at `ip`: one on this machine
@@ -195,12 +234,21 @@ pub struct FrankaRobot {
     last_sent: Option<[f64; JOINTS]>,
     /// Whether external torque control runs (Move accepted, modes seen).
     moving: bool,
+    /// Whether the robot accepted Move: from then on a motion may run on
+    /// its side (it starts before its States say so), and StopMove is
+    /// owed on every way out, whether or not `moving` was ever reached.
+    move_accepted: bool,
     /// The message_id of the last State answered during the motion.
     answered_id: u64,
     lost_in_a_row: u64,
     motion_cycles: u64,
     /// Whether StopMove has been sent.
     stopped: bool,
+    /// The last State whose message_id jumped implausibly far (see
+    /// [`Self::plausible`]): believed only if the next one goes on from it.
+    jumped: Option<RobotState>,
+    /// States in a row whose message_id jumped so.
+    jumps_in_a_row: u32,
     /// A robot error seen once, answered with the same error afterwards.
     fault: Option<RobotFault>,
     counters: LinkCounters,
@@ -245,10 +293,13 @@ impl FrankaRobot {
             }
         })?;
         tcp.set_nodelay(true).map_err(connect_error)?;
-        let local: IpAddr = if address.addr.ip().is_loopback() {
-            Ipv4Addr::LOCALHOST.into()
-        } else {
-            Ipv4Addr::UNSPECIFIED.into()
+        // The States come to this socket from the robot's address, so it
+        // is of the robot's address family.
+        let local: IpAddr = match (address.addr.ip(), address.addr.ip().is_loopback()) {
+            (IpAddr::V4(_), true) => Ipv4Addr::LOCALHOST.into(),
+            (IpAddr::V4(_), false) => Ipv4Addr::UNSPECIFIED.into(),
+            (IpAddr::V6(_), true) => Ipv6Addr::LOCALHOST.into(),
+            (IpAddr::V6(_), false) => Ipv6Addr::UNSPECIFIED.into(),
         };
         let udp = UdpSocket::bind(SocketAddr::new(local, 0)).map_err(connect_error)?;
         udp.set_nonblocking(true).map_err(connect_error)?;
@@ -267,10 +318,13 @@ impl FrankaRobot {
             last: None,
             last_sent: None,
             moving: false,
+            move_accepted: false,
             answered_id: 0,
             lost_in_a_row: 0,
             motion_cycles: 0,
             stopped: false,
+            jumped: None,
+            jumps_in_a_row: 0,
             fault: None,
             counters: LinkCounters::default(),
             report: FrankaReport {
@@ -368,28 +422,39 @@ impl FrankaRobot {
     ) -> Result<Response, LinkError> {
         let deadline = Instant::now() + timeout;
         loop {
-            let (header, response) = self.read_message(kind, deadline)?;
+            let (header, response) = self.read_message(kind, deadline, timeout)?;
             if header.command == kind && header.command_id == id {
                 return Ok(response);
             }
+            // The Move's end comes whenever the motion ends, so it may come
+            // in passing; any other response is not one this link waits
+            // for (each request waits for its own), and waiting on would
+            // only end in a timeout that names the wrong fault.
             if header.command == CommandKind::Move {
                 self.report.move_status = Some(wire::move_status_name(response.status()));
+                continue;
             }
+            return Err(self.failed(format!(
+                "{kind} (request {id}) answered by a {} response to request {}",
+                header.command, header.command_id
+            )));
         }
     }
 
     /// Reads one whole message of the command channel by `deadline`.
+    /// `waited` is the whole wait `deadline` ends, for the message.
     fn read_message(
         &mut self,
         waiting_for: CommandKind,
         deadline: Instant,
+        waited: Duration,
     ) -> Result<(Header, Response), LinkError> {
         let mut head = [0u8; HEADER_LEN];
-        self.read_exact_by(&mut head, waiting_for, deadline)?;
+        self.read_exact_by(&mut head, waiting_for, deadline, waited)?;
         let header = Header::decode(&head)
             .map_err(|e| self.failed(format!("waiting for the {waiting_for} response: {e}")))?;
         let mut payload = vec![0u8; header.payload_len()];
-        self.read_exact_by(&mut payload, waiting_for, deadline)?;
+        self.read_exact_by(&mut payload, waiting_for, deadline, waited)?;
         let response = Response::decode(&header, &payload)
             .map_err(|e| self.failed(format!("the {waiting_for} response: {e}")))?;
         Ok((header, response))
@@ -400,14 +465,17 @@ impl FrankaRobot {
         buf: &mut [u8],
         waiting_for: CommandKind,
         deadline: Instant,
+        waited: Duration,
     ) -> Result<(), LinkError> {
         let mut got = 0;
         while got < buf.len() {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
+                // The wait this read had (100 ms for the StopMove of a
+                // link dropped, 3 s for a request), not always the longest.
                 return Err(self.failed(format!(
-                    "no {waiting_for} response within {:.1} s",
-                    RESPONSE_TIMEOUT.as_secs_f64()
+                    "no {waiting_for} response within {}",
+                    describe_wait(waited)
                 )));
             }
             let _ = self.tcp.set_read_timeout(Some(left));
@@ -473,6 +541,9 @@ impl FrankaRobot {
                         self.counters.stale += 1;
                         continue;
                     }
+                    if !self.plausible(&s, best.as_ref(), superseded) {
+                        continue;
+                    }
                     self.robot_udp = Some(from);
                     match best {
                         Some(b) if s.message_id <= b.message_id => self.counters.stale += 1,
@@ -487,6 +558,52 @@ impl FrankaRobot {
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
                 Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => continue,
                 Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// Whether a RobotState newer than the last accepted one is believed,
+    /// by the rule of the UDP link ([`seq_within_jump`]: at most
+    /// [`MAX_SEQ_JUMP`](crate::hw::link::MAX_SEQ_JUMP) past the newest
+    /// believed State, `best` of this drain or else the last accepted): a
+    /// bogus message_id moves seq and t, and mid-motion ends the run as
+    /// lost cycles, the wrong reason. Unlike the UDP robot's, a Franka's
+    /// States do not wait for answers: one the socket buffer could not
+    /// hold, or the network lost, is a real jump. So a State that jumps is held, counted as a seq jump,
+    /// and believed (recounted as superseded) only when the next one goes
+    /// on from it; one that the old stream follows instead stays ignored.
+    /// [`SEQ_JUMPS_TO_STOP`] jumps in a row end the session
+    /// ([`Robot::next_state`]).
+    fn plausible(
+        &mut self,
+        s: &RobotState,
+        best: Option<&RobotState>,
+        superseded: &mut u64,
+    ) -> bool {
+        let newest = best.map_or(self.last_id, |b| b.message_id);
+        if seq_within_jump(newest, s.message_id) {
+            // The stream goes on where it was: a State held is bogus.
+            self.jumped = None;
+            self.jumps_in_a_row = 0;
+            return true;
+        }
+        match self.jumped {
+            Some(j)
+                if s.message_id > j.message_id && seq_within_jump(j.message_id, s.message_id) =>
+            {
+                // The stream goes on from the jump: it was real, and the
+                // State held was a newer one than `best`, then superseded.
+                self.counters.seq_jumps -= 1;
+                *superseded += 1;
+                self.jumped = None;
+                self.jumps_in_a_row = 0;
+                true
+            }
+            _ => {
+                self.counters.seq_jumps += 1;
+                self.jumps_in_a_row += 1;
+                self.jumped = Some(*s);
+                false
             }
         }
     }
@@ -599,8 +716,10 @@ impl FrankaRobot {
             Response::Status { status: 0, .. } => {
                 // The Move's own end (preempted) follows StopMove's answer.
                 if self.report.move_status.is_none() {
-                    let soon = Instant::now() + Duration::from_millis(20);
-                    if let Ok((h, r)) = self.read_message(CommandKind::Move, soon) {
+                    let wait = Duration::from_millis(20);
+                    if let Ok((h, r)) =
+                        self.read_message(CommandKind::Move, Instant::now() + wait, wait)
+                    {
                         if h.command == CommandKind::Move {
                             self.report.move_status = Some(wire::move_status_name(r.status()));
                         }
@@ -693,7 +812,10 @@ impl Robot for FrankaRobot {
             }
             other => return Err(self.unexpected(CommandKind::Move, &other)),
         }
-        // From here on StopMove ends the motion, whatever happens.
+        // From here on StopMove ends the motion, whatever happens: the
+        // robot may run it before its States say so, and a wait that times
+        // out or a fault below still owes it (stop() and Drop send it).
+        self.move_accepted = true;
         self.stopped = false;
         let s = self.wait_for(timeout, "external torque control to start", |s| {
             s.torque_controlled()
@@ -713,6 +835,19 @@ impl Robot for FrankaRobot {
             self.drain(&mut best, &mut superseded)?;
             if let Some(s) = best {
                 return self.accept(s, superseded);
+            }
+            if self.jumps_in_a_row >= SEQ_JUMPS_TO_STOP {
+                self.counters.superseded += superseded;
+                let last_seq = if self.last_id == 0 {
+                    0
+                } else {
+                    self.seq_of(self.last_id)
+                };
+                return Err(LinkError::SeqJumps {
+                    last_seq,
+                    seq: self.jumped.map_or(0, |j| self.seq_of(j.message_id)),
+                    in_a_row: self.jumps_in_a_row,
+                });
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
@@ -780,13 +915,14 @@ impl Robot for FrankaRobot {
     /// Ends the motion with StopMove (if one runs) and returns the robot's
     /// last State, marked STOPPED, once StopMove is acknowledged.
     fn stop(&mut self, timeout: Duration) -> Result<Option<State>, LinkError> {
-        if !self.moving || self.stopped {
+        if !self.move_accepted || self.stopped {
+            // No motion to end: the robot holds the arm itself, and nothing
+            // is sent, so nothing is counted as sent.
             self.stopped = true;
-            self.counters.stops_sent += 1;
             return Ok(None);
         }
-        self.send_stop_move(timeout)?;
         self.moving = false;
+        self.send_stop_move(timeout)?;
         // The States already sent, and the idle one after StopMove.
         let mut best = None;
         let mut superseded = 0;
@@ -814,7 +950,7 @@ impl Robot for FrankaRobot {
 
 impl Drop for FrankaRobot {
     fn drop(&mut self) {
-        if self.moving && !self.stopped {
+        if self.move_accepted && !self.stopped {
             let _ = self.send_stop_move(Duration::from_millis(100));
         }
     }
