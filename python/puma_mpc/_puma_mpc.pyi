@@ -202,7 +202,7 @@ class QpSolver:
         A: ArrayLike,
         groups: Sequence[Sequence[int]] | None = None,
         *,
-        max_iterations: int = 1000,
+        max_iterations: int | None = None,
         primal_tol: float = 1e-9,
         dependency_tol: float = 1e-10,
         split: bool = True,
@@ -210,12 +210,17 @@ class QpSolver:
     ) -> None:
         """``groups``: a partition of A's rows (the Rust API's row groups;
         rows of one group stay in one independent part); default one group
-        of all rows."""
+        of all rows. ``max_iterations``: None sizes it from the problem,
+        max(1000, 2·(rows + n)); a solve that reaches it has status
+        ``iteration_limit``. P must be symmetric positive definite: a
+        singular positive semidefinite P is refused (ValueError)."""
     def solve(self, q: ArrayLike, b: ArrayLike, *, warm_start: bool = True) -> Tuple[Floats, QpInfo]:
         """Solves for ``q`` (n,) and ``b`` (rows,; +inf for no bound),
         starting from the last optimal solve's active set. Releases the GIL
         for problems of n·(n + rows) ≥ 2**20 entries (smaller ones solve in
-        microseconds, about what releasing it costs)."""
+        microseconds, about what releasing it costs). One QpSolver is not
+        shared between threads: a call while another thread's solve runs
+        raises RuntimeError; use one QpSolver per thread."""
     def reset(self) -> None:
         """The next solve starts cold."""
     @property
@@ -234,11 +239,18 @@ def solve_qp(
     b: ArrayLike | None = None,
     lb: ArrayLike | None = None,
     ub: ArrayLike | None = None,
+    *,
+    max_iterations: int | None = None,
 ) -> Floats | None:
     """``min ½xᵀPx + qᵀx s.t. Gx ≤ h, Ax = b, lb ≤ x ≤ ub`` in the argument
     convention of ``qpsolvers.solve_qp`` (matrices dense or with
-    ``toarray()``; ±inf bounds bind nothing); x, or None when the problem is
-    infeasible (or the solver stopped short of optimal)."""
+    ``toarray()``); x, or None when the problem is infeasible. +inf in h or
+    ub and −inf in lb bind nothing; −inf in h or ub and +inf in lb are
+    bounds no point meets, so None. ``max_iterations``: None sizes it from
+    the problem, max(1000, 2·(rows + n)); reaching it raises RuntimeError
+    (it is not infeasibility), as does a numerical failure. P must be
+    symmetric positive definite: a singular positive semidefinite P, which
+    some qpsolvers back ends accept, raises ValueError."""
 
 def _rust_controller_loop(
     config: ConfigArg, q: ArrayLike, qref: ArrayLike, qdref: ArrayLike, qddref: ArrayLike, repeats: int

@@ -43,6 +43,9 @@ pub enum Finite {
     OrPlusInf,
     /// `-inf` allowed (an absent lower bound), NaN and `+inf` refused.
     OrMinusInf,
+    /// Either infinity allowed, NaN refused: `solve_qp`'s bounds, where
+    /// the other sign is a bound no point meets (qpsolvers: no solution).
+    NotNan,
 }
 
 /// A float64 array read from an array-like: in place when it already is an
@@ -217,6 +220,7 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
         Finite::All => !v.is_finite(),
         Finite::OrPlusInf => v.is_nan() || v == f64::NEG_INFINITY,
         Finite::OrMinusInf => v.is_nan() || v == f64::INFINITY,
+        Finite::NotNan => v.is_nan(),
     };
     // The common case first, branch-free in eight lanes of 1.0 (kept) or
     // 0.0 (a refused value seen), which vectorises: the QP's right-hand
@@ -236,6 +240,7 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
         Finite::All => all_of(data, |v| v.abs() < f64::INFINITY),
         Finite::OrPlusInf => all_of(data, |v| v > f64::NEG_INFINITY),
         Finite::OrMinusInf => all_of(data, |v| v < f64::INFINITY),
+        Finite::NotNan => all_of(data, |v| !v.is_nan()),
     };
     if ok {
         return Ok(());
@@ -259,6 +264,7 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
             Finite::All => "values must be finite",
             Finite::OrPlusInf => "values must be finite or +inf",
             Finite::OrMinusInf => "values must be finite or -inf",
+            Finite::NotNan => "values must not be NaN",
         };
         return Err(value_error(format!(
             "{name}: element [{at}] is {}; {what}",

@@ -24,11 +24,47 @@ use crate::convert::{
 /// From a million entries a solve takes a hundred microseconds or more.
 const DETACH_SIZE: usize = 1 << 20;
 
+/// A set-up error, naming the argument where the core's message would not:
+/// a P that is not positive definite is most often a positive semidefinite
+/// one that `qpsolvers`' solvers accept, so the message says that this
+/// solver needs it strictly convex and how to get there.
 fn qp_error(e: QpError) -> PyErr {
-    value_error(e.to_string())
+    match e {
+        QpError::NotPositiveDefinite => value_error(
+            "P: not positive definite (its Cholesky factorisation failed): this dual active-set \
+             solver needs a strictly convex QP, so a positive semidefinite but singular P, which \
+             some qpsolvers back ends accept, is refused; add a small multiple of the identity \
+             (P + εI) or use another solver",
+        ),
+        other => value_error(other.to_string()),
+    }
 }
 
-/// P as an n×n matrix (argument `P`), square and of at least one variable.
+/// The default iteration limit for a problem of `n` variables and `rows`
+/// rows. Every iteration adds or drops one row, so a solve that activates
+/// many rows needs at least that many: the core's fixed 1000 stopped an
+/// easy QP of 1001 active bounds (issue 33.8). Twice rows + n leaves room
+/// for rows dropped and added again; 1000 stays the floor for small ones.
+fn default_max_iterations(n: usize, rows: usize) -> usize {
+    rows.saturating_add(n).saturating_mul(2).max(1000)
+}
+
+/// `max_iterations=`: None (sized from the problem) or an integer ≥ 1.
+fn max_iterations_arg(v: Option<i64>, n: usize, rows: usize) -> PyResult<usize> {
+    match v {
+        None => Ok(default_max_iterations(n, rows)),
+        Some(v) => usize::try_from(v)
+            .ok()
+            .filter(|&v| v >= 1)
+            .ok_or_else(|| value_error(format!("max_iterations must be ≥ 1 or None, got {v}"))),
+    }
+}
+
+/// P as an n×n matrix (argument `P`), square, of at least one variable and
+/// symmetric. Checked here, before the solver, whose error for an
+/// asymmetric P is a `Dimension` one ("dimensions disagree"), which sent
+/// users looking at the shapes (issue 33.9). Same tolerance as the solver:
+/// a P formed as a product is symmetric only to rounding.
 pub fn hessian(p: &FloatArray<'_>) -> PyResult<(usize, faer::Mat<f64>)> {
     let (r, c) = matrix(p, "P", None)?;
     if r != c || r == 0 {
@@ -37,7 +73,19 @@ pub fn hessian(p: &FloatArray<'_>) -> PyResult<(usize, faer::Mat<f64>)> {
             shape_text(&p.shape())
         )));
     }
-    Ok((r, faer_matrix(r, r, p.as_slice())))
+    let v = p.as_slice();
+    let scale = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for i in 0..r {
+        for j in 0..i {
+            let (a, b) = (v[i * r + j], v[j * r + i]);
+            if (a - b).abs() > 1e-9 * scale {
+                return Err(value_error(format!(
+                    "P: not symmetric: P[{i}, {j}] = {a} but P[{j}, {i}] = {b}"
+                )));
+            }
+        }
+    }
+    Ok((r, faer_matrix(r, r, v)))
 }
 
 /// `groups=`: None, or lists of row indices (each sorted here).
@@ -196,14 +244,14 @@ impl QpSolver {
     /// stay in one part); default one group of all rows. The keywords are
     /// the solver's settings.
     #[new]
-    #[pyo3(signature = (P, A, groups = None, *, max_iterations = 1000, primal_tol = 1e-9,
+    #[pyo3(signature = (P, A, groups = None, *, max_iterations = None, primal_tol = 1e-9,
                         dependency_tol = 1e-10, split = true, refresh_interval = 100_000))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn new(
         P: &Bound<'_, PyAny>,
         A: &Bound<'_, PyAny>,
         groups: Option<&Bound<'_, PyAny>>,
-        max_iterations: i64,
+        max_iterations: Option<i64>,
         primal_tol: f64,
         dependency_tol: f64,
         split: bool,
@@ -212,13 +260,13 @@ impl QpSolver {
         let count = |v: i64, name: &str| {
             usize::try_from(v).map_err(|_| value_error(format!("{name} must be ≥ 1, got {v}")))
         };
-        let max_iterations = count(max_iterations, "max_iterations")?;
         let refresh_interval = count(refresh_interval, "refresh_interval")?;
         let groups = row_groups(groups)?;
         let p = floats(P, "P", Finite::All)?;
         let (n, hessian) = hessian(&p)?;
         let a = floats(A, "A", Finite::All)?;
         let (rows, _) = matrix(&a, "A", Some(n))?;
+        let max_iterations = max_iterations_arg(max_iterations, n, rows)?;
         let data = QpData {
             hessian,
             constraints: faer_matrix(rows, n, a.as_slice()),
@@ -247,47 +295,57 @@ impl QpSolver {
     /// scratch). Returns `(x, info)`.
     #[pyo3(signature = (q, b, *, warm_start = true))]
     fn solve<'py>(
-        &mut self,
+        slf: &Bound<'py, Self>,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         b: &Bound<'py, PyAny>,
         warm_start: bool,
     ) -> PyResult<(Bound<'py, PyAny>, QpInfo)> {
-        let detach = self.n_var * (self.n_var + self.n_rows) >= DETACH_SIZE;
+        // A large solve releases the interpreter while it holds the solver
+        // mutably; a second thread's call then finds it borrowed. PyO3's own
+        // error says only "Already borrowed" (issue 33.9): say what it means.
+        let mut this = slf.try_borrow_mut().map_err(|_| {
+            pyo3::exceptions::PyRuntimeError::new_err(
+                "QpSolver.solve: this QpSolver is in use by another thread (a solve releases the \
+                 GIL); it holds one warm start and is not shared: use one QpSolver per thread",
+            )
+        })?;
+        let this = &mut *this;
+        let detach = this.n_var * (this.n_var + this.n_rows) >= DETACH_SIZE;
         // In place without rust-numpy's borrow registry when the arrays are
         // already C-contiguous float64 vectors: the interpreter stays
         // attached and the solve runs no Python code.
         // SAFETY: not detached below while the slices are held (`!detach`).
         let in_place = (!detach)
             .then(|| unsafe {
-                contiguous_vector(q, self.n_var).zip(contiguous_vector(b, self.n_rows))
+                contiguous_vector(q, this.n_var).zip(contiguous_vector(b, this.n_rows))
             })
             .flatten();
         let info = match in_place {
             Some((q, b)) => {
                 check_finite(q, &[q.len()], "q", Finite::All)?;
                 check_finite(b, &[b.len()], "b", Finite::OrPlusInf)?;
-                self.solve_slices(q, b, warm_start, |run| run())
+                this.solve_slices(q, b, warm_start, |run| run())
             }
             None => {
                 let qa = floats(q, "q", Finite::All)?;
-                let q = vector(&qa, "q", self.n_var)?;
+                let q = vector(&qa, "q", this.n_var)?;
                 let ba = floats(b, "b", Finite::OrPlusInf)?;
-                let b = vector(&ba, "b", self.n_rows)?;
+                let b = vector(&ba, "b", this.n_rows)?;
                 if detach {
-                    self.solve_slices(q, b, warm_start, |run| py.detach(run))
+                    this.solve_slices(q, b, warm_start, |run| py.detach(run))
                 } else {
-                    self.solve_slices(q, b, warm_start, |run| run())
+                    this.solve_slices(q, b, warm_start, |run| run())
                 }
             }
         };
         Ok((
-            array1(py, &self.theta),
+            array1(py, &this.theta),
             QpInfo {
                 status: info.status,
                 iterations: info.iterations,
-                active: self.solver.active_rows().to_vec(),
-                multipliers: self.solver.active_multipliers().to_vec(),
+                active: this.solver.active_rows().to_vec(),
+                multipliers: this.solver.active_multipliers().to_vec(),
                 solve_time: info.solve_time.as_secs_f64(),
             },
         ))
@@ -347,9 +405,12 @@ fn rhs_values(v: &Bound<'_, PyAny>, name: &str, rows: usize, finite: Finite) -> 
 
 /// `min ½xᵀPx + qᵀx` s.t. `Gx ≤ h`, `Ax = b`, `lb ≤ x ≤ ub`, in the
 /// argument convention of `qpsolvers.solve_qp`; `x`, or None when the
-/// problem is infeasible (or the solver stopped short of optimal).
+/// problem is infeasible. A solve that stops short of optimal for another
+/// reason raises: a qpsolvers user reads None as infeasible, and an
+/// iteration limit says nothing about feasibility (issue 33.8).
 #[pyfunction]
-#[pyo3(signature = (P, q, G = None, h = None, A = None, b = None, lb = None, ub = None))]
+#[pyo3(signature = (P, q, G = None, h = None, A = None, b = None, lb = None, ub = None, *,
+                    max_iterations = None))]
 #[allow(non_snake_case, clippy::too_many_arguments)]
 pub fn solve_qp<'py>(
     py: Python<'py>,
@@ -361,6 +422,7 @@ pub fn solve_qp<'py>(
     b: Option<&Bound<'py, PyAny>>,
     lb: Option<&Bound<'py, PyAny>>,
     ub: Option<&Bound<'py, PyAny>>,
+    max_iterations: Option<i64>,
 ) -> PyResult<Option<Bound<'py, PyAny>>> {
     let none = |o: Option<&Bound<'py, PyAny>>| o.filter(|v| !v.is_none()).cloned();
     let p = floats(P, "P", Finite::All)?;
@@ -370,12 +432,18 @@ pub fn solve_qp<'py>(
     // Ω and ω, row by row.
     let mut omega_rows: Vec<f64> = Vec::new();
     let mut omega: Vec<f64> = Vec::new();
+    // A bound of the infinity of the wrong sign (h or ub −inf, lb +inf).
+    let mut unmeetable = false;
     match (none(G), none(h)) {
         (Some(g), Some(hv)) => {
             let (rows, data) = constraint_rows(&g, "G", n)?;
-            let hv = rhs_values(&hv, "h", rows, Finite::OrPlusInf)?;
+            let hv = rhs_values(&hv, "h", rows, Finite::NotNan)?;
             for r in 0..rows {
-                // +inf: no bound.
+                // +inf: no bound; −inf: a bound no x meets (G_r x ≤ −inf),
+                // so no solution, None, as qpsolvers' solvers answer
+                // (issue 33.9: it raised). Reading it as "no bound" would
+                // return a point that breaks the stated constraint.
+                unmeetable |= hv[r] == f64::NEG_INFINITY;
                 if hv[r].is_finite() {
                     omega_rows.extend_from_slice(&data[r * n..(r + 1) * n]);
                     omega.push(hv[r]);
@@ -401,8 +469,10 @@ pub fn solve_qp<'py>(
         _ => return Err(value_error("A and b: give both or neither")),
     }
     if let Some(l) = none(lb) {
-        let a = floats(&l, "lb", Finite::OrMinusInf)?;
+        let a = floats(&l, "lb", Finite::NotNan)?;
         for (i, &v) in vector(&a, "lb", n)?.iter().enumerate() {
+            // −inf: no bound; +inf: x_i ≥ +inf, no solution (as h's −inf).
+            unmeetable |= v == f64::INFINITY;
             if v.is_finite() {
                 omega_rows.extend((0..n).map(|c| if c == i { -1.0 } else { 0.0 }));
                 omega.push(-v);
@@ -410,8 +480,9 @@ pub fn solve_qp<'py>(
         }
     }
     if let Some(u) = none(ub) {
-        let a = floats(&u, "ub", Finite::OrPlusInf)?;
+        let a = floats(&u, "ub", Finite::NotNan)?;
         for (i, &v) in vector(&a, "ub", n)?.iter().enumerate() {
+            unmeetable |= v == f64::NEG_INFINITY;
             if v.is_finite() {
                 omega_rows.extend((0..n).map(|c| if c == i { 1.0 } else { 0.0 }));
                 omega.push(v);
@@ -419,12 +490,21 @@ pub fn solve_qp<'py>(
         }
     }
     let rows = omega.len();
+    let max_iterations = max_iterations_arg(max_iterations, n, rows)?;
     let data = QpData {
         hessian,
         constraints: faer_matrix(rows, n, &omega_rows),
         row_groups: vec![],
     };
-    let mut solver = ActiveSetSolver::new(&data, ActiveSetSettings::default()).map_err(qp_error)?;
+    let settings = ActiveSetSettings {
+        max_iterations,
+        ..ActiveSetSettings::default()
+    };
+    let mut solver = ActiveSetSolver::new(&data, settings).map_err(qp_error)?;
+    if unmeetable {
+        // After the set-up, so that a bad P is still reported as such.
+        return Ok(None);
+    }
     let mut x = vec![0.0; n];
     let mut run = || solver.solve(&q, &DenseRhs(&omega), false, &mut x);
     let info = if n * (n + rows) >= DETACH_SIZE {
@@ -432,5 +512,19 @@ pub fn solve_qp<'py>(
     } else {
         run()
     };
-    Ok((info.status == QpStatus::Optimal).then(|| array1(py, &x)))
+    match info.status {
+        QpStatus::Optimal => Ok(Some(array1(py, &x))),
+        QpStatus::Infeasible => Ok(None),
+        QpStatus::IterationLimit => Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
+            "solve_qp: stopped at the iteration limit (max_iterations = {max_iterations}, \
+             {rows} rows, {n} variables) before an optimum, which says nothing about \
+             feasibility; pass a larger max_iterations"
+        ))),
+        other => Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
+            "solve_qp: the solver stopped short of optimal ({}) after {} iterations; the \
+             problem may be ill-conditioned",
+            other.as_str(),
+            info.iterations
+        ))),
+    }
 }

@@ -269,8 +269,10 @@ def test_solve_qp_checks_its_arguments():
     one_line_value_error(pm.solve_qp, P, q, G=np.ones((1, 3)), h=np.ones(1))
     one_line_value_error(pm.solve_qp, P, q, A=np.ones((1, 2)), b=np.array([np.inf]))
     one_line_value_error(pm.solve_qp, P, q, lb=np.array([np.nan, 0.0]))
-    one_line_value_error(pm.solve_qp, P, q, lb=np.array([np.inf, 0.0]))
-    one_line_value_error(pm.solve_qp, P, q, ub=np.array([-np.inf, 0.0]))
+    # lb = +inf and ub = −inf are bounds no point meets: None, not an
+    # error (test_qp.py); NaN is an error.
+    one_line_value_error(pm.solve_qp, P, q, ub=np.array([np.nan, 0.0]))
+    one_line_value_error(pm.solve_qp, P, q, G=np.ones((1, 2)), h=np.array([np.nan]))
     one_line_value_error(pm.solve_qp, P, q, ub=np.zeros(3))
     one_line_value_error(pm.solve_qp, P, np.zeros(3))
 

@@ -205,3 +205,132 @@ def test_no_constraints_is_the_unconstrained_minimiser():
     np.testing.assert_allclose(x, np.linalg.solve(P, -q), atol=1e-14)
     assert info.status == "optimal" and info.iterations == 0
     np.testing.assert_allclose(pm.solve_qp(P, q), np.linalg.solve(P, -q), atol=1e-14)
+
+
+# ---- issue 33.8 and 33.9: solve_qp keeps qpsolvers' promises -------------------
+
+
+def box_qp(n: int):
+    """min ½‖x‖² − 10·1ᵀx s.t. x ≤ 1: all n rows active at x = 1, so the
+    dual active-set solver needs n iterations (one row added each)."""
+    return np.eye(n), np.full(n, -10.0), np.eye(n), np.ones(n)
+
+
+@pytest.mark.parametrize("n", [999, 1001])
+def test_solve_qp_sizes_its_iteration_limit_from_the_problem(n):
+    # With the fixed 1000-iteration limit n = 1001 returned None, which a
+    # qpsolvers user reads as infeasible.
+    P, q, G, h = box_qp(n)
+    x = pm.solve_qp(P, q, G=G, h=h)
+    assert x is not None
+    np.testing.assert_allclose(x, np.ones(n), atol=1e-12)
+    x = pm.solve_qp(P, q, ub=h)
+    assert x is not None
+    np.testing.assert_allclose(x, np.ones(n), atol=1e-12)
+    # QpSolver sizes its default the same way, and reports the limit by
+    # its status when the caller sets one that is too small.
+    x, info = pm.QpSolver(P, G).solve(q, h)
+    assert info.status == "optimal" and info.iterations == n
+    x, info = pm.QpSolver(P, G, max_iterations=n - 1).solve(q, h)
+    assert info.status == "iteration_limit"
+
+
+def test_solve_qp_raises_at_an_iteration_limit_instead_of_returning_none():
+    P, q, G, h = box_qp(20)
+    with pytest.raises(RuntimeError, match="iteration limit.*max_iterations = 19") as e:
+        pm.solve_qp(P, q, G=G, h=h, max_iterations=19)
+    assert "\n" not in str(e.value)
+    np.testing.assert_allclose(pm.solve_qp(P, q, G=G, h=h, max_iterations=20), np.ones(20), atol=1e-12)
+    # Infeasible is still None.
+    assert pm.solve_qp(np.eye(1), np.zeros(1), lb=np.ones(1), ub=np.zeros(1), max_iterations=5) is None
+    for bad in (0, -1):
+        with pytest.raises(ValueError, match="max_iterations"):
+            pm.solve_qp(P, q, G=G, h=h, max_iterations=bad)
+
+
+def test_infinite_bounds_of_either_sign_do_not_raise():
+    """+inf in h or ub and −inf in lb bind nothing; −inf in h or ub and +inf
+    in lb are bounds no point meets (Gx ≤ −inf, x ≥ +inf): no solution,
+    None, as qpsolvers' solvers answer (they raised before)."""
+    P, q = np.eye(2), np.array([-2.0, -2.0])
+    G = np.array([[1.0, 0.0], [0.0, 1.0]])
+    assert pm.solve_qp(P, q, G=G, h=np.array([-np.inf, 0.5])) is None
+    assert pm.solve_qp(P, q, lb=np.array([np.inf, -1.0])) is None
+    assert pm.solve_qp(P, q, ub=np.array([-np.inf, 1.0])) is None
+    np.testing.assert_allclose(pm.solve_qp(P, q, G=G, h=np.array([np.inf, 0.5])), [2.0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(
+        pm.solve_qp(P, q, lb=np.array([-np.inf, -1.0]), ub=np.array([np.inf, 1.0])), [2.0, 1.0], atol=1e-12
+    )
+    # NaN is still no bound at all: an error naming the argument.
+    for kw in ({"G": G, "h": np.array([np.nan, 0.5])}, {"lb": np.array([np.nan, 0.0])},
+               {"ub": np.array([0.0, np.nan])}):
+        name = "h" if "h" in kw else next(iter(kw))
+        with pytest.raises(ValueError, match=f"^{name}: .*NaN"):
+            pm.solve_qp(P, q, **kw)
+
+
+def test_an_asymmetric_p_is_reported_as_asymmetric():
+    P = np.array([[1.0, 0.5], [0.0, 1.0]])
+    for call in (lambda: pm.QpSolver(P, np.ones((1, 2))), lambda: pm.solve_qp(P, np.zeros(2))):
+        with pytest.raises(ValueError) as e:
+            call()
+        message = str(e.value)
+        assert message.startswith("P: not symmetric") and "dimensions" not in message, message
+        assert "P[1, 0] = 0" in message and "P[0, 1] = 0.5" in message, message
+    # Symmetric to rounding (a product) is symmetric.
+    M = np.random.default_rng(1).normal(size=(4, 4))
+    PP = M @ M.T + np.eye(4)
+    PP[0, 1] += 1e-12
+    assert pm.solve_qp(PP, np.zeros(4)) is not None
+
+
+def test_a_singular_semidefinite_p_is_refused_saying_so():
+    # qpsolvers' back ends (e.g. Clarabel) accept this P; this solver needs
+    # P positive definite and says so rather than only "not positive
+    # definite".
+    P = np.array([[1.0, 0.0], [0.0, 0.0]])
+    for call in (lambda: pm.solve_qp(P, np.zeros(2), lb=-np.ones(2), ub=np.ones(2)),
+                 lambda: pm.QpSolver(P, np.eye(2))):
+        with pytest.raises(ValueError, match="^P: not positive definite.*semidefinite.*P \\+ εI") as e:
+            call()
+        assert "\n" not in str(e.value)
+
+
+def test_a_solver_shared_across_threads_raises_a_clear_error():
+    """A solve this large releases the GIL while it holds the solver: a
+    second thread's call on the same QpSolver raises RuntimeError saying to
+    use one per thread (it was PyO3's bare "Already borrowed")."""
+    import threading
+    import time
+
+    rng = np.random.default_rng(5)
+    n, rows = 300, 3600  # n·(n + rows) ≥ 2**20: the solve is detached
+    P = np.eye(n)
+    A = rng.normal(size=(rows, n))
+    q, b = rng.normal(size=n), np.full(rows, 40.0)  # a few dozen rows violated at x = −q
+    solver = pm.QpSolver(P, A)
+    errors: list[BaseException] = []
+    stop = threading.Event()
+
+    def hammer():
+        while not stop.is_set():
+            try:
+                solver.solve(q, b, warm_start=False)
+            except BaseException as e:  # noqa: BLE001 - collected, checked below
+                errors.append(e)
+
+    threads = [threading.Thread(target=hammer) for _ in range(2)]
+    for t in threads:
+        t.start()
+    deadline = time.monotonic() + 20.0
+    while not errors and time.monotonic() < deadline:
+        time.sleep(0.01)
+    stop.set()
+    for t in threads:
+        t.join()
+    assert errors, "two threads never collided in 20 s"
+    for e in errors:
+        assert isinstance(e, RuntimeError) and "one QpSolver per thread" in str(e), repr(e)
+    # The solver is still usable from one thread.
+    x, info = solver.solve(q, b, warm_start=False)
+    assert info.status == "optimal"
