@@ -41,8 +41,6 @@ pub enum Finite {
     All,
     /// `+inf` allowed (an absent upper bound), NaN and `-inf` refused.
     OrPlusInf,
-    /// `-inf` allowed (an absent lower bound), NaN and `+inf` refused.
-    OrMinusInf,
     /// Either infinity allowed, NaN refused: `solve_qp`'s bounds, where
     /// the other sign is a bound no point meets (qpsolvers: no solution).
     NotNan,
@@ -219,7 +217,6 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
     let bad = |v: f64| match finite {
         Finite::All => !v.is_finite(),
         Finite::OrPlusInf => v.is_nan() || v == f64::NEG_INFINITY,
-        Finite::OrMinusInf => v.is_nan() || v == f64::INFINITY,
         Finite::NotNan => v.is_nan(),
     };
     // The common case first, branch-free in eight lanes of 1.0 (kept) or
@@ -239,7 +236,6 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
     let ok = match finite {
         Finite::All => all_of(data, |v| v.abs() < f64::INFINITY),
         Finite::OrPlusInf => all_of(data, |v| v > f64::NEG_INFINITY),
-        Finite::OrMinusInf => all_of(data, |v| v < f64::INFINITY),
         Finite::NotNan => all_of(data, |v| !v.is_nan()),
     };
     if ok {
@@ -263,7 +259,6 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
         let what = match finite {
             Finite::All => "values must be finite",
             Finite::OrPlusInf => "values must be finite or +inf",
-            Finite::OrMinusInf => "values must be finite or -inf",
             Finite::NotNan => "values must not be NaN",
         };
         return Err(value_error(format!(
