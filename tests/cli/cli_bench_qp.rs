@@ -681,3 +681,75 @@ fn the_export_index_describes_a_seven_joint_arm() {
         .unwrap()
         .contains("row 7(i−1) + j"));
 }
+
+/// The torque-aware export's `index.json` is written by its own code path:
+/// on a 7-joint arm it too describes x as 21 wide, u(k−1) as 7 and the
+/// moves as θ[7i + j] (issue 33.6).
+#[test]
+fn the_torque_aware_export_index_describes_a_seven_joint_arm() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("panda_torque.toml");
+    // experiments/panda.toml with the Panda's datasheet torque limits.
+    std::fs::write(
+        &config,
+        format!(
+            "[run]\nh = 0.01\n[controller]\nouter = \"mpc\"\nsolver = \"active-set\"\n\
+             [mpc]\np = 10\nm = 2\nuwt = [60.0, 60.0, 60.0, 60.0, 60.0, 60.0, 60.0]\n\
+             ywt = [50.0, 50.0, 50.0, 50.0, 50.0, 50.0, 50.0]\n\
+             [robot]\nurdf = {:?}\ntip = \"panda_hand\"\n\
+             [torque]\nenabled = true\n\
+             torque_max = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]\n\
+             torque_min = [-87.0, -87.0, -87.0, -87.0, -12.0, -12.0, -12.0]\n",
+            repo("data/robots/panda.urdf").to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let qps = tmp.path().join("qps");
+    let result = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+        .current_dir(repo(""))
+        .arg("bench-qp")
+        .arg("--config")
+        .arg(&config)
+        .args(["--ref", "data/panda_steps.csv"])
+        .args(["--h", "0.01", "--p", "10", "--m", "2", "--steps", "5"])
+        .args(["--solver", "active-set"])
+        .arg("--out")
+        .arg(tmp.path().join("out"))
+        .arg("--export")
+        .arg(&qps)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "bench-qp failed: {stderr}");
+    let dir = qps.join(
+        BenchCase {
+            h: 0.01,
+            p: 10,
+            m: 2,
+        }
+        .dir_name(),
+    );
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["torque_aware"], true, "not the torque export");
+    let files = &index["files"];
+    assert_eq!(read_f64(&dir.join("x.npy")).unwrap().shape[1], 21);
+    assert_eq!(read_f64(&dir.join("u_prev.npy")).unwrap().shape[1], 7);
+    assert!(
+        files["x.npy"].as_str().unwrap().ends_with("× 21"),
+        "{files}"
+    );
+    assert!(
+        files["u_prev.npy"].as_str().unwrap().ends_with("× 7"),
+        "{files}"
+    );
+    let moves = index["variables"]["moves"].as_str().unwrap();
+    assert!(
+        moves.starts_with("θ[7i + j]") && moves.contains("j = 0..6"),
+        "{moves}"
+    );
+    assert!(index["predictions"]
+        .as_str()
+        .unwrap()
+        .contains("row 7(i−1) + j"));
+}

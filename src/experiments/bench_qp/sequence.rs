@@ -280,9 +280,9 @@ pub struct RecordedQps {
     pub q: Vec<f64>,
     /// ω per step (steps × n_rows).
     pub omega: Vec<f64>,
-    /// The controller's state estimate x̂(k|k) per step (steps × 18).
+    /// The controller's state estimate x̂(k|k) per step (steps × 3n, n joints).
     pub x: Vec<f64>,
-    /// u(k−1) per step (steps × 6).
+    /// u(k−1) per step (steps × n).
     pub u_prev: Vec<f64>,
 }
 
