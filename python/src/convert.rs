@@ -41,8 +41,9 @@ pub enum Finite {
     All,
     /// `+inf` allowed (an absent upper bound), NaN and `-inf` refused.
     OrPlusInf,
-    /// `-inf` allowed (an absent lower bound), NaN and `+inf` refused.
-    OrMinusInf,
+    /// Either infinity allowed, NaN refused: `solve_qp`'s bounds, where
+    /// the other sign is a bound no point meets (qpsolvers: no solution).
+    NotNan,
 }
 
 /// A float64 array read from an array-like: in place when it already is an
@@ -216,7 +217,7 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
     let bad = |v: f64| match finite {
         Finite::All => !v.is_finite(),
         Finite::OrPlusInf => v.is_nan() || v == f64::NEG_INFINITY,
-        Finite::OrMinusInf => v.is_nan() || v == f64::INFINITY,
+        Finite::NotNan => v.is_nan(),
     };
     // The common case first, branch-free in eight lanes of 1.0 (kept) or
     // 0.0 (a refused value seen), which vectorises: the QP's right-hand
@@ -235,7 +236,7 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
     let ok = match finite {
         Finite::All => all_of(data, |v| v.abs() < f64::INFINITY),
         Finite::OrPlusInf => all_of(data, |v| v > f64::NEG_INFINITY),
-        Finite::OrMinusInf => all_of(data, |v| v < f64::INFINITY),
+        Finite::NotNan => all_of(data, |v| !v.is_nan()),
     };
     if ok {
         return Ok(());
@@ -258,7 +259,7 @@ pub fn check_finite(data: &[f64], shape: &[usize], name: &str, finite: Finite) -
         let what = match finite {
             Finite::All => "values must be finite",
             Finite::OrPlusInf => "values must be finite or +inf",
-            Finite::OrMinusInf => "values must be finite or -inf",
+            Finite::NotNan => "values must not be NaN",
         };
         return Err(value_error(format!(
             "{name}: element [{at}] is {}; {what}",
