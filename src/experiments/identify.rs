@@ -234,6 +234,23 @@ pub fn excite(
     }
     let periods = (request.duration / period).round().max(1.0);
     let duration = periods * period;
+    if let Some(parent) = out.parent() {
+        // Each row: t and 3n numbers, at most 24 characters each.
+        let rows = duration / request.step + 1.0;
+        let need = rows * (24.0 * (1 + 3 * arm.dof()) as f64 + 2.0);
+        if let Some(free) = crate::io::run_files::free_space(parent) {
+            if need > free as f64 {
+                return Err(IdentifyError::Input(format!(
+                    "--duration {duration} s: its {rows:.0} rows need up to {:.1} GB, and {} has \
+                     {:.1} GB free",
+                    need / 1e9,
+                    parent.display(),
+                    free as f64 / 1e9
+                ))
+                .into());
+            }
+        }
+    }
     if !(request.step.is_finite() && request.step > 0.0)
         || duration / request.step > crate::config::MAX_SAMPLES
     {

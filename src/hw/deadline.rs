@@ -18,8 +18,10 @@
 //! or a slow network is not taken for the robot's clock). The offset may
 //! jump only where the robot's own time shows it moved on without us:
 //! across lost States (a seq gap; the link checks that t agrees with seq),
-//! where a robot that stalled and re-based its schedule resumes. A robot
-//! that re-bases without skipping its seqs is, from this side, a sustained
+//! where a robot that stalled and re-based its schedule resumes, and by
+//! less than a period (a re-base moves the schedule by the stall modulo h;
+//! a gap the controller made, skipping States for newer ones, moves it not
+//! at all). A robot that re-bases without skipping its seqs is, from this side, a sustained
 //! delay, and its answers are counted late. The estimate errs, as any
 //! one-sided estimate must, by the smallest latency (µs on loopback) on the
 //! side of calling an answer on time.
@@ -134,7 +136,8 @@ pub struct Judge {
 }
 
 /// Whether the robot's time moved on without us between two answered
-/// States: States were lost between them. Only there may the offset jump.
+/// States: States were lost (or skipped) between them. Only there may the
+/// offset jump, and by less than a period.
 fn robot_moved_on(before: &TimingRow, row: &TimingRow) -> bool {
     row.seq > before.seq + 1
 }
@@ -162,11 +165,13 @@ impl Judge {
     fn offset_of_oldest(&self) -> f64 {
         let (first, mut bound) = self.rows[0];
         let mut before = first;
+        let mut jumps = 0.0;
         for (row, _) in self.rows.iter().skip(1) {
             if robot_moved_on(&before, row) {
-                break;
+                jumps += self.h;
             }
-            bound = bound.min(d(row) + MAX_CLOCK_DRIFT * (row.t_robot - first.t_robot).abs());
+            bound =
+                bound.min(d(row) + jumps + MAX_CLOCK_DRIFT * (row.t_robot - first.t_robot).abs());
             before = *row;
         }
         bound
@@ -178,10 +183,18 @@ impl Judge {
         // The rows before this one bound its offset through the last of
         // them (held: an answer is judged only LOOK_AHEAD rows later).
         let bound = match self.rows.back().copied() {
-            Some((before, b)) if !robot_moved_on(&before, row) => {
-                d(row).min(b + MAX_CLOCK_DRIFT * (row.t_robot - before.t_robot).abs())
+            Some((before, b)) => {
+                // A re-base moves the robot's schedule by its stall modulo
+                // h: less than a period. A gap the controller made itself
+                // (States it skipped for newer ones) moves nothing.
+                let jump = if robot_moved_on(&before, row) {
+                    self.h
+                } else {
+                    0.0
+                };
+                d(row).min(b + jump + MAX_CLOCK_DRIFT * (row.t_robot - before.t_robot).abs())
             }
-            _ => d(row),
+            None => d(row),
         };
         self.rows.push_back((*row, bound));
         self.pushed += 1;
@@ -350,6 +363,28 @@ mod tests {
             .filter(|r| r.t_robot + min + 0.9 * H < r.send_s)
             .count();
         assert!(old > 4000, "{old}");
+    }
+
+    /// Review: seq gaps the controller made (it answered the newest of a
+    /// burst of States that came late) were taken for re-bases, and the
+    /// offset jumped to the late State's own arrival: an answer 2 ms after
+    /// its tick at h = 1 ms was on time. A gap lets the offset move by less
+    /// than a period, as a re-base can.
+    #[test]
+    fn a_gap_lets_the_offset_move_by_less_than_a_period() {
+        let skips = |k: usize| usize::from(k >= 200) + usize::from(k >= 201);
+        let mut r = rows(400, |k| 0.3 + (k + skips(k)) as f64 * H, 100e-6);
+        for (k, row) in r.iter_mut().enumerate() {
+            row.seq += skips(k) as u64;
+            row.t_robot += skips(k) as f64 * H;
+        }
+        // The State after the first gap came 1.9·h late.
+        r[200].recv_s += 1.9 * H;
+        r[200].send_s += 1.9 * H;
+        let c = judge(&mut r, None, H);
+        assert_eq!(late_seqs(&r), [211]);
+        assert_eq!((c.late, c.certain), (1, 0));
+        assert!(r[201].slack_us > 700.0, "{}", r[201].slack_us);
     }
 
     /// A robot that stalls 20.4 ms and re-bases: its seq (and t, which

@@ -437,7 +437,20 @@ pub fn design(
     let mut best_free = random(&mut rng);
     let mut best = d.evaluate(&best_free);
     let initial_condition = best.1;
+    // A stop signal ends the search (the caller says so and exits): a large
+    // --evaluations runs for minutes.
+    let interrupted = || {
+        crate::signals::pending_signal().map(|sig| {
+            IdentifyError::Input(format!(
+                "interrupted by {}",
+                crate::signals::signal_name(sig)
+            ))
+        })
+    };
     for _ in 1..global.max(1) {
+        if let Some(e) = interrupted() {
+            return Err(e);
+        }
         let cand = random(&mut rng);
         let e = d.evaluate(&cand);
         if e.0 < best.0 {
@@ -449,6 +462,9 @@ pub fn design(
     // is set by the limits, so only the shape matters).
     let mut sigma = 0.3;
     for _ in global.max(1)..budget {
+        if let Some(e) = interrupted() {
+            return Err(e);
+        }
         let cand: Vec<Vec<f64>> = best_free
             .iter()
             .map(|row| {

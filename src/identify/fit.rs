@@ -169,7 +169,16 @@ fn check_no_lost_states(dir: &Path, rows: usize) -> Result<(), IdentifyError> {
     let table =
         read_numeric_table(&path, &spec).map_err(|e| IdentifyError::Input(e.to_string()))?;
     let seq: Vec<f64> = table.column("seq").map(|c| c.collect()).unwrap_or_default();
-    let used = rows.min(seq.len());
+    // A timing.csv cut short (run-hw's `outputs.truncated`) cannot vouch
+    // for the rows it lacks.
+    if seq.len() < rows {
+        return Err(IdentifyError::Input(format!(
+            "{file}: {} rows for trajectory.csv's {rows}: truncated, so the run's lost States \
+             cannot be checked; identify from a run whose records are whole",
+            seq.len()
+        )));
+    }
+    let used = rows;
     if let Some(k) = (1..used).find(|&k| seq[k] != seq[k - 1] + 1.0) {
         return Err(IdentifyError::Input(format!(
             "{file}:{}: seq {} follows {}: the robot's States between were lost, so the run is \

@@ -163,6 +163,15 @@ fn bad_runs_are_refused_in_one_line() {
         msg.contains("timing.csv:8: seq 9 follows 7") && msg.contains("lost"),
         "{msg}"
     );
+    // A timing.csv cut short cannot vouch for the rows it lacks.
+    let timing = std::fs::read_to_string(dir.join("timing.csv")).unwrap();
+    let short: Vec<&str> = timing.lines().take(5).collect();
+    std::fs::write(dir.join("timing.csv"), short.join("\n") + "\n").unwrap();
+    let msg = read_run(&dir, 6).unwrap_err().to_string();
+    assert!(
+        msg.contains("4 rows for trajectory.csv's 10: truncated"),
+        "{msg}"
+    );
 
     // A run standing still (holding QZ's gravity torque) excites nothing
     // but the gravity parameters.
