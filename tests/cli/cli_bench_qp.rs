@@ -628,20 +628,22 @@ fn a_torque_aware_export_reads_back_and_solves_to_the_recorded_solution() {
     assert!(moved_rows > 0 && active_torque > 0);
 }
 
-/// `index.json` describes the arrays as they are for the arm's n joints: on
-/// the Panda (7) the state is 21 wide, u(k−1) 7, and the moves θ[7i + j].
-#[test]
-fn the_export_index_describes_a_seven_joint_arm() {
-    let tmp = tempfile::tempdir().unwrap();
-    let qps = tmp.path().join("qps");
+/// Exports a 5-step Panda case (h = 10 ms, p = 10, m = 2) of `config` and
+/// checks that its `index.json` describes the arrays as they are for 7
+/// joints: the state 21 wide, u(k−1) 7, the moves θ[7i + j]. Returns the
+/// index.
+fn check_seven_joint_export(config: &std::path::Path, tmp: &std::path::Path) -> serde_json::Value {
+    let qps = tmp.join("qps");
     let result = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
         .current_dir(repo(""))
-        .args(["bench-qp", "--config", "experiments/panda.toml"])
+        .arg("bench-qp")
+        .arg("--config")
+        .arg(config)
         .args(["--ref", "data/panda_steps.csv"])
         .args(["--h", "0.01", "--p", "10", "--m", "2", "--steps", "5"])
         .args(["--solver", "active-set"])
         .arg("--out")
-        .arg(tmp.path().join("out"))
+        .arg(tmp.join("out"))
         .arg("--export")
         .arg(&qps)
         .output()
@@ -659,10 +661,8 @@ fn the_export_index_describes_a_seven_joint_arm() {
     let index: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap()).unwrap();
     let files = &index["files"];
-    let x = read_f64(&dir.join("x.npy")).unwrap();
-    let u = read_f64(&dir.join("u_prev.npy")).unwrap();
-    assert_eq!(x.shape[1], 21);
-    assert_eq!(u.shape[1], 7);
+    assert_eq!(read_f64(&dir.join("x.npy")).unwrap().shape[1], 21);
+    assert_eq!(read_f64(&dir.join("u_prev.npy")).unwrap().shape[1], 7);
     assert!(
         files["x.npy"].as_str().unwrap().ends_with("× 21"),
         "{files}"
@@ -680,6 +680,16 @@ fn the_export_index_describes_a_seven_joint_arm() {
         .as_str()
         .unwrap()
         .contains("row 7(i−1) + j"));
+    index
+}
+
+/// `index.json` describes the arrays as they are for the arm's n joints: on
+/// the Panda (7) the state is 21 wide, u(k−1) 7, and the moves θ[7i + j].
+#[test]
+fn the_export_index_describes_a_seven_joint_arm() {
+    let tmp = tempfile::tempdir().unwrap();
+    let index = check_seven_joint_export(&repo("experiments/panda.toml"), tmp.path());
+    assert_ne!(index["torque_aware"], true);
 }
 
 /// The torque-aware export's `index.json` is written by its own code path:
@@ -704,52 +714,6 @@ fn the_torque_aware_export_index_describes_a_seven_joint_arm() {
         ),
     )
     .unwrap();
-    let qps = tmp.path().join("qps");
-    let result = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
-        .current_dir(repo(""))
-        .arg("bench-qp")
-        .arg("--config")
-        .arg(&config)
-        .args(["--ref", "data/panda_steps.csv"])
-        .args(["--h", "0.01", "--p", "10", "--m", "2", "--steps", "5"])
-        .args(["--solver", "active-set"])
-        .arg("--out")
-        .arg(tmp.path().join("out"))
-        .arg("--export")
-        .arg(&qps)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(result.status.success(), "bench-qp failed: {stderr}");
-    let dir = qps.join(
-        BenchCase {
-            h: 0.01,
-            p: 10,
-            m: 2,
-        }
-        .dir_name(),
-    );
-    let index: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap()).unwrap();
+    let index = check_seven_joint_export(&config, tmp.path());
     assert_eq!(index["torque_aware"], true, "not the torque export");
-    let files = &index["files"];
-    assert_eq!(read_f64(&dir.join("x.npy")).unwrap().shape[1], 21);
-    assert_eq!(read_f64(&dir.join("u_prev.npy")).unwrap().shape[1], 7);
-    assert!(
-        files["x.npy"].as_str().unwrap().ends_with("× 21"),
-        "{files}"
-    );
-    assert!(
-        files["u_prev.npy"].as_str().unwrap().ends_with("× 7"),
-        "{files}"
-    );
-    let moves = index["variables"]["moves"].as_str().unwrap();
-    assert!(
-        moves.starts_with("θ[7i + j]") && moves.contains("j = 0..6"),
-        "{moves}"
-    );
-    assert!(index["predictions"]
-        .as_str()
-        .unwrap()
-        .contains("row 7(i−1) + j"));
 }
