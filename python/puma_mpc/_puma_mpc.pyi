@@ -67,6 +67,12 @@ class Run:
         reference; pass it back as ``ref=``, or drive a Controller with
         it)."""
     @property
+    def velocities(self) -> dict[str, Floats]:
+        """The plant's true joint velocities at each sample, what the
+        perfect-state estimator measures: ``t``, ``qd1..n``
+        (trajectory.csv has no column for them); pass row k as
+        ``Controller.step(..., qd=...)`` to replay a perfect-state run."""
+    @property
     def samples(self) -> int:
         """Samples run."""
     @property

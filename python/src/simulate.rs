@@ -305,6 +305,28 @@ impl Run {
         Ok(d)
     }
 
+    /// The plant's true joint velocities at each sample, what the
+    /// perfect-state estimator (`controller.estimator = "perfect"`)
+    /// measures: a dict of arrays `t`, `qd1`…, beside `trajectory`'s `q1`…
+    /// (`trajectory.csv` has no column for them). `Controller.step(...,
+    /// qd=...)` replays a perfect-state run from them.
+    #[getter]
+    fn velocities<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = &self.run.record.samples;
+        let d = PyDict::new(py);
+        d.set_item("t", array1(py, &s.iter().map(|r| r.t).collect::<Vec<_>>()))?;
+        let n = self.run.record.bounds.u_min.len();
+        for j in 0..n {
+            // Every simulated sample has them (`run_loop` records them).
+            let col: Vec<f64> = s
+                .iter()
+                .map(|r| r.qd.map_or(f64::NAN, |qd| qd[j]))
+                .collect();
+            d.set_item(format!("qd{}", j + 1), array1(py, &col))?;
+        }
+        Ok(d)
+    }
+
     /// Samples run.
     #[getter]
     fn samples(&self) -> usize {

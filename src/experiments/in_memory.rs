@@ -70,8 +70,8 @@ impl SampleSink for Kept<'_> {
     }
 }
 
-/// Runs `config` on `reference` keeping every sample (about 300 bytes a
-/// sample). `hook` is called after each sample; an error from it stops the
+/// Runs `config` on `reference` keeping every sample (about 800 bytes a
+/// sample: a [`SampleRecord`] holds its joint vectors at 12 joints). `hook` is called after each sample; an error from it stops the
 /// run with [`SimError::Output`] carrying its message (an embedder's
 /// interrupt).
 pub fn run_in_memory(

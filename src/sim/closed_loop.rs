@@ -141,10 +141,10 @@ pub fn run_loop(
             Some(tau_max) => saturate(&out.tau, tau_max),
             None => (out.tau, 0),
         };
-        sink.push(&SampleRecord::of_step(
-            t, r.q, state.q, &out, tau, saturated,
-        ))
-        .map_err(|e| SimError::Output(e.to_string()))?;
+        let mut record = SampleRecord::of_step(t, r.q, state.q, &out, tau, saturated);
+        record.qd = Some(state.qd);
+        sink.push(&record)
+            .map_err(|e| SimError::Output(e.to_string()))?;
         end.samples += 1;
         plant.advance(&tau, &disturbance.at(t), h);
         progress(k, n);

@@ -49,6 +49,12 @@ pub struct SampleRecord {
     /// The joint torques the robot measured at t (N·m), for a robot that
     /// reports them (`run-hw` on a Franka: τ_J); `None` in simulation.
     pub tau_measured: Option<JointVector>,
+    /// The plant's true joint velocities at t (rad/s), what the
+    /// perfect-state estimator measures, for a run that knows them
+    /// (simulation); `None` from a robot. In memory only: `trajectory.csv`
+    /// has no column for them (the Python `Run.velocities` reads them, to
+    /// replay a perfect-state run through `Controller`).
+    pub qd: Option<JointVector>,
 }
 
 impl SampleRecord {
@@ -94,6 +100,7 @@ impl SampleRecord {
             saturated,
             torque_active: qp.map_or(0, |i| i.n_active_torque as u32),
             tau_measured: None,
+            qd: None,
         }
     }
 }

@@ -133,7 +133,7 @@ def test_a_bad_reference_array_is_told_by_its_row():
 
 def test_a_run_that_would_not_fit_in_memory_is_refused():
     # 5·10⁸ samples: below the configuration's limit (10⁹), far above any
-    # machine's memory at ~450 bytes a sample.
+    # machine's memory at ~1.1 kB a sample.
     message = one_line_value_error(pm.simulate, config={"run": {"duration": 5e6}})
     assert "in memory" in message and "streams a run to disk" in message, message
 

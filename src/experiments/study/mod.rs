@@ -257,8 +257,9 @@ pub fn base_config(request: &StudyRequest) -> Result<(Config, String), StudyErro
 }
 
 /// Most samples a study's runs may have in all: a study keeps every run's
-/// record in memory for its tables and figures (about 300 bytes a sample,
-/// so at most 150 MB); the shipped studies need under 100 000.
+/// record in memory for its tables and figures (about 800 bytes a sample
+/// at up to 12 joints, so at most 400 MB); the shipped studies need under
+/// 100 000.
 pub const STUDY_MAX_SAMPLES: usize = 500_000;
 
 /// Runs the closed loop of every `(label, config)` in parallel, in order.
