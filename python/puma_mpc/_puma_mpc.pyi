@@ -152,12 +152,19 @@ class Controller:
         qdref: ArrayLike,
         qddref: ArrayLike,
         qd: ArrayLike | None = None,
+        *,
+        preview: ArrayLike | None = None,
     ) -> Floats:
         """One sample from the measured angles ``q``, the reference at this
         sample and (perfect-state estimator only) the measured velocities
         ``qd``, each of shape (n,); returns τ [N·m] (before the plant's
-        saturation). Keeps the GIL (a step takes microseconds, about what
-        releasing it would cost)."""
+        saturation). ``preview``, shape (k, 3n), is the reference after this
+        sample (row i at sample k+1+i; columns q1..qn, qd1..qdn,
+        qdd1..qddn), which an MPC with torque limits bounds its torque
+        along: give it the next ``lookahead`` rows, as simulate does, to
+        reproduce a torque-aware run (fewer rows hold the last; none holds
+        this sample's reference). Keeps the GIL (a step takes microseconds,
+        about what releasing it would cost)."""
     @property
     def record(self) -> dict[str, Any] | None:
         """The last sample: ``u``, ``tau``, ``qp_status`` (None without a
@@ -166,6 +173,10 @@ class Controller:
         ``torque_active``; None before the first step."""
     def reset(self) -> None:
         """Back to the state after construction."""
+    @property
+    def lookahead(self) -> int:
+        """Rows of ``step``'s ``preview`` this controller reads: m − 1 for
+        an MPC with torque limits, 0 otherwise."""
     @property
     def h(self) -> float:
         """The sample period [s]."""

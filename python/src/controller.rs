@@ -8,11 +8,12 @@ use pyo3::types::PyDict;
 use puma_mpc::assembly::Assembly;
 use puma_mpc::config::{EffectiveConfig, EstimatorKind};
 use puma_mpc::control::{ControlError, ControlLoop, ControlOutput, OuterLoop};
+use puma_mpc::reference::RefPoint;
 
 use crate::config::{config_arg, config_dict, controller_config};
 use crate::convert::{
-    array1, control_input, index_array, joint_values, joint_vector, read_vector, ref_point,
-    value_error,
+    array1, control_input, floats, index_array, joint_values, joint_vector, read_vector, ref_point,
+    shape_text, value_error, Finite,
 };
 
 /// The largest joint count a joint vector holds.
@@ -28,6 +29,12 @@ pub struct Controller {
     config: EffectiveConfig,
     n: usize,
     perfect: bool,
+    /// Reference samples after the current one that the outer loop reads
+    /// (an MPC with torque limits: m − 1; 0 otherwise).
+    lookahead: usize,
+    /// The reference from the current sample on, as `step_with_preview`
+    /// takes it; kept to reuse its allocation from step to step.
+    ahead: Vec<RefPoint>,
     /// Whether `record` describes a step (false after construction and
     /// `reset`).
     stepped: bool,
@@ -58,6 +65,42 @@ impl Controller {
     }
 }
 
+impl Controller {
+    /// Fills `self.ahead` with `current` and the rows of `preview` that the
+    /// controller reads (argument `preview`, shape (k, 3n), checked whole).
+    fn read_preview(
+        &mut self,
+        preview: Option<&Bound<'_, PyAny>>,
+        current: RefPoint,
+    ) -> PyResult<()> {
+        let n = self.n;
+        self.ahead.clear();
+        self.ahead.push(current);
+        let Some(obj) = preview.filter(|v| !v.is_none()) else {
+            return Ok(());
+        };
+        let a = floats(obj, "preview", Finite::All)?;
+        let rows = match &*a.shape() {
+            [k, c] if *c == 3 * n => *k,
+            other => {
+                return Err(value_error(format!(
+                    "preview: expected shape (k, {}) (rows of q_d, qd_d, qdd_d at the samples \
+                     after this one: columns q1..q{n}, qd1..qd{n}, qdd1..qdd{n}), got {}",
+                    3 * n,
+                    shape_text(other)
+                )))
+            }
+        };
+        let values = a.as_slice();
+        for i in 0..rows.min(self.lookahead) {
+            let row = &values[3 * n * i..3 * n * (i + 1)];
+            self.ahead
+                .push(ref_point(&row[..n], &row[n..2 * n], &row[2 * n..]));
+        }
+        Ok(())
+    }
+}
+
 #[pymethods]
 impl Controller {
     /// The controller of `config` (a TOML path, a dict of its schema, or
@@ -77,7 +120,17 @@ impl Controller {
                 "the controller drives at most {MAX_JOINTS} joints, the arm has {n}"
             )));
         }
+        // As `simulate` gives it: the reference over the MPC's moves
+        // (`ClosedLoop::preview`), which only its torque rows read.
+        let lookahead = match control.outer() {
+            OuterLoop::Mpc(mpc) if mpc.torque_constraints().is_some() => {
+                mpc.settings().tuning.m.max(1) - 1
+            }
+            _ => 0,
+        };
         Ok(Controller {
+            lookahead,
+            ahead: Vec::with_capacity(lookahead + 1),
             perfect: c.controller.estimator == EstimatorKind::Perfect,
             control: std::sync::Mutex::new(control),
             config: effective,
@@ -91,7 +144,16 @@ impl Controller {
     /// estimator, the measured velocities `qd`; each of shape (n,). Returns
     /// the torque command τ [N·m] (before any saturation, which the plant
     /// applies in `simulate`).
-    #[pyo3(signature = (q, qref, qdref, qddref, qd = None))]
+    ///
+    /// `preview` is the reference after this sample, shape (k, 3n): row i
+    /// is (q_d, q̇_d, q̈_d) at sample k+1+i, the columns `q1..qn, qd1..qdn,
+    /// qdd1..qddn` (`Run.reference`'s without `t`). An MPC with torque
+    /// limits bounds the torque along it over its moves, as `simulate`
+    /// does: it reads the first `lookahead` rows, holds the last row of a
+    /// shorter preview (the end of a run), and without one holds the
+    /// current reference. Other outer loops ignore it.
+    #[pyo3(signature = (q, qref, qdref, qddref, qd = None, *, preview = None))]
+    #[allow(clippy::too_many_arguments)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -100,6 +162,7 @@ impl Controller {
         qdref: &Bound<'py, PyAny>,
         qddref: &Bound<'py, PyAny>,
         qd: Option<&Bound<'py, PyAny>>,
+        preview: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.n;
         let mut buf = [[0.0; MAX_JOINTS]; 5];
@@ -121,15 +184,18 @@ impl Controller {
         };
         let q = joint_vector(&buf[0][..n]);
         let reference = ref_point(&buf[1][..n], &buf[2][..n], &buf[3][..n]);
-        let input = control_input(&q, qd.as_ref(), &reference);
+        self.read_preview(preview, reference)?;
+        let ahead = std::mem::take(&mut self.ahead);
+        let input = control_input(&q, qd.as_ref(), &ahead[0]);
         // Not detached: a step takes microseconds, about what releasing and
         // re-acquiring the interpreter costs (measured: examples/python/
         // benchmark.py); `simulate` releases it for whole runs.
-        let tau = self
+        let result = self
             .control()
-            .step(&input)
-            .map(|o| o.tau)
-            .map_err(control_error)?;
+            .step_with_preview(&input, &ahead)
+            .map(|o| o.tau);
+        self.ahead = ahead;
+        let tau = result.map_err(control_error)?;
         self.stepped = true;
         Ok(array1(py, joint_values(&tau)))
     }
@@ -178,6 +244,13 @@ impl Controller {
     fn reset(&mut self) {
         self.control().reset();
         self.stepped = false;
+    }
+
+    /// Rows of `step`'s `preview` that this controller reads: m − 1 for an
+    /// MPC with torque limits (`[torque] enabled`), 0 for any other.
+    #[getter]
+    fn lookahead(&self) -> usize {
+        self.lookahead
     }
 
     /// The sample period h [s].
