@@ -94,12 +94,10 @@ pub fn load_layered<P: AsRef<Path>>(paths: &[P]) -> Result<(Config, String), Con
         names.push(path.as_ref().display().to_string());
     }
     let origin = names.join(" + ");
-    let config: Config = toml::Value::Table(merged)
-        .try_into()
-        .map_err(|e: toml::de::Error| ConfigError::Io {
-            file: origin.clone(),
-            reason: e.message().split_whitespace().collect::<Vec<_>>().join(" "),
-        })?;
+    let config = from_table(&merged).map_err(|e| ConfigError::Io {
+        file: origin.clone(),
+        reason: e.message().split_whitespace().collect::<Vec<_>>().join(" "),
+    })?;
     Ok((config, origin))
 }
 
@@ -175,6 +173,28 @@ pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
 pub fn to_toml(c: &Config) -> String {
     // Serialising plain structs of numbers, strings and enums cannot fail.
     toml::to_string(c).unwrap_or_default()
+}
+
+/// `c` as a TOML table (the tree [`to_toml`] writes), for the callers that
+/// edit a configuration field by field (scenarios, tune's axes).
+///
+/// Through the text on purpose: the crate then holds one serialiser of
+/// [`Config`] (the document one) and one deserialiser (`toml::from_str`'s),
+/// not a second pair through `toml::Value`, which is a tenth of the crate's
+/// compiled code (`cargo llvm-lines --release --lib`; docs/getting-started.md,
+/// "CI").
+pub fn to_table(c: &Config) -> toml::Table {
+    // The text was just written by the serialiser: it parses as a table.
+    toml::from_str(&to_toml(c)).unwrap_or_default()
+}
+
+/// The configuration a TOML table describes (as [`to_table`], through the
+/// text): the error's message names the field, but its position is in
+/// that text, not in any file, so callers keep only the message.
+pub fn from_table(t: &toml::Table) -> Result<Config, toml::de::Error> {
+    // A table of parsed TOML values always serialises.
+    let text = toml::to_string(t).unwrap_or_default();
+    toml::from_str::<Config>(&text)
 }
 
 pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {

@@ -260,10 +260,7 @@ impl Scenario {
             column: 1,
             reason,
         };
-        let mut tree = Value::try_from(base).map_err(|e| invalid(one_line(&e.to_string())))?;
-        let Value::Table(root) = &mut tree else {
-            return Err(invalid("the configuration is not a table".to_string()));
-        };
+        let mut root = crate::config::to_table(base);
         for (table, fields) in &self.overlay {
             let Value::Table(fields) = fields else {
                 continue;
@@ -277,8 +274,7 @@ impl Scenario {
                 }
             }
         }
-        let text = toml::to_string(&tree).map_err(|e| invalid(one_line(&e.to_string())))?;
-        toml::from_str::<Config>(&text).map_err(|e| invalid(one_line(e.message())))
+        crate::config::from_table(&root).map_err(|e| invalid(one_line(e.message())))
     }
 }
 

@@ -407,17 +407,8 @@ impl Frame {
 
     /// Writes the frame as a PNG.
     pub fn write_png(&self, path: &Path) -> Result<(), AnimateError> {
-        let fail = |e: &dyn std::fmt::Display| {
-            AnimateError::Output(format!(
-                "{}: {}",
-                path.display(),
-                super::style::in_words(&e.to_string())
-            ))
-        };
-        let mut png = BitMapBackend::new(path, (self.width, self.height));
-        png.blit_bitmap((0, 0), (self.width, self.height), &self.rgb)
-            .map_err(|e| fail(&e))?;
-        png.present().map_err(|e| fail(&e))
+        super::style::save_png(path, &self.rgb, (self.width, self.height))
+            .map_err(|e| AnimateError::Output(e.0))
     }
 }
 

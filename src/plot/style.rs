@@ -1277,10 +1277,14 @@ macro_rules! write_png_and_svg {
         let (png_tmp, svg_tmp) = $crate::plot::style::figure_temporaries(png);
         let r: Result<(), $crate::plot::PlotError> = (|| {
             {
-                let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
-                    plotters::prelude::BitMapBackend::new(&png_tmp, size),
-                );
-                ($draw)(&root)?;
+                let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+                {
+                    let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
+                        plotters::prelude::BitMapBackend::with_buffer(&mut rgb, size),
+                    );
+                    ($draw)(&root)?;
+                }
+                $crate::plot::style::save_png(&png_tmp, &rgb, size)?;
             }
             {
                 let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
@@ -1310,6 +1314,30 @@ pub fn figure_temporaries(png: &Path) -> (PathBuf, PathBuf) {
         .unwrap_or_else(|| "figure".into());
     let tmp = |ext: &str| png.with_file_name(format!(".{stem}.tmp-{}.{ext}", std::process::id()));
     (tmp("png"), tmp("svg"))
+}
+
+/// Encodes an RGB image (8 bits a channel, rows top to bottom, as plotters'
+/// bitmap backend draws into a buffer) as a PNG at `path`.
+///
+/// The `png` crate directly, not plotters' `bitmap_encoder` (which goes
+/// through the `image` crate and its decoders, none of which the suite
+/// needs): a fifth less to compile for the same file.
+#[doc(hidden)]
+pub fn save_png(path: &Path, rgb: &[u8], (width, height): (u32, u32)) -> Result<(), PlotError> {
+    let fail = |e: &dyn std::fmt::Display| {
+        PlotError(format!("{}: {}", path.display(), in_words(&e.to_string())))
+    };
+    let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    // Adaptive filtering, as the `image` crate encoded them before: figures
+    // of flat colour compress to less than half the size of the default.
+    encoder.set_filter(png::FilterType::Paeth);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header().map_err(|e| fail(&e))?;
+    writer.write_image_data(rgb).map_err(|e| fail(&e))?;
+    writer.finish().map_err(|e| fail(&e))
 }
 
 /// Renames a drawn figure into place.
@@ -1435,7 +1463,8 @@ mod tests {
         let mut occ = Occupancy::new((0..400, 0..300));
         // Data along the top edge: the legend must go to the bottom.
         occ.mark_segment((0, 10), (399, 10));
-        let root = BitMapBackend::new("/dev/null", (400, 300)).into_drawing_area();
+        let mut rgb = vec![0u8; 400 * 300 * 3];
+        let root = BitMapBackend::with_buffer(&mut rgb, (400, 300)).into_drawing_area();
         crate::plot::register_bundled_font().unwrap();
         let mut l = Legend::default();
         l.push("series", SeriesStyle::line(colour(0), 2));
