@@ -46,6 +46,12 @@ pub struct BenchQpArgs {
     /// h minus this [default: 200, run-hw's p99 compute time here].
     #[arg(long = "budget-us", value_name = "US", allow_hyphen_values = true)]
     budget_us: Option<String>,
+    /// Also time the active-set solver on the dense QP that --export
+    /// writes (Ω as one unstructured block, the whole ω formed before the
+    /// timer starts): the figure to compare an external solver on the
+    /// export with (row `active-set-dense`).
+    #[arg(long)]
+    dense: bool,
     /// Results directory (never overwritten) [default: runs/bench-qp-<UTC time>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -65,6 +71,7 @@ pub fn run(args: BenchQpArgs) -> Result<(), CliError> {
         solver: args.solver,
         steps: args.steps,
         budget_us: args.budget_us,
+        dense: args.dense,
     };
     let plan = BenchPlan::from_flags(&flags).map_err(|e| CliError::User(e.into()))?;
     let request = BenchRequest {

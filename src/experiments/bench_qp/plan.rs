@@ -38,6 +38,8 @@ pub struct BenchFlags {
     pub steps: Option<String>,
     /// `--budget-us`: the time left for the rest of the loop [µs].
     pub budget_us: Option<String>,
+    /// `--dense`: also replay the active-set solver on the dense QP.
+    pub dense: bool,
 }
 
 /// How the prediction horizons are given.
@@ -102,6 +104,10 @@ pub struct BenchPlan {
     /// Time left for the rest of the loop [µs]: a solver meets h when its
     /// loop-like worst case is under h minus this.
     pub budget_us: f64,
+    /// `--dense`: one more row per case, the active-set solver on the
+    /// dense QP of `--export` (Ω unstructured, the whole ω given), timed on
+    /// the solve alone as an external solver on the export would be.
+    pub dense: bool,
 }
 
 /// Most samples `--steps` may ask for: a case's replay holds each
@@ -121,6 +127,7 @@ impl Default for BenchPlan {
             solvers: SolverKind::bench_defaults(),
             steps: DEFAULT_STEPS,
             budget_us: DEFAULT_BUDGET_US,
+            dense: false,
         }
     }
 }
@@ -264,7 +271,20 @@ impl BenchPlan {
                     ))
                 }
             };
+            // The shortest period bounds it: h − budget is the QP's share.
+            let h_min = plan.periods.iter().copied().fold(f64::INFINITY, f64::min);
+            if plan.budget_us >= h_min * 1e6 {
+                return Err(flag_error(
+                    "budget-us",
+                    format!(
+                        "`{item}` µs leaves nothing of h = {} µs for the QP: it must be less \
+                         than the shortest period",
+                        h_min * 1e6
+                    ),
+                ));
+            }
         }
+        plan.dense = flags.dense;
         plan.check_horizons()?;
         Ok(plan)
     }
@@ -351,6 +371,20 @@ mod tests {
     }
 
     #[test]
+    fn a_budget_under_the_shortest_period_is_taken_and_dense_is_off_by_default() {
+        let plan = flags(|f| f.budget_us = Some("999.5".into())).unwrap();
+        assert_eq!((plan.budget_us, plan.dense), (999.5, false));
+        let plan = flags(|f| {
+            f.h = Some("0.01".into());
+            f.budget_us = Some("9999".into());
+            f.dense = true;
+        })
+        .unwrap();
+        assert_eq!((plan.budget_us, plan.dense), (9999.0, true));
+        assert_eq!(flags(|_| {}).unwrap().budget_us, DEFAULT_BUDGET_US);
+    }
+
+    #[test]
     fn lookahead_sets_one_horizon_per_period() {
         let plan = flags(|f| f.lookahead = Some("1.5".into())).unwrap();
         let ps: Vec<usize> = plan.cases().iter().map(|c| c.p).collect();
@@ -366,6 +400,35 @@ mod tests {
                     ..Default::default()
                 },
                 "--budget-us: `-1` must be a number of microseconds, at least 0",
+            ),
+            (
+                BenchFlags {
+                    budget_us: Some("NaN".into()),
+                    ..Default::default()
+                },
+                "--budget-us: `NaN` must be a number of microseconds",
+            ),
+            (
+                BenchFlags {
+                    budget_us: Some("inf".into()),
+                    ..Default::default()
+                },
+                "--budget-us: `inf` must be a number of microseconds",
+            ),
+            (
+                BenchFlags {
+                    budget_us: Some("1000".into()),
+                    ..Default::default()
+                },
+                "--budget-us: `1000` µs leaves nothing of h = 1000 µs for the QP",
+            ),
+            (
+                BenchFlags {
+                    h: Some("0.01".into()),
+                    budget_us: Some("10000".into()),
+                    ..Default::default()
+                },
+                "--budget-us: `10000` µs leaves nothing of h = 10000 µs",
             ),
             (
                 BenchFlags {
