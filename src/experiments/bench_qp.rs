@@ -18,8 +18,14 @@
 //!    set-up timed apart, a warm-up of a few untimed steps, then every
 //!    sample timed with a monotonic clock from a cold start, warm-started
 //!    after each optimal solve as in the real loop. The timed step is the
-//!    controller's per-sample QP work: form q and the constraint bounds,
-//!    solve, form u(k). Every solver replays the sequence the same number
+//!    controller's per-sample QP work: form q, evaluate the constraint
+//!    bounds the solver asks for, solve, form u(k) (the active-set solver
+//!    never forms the whole ω: its rows are evaluated lazily, through the
+//!    closed-form and quadratic-tail searches of the output rows). With
+//!    `--dense` the active-set solver also replays the dense QP of
+//!    `--export` ([`replay::replay_dense`]: Ω one unstructured block, q and
+//!    the whole ω formed before the timer starts), the figure an external
+//!    solver timed on the export compares with. Every solver replays the sequence the same number
 //!    of times back to back ([`ReplaySettings::max_passes`], no time cap)
 //!    and a step's *intrinsic* time is its minimum over the passes, which
 //!    removes interference from other processes, not work of the solver.
@@ -285,6 +291,13 @@ pub fn run_bench_qp(
         None => default_out_dir(Path::new("runs")),
     };
     let torque_aware = base.torque.enabled;
+    if torque_aware && request.plan.dense {
+        return Err(BenchError::Input(
+            "--dense: a torque-aware configuration's Ω changes every sample (its torque rows), \
+             so there is no one dense QP to replay; --dense is for the plain controller"
+                .into(),
+        ));
+    }
     if let Some(export) = &request.export {
         if inside(export, &target) || inside(&target, export) {
             return Err(BenchError::Input(format!(
@@ -305,8 +318,10 @@ pub fn run_bench_qp(
     let loop_cost = |c: &BenchCase| 30 + unit_cost(base.controller.solver, c);
     // The reference run first (untimed for the report), then every solver
     // timed at its configured settings, the reference solver included.
-    let order: Vec<(SolverKind, bool)> = std::iter::once((REFERENCE_SOLVER, true))
-        .chain(plan.solvers.iter().map(|&k| (k, false)))
+    // With --dense, the active-set solver on the dense QP comes last.
+    let order: Vec<(Replayed, bool)> = std::iter::once((Replayed::Solver(REFERENCE_SOLVER), true))
+        .chain(plan.solvers.iter().map(|&k| (Replayed::Solver(k), false)))
+        .chain(plan.dense.then_some((Replayed::Dense, false)))
         .collect();
     let per_solver_steps = (plan.steps + request.replay.warmup_steps.min(plan.steps)) as u64;
     let total: u64 = cases
@@ -316,7 +331,7 @@ pub fn run_bench_qp(
             2 * plan.steps as u64 * loop_cost(c)
                 + order
                     .iter()
-                    .map(|&(k, _)| per_solver_steps * unit_cost(k, c))
+                    .map(|&(k, _)| per_solver_steps * unit_cost(k.kind(), c))
                     .sum::<u64>()
         })
         .sum();
@@ -374,10 +389,13 @@ pub fn run_bench_qp(
         };
         done = before + 2 * plan.steps as u64 * cost;
         let mut runs: Vec<SolverRun> = Vec::with_capacity(order.len());
-        for &(kind, is_reference) in &order {
+        for &(replayed, is_reference) in &order {
+            let kind = replayed.kind();
             let cost = unit_cost(kind, case);
             let msg = if is_reference {
                 format!("{label}: reference ({kind} at its reference tolerance)")
+            } else if replayed == Replayed::Dense {
+                format!("{label}: {kind} on the dense QP")
             } else {
                 format!("{label}: {kind}")
             };
@@ -390,6 +408,10 @@ pub fn run_bench_qp(
                 });
             };
             let run = match &recorded {
+                Recorded::Plain(seq) if replayed == Replayed::Dense => {
+                    replay::replay_dense(seq, &request.replay, &mut step_progress)
+                        .map_err(setup_err)?
+                }
                 Recorded::Plain(seq) => {
                     replay::replay(seq, kind, is_reference, &request.replay, &mut step_progress)
                         .map_err(setup_err)?
@@ -541,6 +563,24 @@ pub fn run_bench_qp(
         report,
         table,
     })
+}
+
+/// What one replay of a case runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Replayed {
+    /// A solver on the controller's structured QP.
+    Solver(SolverKind),
+    /// The active-set solver on the dense QP (`--dense`).
+    Dense,
+}
+
+impl Replayed {
+    fn kind(self) -> SolverKind {
+        match self {
+            Replayed::Solver(k) => k,
+            Replayed::Dense => SolverKind::ActiveSet,
+        }
+    }
 }
 
 /// A case's recorded closed loop.

@@ -4,7 +4,8 @@
 //! earlier ones), every solver matches the reference to 1e-6, `feasible` is
 //! a right answer with `loop_max_us < h − budget_us`; the export reads back bit for bit and its θ is the
 //! optimum of its (P, q, Ω, ω) by the KKT conditions; a torque-aware
-//! export reads back and re-solves to its recorded θ; bad flags exit 2 with
+//! export reads back and re-solves to its recorded θ; `--dense` adds the
+//! active-set solver on the exported QP, timed alike; bad flags exit 2 with
 //! one line.
 
 use std::path::{Path, PathBuf};
@@ -374,6 +375,129 @@ fn bad_flag_values_are_one_line_errors_with_exit_code_2() {
         &["--budget-us", "-5"],
         "--budget-us: `-5` must be a number of microseconds",
     );
+    assert_user_error(
+        &["--budget-us", "nan"],
+        "--budget-us: `nan` must be a number of microseconds",
+    );
+    // Nothing left of the shortest period (1 ms by default) for the QP.
+    assert_user_error(
+        &["--budget-us", "1000"],
+        "--budget-us: `1000` µs leaves nothing of h = 1000 µs for the QP",
+    );
+    assert_user_error(
+        &["--h", "0.01", "--budget-us", "25000"],
+        "--budget-us: `25000` µs leaves nothing of h = 10000 µs",
+    );
+}
+
+#[test]
+fn dense_is_refused_with_one_line_on_a_torque_aware_configuration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let result = Command::new(env!("CARGO_BIN_EXE_puma-mpc"))
+        .current_dir(tmp.path())
+        .arg("bench-qp")
+        .arg("--ref")
+        .arg(repo("data/steps_aggressive.csv"))
+        .arg("--config")
+        .arg(repo("experiments/torque_limits.toml"))
+        .args([
+            "--h", "0.01", "--p", "10", "--m", "2", "--steps", "2", "--dense",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(result.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(stderr.starts_with("error: --dense: "), "{stderr}");
+    assert!(!out.exists());
+}
+
+/// `--dense`: one more row per case, the active-set solver on the dense QP
+/// of the export, timed by the same rules and judged against the same
+/// reference; the export's `index.json` says what the structured time
+/// includes and writes the dense times beside it.
+#[test]
+fn dense_adds_the_active_set_solver_on_the_exported_qp() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, qps) = (tmp.path().join("out"), tmp.path().join("qps"));
+    let steps = 8;
+    let result = run_in(
+        tmp.path(),
+        &[
+            "--h",
+            "0.01",
+            "--p",
+            "10",
+            "--m",
+            "2",
+            "--solver",
+            "active-set",
+            "--dense",
+            "--steps",
+            &steps.to_string(),
+            "--out",
+            out.to_str().unwrap(),
+            "--export",
+            qps.to_str().unwrap(),
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "bench-qp failed: {stderr}");
+    let stdout = String::from_utf8_lossy(&result.stdout);
+    assert!(stdout.contains("active-set-dense"), "{stdout}");
+    let (header, rows) = read_csv(&out.join("bench.csv"));
+    assert_eq!(header, CSV_COLUMNS);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r[col("solver")].as_str()).collect();
+    assert_eq!(names, ["active-set", "active-set-dense"]);
+    for row in &rows {
+        let num = |name: &str| row[col(name)].parse::<f64>().unwrap();
+        assert_eq!(row[col("verdict")], "ok", "{row:?}");
+        assert!(num("max_dev") <= 1e-6);
+        assert_eq!(num("steps") as usize, steps);
+        assert!(num("loop_max_us") > 0.0);
+        assert_eq!(
+            num("margin_us"),
+            0.01 * 1e6 - num("budget_us") - num("loop_max_us")
+        );
+        assert_eq!(
+            row[col("feasible")] == "true",
+            num("loop_max_us") < 0.01 * 1e6 - num("budget_us")
+        );
+    }
+    // The same timing rules: the same passes for both rows.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let passes: Vec<u64> = json["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["passes"].as_u64().unwrap())
+        .collect();
+    assert_eq!(passes, [json["max_passes"].as_u64().unwrap(); 2]);
+
+    let dir = qps.join(
+        BenchCase {
+            h: 0.01,
+            p: 10,
+            m: 2,
+        }
+        .dir_name(),
+    );
+    let t = read_f64(&dir.join("step_us_active-set-dense.npy")).unwrap();
+    assert_eq!(t.shape, vec![steps as u64]);
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("index.json")).unwrap()).unwrap();
+    let note = index["timing_note"].as_str().unwrap();
+    assert!(
+        note.contains("never forms the whole ω") && note.contains("lazily"),
+        "{note}"
+    );
+    assert!(note.contains("step_us_active-set-dense"), "{note}");
+    assert!(index["files"]["step_us"]["step_us_active-set-dense.npy"].is_string());
 }
 
 #[test]
@@ -444,7 +568,7 @@ fn a_torque_aware_configuration_is_benchmarked_on_its_coupled_qp() {
             "--steps",
             &steps.to_string(),
             "--budget-us",
-            "10000",
+            "9990",
         ])
         .arg("--out")
         .arg(&out)
@@ -465,10 +589,14 @@ fn a_torque_aware_configuration_is_benchmarked_on_its_coupled_qp() {
         assert_eq!(row[col("skipped")], "");
         let (median, max) = (num("median_us"), num("max_us"));
         assert!(0.0 < median && median <= max);
-        // The whole 10 ms given to the rest of the loop: nothing fits.
-        assert_eq!(num("budget_us"), 10000.0);
-        assert_eq!(num("margin_us"), -num("loop_max_us"));
-        assert_eq!(row[col("feasible")], "false");
+        // All but 10 µs of the 10 ms given to the rest of the loop.
+        assert_eq!(num("budget_us"), 9990.0);
+        let margin = num("margin_us");
+        assert_eq!(margin, 0.01 * 1e6 - 9990.0 - num("loop_max_us"));
+        assert_eq!(
+            row[col("feasible")] == "true",
+            row[col("verdict")] == "ok" && margin > 0.0
+        );
     }
     // The active-set solver's controller retraces the reference's (Clarabel
     // at 1e-13, see TORQUE_REFERENCE_TOLERANCE): its moves agree to the

@@ -131,7 +131,7 @@ fn write_step_times(
 ) -> std::io::Result<serde_json::Map<String, serde_json::Value>> {
     let mut timing_files = serde_json::Map::new();
     for run in runs {
-        let name = format!("step_us_{}.npy", run.solver.as_str());
+        let name = format!("step_us_{}.npy", run.name());
         let t: Vec<f64> = run.step_times.iter().map(micros).collect();
         write_f64(&dir.join(&name), &[t.len() as u64], &t)?;
         let what = match &run.skipped {
@@ -150,6 +150,29 @@ fn write_step_times(
     }
     Ok(timing_files)
 }
+
+/// index.json's `timing_note`: what the step times of the export's files
+/// include, so that an external solver timed on them is compared like for
+/// like.
+pub const TIMING_NOTE: &str = "step_us_active-set is the controller's structured step, not a \
+solve of these dense files: it forms q and never forms the whole ω; ω's rows are evaluated \
+lazily, only those the solver asks for (the u and Δu rows directly, the output rows through \
+closed-form and quadratic-tail searches that find a joint's most violated row without scanning \
+its p rows), and Ω's structure is used throughout. An external solver handed P, Omega, q and \
+omega does more work for the same answer: compare it with step_us_active-set-dense \
+(bench-qp --dense), the same active-set solver on exactly these arrays (Ω one unstructured \
+block, ω a vector formed before the timer starts), timed on the solve alone. Every step_us \
+file is the intrinsic time (each sample's minimum over the timed passes, hot caches); \
+bench.csv's loop_max_us is the loop-like worst case.";
+
+/// [`TIMING_NOTE`] for a torque-aware export.
+pub const TORQUE_TIMING_NOTE: &str = "step_us_<solver> is the torque-aware controller's whole \
+step from the recorded measurement (Kalman filter, M and N along the control horizon, the torque \
+rows rewritten in the solver, q, the lazily evaluated ω rows, the coupled solve, the computed \
+torque), not a solve of these files: an external solver timed on them does less of the \
+controller's work and uses none of Ω's structure. Every step_us file is the intrinsic time \
+(each sample's minimum over the timed passes, hot caches); bench.csv's loop_max_us is the \
+loop-like worst case.";
 
 /// index.json's `tuning` entry.
 fn tuning_json(t: &MpcTuning) -> serde_json::Value {
@@ -262,6 +285,7 @@ pub fn write_case(
             "step_us": timing_files,
         },
         "reference_solver": reference.solver.as_str(),
+        "timing_note": TIMING_NOTE,
         "variables": {
             "moves": format!(
                 "θ[{n}i + j] = Δu_j(k+i) [rad/s²], i = 0..{} (move), j = 0..{} (joint j+1); columns 0..{}",
@@ -415,6 +439,7 @@ pub fn write_torque_case(
         },
         "history_note": "each sample's QP is the reference controller's (Clarabel at the torque tolerance) as it ran the recorded measurements: the torque rows depend on its previous solutions, so another solver's controller poses slightly different QPs; these are the reference's, and theta.npy solves them",
         "reference_solver": reference.solver.as_str(),
+        "timing_note": TORQUE_TIMING_NOTE,
         "variables": {
             "moves": format!(
                 "θ[{n}i + j] = Δu_j(k+i) [rad/s²], i = 0..{} (move), j = 0..{} (joint j+1); columns 0..{}",

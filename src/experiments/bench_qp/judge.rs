@@ -278,6 +278,7 @@ mod tests {
         let steps = theta.len() / 2;
         SolverRun {
             solver: SolverKind::ActiveSet,
+            dense: false,
             setup: Duration::ZERO,
             step_times: vec![Duration::from_micros(1); steps],
             iterations: vec![0; steps],

@@ -6,6 +6,19 @@
 //! [`CondensedPrediction`] and [`MpcConstraints`] code), solves warm-started
 //! as the real loop does (warm after an optimal solve, cold after a failure)
 //! and forms u(k) = u(k−1) + Δû(k|k). That whole step is what is timed.
+//!
+//! What that step includes for the active-set solver: it never forms the
+//! whole ω. q is formed (6m entries), and ω's rows are evaluated lazily,
+//! only those the solver asks for: the u and Δu rows directly, the 2·6p
+//! output rows through the closed-form and quadratic-tail searches of
+//! [`MpcConstraints`]'s right-hand side, which find the most violated row
+//! of a joint's sequence without scanning it. An external solver timed on
+//! `--export`'s dense (P, Ω, q, ω) gets the whole ω formed for it and
+//! scans Ω. [`ReplayController::new_dense`] is that comparison: the same
+//! active-set solver on the dense QP (Ω as one group of rows, ω given as a
+//! vector), with q and the whole ω formed before the timer starts
+//! ([`ReplayController::prepare`]), so that its time is the solve alone, as
+//! an external solver's on the export would be.
 
 use std::time::{Duration, Instant};
 
@@ -16,8 +29,8 @@ use crate::control::{
     AugmentedModel, CondensedPrediction, ConstraintBlock, MpcConstraints, MpcError, MpcSettings,
 };
 use crate::qp::{
-    build_solver, ClarabelSettings, ClarabelSolver, ConstraintRhs, QpData, QpError, QpSolver,
-    QpStatus, SolverKind,
+    build_solver, ClarabelSettings, ClarabelSolver, ConstraintRhs, DenseRhs, QpData, QpError,
+    QpSolver, QpStatus, SolverKind,
 };
 use crate::robot::JointVector;
 
@@ -79,6 +92,9 @@ pub struct ReplayController {
     q: Vec<f64>,
     theta: Vec<f64>,
     solved_before: bool,
+    /// The dense replay's whole ω, formed by [`Self::prepare`]; `None` for
+    /// the structured step.
+    dense_omega: Option<Vec<f64>>,
 }
 
 /// What one replayed step gave.
@@ -117,7 +133,40 @@ impl ReplayController {
             q,
             theta: vec![0.0; n_var],
             solved_before: false,
+            dense_omega: None,
         })
+    }
+
+    /// The active-set solver (at the configured settings) on the dense QP
+    /// of `--export`: P and Ω as exported, Ω one group of rows (no
+    /// structure), ω a plain vector formed whole by [`Self::prepare`]
+    /// before each [`Self::step`].
+    pub fn new_dense(settings: &MpcSettings) -> Result<Self, MpcError> {
+        let mut ctl = Self::with_solver(settings, |data| {
+            let dense = QpData {
+                hessian: data.hessian.clone(),
+                constraints: data.constraints.clone(),
+                row_groups: Vec::new(),
+            };
+            build_solver(SolverKind::ActiveSet, &dense, &settings.qp)
+        })?;
+        ctl.dense_omega = Some(vec![0.0; ctl.former.constraints.n_rows()]);
+        Ok(ctl)
+    }
+
+    /// Whether this is the dense replay ([`Self::new_dense`]).
+    pub fn is_dense(&self) -> bool {
+        self.dense_omega.is_some()
+    }
+
+    /// Untimed work before a step: for the dense replay, forms q and the
+    /// whole ω of `s` (what an external solver is handed); nothing for the
+    /// structured step, which forms q and evaluates ω's rows in its timed
+    /// step.
+    pub fn prepare(&mut self, s: &QpSample) {
+        if let Some(omega) = &mut self.dense_omega {
+            self.former.form(s, &mut self.q, omega);
+        }
     }
 
     /// The next step starts cold, as after construction.
@@ -159,12 +208,22 @@ impl ReplayController {
     /// One controller step on a recorded sample: q, ω, the solve
     /// (warm-started after an optimal one), u(k). Allocation-free (the
     /// solver aside).
+    /// The dense replay ([`Self::new_dense`]) solves the q and ω of the
+    /// last [`Self::prepare`] instead.
     pub fn step(&mut self, s: &QpSample) -> ReplayStep {
-        self.former.linear_term_into(s, &mut self.q);
-        let rhs = self.former.constraints.rhs(&s.x, &s.u_prev);
-        let info = self
-            .solver
-            .solve(&self.q, &rhs, self.solved_before, &mut self.theta);
+        let info = if let Some(omega) = &self.dense_omega {
+            self.solver.solve(
+                &self.q,
+                &DenseRhs(omega),
+                self.solved_before,
+                &mut self.theta,
+            )
+        } else {
+            self.former.linear_term_into(s, &mut self.q);
+            let rhs = self.former.constraints.rhs(&s.x, &s.u_prev);
+            self.solver
+                .solve(&self.q, &rhs, self.solved_before, &mut self.theta)
+        };
         let nu = self.former.constraints.n_moves();
         let optimal =
             info.status == QpStatus::Optimal && self.theta[..nu].iter().all(|v| v.is_finite());
@@ -279,6 +338,9 @@ impl LoopConditions {
 pub struct SolverRun {
     /// The solver.
     pub solver: SolverKind,
+    /// The dense replay: the active-set solver on `--export`'s dense QP,
+    /// timed on the solve alone ([`ReplayController::new_dense`]).
+    pub dense: bool,
     /// The one-time set-up (model, Ψ/Θ/H, Ω/P, the solver's factorisations).
     pub setup: Duration,
     /// The timed steps, in order: each the minimum over the passes (the
@@ -308,7 +370,20 @@ pub struct SolverRun {
     pub recorded: Option<Box<RecordedQps>>,
 }
 
+/// The name of the dense replay's rows in `bench.csv` and of its
+/// `step_us_<name>.npy`.
+pub const DENSE_NAME: &str = "active-set-dense";
+
 impl SolverRun {
+    /// The row's name: the solver's, or [`DENSE_NAME`] for the dense replay.
+    pub fn name(&self) -> &'static str {
+        if self.dense {
+            DENSE_NAME
+        } else {
+            self.solver.as_str()
+        }
+    }
+
     /// Number of timed steps.
     pub fn steps(&self) -> usize {
         self.step_times.len()
@@ -330,18 +405,54 @@ pub fn replay(
     progress: &mut dyn FnMut(usize),
 ) -> Result<SolverRun, MpcError> {
     let t0 = Instant::now();
-    let mut ctl = if is_reference {
+    let ctl = if is_reference {
         debug_assert_eq!(kind, REFERENCE_SOLVER);
         ReplayController::with_solver(&seq.settings, reference_solver)?
     } else {
         ReplayController::new(&seq.settings, kind)?
     };
+    replay_with(seq, ctl, t0, kind, is_reference, settings, progress)
+}
+
+/// Replays `seq` through the active-set solver on the dense QP
+/// ([`ReplayController::new_dense`]), timed exactly as [`replay`] times
+/// every solver (the same warm-up, skip rule, passes and loop-like pass),
+/// each step's q and whole ω formed before its timer starts: the time an
+/// external solver on `--export`'s files would be compared with.
+pub fn replay_dense(
+    seq: &QpSequence,
+    settings: &ReplaySettings,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SolverRun, MpcError> {
+    let t0 = Instant::now();
+    let ctl = ReplayController::new_dense(&seq.settings)?;
+    replay_with(
+        seq,
+        ctl,
+        t0,
+        SolverKind::ActiveSet,
+        false,
+        settings,
+        progress,
+    )
+}
+
+fn replay_with(
+    seq: &QpSequence,
+    mut ctl: ReplayController,
+    t0: Instant,
+    kind: SolverKind,
+    is_reference: bool,
+    settings: &ReplaySettings,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SolverRun, MpcError> {
     let setup = t0.elapsed();
     let n_var = ctl.constraints().n_var();
     let h = seq.settings.tuning.h;
     let n = seq.samples.len();
     let mut run = SolverRun {
         solver: kind,
+        dense: ctl.is_dense(),
         setup,
         step_times: Vec::with_capacity(n),
         iterations: Vec::with_capacity(n),
@@ -363,6 +474,7 @@ pub fn replay(
         run.theta.extend_from_slice(ctl.solution());
     };
     for s in &seq.samples[..warmup] {
+        ctl.prepare(s);
         let t = Instant::now();
         let out = ctl.step(s);
         let dt = t.elapsed();
@@ -408,6 +520,7 @@ pub fn replay(
     while run.passes < passes {
         ctl.reset();
         for (k, s) in seq.samples.iter().enumerate() {
+            ctl.prepare(s);
             let t = Instant::now();
             let out = ctl.step(s);
             let dt = t.elapsed();
@@ -426,6 +539,7 @@ pub fn replay(
         ctl.reset();
         for s in &seq.samples {
             conditions.before_sample();
+            ctl.prepare(s);
             let t = Instant::now();
             std::hint::black_box(ctl.step(s));
             run.loop_times.push(t.elapsed());
@@ -553,6 +667,43 @@ mod tests {
             assert!(run.skipped.is_none());
             assert_eq!((run.passes, run.steps()), (2, 6), "{kind}");
             assert_eq!(run.loop_times.len(), 6, "{kind}");
+            assert_eq!(run.name(), kind.as_str());
         }
+        // The dense replay too.
+        let dense = replay_dense(&seq, &few, &mut |_| {}).unwrap();
+        assert!(dense.skipped.is_none() && dense.dense);
+        assert_eq!((dense.passes, dense.steps()), (2, 6));
+        assert_eq!(dense.loop_times.len(), 6);
+        assert_eq!(dense.name(), DENSE_NAME);
+    }
+
+    #[test]
+    fn the_dense_replay_solves_the_exported_qp_to_the_structured_answer() {
+        // The active-set solver on the dense QP (no row groups, ω a vector
+        // formed before the step) is the same solver on the same problem:
+        // it must reach the structured step's solution on every sample,
+        // with the same active rows.
+        let seq = record_linear_loop(&settings(), 25).unwrap();
+        let mut structured = ReplayController::new(&seq.settings, SolverKind::ActiveSet).unwrap();
+        let mut dense = ReplayController::new_dense(&seq.settings).unwrap();
+        assert!(dense.is_dense() && !structured.is_dense());
+        let mut some_active = false;
+        for (k, s) in seq.samples.iter().enumerate() {
+            structured.prepare(s);
+            let a = structured.step(s);
+            dense.prepare(s);
+            let b = dense.step(s);
+            assert_eq!((a.status, b.status), (QpStatus::Optimal, QpStatus::Optimal));
+            let dev = max_deviation(dense.solution(), structured.solution());
+            assert!(dev <= 1e-9, "step {k}: {dev}");
+            assert_eq!(
+                dense.active_bound_rows(),
+                structured.active_bound_rows(),
+                "step {k}"
+            );
+            assert_eq!(dense.linear_term(), structured.linear_term(), "step {k}");
+            some_active |= a.n_active > 0;
+        }
+        assert!(some_active, "the sequence should exercise the constraints");
     }
 }

@@ -209,7 +209,7 @@ impl BenchRow {
             }
         };
         BenchRow {
-            solver: run.solver.as_str().to_string(),
+            solver: run.name().to_string(),
             h: case.h,
             p: case.p,
             m: case.m,
@@ -551,6 +551,7 @@ mod tests {
     fn run(times_us: &[u64], status: Vec<QpStatus>, theta: Vec<f64>) -> SolverRun {
         SolverRun {
             solver: SolverKind::ActiveSet,
+            dense: false,
             setup: Duration::from_micros(5),
             step_times: times_us.iter().map(|&t| Duration::from_micros(t)).collect(),
             iterations: vec![1; times_us.len()],

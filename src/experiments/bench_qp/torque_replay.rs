@@ -227,6 +227,7 @@ pub fn replay_torque(
     let h = seq.config.run.h;
     let mut run = SolverRun {
         solver: kind,
+        dense: false,
         setup,
         step_times: Vec::with_capacity(n),
         iterations: Vec::with_capacity(n),
