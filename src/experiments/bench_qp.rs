@@ -25,8 +25,9 @@
 //!    `--dense` the active-set solver also replays the dense QP of
 //!    `--export` ([`replay::replay_dense`]: Ω one unstructured block, q and
 //!    the whole ω formed before the timer starts), the figure an external
-//!    solver timed on the export compares with. Every solver replays the sequence the same number
-//!    of times back to back ([`ReplaySettings::max_passes`], no time cap)
+//!    solver timed on the export compares with. Every solver replays the
+//!    sequence the same number of times back to back
+//!    ([`ReplaySettings::max_passes`], no time cap)
 //!    and a step's *intrinsic* time is its minimum over the passes, which
 //!    removes interference from other processes, not work of the solver.
 //!    Then one *loop-like* pass times each sample once after 32 MiB of
@@ -207,6 +208,15 @@ fn unit_cost(kind: SolverKind, case: &BenchCase) -> u64 {
     }
 }
 
+/// [`unit_cost`] of a replay: the dense one scans Ω's rows, about a
+/// hundredth of Clarabel's cost per step.
+fn replay_cost(replayed: Replayed, case: &BenchCase) -> u64 {
+    match replayed {
+        Replayed::Solver(kind) => unit_cost(kind, case),
+        Replayed::Dense => (rows_estimate(case) / 100).max(10),
+    }
+}
+
 /// The default results directory: `runs/bench-qp-<YYYYMMDD-HHMMSS>` (UTC),
 /// with `-2`, `-3`, … appended if that exists.
 pub fn default_out_dir(root: &Path) -> PathBuf {
@@ -331,7 +341,7 @@ pub fn run_bench_qp(
             2 * plan.steps as u64 * loop_cost(c)
                 + order
                     .iter()
-                    .map(|&(k, _)| per_solver_steps * unit_cost(k.kind(), c))
+                    .map(|&(r, _)| per_solver_steps * replay_cost(r, c))
                     .sum::<u64>()
         })
         .sum();
@@ -391,7 +401,7 @@ pub fn run_bench_qp(
         let mut runs: Vec<SolverRun> = Vec::with_capacity(order.len());
         for &(replayed, is_reference) in &order {
             let kind = replayed.kind();
-            let cost = unit_cost(kind, case);
+            let cost = replay_cost(replayed, case);
             let msg = if is_reference {
                 format!("{label}: reference ({kind} at its reference tolerance)")
             } else if replayed == Replayed::Dense {
