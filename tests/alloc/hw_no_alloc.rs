@@ -1,9 +1,14 @@
 //! The real-time loop allocates nothing per period: a counting global
 //! allocator (per thread) watches the loop's thread between the first and
-//! the last controller step, over both robot implementations.
+//! the last controller step, over every robot implementation: in process,
+//! UDP, and the Franka link (against a fake FCI).
 
 use std::net::UdpSocket;
+use std::path::Path;
 use std::time::Duration;
+
+use puma_mpc::hw::franka::{FrankaRobot, FrankaSettings};
+use puma_mpc::robot::{load_urdf, Arm, UrdfOptions};
 
 use puma_mpc::hw::realtime::*;
 use puma_mpc::hw::safety::*;
@@ -31,6 +36,7 @@ struct Watch {
     last: u64,
     n: u64,
     samples: u64,
+    joints: usize,
 }
 
 impl PeriodController for Watch {
@@ -42,26 +48,31 @@ impl PeriodController for Watch {
         if self.n <= self.samples {
             self.last = allocs();
         }
+        let n = self.joints;
         Ok(StepOutput {
-            tau: JointVector::from_fn(6, |j| 50.0 * (0.2 - m.q[j])),
-            q_ref: JointVector::repeat(6, 0.2),
-            qd_estimate: JointVector::zeros(6),
+            tau: JointVector::from_fn(n, |j| 50.0 * (0.2 - m.q[j])),
+            q_ref: JointVector::repeat(n, 0.2),
+            qd_estimate: JointVector::zeros(n),
         })
     }
 }
 
 fn settings(samples: u64) -> LoopSettings {
+    joint_settings(samples, 6)
+}
+
+fn joint_settings(samples: u64, n: usize) -> LoopSettings {
     LoopSettings {
         period: 0.002,
         samples,
         handshake_timeout: Duration::from_secs(2),
         realtime: false,
         limits: SafetyLimits {
-            joint_limits: vec![(-3.0, 3.0); 6],
+            joint_limits: vec![(-3.0, 3.0); n],
             joint_limit_margin: 0.05,
-            velocity_limit: JointVector::repeat(6, 10.0),
-            torque_limit: JointVector::repeat(6, 500.0),
-            tracking_error_limit: JointVector::repeat(6, 1.0),
+            velocity_limit: JointVector::repeat(n, 10.0),
+            torque_limit: JointVector::repeat(n, 500.0),
+            tracking_error_limit: JointVector::repeat(n, 1.0),
             state_timeout_periods: 50,
             not_enabled_periods: 50,
             deadline_budget: 0.9,
@@ -83,11 +94,16 @@ fn session() -> SessionSettings {
 }
 
 fn watch(samples: u64) -> Watch {
+    joint_watch(samples, 6)
+}
+
+fn joint_watch(samples: u64, joints: usize) -> Watch {
     Watch {
         first: None,
         last: 0,
         n: 0,
         samples,
+        joints,
     }
 }
 
@@ -129,6 +145,35 @@ fn the_loop_does_not_allocate_over_either_robot() {
         "the faults exercised the ignore paths"
     );
     assert_eq!(w.last - w.first.unwrap(), 0, "allocations in the UDP loop");
+}
+
+/// The Franka link's cycle (a RobotState decoded, τ − g(q) from the
+/// Panda's model, the rate limiter and clamp, a RobotCommand encoded and
+/// sent) at 1 kHz against the fake FCI: no allocation either.
+#[test]
+fn the_loop_does_not_allocate_over_the_franka_link() {
+    let fake = crate::fake_fci::start(crate::fake_fci::Script::default());
+    let settings = FrankaSettings {
+        torque_rate_limit: 1000.0,
+        effort_limit: [87.0; 7],
+    };
+    let (mut robot, _urdf) = FrankaRobot::open(&fake.url, false, settings).unwrap();
+    let opts = UrdfOptions {
+        tip: Some("panda_hand".into()),
+        ..Default::default()
+    };
+    let panda = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/robots/panda.urdf");
+    robot.set_model(Arm::from(load_urdf(&panda, &opts).unwrap().chain));
+    let mut s = joint_settings(500, 7);
+    s.period = 0.001;
+    let (out, w) = run(&mut robot, &s, joint_watch(480, 7)).unwrap();
+    assert_eq!(out.end, LoopEnd::Completed, "{out:?}");
+    assert!(w.n >= 480, "the loop ran {} steps", w.n);
+    assert_eq!(
+        w.last - w.first.unwrap(),
+        0,
+        "allocations in the Franka loop"
+    );
 }
 
 #[test]

@@ -9,6 +9,8 @@
 mod closed_loop;
 #[path = "../common/mod.rs"]
 mod common;
+#[path = "../common/fake_fci.rs"]
+mod fake_fci;
 
 mod control_loop_alloc;
 mod hw_no_alloc;
