@@ -94,9 +94,9 @@ pub fn load_layered<P: AsRef<Path>>(paths: &[P]) -> Result<(Config, String), Con
         names.push(path.as_ref().display().to_string());
     }
     let origin = names.join(" + ");
-    let config = from_table(&merged).map_err(|e| ConfigError::Io {
+    let config = from_table(&merged).map_err(|reason| ConfigError::Io {
         file: origin.clone(),
-        reason: e.message().split_whitespace().collect::<Vec<_>>().join(" "),
+        reason,
     })?;
     Ok((config, origin))
 }
@@ -162,7 +162,7 @@ pub fn parse(text: &str, file: &str) -> Result<Config, ConfigError> {
             line,
             column,
             // The message may span lines (it lists the valid keys); keep one.
-            reason: e.message().split_whitespace().collect::<Vec<_>>().join(" "),
+            reason: one_line(e.message()),
         }
     })
 }
@@ -176,25 +176,27 @@ pub fn to_toml(c: &Config) -> String {
 }
 
 /// `c` as a TOML table (the tree [`to_toml`] writes), for the callers that
-/// edit a configuration field by field (scenarios, tune's axes).
+/// edit a configuration field by field (scenarios, tune's axes); the error
+/// is the serialiser's, in one line.
 ///
 /// Through the text on purpose: the crate then holds one serialiser of
 /// [`Config`] (the document one) and one deserialiser (`toml::from_str`'s),
-/// not a second pair through `toml::Value`, which is a tenth of the crate's
-/// compiled code (`cargo llvm-lines --release --lib`; docs/getting-started.md,
-/// "CI").
-pub fn to_table(c: &Config) -> toml::Table {
-    // The text was just written by the serialiser: it parses as a table.
-    toml::from_str(&to_toml(c)).unwrap_or_default()
+/// not a second pair through `toml::Value` (docs/getting-started.md, "CI").
+pub fn to_table(c: &Config) -> Result<toml::Table, String> {
+    let text = toml::to_string(c).map_err(|e| one_line(&e.to_string()))?;
+    toml::from_str(&text).map_err(|e: toml::de::Error| one_line(e.message()))
 }
 
 /// The configuration a TOML table describes (as [`to_table`], through the
-/// text): the error's message names the field, but its position is in
-/// that text, not in any file, so callers keep only the message.
-pub fn from_table(t: &toml::Table) -> Result<Config, toml::de::Error> {
-    // A table of parsed TOML values always serialises.
-    let text = toml::to_string(t).unwrap_or_default();
-    toml::from_str::<Config>(&text)
+/// text). The error names the field in one line; it has no position,
+/// because the text is not any file's.
+pub fn from_table(t: &toml::Table) -> Result<Config, String> {
+    let text = toml::to_string(t).map_err(|e| one_line(&e.to_string()))?;
+    toml::from_str::<Config>(&text).map_err(|e| one_line(e.message()))
+}
+
+fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 pub(crate) fn line_column(text: &str, offset: usize) -> (usize, usize) {
@@ -993,6 +995,33 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `to_table`/`from_table` (the one serialiser and deserialiser pair)
+    /// give back the configuration they were given, shipped files and all;
+    /// a table that is no configuration is an error in one line.
+    #[test]
+    fn a_configuration_goes_through_its_table_unchanged() {
+        for file in [
+            "paper.toml",
+            "torque_limits.toml",
+            "fr3.toml",
+            "robust-fast.toml",
+        ] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("experiments")
+                .join(file);
+            let c = load(&path).unwrap();
+            let back = from_table(&to_table(&c).unwrap()).unwrap();
+            assert_eq!(to_toml(&back), to_toml(&c), "{file}");
+        }
+        let mut t = to_table(&Config::default()).unwrap();
+        t["run"]
+            .as_table_mut()
+            .unwrap()
+            .insert("h".into(), toml::Value::String("fast".into()));
+        let e = from_table(&t).unwrap_err();
+        assert!(e.contains("fast") && !e.contains('\n'), "{e}");
+    }
 
     /// Issue 30, item 7: a prismatic joint got the revolute defaults (a
     /// 0.2 rad tracking limit, taken as 0.2 m). The Panda to its left

@@ -621,7 +621,10 @@ pub fn feasibility_lines(rows: &[BenchRow]) -> Vec<FeasibilityLine> {
         };
         match lines
             .iter_mut()
-            .find(|l| l.label.starts_with(&key.0) && l.h == key.1)
+            // The label, or the label marked wrong: not a prefix, which
+            // would fold `active-set-dense` into `active-set`, `m=1` into
+            // `m=10`.
+            .find(|l| l.label.strip_suffix(" (wrong)").unwrap_or(&l.label) == key.0 && l.h == key.1)
         {
             Some(l) => {
                 l.points.push(point);

@@ -260,7 +260,7 @@ impl Scenario {
             column: 1,
             reason,
         };
-        let mut root = crate::config::to_table(base);
+        let mut root = crate::config::to_table(base).map_err(invalid)?;
         for (table, fields) in &self.overlay {
             let Value::Table(fields) = fields else {
                 continue;
@@ -274,7 +274,7 @@ impl Scenario {
                 }
             }
         }
-        crate::config::from_table(&root).map_err(|e| invalid(one_line(e.message())))
+        crate::config::from_table(&root).map_err(invalid)
     }
 }
 

@@ -1002,7 +1002,7 @@ pub fn merge<E: PointEvaluator>(
 fn paper_index(axis: &super::grid::Axis) -> Option<usize> {
     let paper =
         crate::config::parse(include_str!("../../experiments/paper.toml"), "paper.toml").ok()?;
-    let tree = Value::Table(crate::config::to_table(&paper));
+    let tree = Value::Table(crate::config::to_table(&paper).ok()?);
     let value = axis
         .field
         .split('.')

@@ -407,7 +407,7 @@ impl Frame {
 
     /// Writes the frame as a PNG.
     pub fn write_png(&self, path: &Path) -> Result<(), AnimateError> {
-        super::style::save_png(path, &self.rgb, (self.width, self.height))
+        super::style::save_png(path, path, &self.rgb, (self.width, self.height))
             .map_err(|e| AnimateError::Output(e.0))
     }
 }

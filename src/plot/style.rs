@@ -1284,7 +1284,7 @@ macro_rules! write_png_and_svg {
                     );
                     ($draw)(&root)?;
                 }
-                $crate::plot::style::save_png(&png_tmp, &rgb, size)?;
+                $crate::plot::style::save_png(&png_tmp, png, &rgb, size)?;
             }
             {
                 let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
@@ -1317,15 +1317,21 @@ pub fn figure_temporaries(png: &Path) -> (PathBuf, PathBuf) {
 }
 
 /// Encodes an RGB image (8 bits a channel, rows top to bottom, as plotters'
-/// bitmap backend draws into a buffer) as a PNG at `path`.
+/// bitmap backend draws into a buffer) as a PNG at `path`; errors name
+/// `shown` (the figure a temporary `path` becomes).
 ///
 /// The `png` crate directly, not plotters' `bitmap_encoder` (which goes
 /// through the `image` crate and its decoders, none of which the suite
 /// needs): a fifth less to compile for the same file.
 #[doc(hidden)]
-pub fn save_png(path: &Path, rgb: &[u8], (width, height): (u32, u32)) -> Result<(), PlotError> {
+pub fn save_png(
+    path: &Path,
+    shown: &Path,
+    rgb: &[u8],
+    (width, height): (u32, u32),
+) -> Result<(), PlotError> {
     let fail = |e: &dyn std::fmt::Display| {
-        PlotError(format!("{}: {}", path.display(), in_words(&e.to_string())))
+        PlotError(format!("{}: {}", shown.display(), in_words(&e.to_string())))
     };
     let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
     let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);

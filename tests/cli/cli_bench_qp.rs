@@ -478,6 +478,10 @@ fn dense_adds_the_active_set_solver_on_the_exported_qp() {
         .map(|r| r["passes"].as_u64().unwrap())
         .collect();
     assert_eq!(passes, [json["max_passes"].as_u64().unwrap(); 2]);
+    // Two lines in the figure, not the dense one folded into active-set's
+    // (their labels share a prefix).
+    let svg = std::fs::read_to_string(out.join("feasibility.svg")).unwrap();
+    assert!(svg.contains("active-set-dense"), "no line of its own");
 
     let dir = qps.join(
         BenchCase {

@@ -4,6 +4,7 @@
 //! message_ids, a response with another request's id, a StopMove never
 //! answered. Also the robot URL's parsing.
 
+use std::net::SocketAddr;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 

@@ -260,29 +260,35 @@ impl BenchPlan {
                 ));
             }
         }
-        if let Some(text) = &flags.budget_us {
-            let item = text.trim();
-            plan.budget_us = match item.parse::<f64>() {
-                Ok(v) if v.is_finite() && v >= 0.0 => v,
-                _ => {
-                    return Err(flag_error(
-                        "budget-us",
-                        format!("`{item}` must be a number of microseconds, at least 0"),
-                    ))
-                }
-            };
-            // The shortest period bounds it: h − budget is the QP's share.
-            let h_min = plan.periods.iter().copied().fold(f64::INFINITY, f64::min);
-            if plan.budget_us >= h_min * 1e6 {
-                return Err(flag_error(
-                    "budget-us",
-                    format!(
-                        "`{item}` µs leaves nothing of h = {} µs for the QP: it must be less \
-                         than the shortest period",
-                        h_min * 1e6
-                    ),
-                ));
+        let budget_text = match &flags.budget_us {
+            Some(text) => {
+                let item = text.trim();
+                plan.budget_us = match item.parse::<f64>() {
+                    // -0 is 0 (printed as "h − 0 µs", not "h − -0 µs").
+                    Ok(v) if v.is_finite() && v >= 0.0 => v + 0.0,
+                    _ => {
+                        return Err(flag_error(
+                            "budget-us",
+                            format!("`{item}` must be a number of microseconds, at least 0"),
+                        ))
+                    }
+                };
+                format!("`{item}` µs")
             }
+            None => format!("the default {} µs", plan.budget_us),
+        };
+        // The shortest period bounds it, given or the default: h − budget
+        // is the QP's share.
+        let h_min = plan.periods.iter().copied().fold(f64::INFINITY, f64::min);
+        if plan.budget_us >= h_min * 1e6 {
+            return Err(flag_error(
+                "budget-us",
+                format!(
+                    "{budget_text} leaves nothing of h = {} µs for the QP: it must be less \
+                     than the shortest period",
+                    h_min * 1e6
+                ),
+            ));
         }
         plan.dense = flags.dense;
         plan.check_horizons()?;
@@ -382,6 +388,10 @@ mod tests {
         .unwrap();
         assert_eq!((plan.budget_us, plan.dense), (9999.0, true));
         assert_eq!(flags(|_| {}).unwrap().budget_us, DEFAULT_BUDGET_US);
+        let zero = flags(|f| f.budget_us = Some("-0".into()))
+            .unwrap()
+            .budget_us;
+        assert!(zero == 0.0 && zero.is_sign_positive(), "{zero:?}");
     }
 
     #[test]
@@ -429,6 +439,14 @@ mod tests {
                     ..Default::default()
                 },
                 "--budget-us: `10000` µs leaves nothing of h = 10000 µs",
+            ),
+            // The default budget is bounded by h as a given one is.
+            (
+                BenchFlags {
+                    h: Some("0.0001".into()),
+                    ..Default::default()
+                },
+                "--budget-us: the default 200 µs leaves nothing of h = 100",
             ),
             (
                 BenchFlags {
