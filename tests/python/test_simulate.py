@@ -9,6 +9,7 @@ fields: the qp_us column, summary.json's qp_time_us and deadline_misses.
 from __future__ import annotations
 
 import _thread
+import signal
 import threading
 import tomllib
 from pathlib import Path
@@ -218,6 +219,11 @@ def test_ctrl_c_stops_a_long_simulation(tmp_path):
     config = tmp_path / "very-long.toml"
     # 10⁵ s at h = 10 ms: 10⁷ samples, minutes of work.
     config.write_text("[run]\nduration = 100000.0\n[controller]\nouter = \"pd\"\n")
+    # interrupt_main does nothing while SIGINT is ignored, as it is in a
+    # process a script started in the background (bash ignores SIGINT for
+    # its asynchronous commands; .ci/run runs these tests beside the Rust
+    # ones): Python's own handler, as in a terminal, for this test.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.5, _thread.interrupt_main)
     timer.start()
     try:
@@ -225,3 +231,4 @@ def test_ctrl_c_stops_a_long_simulation(tmp_path):
             pm.simulate(config=config)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
