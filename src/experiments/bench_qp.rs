@@ -602,45 +602,45 @@ enum Recorded {
 }
 
 /// The figure's lines: one per (solver, m) and period, over p; rows not
-/// run in full are left out, wrong or failed ones say so in the legend.
+/// run in full are left out, and a line with a row that is not right says
+/// how in its legend: `(wrong)`, `(failed)` or `(unchecked)`, the first
+/// such row's verdict.
 pub fn feasibility_lines(rows: &[BenchRow]) -> Vec<FeasibilityLine> {
     let several_m = rows.iter().any(|r| r.m != rows[0].m);
+    // Each line's own label, kept apart from the legend's marked one: a
+    // prefix match would fold `active-set-dense` into `active-set`, `m=1`
+    // into `m=10`.
+    let mut keys: Vec<(String, f64)> = Vec::new();
     let mut lines: Vec<FeasibilityLine> = Vec::new();
     for r in rows.iter().filter(|r| r.skipped.is_empty()) {
-        let mut label = if several_m {
+        let label = if several_m {
             format!("{} m={}", r.solver, r.m)
         } else {
             r.solver.clone()
         };
-        let key = (label.clone(), r.h);
-        let bad = !r.is_correct();
+        let mark = (!r.is_correct()).then(|| format!(" ({})", r.verdict_class()));
         let point = FeasibilityPoint {
             p: r.p,
             median_us: r.median_us,
             max_us: r.loop_max_us,
         };
-        match lines
-            .iter_mut()
-            // The label, or the label marked wrong: not a prefix, which
-            // would fold `active-set-dense` into `active-set`, `m=1` into
-            // `m=10`.
-            .find(|l| l.label.strip_suffix(" (wrong)").unwrap_or(&l.label) == key.0 && l.h == key.1)
-        {
-            Some(l) => {
-                l.points.push(point);
-                if bad && !l.label.ends_with("(wrong)") {
-                    l.label.push_str(" (wrong)");
-                }
-            }
+        let at = keys.iter().position(|(l, h)| *l == label && *h == r.h);
+        let line = match at {
+            Some(i) => &mut lines[i],
             None => {
-                if bad {
-                    label.push_str(" (wrong)");
-                }
+                keys.push((label.clone(), r.h));
                 lines.push(FeasibilityLine {
-                    label,
+                    label: label.clone(),
                     h: r.h,
-                    points: vec![point],
+                    points: Vec::new(),
                 });
+                lines.last_mut().expect("just pushed")
+            }
+        };
+        line.points.push(point);
+        if let Some(mark) = mark {
+            if line.label == label {
+                line.label.push_str(&mark);
             }
         }
     }

@@ -16,6 +16,16 @@
 //! makes the solver rebuild itself with the merged pattern (allocating, once
 //! per such change; the merged pattern is kept). Clarabel's equilibration
 //! stays the one of set-up: valid for any rows, merely less tuned to new ones.
+//!
+//! Clarabel scales the cost by the data it is set up with, q included, and
+//! keeps that scale through data updates. Set up with q = 0, the soft output
+//! constraints' exact penalty (ρ₁ ≈ 5e9 at h = 1 ms, where a move reaches
+//! the first predicted error only through h²/2) left the cost scaled for a
+//! q six orders of magnitude smaller, and every solve ended at its first
+//! iteration (dual infeasible). So the solver is set up again, with the
+//! sample's q and ω, whenever q's scale moves away from the one it was set
+//! up for by more than [`COST_SCALE_RANGE`] (at the first solve, and then
+//! only if the penalty or the tracking term changes by that much).
 
 use std::time::Instant;
 
@@ -28,6 +38,13 @@ use faer::MatRef;
 use super::{
     check_qp_data, check_row_update, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus,
 };
+
+/// How far (a factor either way) the scale of the cost, max(‖q‖∞, ‖P‖∞),
+/// may move from the one Clarabel was set up for before it is set up again.
+/// Clarabel solved the exported h = 1 ms QPs with the cost scale of set-up
+/// anywhere within 1e4 either way of the sample's (1e-4 … 1e4, tried on the
+/// soft-constrained p = 10 export); 1e3 keeps a decade of margin.
+pub const COST_SCALE_RANGE: f64 = 1e3;
 
 /// Settings of [`ClarabelSolver`].
 #[derive(Clone, Debug, PartialEq)]
@@ -72,6 +89,10 @@ pub struct ClarabelSolver {
     active: Vec<usize>,
     multipliers: Vec<f64>,
     active_tolerance: f64,
+    /// ‖P‖∞ (constant), and the cost scale Clarabel was last set up for
+    /// (module doc).
+    p_scale: f64,
+    cost_scale: f64,
 }
 
 impl ClarabelSolver {
@@ -113,7 +134,8 @@ impl ClarabelSolver {
             .max_iter(settings.max_iterations)
             .build()
             .map_err(|e| QpError::Backend(e.to_string()))?;
-        let solver = Self::clarabel(&p, &a, &s)?;
+        let solver = Self::clarabel(&p, &a, &vec![0.0; n], &vec![0.0; n_rows], &s)?;
+        let p_scale = p.nzval.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let nnz = a.nzval.len();
         Ok(Self {
             solver,
@@ -127,17 +149,38 @@ impl ClarabelSolver {
             active: Vec::with_capacity(n_rows),
             multipliers: Vec::with_capacity(n_rows),
             active_tolerance: settings.active_tolerance,
+            p_scale,
+            cost_scale: p_scale,
         })
     }
 
     fn clarabel(
         p: &CscMatrix<f64>,
         a: &CscMatrix<f64>,
+        q: &[f64],
+        b: &[f64],
         s: &DefaultSettings<f64>,
     ) -> Result<DefaultSolver<f64>, QpError> {
         let cones = [SupportedConeT::NonnegativeConeT(a.m)];
-        DefaultSolver::new(p, &vec![0.0; p.n], a, &vec![0.0; a.m], &cones, s.clone())
+        DefaultSolver::new(p, q, a, b, &cones, s.clone())
             .map_err(|e| QpError::Backend(e.to_string()))
+    }
+
+    /// Sets Clarabel up again for the current q and ω when the cost's scale
+    /// has left [`COST_SCALE_RANGE`] of the one it was set up for.
+    fn rescale_if_needed(&mut self) -> Result<(), QpError> {
+        let scale = self
+            .q
+            .iter()
+            .fold(self.p_scale, |m, v| m.max(v.abs()))
+            .max(f64::MIN_POSITIVE);
+        let ratio = scale / self.cost_scale;
+        if (1.0 / COST_SCALE_RANGE..=COST_SCALE_RANGE).contains(&ratio) {
+            return Ok(());
+        }
+        self.solver = Self::clarabel(&self.p, &self.a, &self.q, &self.omega, &self.settings)?;
+        self.cost_scale = scale;
+        Ok(())
     }
 
     /// Ω with rows `first..first + rows.nrows()` replaced by the non-zeros
@@ -204,11 +247,20 @@ impl QpSolver for ClarabelSolver {
         self.q.copy_from_slice(q);
         self.active.clear();
         self.multipliers.clear();
-        let updated = self
-            .solver
-            .update_q(&self.q)
-            .and_then(|()| self.solver.update_b(&self.omega));
-        if updated.is_err() || q.iter().chain(&self.omega).any(|v| !v.is_finite()) {
+        let finite = q.iter().chain(&self.omega).all(|v| v.is_finite());
+        let updated = if finite {
+            self.rescale_if_needed()
+                .and_then(|()| {
+                    self.solver
+                        .update_q(&self.q)
+                        .and_then(|()| self.solver.update_b(&self.omega))
+                        .map_err(|e| QpError::Backend(e.to_string()))
+                })
+                .is_ok()
+        } else {
+            false
+        };
+        if !updated {
             theta.fill(f64::NAN);
             return QpInfo {
                 status: QpStatus::Numerical,
@@ -279,7 +331,7 @@ impl QpSolver for ClarabelSolver {
                 .map_err(|e| QpError::Backend(e.to_string()))
         } else {
             let merged = self.merged_pattern(first_row, rows);
-            self.solver = Self::clarabel(&self.p, &merged, &self.settings)?;
+            self.solver = Self::clarabel(&self.p, &merged, &self.q, &self.omega, &self.settings)?;
             let nnz = merged.nzval.len();
             self.changed = Vec::with_capacity(nnz);
             self.changed_values = Vec::with_capacity(nnz);

@@ -9,6 +9,7 @@ mod closed_loop;
 mod common;
 
 mod qp_active_set;
+mod qp_clarabel_cost_scale;
 mod qp_closed_loop;
 // The OSQP back end (cargo feature `osqp`, on by default).
 #[cfg(feature = "osqp")]

@@ -282,7 +282,13 @@ fn check_sequence(h: f64, p: usize, m: usize) -> (usize, usize, f64, f64, usize)
         // KKT point (it mixes nearly parallel output rows at long horizons,
         // or has only tiny rows to go by at h = 1 ms). The certificate above
         // has shown θ exact; Clarabel's point must not beat its dual bound:
-        // for our multipliers λ, f(θ') ≥ f(θ*) − Σ λ_r (Ω_rθ' − ω_r)⁺.
+        // for our multipliers λ, f(θ') ≥ f(θ*) − Σ λ_r (Ω_rθ' − ω_r)⁺, with
+        // θ* the certified point, the active set re-solved exactly. Not our
+        // θ itself: at h = 1 ms its slacks carry the rounding of −ρ₁/(2ρ₂)
+        // (above), and with ρ₁ ≈ 5e9 on each of them that rounding alone
+        // moves f by ~1e-9 relative (seen at p = 10, m = 2, once Clarabel
+        // solved these QPs: ours 8.6 above the certificate's f ≈ 9e9,
+        // Clarabel's 2.5e-3 from it).
         assert!(
             polished.is_none(),
             "h {h} p {p} m {m} sample {k}: polished Clarabel off by {d:e}"
@@ -304,7 +310,7 @@ fn check_sequence(h: f64, p: usize, m: usize) -> (usize, usize, f64, f64, usize)
                 l * v.max(0.0)
             })
             .sum();
-        let (f_ours, f_clarabel) = (objective(&solutions[k]), objective(&reference));
+        let (f_ours, f_clarabel) = (objective(&certified), objective(&reference));
         assert!(
             f_clarabel >= f_ours - bound - 1e-12 * f_ours.abs().max(1.0),
             "h {h} p {p} m {m} sample {k}: Clarabel's point {f_clarabel} beats the dual bound {}",

@@ -695,7 +695,16 @@ mod tests {
             let b = dense.step(s);
             assert_eq!((a.status, b.status), (QpStatus::Optimal, QpStatus::Optimal));
             let dev = max_deviation(dense.solution(), structured.solution());
-            assert!(dev <= 1e-9, "step {k}: {dev}");
+            // 1e-8 of |θ|∞: the two differ only in the order of their
+            // floating-point operations (Ω one block against per-joint
+            // groups and lazily evaluated rows), which this sequence's
+            // QPs amplify to 5.5e-10 relative at its step 19 (4.1e-9 at
+            // |θ|∞ = 7.4); the QP acceptance tolerance is 1e-6.
+            let scale = structured
+                .solution()
+                .iter()
+                .fold(1.0f64, |a, v| a.max(v.abs()));
+            assert!(dev <= 1e-8 * scale, "step {k}: {dev} (|θ|∞ {scale})");
             assert_eq!(
                 dense.active_bound_rows(),
                 structured.active_bound_rows(),

@@ -14,7 +14,9 @@ use crate::experiments::machine::MachineInfo;
 use crate::qp::QpStatus;
 
 /// The columns of `bench.csv`, exactly. `verdict` to `row_violation` say
-/// how a row was judged: `verdict` (`reference`, `ok`, `wrong`, `failed` or `skipped`),
+/// how a row was judged: `verdict` (`reference`, `ok`, `wrong`, `failed`,
+/// `unchecked` (the reference itself not optimal on some step, so that
+/// step's answer is compared with nothing) or `skipped`),
 /// `wrong_by` (which check of [`super::judge`] failed: `objective`,
 /// `feasibility`, `objective+feasibility`, or empty), `judged_steps` (steps
 /// more than [`DEVIATION_TOLERANCE`] from the reference, judged on their
@@ -186,6 +188,16 @@ impl BenchRow {
             )
         } else if is_reference {
             "reference".to_string()
+        } else if let Some((k, s)) = first_unchecked(reference, steps) {
+            // Never "ok" on steps nothing checked: the deviation and the
+            // judge both pass over a step the reference did not solve.
+            let n = reference.status[..steps.min(reference.status.len())]
+                .iter()
+                .filter(|s| **s != QpStatus::Optimal)
+                .count();
+            format!(
+                "unchecked: the reference run was not optimal on {n} of {steps} steps                  (first: step {k}, {s}), which are compared with nothing"
+            )
         } else if max_dev.is_nan() || max_dev > DEVIATION_TOLERANCE {
             judgement = judge(run, reference, qps);
             judged_verdict(max_dev, &judgement)
@@ -248,11 +260,22 @@ impl BenchRow {
         matches!(self.verdict_class(), "ok" | "reference")
     }
 
-    /// The verdict's first word: `reference`, `ok`, `wrong`, `failed` or
-    /// `skipped` (the CSV's `verdict` column).
+    /// The verdict's first word: `reference`, `ok`, `wrong`, `failed`,
+    /// `unchecked` or `skipped` (the CSV's `verdict` column).
     pub fn verdict_class(&self) -> &str {
         verdict_class(&self.verdict)
     }
+}
+
+/// The first of the first `steps` steps the reference did not solve.
+fn first_unchecked(reference: &SolverRun, steps: usize) -> Option<(usize, QpStatus)> {
+    reference
+        .status
+        .iter()
+        .take(steps)
+        .enumerate()
+        .find(|(_, s)| **s != QpStatus::Optimal)
+        .map(|(k, s)| (k, *s))
 }
 
 /// A verdict's first word.
