@@ -322,18 +322,61 @@ fn claim_default(root: &Path, prefix: &str) -> Result<(PathBuf, Vec<PathBuf>), R
 }
 
 /// fsyncs every regular file in `dir` and its subdirectories, then the
-/// directories themselves.
+/// directories themselves (innermost first).
+///
+/// The files' fsyncs run side by side, a few threads each taking a share:
+/// one after another, each waits for a journal commit of its own (4–8 ms
+/// each on this machine's disk, 160 ms for a run-hw directory's two passes
+/// under load, strace), and that is time between a stopped session and
+/// the process's exit; issued together, the filesystem commits them
+/// together.
 fn sync_tree(dir: &Path) -> std::io::Result<()> {
+    /// Enough to overlap the waits; a run directory holds about a dozen.
+    const THREADS: usize = 8;
+    let mut files = Vec::new();
+    let mut dirs = Vec::new();
+    collect_tree(dir, &mut files, &mut dirs)?;
+    let share = files.len().div_ceil(THREADS).max(1);
+    std::thread::scope(|s| {
+        let handles: Vec<_> = files
+            .chunks(share)
+            .map(|chunk| {
+                s.spawn(move || -> std::io::Result<()> {
+                    for f in chunk {
+                        std::fs::File::open(f)?.sync_all()?;
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .try_for_each(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+    })?;
+    for d in dirs.iter().rev() {
+        std::fs::File::open(d)?.sync_all()?;
+    }
+    Ok(())
+}
+
+/// The regular files under `dir`, and `dir` and its subdirectories
+/// (parents before children).
+fn collect_tree(
+    dir: &Path,
+    files: &mut Vec<PathBuf>,
+    dirs: &mut Vec<PathBuf>,
+) -> std::io::Result<()> {
+    dirs.push(dir.to_path_buf());
     for entry in std::fs::read_dir(dir)? {
         let entry = entry?;
         let kind = entry.file_type()?;
         if kind.is_file() {
-            std::fs::File::open(entry.path())?.sync_all()?;
+            files.push(entry.path());
         } else if kind.is_dir() {
-            sync_tree(&entry.path())?;
+            collect_tree(&entry.path(), files, dirs)?;
         }
     }
-    std::fs::File::open(dir)?.sync_all()
+    Ok(())
 }
 
 /// Creates the missing parents of `target`, outermost first; returns them.

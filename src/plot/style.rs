@@ -1276,22 +1276,33 @@ macro_rules! write_png_and_svg {
         let svg = png.with_extension("svg");
         let (png_tmp, svg_tmp) = $crate::plot::style::figure_temporaries(png);
         let r: Result<(), $crate::plot::PlotError> = (|| {
-            {
-                let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
-                {
+            // The SVG beside the PNG, on a second thread: independent
+            // drawings of the same data, and after a run-hw session the
+            // figures are what the process's exit waits on.
+            let (png_drawn, svg_drawn) = std::thread::scope(|s| {
+                let svg_drawn = s.spawn(|| -> Result<(), $crate::plot::PlotError> {
                     let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
-                        plotters::prelude::BitMapBackend::with_buffer(&mut rgb, size),
+                        plotters::prelude::SVGBackend::new(&svg_tmp, size),
                     );
-                    ($draw)(&root)?;
-                }
-                $crate::plot::style::save_png(&png_tmp, png, &rgb, size)?;
-            }
-            {
-                let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
-                    plotters::prelude::SVGBackend::new(&svg_tmp, size),
-                );
-                ($draw)(&root)?;
-            }
+                    ($draw)(&root)
+                });
+                let png_drawn = (|| -> Result<(), $crate::plot::PlotError> {
+                    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+                    {
+                        let root = plotters::prelude::IntoDrawingArea::into_drawing_area(
+                            plotters::prelude::BitMapBackend::with_buffer(&mut rgb, size),
+                        );
+                        ($draw)(&root)?;
+                    }
+                    $crate::plot::style::save_png(&png_tmp, png, &rgb, size)
+                })();
+                let svg_drawn = svg_drawn
+                    .join()
+                    .unwrap_or_else(|p| std::panic::resume_unwind(p));
+                (png_drawn, svg_drawn)
+            });
+            png_drawn?;
+            svg_drawn?;
             $crate::plot::style::rename_figure(&png_tmp, png)?;
             $crate::plot::style::rename_figure(&svg_tmp, &svg)
         })();
