@@ -36,7 +36,7 @@ use crate::robot::MAX_JOINTS;
 /// rounding is ~1e-16 relative per step; 1e-9 leaves room for p in the
 /// thousands while any genuinely non-quadratic model (damping, say) is far
 /// above it.
-const QUADRATIC_TAIL_TOL: f64 = 1e-9;
+pub const QUADRATIC_TAIL_TOL: f64 = 1e-9;
 
 /// Largest accepted deviation of the tail's rows from their fitted
 /// quadratic, relative to the rows' size (`max_t ‖row_t − Q_t‖₁` against
@@ -58,7 +58,7 @@ const MAX_WIDTH: usize = MAX_GATHER + MAX_GATHER_X;
 
 /// The largest and the smallest value of a sequence, with their positions.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct Extremes {
+pub struct Extremes {
     /// Position and value of the largest.
     pub max: (usize, f64),
     /// Position and value of the smallest.
@@ -133,7 +133,7 @@ fn input_extremes(m: usize, n: usize, joint: usize, theta: &[f64]) -> Option<(Ex
 /// The exact search for the extremes of one joint's predicted error over the
 /// horizon (see the module documentation).
 #[derive(Clone, Debug)]
-pub(super) struct PredictedErrorSearch {
+pub struct PredictedErrorSearch {
     /// Rows `0..direct` are evaluated one by one: the head before the
     /// quadratic tail, or every row when the tail is too short to search.
     direct: usize,
@@ -320,7 +320,6 @@ impl JointSearches {
     }
 
     /// The joints whose output rows have a search (the others are scanned).
-    #[cfg(test)]
     pub fn output_searches(&self) -> usize {
         self.output.iter().filter(|s| s.is_some()).count()
     }
@@ -378,37 +377,5 @@ impl CallExtremes {
             inputs: [None; MAX_JOINTS],
             output: [None; MAX_JOINTS],
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Issue 31.7: f(t) = −1e-4 (t − 700)² + 5e-9 (t − 700)³ over 1500
-    /// positions passes the third-difference check (its third difference
-    /// 3e-8 is under 1e-9 of the rows' size, 64), and the quadratic through
-    /// three nodes puts the maximum at t = 714, where it is at 700, 0.0196
-    /// below. The measured fit rejects it, so the solver scans those rows.
-    #[test]
-    fn a_tail_that_only_looks_quadratic_gets_no_search() {
-        let f = |t: usize| {
-            let s = t as f64 - 700.0;
-            -1e-4 * s * s + 5e-9 * s * s * s
-        };
-        let passes_the_old_check = is_quadratic_tail(1500, 5, 1, QUADRATIC_TAIL_TOL, |t, _| f(t));
-        assert!(passes_the_old_check);
-        let search = PredictedErrorSearch::new(1500, 6, 1, |t, _| f(t), 0, |_, _| 0.0);
-        assert!(
-            search.is_none(),
-            "the cubic tail must fall back to scanning"
-        );
-        // An exact quadratic of the same size keeps its search, and finds the
-        // maximum where a scan does.
-        let g = |t: usize| -1e-4 * (t as f64 - 700.0).powi(2);
-        let search = PredictedErrorSearch::new(1500, 6, 1, |t, _| g(t), 0, |_, _| 0.0)
-            .expect("an exact quadratic tail is searched");
-        let ext = search.extremes(&[1.0], &[]).unwrap();
-        assert_eq!(ext.max.0, 700);
     }
 }

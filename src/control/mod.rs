@@ -5,7 +5,10 @@ pub mod constraints;
 pub mod control_loop;
 pub mod discretise;
 mod error;
-mod joint_search;
+// `pub` (hidden) only for its tests in tests/control/, outside the crate (so
+// that `cargo test` compiles the library once); not part of the API.
+#[doc(hidden)]
+pub mod joint_search;
 pub mod kalman;
 pub mod model;
 pub mod mpc;

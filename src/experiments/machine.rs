@@ -49,16 +49,3 @@ impl MachineInfo {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn describes_this_build() {
-        let m = MachineInfo::current();
-        assert!(m.rustc.starts_with("rustc "), "{}", m.rustc);
-        assert!(m.logical_cores >= 1);
-        assert!(!m.cpu.is_empty() && !m.os.is_empty());
-    }
-}

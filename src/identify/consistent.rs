@@ -96,7 +96,10 @@ fn link_parameters(j: &Matrix4<f64>) -> [f64; 10] {
 
 /// The ten parameters of the nearest pseudo-inertia to `p`'s with every
 /// eigenvalue at least `floor` of its largest: a strictly feasible start.
-fn projected(p: &[f64], floor: f64) -> [f64; 10] {
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub fn projected(p: &[f64], floor: f64) -> [f64; 10] {
     let eig = pseudo_inertia(p).symmetric_eigen();
     let top = eig.eigenvalues.max().max(1e-9);
     let clamped = eig.eigenvalues.map(|v| v.max(floor * top));
@@ -359,26 +362,5 @@ pub fn consistent_estimate(
         chi2,
         min_eigenvalues,
         iterations,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The projection moves an indefinite pseudo-inertia inside the cone
-    /// and leaves a body's as it is (to rounding).
-    #[test]
-    fn projection_gives_a_body() {
-        let p = [2.0, 0.1, -0.05, 0.3, 0.2, 0.01, 0.25, -0.02, 0.03, 0.1];
-        let back = projected(&p, 1e-9);
-        for (a, b) in p.iter().zip(&back) {
-            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
-        }
-        // Iyy > Ixx + Izz: no body.
-        let q = [1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.5, 0.0, 0.0, 0.1];
-        assert!(pseudo_inertia(&q).symmetric_eigenvalues().min() < 0.0);
-        let e = pseudo_inertia(&projected(&q, 1e-6)).symmetric_eigenvalues();
-        assert!(e.min() > 0.0, "{e:?}");
     }
 }

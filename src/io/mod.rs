@@ -45,15 +45,3 @@ pub fn printable(text: &str) -> Cow<'_, str> {
     }
     Cow::Owned(out)
 }
-
-#[cfg(test)]
-mod tests {
-    use super::printable;
-
-    #[test]
-    fn control_characters_are_escaped_and_the_rest_kept() {
-        assert_eq!(printable("q1"), "q1");
-        assert_eq!(printable("a\nb\r\t\0é\"'"), "a\\nb\\r\\t\\0é\"'");
-        assert!(!printable("x\u{85}y\u{2028}").contains('\n'));
-    }
-}

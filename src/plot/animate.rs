@@ -31,16 +31,28 @@ use crate::robot::Arm;
 
 /// The colour of the joint markers (and the tip's), used by nothing else.
 pub const JOINT_MARKER: [u8; 3] = [255, 196, 0];
-const BACKGROUND: [u8; 3] = [255, 255, 255];
-const LINK: [u8; 3] = [52, 84, 130];
-const PEDESTAL: [u8; 3] = [120, 120, 120];
-const GHOST: [u8; 3] = [200, 208, 222];
-const MARKER_RING: [u8; 3] = [30, 30, 30];
-const GRID: [u8; 3] = [222, 222, 222];
-const CURSOR: [u8; 3] = [60, 60, 60];
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub const BACKGROUND: [u8; 3] = [255, 255, 255];
+#[doc(hidden)]
+pub const LINK: [u8; 3] = [52, 84, 130];
+#[doc(hidden)]
+pub const PEDESTAL: [u8; 3] = [120, 120, 120];
+#[doc(hidden)]
+pub const GHOST: [u8; 3] = [200, 208, 222];
+#[doc(hidden)]
+pub const MARKER_RING: [u8; 3] = [30, 30, 30];
+#[doc(hidden)]
+pub const GRID: [u8; 3] = [222, 222, 222];
+#[doc(hidden)]
+pub const CURSOR: [u8; 3] = [60, 60, 60];
 const TRAIL: [u8; 3] = [148, 103, 189];
 /// Fading levels of the trail (oldest lightest).
-const TRAIL_LEVELS: usize = 6;
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub const TRAIL_LEVELS: usize = 6;
 /// Seconds of tool-point history in the trail.
 const TRAIL_SECONDS: f64 = 1.5;
 /// The most frames one animation may have.
@@ -846,7 +858,10 @@ fn blend(c: [u8; 3], a: f64) -> [u8; 3] {
 }
 
 /// The trail colour at fading level 1 (lightest) ..= TRAIL_LEVELS (full).
-fn trail_colour(level: usize) -> [u8; 3] {
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub fn trail_colour(level: usize) -> [u8; 3] {
     blend(TRAIL, level as f64 / TRAIL_LEVELS as f64)
 }
 
@@ -900,11 +915,17 @@ fn fill_disc(frame: &mut Frame, p: [f64; 2], r: f64, c: [u8; 3]) {
 // ---- encoding ---------------------------------------------------------------
 
 /// The transparent palette index ("unchanged since the last frame").
-const TRANSPARENT: u8 = 255;
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub const TRANSPARENT: u8 = 255;
 
 /// The fixed palette: the drawing colours exactly, the chart's curve
 /// colours, grey levels for text, and a colour cube for the rest.
-fn palette() -> &'static (Vec<[u8; 3]>, Vec<u8>) {
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub fn palette() -> &'static (Vec<[u8; 3]>, Vec<u8>) {
     static P: OnceLock<(Vec<[u8; 3]>, Vec<u8>)> = OnceLock::new();
     P.get_or_init(|| {
         let mut p: Vec<[u8; 3]> = vec![
@@ -980,7 +1001,10 @@ fn palette() -> &'static (Vec<[u8; 3]>, Vec<u8>) {
 }
 
 #[inline]
-fn lut_index(c: &[u8]) -> usize {
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub fn lut_index(c: &[u8]) -> usize {
     ((c[0] as usize >> 2) << 12) | ((c[1] as usize >> 2) << 6) | (c[2] as usize >> 2)
 }
 
@@ -1151,56 +1175,4 @@ pub fn animate_run(
         frames,
         bytes,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_palette_keeps_every_drawing_colour_exactly() {
-        let (p, lut) = palette();
-        assert!(p.len() <= TRANSPARENT as usize);
-        let mut colours = vec![
-            BACKGROUND,
-            JOINT_MARKER,
-            LINK,
-            PEDESTAL,
-            GHOST,
-            MARKER_RING,
-            GRID,
-            CURSOR,
-        ];
-        colours.extend(PALETTE.iter().map(|c| [c.0, c.1, c.2]));
-        colours.extend((1..=TRAIL_LEVELS).map(trail_colour));
-        for c in colours {
-            let i = lut[lut_index(&c)];
-            assert_ne!(i, TRANSPARENT);
-            assert_eq!(p[i as usize], c, "{c:?}");
-        }
-        // Any other colour maps to a near entry.
-        for c in [[1u8, 2, 3], [250, 10, 128], [90, 91, 92], [200, 150, 100]] {
-            let e = p[lut[lut_index(&c)] as usize];
-            let far = (0..3).map(|m| c[m].abs_diff(e[m])).max().unwrap();
-            assert!(far <= 40, "{c:?} -> {e:?}");
-        }
-    }
-
-    #[test]
-    fn grid_steps_are_round() {
-        assert_eq!(nice_step(0.3), 0.2);
-        assert_eq!(nice_step(0.04), 0.05);
-        assert_eq!(nice_step(1.2), 1.0);
-        assert_eq!(nice_step(8.0), 10.0);
-    }
-
-    #[test]
-    fn sizes_and_views_parse_and_the_rest_is_refused() {
-        assert_eq!(parse_size("640x480"), Ok([640, 480]));
-        assert_eq!(parse_view("-60, 25"), Ok([-60.0, 25.0]));
-        assert!(parse_size("640").is_err());
-        assert!(parse_size("x480").is_err());
-        assert!(parse_view("1,2,3").is_err());
-        assert!(parse_view("1,NaN").is_err());
-    }
 }

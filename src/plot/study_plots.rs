@@ -176,7 +176,10 @@ fn resolve(panel: &Panel) -> Resolved {
 
 /// The first crossing of two piecewise-linear curves (plot coordinates),
 /// by linear interpolation of their difference over the x values of both.
-pub(crate) fn crossing(a: &[(f64, f64)], b: &[(f64, f64)]) -> Option<(f64, f64)> {
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub fn crossing(a: &[(f64, f64)], b: &[(f64, f64)]) -> Option<(f64, f64)> {
     let at = |c: &[(f64, f64)], x: f64| -> Option<f64> {
         c.windows(2).find_map(|w| {
             let ((x0, y0), (x1, y1)) = (w[0], w[1]);
@@ -326,7 +329,10 @@ where
 
 /// Draws `panels` on `root` in a grid of `cols` columns, row by row; a
 /// panel without title and curves leaves its cell blank.
-pub(crate) fn draw_grid<DB: DrawingBackend>(
+// `pub` only for its tests, outside the crate in tests/ (so that
+// `cargo test` compiles the library once): not part of the API.
+#[doc(hidden)]
+pub fn draw_grid<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     panels: &[Panel],
     cols: usize,
@@ -386,92 +392,4 @@ pub fn write_panels(png: &Path, panels: &[Panel], height: u32) -> Result<(), Plo
     register_bundled_font()?;
     let size = (width(panels), height * panels.len().max(1) as u32);
     crate::write_png_and_svg!(png, size, |root| draw_grid(root, panels, 1))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn panel() -> Panel {
-        Panel {
-            title: "test".into(),
-            x_label: "x [s]".into(),
-            y_label: "y [rad]".into(),
-            curves: vec![
-                Curve {
-                    label: "a".into(),
-                    points: (0..50).map(|i| (i as f64, (i as f64).sin())).collect(),
-                    colour: 0,
-                    style: CurveStyle::Line,
-                },
-                Curve {
-                    label: String::new(),
-                    points: vec![(0.0, 1.0), (49.0, 1.0)],
-                    colour: 0,
-                    style: CurveStyle::Limit,
-                },
-                Curve {
-                    label: "b".into(),
-                    points: vec![(1.0, 0.5), (10.0, -0.5)],
-                    colour: 1,
-                    style: CurveStyle::Markers,
-                },
-                Curve {
-                    label: "c".into(),
-                    points: vec![(1.0, 0.2), (40.0, -0.2)],
-                    colour: 2,
-                    style: CurveStyle::Dashed,
-                },
-            ],
-            ..Panel::default()
-        }
-    }
-
-    #[test]
-    fn a_figure_is_written_as_png_and_svg() {
-        let dir = tempfile::tempdir().unwrap();
-        let png = dir.path().join("f.png");
-        write_panels(&png, &[panel(), panel()], 300).unwrap();
-        let bytes = std::fs::read(&png).unwrap();
-        assert_eq!(&bytes[1..4], b"PNG");
-        let text = std::fs::read_to_string(dir.path().join("f.svg")).unwrap();
-        assert!(text.contains("<svg") && text.contains("y [rad]"));
-    }
-
-    #[test]
-    fn crossings_are_found_by_interpolation() {
-        // y = x and y = 1 - x cross at 0.5.
-        let a = [(0.0, 0.0), (1.0, 1.0)];
-        let b = [(0.0, 1.0), (1.0, 0.0)];
-        let (x, y) = crossing(&a, &b).unwrap();
-        assert!((x - 0.5).abs() < 1e-12 && (y - 0.5).abs() < 1e-12);
-        assert_eq!(crossing(&a, &[(0.0, 2.0), (1.0, 3.0)]), None);
-    }
-
-    #[test]
-    fn a_log_axis_is_labelled_log_with_decade_labels() {
-        let dir = tempfile::tempdir().unwrap();
-        let png = dir.path().join("f.png");
-        let p = Panel {
-            x_label: "h [ms]".into(),
-            y_label: "RMS e [mrad]".into(),
-            curves: vec![Curve {
-                label: "mpc".into(),
-                points: vec![(1.0, 0.0175), (2.0, 0.0524), (5.0, 0.273), (10.0, 1.75)],
-                colour: 0,
-                style: CurveStyle::Markers,
-            }],
-            ..Panel::default()
-        };
-        write_panels(&png, &[p], 400).unwrap();
-        let svg = std::fs::read_to_string(dir.path().join("f.svg")).unwrap();
-        let texts = style::svg_texts(&svg);
-        let has = |s: &str| texts.iter().any(|t| t == s);
-        assert!(has("h [ms] (log)"), "x axis not log");
-        assert!(has("RMS e [mrad] (log)"), "y axis not log");
-        // x over 1…10 ms, y over 0.0175…1.75 mrad.
-        for decade in ["0.1", "1", "10"] {
-            assert!(has(decade), "no tick {decade}");
-        }
-    }
 }

@@ -15,3 +15,9 @@ mod hw_reference_start;
 mod hw_session;
 mod hw_session_safety;
 mod hw_udp;
+
+// The unit tests of the library, one module per source file (moved out of
+// src/ so that `cargo test` compiles the crate once).
+mod unit_hw_deadline;
+mod unit_hw_franka_link;
+mod unit_hw_safety;

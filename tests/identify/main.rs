@@ -10,3 +10,10 @@ mod consistent;
 mod estimate;
 mod fit;
 mod regressor;
+
+// The unit tests of the library, one module per source file (moved out of
+// src/ so that `cargo test` compiles the crate once).
+mod unit_identify_base;
+mod unit_identify_consistent;
+mod unit_identify_excite;
+mod unit_identify_signal;

@@ -14,3 +14,15 @@ mod qp_closed_loop;
 #[cfg(feature = "osqp")]
 mod qp_osqp;
 mod qp_update_rows;
+
+// The unit tests of the library, one module per source file (moved out of
+// src/ so that `cargo test` compiles the crate once).
+mod unit_experiments_bench_qp_judge;
+mod unit_experiments_bench_qp_plan;
+mod unit_experiments_bench_qp_replay;
+mod unit_experiments_bench_qp_report;
+mod unit_qp;
+mod unit_qp_active_set_component;
+mod unit_qp_active_set_dense;
+mod unit_qp_active_set_structure;
+mod unit_qp_row_search;

@@ -6,3 +6,8 @@
 mod dynamics_properties;
 mod dynamics_reference;
 mod urdf;
+
+// The unit tests of the library, one module per source file (moved out of
+// src/ so that `cargo test` compiles the crate once).
+mod unit_robot_chain_kernels;
+mod unit_robot_joint_vector;

@@ -343,23 +343,3 @@ impl RecordedQps {
         }
     }
 }
-
-#[cfg(test)]
-pub(crate) fn record_linear_loop(
-    settings: &MpcSettings,
-    steps: usize,
-) -> Result<QpSequence, crate::control::MpcError> {
-    let h = settings.tuning.h;
-    let n = (2.0 / h).round() as usize;
-    let mut mpc = MpcController::new(settings)?;
-    let (mut e, mut e_dot) = (JointVector::repeat(6, 0.3), JointVector::zeros(6));
-    let mut rec = Recorder::new(steps.min(n));
-    for _ in 0..steps.min(n) {
-        let u_prev = Recorder::before(&mpc);
-        let u = mpc.step(&e, ReferencePreview::Zero)?;
-        rec.after(&mpc, u_prev, RecordedPreview::Zero);
-        e += e_dot * h + u * (h * h / 2.0);
-        e_dot += u * h;
-    }
-    Ok(rec.finish(settings, n, 0))
-}

@@ -24,7 +24,7 @@ const SMALL_GROUP: usize = 16;
 
 /// The rows of one row group inside a part: `start..end` of the part's rows.
 #[derive(Clone, Debug)]
-struct LocalGroup {
+pub struct LocalGroup {
     start: usize,
     end: usize,
     /// `(first, stride)` when the group's global rows are `first + stride·k`
@@ -33,7 +33,7 @@ struct LocalGroup {
     global_stride: Option<(usize, usize)>,
     /// The group's rows from some position on as a quadratic polynomial of
     /// the position, when they are one.
-    tail: Option<QuadraticTail>,
+    pub tail: Option<QuadraticTail>,
 }
 
 /// Rows `first..end` of a group (local indices) whose values `Ω_t x` are,
@@ -49,9 +49,9 @@ struct LocalGroup {
 /// violated beyond the tolerance is decided on the rows themselves, never
 /// on the polynomial.
 #[derive(Clone, Debug)]
-struct QuadraticTail {
+pub struct QuadraticTail {
     /// First local row of the tail; the tail ends with its group.
-    first: usize,
+    pub first: usize,
     /// The three rows (3 × n, row-major) whose products with x are the
     /// Newton coefficients `(f(a), d1, d2)` of `t ↦ Ω_t x`.
     coefficients: Vec<f64>,
@@ -64,12 +64,12 @@ struct QuadraticTail {
     /// `‖Ω_t − Q_t‖₁` of the rows against their polynomial (as evaluated in
     /// floating point), with an allowance for the rounding of both
     /// evaluations.
-    deviation: f64,
+    pub deviation: f64,
 }
 
 /// Groups shorter than this get no quadratic tail: a direct scan of them
 /// is as cheap.
-const MIN_TAIL_GROUP: usize = 2 * SMALL_GROUP;
+pub const MIN_TAIL_GROUP: usize = 2 * SMALL_GROUP;
 
 /// Relative size of the third differences below which rows are taken as
 /// quadratic in their position. This only chooses where a tail starts; its
@@ -166,7 +166,7 @@ impl QuadraticTail {
 
 /// The constant data of one part.
 #[derive(Clone, Debug)]
-struct PartData {
+pub struct PartData {
     /// Global indices of the variables, ascending.
     vars: Vec<usize>,
     /// `J₀ = L⁻ᵀ`, upper triangular, column-major n × n.
@@ -179,7 +179,7 @@ struct PartData {
     cols: Vec<f64>,
     /// The global row index of each local row.
     row_global: Vec<usize>,
-    groups: Vec<LocalGroup>,
+    pub groups: Vec<LocalGroup>,
     /// The index of each group among the QP's row groups (what
     /// [`ConstraintRhs::most_violated_in`] takes), in `groups` order.
     group_global: Vec<usize>,
@@ -187,7 +187,7 @@ struct PartData {
 
 /// Everything a solve of one part changes; sized at construction.
 #[derive(Clone, Debug)]
-struct Workspace {
+pub struct Workspace {
     /// `J = L⁻ᵀ Q`, column-major n × n.
     j: Vec<f64>,
     /// R, column-major n × n; the leading `n_active` square is used.
@@ -195,7 +195,7 @@ struct Workspace {
     /// Local rows of the active set, in factor order.
     active: Vec<usize>,
     n_active: usize,
-    is_active: Vec<bool>,
+    pub is_active: Vec<bool>,
     /// Multipliers of the active rows (factor order), plus one for the row
     /// being added.
     u: Vec<f64>,
@@ -203,14 +203,14 @@ struct Workspace {
     z: Vec<f64>,
     dual_step: Vec<f64>,
     tmp: Vec<f64>,
-    x: Vec<f64>,
+    pub x: Vec<f64>,
     x_unconstrained: Vec<f64>,
     q: Vec<f64>,
     /// ω of rows scanned in this solve; valid for groups with `omega_cached`.
     omega: Vec<f64>,
     /// `Ω_r x − ω_r` of a group being scanned.
     violation: Vec<f64>,
-    omega_cached: Vec<bool>,
+    pub omega_cached: Vec<bool>,
     /// The right-hand side's answer for each group in the current search
     /// (`None`: no structured search, scan the group).
     found: Vec<Option<(usize, f64)>>,
@@ -226,22 +226,22 @@ struct Workspace {
 
 /// One independent part: its data and its workspace.
 #[derive(Clone, Debug)]
-pub(super) struct Part {
-    n: usize,
-    data: PartData,
-    ws: Workspace,
+pub struct Part {
+    pub n: usize,
+    pub data: PartData,
+    pub ws: Workspace,
 }
 
 /// A row chosen to enter: local index and its ω.
 #[derive(Clone, Copy, Debug)]
-struct Candidate {
-    row: usize,
-    omega: f64,
+pub struct Candidate {
+    pub row: usize,
+    pub omega: f64,
 }
 
 /// How one part's solve ended.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct PartOutcome {
+pub struct PartOutcome {
     pub status: QpStatus,
     pub iterations: usize,
 }
@@ -531,7 +531,7 @@ impl Part {
 
 impl PartData {
     #[inline]
-    fn row(&self, n: usize, r: usize) -> &[f64] {
+    pub fn row(&self, n: usize, r: usize) -> &[f64] {
         &self.rows[r * n..(r + 1) * n]
     }
 }
@@ -635,7 +635,7 @@ impl Workspace {
     }
 
     /// The inactive row with the largest violation `Ω_r θ − ω_r` above `tol`.
-    fn most_violated(
+    pub fn most_violated(
         &mut self,
         data: &PartData,
         rhs: &dyn ConstraintRhs,
@@ -926,142 +926,5 @@ impl Workspace {
             let (left, right) = column_pair(&mut self.j, n, c);
             g.rotate(left, right);
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::qp::DenseRhs;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
-
-    /// One part of `n` variables with identity Hessian and one group of
-    /// `rows` (row-major, n wide), global rows `0..len`.
-    fn part(n: usize, rows: Vec<f64>) -> Part {
-        let len = rows.len() / n;
-        let mut hessian = vec![0.0; n * n];
-        for i in 0..n {
-            hessian[at(n, i, i)] = 1.0;
-        }
-        Part::new(
-            (0..n).collect(),
-            hessian,
-            rows,
-            (0..len).collect(),
-            vec![(0, 0..len)],
-        )
-        .unwrap()
-    }
-
-    /// Rows of a double integrator's predicted output over `len` steps, as a
-    /// function of `m` moves (held from step i on) and a slack: piecewise
-    /// quadratic in t while the moves act, quadratic after the last one.
-    fn integrator_rows(len: usize, m: usize, noise: f64, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        let n = m + 1;
-        let mut rows = vec![0.0; len * n];
-        for t in 0..len {
-            for i in 0..m {
-                let s = (t + 1).saturating_sub(i) as f64;
-                rows[t * n + i] = 0.5 * 1e-4 * s * s * (1.0 + noise * rng.gen_range(-1.0..1.0));
-            }
-            rows[t * n + m] = -1.0;
-        }
-        rows
-    }
-
-    /// The inactive row with the largest exact violation above `tol`, by a
-    /// plain scan.
-    fn scanned(p: &Part, omega: &[f64], tol: f64) -> (Option<usize>, f64) {
-        let n = p.n;
-        let mut best = (None, tol);
-        for (r, w) in omega.iter().enumerate() {
-            let v = dot(p.data.row(n, r), &p.ws.x) - w;
-            if v > best.1 && !p.ws.is_active[r] {
-                best = (Some(r), v);
-            }
-        }
-        best
-    }
-
-    #[test]
-    fn a_quadratic_tail_is_found_where_the_moves_stop_and_not_in_noisy_rows() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let p = part(7, integrator_rows(150, 6, 0.0, &mut rng));
-        let tail = p.data.groups[0].tail.as_ref().expect("a tail");
-        // Rows t ≥ 5 hold all six moves, so the third differences vanish
-        // from the window starting at t = 5 on... the exact start depends
-        // on (t + 1 − i)², which is quadratic once t + 1 ≥ m − 1.
-        assert!(tail.first <= 6, "tail from {}", tail.first);
-        assert!(tail.deviation < 1e-11, "deviation {}", tail.deviation);
-        assert_eq!(p.n_quadratic_tails(), 1);
-        // Relative noise of 1e-6 on every coefficient: no quadratic tail.
-        let noisy = part(7, integrator_rows(150, 6, 1e-6, &mut rng));
-        assert_eq!(noisy.n_quadratic_tails(), 0);
-        // Short groups are scanned directly.
-        let short = part(7, integrator_rows(MIN_TAIL_GROUP - 1, 6, 0.0, &mut rng));
-        assert_eq!(short.n_quadratic_tails(), 0);
-    }
-
-    #[test]
-    fn the_tail_scan_decides_as_the_exact_scan() {
-        // Random points and right-hand sides, many rows placed within 1e-10
-        // of the tolerance (where the polynomial cannot decide alone) and
-        // some rows active: the tail's choice must be a row the exact scan
-        // calls violated, within 2·margin of the exact scan's best, and
-        // none exactly when the exact scan finds none.
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let tol = 1e-9;
-        let (len, m) = (150, 6);
-        // Rows off their quadratic by up to 1e-12 relative (accepted as a
-        // tail, deviation ~1e-11), so that the polynomial's estimates and
-        // the rows' values disagree by ~1e-10 at |x| ~ 50.
-        let mut p = part(m + 1, integrator_rows(len, m, 1e-12, &mut rng));
-        let deviation = p.data.groups[0].tail.as_ref().unwrap().deviation;
-        let row_global: Vec<u32> = (0..len as u32).collect();
-        let mut found_some = 0;
-        for case in 0..3000 {
-            for x in p.ws.x.iter_mut() {
-                *x = rng.gen_range(-50.0..50.0);
-            }
-            let n = p.n;
-            let exact: Vec<f64> = (0..len).map(|r| dot(p.data.row(n, r), &p.ws.x)).collect();
-            // Every other case without clearly violated rows, so that the
-            // decision is left to the rows near the tolerance.
-            let modes = if case % 2 == 0 { 0..4 } else { 2..4 };
-            let omega: Vec<f64> = exact
-                .iter()
-                .map(|&v| match rng.gen_range(modes.clone()) {
-                    // Within the polynomial's error of the tolerance.
-                    2 => v - tol + rng.gen_range(-1e-10..1e-10),
-                    0 => v - tol * rng.gen_range(0.0..2.0),
-                    _ => v + rng.gen_range(0.0..1.0),
-                })
-                .collect();
-            for r in 0..len {
-                p.ws.is_active[r] = rng.gen_range(0..10) == 0;
-            }
-            p.ws.omega_cached.fill(false);
-            let (want, want_v) = scanned(&p, &omega, tol);
-            let theta = p.ws.x.clone();
-            let ws = &mut p.ws;
-            let got = ws.most_violated(&p.data, &DenseRhs(&omega), &theta, &row_global, tol);
-            let x_max = theta.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            match (got, want) {
-                (None, None) => {}
-                (Some(c), Some(_)) => {
-                    found_some += 1;
-                    let v = exact[c.row] - omega[c.row];
-                    assert!(v > tol && !p.ws.is_active[c.row], "case {case}");
-                    assert!(
-                        v >= want_v - 2.0 * deviation * x_max,
-                        "case {case}: {v} vs {want_v}"
-                    );
-                    assert_eq!(c.omega, omega[c.row]);
-                }
-                (got, want) => panic!("case {case}: tail scan {got:?}, exact scan {want:?}"),
-            }
-        }
-        assert!(found_some > 1000, "{found_some}");
     }
 }

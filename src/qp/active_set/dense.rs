@@ -8,14 +8,14 @@
 
 /// Element (row, col) of a column-major matrix with leading dimension `ld`.
 #[inline(always)]
-pub(super) fn at(ld: usize, row: usize, col: usize) -> usize {
+pub fn at(ld: usize, row: usize, col: usize) -> usize {
     col * ld + row
 }
 
 /// `Σ a_i b_i`, with four partial sums: a single running sum is bound by
 /// the add latency (4 cycles per entry), four keep the pipeline full.
 #[inline(always)]
-pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     debug_assert_eq!(a.len(), b.len());
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -47,7 +47,7 @@ pub(super) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 /// `a` (n × n, column-major), on exit L with `A = L Lᵀ` in the lower triangle.
 /// `None` when a pivot is not positive relative to its diagonal entry (the
 /// matrix is not numerically positive definite).
-pub(super) fn cholesky_in_place(a: &mut [f64], n: usize) -> Option<()> {
+pub fn cholesky_in_place(a: &mut [f64], n: usize) -> Option<()> {
     for j in 0..n {
         let diag = a[at(n, j, j)];
         let mut s = diag;
@@ -74,7 +74,7 @@ pub(super) fn cholesky_in_place(a: &mut [f64], n: usize) -> Option<()> {
 }
 
 /// `J₀ = L⁻ᵀ` (upper triangular, column-major) from the Cholesky factor L.
-pub(super) fn inverse_transposed_factor(l: &[f64], n: usize) -> Vec<f64> {
+pub fn inverse_transposed_factor(l: &[f64], n: usize) -> Vec<f64> {
     // Columns of X = L⁻¹ by forward substitution, X lower triangular.
     let mut x = vec![0.0; n * n];
     for c in 0..n {
@@ -116,7 +116,7 @@ pub(super) fn unconstrained_minimiser(
 
 /// A Givens rotation `[c s; −s c]` taking (a, b) to (h, 0), with h = hypot(a, b).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Givens {
+pub struct Givens {
     pub c: f64,
     pub s: f64,
     pub h: f64,
@@ -154,60 +154,4 @@ impl Givens {
 pub(super) fn column_pair(m: &mut [f64], ld: usize, k: usize) -> (&mut [f64], &mut [f64]) {
     let (left, right) = m[k * ld..(k + 2) * ld].split_at_mut(ld);
     (left, right)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn inverse_factor_times_its_transpose_inverts_the_matrix() {
-        // A = M Mᵀ + I for a fixed M: J₀ J₀ᵀ A must be I to rounding.
-        let n = 5;
-        let m: Vec<f64> = (0..n * n)
-            .map(|k| ((k * 7 % 11) as f64 - 5.0) / 3.0)
-            .collect();
-        let mut a = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                let mut s = if i == j { 1.0 } else { 0.0 };
-                for k in 0..n {
-                    s += m[at(n, i, k)] * m[at(n, j, k)];
-                }
-                a[at(n, i, j)] = s;
-            }
-        }
-        let mut l = a.clone();
-        cholesky_in_place(&mut l, n).expect("A is positive definite");
-        let j0 = inverse_transposed_factor(&l, n);
-        for i in 0..n {
-            for j in 0..n {
-                let mut s = 0.0;
-                for k in 0..n {
-                    let mut jj = 0.0;
-                    for c in 0..n {
-                        jj += j0[at(n, i, c)] * j0[at(n, k, c)];
-                    }
-                    s += jj * a[at(n, k, j)];
-                }
-                let expect = if i == j { 1.0 } else { 0.0 };
-                assert!((s - expect).abs() < 1e-12, "({i},{j}): {s}");
-            }
-        }
-    }
-
-    #[test]
-    fn cholesky_rejects_an_indefinite_matrix() {
-        let mut a = vec![1.0, 2.0, 2.0, 1.0];
-        assert!(cholesky_in_place(&mut a, 2).is_none());
-    }
-
-    #[test]
-    fn givens_zeroes_the_second_entry_and_keeps_the_norm() {
-        let g = Givens::zeroing(3.0, -4.0).expect("b is non-zero");
-        let (mut x, mut y) = ([3.0], [-4.0]);
-        g.rotate(&mut x, &mut y);
-        assert!((x[0] - 5.0).abs() < 1e-15 && y[0].abs() < 1e-15);
-        assert!((g.h - 5.0).abs() < 1e-15);
-    }
 }

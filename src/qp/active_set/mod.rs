@@ -56,10 +56,19 @@
 //!   neither a primal direction (z = 0) nor an active row to drop (no r_j > 0)
 //!   means the dual is unbounded, [`QpStatus::Infeasible`].
 
-mod component;
-mod dense;
+// `pub` (hidden) only for its tests in tests/qp/, outside the crate (so
+// that `cargo test` compiles the library once); not part of the API.
+#[doc(hidden)]
+pub mod component;
+// `pub` (hidden) only for its tests in tests/qp/, outside the crate (so
+// that `cargo test` compiles the library once); not part of the API.
+#[doc(hidden)]
+pub mod dense;
 mod settings;
-mod structure;
+// `pub` (hidden) only for its tests in tests/qp/, outside the crate (so
+// that `cargo test` compiles the library once); not part of the API.
+#[doc(hidden)]
+pub mod structure;
 
 use std::time::Instant;
 
