@@ -1,5 +1,6 @@
 //! Checks of the repository itself: the library's module graph has no
-//! import cycles, and the documentation's shell blocks run and its links
+//! import cycles, no test sits in src/ (where no harness runs it), and the
+//! documentation's shell blocks run and its links
 //! resolve.
 //!
 //! One test binary per area, so that CI links a few binaries rather than
@@ -7,3 +8,4 @@
 
 mod docs_check;
 mod module_graph;
+mod no_unit_tests_in_src;

@@ -51,7 +51,7 @@ pub struct ModuleGraph {
 
 /// Blanks comments, string and char literals (keeping line breaks), so that
 /// a path in a doc comment or a message is not read as a use.
-fn strip(src: &str) -> String {
+pub(crate) fn strip(src: &str) -> String {
     let b = src.as_bytes();
     let mut out = String::with_capacity(src.len());
     let mut i = 0;
