@@ -7,6 +7,15 @@
 //!   (12 active output rows; tests/fixtures/qp/step_0001.json)
 //! - `controller_step_unconstrained`: a whole `MpcController::step` with the
 //!   allocation-free unconstrained solver (estimation, q, solve, bookkeeping)
+//! - `torque_aware/{step,formation,solve,solve_only}/h{h}_p{p}`: the
+//!   torque-aware controller of `experiments/torque_limits.toml` (m = 6) with
+//!   the active-set solver on the window bench-qp replays (`data/steps.csv`,
+//!   200 samples from where the reference first moves): its whole step, the
+//!   formation inside it (M and N along the control horizon, the torque
+//!   rows, q and ω), the solver's share (rows taken, solve), and the
+//!   solve-only replay of the reference's recorded QPs (what `--export`
+//!   writes and `solve_us_active-set.npy` times), at h = 10 ms, p = 150 and
+//!   h = 1 ms, p = 1500. Each iteration is one window sample in order.
 
 use std::hint::black_box;
 
@@ -17,7 +26,8 @@ use puma_mpc::control::{
     MpcSettings, MpcTuning, OutputConstraints, ReferencePreview,
 };
 use puma_mpc::qp::{
-    ClarabelSettings, ClarabelSolver, ConstraintRhs, QpSolver, QpStatus, UnconstrainedSolver,
+    ClarabelSettings, ClarabelSolver, ConstraintRhs, QpSolver, QpStatus, SolverKind,
+    UnconstrainedSolver,
 };
 use puma_mpc::robot::JointVector;
 
@@ -110,5 +120,97 @@ fn mpc(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, mpc);
+/// The recorded window of `experiments/torque_limits.toml` at (h, p),
+/// m = 6, as `bench-qp` records it.
+fn torque_sequence(h: f64, p: usize) -> puma_mpc::experiments::bench_qp::TorqueSequence {
+    use puma_mpc::experiments::bench_qp::{
+        case_config, load_config, record_torque_loop, BenchCase,
+    };
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let config = load_config(
+        &root.join("experiments/torque_limits.toml"),
+        &root.join("data/steps.csv"),
+    )
+    .expect("config");
+    let config = puma_mpc::config::fitted(&config, "torque_limits.toml").expect("fitted");
+    let reference = puma_mpc::assembly::load_reference(&config).expect("reference");
+    let case = case_config(&config, &BenchCase { h, p, m: 6 });
+    record_torque_loop(&case, "torque_limits.toml", &reference, 200, &mut |_, _| {})
+        .expect("recorded")
+}
+
+fn torque_aware(c: &mut Criterion) {
+    use puma_mpc::control::OuterLoop;
+    use puma_mpc::experiments::bench_qp::{
+        replay_torque, torque_replay::reference_loop, ReplaySettings, SolveOnlyReplay,
+        TorqueStepper, REFERENCE_SOLVER,
+    };
+    use std::time::Duration;
+    let mut group = c.benchmark_group("torque_aware");
+    for (h, p) in [(0.01, 150), (0.001, 1500)] {
+        let seq = torque_sequence(h, p);
+        let id = format!("h{}_p{p}", h * 1e3);
+        // The whole step and its split, from one stepper each.
+        type Part = fn(Duration, &puma_mpc::control::StepRecord) -> Duration;
+        let parts: [(&str, Part); 3] = [
+            ("step", |t, _| t),
+            ("formation", |_, r| r.formation_time),
+            ("solve", |_, r| r.row_update_time + r.solve_time),
+        ];
+        for (name, part) in parts {
+            let mut stepper = TorqueStepper::new(&seq, SolverKind::ActiveSet).expect("controller");
+            group.bench_function(BenchmarkId::new(name, &id), |b| {
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        let (t, record) = stepper.step_window().expect("step");
+                        total += part(t, &record);
+                    }
+                    total
+                })
+            });
+        }
+        // The reference's recorded QPs, replayed solve-only.
+        let reference = replay_torque(
+            &seq,
+            REFERENCE_SOLVER,
+            true,
+            &ReplaySettings::default(),
+            &mut |_| {},
+        )
+        .expect("reference replay");
+        let mut recorded = reference.recorded.expect("recorded QPs");
+        recorded.load_rows(0);
+        let control = reference_loop(&seq).expect("controller");
+        let OuterLoop::Mpc(mpc) = control.outer() else {
+            panic!("not the MPC")
+        };
+        let groups = mpc.qp_data().groups();
+        let mut replay = SolveOnlyReplay::new(
+            &recorded,
+            &groups,
+            SolverKind::ActiveSet,
+            &mpc.settings().qp,
+        )
+        .expect("solver");
+        let mut k = 0;
+        group.bench_function(BenchmarkId::new("solve_only", &id), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    if k == replay.steps() {
+                        k = 0;
+                        replay.reset();
+                    }
+                    total += replay.step(k).expect("solve").2;
+                    k += 1;
+                }
+                total
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, mpc, torque_aware);
 criterion_main!(benches);

@@ -218,6 +218,15 @@ pub struct StepRecord {
     pub solve_time: Duration,
     /// The whole step: estimation, formation of (q, ω), solve, bookkeeping.
     pub step_time: Duration,
+    /// The formation of this sample's QP, timed apart from the solver: the
+    /// torque rows (M and N along the control horizon, the rows and their
+    /// ω rewritten; torque-aware only), then q and the right-hand side.
+    /// Excludes the estimation, [`Self::row_update_time`] and the solve.
+    pub formation_time: Duration,
+    /// The solver taking this sample's torque rows
+    /// ([`QpSolver::update_rows`]; zero without torque limits). With
+    /// [`Self::solve_time`] it is the solver's share of the step.
+    pub row_update_time: Duration,
     /// The applied move Δu(k).
     pub du: JointVector,
     /// The returned u(k).
@@ -239,6 +248,8 @@ impl Default for StepRecord {
             torque_slack_max: 0.0,
             solve_time: Duration::ZERO,
             step_time: Duration::ZERO,
+            formation_time: Duration::ZERO,
+            row_update_time: Duration::ZERO,
             du: JointVector::default(),
             u: JointVector::default(),
         }
@@ -547,6 +558,9 @@ impl MpcController {
         self.x_hat = x_hat;
 
         // 1b. The torque rows of this sample, handed to the solver.
+        let t_form = Instant::now();
+        let mut formation_time = Duration::ZERO;
+        let mut row_update_time = Duration::ZERO;
         if let (Some(ta), Some(input)) = (&mut self.torque, torque_input) {
             let e_dot = match y_rate {
                 Some(rate) if self.settings.estimation == StateEstimation::Measured => *rate,
@@ -557,12 +571,16 @@ impl MpcController {
             ta.constraints
                 .linearise(ta.model.as_ref(), input, &e_dot, &self.u_prev, plan);
             ta.constraints.write_rows(&self.u_prev);
+            let t_update = Instant::now();
+            formation_time = t_update - t_form;
             let tc = &ta.constraints;
             self.solver
                 .update_rows(tc.dynamic_rows().start, tc.dynamic_row_block())?;
+            row_update_time = t_update.elapsed();
         }
 
         // 2. q = −ϑ (slack part constant), ω lazily through MpcRhs.
+        let t_q = Instant::now();
         self.prediction
             .vartheta_into(&x_hat, &preview, &mut self.vartheta);
         for (q, v) in self.q.iter_mut().zip(&self.vartheta) {
@@ -573,6 +591,7 @@ impl MpcController {
                 .shift_linear_term(&self.settings.tuning.uwt, &mut self.q);
         }
         let base_rhs = self.constraints.rhs(&x_hat, &self.u_prev);
+        formation_time += t_q.elapsed();
 
         // 3. Solve.
         let info = match &self.torque {
@@ -659,6 +678,8 @@ impl MpcController {
             torque_slack_max,
             solve_time: info.solve_time,
             step_time: t0.elapsed(),
+            formation_time,
+            row_update_time,
             du,
             u,
         };

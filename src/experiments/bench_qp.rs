@@ -59,6 +59,7 @@ pub mod plan;
 pub mod replay;
 pub mod report;
 pub mod sequence;
+pub mod solve_only;
 pub mod torque_replay;
 
 use std::path::{Path, PathBuf};
@@ -74,11 +75,15 @@ pub use replay::{
 };
 pub use report::{BenchReport, BenchRow, CaseInfo, CSV_COLUMNS};
 pub use sequence::{QpSample, QpSequence, RecordedPreview, RecordedQps};
-pub use torque_replay::{record_torque_loop, replay_torque, TorqueSequence};
+pub use solve_only::{replay_solve_only, SolveOnlyReplay, SolveOnlyRun};
+pub use torque_replay::{
+    record_torque_loop, replay_torque, replay_torque_split, StepSplit, TorqueSequence,
+    TorqueStepper,
+};
 
 use crate::assembly::{load_reference, mpc_settings};
 use crate::config::{self, Config, ConfigError, OuterKind, Overrides};
-use crate::control::{MpcError, MpcSettings};
+use crate::control::{MpcError, MpcSettings, OuterLoop};
 use crate::experiments::machine::MachineInfo;
 use crate::io::run_dir::{default_dir_named, RunDir, RunDirError};
 use crate::plot::{
@@ -399,6 +404,7 @@ pub fn run_bench_qp(
         };
         done = before + 2 * plan.steps as u64 * cost;
         let mut runs: Vec<SolverRun> = Vec::with_capacity(order.len());
+        let mut splits: Vec<Option<StepSplit>> = Vec::with_capacity(order.len());
         for &(replayed, is_reference) in &order {
             let kind = replayed.kind();
             let cost = replay_cost(replayed, case);
@@ -417,24 +423,30 @@ pub fn run_bench_qp(
                     message: msg.clone(),
                 });
             };
-            let run = match &recorded {
-                Recorded::Plain(seq) if replayed == Replayed::Dense => {
+            let (run, split) = match &recorded {
+                Recorded::Plain(seq) if replayed == Replayed::Dense => (
                     replay::replay_dense(seq, &request.replay, &mut step_progress)
-                        .map_err(setup_err)?
-                }
-                Recorded::Plain(seq) => {
+                        .map_err(setup_err)?,
+                    None,
+                ),
+                Recorded::Plain(seq) => (
                     replay::replay(seq, kind, is_reference, &request.replay, &mut step_progress)
-                        .map_err(setup_err)?
+                        .map_err(setup_err)?,
+                    None,
+                ),
+                Recorded::Torque(seq) => {
+                    let (run, split) = torque_replay::replay_torque_split(
+                        seq,
+                        kind,
+                        is_reference,
+                        &request.replay,
+                        &mut step_progress,
+                    )?;
+                    (run, Some(split))
                 }
-                Recorded::Torque(seq) => torque_replay::replay_torque(
-                    seq,
-                    kind,
-                    is_reference,
-                    &request.replay,
-                    &mut step_progress,
-                )?,
             };
             runs.push(run);
+            splits.push(split);
         }
         let (n_var, n_rows) = match &recorded {
             Recorded::Plain(_) => {
@@ -448,6 +460,44 @@ pub fn run_bench_qp(
         // each run's own.
         let mut own_qps: Vec<Option<Box<RecordedQps>>> =
             runs.iter_mut().map(|r| r.recorded.take()).collect();
+        // The solve-only replay of the reference's recorded QPs (the
+        // sequence --export writes), per solver of the plan, same minute.
+        let mut solve_only: Vec<Option<SolveOnlyRun>> = vec![None; runs.len()];
+        if let (Recorded::Torque(seq), Some(reference_qps)) = (&recorded, own_qps[0].as_deref_mut())
+        {
+            if reference_qps.steps() > 0 {
+                reference_qps.load_rows(0);
+            }
+            let control = torque_replay::reference_loop(seq)?;
+            let OuterLoop::Mpc(mpc) = control.outer() else {
+                return Err(BenchError::Internal("the outer loop is not the MPC".into()));
+            };
+            let groups = mpc.qp_data().groups();
+            for (i, run) in runs.iter().enumerate().skip(1) {
+                if run.skipped.is_some() {
+                    continue;
+                }
+                progress(&Progress {
+                    done,
+                    total,
+                    message: format!("{label}: {} solve-only", run.solver),
+                });
+                let only = replay_solve_only(
+                    reference_qps,
+                    &groups,
+                    run.solver,
+                    &settings.qp,
+                    request.replay.max_passes,
+                )
+                .map_err(|e| BenchError::Setup {
+                    h: case.h,
+                    p: case.p,
+                    m: case.m,
+                    source: MpcError::from(e),
+                })?;
+                solve_only[i] = Some(only);
+            }
+        }
         // runs[0] is the reference run, runs[1..] the plan's solvers.
         let reference = &runs[0];
         for i in 1..runs.len() {
@@ -461,16 +511,23 @@ pub fn run_bench_qp(
                 (Recorded::Torque(_), Some(own)) => own,
                 (Recorded::Torque(_), None) => &mut none,
             };
-            rows.push(BenchRow::new(
-                case,
-                n_var,
-                n_rows,
-                &runs[i],
-                reference,
-                false,
-                qps,
-                plan.budget_us,
-            ));
+            rows.push(
+                BenchRow::new(
+                    case,
+                    n_var,
+                    n_rows,
+                    &runs[i],
+                    reference,
+                    false,
+                    qps,
+                    plan.budget_us,
+                )
+                .with_split(
+                    splits[i].as_ref(),
+                    solve_only[i].as_ref(),
+                    &reference.theta,
+                ),
+            );
         }
         let (run_samples, first_sample, steps, loop_theta, loop_non_optimal) = match &recorded {
             Recorded::Plain(seq) => (
@@ -521,7 +578,8 @@ pub fn run_bench_qp(
                     let own = own_qps[0].as_deref().ok_or_else(|| {
                         BenchError::Internal("the reference's QPs were not recorded".into())
                     })?;
-                    export::write_torque_case(&dir, case, seq, own, reference, &listed)
+                    let only: Vec<&SolveOnlyRun> = solve_only.iter().flatten().collect();
+                    export::write_torque_case(&dir, case, seq, own, reference, &listed, &only)
                 }
             }
             .map_err(|e| output_error(&dir, e))?;
@@ -560,7 +618,8 @@ pub fn run_bench_qp(
     let text = serde_json::to_string_pretty(&report).map_err(|e| output_error(&json_path, e))?;
     std::fs::write(&json_path, text + "\n").map_err(|e| output_error(&json_path, e))?;
 
-    let table = report::table(&report.rows) + &report::legend(&report);
+    let table =
+        report::table(&report.rows) + &report::legend(&report) + &report::split_table(&report.rows);
     plot::feasibility::write_feasibility_plots(out.path(), &feasibility_lines(&report.rows))
         .map_err(|e| output_error(&target, e))?;
     let export = export

@@ -623,6 +623,36 @@ fn a_torque_aware_configuration_is_benchmarked_on_its_coupled_qp() {
     assert_eq!(active_set[col("verdict")], "ok");
     assert_eq!(active_set[col("wrong_by")], "");
     assert_eq!(active_set[col("judged_steps")], "0");
+
+    // The split, in new columns after the old ones (never reordered):
+    // formation and solve are parts of the step, so each is below the
+    // step's time at the same sample; medians and maxima are ordered.
+    // The solve-only replay solves the reference's recorded QPs, so the
+    // active-set solver agrees with the reference's θ of them to the
+    // report's 1e-6.
+    assert_eq!(header[..23], CSV_COLUMNS[..23]);
+    assert_eq!(header[23], "formation_median_us");
+    assert_eq!(header.len(), CSV_COLUMNS.len());
+    for row in &rows {
+        let num = |name: &str| row[col(name)].parse::<f64>().unwrap();
+        for (median, max) in [
+            ("formation_median_us", "formation_max_us"),
+            ("solve_median_us", "solve_max_us"),
+            ("solve_only_median_us", "solve_only_max_us"),
+        ] {
+            assert!(0.0 < num(median) && num(median) <= num(max), "{row:?}");
+        }
+        assert!(num("solve_only_p99_us") <= num("solve_only_max_us"));
+        // Both are timed inside the step, so each sample's minimum over
+        // the passes is at most the step's, and so are the medians.
+        assert!(num("formation_median_us") <= num("median_us"), "{row:?}");
+        assert!(num("solve_median_us") <= num("median_us"), "{row:?}");
+    }
+    let dev: f64 = active_set[col("solve_only_max_dev")].parse().unwrap();
+    assert!(dev <= 1e-6, "solve-only max_dev {dev}");
+    let json_row = &json["rows"][0];
+    assert!(json_row["solve_only_median_us"].as_f64().unwrap() > 0.0);
+    assert!(json_row["formation_median_us"].as_f64().unwrap() > 0.0);
 }
 
 #[test]
@@ -674,6 +704,27 @@ fn a_torque_aware_export_reads_back_and_solves_to_the_recorded_solution() {
         blocks.ends_with(&["tau_up", "tau_lo", "tau_slack"]),
         "{blocks:?}"
     );
+    // The solve-only times beside the step times, one per sample, each
+    // described in index.json, and the same figures as bench.csv's.
+    let step_us = read_f64(&dir.join("step_us_active-set.npy")).unwrap();
+    let solve_us = read_f64(&dir.join("solve_us_active-set.npy")).unwrap();
+    assert_eq!(step_us.shape, vec![steps as u64]);
+    assert_eq!(solve_us.shape, vec![steps as u64]);
+    assert!(solve_us.data.iter().all(|&t| t > 0.0 && t.is_finite()));
+    let what = index["files"]["solve_us"]["solve_us_active-set.npy"]
+        .as_str()
+        .unwrap();
+    assert!(what.contains("warm-started"), "{what}");
+    assert!(index["timing_note"]
+        .as_str()
+        .unwrap()
+        .contains("solve_us_<solver>"));
+    let (header, csv_rows) = read_csv(&out.join("bench.csv"));
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let mut sorted = solve_us.data.clone();
+    sorted.sort_by(f64::total_cmp);
+    let csv_max: f64 = csv_rows[0][col("solve_only_max_us")].parse().unwrap();
+    assert_eq!(csv_max, *sorted.last().unwrap());
 
     let big_p = read_f64(&dir.join("P.npy")).unwrap();
     let big_omega = read_f64(&dir.join("Omega.npy")).unwrap();

@@ -24,6 +24,7 @@ use super::replay::{QpFormer, SolverRun};
 use super::report::micros;
 use super::sequence::QpSequence;
 use super::sequence::RecordedQps;
+use super::solve_only::SolveOnlyRun;
 use super::torque_replay::{self, TorqueSequence};
 use crate::control::{
     ConstraintBlock, MpcConstraints, MpcTuning, OuterLoop, TorqueBlock, TorqueConstraints,
@@ -172,7 +173,38 @@ rows rewritten in the solver, q, the lazily evaluated ω rows, the coupled solve
 torque), not a solve of these files: an external solver timed on them does less of the \
 controller's work and uses none of Ω's structure. Every step_us file is the intrinsic time \
 (each sample's minimum over the timed passes, hot caches); bench.csv's loop_max_us is the \
-loop-like worst case.";
+loop-like worst case. solve_us_<solver> is the like-for-like figure: that solver's solve-only \
+replay of these files (per sample Omega_torque[k] handed over as the rows that changed, then a \
+solve warm-started from the previous sample; timed on the row update and the solve alone, \
+minimum over the same passes), to set beside an external solver's own solve time on them \
+(experiments/daqp_head_to_head.py does so for DAQP).";
+
+/// `solve_us_<solver>.npy` of every solve-only replay, and their
+/// descriptions.
+fn write_solve_times(
+    dir: &Path,
+    runs: &[&SolveOnlyRun],
+) -> std::io::Result<serde_json::Map<String, serde_json::Value>> {
+    let mut files = serde_json::Map::new();
+    for run in runs {
+        let name = format!("solve_us_{}.npy", run.solver.as_str());
+        let t: Vec<f64> = run.times.iter().map(micros).collect();
+        write_f64(&dir.join(&name), &[t.len() as u64], &t)?;
+        files.insert(
+            name,
+            json!(format!(
+                "{} samples of these files (P, Omega with Omega_torque[k], q[k], omega[k]) solved \
+                 in order by {}: per sample its rows updated and a solve warm-started from the \
+                 previous sample (the first cold); the time is that update and solve alone \
+                 (the arrays laid out before the timer), each sample's minimum over {} passes",
+                run.times.len(),
+                run.solver.as_str(),
+                run.passes
+            )),
+        );
+    }
+    Ok(files)
+}
 
 /// index.json's `tuning` entry.
 fn tuning_json(t: &MpcTuning) -> serde_json::Value {
@@ -362,6 +394,7 @@ pub fn write_torque_case(
     recorded: &RecordedQps,
     reference: &SolverRun,
     runs: &[&SolverRun],
+    solve_only: &[&SolveOnlyRun],
 ) -> std::io::Result<()> {
     let control = torque_replay::reference_loop(seq).map_err(std::io::Error::other)?;
     let OuterLoop::Mpc(mpc) = control.outer() else {
@@ -399,6 +432,7 @@ pub fn write_torque_case(
         &recorded.u_prev,
     )?;
     let timing_files = write_step_times(dir, runs)?;
+    let solve_files = write_solve_times(dir, solve_only)?;
 
     let (mut blocks, slacks) = base_layout(base);
     let (torque_blocks, torque_slacks) = torque_layout(torque, n_rows);
@@ -430,6 +464,7 @@ pub fn write_torque_case(
             "x.npy": format!("the reference controller's state estimate x̂(k|k) = [Δe; Δė; e] per sample, {steps} × {}", 3 * n),
             "u_prev.npy": format!("u(k−1) per sample [rad/s²], {steps} × {n}"),
             "step_us": timing_files,
+            "solve_us": solve_files,
         },
         "torque_rows": {
             "first_row": dyn_rows.start,
@@ -440,6 +475,7 @@ pub fn write_torque_case(
         "history_note": "each sample's QP is the reference controller's (Clarabel at the torque tolerance) as it ran the recorded measurements: the torque rows depend on its previous solutions, so another solver's controller poses slightly different QPs; these are the reference's, and theta.npy solves them",
         "reference_solver": reference.solver.as_str(),
         "timing_note": TORQUE_TIMING_NOTE,
+        "timing_passes": solve_only.first().map(|r| r.passes),
         "variables": {
             "moves": format!(
                 "θ[{n}i + j] = Δu_j(k+i) [rad/s²], i = 0..{} (move), j = 0..{} (joint j+1); columns 0..{}",

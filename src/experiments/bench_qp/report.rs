@@ -25,7 +25,18 @@ use crate::qp::QpStatus;
 /// of the loop, and `margin_us` = h − budget − loop_max_us; `feasible` is
 /// judged on them. `median_us`, `p99_us` and `max_us` are the solver's
 /// intrinsic time: each sample's minimum over the timed passes.
-pub const CSV_COLUMNS: [&str; 23] = [
+///
+/// The eight after them split a torque-aware step (empty for the paper's
+/// controller, whose formation is timed by `--dense` instead):
+/// `formation_median_us` and `formation_max_us` are the QP's formation
+/// (M and N along the control horizon, the torque rows and their ω, q and
+/// the right-hand side), `solve_median_us` and `solve_max_us` the solver's
+/// share (taking the torque rows and solving), both inside the controller's
+/// step; `solve_only_median_us`, `solve_only_p99_us`, `solve_only_max_us`
+/// are the solve-only replay of the reference's recorded QPs (the sequence
+/// `--export` writes, [`super::solve_only`]), and `solve_only_max_dev` its
+/// largest |θ − θ_ref| on them. All intrinsic (minimum over the passes).
+pub const CSV_COLUMNS: [&str; 31] = [
     "solver",
     "h",
     "p",
@@ -49,6 +60,14 @@ pub const CSV_COLUMNS: [&str; 23] = [
     "loop_max_us",
     "budget_us",
     "margin_us",
+    "formation_median_us",
+    "formation_max_us",
+    "solve_median_us",
+    "solve_max_us",
+    "solve_only_median_us",
+    "solve_only_p99_us",
+    "solve_only_max_us",
+    "solve_only_max_dev",
 ];
 
 /// One row of the results.
@@ -124,6 +143,41 @@ pub struct BenchRow {
     pub budget_us: f64,
     /// h − `budget_us` − `loop_max_us` [µs]: negative when it does not fit.
     pub margin_us: f64,
+    /// Median formation time inside the controller's step [µs]
+    /// (torque-aware rows only; `None` otherwise): M and N along the
+    /// control horizon, the torque rows and their ω, q and the right-hand
+    /// side ([`crate::control::StepRecord::formation_time`]).
+    pub formation_median_us: Option<f64>,
+    /// Worst formation time [µs] (see [`Self::formation_median_us`]).
+    pub formation_max_us: Option<f64>,
+    /// Median solver time inside the controller's step [µs]: the torque
+    /// rows taken and the solve (torque-aware rows only).
+    pub solve_median_us: Option<f64>,
+    /// Worst solver time inside the step [µs].
+    pub solve_max_us: Option<f64>,
+    /// Median of the solve-only replay of the reference's recorded QPs
+    /// [µs] ([`super::solve_only`]; torque-aware rows only): the figure an
+    /// external solver on `--export`'s files is compared with.
+    pub solve_only_median_us: Option<f64>,
+    /// 99th percentile of the solve-only replay [µs].
+    pub solve_only_p99_us: Option<f64>,
+    /// Worst step of the solve-only replay [µs].
+    pub solve_only_max_us: Option<f64>,
+    /// Largest |θ − θ_ref| of the solve-only replay over its samples and
+    /// components, against the reference's solutions of those QPs
+    /// (infinite when a solution is not finite or a solve not optimal).
+    pub solve_only_max_dev: Option<f64>,
+}
+
+/// (median, p99, max) of durations, in µs.
+fn summary(times: &[std::time::Duration]) -> (f64, f64, f64) {
+    let mut t: Vec<f64> = times.iter().map(micros).collect();
+    t.sort_by(f64::total_cmp);
+    (
+        quantile(&t, 0.5),
+        quantile(&t, 0.99),
+        t.last().copied().unwrap_or(f64::NAN),
+    )
 }
 
 /// A duration in µs, exact for whole nanoseconds (n / 1000 is correctly
@@ -239,7 +293,50 @@ impl BenchRow {
             loop_max_us,
             budget_us,
             margin_us,
+            formation_median_us: None,
+            formation_max_us: None,
+            solve_median_us: None,
+            solve_max_us: None,
+            solve_only_median_us: None,
+            solve_only_p99_us: None,
+            solve_only_max_us: None,
+            solve_only_max_dev: None,
         }
+    }
+
+    /// The row with a torque-aware step's split (`split`, from the
+    /// controller's replay) and the solve-only replay (`solve_only`,
+    /// compared with the reference's θ of the same QPs, `reference_theta`,
+    /// samples × n_var) filled in; empty ones leave their columns empty.
+    pub fn with_split(
+        mut self,
+        split: Option<&super::torque_replay::StepSplit>,
+        solve_only: Option<&super::solve_only::SolveOnlyRun>,
+        reference_theta: &[f64],
+    ) -> BenchRow {
+        if let Some(s) = split.filter(|s| !s.formation.is_empty()) {
+            let (fm, _, fx) = summary(&s.formation);
+            let (sm, _, sx) = summary(&s.solve);
+            self.formation_median_us = Some(fm);
+            self.formation_max_us = Some(fx);
+            self.solve_median_us = Some(sm);
+            self.solve_max_us = Some(sx);
+        }
+        if let Some(run) = solve_only.filter(|r| !r.times.is_empty()) {
+            let (m, p, x) = summary(&run.times);
+            self.solve_only_median_us = Some(m);
+            self.solve_only_p99_us = Some(p);
+            self.solve_only_max_us = Some(x);
+            let all_optimal = run.status.iter().all(|&s| s == QpStatus::Optimal);
+            let dev = super::replay::max_deviation(&run.theta, reference_theta);
+            self.solve_only_max_dev =
+                Some(if all_optimal && run.theta.len() == reference_theta.len() {
+                    dev
+                } else {
+                    f64::INFINITY
+                });
+        }
+        self
     }
 
     /// Whether the solver solved every step and matched the reference
@@ -336,6 +433,14 @@ pub fn write_csv<W: Write>(out: W, rows: &[BenchRow]) -> std::io::Result<()> {
             csv_number(r.loop_max_us),
             csv_number(r.budget_us),
             csv_number(r.margin_us),
+            r.formation_median_us.map(csv_number).unwrap_or_default(),
+            r.formation_max_us.map(csv_number).unwrap_or_default(),
+            r.solve_median_us.map(csv_number).unwrap_or_default(),
+            r.solve_max_us.map(csv_number).unwrap_or_default(),
+            r.solve_only_median_us.map(csv_number).unwrap_or_default(),
+            r.solve_only_p99_us.map(csv_number).unwrap_or_default(),
+            r.solve_only_max_us.map(csv_number).unwrap_or_default(),
+            r.solve_only_max_dev.map(csv_number).unwrap_or_default(),
         ])
         .map_err(io)?;
     }
@@ -451,6 +556,38 @@ pub fn legend(report: &BenchReport) -> String {
         mb = report.loop_disturb_bytes >> 20,
         budget = report.budget_us,
     )
+}
+
+/// The split of the torque-aware rows, one line each (empty when no row has
+/// one): formation and solve inside the controller's step, and the
+/// solve-only replay of the recorded QPs.
+pub fn split_table(rows: &[BenchRow]) -> String {
+    let mut out = String::new();
+    let o = |v: Option<f64>| v.map_or_else(|| "-".to_string(), us);
+    for r in rows.iter().filter(|r| r.formation_median_us.is_some()) {
+        if out.is_empty() {
+            out.push_str(
+                "split of the torque-aware step (intrinsic, µs: median / max), and the solve-only \
+                 replay of the reference's recorded QPs (median / p99 / max, max |θ − θ_ref|):\n",
+            );
+        }
+        out.push_str(&format!(
+            "  {} h = {} ms p = {}: formation {} / {}, solve {} / {}; solve-only {} / {} / {}, max_dev {}\n",
+            r.solver,
+            ms(r.h),
+            r.p,
+            o(r.formation_median_us),
+            o(r.formation_max_us),
+            o(r.solve_median_us),
+            o(r.solve_max_us),
+            o(r.solve_only_median_us),
+            o(r.solve_only_p99_us),
+            o(r.solve_only_max_us),
+            r.solve_only_max_dev
+                .map_or_else(|| "-".to_string(), |d| format!("{d:.1e}")),
+        ));
+    }
+    out
 }
 
 /// The results as an aligned text table (one line per row).

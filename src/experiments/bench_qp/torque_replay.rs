@@ -217,6 +217,33 @@ pub fn replay_torque(
     settings: &ReplaySettings,
     progress: &mut dyn FnMut(usize),
 ) -> Result<SolverRun, BenchError> {
+    replay_torque_split(seq, kind, is_reference, settings, progress).map(|(run, _)| run)
+}
+
+/// The split of each timed step of a torque-aware replay into the QP's
+/// formation and the solver's work ([`crate::control::StepRecord`]'s
+/// `formation_time`, and `row_update_time + solve_time`), each sample's
+/// minimum over the timed passes, as the step times. Empty when the solver
+/// was skipped.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepSplit {
+    /// M and N along the control horizon, the torque rows and their ω, q
+    /// and the right-hand side, per timed step.
+    pub formation: Vec<Duration>,
+    /// The solver taking the torque rows and solving, per timed step.
+    pub solve: Vec<Duration>,
+}
+
+/// [`replay_torque`], with the split of every timed step into formation
+/// and solve ([`StepSplit`]).
+pub fn replay_torque_split(
+    seq: &TorqueSequence,
+    kind: SolverKind,
+    is_reference: bool,
+    settings: &ReplaySettings,
+    progress: &mut dyn FnMut(usize),
+) -> Result<(SolverRun, StepSplit), BenchError> {
+    let mut split = StepSplit::default();
     debug_assert!(!is_reference || kind == REFERENCE_SOLVER);
     let t0 = Instant::now();
     let mut control = build_loop(&seq.config, kind, is_reference)?;
@@ -273,7 +300,7 @@ pub fn replay_torque(
             limit * 1e3
         ));
         progress(n);
-        return Ok(run);
+        return Ok((run, split));
     }
     let mut recorded = {
         let mpc = mpc_of(&control)?;
@@ -301,7 +328,13 @@ pub fn replay_torque(
                 continue;
             }
             run.max_single = run.max_single.max(dt);
+            let (formation, solve) = {
+                let rec = mpc_of(&control)?.last_record();
+                (rec.formation_time, rec.row_update_time + rec.solve_time)
+            };
             if run.passes == 0 {
+                split.formation.push(formation);
+                split.solve.push(solve);
                 let mpc = mpc_of(&control)?;
                 record_qp(mpc, &u_before, &mut omega, &mut recorded)?;
                 let rec = mpc.last_record();
@@ -320,6 +353,8 @@ pub fn replay_torque(
             } else {
                 let i = k - k0;
                 run.step_times[i] = run.step_times[i].min(dt);
+                split.formation[i] = split.formation[i].min(formation);
+                split.solve[i] = split.solve[i].min(solve);
             }
         }
         run.passes += 1;
@@ -346,7 +381,7 @@ pub fn replay_torque(
         recorded.load_rows(0);
     }
     run.recorded = Some(Box::new(recorded));
-    Ok(run)
+    Ok((run, split))
 }
 
 /// Appends the QP `mpc` has just solved (from u(k−1) = `u_before`) to
@@ -372,4 +407,44 @@ fn record_qp(
         u_before,
     );
     Ok(())
+}
+
+/// A controller with solver `kind` stepping through the window of a
+/// recorded torque-aware sequence, sample after sample, the samples before
+/// the window replayed untimed whenever it starts over: what the criterion
+/// bench (`benches/mpc.rs`, group `torque_aware`) times.
+pub struct TorqueStepper<'a> {
+    seq: &'a TorqueSequence,
+    control: ControlLoop,
+    next: usize,
+}
+
+impl<'a> TorqueStepper<'a> {
+    /// The controller of `seq`'s configuration with solver `kind`, before
+    /// its first step.
+    pub fn new(seq: &'a TorqueSequence, kind: SolverKind) -> Result<Self, BenchError> {
+        Ok(TorqueStepper {
+            seq,
+            control: build_loop(&seq.config, kind, false)?,
+            next: 0,
+        })
+    }
+
+    /// Steps the next window sample (after the window's end: the first
+    /// again, from a reset controller): the whole step's time, and its
+    /// record (formation, row update and solve times among them).
+    pub fn step_window(&mut self) -> Result<(Duration, crate::control::StepRecord), BenchError> {
+        if self.next == 0 || self.next >= self.seq.measured.len() {
+            self.control.reset();
+            for k in 0..self.seq.first_sample {
+                step(&mut self.control, self.seq, k)?;
+            }
+            self.next = self.seq.first_sample;
+        }
+        let t = Instant::now();
+        step(&mut self.control, self.seq, self.next)?;
+        let dt = t.elapsed();
+        self.next += 1;
+        Ok((dt, *mpc_of(&self.control)?.last_record()))
+    }
 }
