@@ -314,9 +314,9 @@ pub fn check_qp_data(data: &QpData) -> Result<(), QpError> {
     Ok(())
 }
 
-/// The checks every [`QpSolver::update_rows`] shares: the rows fit Ω
-/// (`n_rows × n_var`) and are finite.
-pub fn check_row_update(
+/// The shape check of [`check_row_update`] alone: the rows fit Ω
+/// (`n_rows × n_var`). For a solver that checks finiteness on its own copy.
+pub fn check_row_shape(
     n_rows: usize,
     n_var: usize,
     first_row: usize,
@@ -337,6 +337,18 @@ pub fn check_row_update(
             first_row.saturating_add(rows.nrows())
         )));
     }
+    Ok(())
+}
+
+/// The checks every [`QpSolver::update_rows`] shares: the rows fit Ω
+/// (`n_rows × n_var`) and are finite.
+pub fn check_row_update(
+    n_rows: usize,
+    n_var: usize,
+    first_row: usize,
+    rows: MatRef<'_, f64>,
+) -> Result<(), QpError> {
+    check_row_shape(n_rows, n_var, first_row, rows)?;
     for c in 0..rows.ncols() {
         for r in 0..rows.nrows() {
             if !rows[(r, c)].is_finite() {

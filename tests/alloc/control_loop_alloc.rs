@@ -89,3 +89,60 @@ fn the_mpc_with_the_active_set_solver_does_not_allocate_per_sample() {
     assert!(most_active > 0, "constraints became active");
     assert_eq!(allocs, 0);
 }
+
+/// The torque-aware MPC (`experiments/torque_limits.toml`, p = 50 to keep
+/// the test short) with the active-set solver on its aggressive reference,
+/// where the torque rows bind: per sample M and N along the control
+/// horizon, the torque rows rewritten and handed to the solver (which
+/// drops and re-adds the active ones in its kept factor), the coupled
+/// solve. No allocation once the loop is set up.
+#[test]
+fn the_torque_aware_mpc_does_not_allocate_per_sample() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (mut c, origin) =
+        puma_mpc::config::load_layered(&[path.join("experiments/torque_limits.toml")])
+            .expect("config");
+    c.reference.file = path.join("data/steps_aggressive.csv").display().to_string();
+    c.mpc.p = 50;
+    c.controller.solver = SolverKind::ActiveSet;
+    let c = puma_mpc::config::fitted(&c, &origin).expect("fitted");
+    let reference = puma_mpc::assembly::load_reference(&c).expect("reference");
+    let (warmup, samples) = (5, 400);
+    let sampled = reference.sample(c.run.h, warmup + samples + c.mpc.m);
+    let points = sampled.points();
+    let mut control = Assembly::of_validated(&c)
+        .control_loop()
+        .expect("control loop");
+    let mut plant = Plant::new(
+        Assembly::of_validated(&c).model_arm(),
+        puma_mpc::robot::Friction::Full,
+        puma_mpc::robot::CoulombModel::DEFAULT,
+        c.run.plant_step,
+        JointVector::zeros(6),
+    );
+    let mut sensor = JointSensor::new(&c.noise);
+    let (mut count_from, mut torque_bound) = (0, 0);
+    for k in 0..warmup + samples {
+        if k == warmup {
+            count_from = allocations();
+        }
+        let q = sensor.measure(&plant.state().q);
+        let out = *control
+            .step_with_preview(
+                &ControlInput {
+                    q: &q,
+                    qd: None,
+                    reference: &points[k],
+                },
+                &points[k..k + c.mpc.m],
+            )
+            .expect("step");
+        plant.advance(&out.tau, &JointVector::zeros(6), c.run.h);
+        if let puma_mpc::control::OuterLoop::Mpc(mpc) = control.outer() {
+            torque_bound += usize::from(mpc.last_record().n_active_torque > 0);
+        }
+    }
+    let allocs = allocations() - count_from;
+    assert!(torque_bound > 0, "no torque row bound in the run");
+    assert_eq!(allocs, 0, "{allocs} allocations in {samples} samples");
+}

@@ -180,6 +180,8 @@ struct PartData {
     /// The global row index of each local row.
     row_global: Vec<usize>,
     groups: Vec<LocalGroup>,
+    /// The index into `groups` of each local row.
+    row_group: Vec<u32>,
     /// The index of each group among the QP's row groups (what
     /// [`ConstraintRhs::most_violated_in`] takes), in `groups` order.
     group_global: Vec<usize>,
@@ -266,6 +268,12 @@ impl Part {
         let n_rows = row_global.len();
         let n_groups = groups.len();
         let group_global = groups.iter().map(|(g, _)| *g).collect();
+        let mut row_group = vec![0u32; n_rows];
+        for (g, (_, range)) in groups.iter().enumerate() {
+            for r in range.clone() {
+                row_group[r] = u32::try_from(g).ok()?;
+            }
+        }
         let groups = groups
             .into_iter()
             .map(|(_, range)| {
@@ -326,6 +334,7 @@ impl Part {
                 rows,
                 row_global,
                 groups,
+                row_group,
                 group_global,
             },
         })
@@ -346,29 +355,48 @@ impl Part {
         &self.data.vars
     }
 
-    /// Overwrites local row `local` with `value(v)` for each of the part's
-    /// global variables v (the caller has checked that the row has no
-    /// non-zero elsewhere). If the row is in the kept factor, it is dropped
-    /// from it and queued to be added back with its new normal by
-    /// [`Part::refresh_changed_rows`].
-    pub fn overwrite_row(&mut self, local: usize, value: impl Fn(usize) -> f64) {
+    /// Overwrites local row `local` from the whole global row `row`
+    /// (length n_var of the QP; the caller has checked that it has no
+    /// non-zero outside the part): the part's variables are gathered from it
+    /// (copied directly when the part holds every variable in order). If the
+    /// row is in the kept factor, it is dropped from it and queued to be
+    /// added back with its new normal by [`Part::refresh_changed_rows`].
+    pub fn overwrite_row_from(&mut self, local: usize, row: &[f64]) {
         let n = self.n;
         let n_rows = self.data.row_global.len();
-        // The polynomial was fitted to the old rows.
-        for group in &mut self.data.groups {
-            if group
-                .tail
-                .as_ref()
-                .is_some_and(|t| local >= t.first && local < group.end)
-            {
-                group.tail = None;
+        self.drop_stale_tail(local);
+        let dst = &mut self.data.rows[local * n..(local + 1) * n];
+        if row.len() == n {
+            // One part of all variables: vars = 0..n.
+            dst.copy_from_slice(row);
+        } else {
+            for (d, &v) in dst.iter_mut().zip(&self.data.vars) {
+                *d = row[v];
             }
         }
-        for (c, &v) in self.data.vars.iter().enumerate() {
-            let x = value(v);
-            self.data.rows[local * n + c] = x;
+        for (c, &x) in self.data.rows[local * n..(local + 1) * n]
+            .iter()
+            .enumerate()
+        {
             self.data.cols[c * n_rows + local] = x;
         }
+        self.requeue_if_active(local);
+    }
+
+    /// The polynomial of a quadratic tail was fitted to the old rows: a
+    /// changed row inside it ends it.
+    fn drop_stale_tail(&mut self, local: usize) {
+        let g = self.data.row_group[local] as usize;
+        let group = &mut self.data.groups[g];
+        if group.tail.as_ref().is_some_and(|t| local >= t.first) {
+            group.tail = None;
+        }
+    }
+
+    /// A changed row in the kept factor is dropped from it and queued to be
+    /// added back by [`Part::refresh_changed_rows`].
+    fn requeue_if_active(&mut self, local: usize) {
+        let n = self.n;
         let ws = &mut self.ws;
         if ws.is_active[local] {
             let pos = ws.active[..ws.n_active]
@@ -381,7 +409,7 @@ impl Part {
         }
     }
 
-    /// Adds the rows dropped by [`Part::overwrite_row`] back to the factor
+    /// Adds the rows dropped by [`Part::overwrite_row_from`] back to the factor
     /// with their new normals (in the order they were changed), so a warm
     /// start keeps the active set across a change of rows. A row that is now
     /// linearly dependent on the others is left out (it re-enters through

@@ -65,7 +65,9 @@ use std::time::Instant;
 
 use faer::MatRef;
 
-use crate::qp::{check_row_update, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus};
+use crate::qp::{
+    check_row_shape, check_row_update, ConstraintRhs, QpData, QpError, QpInfo, QpSolver, QpStatus,
+};
 
 use component::Part;
 use settings::validate_settings;
@@ -87,6 +89,11 @@ pub struct ActiveSetSolver {
     /// variable (for [`QpSolver::update_rows`]).
     row_place: Vec<(usize, usize)>,
     var_part: Vec<usize>,
+    /// The rows of the last [`QpSolver::update_rows`], row-major: read from
+    /// the caller's layout once, then checked and copied from here. Sized
+    /// by the first update (the controller's, at its set-up), so that later
+    /// ones of the same size allocate nothing.
+    update_buf: Vec<f64>,
 }
 
 impl ActiveSetSolver {
@@ -165,6 +172,7 @@ impl ActiveSetSolver {
             active_pairs: Vec::with_capacity(n),
             row_place,
             var_part,
+            update_buf: Vec::new(),
         })
     }
 
@@ -323,20 +331,50 @@ impl QpSolver for ActiveSetSolver {
     /// would couple a row to another part's variables is an error.
     /// Allocation-free.
     fn update_rows(&mut self, first_row: usize, rows: MatRef<'_, f64>) -> Result<(), QpError> {
-        check_row_update(self.row_place.len(), self.n_var, first_row, rows)?;
-        for i in 0..rows.nrows() {
-            let (p, _) = self.row_place[first_row + i];
-            if let Some(c) = (0..self.n_var).find(|&c| rows[(i, c)] != 0.0 && self.var_part[c] != p)
-            {
-                return Err(QpError::Dimension(format!(
-                    "updated row {} has a non-zero in column {c}, outside its independent part",
-                    first_row + i
-                )));
+        check_row_shape(self.row_place.len(), self.n_var, first_row, rows)?;
+        let (k, n) = (rows.nrows(), self.n_var);
+        if self.update_buf.len() < k * n {
+            self.update_buf.resize(k * n, 0.0);
+        }
+        let buf = &mut self.update_buf[..k * n];
+        // Read the caller's layout once, by contiguous columns or rows when
+        // it has them (the controller's block is column-major).
+        if let Some(cm) = rows.try_as_col_major() {
+            for c in 0..n {
+                for (i, &v) in cm.col(c).as_slice().iter().enumerate() {
+                    buf[i * n + c] = v;
+                }
+            }
+        } else if let Some(rm) = rows.try_as_row_major() {
+            for i in 0..k {
+                buf[i * n..(i + 1) * n].copy_from_slice(rm.row(i).as_slice());
+            }
+        } else {
+            for i in 0..k {
+                for c in 0..n {
+                    buf[i * n + c] = rows[(i, c)];
+                }
             }
         }
-        for i in 0..rows.nrows() {
+        if !buf.iter().all(|v| v.is_finite()) {
+            // Names the first non-finite entry.
+            check_row_update(self.row_place.len(), self.n_var, first_row, rows)?;
+        }
+        if self.parts.len() > 1 {
+            for i in 0..k {
+                let (p, _) = self.row_place[first_row + i];
+                let row = &buf[i * n..(i + 1) * n];
+                if let Some(c) = (0..n).find(|&c| row[c] != 0.0 && self.var_part[c] != p) {
+                    return Err(QpError::Dimension(format!(
+                        "updated row {} has a non-zero in column {c}, outside its independent part",
+                        first_row + i
+                    )));
+                }
+            }
+        }
+        for i in 0..k {
             let (p, local) = self.row_place[first_row + i];
-            self.parts[p].overwrite_row(local, |v| rows[(i, v)]);
+            self.parts[p].overwrite_row_from(local, &buf[i * n..(i + 1) * n]);
         }
         for part in &mut self.parts {
             part.refresh_changed_rows(self.settings.dependency_tol);
