@@ -171,11 +171,16 @@ struct PartData {
     vars: Vec<usize>,
     /// `J₀ = L⁻ᵀ`, upper triangular, column-major n × n.
     j0: Vec<f64>,
+    /// Its non-zeros, when they are few (the unconstrained minimiser then
+    /// touches only them).
+    j0_sparse: Option<dense::SparseUpper>,
     /// The part's rows of Ω restricted to its variables, row-major, ordered
     /// group by group, each group in its own order (for single rows).
     rows: Vec<f64>,
     /// The same, column-major (for scans: a scan is a product `Ω x` done
-    /// column by column, which vectorises across rows).
+    /// column by column, which vectorises across rows). Kept current only
+    /// for the rows of groups of at least [`SMALL_GROUP`] rows, the only
+    /// ones scanned that way.
     cols: Vec<f64>,
     /// The global row index of each local row.
     row_global: Vec<usize>,
@@ -326,6 +331,7 @@ impl Part {
             },
             data: PartData {
                 vars,
+                j0_sparse: dense::SparseUpper::of(&j0, n),
                 j0,
                 cols: (0..n)
                     .flat_map(|c| (0..n_rows).map(move |r| (r, c)))
@@ -374,11 +380,16 @@ impl Part {
                 *d = row[v];
             }
         }
-        for (c, &x) in self.data.rows[local * n..(local + 1) * n]
-            .iter()
-            .enumerate()
-        {
-            self.data.cols[c * n_rows + local] = x;
+        // The column-major copy is read only by the column sweeps of large
+        // groups (the torque rows' groups have m − 1 rows: row by row).
+        let g = self.data.row_group[local] as usize;
+        let group = &self.data.groups[g];
+        if group.end - group.start >= SMALL_GROUP {
+            let src = &self.data.rows[local * n..(local + 1) * n];
+            let dst = self.data.cols[local..].iter_mut().step_by(n_rows);
+            for (d, &x) in dst.zip(src) {
+                *d = x;
+            }
         }
         self.requeue_if_active(local);
     }
@@ -460,7 +471,18 @@ impl Part {
         for (ql, &v) in ws.q.iter_mut().zip(&data.vars) {
             *ql = q[v];
         }
-        dense::unconstrained_minimiser(&data.j0, n, &ws.q, &mut ws.tmp, &mut ws.x_unconstrained);
+        match &data.j0_sparse {
+            Some(sparse) => {
+                sparse.unconstrained_minimiser(&ws.q, &mut ws.tmp, &mut ws.x_unconstrained)
+            }
+            None => dense::unconstrained_minimiser(
+                &data.j0,
+                n,
+                &ws.q,
+                &mut ws.tmp,
+                &mut ws.x_unconstrained,
+            ),
+        }
         ws.omega_cached.fill(false);
         if !warm_start || !ws.factor_valid {
             ws.reset(data);

@@ -114,6 +114,63 @@ pub(super) fn unconstrained_minimiser(
     }
 }
 
+/// The non-zeros of an upper-triangular n × n matrix, column by column: for
+/// a J₀ = L⁻ᵀ with few of them (a Hessian that is block diagonal in an
+/// interleaved order, as a coupled predictive controller's per-joint
+/// blocks are), the unconstrained minimiser touches only those.
+#[derive(Clone, Debug)]
+pub(super) struct SparseUpper {
+    /// Column c's entries are `start[c]..start[c + 1]` of `rows`/`values`.
+    start: Vec<usize>,
+    rows: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl SparseUpper {
+    /// The non-zeros of the upper-triangular column-major `m` (n × n), or
+    /// `None` when they are more than a third of its triangle (the dense
+    /// kernel is then as fast).
+    pub fn of(m: &[f64], n: usize) -> Option<SparseUpper> {
+        let mut start = Vec::with_capacity(n + 1);
+        let (mut rows, mut values) = (Vec::new(), Vec::new());
+        start.push(0);
+        for c in 0..n {
+            for r in 0..=c {
+                let v = m[c * n + r];
+                if v != 0.0 {
+                    rows.push(r);
+                    values.push(v);
+                }
+            }
+            start.push(rows.len());
+        }
+        (3 * rows.len() <= n * (n + 1) / 2).then_some(SparseUpper {
+            start,
+            rows,
+            values,
+        })
+    }
+
+    /// [`unconstrained_minimiser`] on these non-zeros: `x = −J₀ J₀ᵀ q`.
+    pub fn unconstrained_minimiser(&self, q: &[f64], tmp: &mut [f64], x: &mut [f64]) {
+        for (c, t) in tmp.iter_mut().enumerate() {
+            let k = self.start[c]..self.start[c + 1];
+            *t = self.rows[k.clone()]
+                .iter()
+                .zip(&self.values[k])
+                .map(|(&r, &v)| v * q[r])
+                .sum();
+        }
+        x.fill(0.0);
+        for (c, &t) in tmp.iter().enumerate() {
+            let k = self.start[c]..self.start[c + 1];
+            for (&r, &v) in self.rows[k.clone()].iter().zip(&self.values[k]) {
+                x[r] -= t * v;
+            }
+        }
+    }
+}
+
 /// A Givens rotation `[c s; −s c]` taking (a, b) to (h, 0), with h = hypot(a, b).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Givens {

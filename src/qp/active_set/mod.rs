@@ -341,8 +341,9 @@ impl QpSolver for ActiveSetSolver {
         // it has them (the controller's block is column-major).
         if let Some(cm) = rows.try_as_col_major() {
             for c in 0..n {
-                for (i, &v) in cm.col(c).as_slice().iter().enumerate() {
-                    buf[i * n + c] = v;
+                let dst = buf[c..].iter_mut().step_by(n);
+                for (d, &v) in dst.zip(cm.col(c).as_slice()) {
+                    *d = v;
                 }
             }
         } else if let Some(rm) = rows.try_as_row_major() {
@@ -356,7 +357,13 @@ impl QpSolver for ActiveSetSolver {
                 }
             }
         }
-        if !buf.iter().all(|v| v.is_finite()) {
+        // Non-finite: all exponent bits set. Without short-circuiting, on
+        // the bits, so that the pass vectorises.
+        const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+        if buf
+            .iter()
+            .fold(false, |bad, v| bad | (v.to_bits() & EXPONENT == EXPONENT))
+        {
             // Names the first non-finite entry.
             check_row_update(self.row_place.len(), self.n_var, first_row, rows)?;
         }
