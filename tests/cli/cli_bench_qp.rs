@@ -145,11 +145,29 @@ fn a_small_case_is_measured_checked_and_exported() {
         "solver,h,p,m,n_var,n_rows,steps,setup_us,median_us,p99_us,max_us,mean_iters,max_dev,\
          feasible,skipped,verdict,wrong_by,judged_steps,objective_excess,row_violation"
     );
-    assert_eq!(header[20..], ["loop_max_us", "budget_us", "margin_us"]);
+    assert_eq!(header[20..23], ["loop_max_us", "budget_us", "margin_us"]);
+    // Then the torque-aware step's split (issue 28), empty for the paper's
+    // controller.
+    let split = [
+        "formation_median_us",
+        "formation_max_us",
+        "solve_median_us",
+        "solve_max_us",
+        "solve_only_median_us",
+        "solve_only_p99_us",
+        "solve_only_max_us",
+        "solve_only_max_dev",
+    ];
+    assert_eq!(header[23..], split);
     // The default solver set, not every solver built: OSQP only when named.
     let solvers = SolverKind::bench_defaults();
     assert_eq!(rows.len(), 2 * solvers.len());
     let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    for row in &rows {
+        for name in split {
+            assert_eq!(row[col(name)], "", "{name} of a plain row");
+        }
+    }
     for row in &rows {
         let num = |name: &str| row[col(name)].parse::<f64>().unwrap();
         let h = num("h");
