@@ -186,8 +186,11 @@ fn meets_h_is_judged_on_the_loop_like_worst_case_less_the_budget() {
     assert!(lines
         .next()
         .unwrap()
-        .ends_with(",row_violation,loop_max_us,budget_us,margin_us"));
-    assert!(lines.next().unwrap().ends_with(",950,100,-50"), "{text}");
+        .contains(",row_violation,loop_max_us,budget_us,margin_us,formation_median_us,"));
+    assert!(
+        lines.next().unwrap().ends_with(",950,100,-50,,,,,,,,"),
+        "{text}"
+    );
     // No loop-like pass (a skipped solver): never meets h.
     cold.loop_times.clear();
     let row = BenchRow::new(&case, 2, 1, &cold, &reference, false, &mut qps(2), 0.0);
