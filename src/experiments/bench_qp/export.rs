@@ -155,8 +155,9 @@ fn write_step_times(
 /// index.json's `timing_note`: what the step times of the export's files
 /// include, so that an external solver timed on them is compared like for
 /// like.
-pub const TIMING_NOTE: &str = "step_us_active-set is the controller's structured step, not a \
-solve of these dense files: it forms q and never forms the whole ω; ω's rows are evaluated \
+pub const TIMING_NOTE: &str = "Each step_us_<solver> file times the controller's step with \
+that solver (only the solvers --solver named have one). step_us_active-set, when the active-set \
+solver ran, is the structured step, not a solve of these dense files: it forms q and never forms the whole ω; ω's rows are evaluated \
 lazily, only those the solver asks for (the u and Δu rows directly, the output rows through \
 closed-form and quadratic-tail searches that find a joint's most violated row without scanning \
 its p rows), and Ω's structure is used throughout. An external solver handed P, Omega, q and \
