@@ -127,6 +127,7 @@ mod unchecked {
         let row = BenchRow::new(&case, 2, 1, &solver, &reference, false, &mut NoQps, 200.0);
         assert_eq!(row.verdict_class(), "unchecked", "{}", row.verdict);
         assert!(row.verdict.contains("1 of 3 steps"), "{}", row.verdict);
+        assert!(!row.verdict.contains("  "), "{}", row.verdict);
         assert!(row.verdict.contains("step 1"), "{}", row.verdict);
         assert!(!row.is_correct() && !row.feasible, "{row:?}");
         let lines = feasibility_lines(std::slice::from_ref(&row));

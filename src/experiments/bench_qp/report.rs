@@ -216,17 +216,11 @@ impl BenchRow {
         qps: &mut dyn StepQps,
         budget_us: f64,
     ) -> BenchRow {
-        let mut times: Vec<f64> = run.step_times.iter().map(micros).collect();
-        times.sort_by(f64::total_cmp);
-        let steps = times.len();
-        let max_us = times.last().copied().unwrap_or(f64::NAN);
-        let non_optimal: Vec<(usize, QpStatus)> = run
-            .status
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| **s != QpStatus::Optimal)
-            .map(|(k, s)| (k, *s))
-            .collect();
+        let (median_us, p99_us, max_us) = summary(&run.step_times);
+        let steps = run.step_times.len();
+        let non_optimal = not_optimal(&run.status);
+        // Steps the reference did not solve: nothing to compare with.
+        let unchecked = not_optimal(&reference.status[..steps.min(reference.status.len())]);
         let max_dev = if is_reference {
             0.0
         } else {
@@ -242,15 +236,13 @@ impl BenchRow {
             )
         } else if is_reference {
             "reference".to_string()
-        } else if let Some((k, s)) = first_unchecked(reference, steps) {
+        } else if let Some((k, s)) = unchecked.first() {
             // Never "ok" on steps nothing checked: the deviation and the
             // judge both pass over a step the reference did not solve.
-            let n = reference.status[..steps.min(reference.status.len())]
-                .iter()
-                .filter(|s| **s != QpStatus::Optimal)
-                .count();
             format!(
-                "unchecked: the reference run was not optimal on {n} of {steps} steps                  (first: step {k}, {s}), which are compared with nothing"
+                "unchecked: the reference run was not optimal on {} of {steps} steps \
+                 (first: step {k}, {s}), which are compared with nothing",
+                unchecked.len()
             )
         } else if max_dev.is_nan() || max_dev > DEVIATION_TOLERANCE {
             judgement = judge(run, reference, qps);
@@ -283,8 +275,8 @@ impl BenchRow {
             n_rows,
             steps,
             setup_us: micros(&run.setup),
-            median_us: quantile(&times, 0.5),
-            p99_us: quantile(&times, 0.99),
+            median_us,
+            p99_us,
             max_us,
             mean_iters: mean(&run.iterations),
             max_dev,
@@ -364,15 +356,14 @@ impl BenchRow {
     }
 }
 
-/// The first of the first `steps` steps the reference did not solve.
-fn first_unchecked(reference: &SolverRun, steps: usize) -> Option<(usize, QpStatus)> {
-    reference
-        .status
+/// The steps (index and status) that are not optimal.
+fn not_optimal(status: &[QpStatus]) -> Vec<(usize, QpStatus)> {
+    status
         .iter()
-        .take(steps)
         .enumerate()
-        .find(|(_, s)| **s != QpStatus::Optimal)
+        .filter(|(_, s)| **s != QpStatus::Optimal)
         .map(|(k, s)| (k, *s))
+        .collect()
 }
 
 /// A verdict's first word.
