@@ -134,10 +134,14 @@ fn acceptance(base: &str, period: &str, duration: &str) {
     // many periods; the correction that follows can exceed the peak torque
     // and trip the torque check, which would end the run before the
     // accounting below is exercised. The torque check has its own test.
+    // For the same reason the lost-period trip is off here (a limit of the
+    // whole 100-period window): a 22 ms stall under CI's load once lost 22
+    // of 100 periods at h = 1 ms and stopped the run. That trip has its own
+    // tests (tests/hw/hw_session_safety.rs).
     let cfg = config(
         dir.path(),
         base,
-        "torque_limit = [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]\n",
+        "torque_limit = [1000.0, 1000.0, 1000.0, 1000.0, 1000.0, 1000.0]\nlost_periods_limit = 100\n",
     );
     let reference = data("data/steps.csv");
     // simulate, same configuration and plant.
