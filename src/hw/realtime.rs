@@ -176,6 +176,12 @@ pub struct LoopOutcome {
     /// Whether the loop sent STOP (false when the robot ended the session
     /// itself, with a STOPPED State).
     pub stop_sent: bool,
+    /// When the enabled loop ended, on the wall clock (UNIX time, s): taken
+    /// as it broke out, right before STOP went out (or, when the robot ended
+    /// the session itself, when the loop saw it). What comes after — the
+    /// wait for the robot's last State, the logs, the figures — is not the
+    /// loop stopping.
+    pub stopped_unix_s: f64,
     /// Samples run: States answered with ENABLE set (the run's `samples`
     /// when it completed).
     pub answered: u64,
@@ -605,6 +611,7 @@ where
             }
         }
     };
+    let stopped_unix_s = sys::unix_now_s();
     let last_state = if state.stopped() {
         // The robot ended the session itself: nothing to STOP.
         robot.disarm();
@@ -624,6 +631,7 @@ where
         lock_step: robot.lock_step(),
         last_state,
         stop_sent,
+        stopped_unix_s,
         answered: k,
         unanswered: monitor.unanswered(),
         last_received: state,

@@ -326,6 +326,10 @@ struct HwSummary<'a> {
     hold_periods: u64,
     /// Whether STOP was sent (false when the robot ended the session).
     stop_sent: bool,
+    /// When the enabled loop ended (STOP sent right after), UNIX time on
+    /// the wall clock, s: how fast the loop stopped is measured against it
+    /// (the logs and the figures written after it are not the loop).
+    stopped_unix_s: f64,
     last_state_stopped: Option<bool>,
     rt: Option<RtSummary>,
     /// What the run directory holds.
@@ -951,6 +955,7 @@ fn write_summary<T, U>(
         start_pose: outcome.first_state.q,
         hold_periods: outcome.hold_periods,
         stop_sent: outcome.stop_sent,
+        stopped_unix_s: outcome.stopped_unix_s,
         last_state_stopped: outcome.last_state.map(|s| s.stopped()),
         rt: outcome.realtime.as_ref().map(|r| RtSummary {
             memory_locked: r.memory_locked,

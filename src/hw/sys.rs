@@ -21,6 +21,15 @@ pub fn now_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Seconds since the UNIX epoch on the wall clock (CLOCK_REALTIME, as
+/// `std::time::SystemTime`), for times another process compares with its
+/// own (0 if the clock is before 1970). Allocates nothing.
+pub fn unix_now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
 /// Waits until `fd` is readable or `timeout` has passed. `Ok(true)` if
 /// readable, `Ok(false)` on timeout; `EINTR` comes back as
 /// `io::ErrorKind::Interrupted`.

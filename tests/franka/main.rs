@@ -397,6 +397,10 @@ fn franka_sim_killed_mid_run_stops_the_run() {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(300));
+    // The kill on both clocks: the wall clock, which run-hw's summary.json
+    // records the loop's stop on (another process's clock cannot be
+    // compared otherwise), and the monotonic one for the exit.
+    let killed_unix = unix_now();
     let killed = Instant::now();
     sim.kill();
     let out = child.wait_with_output().unwrap();
@@ -404,23 +408,41 @@ fn franka_sim_killed_mid_run_stops_the_run() {
     assert!(!out.status.success());
     let lines = stderr_lines(&out);
     assert_eq!(lines.len(), 1, "{lines:?}");
-    // When the loop stopped: the last row of timing.csv is the last State
-    // answered; the loop gives up 20 periods (20 ms) after it.
     let s = summary(&dir);
-    eprintln!(
-        "killed: exit after {exited:?}; {}; {}",
-        lines[0], s["hw"]["reason"]
-    );
     assert!(
         s["hw"]["reason"].as_str().unwrap().contains("no State"),
         "{}",
         s["hw"]["reason"]
     );
-    // The loop noticed within the state timeout (20 ms); what the process
-    // does after STOP (summary.json, the figures) adds a few hundred ms on
-    // a loaded two-core machine, which is not "stopping": the bound is
-    // checked on the process's exit with that allowance, 1 s.
+    // The acceptance: the loop stopped (ended, STOP sent right after)
+    // within 100 ms of the kill. It gives up 20 periods (20 ms) after the
+    // last State, which left at most 1 ms before the kill; the 80 ms left
+    // are for the scheduler on a loaded two-core machine.
+    let stopped = s["hw"]["stopped_unix_s"]
+        .as_f64()
+        .expect("hw.stopped_unix_s");
+    let kill_to_stop = stopped - killed_unix;
+    eprintln!(
+        "killed: loop stopped {:.1} ms after the kill, process exit after {exited:?}; {}; {}",
+        1e3 * kill_to_stop,
+        lines[0],
+        s["hw"]["reason"]
+    );
+    assert!(
+        (0.0..0.1).contains(&kill_to_stop),
+        "the loop stopped {kill_to_stop} s after the kill"
+    );
+    // The process's exit comes after the figures of the samples so far,
+    // summary.json and their fsync (100-210 ms measured here, under load):
+    // not "stopping", but bounded all the same, at 1 s.
     assert!(exited < Duration::from_secs(1), "{exited:?}");
+}
+
+fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
 }
 
 /// A torque step the robot refuses (its 1000 N·m/s torque-rate limit, with

@@ -411,6 +411,32 @@ fn a_panic_in_the_controller_step_is_a_trip_and_stop_goes_out() {
     assert!(out.last_state.is_some_and(|s| s.stopped()));
 }
 
+/// Issue 26: how fast a run stops is measured against the moment the loop
+/// ended (STOP sent right after), not the process's exit after its logs
+/// and figures. That moment is on the wall clock (UNIX seconds, so another
+/// process can compare it with its own): between the session's start and
+/// its return, by the clock the test reads (not the monotonic one, not 0).
+#[test]
+fn the_loop_records_when_it_stopped_on_the_wall_clock() {
+    let unix = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64()
+    };
+    let mut robot = sim_robot();
+    let mut c = PanicAt(u64::MAX);
+    let before = unix();
+    let out = run_session(&mut robot, &settings(50), &mut c, |_| Ok(()), |_, ()| {}).unwrap();
+    let after = unix();
+    assert_eq!(out.end, LoopEnd::Completed);
+    assert!(
+        before <= out.stopped_unix_s && out.stopped_unix_s <= after,
+        "{before} <= {} <= {after}",
+        out.stopped_unix_s
+    );
+}
+
 /// A panic the session does not catch (here in `install`, after the hold
 /// phase) unwinds through the STOP guard: the robot is stopped all the same.
 #[test]
