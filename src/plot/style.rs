@@ -952,20 +952,31 @@ pub(crate) fn mark_series<DB: DrawingBackend>(
     style: &SeriesStyle,
     occupancy: &mut Occupancy,
 ) {
+    // Each point's pixel once (a run's curve has thousands of points).
+    let px: Vec<Option<(i32, i32)>> = points
+        .iter()
+        .map(|p| p.as_ref().map(|p| chart.backend_coord(p)))
+        .collect();
+    let r = if style.marker.is_some() {
+        style.size as i32 + 2
+    } else {
+        2
+    };
     if style.width > 0 {
-        for w in points.windows(2) {
-            if let [Some(a), Some(b)] = w {
-                occupancy.mark_segment(chart.backend_coord(a), chart.backend_coord(b));
+        for w in px.windows(2) {
+            if let [Some(a), Some(b)] = *w {
+                // A segment within one pixel marks what its end's own disc
+                // below marks (both of radius 2 without markers): skipped,
+                // the map is the same. Thousands of samples across a
+                // thousand pixels make most of a run's segments so.
+                if a != b || r != 2 {
+                    occupancy.mark_segment(a, b);
+                }
             }
         }
     }
-    for p in points.iter().flatten() {
-        let r = if style.marker.is_some() {
-            style.size as i32 + 2
-        } else {
-            2
-        };
-        occupancy.mark_disc(chart.backend_coord(p), r);
+    for p in px.iter().flatten() {
+        occupancy.mark_disc(*p, r);
     }
 }
 
