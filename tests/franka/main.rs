@@ -159,6 +159,26 @@ fn a_franka_off_this_machine_needs_the_stop_button_flag() {
 // ---------------------------------------------------------------------
 // Against franka-sim.
 
+/// As a user runs franka-sim beside `run-hw --rt` on a shared machine
+/// (`chrt -f 70 run-franka-sim-server …`), best effort: the calling process
+/// (franka-sim, before it starts: its threads inherit it) at SCHED_FIFO 70,
+/// under the loop's 80. franka-sim paces its physics, its State stream and
+/// its command receiver by the wall clock in three Python threads; on the
+/// normal scheduler, this two-core machine under another build's load
+/// held its State stream at 275-390 Hz while its physics ran 470-650 steps
+/// a second, and run-hw tracked at 2.4-2.9 mrad RMS on its worst joint;
+/// at this priority, 460-800 States a second, physics 815-990 steps, and
+/// 1.5-2.5 mrad (docs/franka.md). Not pinned: franka-sim pinned to the
+/// cores run-hw's loop leaves it did better while it kept up, but went
+/// 20 ms without a State (the FCI's limit) in five of six runs under that
+/// load. A machine that does not permit SCHED_FIFO runs franka-sim on the
+/// normal scheduler.
+fn real_time_priority() {
+    let p = libc::sched_param { sched_priority: 70 };
+    // SAFETY: a plain syscall on the calling process with a valid argument.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) };
+}
+
 /// franka-sim, started on its own port and stopped by its process id.
 struct FrankaSim {
     child: Child,
@@ -180,16 +200,25 @@ impl FrankaSim {
             .unwrap_or_else(|| repo().join("tests/fixtures/franka/fr3_nomesh.xml"));
         let port = free_port();
         let log = std::env::temp_dir().join(format!("franka-sim-{test}-{port}.log"));
-        let child = Command::new(python)
+        let mut command = Command::new(python);
+        command
             .args(["-m", "franka_sim.run_server", "--no-gripper", "--port"])
             .arg(port.to_string())
             .args(extra)
             .env("FR3_MJCF", mjcf)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .expect("starting franka-sim");
+            .stderr(std::fs::File::create(&log).unwrap());
+        // SAFETY: between fork and exec the closure makes one plain
+        // syscall on the child itself (async-signal-safe), and allocates
+        // nothing.
+        unsafe {
+            std::os::unix::process::CommandExt::pre_exec(&mut command, || {
+                real_time_priority();
+                Ok(())
+            });
+        }
+        let child = command.spawn().expect("starting franka-sim");
         let mut sim = FrankaSim { child, port };
         let t = Instant::now();
         // Up when it accepts a connection (MuJoCo and the model load first).
@@ -252,7 +281,8 @@ fn rms(s: &Value) -> Vec<f64> {
 }
 
 /// One run of experiments/fr3.toml on data/fr3_steps.csv against
-/// franka-sim: its outcome, rms errors per joint and summary.
+/// franka-sim, with `--rt` (the loop pinned to a core at SCHED_FIFO, as
+/// on a real robot): its outcome, rms errors per joint and summary.
 fn fr3_run(sim: &FrankaSim, dir: &Path, label: &str) -> (Vec<f64>, Value) {
     let out = run_hw(&[
         "--robot",
@@ -261,6 +291,7 @@ fn fr3_run(sim: &FrankaSim, dir: &Path, label: &str) -> (Vec<f64>, Value) {
         "experiments/fr3.toml",
         "--ref",
         "data/fr3_steps.csv",
+        "--rt",
         "--out",
         dir.to_str().unwrap(),
     ]);
@@ -316,12 +347,19 @@ fn fr3_steps_against_franka_sim() {
 
 /// The same tracking within 10 % in three runs: per joint, the spread
 /// (max − min) against the mean. NOT MET against franka-sim on this
-/// two-core machine (spreads of 40-80 % measured): franka-sim's State rate
-/// varies from run to run with the machine's load (600-1000 Hz) while its
-/// physics keeps real time, and the error scales with it. Ignored so that
+/// two-core machine, with franka-sim at SCHED_FIFO and `--rt` as here:
+/// spreads of 33-202 % (0.05-1.5 mrad RMS). franka-sim's physics keeps
+/// its own clock while its State stream loses States under load (and the
+/// command that answers a State acts 2-3 physics steps after it, 1 on an
+/// FCI): a State lost during a move is plant time the controller never
+/// sees, and its error scales with the speed of the move at that moment.
+/// A run that loses none tracks at 0.04-0.1 mrad; a few lost during one
+/// move add ten times that, so the spread is set by where franka-sim
+/// stalled, not by the link (measured with
+/// tests/fixtures/franka/probe_timing.py, docs/franka.md). Ignored so that
 /// CI stays green on what is met; run it with `--ignored`.
 #[test]
-#[ignore = "issue 26: run-to-run consistency within 10 % not met against franka-sim (its State rate varies with the load); run with --ignored"]
+#[ignore = "issue 26: run-to-run consistency within 10 % not met against franka-sim (it loses States under load: docs/franka.md); run with --ignored"]
 fn fr3_steps_three_runs_track_alike() {
     let _turn = turn();
     let Some(sim) = FrankaSim::start("fr3_three", &["--enforce-comm-constraints"]) else {
@@ -371,7 +409,7 @@ fn franka_sim_killed_mid_run_stops_the_run() {
             "--config",
             "experiments/fr3.toml",
         ])
-        .args(["--ref", "data/fr3_steps.csv", "--duration", "20"])
+        .args(["--ref", "data/fr3_steps.csv", "--duration", "20", "--rt"])
         .arg("--out")
         .arg(&dir)
         .stdout(Stdio::piped())
