@@ -175,8 +175,14 @@ fn a_franka_off_this_machine_needs_the_stop_button_flag() {
 /// normal scheduler.
 fn real_time_priority() {
     let p = libc::sched_param { sched_priority: 70 };
-    // SAFETY: a plain syscall on the calling process with a valid argument.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) };
+    // SAFETY: plain syscalls on the calling process with valid arguments.
+    unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_FIFO, &p);
+        // franka-sim never exits by itself: if this test binary is killed
+        // (a CI timeout), it must not stay behind at real-time priority.
+        // The starting thread is the test's own, which outlives it.
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+    }
 }
 
 /// franka-sim, started on its own port and stopped by its process id.
@@ -444,8 +450,15 @@ fn franka_sim_killed_mid_run_stops_the_run() {
     let out = child.wait_with_output().unwrap();
     let exited = killed.elapsed();
     assert!(!out.status.success());
-    let lines = stderr_lines(&out);
+    // One line of reason; a machine that refuses `--rt`'s SCHED_FIFO or
+    // mlockall (a container without CAP_SYS_NICE, CAP_IPC_LOCK) adds its
+    // warnings before it, which are not the reason.
+    let lines: Vec<String> = stderr_lines(&out)
+        .into_iter()
+        .filter(|l| !l.starts_with("warning: --rt:"))
+        .collect();
     assert_eq!(lines.len(), 1, "{lines:?}");
+    assert!(lines[0].starts_with("error: "), "{lines:?}");
     let s = summary(&dir);
     assert!(
         s["hw"]["reason"].as_str().unwrap().contains("no State"),
