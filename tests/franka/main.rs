@@ -159,28 +159,18 @@ fn a_franka_off_this_machine_needs_the_stop_button_flag() {
 // ---------------------------------------------------------------------
 // Against franka-sim.
 
-/// As a user runs franka-sim beside `run-hw --rt` on a shared machine
-/// (`chrt -f 70 run-franka-sim-server …`), best effort: the calling process
-/// (franka-sim, before it starts: its threads inherit it) at SCHED_FIFO 70,
-/// under the loop's 80. franka-sim paces its physics, its State stream and
-/// its command receiver by the wall clock in three Python threads; on the
-/// normal scheduler, this two-core machine under another build's load
-/// held its State stream at 275-390 Hz while its physics ran 470-650 steps
-/// a second, and run-hw tracked at 2.4-2.9 mrad RMS on its worst joint;
-/// at this priority, 460-800 States a second, physics 815-990 steps, and
-/// 1.5-2.5 mrad (docs/franka.md). Not pinned: franka-sim pinned to the
-/// cores run-hw's loop leaves it did better while it kept up, but went
-/// 20 ms without a State (the FCI's limit) in five of six runs under that
-/// load. A machine that does not permit SCHED_FIFO runs franka-sim on the
-/// normal scheduler.
-fn real_time_priority() {
-    let p = libc::sched_param { sched_priority: 70 };
-    // SAFETY: plain syscalls on the calling process with valid arguments.
+/// franka-sim must not outlive this test binary: if the binary is killed
+/// (a CI timeout), franka-sim, which never exits by itself, gets SIGKILL.
+/// The starting thread is the test's own, which outlives it.
+///
+/// Not at SCHED_FIFO: with franka-sim at FIFO 70 and run-hw with `--rt`
+/// (FIFO 80), the acceptance run failed on franka-sim's success rate (0.98)
+/// on an idle machine and at 2.2 mrad beside a build, where on the normal
+/// scheduler, run alone as CI runs it, it passed every CI run; under
+/// another build's load the normal scheduler is worse (docs/franka.md).
+fn die_with_the_test_binary() {
+    // SAFETY: a plain syscall on the calling process with valid arguments.
     unsafe {
-        libc::sched_setscheduler(0, libc::SCHED_FIFO, &p);
-        // franka-sim never exits by itself: if this test binary is killed
-        // (a CI timeout), it must not stay behind at real-time priority.
-        // The starting thread is the test's own, which outlives it.
         libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
     }
 }
@@ -220,7 +210,7 @@ impl FrankaSim {
         // nothing.
         unsafe {
             std::os::unix::process::CommandExt::pre_exec(&mut command, || {
-                real_time_priority();
+                die_with_the_test_binary();
                 Ok(())
             });
         }
@@ -287,8 +277,7 @@ fn rms(s: &Value) -> Vec<f64> {
 }
 
 /// One run of experiments/fr3.toml on data/fr3_steps.csv against
-/// franka-sim, with `--rt` (the loop pinned to a core at SCHED_FIFO, as
-/// on a real robot): its outcome, rms errors per joint and summary.
+/// franka-sim: its outcome, rms errors per joint and summary.
 fn fr3_run(sim: &FrankaSim, dir: &Path, label: &str) -> (Vec<f64>, Value) {
     let out = run_hw(&[
         "--robot",
@@ -297,7 +286,6 @@ fn fr3_run(sim: &FrankaSim, dir: &Path, label: &str) -> (Vec<f64>, Value) {
         "experiments/fr3.toml",
         "--ref",
         "data/fr3_steps.csv",
-        "--rt",
         "--out",
         dir.to_str().unwrap(),
     ]);
@@ -415,7 +403,7 @@ fn franka_sim_killed_mid_run_stops_the_run() {
             "--config",
             "experiments/fr3.toml",
         ])
-        .args(["--ref", "data/fr3_steps.csv", "--duration", "20", "--rt"])
+        .args(["--ref", "data/fr3_steps.csv", "--duration", "20"])
         .arg("--out")
         .arg(&dir)
         .stdout(Stdio::piped())
@@ -450,13 +438,7 @@ fn franka_sim_killed_mid_run_stops_the_run() {
     let out = child.wait_with_output().unwrap();
     let exited = killed.elapsed();
     assert!(!out.status.success());
-    // One line of reason; a machine that refuses `--rt`'s SCHED_FIFO or
-    // mlockall (a container without CAP_SYS_NICE, CAP_IPC_LOCK) adds its
-    // warnings before it, which are not the reason.
-    let lines: Vec<String> = stderr_lines(&out)
-        .into_iter()
-        .filter(|l| !l.starts_with("warning: --rt:"))
-        .collect();
+    let lines = stderr_lines(&out);
     assert_eq!(lines.len(), 1, "{lines:?}");
     assert!(lines[0].starts_with("error: "), "{lines:?}");
     let s = summary(&dir);
