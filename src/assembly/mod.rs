@@ -327,6 +327,7 @@ impl Assembly {
                 velocity: c.model.friction_velocity,
                 coulomb_gain: c.model.coulomb_gain,
             },
+            torque_rate_step: torque_rate_step(c),
         }
     }
 
@@ -399,7 +400,9 @@ impl Assembly {
             reference,
             h: c.run.h,
             samples: n,
-            preview: c.mpc.m.max(1),
+            // The torque rows' moves, and the feed-forward an input delay
+            // looks ahead for.
+            preview: c.mpc.m.max(c.controller.input_delay + 1),
         })
     }
 
@@ -520,7 +523,25 @@ pub fn mpc_settings(c: &Config) -> MpcSettings {
             FallbackKind::HoldPrevious => FallbackPolicy::HoldPrevious,
         },
         torque: torque_limits(c),
+        input_delay: c.controller.input_delay,
     }
+}
+
+/// The torque change per sample the MPC's moves may cause through M(q)
+/// (`constraints.torque_rate_share` of `safety.torque_rate_limit` × h, the
+/// limit's default the Franka's 1000 N·m/s), for outer = "mpc" when the
+/// share is given.
+fn torque_rate_step(c: &Config) -> Option<JointVector> {
+    let share = c.constraints.torque_rate_share?;
+    if c.controller.outer != OuterKind::Mpc {
+        return None;
+    }
+    let rate = c
+        .safety
+        .torque_rate_limit
+        .unwrap_or(crate::hw::run_hw::FRANKA_TORQUE_RATE_LIMIT);
+    let n = c.constraints.du_max.len();
+    Some(JointVector::repeat(n, share * rate * c.run.h))
 }
 
 /// The torque limits inside the MPC (`[torque]`), when enabled.

@@ -799,6 +799,52 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
             );
         }
     }
+    if let Some(share) = k.torque_rate_share {
+        if !(share.is_finite() && share > 0.0 && share <= 1.0) {
+            return err(
+                "constraints.torque_rate_share",
+                format!("must be in (0, 1], got {share}"),
+            );
+        }
+        if c.controller.outer != OuterKind::Mpc {
+            return err(
+                "constraints.torque_rate_share",
+                "bounds the MPC's moves: it needs controller.outer = \"mpc\"".into(),
+            );
+        }
+        if let Some(j) = k.du_max.iter().position(|v| !v.is_finite()) {
+            return err(
+                &format!("constraints.du_max[{}]", j + 1),
+                "is infinite, so the MPC has no Δu rows for constraints.torque_rate_share \
+                 to tighten: give a finite bound"
+                    .into(),
+            );
+        }
+        if c.safety.torque_rate_limit == Some(0.0) {
+            return err(
+                "constraints.torque_rate_share",
+                "is a share of safety.torque_rate_limit, which is 0 (no limit): leave \
+                 one of them out"
+                    .into(),
+            );
+        }
+    }
+    let delay = c.controller.input_delay;
+    if delay > 0 && c.controller.outer != OuterKind::Mpc {
+        return err(
+            "controller.input_delay",
+            "is compensated by the MPC's prediction: it needs controller.outer = \"mpc\"".into(),
+        );
+    }
+    if delay > crate::control::mpc::MAX_INPUT_DELAY {
+        return err(
+            "controller.input_delay",
+            format!(
+                "({delay} samples) is over the {} the controller takes",
+                crate::control::mpc::MAX_INPUT_DELAY
+            ),
+        );
+    }
     bound_pair("constraints.z_min", "constraints.z_max", &k.z_min, &k.z_max)?;
     // z is the tracking error: a hard box without z = 0 is infeasible at
     // perfect tracking, so every sample would fall back. (Soft output

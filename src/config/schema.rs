@@ -257,6 +257,19 @@ pub struct ControllerConfig {
     /// `clipped-unconstrained` (default: the unconstrained first move clipped
     /// to the Δu and u bounds) or `hold-previous` (u(k) = u(k−1)).
     pub fallback: FallbackKind,
+    /// Samples between a measurement and the moment the command answering
+    /// it acts on the robot (outer = "mpc" only). The MPC then plans from
+    /// the state predicted that far ahead through the commands already
+    /// sent, its Kalman filter takes the command that acts now, and the
+    /// computed torque uses the reference that far ahead
+    /// (src/control/mpc.rs, control_loop.rs). Default 0: the command acts
+    /// from its own sample (the paper's model), as before this key.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub input_delay: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 /// The MPC's move when a QP does not end optimal.
@@ -277,6 +290,7 @@ impl Default for ControllerConfig {
             solver: DEFAULT_SOLVER,
             estimator: EstimatorKind::Kalman,
             fallback: FallbackKind::ClippedUnconstrained,
+            input_delay: 0,
         }
     }
 }
@@ -353,6 +367,15 @@ pub struct ConstraintsConfig {
     /// neither.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slack_quadratic: Option<f64>,
+    /// Bound the moves, every sample, so that the torque change they cause
+    /// through the model's M(q) stays within this share of the robot's
+    /// torque-rate limit (`safety.torque_rate_limit` × h) on every joint:
+    /// |Δu_j| ≤ d_j with Σ_j |M_ij| d_j ≤ share · rate · h (and never above
+    /// `du_max`, which must then be finite). In (0, 1]; the rest of the
+    /// limit is left for the feed-forward's change. Default: absent, no
+    /// such bound (outer = "mpc" only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque_rate_share: Option<f64>,
 }
 
 impl Default for ConstraintsConfig {
@@ -366,6 +389,7 @@ impl Default for ConstraintsConfig {
             z_hardness: ConstraintHardness::Soft,
             slack_linear: None,
             slack_quadratic: None,
+            torque_rate_share: None,
         }
     }
 }

@@ -144,6 +144,11 @@ impl ComputedTorque {
         (m, n)
     }
 
+    /// M(q) of the model, as [`Self::torque`] uses it (with armature).
+    pub fn inertia(&self, q: &JointVector) -> JointMatrix {
+        self.arm.inertia(q, self.options.armature)
+    }
+
     /// τ = M(q)(q̈_d − u) + N(q, q̇), friction per the compensation.
     /// Allocation-free.
     pub fn torque(

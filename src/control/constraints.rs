@@ -721,10 +721,24 @@ impl MpcConstraints {
     /// The per-sample right-hand side for state x and the last input
     /// u(k−1).
     pub fn rhs(&self, x: &AugState, u_prev: &JointVector) -> MpcRhs<'_> {
+        self.rhs_with_du_max(x, u_prev, &self.spec.du_max)
+    }
+
+    /// As [`Self::rhs`], with the Δu rows bounded by `du_max` for this
+    /// sample instead of the spec's (Ω is the same: only ω changes). A
+    /// joint whose spec bound is infinite has no Δu rows, so its entry is
+    /// not used.
+    pub fn rhs_with_du_max(
+        &self,
+        x: &AugState,
+        u_prev: &JointVector,
+        du_max: &JointVector,
+    ) -> MpcRhs<'_> {
         MpcRhs {
             constraints: self,
             x: *x,
             u_prev: *u_prev,
+            du_max: *du_max,
         }
     }
 }
@@ -736,6 +750,7 @@ pub struct MpcRhs<'a> {
     constraints: &'a MpcConstraints,
     x: AugState,
     u_prev: JointVector,
+    du_max: JointVector,
 }
 
 impl<'a> MpcRhs<'a> {
@@ -773,7 +788,7 @@ impl MpcRhs<'_> {
         match info.block {
             ConstraintBlock::UUpper => spec.u_max[j] - self.u_prev[j],
             ConstraintBlock::ULower => -spec.u_min[j] + self.u_prev[j],
-            ConstraintBlock::DuUpper | ConstraintBlock::DuLower => spec.du_max[j],
+            ConstraintBlock::DuUpper | ConstraintBlock::DuLower => self.du_max[j],
             ConstraintBlock::ZUpper => spec.z_max[j] - self.free_response(info.index),
             ConstraintBlock::ZLower => -spec.z_min[j] + self.free_response(info.index),
             ConstraintBlock::Slack => 0.0,
@@ -817,7 +832,7 @@ impl MpcRhs<'_> {
                 let (t, mv) = c
                     .searches
                     .input_extremes(call, j, theta, |(_, moves)| moves.end(upper))?;
-                (t, sign * mv - spec.du_max[j])
+                (t, sign * mv - self.du_max[j])
             }
             ConstraintBlock::ZUpper | ConstraintBlock::ZLower => {
                 let (t, z) = c

@@ -27,6 +27,30 @@
 //! ([`crate::reference::SampledReference::preview`] gives q_d over a horizon
 //! for formulations that need it.)
 //!
+//! # Input delay (MPC)
+//! With [`MpcSettings::input_delay`] = d > 0 the command computed at k acts
+//! at k+d. The MPC plans from x̂(k+d|k) (its module doc), and the inner
+//! loop evaluates the law for that instant: the feed-forward q̇_d, q̈_d of
+//! the reference d samples ahead (`ahead[d]`, the last one given if the
+//! slice is shorter), and q̇ = q̇_d(k+d) − ė(k+d) from the predicted
+//! error, so that ë = u holds from k+d on, where the prediction has it. M
+//! and the rigid-body N are still taken at the measured q: a robot that
+//! compensates gravity itself (the Franka link subtracts g at the measured
+//! q) then cancels the model's gravity exactly, and q moves by d·h·q̇
+//! (~ 3 mrad at 1 rad/s and 3 ms) in between. [`ControlOutput::error`]
+//! stays the error at k (x̂(k|k), or the measurement).
+//!
+//! # Torque-rate-aware moves (MPC)
+//! With [`ControlLoopSettings::torque_rate_step`] = r (N·m per sample, per
+//! joint) each sample bounds the MPC's moves by a box |Δu_j| ≤ d_j
+//! ([`super::mpc::MpcController::set_move_bound`]) such that the torque
+//! change the moves cause, M(q)·Δu, stays within r on every joint for
+//! any Δu in the box: `Σ_j |M_ij| d_j ≤ r_i` for every i, with
+//! `d_j = α r_j / M_jj` and α = min_i r_i / Σ_j |M_ij| r_j / M_jj ≤ 1
+//! (α = 1 for a diagonal M). M at the measured q, every sample. What is
+//! left of a robot's rate limit over r is for the feed-forward's own
+//! change and N's.
+//!
 //! Nothing here allocates per sample (the QP back end aside: Clarabel
 //! allocates inside its solve; the active-set solver does not; checked by
 //! `tests/alloc/control_loop_alloc.rs` with a counting allocator).
@@ -44,7 +68,7 @@ use super::prediction::ReferencePreview;
 use super::torque::TorqueInput;
 use crate::qp::QpStatus;
 use crate::reference::RefPoint;
-use crate::robot::{Arm, CoulombModel, Friction, JointVector};
+use crate::robot::{Arm, CoulombModel, Friction, JointMatrix, JointVector};
 
 /// Where the controller's error rate comes from.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -77,6 +101,10 @@ pub struct ControlLoopSettings {
     /// Which velocity the friction is compensated at, and how much of the
     /// Coulomb level.
     pub friction_compensation: FrictionCompensation,
+    /// The torque change per sample [N·m] the MPC's moves may cause on each
+    /// joint through M(q) (module doc); `None`: no such bound (other outer
+    /// loops ignore it).
+    pub torque_rate_step: Option<JointVector>,
 }
 
 /// Errors of a control loop: at set-up, or a bad measurement.
@@ -178,7 +206,32 @@ pub struct ControlLoop {
     inner: ComputedTorque,
     rate: RateSource,
     u_prev: JointVector,
+    torque_rate_step: Option<JointVector>,
     output: ControlOutput,
+}
+
+/// The box |Δu_j| ≤ d_j inside which `|M Δu|_i ≤ r_i` on every joint i
+/// (module doc: d_j = α r_j / M_jj, α = min_i r_i / Σ_j |M_ij| r_j / M_jj).
+/// Entries of r that are not positive and finite give no bound (d_j = ∞,
+/// and that joint is left out of α).
+pub fn move_bound_for_torque_step(m: &JointMatrix, r: &JointVector) -> JointVector {
+    let n = m.dim();
+    let usable = |j: usize| r[j].is_finite() && r[j] > 0.0 && m[(j, j)] > 0.0;
+    let base = JointVector::from_fn(n, |j| if usable(j) { r[j] / m[(j, j)] } else { 0.0 });
+    let mut alpha = 1.0f64;
+    for i in (0..n).filter(|&i| usable(i)) {
+        let reach: f64 = (0..n).map(|j| m[(i, j)].abs() * base[j]).sum();
+        if reach > 0.0 {
+            alpha = alpha.min(r[i] / reach);
+        }
+    }
+    JointVector::from_fn(n, |j| {
+        if usable(j) {
+            alpha * base[j]
+        } else {
+            f64::INFINITY
+        }
+    })
 }
 
 /// The error state from an augmented estimate x̂(k|k) = [Δe; Δė; e]
@@ -254,6 +307,7 @@ impl ControlLoop {
             inner,
             rate,
             u_prev: JointVector::zeros(n),
+            torque_rate_step: settings.torque_rate_step,
             output: ControlOutput::default(),
         })
     }
@@ -365,8 +419,16 @@ impl ControlLoop {
 
         // 1–3: estimate and outer loop.
         let mut qp = None;
+        // With an input delay: the reference and the error rate the inner
+        // loop evaluates the law at (module doc).
+        let mut delayed: Option<(&RefPoint, JointVector)> = None;
         let (u, error) = match &mut self.outer {
             OuterLoop::Mpc(mpc) => {
+                let d = mpc.settings().input_delay;
+                if let Some(step) = &self.torque_rate_step {
+                    let m = self.inner.inertia(input.q);
+                    mpc.set_move_bound(&move_bound_for_torque_step(&m, step));
+                }
                 let u = if mpc.torque_constraints().is_some() {
                     let rate = match (rate_is_measured, &measured_rate) {
                         (true, Some(rate)) => Some(rate),
@@ -378,7 +440,7 @@ impl ControlLoop {
                         reference: if ahead.is_empty() {
                             std::slice::from_ref(r)
                         } else {
-                            ahead
+                            &ahead[d.min(ahead.len() - 1)..]
                         },
                     };
                     mpc.step_with_torque(&y, rate, ReferencePreview::Zero, &torque)?
@@ -404,8 +466,13 @@ impl ControlLoop {
                 });
                 let error = match measured_rate {
                     Some(rate) if rate_is_measured => ErrorState { e: y, e_dot: rate },
-                    _ => error_from_augmented(mpc.state_estimate(), self.h),
+                    _ => error_from_augmented(mpc.filtered_estimate(), self.h),
                 };
+                if d > 0 {
+                    let rd = ahead.get(d).or(ahead.last()).unwrap_or(r);
+                    let ahead_rate = error_from_augmented(mpc.state_estimate(), self.h).e_dot;
+                    delayed = Some((rd, ahead_rate));
+                }
                 (u, error)
             }
             other => {
@@ -442,8 +509,16 @@ impl ControlLoop {
         };
 
         // 4: computed torque at the measured angles and the estimated rate.
-        let qd = r.qd - error.e_dot;
-        let mut tau = self.inner.torque(input.q, &qd, &r.qd, &r.qdd, &u);
+        let mut tau = match delayed {
+            None => {
+                let qd = r.qd - error.e_dot;
+                self.inner.torque(input.q, &qd, &r.qd, &r.qdd, &u)
+            }
+            Some((rd, e_dot)) => {
+                let qd = rd.qd - e_dot;
+                self.inner.torque(input.q, &qd, &rd.qd, &rd.qdd, &u)
+            }
+        };
         if let OuterLoop::JointPd(pd) = &mut self.outer {
             tau += pd.torque(&error);
         }

@@ -23,14 +23,15 @@ pub use constraints::{
     SoftPenalty,
 };
 pub use control_loop::{
-    ControlError, ControlInput, ControlLoop, ControlLoopSettings, ControlOutput, Estimation,
-    QpStepInfo,
+    move_bound_for_torque_step, ControlError, ControlInput, ControlLoop, ControlLoopSettings,
+    ControlOutput, Estimation, QpStepInfo,
 };
 pub use error::MpcError;
 pub use kalman::{KalmanFilter, KalmanSettings, SteadyStateKalman};
 pub use model::{AugState, AugmentedModel, TrackingErrorModel, MAX_AUG};
 pub use mpc::{
     error_rate, FallbackPolicy, MpcController, MpcSettings, MpcTuning, StateEstimation, StepRecord,
+    MAX_INPUT_DELAY,
 };
 pub use outer_loops::{ErrorState, LqrLoop, OuterLoop, OuterLoopSettings, PdLoop, PidLoop};
 pub use prediction::{CondensedPrediction, ReferencePreview, UnconstrainedMove};

@@ -19,6 +19,28 @@
 //! Alternatively hold u(k−1). The output bounds and torque limits are not
 //! enforced by a fallback.
 //!
+//! # Input delay ([`MpcSettings::input_delay`])
+//! A robot that applies each command d samples after the measurement it
+//! answers (d = 0: the paper's model, the command acting from its own
+//! sample) makes the error obey `x(k+1) = A x(k) + B Δu(k−d)`. The
+//! controller then plans from `x̂(k+d|k)`: the estimate `x̂(k|k)` stepped
+//! d times through the model with the moves already sent but not yet
+//! acting, Δu(k−d) … Δu(k−1), kept in a ring buffer preallocated at
+//! construction. Its plan's first move acts at k+d, where its prediction
+//! starts. The Kalman filter's predictor takes the move that acts now,
+//! Δu(k−d), not the one just computed: the delay line's states (the moves
+//! in the buffer) are known exactly, so the filter of the model augmented
+//! with them has the same gains on x and zero covariance on the line,
+//! which is this filter driven by the delayed move, followed by the
+//! deterministic prediction above. d = 0 is today's step, operation for
+//! operation.
+//!
+//! # Per-sample move bound ([`MpcController::set_move_bound`])
+//! The Δu rows' right-hand side (and the fallback's clip) may be replaced,
+//! sample by sample, by a tighter box than `du_max`: the control loop uses
+//! it to keep `M(q)·Δu` inside a robot's torque-rate limit. Ω does not
+//! change, so no rows are rewritten.
+//!
 //! # Torque limits
 //! With [`MpcSettings::torque`] the QP also bounds the torque of the
 //! computed-torque law over the control horizon ([`super::torque`]). Those
@@ -172,7 +194,19 @@ pub struct MpcSettings {
     /// paper's controller, no torque rows).
     #[serde(default)]
     pub torque: Option<TorqueLimits>,
+    /// Samples between a measurement and the moment the command answering
+    /// it acts (module doc, "Input delay"). Default 0: the paper's model.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub input_delay: usize,
 }
+
+fn is_zero(d: &usize) -> bool {
+    *d == 0
+}
+
+/// The most samples of input delay a controller takes (a ring buffer of
+/// that many moves is preallocated).
+pub const MAX_INPUT_DELAY: usize = 100;
 
 impl Default for MpcSettings {
     /// The paper's tuning, the reference QPs' bounds with soft output
@@ -186,6 +220,7 @@ impl Default for MpcSettings {
             qp: QpSettings::default(),
             fallback: FallbackPolicy::default(),
             torque: None,
+            input_delay: 0,
         }
     }
 }
@@ -285,8 +320,18 @@ pub struct MpcController {
     initialised: bool,
     solved_before: bool,
     k: usize,
+    /// The state the QP planned from: x̂(k+d|k) (x̂(k|k) without delay).
     x_hat: AugState,
+    /// x̂(k|k), the filtered (or measured) state of this sample.
+    x_filtered: AugState,
     u_prev: JointVector,
+    /// The moves sent but not yet acting, Δu(k−d) … Δu(k−1): d entries,
+    /// the oldest at `delay_head`.
+    delay_moves: Vec<JointVector>,
+    delay_head: usize,
+    /// The Δu bound of the next step (`du_max` unless
+    /// [`Self::set_move_bound`] tightened it).
+    du_bound: JointVector,
     // Workspace (sized at construction).
     vartheta: Vec<f64>,
     q: Vec<f64>,
@@ -344,6 +389,12 @@ impl MpcController {
         let t = &settings.tuning;
         t.validate()?;
         settings.constraints.validate()?;
+        if settings.input_delay > MAX_INPUT_DELAY {
+            return Err(MpcError::Tuning(format!(
+                "input_delay = {} samples: at most {MAX_INPUT_DELAY}",
+                settings.input_delay
+            )));
+        }
         if let Some(limits) = &settings.torque {
             limits.validate()?;
         }
@@ -413,7 +464,11 @@ impl MpcController {
             solved_before: false,
             k: 0,
             x_hat: AugState::zeros(3 * n),
+            x_filtered: AugState::zeros(3 * n),
             u_prev: JointVector::zeros(n),
+            delay_moves: vec![JointVector::zeros(n); settings.input_delay],
+            delay_head: 0,
+            du_bound: settings.constraints.du_max,
             vartheta: vec![0.0; nu],
             q,
             theta: vec![0.0; n_var],
@@ -429,7 +484,11 @@ impl MpcController {
         self.k = 0;
         let n = self.u_prev.len();
         self.x_hat = AugState::zeros(3 * n);
+        self.x_filtered = AugState::zeros(3 * n);
         self.u_prev = JointVector::zeros(n);
+        self.delay_moves.fill(JointVector::zeros(n));
+        self.delay_head = 0;
+        self.du_bound = self.settings.constraints.du_max;
         self.record = StepRecord::default();
         if let Estimator::Measured { prev } = &mut self.estimator {
             *prev = None;
@@ -555,6 +614,9 @@ impl MpcController {
             }
         };
         self.initialised = true;
+        self.x_filtered = x_hat;
+        // 1a. With an input delay, the state the first move will act on.
+        let x_hat = self.predict_through_delay(&x_hat);
         self.x_hat = x_hat;
 
         // 1b. The torque rows of this sample, handed to the solver.
@@ -590,7 +652,9 @@ impl MpcController {
             ta.constraints
                 .shift_linear_term(&self.settings.tuning.uwt, &mut self.q);
         }
-        let base_rhs = self.constraints.rhs(&x_hat, &self.u_prev);
+        let base_rhs = self
+            .constraints
+            .rhs_with_du_max(&x_hat, &self.u_prev, &self.du_bound);
         formation_time += t_q.elapsed();
 
         // 3. Solve.
@@ -657,9 +721,20 @@ impl MpcController {
             info.status
         };
 
-        // 5. Store; predict the next state.
+        // 5. Store; predict the next state with the move acting now
+        // (Δu(k−d); this one without delay), and queue this one.
+        let d = self.delay_moves.len();
+        let acting = if d == 0 {
+            du
+        } else {
+            std::mem::replace(&mut self.delay_moves[self.delay_head], du)
+        };
+        if d > 0 {
+            self.delay_head = (self.delay_head + 1) % d;
+        }
         if let Estimator::Kalman(kf) = &mut self.estimator {
-            kf.predict(&x_hat, &du);
+            let filtered = self.x_filtered;
+            kf.predict(&filtered, &acting);
         }
         if let Some(ta) = &mut self.torque {
             ta.constraints.end_sample();
@@ -688,6 +763,52 @@ impl MpcController {
         Ok(u)
     }
 
+    /// x̂(k+d|k): `x` (= x̂(k|k)) stepped through the moves in the delay
+    /// buffer, oldest first; `x` itself without delay.
+    fn predict_through_delay(&self, x: &AugState) -> AugState {
+        let d = self.delay_moves.len();
+        let mut x = *x;
+        for i in 0..d {
+            x = self
+                .model
+                .step(&x, &self.delay_moves[(self.delay_head + i) % d]);
+        }
+        x
+    }
+
+    /// The state x̂(k+d|k) the next step would plan from, given its
+    /// x̂(k|k) = `x` (the moves now in the delay buffer; `x` without
+    /// delay). For checking the predictor.
+    pub fn predict_delayed_state(&self, x: &AugState) -> AugState {
+        self.predict_through_delay(x)
+    }
+
+    /// The moves sent but not yet acting, oldest first (Δu(k−d) …
+    /// Δu(k−1) for the next step k): d entries.
+    pub fn pending_moves(&self) -> impl Iterator<Item = &JointVector> + '_ {
+        let d = self.delay_moves.len();
+        (0..d).map(move |i| &self.delay_moves[(self.delay_head + i) % d])
+    }
+
+    /// Replaces the bound on |Δu| per sample (every move of the horizon)
+    /// for the next steps, per joint, by `min(du_max, bound)`: the Δu rows'
+    /// right-hand side and the fallback's clip. It holds until the next
+    /// call or [`Self::reset`]. `bound` must be positive (a non-positive or
+    /// NaN entry keeps `du_max` for that joint); a joint whose `du_max` is
+    /// infinite has no Δu rows, so only its fallback clip tightens.
+    pub fn set_move_bound(&mut self, bound: &JointVector) {
+        let spec = &self.settings.constraints.du_max;
+        for j in 0..self.du_bound.len() {
+            let b = bound.get(j).copied().unwrap_or(f64::INFINITY);
+            self.du_bound[j] = if b > 0.0 { spec[j].min(b) } else { spec[j] };
+        }
+    }
+
+    /// The bound on |Δu| the next step uses.
+    pub fn move_bound(&self) -> &JointVector {
+        &self.du_bound
+    }
+
     fn fallback_move(&self, x: &AugState, preview: &ReferencePreview<'_>) -> JointVector {
         let n = self.u_prev.len();
         match self.settings.fallback {
@@ -696,7 +817,7 @@ impl MpcController {
                 let spec = &self.settings.constraints;
                 let du = self.unconstrained.first_move(x, preview);
                 JointVector::from_fn(n, |j| {
-                    let step = spec.du_max[j];
+                    let step = self.du_bound[j];
                     let d = du[j].clamp(-step, step);
                     // Keep u inside its bounds as far as the Δu bound allows.
                     let lo = (spec.u_min[j] - self.u_prev[j]).max(-step);
@@ -765,9 +886,16 @@ impl MpcController {
         &self.unconstrained
     }
 
-    /// x̂(k|k) used by the last step.
+    /// The state the last step planned from: x̂(k|k), or with an input
+    /// delay d, x̂(k+d|k) (module doc).
     pub fn state_estimate(&self) -> &AugState {
         &self.x_hat
+    }
+
+    /// x̂(k|k) of the last step (the filtered or measured state, before
+    /// any prediction through an input delay).
+    pub fn filtered_estimate(&self) -> &AugState {
+        &self.x_filtered
     }
 
     /// u(k−1) for the next step (the last returned u).
@@ -796,7 +924,9 @@ impl MpcController {
     /// Not for the hot path (it re-forms ω).
     pub fn last_rhs(&self, omega: &mut [f64]) {
         let u_before = self.u_prev - self.record.du;
-        let base = self.constraints.rhs(&self.x_hat, &u_before);
+        let base = self
+            .constraints
+            .rhs_with_du_max(&self.x_hat, &u_before, &self.du_bound);
         match &self.torque {
             Some(ta) => ta.constraints.rhs(base).fill(omega),
             None => base.fill(omega),

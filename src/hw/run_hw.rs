@@ -56,7 +56,7 @@ use crate::io::run_files::{
 };
 use crate::plot::animate::{animate_run, AnimateOptions};
 use crate::plot::{write_run_plots_while, PlotError};
-use crate::reference::Reference;
+use crate::reference::{RefPoint, Reference};
 use crate::robot::JointVector;
 use crate::signals;
 use crate::sim::plant::saturate;
@@ -260,6 +260,10 @@ struct HwController {
     saturation: Option<JointVector>,
     /// The record of the last step, kept until its Command has left.
     pending: Option<SampleRecord>,
+    /// The reference from this sample on, `controller.input_delay` + 1
+    /// points (preallocated), for an MPC that compensates an input delay
+    /// with the feed-forward that far ahead; empty without delay.
+    ahead: Vec<RefPoint>,
 }
 
 impl PeriodController for HwController {
@@ -274,7 +278,16 @@ impl PeriodController for HwController {
             qd: if self.perfect { qd.as_ref() } else { None },
             reference: r,
         };
-        let out = *self.control.step(&input).map_err(|e| match e {
+        let stepped = if self.ahead.is_empty() {
+            self.control.step(&input)
+        } else {
+            let last = self.samples.saturating_sub(1);
+            for (i, a) in self.ahead.iter_mut().enumerate() {
+                *a = reference.eval((k + i).min(last) as f64 * self.h);
+            }
+            self.control.step_with_preview(&input, &self.ahead)
+        };
+        let out = *stepped.map_err(|e| match e {
             ControlError::NonFinite(what) => what,
             ControlError::VelocityRequired => "perfect-state estimation needs measured velocities",
             _ => "the outer loop refused the sample",
@@ -622,6 +635,10 @@ where
         perfect: c.controller.estimator == EstimatorKind::Perfect,
         saturation: c.saturation.enabled.then_some(c.saturation.tau_max),
         pending: None,
+        ahead: match c.controller.input_delay {
+            0 => Vec::new(),
+            d => vec![RefPoint::default(); d + 1],
+        },
     };
     let settings = LoopSettings {
         period: h,
