@@ -4,6 +4,7 @@
 //! one per file; each module is the file that used to be its own binary.
 
 mod closed_loop;
+mod input_delay;
 mod mpc_closed_loop;
 mod mpc_controller;
 mod mpc_output_search;

@@ -279,11 +279,16 @@ fn rms(s: &Value) -> Vec<f64> {
 /// One run of experiments/fr3.toml on data/fr3_steps.csv against
 /// franka-sim: its outcome, rms errors per joint and summary.
 fn fr3_run(sim: &FrankaSim, dir: &Path, label: &str) -> (Vec<f64>, Value) {
+    fr3_run_config(sim, dir, label, "experiments/fr3.toml")
+}
+
+/// As [`fr3_run`] with another configuration.
+fn fr3_run_config(sim: &FrankaSim, dir: &Path, label: &str, config: &str) -> (Vec<f64>, Value) {
     let out = run_hw(&[
         "--robot",
         &sim.url(),
         "--config",
-        "experiments/fr3.toml",
+        config,
         "--ref",
         "data/fr3_steps.csv",
         "--out",
@@ -382,6 +387,30 @@ fn fr3_steps_three_runs_track_alike() {
         worst = worst.max(spread);
     }
     assert!(worst <= 0.1, "spread up to {:.1} %", 100.0 * worst);
+}
+
+/// experiments/fr3-mpc.toml, the MPC with the input delay compensated and
+/// its moves inside the link's torque-rate limit: it completes, with no
+/// communication-constraint violation, inside 5 mrad RMS on every joint.
+/// Not issue 26's acceptance (<= 2 mrad, success rate >= 0.99), which it
+/// met in most runs but not reliably (docs/franka.md, "The MPC on the
+/// FR3"); ignored because a run on a loaded two-core machine can still end
+/// on the deadline watchdog (5 steps over 0.8 ms in a row).
+#[test]
+#[ignore = "issue 26: the FR3's MPC meets <= 2 mrad in most runs, not reliably (docs/franka.md); run with --ignored"]
+fn fr3_mpc_steps_against_franka_sim() {
+    let _turn = turn();
+    let Some(sim) = FrankaSim::start("fr3_mpc", &["--enforce-comm-constraints"]) else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let (e, s) = fr3_run_config(&sim, &dir, "fr3_mpc", "experiments/fr3-mpc.toml");
+    let link = &s["hw"]["link"];
+    assert!(link["lost_in_a_row_max"].as_u64().unwrap() < 20, "{link}");
+    for (j, v) in e.iter().enumerate() {
+        assert!(*v <= 5e-3, "joint {}: {v} rad RMS", j + 1);
+    }
 }
 
 /// franka-sim killed mid-run: run-hw stops within 100 ms with a one-line

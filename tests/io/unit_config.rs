@@ -14,6 +14,7 @@ fn a_configuration_goes_through_its_table_unchanged() {
         "paper.toml",
         "torque_limits.toml",
         "fr3.toml",
+        "fr3-mpc.toml",
         "robust-fast.toml",
     ] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
