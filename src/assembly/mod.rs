@@ -539,7 +539,7 @@ fn torque_rate_step(c: &Config) -> Option<JointVector> {
     let rate = c
         .safety
         .torque_rate_limit
-        .unwrap_or(crate::hw::run_hw::FRANKA_TORQUE_RATE_LIMIT);
+        .unwrap_or(crate::config::DEFAULT_TORQUE_RATE_LIMIT);
     let n = c.constraints.du_max.len();
     Some(JointVector::repeat(n, share * rate * c.run.h))
 }

@@ -903,6 +903,10 @@ pub struct SafetyConfig {
     pub torque_rate_limit: Option<f64>,
 }
 
+/// The default of `safety.torque_rate_limit`, N·m/s: libfranka's
+/// `kMaxTorqueRate` (`limitRate`), the Franka's own limit.
+pub const DEFAULT_TORQUE_RATE_LIMIT: f64 = 1000.0;
+
 /// The tracking-error limit of a prismatic joint [m]: 0.05, what the
 /// revolute default of 0.2 rad is at a quarter-metre lever.
 pub const PRISMATIC_TRACKING_ERROR_LIMIT: f64 = 0.05;

@@ -374,7 +374,7 @@ fn is_franka(url: &str) -> bool {
 
 /// The libfranka torque-rate limit, N·m/s (`franka::kMaxTorqueRate`), the
 /// default of `safety.torque_rate_limit`.
-pub const FRANKA_TORQUE_RATE_LIMIT: f64 = 1000.0;
+pub const FRANKA_TORQUE_RATE_LIMIT: f64 = crate::config::DEFAULT_TORQUE_RATE_LIMIT;
 
 /// Opens a Franka's command channel and writes the URDF it serves to a
 /// file named by the text's hash in the temporary directory, which the

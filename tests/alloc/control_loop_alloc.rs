@@ -90,6 +90,22 @@ fn the_mpc_with_the_active_set_solver_does_not_allocate_per_sample() {
     assert_eq!(allocs, 0);
 }
 
+/// The MPC with an input delay (its ring buffer of moves, the prediction
+/// through it) and the torque-rate-aware move box (M(q) and the box every
+/// sample): no allocation once the loop is set up.
+#[test]
+fn the_mpc_with_input_delay_and_the_rate_aware_box_does_not_allocate_per_sample() {
+    let mut c = Config::default();
+    c.controller.outer = OuterKind::Mpc;
+    c.controller.solver = SolverKind::ActiveSet;
+    c.controller.input_delay = 3;
+    c.constraints.torque_rate_share = Some(0.05);
+    c.mpc.p = 50;
+    let (allocs, most_active) = allocations_per_run(&c, 5, 300);
+    assert!(most_active > 0, "constraints became active");
+    assert_eq!(allocs, 0);
+}
+
 /// The torque-aware MPC (`experiments/torque_limits.toml`, p = 50 to keep
 /// the test short) with the active-set solver on its aggressive reference,
 /// where the torque rows bind: per sample M and N along the control
