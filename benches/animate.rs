@@ -14,7 +14,7 @@ use puma_mpc::experiments::simulate::{simulate, SimulateRequest};
 use puma_mpc::plot::animate::{read_run, write_gif, AnimateOptions, Animation};
 
 fn bench(c: &mut Criterion) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path().join("run");
     let request = SimulateRequest {

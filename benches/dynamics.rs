@@ -113,7 +113,7 @@ fn chains(c: &mut Criterion) {
             tip: tip.map(str::to_string),
             ..UrdfOptions::default()
         };
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join(file);
         load_urdf(&path, &opts).expect("shipped URDF").chain
     };
     bench_chain(

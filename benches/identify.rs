@@ -23,7 +23,7 @@ fn identify(c: &mut Criterion) {
         tip: Some("panda_hand".into()),
         ..Default::default()
     };
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/robots/panda.urdf");
+    let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("data/robots/panda.urdf");
     let mut chain = load_urdf(&path, &opts).unwrap().chain;
     for j in chain.joints.iter_mut() {
         j.armature = 0.1;
@@ -80,8 +80,13 @@ fn identify(c: &mut Criterion) {
     // The excitation optimisation as `puma-mpc excite` runs it on the
     // Panda: 300 trajectories, each at its largest feasible amplitude
     // (limits as experiments::identify::excitation_limits gives them).
+    // The configuration names its URDF relative to the repository's root, as
+    // a user runs `puma-mpc excite` there; cargo runs a bench in its own
+    // package's directory (benches/).
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    std::env::set_current_dir(root).expect("the repository's root");
     let (config, arm, _) = puma_mpc::experiments::identify::arm_config(
-        &[Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/panda-light-wrist.toml")],
+        &[root.join("experiments/panda-light-wrist.toml")],
         &puma_mpc::config::Overrides::default(),
     )
     .unwrap();

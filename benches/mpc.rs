@@ -34,7 +34,7 @@ use puma_mpc::robot::JointVector;
 fn fixture_state() -> (AugState, JointVector) {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/qp/step_0001.json"
+        "/../tests/fixtures/qp/step_0001.json"
     );
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).expect("fixture")).expect("JSON");
@@ -126,7 +126,7 @@ fn torque_sequence(h: f64, p: usize) -> puma_mpc::experiments::bench_qp::TorqueS
     use puma_mpc::experiments::bench_qp::{
         case_config, load_config, record_torque_loop, BenchCase,
     };
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let config = load_config(
         &root.join("experiments/torque_limits.toml"),
         &root.join("data/steps.csv"),

@@ -21,7 +21,7 @@ fn setup(
     file: &str,
     law: Option<config::CoulombLaw>,
 ) -> (EffectiveConfig, puma_mpc::reference::Reference) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let mut c = config::load(&root.join(file)).expect("config");
     if let Some(law) = law {
         c.plant.coulomb = law;

@@ -98,7 +98,7 @@ fn the_mpc_with_the_active_set_solver_does_not_allocate_per_sample() {
 /// solve. No allocation once the loop is set up.
 #[test]
 fn the_torque_aware_mpc_does_not_allocate_per_sample() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let (mut c, origin) =
         puma_mpc::config::load_layered(&[path.join("experiments/torque_limits.toml")])
             .expect("config");

@@ -162,7 +162,8 @@ fn the_loop_does_not_allocate_over_the_franka_link() {
         tip: Some("panda_hand".into()),
         ..Default::default()
     };
-    let panda = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/robots/panda.urdf");
+    let panda =
+        Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("data/robots/panda.urdf");
     robot.set_model(Arm::from(load_urdf(&panda, &opts).unwrap().chain));
     let mut s = joint_settings(500, 7);
     s.period = 0.001;

@@ -5,6 +5,9 @@
 //! Per thread, because the harness runs these tests in parallel: a test
 //! counts only what its own thread (or the loop thread it watches) does.
 
+#[path = "../common/run_from_root.rs"]
+mod run_from_root;
+
 #[path = "../common/closed_loop.rs"]
 mod closed_loop;
 #[path = "../common/mod.rs"]

@@ -14,9 +14,15 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 fn fixture_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures/qp")
-        .join(name)
+    // The tests are the root package's and the benches benches/' (their own
+    // package, so that a test build never compiles criterion): the fixtures
+    // are where the workspace's root is, whichever manifest compiled this.
+    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let root = manifest
+        .ancestors()
+        .find(|dir| dir.join("Cargo.lock").exists())
+        .unwrap_or(&manifest);
+    root.join("tests/fixtures/qp").join(name)
 }
 
 fn read_json(name: &str) -> serde_json::Value {

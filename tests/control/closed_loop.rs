@@ -19,7 +19,7 @@ use puma_mpc::sim::plant::Plant;
 use puma_mpc::sim::{summarise, RunRecord};
 
 fn repo(file: &str) -> String {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .join(file)
         .display()
         .to_string()

@@ -21,7 +21,10 @@ use puma_mpc::qp::{
 use puma_mpc::robot::JointVector;
 use serde_json::Value;
 
-const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/qp");
+const FIXTURES: &str = concat!(
+    concat!(env!("CARGO_MANIFEST_DIR"), "/.."),
+    "/tests/fixtures/qp"
+);
 const STEPS: [&str; 5] = [
     "step_0001.json",
     "step_0015.json",

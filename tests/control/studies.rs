@@ -13,7 +13,7 @@ use puma_mpc::experiments::study::offset_free::{steady_state_error, study};
 
 #[test]
 fn the_mpc_removes_a_constant_disturbance_and_pd_keeps_its_closed_form_offset() {
-    let root = env!("CARGO_MANIFEST_DIR");
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let mut base = config::load(&Path::new(root).join("experiments/offset_free.toml")).unwrap();
     base.reference.file = format!("{root}/{}", base.reference.file);
     let result = study(&base).unwrap();

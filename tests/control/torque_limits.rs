@@ -14,7 +14,7 @@ use puma_mpc::robot::{CoulombModel, Friction, JointVector};
 use puma_mpc::sim::plant::Plant;
 
 fn base() -> Config {
-    let root = env!("CARGO_MANIFEST_DIR");
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let mut c = config::load(&Path::new(root).join("experiments/torque_limits.toml")).unwrap();
     c.reference.file = format!("{root}/{}", c.reference.file);
     c

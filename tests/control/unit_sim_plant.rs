@@ -196,7 +196,7 @@ fn urdf_arm(file: &str, tip: Option<&str>) -> Arm {
         tip: tip.map(Into::into),
         ..Default::default()
     };
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+    let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .join("data/robots")
         .join(file);
     let mut chain = puma_mpc::robot::load_urdf(&path, &opts).unwrap().chain;

@@ -25,7 +25,7 @@ fn hex(s: &str) -> Vec<u8> {
 
 fn recorded() -> Vec<Recorded> {
     let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
+        concat!(env!("CARGO_MANIFEST_DIR"), "/.."),
         "/tests/fixtures/franka/messages.txt"
     );
     std::fs::read_to_string(path)

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 
 /// A repository path.
 pub fn root(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join(rel)
 }
 
 /// The PUMA 560 from its built-in DH table, with armature and friction.

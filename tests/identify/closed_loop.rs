@@ -26,7 +26,7 @@ use puma_mpc::sim::record::SummaryAccumulator;
 use puma_mpc::sim::run_loop;
 
 fn repo(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join(rel)
 }
 
 /// Every joint's RMS tracking error [rad] of the controller of

@@ -3,6 +3,9 @@
 //!
 //! One test binary for the area; each module is one concern.
 
+#[path = "../common/run_from_root.rs"]
+mod run_from_root;
+
 mod arms;
 mod base;
 mod closed_loop;

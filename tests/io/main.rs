@@ -3,6 +3,9 @@
 //! One test binary per area, so that CI links a few binaries rather than
 //! one per file; each module is the file that used to be its own binary.
 
+#[path = "../common/run_from_root.rs"]
+mod run_from_root;
+
 mod io_csv_table;
 mod no_panic;
 mod plot_style;

@@ -30,7 +30,7 @@ use puma_mpc::robot::{urdf_from_str, Arm, JointVector, UrdfOptions};
 const CASES: u32 = 10_000;
 
 fn repo(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join(path)
 }
 
 fn shipped(path: &str) -> Vec<u8> {

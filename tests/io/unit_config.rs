@@ -16,7 +16,7 @@ fn a_configuration_goes_through_its_table_unchanged() {
         "fr3.toml",
         "robust-fast.toml",
     ] {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
             .join("experiments")
             .join(file);
         let c = load(&path).unwrap();
@@ -38,7 +38,13 @@ fn a_configuration_goes_through_its_table_unchanged() {
 #[test]
 fn a_prismatic_joint_gets_safety_limits_in_metres() {
     let mut c = Config::default();
-    c.robot.urdf = Some(concat!(env!("CARGO_MANIFEST_DIR"), "/data/robots/panda.urdf").to_string());
+    c.robot.urdf = Some(
+        concat!(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/.."),
+            "/data/robots/panda.urdf"
+        )
+        .to_string(),
+    );
     c.robot.tip = Some("panda_leftfinger".into());
     // The right finger mimics the left, which moves on this chain: it
     // is locked by hand (issue 29).

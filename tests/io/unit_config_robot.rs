@@ -9,7 +9,7 @@ fn ur5() -> RobotConfig {
     RobotConfig {
         urdf: Some(format!(
             "{}/data/robots/ur5.urdf",
-            env!("CARGO_MANIFEST_DIR")
+            concat!(env!("CARGO_MANIFEST_DIR"), "/..")
         )),
         ..RobotConfig::default()
     }

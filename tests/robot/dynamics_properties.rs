@@ -206,7 +206,7 @@ fn a_urdf_arms_payload_sits_in_its_tip_frame() {
         ),
     ];
     for (file, tip, q) in arms {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
             .join("data/robots")
             .join(file);
         let opts = puma_mpc::robot::UrdfOptions {

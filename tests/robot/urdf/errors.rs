@@ -194,7 +194,7 @@ fn the_pandas_second_finger_follows_the_first() {
     // panda_finger_joint2 mimics panda_finger_joint1: opening the first
     // to 0.04 m opens both (issue 29: the second stayed at 0).
     let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
+        concat!(env!("CARGO_MANIFEST_DIR"), "/.."),
         "/data/robots/panda.urdf"
     ))
     .unwrap();

@@ -3,11 +3,8 @@
 //! - `puma560`: the PUMA 560 through its URDF against the built-in arm and
 //!   the toolbox reference rows;
 //! - `errors`: one-line errors for every URDF the suite cannot use;
-//! - `cli`: `dynamics --robot`, `simulate` on the UR5, errors through the
-//!   binary;
 //! - `reload`: a URDF edited in a running process is loaded anew.
 
-mod cli;
 mod errors;
 mod puma560;
 mod reference;

@@ -17,7 +17,7 @@ use puma_mpc::robot::batch::joint_names as names;
 use puma_mpc::robot::{puma560, Arm, DynamicsOptions, Friction, JointVector};
 
 fn root(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join(rel)
 }
 
 fn urdf_arm() -> Arm {

@@ -18,7 +18,7 @@ use puma_mpc::robot::batch::{joint_names as names, matrix_names};
 use puma_mpc::robot::{load_urdf, DynamicsOptions, KinematicChain, UrdfOptions};
 
 fn root(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join(rel)
 }
 
 struct Fixture {

@@ -11,9 +11,11 @@ use puma_mpc::robot::Arm;
 fn a_urdf_edited_between_two_loads_is_loaded_anew() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("arm.urdf");
-    let original =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/robots/ur5.urdf"))
-            .unwrap();
+    let original = std::fs::read_to_string(concat!(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/.."),
+        "/data/robots/ur5.urdf"
+    ))
+    .unwrap();
     std::fs::write(&path, &original).unwrap();
     let rc = RobotConfig {
         urdf: Some(path.display().to_string()),
