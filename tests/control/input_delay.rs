@@ -288,7 +288,7 @@ fn every_corner_of_the_move_box_keeps_the_torque_change_within_the_rate() {
 }
 
 fn repo(file: &str) -> String {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .join(file)
         .display()
         .to_string()
