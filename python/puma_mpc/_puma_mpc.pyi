@@ -175,8 +175,10 @@ class Controller:
         """Back to the state after construction."""
     @property
     def lookahead(self) -> int:
-        """Rows of ``step``'s ``preview`` this controller reads: m − 1 for
-        an MPC with torque limits, 0 otherwise."""
+        """Rows of ``step``'s ``preview`` this controller reads: m − 1 + d
+        for an MPC with torque limits and an input delay of d samples
+        (``controller.input_delay``, 0 by default), d for an MPC without
+        torque limits, 0 otherwise."""
     @property
     def h(self) -> float:
         """The sample period [s]."""

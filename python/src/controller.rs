@@ -120,11 +120,16 @@ impl Controller {
                 "the controller drives at most {MAX_JOINTS} joints, the arm has {n}"
             )));
         }
-        // As `simulate` gives it: the reference over the MPC's moves
-        // (`ClosedLoop::preview`), which only its torque rows read.
+        // As `simulate` gives it (`ClosedLoop::preview`): the reference
+        // over the MPC's moves, which its torque rows read, from d samples
+        // ahead under an input delay d, whose feed-forward reads row d.
         let lookahead = match control.outer() {
-            OuterLoop::Mpc(mpc) if mpc.torque_constraints().is_some() => {
-                mpc.settings().tuning.m.max(1) - 1
+            OuterLoop::Mpc(mpc) => {
+                let d = mpc.settings().input_delay;
+                match mpc.torque_constraints() {
+                    Some(_) => mpc.settings().tuning.m.max(1) - 1 + d,
+                    None => d,
+                }
             }
             _ => 0,
         };
@@ -246,8 +251,10 @@ impl Controller {
         self.stepped = false;
     }
 
-    /// Rows of `step`'s `preview` that this controller reads: m − 1 for an
-    /// MPC with torque limits (`[torque] enabled`), 0 for any other.
+    /// Rows of `step`'s `preview` that this controller reads: m − 1 + d for
+    /// an MPC with torque limits (`[torque] enabled`) and an input delay of
+    /// d samples (`controller.input_delay`, 0 by default), d for an MPC
+    /// without torque limits, 0 for any other.
     #[getter]
     fn lookahead(&self) -> usize {
         self.lookahead

@@ -400,9 +400,9 @@ impl Assembly {
             reference,
             h: c.run.h,
             samples: n,
-            // The torque rows' moves, and the feed-forward an input delay
-            // looks ahead for.
-            preview: c.mpc.m.max(c.controller.input_delay + 1),
+            // The torque rows' m moves, which start d samples ahead under
+            // an input delay d, and the feed-forward d ahead: m + d points.
+            preview: c.mpc.m + c.controller.input_delay,
         })
     }
 

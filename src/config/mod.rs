@@ -829,6 +829,14 @@ fn validate_fitted(c: &Config, origin: &str) -> Result<(), ConfigError> {
             );
         }
     }
+    if let Some(r) = c.safety.torque_rate_limit {
+        if !(r.is_finite() && r >= 0.0) {
+            return err(
+                "safety.torque_rate_limit",
+                format!("is {r}: give a finite rate in N·m/s, or 0 for no limit"),
+            );
+        }
+    }
     let delay = c.controller.input_delay;
     if delay > 0 && c.controller.outer != OuterKind::Mpc {
         return err(

@@ -260,9 +260,10 @@ struct HwController {
     saturation: Option<JointVector>,
     /// The record of the last step, kept until its Command has left.
     pending: Option<SampleRecord>,
-    /// The reference from this sample on, `controller.input_delay` + 1
+    /// The reference from this sample on, `mpc.m` + `controller.input_delay`
     /// points (preallocated), for an MPC that compensates an input delay
-    /// with the feed-forward that far ahead; empty without delay.
+    /// (its feed-forward and torque rows that far ahead); empty without
+    /// delay.
     ahead: Vec<RefPoint>,
 }
 
@@ -637,7 +638,9 @@ where
         pending: None,
         ahead: match c.controller.input_delay {
             0 => Vec::new(),
-            d => vec![RefPoint::default(); d + 1],
+            // As simulate's preview (assembly): the torque rows' m moves
+            // from d ahead, and the feed-forward d ahead.
+            d => vec![RefPoint::default(); c.mpc.m + d],
         },
     };
     let settings = LoopSettings {

@@ -14,9 +14,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 fn fixture_path(name: &str) -> PathBuf {
-    // The tests are the root package's and the benches benches/' (their own
-    // package, so that a test build never compiles criterion): the fixtures
-    // are where the workspace's root is, whichever manifest compiled this.
+    // Compiled into the library's tests (tests/Cargo.toml) and into
+    // benches/qp.rs (benches/Cargo.toml): the fixtures are under the
+    // workspace's root, whichever of the two manifests compiled this.
     let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let root = manifest
         .ancestors()

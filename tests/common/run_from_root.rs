@@ -7,6 +7,9 @@
 //! as a user runs the CLI there; so, before any test starts, the working
 //! directory is that root.
 
+// Only for the tests package's binaries (tests/Cargo.toml), whose manifest
+// is one level below the root: not for the root package's tests (cli,
+// loopback, repo, franka), which cargo already runs there.
 #[ctor::ctor(unsafe)]
 fn run_from_the_repository_root() {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");

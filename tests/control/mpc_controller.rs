@@ -92,7 +92,7 @@ fn solvers_are_built_by_name_and_active_set_is_the_default() {
     let built = build_solver(SolverKind::ActiveSet, c.qp_data(), &QpSettings::default()).unwrap();
     assert_eq!(built.name(), "active-set");
     let osqp = build_solver(SolverKind::Osqp, c.qp_data(), &QpSettings::default());
-    if cfg!(feature = "osqp") {
+    if SolverKind::Osqp.is_built() {
         assert_eq!(osqp.unwrap().name(), "osqp");
     } else {
         assert_eq!(osqp.err().unwrap(), QpError::NotBuilt("osqp"));

@@ -64,7 +64,8 @@ fn a_prismatic_joint_gets_safety_limits_in_metres() {
 
 #[test]
 fn robot_naming_the_same_file_otherwise_keeps_the_robot_table() {
-    // Tests run in the package root, where the shipped URDFs are.
+    // Tests run from the repository's root (common/run_from_root.rs),
+    // where the shipped URDFs are.
     let mut c = Config::default();
     c.robot.urdf = Some("data/robots/puma560.urdf".into());
     c.robot.armature = Some(JointValues::All(0.5));

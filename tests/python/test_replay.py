@@ -51,6 +51,7 @@ NOT_RUN_CONFIGURATIONS = {
 # perfect-state estimator on the measured velocities, its friction model.
 STAND_INS = {
     "fr3.toml": '[robot]\nurdf = "data/robots/panda.urdf"\ntip = "panda_link8"\n',
+    "fr3-mpc.toml": '[robot]\nurdf = "data/robots/panda.urdf"\ntip = "panda_link8"\n',
 }
 
 # The perfect-state estimator with the MPC as well (no shipped file has
@@ -146,7 +147,8 @@ def test_a_shipped_configuration_replays_bit_for_bit(name, short):
     np.testing.assert_array_equal(bits(tau), bits(want), err_msg=name)
 
     torque_aware = effective["torque"]["enabled"] and effective["controller"]["outer"] == "mpc"
-    assert controller.lookahead == (effective["mpc"]["m"] - 1 if torque_aware else 0)
+    delay = effective["controller"].get("input_delay", 0) if effective["controller"]["outer"] == "mpc" else 0
+    assert controller.lookahead == (effective["mpc"]["m"] - 1 + delay if torque_aware else delay)
     if torque_aware:
         # The replay exercises the preview: the torque rows bind in this
         # run, and without the reference ahead (Controller.step before

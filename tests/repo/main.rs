@@ -7,5 +7,6 @@
 //! one per file.
 
 mod docs_check;
+mod library_tests_root;
 mod module_graph;
 mod no_unit_tests_in_src;

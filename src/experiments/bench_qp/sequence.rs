@@ -160,6 +160,14 @@ pub(super) fn run_window(
              (the recorded run must use the Kalman filter)"
         )));
     }
+    if config.constraints.torque_rate_share.is_some() {
+        // Its move bound follows M(q) each sample; the replays rebuild the
+        // Δu rows from du_max, so they would not solve the run's QPs.
+        return Err(BenchError::Input(format!(
+            "{origin}: `constraints.torque_rate_share` is not supported by bench-qp \
+             (the replay does not record the move bound it sets each sample)"
+        )));
+    }
     let full = EffectiveConfig::new(config.clone(), reference.end_time(), origin)?;
     let h = config.run.h;
     let n = full.n_samples();
