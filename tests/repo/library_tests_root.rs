@@ -6,6 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::no_unit_tests_in_src::rust_files;
+
 /// The one form that names the root from the tests package.
 const ROOT: &str = r#"concat!(env!("CARGO_MANIFEST_DIR"), "/..")"#;
 const MANIFEST_DIR: &str = r#"env!("CARGO_MANIFEST_DIR")"#;
@@ -36,17 +38,6 @@ fn areas(root: &Path) -> Vec<PathBuf> {
         .filter_map(|p| p.split('/').next())
         .map(|area| root.join("tests").join(area))
         .collect()
-}
-
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            rust_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "rs") {
-            out.push(path);
-        }
-    }
 }
 
 #[test]
