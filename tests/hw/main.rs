@@ -6,6 +6,11 @@
 #[path = "../common/run_from_root.rs"]
 mod run_from_root;
 
+// Its sessions and silences wait on the clock: 8 at a time (10.6 s with 2).
+#[path = "../common/waiting_tests.rs"]
+mod waiting_tests;
+const WAITING_TEST_THREADS: &str = "8";
+
 #[path = "../common/fake_fci.rs"]
 mod fake_fci;
 mod hw_arm_plant;

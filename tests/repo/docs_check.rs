@@ -35,6 +35,11 @@ const BIN: &str = env!("CARGO_BIN_EXE_puma-mpc");
 /// CI's 10.
 const BLOCK_TIMEOUT: Duration = Duration::from_secs(60);
 
+/// Blocks run at once: the runs are CPU-bound and CI has two cores, so two
+/// halve the check's 15 s (one block at a time) without one run slowing
+/// another past its timeout.
+const RUNNERS: usize = 2;
+
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -256,6 +261,28 @@ fn run_block(block: &Block, root: &Path) -> Result<Duration, String> {
     ))
 }
 
+/// Runs the blocks [`RUNNERS`] at a time (each in its own scratch
+/// directory, so none sees another's files), and gives their outcomes in
+/// the blocks' order.
+fn run_blocks(blocks: &[&Block], root: &Path) -> Vec<Result<Duration, String>> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let outcomes: Vec<std::sync::Mutex<Option<Result<Duration, String>>>> =
+        blocks.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|s| {
+        for _ in 0..RUNNERS.min(blocks.len()) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(block) = blocks.get(i) else { break };
+                *outcomes[i].lock().unwrap() = Some(run_block(block, root));
+            });
+        }
+    });
+    outcomes
+        .into_iter()
+        .map(|o| o.into_inner().unwrap().expect("every block was run"))
+        .collect()
+}
+
 /// `README.md` and `docs/*.md`, as (name relative to the repository, path).
 fn pages(root: &Path) -> Vec<(String, PathBuf)> {
     let mut pages = vec![("README.md".to_string(), root.join("README.md"))];
@@ -322,12 +349,13 @@ fn every_shell_block_in_the_docs_is_run_or_marked_not_run() {
         blocks.len()
     );
     let mut problems = unmarked(&blocks);
-    let mut ran = 0;
-    for block in blocks
+    let to_run: Vec<&Block> = blocks
         .iter()
         .filter(|b| matches!(b.mark, Mark::Run | Mark::Variant(_)))
-    {
-        match run_block(block, &root) {
+        .collect();
+    let mut ran = 0;
+    for (block, outcome) in to_run.iter().zip(run_blocks(&to_run, &root)) {
+        match outcome {
             Ok(took) => {
                 ran += 1;
                 eprintln!(
