@@ -687,7 +687,9 @@ fn simulate_claims_its_default_directory_before_the_run() {
     let mut sim = Command::new(BIN)
         .args(["simulate", "--ref"])
         .arg(&steps)
-        .args(["--h", "0.001", "--outer", "pd", "--duration", "300"])
+        // Long enough to be seen running (60 000 samples, about 2 s), and
+        // run-hw's 0.2 s run to start beside it.
+        .args(["--h", "0.001", "--outer", "pd", "--duration", "60"])
         .current_dir(tmp.path())
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
