@@ -51,19 +51,12 @@ fn scanned_max(
     cons: &MpcConstraints,
     rhs: &dyn ConstraintRhs,
     group: usize,
-    theta: &[f64],
+    omega_theta: &[f64],
 ) -> (usize, f64) {
-    let omega = &cons.qp_data().constraints;
     cons.qp_data().row_groups[group]
         .rows
         .iter()
-        .map(|&r| {
-            let v: f64 = (0..theta.len())
-                .map(|c| omega[(r, c)] * theta[c])
-                .sum::<f64>()
-                - rhs.value(r);
-            (r, v)
-        })
+        .map(|&r| (r, omega_theta[r] - rhs.value(r)))
         .fold((usize::MAX, f64::NEG_INFINITY), |b, (r, v)| {
             if v > b.1 {
                 (r, v)
@@ -71,6 +64,15 @@ fn scanned_max(
                 b
             }
         })
+}
+
+/// Ωθ, every row: one product (faer's kernels, optimised whatever this
+/// test's own opt-level), not a loop per row.
+fn every_row(cons: &MpcConstraints, theta: &[f64]) -> Vec<f64> {
+    let omega = &cons.qp_data().constraints;
+    let theta = faer::Mat::<f64>::from_fn(theta.len(), 1, |i, _| theta[i]);
+    let product = omega * &theta;
+    (0..product.nrows()).map(|r| product[(r, 0)]).collect()
 }
 
 #[test]
@@ -119,22 +121,19 @@ fn the_closed_form_finds_the_scanned_maximum_of_every_output_and_input_group() {
                         );
                     }
                 }
+                let omega_theta = every_row(&cons, &theta);
                 for (g, info) in cons.groups().iter().enumerate() {
                     let found = rhs.most_violated(g, &theta);
                     let searched = info.block != ConstraintBlock::Slack;
                     assert_eq!(found.is_some(), searched, "group {g} ({:?})", info.block);
                     let Some((row, v)) = found else { continue };
-                    let (_, v_scan) = scanned_max(&cons, &rhs, g, &theta);
+                    let (_, v_scan) = scanned_max(&cons, &rhs, g, &omega_theta);
                     assert!(
                         (v - v_scan).abs() <= 1e-12 * (1.0 + v_scan.abs()),
                         "h {h} p {p} m {m} group {g}: {v} vs scanned {v_scan}"
                     );
                     // The row named is one attaining the maximum.
-                    let omega = &cons.qp_data().constraints;
-                    let v_row: f64 = (0..theta.len())
-                        .map(|c| omega[(row, c)] * theta[c])
-                        .sum::<f64>()
-                        - rhs.value(row);
+                    let v_row = omega_theta[row] - rhs.value(row);
                     assert!((v_row - v_scan).abs() <= 1e-12 * (1.0 + v_scan.abs()));
                 }
             }

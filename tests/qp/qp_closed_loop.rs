@@ -78,17 +78,19 @@ fn polish_on(data: &QpData, q: &[f64], omega: &[f64], active: &[usize]) -> Optio
     // KKT of [P Aᵀ; A 0] gives Pθ + Aᵀν = −q: the multipliers are λ = ν.
     let lambda_max = (0..na).map(|i| x[(n + i, 0)].abs()).fold(1.0, f64::max);
     let dual_ok = (0..na).all(|i| x[(n + i, 0)] >= -1e-9 * lambda_max);
-    let primal_ok = (0..data.n_rows()).all(|r| {
-        (0..n)
-            .map(|c| data.constraints[(r, c)] * theta[c])
-            .sum::<f64>()
-            - omega[r]
-            <= 1e-9
-    });
+    // Every row's Ωθ in one product (faer's kernels, optimised whatever
+    // this test's own opt-level), not a loop per row.
+    let rows = &data.constraints * x.subrows(0, n);
+    let primal_ok = (0..data.n_rows()).all(|r| rows[(r, 0)] - omega[r] <= 1e-9);
     (dual_ok && primal_ok).then_some(theta)
 }
 
-fn check_sequence(h: f64, p: usize, m: usize) -> (usize, usize, f64, f64, usize) {
+/// What one sequence showed: samples with active output rows, QPs compared
+/// with Clarabel, the largest |Δθ|∞ polished and raw, the QPs beyond
+/// Clarabel's resolution.
+type SequenceCheck = (usize, usize, f64, f64, usize);
+
+fn check_sequence(h: f64, p: usize, m: usize) -> SequenceCheck {
     let (mpc, samples) = closed_loop::run(h, p, m);
     let cons = mpc.constraints();
     let data = mpc.qp_data();
@@ -330,25 +332,46 @@ fn check_sequence(h: f64, p: usize, m: usize) -> (usize, usize, f64, f64, usize)
 
 #[test]
 fn closed_loop_sequences_match_clarabel_and_the_unconstrained_oracle() {
+    let cases: Vec<(f64, usize, usize)> = [0.01, 0.001]
+        .into_iter()
+        .flat_map(|h| {
+            [10, 50, 150, 500, 1500]
+                .into_iter()
+                .flat_map(move |p| [2, 6, 12].into_iter().map(move |m| (h, p, m)))
+        })
+        .filter(|&(_, p, m)| m <= p)
+        .collect();
+    // The 30 sequences are independent: two at a time (CI's two cores),
+    // each with its own controller and solvers; reported in their order.
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<std::sync::Mutex<Option<SequenceCheck>>> =
+        cases.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&(h, p, m)) = cases.get(i) else {
+                    break;
+                };
+                *results[i].lock().unwrap() = Some(check_sequence(h, p, m));
+            });
+        }
+    });
     let mut total_active = 0;
     let (mut total_unresolved, mut total_compared) = (0, 0);
-    for h in [0.01, 0.001] {
-        for p in [10, 50, 150, 500, 1500] {
-            for m in [2, 6, 12] {
-                if m > p {
-                    continue;
-                }
-                let (n_active, n_compared, worst, worst_raw, unresolved) = check_sequence(h, p, m);
-                eprintln!(
-                    "h {h} p {p:4} m {m:2}: {n_active:4} samples with active output rows, \
-                     {n_compared} compared with Clarabel: |Δθ|∞ ≤ {worst:.1e} \
-                     (unpolished Clarabel {worst_raw:.1e}), {unresolved} beyond Clarabel's resolution"
-                );
-                total_unresolved += unresolved;
-                total_compared += n_compared;
-                total_active += n_active;
-            }
-        }
+    for (&(h, p, m), result) in cases.iter().zip(results) {
+        let (n_active, n_compared, worst, worst_raw, unresolved) = result
+            .into_inner()
+            .unwrap()
+            .expect("every case was checked");
+        eprintln!(
+            "h {h} p {p:4} m {m:2}: {n_active:4} samples with active output rows, \
+             {n_compared} compared with Clarabel: |Δθ|∞ ≤ {worst:.1e} \
+             (unpolished Clarabel {worst_raw:.1e}), {unresolved} beyond Clarabel's resolution"
+        );
+        total_unresolved += unresolved;
+        total_compared += n_compared;
+        total_active += n_active;
     }
     assert!(
         total_active > 500,
