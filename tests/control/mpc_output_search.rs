@@ -66,8 +66,9 @@ fn scanned_max(
         })
 }
 
-/// Ωθ, every row: one product (faer's kernels, optimised whatever this
-/// test's own opt-level), not a loop per row.
+/// Ωθ, every row: one product (faer's SIMD matrix–vector code, this
+/// crate's opt-level 0 copy of it still far faster than a loop over Ω's
+/// elements through its index operator).
 fn every_row(cons: &MpcConstraints, theta: &[f64]) -> Vec<f64> {
     let omega = &cons.qp_data().constraints;
     let theta = faer::Mat::<f64>::from_fn(theta.len(), 1, |i, _| theta[i]);

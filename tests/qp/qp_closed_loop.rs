@@ -78,8 +78,9 @@ fn polish_on(data: &QpData, q: &[f64], omega: &[f64], active: &[usize]) -> Optio
     // KKT of [P Aᵀ; A 0] gives Pθ + Aᵀν = −q: the multipliers are λ = ν.
     let lambda_max = (0..na).map(|i| x[(n + i, 0)].abs()).fold(1.0, f64::max);
     let dual_ok = (0..na).all(|i| x[(n + i, 0)] >= -1e-9 * lambda_max);
-    // Every row's Ωθ in one product (faer's kernels, optimised whatever
-    // this test's own opt-level), not a loop per row.
+    // Every row's Ωθ in one product (faer's SIMD matrix–vector code: this
+    // crate's opt-level 0 copy of it, still far faster than a loop over
+    // Ω's elements through its index operator).
     let rows = &data.constraints * x.subrows(0, n);
     let primal_ok = (0..data.n_rows()).all(|r| rows[(r, 0)] - omega[r] <= 1e-9);
     (dual_ok && primal_ok).then_some(theta)
@@ -168,7 +169,8 @@ fn check_sequence(h: f64, p: usize, m: usize) -> SequenceCheck {
             let slack_tol = (64.0 * slack_rounding).max(64.0 * f64::EPSILON);
             assert!(
                 theta[nu..].iter().all(|s| s.abs() <= slack_tol),
-                "slack of an inactive bound: {:?} (tolerance {slack_tol:e})",
+                "h {h} p {p} m {m} sample {k}: slack of an inactive bound: {:?} \
+                 (tolerance {slack_tol:e})",
                 &theta[nu..]
             );
         }
@@ -341,18 +343,22 @@ fn closed_loop_sequences_match_clarabel_and_the_unconstrained_oracle() {
         })
         .filter(|&(_, p, m)| m <= p)
         .collect();
-    // The 30 sequences are independent: two at a time (CI's two cores),
-    // each with its own controller and solvers; reported in their order.
+    // The 28 sequences are independent: two at a time, each with its own
+    // controller and solvers, the longest (h = 1 ms, p = 1500) first so
+    // that no long one is left to run alone at the end; reported in their
+    // order, and each named as it starts, so that a failing one is known.
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<std::sync::Mutex<Option<SequenceCheck>>> =
         cases.iter().map(|_| std::sync::Mutex::new(None)).collect();
     std::thread::scope(|scope| {
         for _ in 0..2 {
             scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(&(h, p, m)) = cases.get(i) else {
+                let taken = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(i) = cases.len().checked_sub(taken + 1) else {
                     break;
                 };
+                let (h, p, m) = cases[i];
+                eprintln!("h {h} p {p:4} m {m:2}: checking");
                 *results[i].lock().unwrap() = Some(check_sequence(h, p, m));
             });
         }
