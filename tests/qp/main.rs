@@ -10,6 +10,8 @@ mod run_from_root;
 mod closed_loop;
 #[path = "../common/mod.rs"]
 mod common;
+#[path = "../common/parallel.rs"]
+mod parallel;
 
 mod qp_active_set;
 mod qp_clarabel_cost_scale;

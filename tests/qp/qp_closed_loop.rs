@@ -31,6 +31,7 @@
 //! sequences against Clarabel are `bench-qp`'s job (too slow for CI).
 
 use crate::closed_loop;
+use crate::parallel::map_in_parallel;
 
 use puma_mpc::control::{ConstraintBlock, ReferencePreview};
 use puma_mpc::qp::{
@@ -347,29 +348,17 @@ fn closed_loop_sequences_match_clarabel_and_the_unconstrained_oracle() {
     // controller and solvers, the longest (h = 1 ms, p = 1500) first so
     // that no long one is left to run alone at the end; reported in their
     // order, and each named as it starts, so that a failing one is known.
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<std::sync::Mutex<Option<SequenceCheck>>> =
-        cases.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    std::thread::scope(|scope| {
-        for _ in 0..2 {
-            scope.spawn(|| loop {
-                let taken = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(i) = cases.len().checked_sub(taken + 1) else {
-                    break;
-                };
-                let (h, p, m) = cases[i];
-                eprintln!("h {h} p {p:4} m {m:2}: checking");
-                *results[i].lock().unwrap() = Some(check_sequence(h, p, m));
-            });
-        }
+    let longest_first: Vec<(f64, usize, usize)> = cases.iter().rev().copied().collect();
+    let mut results = map_in_parallel(&longest_first, 2, |&(h, p, m)| {
+        eprintln!("h {h} p {p:4} m {m:2}: checking");
+        check_sequence(h, p, m)
     });
+    results.reverse();
     let mut total_active = 0;
     let (mut total_unresolved, mut total_compared) = (0, 0);
-    for (&(h, p, m), result) in cases.iter().zip(results) {
-        let (n_active, n_compared, worst, worst_raw, unresolved) = result
-            .into_inner()
-            .unwrap()
-            .expect("every case was checked");
+    for (&(h, p, m), (n_active, n_compared, worst, worst_raw, unresolved)) in
+        cases.iter().zip(results)
+    {
         eprintln!(
             "h {h} p {p:4} m {m:2}: {n_active:4} samples with active output rows, \
              {n_compared} compared with Clarabel: |Δθ|∞ ≤ {worst:.1e} \

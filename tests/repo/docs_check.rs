@@ -27,6 +27,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::parallel::map_in_parallel;
+
 const BIN: &str = env!("CARGO_BIN_EXE_puma-mpc");
 
 /// The longest a documented block may run. The variants run here are
@@ -261,28 +263,6 @@ fn run_block(block: &Block, root: &Path) -> Result<Duration, String> {
     ))
 }
 
-/// Runs the blocks [`RUNNERS`] at a time (each in its own scratch
-/// directory, so none sees another's files), and gives their outcomes in
-/// the blocks' order.
-fn run_blocks(blocks: &[&Block], root: &Path) -> Vec<Result<Duration, String>> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let outcomes: Vec<std::sync::Mutex<Option<Result<Duration, String>>>> =
-        blocks.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    std::thread::scope(|s| {
-        for _ in 0..RUNNERS.min(blocks.len()) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(block) = blocks.get(i) else { break };
-                *outcomes[i].lock().unwrap() = Some(run_block(block, root));
-            });
-        }
-    });
-    outcomes
-        .into_iter()
-        .map(|o| o.into_inner().unwrap().expect("every block was run"))
-        .collect()
-}
-
 /// `README.md` and `docs/*.md`, as (name relative to the repository, path).
 fn pages(root: &Path) -> Vec<(String, PathBuf)> {
     let mut pages = vec![("README.md".to_string(), root.join("README.md"))];
@@ -354,7 +334,9 @@ fn every_shell_block_in_the_docs_is_run_or_marked_not_run() {
         .filter(|b| matches!(b.mark, Mark::Run | Mark::Variant(_)))
         .collect();
     let mut ran = 0;
-    for (block, outcome) in to_run.iter().zip(run_blocks(&to_run, &root)) {
+    // Each block in its own scratch directory, so none sees another's files.
+    let outcomes = map_in_parallel(&to_run, RUNNERS, |block| run_block(block, &root));
+    for (block, outcome) in to_run.iter().zip(outcomes) {
         match outcome {
             Ok(took) => {
                 ran += 1;

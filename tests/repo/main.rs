@@ -6,6 +6,9 @@
 //! One test binary per area, so that CI links a few binaries rather than
 //! one per file.
 
+#[path = "../common/parallel.rs"]
+mod parallel;
+
 mod docs_check;
 mod library_tests_root;
 mod module_graph;
